@@ -1,0 +1,383 @@
+"""``chronoception bench``: speed measured side by side with peers in the same run.
+
+Peers: celerite2 (the fastest 1-D GP library; matrix right-hand side and looped
+over sensors), dense scipy Cholesky and scikit-learn's GaussianProcessRegressor.
+They are test dependencies; a missing peer is reported, not faked.  Every
+comparison also checks that the peer computes the same numbers.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import tracemalloc
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from .perception import OUKernel, calibrate, estimate_elapsed_time, log_likelihood
+from .perception import kalman as _kalman
+from .perception.calibration import Calibration
+from .worlds import sample_ou_frames
+
+__all__ = ["format_table", "run_benchmarks"]
+
+
+def _best_time(fn: Callable[[], object], repeats: int, min_time: float = 0.05) -> float:
+    """Best wall time of ``fn`` over ``repeats`` rounds (each at least ``min_time`` long)."""
+    fn()  # warm-up (JIT, caches)
+    best = math.inf
+    for _ in range(repeats):
+        loops = 0
+        start = time.perf_counter()
+        while True:
+            fn()
+            loops += 1
+            elapsed = time.perf_counter() - start
+            if elapsed >= min_time:
+                break
+        best = min(best, elapsed / loops)
+    return best
+
+
+def _celerite2_matrix(y: np.ndarray, k: OUKernel, spacings: np.ndarray) -> np.ndarray:
+    """Total log-likelihood per candidate with celerite2, all sensors as one matrix right-hand side."""
+    import celerite2
+    from celerite2 import driver
+
+    n, m = y.shape
+    out = np.empty(spacings.size)
+    term = celerite2.terms.RealTerm(a=float(k.scale) ** 2, c=float(k.rate))
+    gp = celerite2.GaussianProcess(term)
+    for j, d in enumerate(spacings):
+        gp.compute(np.arange(n) * d, diag=np.full(n, float(k.noise) ** 2), quiet=True)
+        z = driver.solve_lower(gp._t, gp._c, gp._U, gp._W, y.copy(), y.copy())
+        out[j] = m * gp._norm - 0.5 * float(np.sum(z * z / gp._d[:, None]))
+    return out
+
+
+def _celerite2_looped(
+    y: np.ndarray, rates: np.ndarray, noise: np.ndarray, spacings: np.ndarray
+) -> np.ndarray:
+    import celerite2
+
+    n, m = y.shape
+    out = np.zeros(spacings.size)
+    for i in range(m):
+        gp = celerite2.GaussianProcess(celerite2.terms.RealTerm(a=1.0, c=float(rates[i])))
+        for j, d in enumerate(spacings):
+            gp.compute(np.arange(n) * d, diag=np.full(n, float(noise[i]) ** 2), quiet=True)
+            out[j] += gp.log_likelihood(y[:, i])
+    return out
+
+
+def _dense_matrix(y: np.ndarray, k: OUKernel, spacings: np.ndarray) -> np.ndarray:
+    from scipy.linalg import cho_factor, cho_solve
+
+    n, m = y.shape
+    out = np.empty(spacings.size)
+    for j, d in enumerate(spacings):
+        kmat = k.to_dense(np.arange(n) * d)
+        c, low = cho_factor(kmat, lower=True)
+        alpha = cho_solve((c, low), y)
+        logdet = 2.0 * float(np.sum(np.log(np.diag(c))))
+        out[j] = -0.5 * (float(np.sum(y * alpha)) + m * (logdet + n * math.log(2 * math.pi)))
+    return out
+
+
+def _dense_looped(
+    y: np.ndarray, rates: np.ndarray, noise: np.ndarray, spacings: np.ndarray
+) -> np.ndarray:
+    from scipy.linalg import cho_factor, cho_solve
+
+    n, m = y.shape
+    out = np.zeros(spacings.size)
+    for i in range(m):
+        ki = OUKernel(rate=float(rates[i]), noise=float(noise[i]))
+        for j, d in enumerate(spacings):
+            c, low = cho_factor(ki.to_dense(np.arange(n) * d), lower=True)
+            alpha = cho_solve((c, low), y[:, i])
+            out[j] += -0.5 * (
+                float(y[:, i] @ alpha)
+                + 2.0 * float(np.sum(np.log(np.diag(c))))
+                + n * math.log(2 * math.pi)
+            )
+    return out
+
+
+def _peer(name: str, fn: Callable[[], Any]) -> Any:
+    try:
+        return fn()
+    except ImportError as exc:
+        return {"peer": name, "unavailable": str(exc)}
+
+
+def bench_paper_case(quick: bool) -> dict[str, Any]:
+    """M = 365 sensors, N = 60 frames, 200 candidate spacings (the paper's case)."""
+    rng = np.random.default_rng(0)
+    n, m, t = 60, 365, 200
+    k = OUKernel(rate=0.65, noise=0.45)
+    y = sample_ou_frames(k, np.arange(n) * 0.1, m, seed=rng)
+    spacings = np.geomspace(0.01, 1.0, t)
+    reps = 3 if quick else 7
+    ours_shared = _best_time(lambda: log_likelihood(y, k, spacings), reps)
+    rates = np.full(m, 0.65) * rng.uniform(0.9, 1.1, m)
+    noise = np.full(m, 0.45)
+    kp = OUKernel(rate=rates, noise=noise)
+    ours_per = _best_time(lambda: log_likelihood(y, kp, spacings), reps)
+    res: dict[str, Any] = {
+        "case": "paper: M=365, N=60, T=200 candidates, total log-likelihood per candidate",
+        "ours_shared_s": ours_shared,
+        "ours_per_sensor_s": ours_per,
+    }
+    ref_shared = log_likelihood(y, k, spacings)
+    ref_per = log_likelihood(y, kp, spacings)
+    try:
+        c2 = _celerite2_matrix(y, k, spacings)
+        res["celerite2_matrix_max_rel_diff"] = float(np.max(np.abs(c2 / ref_shared - 1)))
+        res["celerite2_matrix_s"] = _best_time(lambda: _celerite2_matrix(y, k, spacings), reps)
+        res["speedup_vs_celerite2_matrix"] = res["celerite2_matrix_s"] / ours_shared
+        sub = 12 if quick else 40  # looped peers are slow: time a subset, report per sensor
+        c2l = _celerite2_looped(y[:, :sub], rates[:sub], noise[:sub], spacings)
+        res["celerite2_looped_max_rel_diff"] = float(
+            np.max(
+                np.abs(c2l / log_likelihood(y[:, :sub], kp.select(np.arange(sub)), spacings) - 1)
+            )
+        )
+        per = (
+            _best_time(lambda: _celerite2_looped(y[:, :sub], rates[:sub], noise[:sub], spacings), 1)
+            / sub
+        )
+        res["celerite2_looped_s"] = per * m
+        res["speedup_vs_celerite2_looped"] = per * m / ours_per
+    except ImportError as exc:
+        res["celerite2"] = f"unavailable: {exc}"
+    dense = _dense_matrix(y, k, spacings)
+    res["dense_matrix_max_rel_diff"] = float(np.max(np.abs(dense / ref_shared - 1)))
+    res["dense_matrix_s"] = _best_time(lambda: _dense_matrix(y, k, spacings), reps)
+    res["speedup_vs_dense_matrix"] = res["dense_matrix_s"] / ours_shared
+    sub = 8 if quick else 24
+    dl = _dense_looped(y[:, :sub], rates[:sub], noise[:sub], spacings)
+    res["dense_looped_max_rel_diff"] = float(
+        np.max(np.abs(dl / log_likelihood(y[:, :sub], kp.select(np.arange(sub)), spacings) - 1))
+    )
+    per = _best_time(lambda: _dense_looped(y[:, :sub], rates[:sub], noise[:sub], spacings), 1) / sub
+    res["dense_per_sensor_s"] = per
+    res["speedup_vs_dense_per_sensor"] = per / (ours_per / m)
+    res["ours_numpy_reference_s"] = _best_time(
+        lambda: _kalman.kalman_loglik_numpy(y, rates, np.ones(m), noise**2, spacings), 1
+    )
+    res["ours_per_sensor_max_rel_diff_vs_numpy"] = float(
+        np.max(
+            np.abs(
+                _kalman.kalman_loglik_numpy(y, rates, np.ones(m), noise**2, spacings).sum(1)
+                / ref_per
+                - 1
+            )
+        )
+    )
+    return res
+
+
+def bench_estimate(quick: bool) -> dict[str, Any]:
+    """The whole estimate_elapsed_time (grid + refinement + Cramer-Rao) for the paper case."""
+    rng = np.random.default_rng(1)
+    n, m = 60, 365
+    k = OUKernel(rate=0.65, noise=0.45)
+    y = sample_ou_frames(k, np.linspace(0, 10, n), m, seed=rng)
+    cal_shared = Calibration.from_kernel(k, 0.0, m)
+    kp = OUKernel(rate=np.full(m, 0.65), noise=np.full(m, 0.45))
+    cal_per = Calibration.from_kernel(kp, 0.0, m)
+    reps = 3 if quick else 7
+    return {
+        "case": "estimate_elapsed_time, M=365, N=60, tau=10 s",
+        "shared_kernel_s": _best_time(lambda: estimate_elapsed_time(y, cal_shared), reps),
+        "per_sensor_kernel_s": _best_time(lambda: estimate_elapsed_time(y, cal_per), reps),
+        "per_sensor_15_beams_s": _best_time(
+            lambda: estimate_elapsed_time(
+                y[:, :15],
+                Calibration.from_kernel(
+                    OUKernel(rate=np.full(15, 0.65), noise=np.full(15, 0.45)), 0.0, 15
+                ),
+            ),
+            reps,
+        ),
+        "target_s": 0.005,
+    }
+
+
+def bench_long_series(quick: bool) -> dict[str, Any]:
+    """One series of N = 1e5 and 1e6 frames: time, linearity, peak memory; and the sigma = 0 path."""
+    out: dict[str, Any] = {"case": "one series, one candidate"}
+    k = OUKernel(rate=0.65, noise=0.45)
+    sizes = (10**5, 10**6)
+    times = {}
+    for n in sizes:
+        y = sample_ou_frames(k, np.arange(n) * 0.05, 1, seed=n)
+        ours = _best_time(lambda y=y: log_likelihood(y, k, 0.05), 2 if quick else 3)  # type: ignore[misc]
+        tracemalloc.start()
+        log_likelihood(y, k, 0.05)
+        _, peak = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        row: dict[str, Any] = {
+            "ours_s": ours,
+            "ours_peak_traced_bytes": peak,
+            "data_bytes": y.nbytes,
+        }
+        times[n] = ours
+        try:
+            import celerite2
+
+            gp = celerite2.GaussianProcess(celerite2.terms.RealTerm(a=1.0, c=0.65))
+
+            def c2(y: np.ndarray = y, n: int = n, gp: Any = gp) -> float:
+                gp.compute(np.arange(n) * 0.05, diag=np.full(n, 0.45**2), quiet=True)
+                return float(gp.log_likelihood(y[:, 0]))
+
+            row["celerite2_s"] = _best_time(c2, 2 if quick else 3)
+            row["celerite2_rel_diff"] = abs(c2() / float(log_likelihood(y, k, 0.05)) - 1)
+            row["speedup_vs_celerite2"] = row["celerite2_s"] / ours
+        except ImportError as exc:
+            row["celerite2"] = f"unavailable: {exc}"
+        out[f"n_{n}"] = row
+    out["time_ratio_1e6_over_1e5"] = times[sizes[1]] / times[sizes[0]]
+    # sigma = 0: one pass for the statistics, then O(1) per candidate (shared kernel)
+    k0 = OUKernel(rate=0.65, noise=0.0)
+    y = sample_ou_frames(k0, np.arange(10**5) * 0.05, 1, seed=3)
+    t1 = _best_time(lambda: log_likelihood(y, k0, np.geomspace(0.01, 1, 10)), 3)
+    t2 = _best_time(lambda: log_likelihood(y, k0, np.geomspace(0.01, 1, 10_000)), 3)
+    out["noise_free"] = {
+        "n": 10**5,
+        "candidates_10_s": t1,
+        "candidates_10000_s": t2,
+        "per_extra_candidate_s": (t2 - t1) / 9990,
+        "one_pass_s": t1,
+    }
+    return out
+
+
+def bench_calibration(quick: bool) -> dict[str, Any]:
+    """Calibration of 365 sensors x 600 frames vs scikit-learn's GaussianProcessRegressor."""
+    m, n = 365, 600
+    t = np.arange(n) * 0.05
+    k = OUKernel(rate=0.65, noise=0.45)
+    y = sample_ou_frames(k, t, m, mean=0.0, seed=5)
+    res: dict[str, Any] = {"case": f"calibration, M={m} sensors x N={n} frames"}
+    # one value + gradient of the REML, all sensors
+    theta = np.tile(np.log([0.65, 1.0, 0.45]), (m, 1))
+    vals, grads, means = np.empty(m), np.empty((m, 3)), np.empty(m)
+    yT = np.ascontiguousarray(y.T)
+    dts = np.diff(t)
+    res["ours_value_grad_s"] = _best_time(
+        lambda: _kalman.reml_batch(yT, dts, theta, vals, grads, means), 3
+    )
+    start = time.perf_counter()
+    cal = calibrate(y, t)
+    res["ours_fit_s"] = time.perf_counter() - start
+    res["ours_median_rate"] = float(np.median(np.asarray(cal.kernel.term_rates[0])))
+    try:
+        from sklearn.gaussian_process import GaussianProcessRegressor
+        from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
+
+        sub = 2 if quick else 6
+        kern = ConstantKernel(1.0) * Matern(length_scale=1.5, nu=0.5) + WhiteKernel(0.2)
+        gpr = GaussianProcessRegressor(kern, normalize_y=False)
+        gpr.fit(t[:, None], y[:, 0])
+        th = gpr.kernel_.theta
+        start = time.perf_counter()
+        for _ in range(sub):
+            gpr.log_marginal_likelihood(th, eval_gradient=True)
+        res["sklearn_value_grad_s"] = (time.perf_counter() - start) / sub * m
+        start = time.perf_counter()
+        rates = []
+        for i in range(sub):
+            g = GaussianProcessRegressor(kern, normalize_y=False).fit(t[:, None], y[:, i])
+            rates.append(1.0 / g.kernel_.k1.k2.length_scale)
+        res["sklearn_fit_s"] = (time.perf_counter() - start) / sub * m
+        res["sklearn_sensors_timed"] = sub
+        res["speedup_value_grad"] = res["sklearn_value_grad_s"] / res["ours_value_grad_s"]
+        res["speedup_fit"] = res["sklearn_fit_s"] / res["ours_fit_s"]
+    except ImportError as exc:
+        res["sklearn"] = f"unavailable: {exc}"
+    return res
+
+
+def run_benchmarks(quick: bool = False) -> dict[str, Any]:
+    """Run every benchmark; returns a JSON-ready dict."""
+    import platform
+
+    results: dict[str, Any] = {
+        "machine": {
+            "python": platform.python_version(),
+            "processor": platform.processor(),
+            "numpy": np.__version__,
+        },
+        "quick": quick,
+        "likelihood_paper_case": bench_paper_case(quick),
+        "estimate": bench_estimate(quick),
+        "long_series": bench_long_series(quick),
+        "calibration": bench_calibration(quick),
+    }
+    try:
+        from .learning.bench import benchmark_training
+    except ImportError:
+        pass
+    else:
+        results["training"] = benchmark_training(quick=quick)
+    return results
+
+
+def format_table(results: dict[str, Any]) -> str:
+    """A human-readable summary of :func:`run_benchmarks` output."""
+    lines = []
+    lk = results["likelihood_paper_case"]
+    ms = 1e3
+    lines.append("likelihood, paper case (M=365, N=60, 200 candidates):")
+    lines.append(f"  ours shared kernel      {lk['ours_shared_s'] * ms:8.2f} ms")
+    lines.append(f"  ours per-sensor kernels {lk['ours_per_sensor_s'] * ms:8.2f} ms")
+    for key, label in (
+        ("celerite2_matrix_s", "celerite2 matrix RHS"),
+        ("dense_matrix_s", "dense scipy matrix RHS"),
+        ("celerite2_looped_s", "celerite2 looped"),
+    ):
+        if key in lk:
+            lines.append(f"  {label:23s} {lk[key] * ms:8.2f} ms")
+    for key in (
+        "speedup_vs_celerite2_matrix",
+        "speedup_vs_dense_matrix",
+        "speedup_vs_celerite2_looped",
+        "speedup_vs_dense_per_sensor",
+    ):
+        if key in lk:
+            lines.append(f"  {key:32s} {lk[key]:8.1f}x")
+    es = results["estimate"]
+    lines.append(
+        f"estimate_elapsed_time (M=365, N=60): shared {es['shared_kernel_s'] * ms:.2f} ms, "
+        f"per-sensor {es['per_sensor_kernel_s'] * ms:.2f} ms, 15 beams {es['per_sensor_15_beams_s'] * ms:.2f} ms"
+    )
+    ls = results["long_series"]
+    for key in ("n_100000", "n_1000000"):
+        row = ls[key]
+        extra = f", celerite2 {row['celerite2_s'] * ms:.2f} ms" if "celerite2_s" in row else ""
+        lines.append(
+            f"one series {key[2:]:>8s}: ours {row['ours_s'] * ms:.2f} ms{extra}, "
+            f"peak traced {row['ours_peak_traced_bytes'] / 1e6:.1f} MB"
+        )
+    lines.append(f"  time ratio 1e6/1e5: {ls['time_ratio_1e6_over_1e5']:.2f}")
+    nf = ls["noise_free"]
+    lines.append(
+        f"  sigma=0: {nf['per_extra_candidate_s'] * 1e6:.3f} us per extra candidate after one pass"
+    )
+    ca = results["calibration"]
+    lines.append(
+        f"calibration 365x600: ours fit {ca['ours_fit_s']:.2f} s, value+grad {ca['ours_value_grad_s'] * ms:.2f} ms"
+    )
+    if "sklearn_fit_s" in ca:
+        lines.append(
+            f"  sklearn fit {ca['sklearn_fit_s']:.1f} s (x{ca['speedup_fit']:.0f}), "
+            f"value+grad {ca['sklearn_value_grad_s'] * ms:.1f} ms (x{ca['speedup_value_grad']:.0f})"
+        )
+    if "training" in results:
+        lines.append(f"training: {results['training']}")
+    return "\n".join(lines)

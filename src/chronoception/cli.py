@@ -1,0 +1,264 @@
+"""The ``chronoception`` command line: a thin layer over the library.
+
+Every command validates its input up front; any bad input ends with one line
+on stderr and exit code 2, and no output file is left half-written.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import click
+import numpy as np
+import typer
+
+from . import __version__
+
+app = typer.Typer(
+    name="chronoception",
+    help="A biologically inspired sense of elapsed time for robots and RL agents.",
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+)
+
+
+class CLIError(Exception):
+    """A user-facing error: printed as one line, exit code 2."""
+
+
+def _version_callback(value: bool) -> None:
+    if value:
+        typer.echo(f"chronoception {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=_version_callback, is_eager=True, help="Show the version."
+        ),
+    ] = False,
+) -> None:
+    """chronoception: perceive elapsed time from how much the sensed world changed."""
+
+
+def _print_json(data: Any) -> None:
+    typer.echo(json.dumps(data, indent=2, allow_nan=False))
+
+
+@app.command()
+def simulate(
+    out: Annotated[Path, typer.Option("--out", help="Log to write: .csv, .npz or .parquet.")],
+    world: Annotated[
+        str, typer.Option(help="World to record: 'ou' (synthetic Ornstein-Uhlenbeck sensors).")
+    ] = "ou",
+    rate_hz: Annotated[float, typer.Option("--rate-hz", help="Scan rate in Hz.")] = 20.0,
+    duration: Annotated[float, typer.Option(help="Recording length in seconds.")] = 60.0,
+    sensors: Annotated[int, typer.Option(help="Number of sensors M.")] = 15,
+    kernel: Annotated[
+        str,
+        typer.Option(
+            help="True kernel: 'rate=0.65,noise=0.2,scale=1' or 'ou2:rates=0.5/3,scales=1/0.5,noise=0.3'."
+        ),
+    ] = "rate=0.65,noise=0.2,scale=1",
+    mean: Annotated[float, typer.Option(help="Mean of every sensor.")] = 0.0,
+    seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+) -> None:
+    """Record a sensor log (with timestamps) from a simulated world."""
+    from .io import write_log
+    from .perception import kernel_from_spec
+    from .worlds import SyntheticOUWorld
+
+    if world != "ou":
+        raise CLIError(f"unknown world {world!r} (available: ou)")
+    if not (rate_hz > 0 and np.isfinite(rate_hz)):
+        raise CLIError(f"--rate-hz must be > 0, got {rate_hz}")
+    if not (duration > 0 and np.isfinite(duration)):
+        raise CLIError(f"--duration must be > 0, got {duration}")
+    if sensors < 1:
+        raise CLIError(f"--sensors must be >= 1, got {sensors}")
+    k = kernel_from_spec(kernel)
+    w = SyntheticOUWorld(k, n_sensors=sensors, rate_hz=rate_hz, mean=mean)
+    w.reset(seed)
+    t, frames = w.advance(duration)
+    if t.size < 2:
+        raise CLIError("the recording has fewer than two scans; increase --duration or --rate-hz")
+    write_log(out, frames, t, [f"s{i}" for i in range(sensors)])
+    typer.echo(
+        f"wrote {out}: {t.size} frames x {sensors} sensors over {t[-1]:.3g} s ({world} world, seed {seed})"
+    )
+
+
+@app.command("calibrate")
+def calibrate_command(
+    log: Annotated[Path, typer.Argument(help="Sensor log with timestamps (column/array 't').")],
+    out: Annotated[Path, typer.Option("--out", help="Calibration JSON to write.")],
+    shared: Annotated[
+        bool, typer.Option(help="One kernel for all sensors (means stay per sensor).")
+    ] = False,
+    terms: Annotated[
+        int, typer.Option(help="Number of OU terms in the kernel (1 = the paper's OU).")
+    ] = 1,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the calibration as JSON.")] = False,
+) -> None:
+    """Fit the kernel (lambda, sigma, a) and mean of every sensor by restricted maximum likelihood."""
+    from .io import atomic_write_text, read_log
+    from .perception import calibrate
+
+    data = read_log(log)
+    if data.timestamps is None:
+        raise CLIError(f"{log}: calibration needs timestamps (a 't' column or array)")
+    if terms < 1:
+        raise CLIError(f"--terms must be >= 1, got {terms}")
+    cal = calibrate(data.frames, data.timestamps, shared=shared, n_terms=terms)
+    atomic_write_text(out, cal.to_json())
+    if as_json:
+        _print_json(cal.to_dict())
+        return
+    rates = np.atleast_1d(np.asarray(cal.kernel.term_rates[0]))[
+        cal.included if not cal.shared else [0]
+    ]
+    noise = np.atleast_1d(np.asarray(cal.kernel.noise_sd))[cal.included if not cal.shared else [0]]
+    typer.echo(
+        f"calibrated {cal.included.size} of {cal.n_sensors} sensors on {cal.n_frames} frames "
+        f"({cal.duration_s:.3g} s): lambda median {np.median(rates):.4g} 1/s, sigma median {np.median(noise):.4g}"
+    )
+    for i, reason in sorted(cal.excluded.items()):
+        typer.echo(f"  excluded sensor {i} ({data.sensor_names[i]}): {reason}")
+    typer.echo(f"wrote {out}")
+
+
+@app.command("estimate")
+def estimate_command(
+    log: Annotated[
+        Path, typer.Argument(help="Sensor log of one interval (timestamps, if any, are ignored).")
+    ],
+    calibration: Annotated[
+        Path, typer.Option("--calibration", help="Calibration JSON from 'calibrate'.")
+    ],
+    sensors: Annotated[
+        int | None,
+        typer.Option(help="Use the K sensors with the most Fisher information about tau."),
+    ] = None,
+    prior: Annotated[
+        str, typer.Option(help="uniform, log-uniform or gaussian:MEAN,SD (seconds).")
+    ] = "uniform",
+    frames: Annotated[
+        int | None,
+        typer.Option(
+            "--frames", help="Keep N real frames nearest an even grid (never interpolated)."
+        ),
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the estimate as JSON.")] = False,
+) -> None:
+    """Estimate how long the interval spanned by the log lasted, from the frames alone."""
+    from .io import read_log
+    from .perception import Calibration, estimate_elapsed_time, nearest_frames
+
+    try:
+        text = calibration.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CLIError(
+            f"cannot read calibration {calibration}: {getattr(exc, 'strerror', None) or exc}"
+        ) from None
+    cal = Calibration.from_json(text)
+    data = read_log(log)
+    y = data.frames
+    if frames is not None:
+        if frames < 3:
+            raise CLIError(f"--frames must be >= 3, got {frames}")
+        y = y[nearest_frames(y.shape[0], frames)]
+    if sensors is not None and sensors < 1:
+        raise CLIError(f"--sensors must be >= 1, got {sensors}")
+    est = estimate_elapsed_time(y, cal, prior=prior, sensors=sensors)
+    if as_json:
+        _print_json(est.to_dict())
+        return
+    lo, hi = est.interval95
+    typer.echo(
+        f"elapsed time: {est.map:.4g} s (MAP); posterior mean {est.mean:.4g} s, sd {est.sd:.3g} s, "
+        f"95% interval [{lo:.4g}, {hi:.4g}] s; Cramer-Rao sd {est.crb_sd:.3g} s; "
+        f"{est.sensors.size} sensors, {est.n_frames} frames, {est.prior} prior"
+    )
+    if est.at_boundary:
+        typer.echo("warning: the estimate lies at the edge of the search range", err=True)
+
+
+@app.command()
+def demo(
+    out: Annotated[
+        Path, typer.Option("--out", help="Directory for results.json and figures.")
+    ] = Path("results"),
+    seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+    quick: Annotated[bool, typer.Option(help="A small run for a first look.")] = False,
+) -> None:
+    """The perception demo: hyperparameter recovery and elapsed-time estimation on synthetic OU worlds."""
+    from .experiments.perception_demo import DemoConfig, run_demo
+
+    cfg = DemoConfig.quick(seed) if quick else DemoConfig(seed=seed)
+    summary = run_demo(cfg, out)
+    typer.echo(summary)
+
+
+@app.command()
+def bench(
+    out: Annotated[Path, typer.Option("--out", help="JSON file for the measurements.")] = Path(
+        "results/bench.json"
+    ),
+    quick: Annotated[
+        bool, typer.Option(help="Fewer repeats and smaller peers (for a first look).")
+    ] = False,
+) -> None:
+    """Speed benchmarks, each side by side with its peer measured in the same run."""
+    from .bench import format_table, run_benchmarks
+
+    results = run_benchmarks(quick=quick)
+    from .io import atomic_write_text
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out, json.dumps(results, indent=2))
+    typer.echo(format_table(results))
+    typer.echo(f"wrote {out}")
+
+
+def _register_optional_commands() -> None:
+    """Commands of later pipeline stages, registered when their package is present."""
+    try:
+        from .learning.cli import train_command
+    except ImportError:
+        return
+    app.command("train")(train_command)
+
+
+_register_optional_commands()
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point: run the app, turning every user error into one line and exit code 2."""
+    try:
+        code = app(args=argv, prog_name="chronoception", standalone_mode=False)
+    except click.exceptions.Exit as exc:
+        sys.exit(exc.exit_code)
+    except click.exceptions.Abort:
+        typer.echo("aborted", err=True)
+        sys.exit(1)
+    except click.ClickException as exc:
+        exc.show()
+        sys.exit(2 if exc.exit_code not in (0, 1) else exc.exit_code or 2)
+    except (CLIError, ValueError, TypeError, OSError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+            msg = f"{exc.filename}: {exc.strerror}"
+        typer.echo(f"chronoception: error: {msg}", err=True)
+        sys.exit(2)
+    sys.exit(code if isinstance(code, int) else 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,1 @@
+"""Experiments: one module per result (the perception demo for now)."""

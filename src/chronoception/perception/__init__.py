@@ -1,0 +1,45 @@
+"""From Sensing to Time: elapsed time perceived from how much the sensed world changed.
+
+>>> from chronoception.perception import OUKernel, log_likelihood, calibrate, estimate_elapsed_time
+"""
+
+from .calibration import Calibration, Calibrator, calibrate
+from .clocks import CountingClock, IdealClock
+from .estimation import (
+    ElapsedTimeEstimate,
+    GaussianPrior,
+    LogUniformPrior,
+    TabulatedPrior,
+    UniformPrior,
+    estimate_elapsed_time,
+    fisher_information,
+    parse_prior,
+)
+from .kernels import OUKernel, OUSumKernel, StateSpaceKernel, kernel_from_dict, kernel_from_spec
+from .likelihood import log_likelihood
+from .sampling import nearest_frames
+from .streaming import ElapsedTimeTracker
+
+__all__ = [
+    "Calibration",
+    "Calibrator",
+    "CountingClock",
+    "ElapsedTimeEstimate",
+    "ElapsedTimeTracker",
+    "GaussianPrior",
+    "IdealClock",
+    "LogUniformPrior",
+    "OUKernel",
+    "OUSumKernel",
+    "StateSpaceKernel",
+    "TabulatedPrior",
+    "UniformPrior",
+    "calibrate",
+    "estimate_elapsed_time",
+    "fisher_information",
+    "kernel_from_dict",
+    "kernel_from_spec",
+    "log_likelihood",
+    "nearest_frames",
+    "parse_prior",
+]

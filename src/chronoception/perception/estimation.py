@@ -1,0 +1,436 @@
+"""Estimating elapsed time: the posterior over tau given frames without timestamps.
+
+Bayes' rule (paper eq. (1), label eq:bayesian), p(tau | O) ~ p(O | tau) p(tau),
+with p(O | tau) the GP likelihood of the N frames at spacing Delta = tau / (N - 1)
+(paper eq. (2)).  Under the uniform prior (the paper's Assumption 1) the MAP is
+the maximum-likelihood duration.  The posterior is evaluated on an adaptive
+grid: a coarse log-spaced pass over a wide range, then a fine log-spaced pass
+over the region that holds the mass.  The Cramer-Rao sd comes from the exact
+expected Fisher information of the state-space model (:func:`.kalman.fisher_spacing`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import kalman
+from .calibration import Calibration
+from .kernels import StateSpaceKernel
+from .likelihood import as_frames, loglik_matrix
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+__all__ = [
+    "ElapsedTimeEstimate",
+    "GaussianPrior",
+    "LogUniformPrior",
+    "TabulatedPrior",
+    "UniformPrior",
+    "estimate_elapsed_time",
+    "fisher_information",
+    "parse_prior",
+]
+
+#: coarse and fine grid sizes (candidates); the fine pass spans the region within
+#: ``_REFINE_NATS`` of the coarse maximum
+_COARSE = 40
+_FINE = 56
+_REFINE_NATS = 25.0
+#: the default search range in units of lambda * Delta (per frame gap)
+_U_MIN = 1e-4
+_U_MAX = 30.0
+
+
+# ----------------------------------------------------------------------------- priors
+@dataclass(frozen=True)
+class UniformPrior:
+    """Flat in tau over the search range: the MAP is the maximum-likelihood duration."""
+
+    name = "uniform"
+
+    def log_density(self, tau: FloatArray) -> FloatArray:
+        return np.zeros_like(tau)
+
+
+@dataclass(frozen=True)
+class LogUniformPrior:
+    """p(tau) ~ 1 / tau: scale-free ignorance about the duration."""
+
+    name = "log-uniform"
+
+    def log_density(self, tau: FloatArray) -> FloatArray:
+        return -np.log(tau)
+
+
+@dataclass(frozen=True)
+class GaussianPrior:
+    """A Gaussian prior on tau (e.g. the durations a task usually has)."""
+
+    mean_s: float
+    sd_s: float
+    name = "gaussian"
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.mean_s) and math.isfinite(self.sd_s) and self.sd_s > 0):
+            raise ValueError(
+                f"Gaussian prior needs a finite mean and sd > 0, got {self.mean_s}, {self.sd_s}"
+            )
+
+    def log_density(self, tau: FloatArray) -> FloatArray:
+        return -0.5 * ((tau - self.mean_s) / self.sd_s) ** 2
+
+
+@dataclass(frozen=True)
+class TabulatedPrior:
+    """A prior given as density values at points tau_s (linear interpolation, 0 outside)."""
+
+    tau_s: FloatArray
+    density: FloatArray
+    name = "tabulated"
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.tau_s, dtype=np.float64)
+        d = np.asarray(self.density, dtype=np.float64)
+        if t.ndim != 1 or d.shape != t.shape or t.size < 2:
+            raise ValueError(
+                "a tabulated prior needs 1-D 'tau_s' and 'density' of equal length >= 2"
+            )
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(d))) or np.any(np.diff(t) <= 0):
+            raise ValueError(
+                "a tabulated prior needs finite, strictly increasing 'tau_s' and finite 'density'"
+            )
+        if np.any(d < 0) or not np.any(d > 0):
+            raise ValueError("a tabulated prior's 'density' must be >= 0 and not all zero")
+        object.__setattr__(self, "tau_s", t)
+        object.__setattr__(self, "density", d)
+
+    def log_density(self, tau: FloatArray) -> FloatArray:
+        with np.errstate(divide="ignore"):
+            return np.log(np.interp(tau, self.tau_s, self.density, left=0.0, right=0.0))
+
+
+Prior = UniformPrior | LogUniformPrior | GaussianPrior | TabulatedPrior
+
+
+@dataclass(frozen=True)
+class _CallablePrior:
+    func: Callable[[FloatArray], FloatArray]
+    name = "callable"
+
+    def log_density(self, tau: FloatArray) -> FloatArray:
+        dens = np.asarray(self.func(tau), dtype=np.float64)
+        if dens.shape != tau.shape or np.any(~np.isfinite(dens)) or np.any(dens < 0):
+            raise ValueError("a prior function must return finite densities >= 0, one per tau")
+        with np.errstate(divide="ignore"):
+            return np.log(dens)
+
+
+PriorLike = (
+    Prior | _CallablePrior | str | tuple[ArrayLike, ArrayLike] | Callable[[FloatArray], FloatArray]
+)
+
+
+def parse_prior(prior: PriorLike) -> Prior | _CallablePrior:
+    """Accept ``"uniform"``, ``"log-uniform"``, ``"gaussian:MEAN,SD"``, a prior object,
+    a ``(tau_s, density)`` pair, or a function of tau returning densities."""
+    if isinstance(prior, UniformPrior | LogUniformPrior | GaussianPrior | TabulatedPrior):
+        return prior
+    if isinstance(prior, str):
+        text = prior.strip().lower()
+        if text in ("uniform", "flat"):
+            return UniformPrior()
+        if text in ("log-uniform", "loguniform", "jeffreys"):
+            return LogUniformPrior()
+        if text.startswith("gaussian"):
+            try:
+                _, args = text.split(":", 1)
+                mean_s, sd_s = (float(v) for v in args.split(","))
+            except ValueError:
+                raise ValueError(
+                    "a Gaussian prior is written 'gaussian:MEAN,SD' (seconds), e.g. 'gaussian:5,2'"
+                ) from None
+            return GaussianPrior(mean_s, sd_s)
+        raise ValueError(
+            f"unknown prior {prior!r} (expected uniform, log-uniform or gaussian:MEAN,SD)"
+        )
+    if isinstance(prior, tuple) and len(prior) == 2:
+        return TabulatedPrior(
+            np.asarray(prior[0], dtype=np.float64), np.asarray(prior[1], dtype=np.float64)
+        )
+    if callable(prior):
+        return _CallablePrior(prior)
+    raise TypeError(
+        f"'prior' must be a name, a prior object, a (tau_s, density) pair or a function, got {type(prior).__name__}"
+    )
+
+
+# ----------------------------------------------------------------------------- result
+@dataclass(frozen=True)
+class ElapsedTimeEstimate:
+    """Posterior over the elapsed time tau between the first and the last frame.
+
+    Attributes
+    ----------
+    map : float
+        Posterior mode in seconds (= the maximum-likelihood duration under the uniform prior).
+    mean, sd : float
+        Posterior mean and standard deviation (s).
+    interval95 : tuple of float
+        Central 95 % posterior interval (s).
+    grid : ndarray
+        The tau values (s) the posterior was evaluated at (fine pass).
+    posterior : ndarray
+        Posterior density on ``grid`` (integrates to 1 by the trapezoid rule).
+    sensors : ndarray of int
+        Sensors used (indices into the calibration's sensors).
+    crb_sd : float
+        Cramer-Rao sd at the MAP, 1 / sqrt(I(tau)), the best sd an unbiased
+        estimator can have under the model with these sensors.
+    n_frames : int
+        Frames used.
+    prior : str
+        Name of the prior.
+    at_boundary : bool
+        True if the mode lies at the edge of the search range (widen ``tau_range``).
+    """
+
+    map: float
+    mean: float
+    sd: float
+    interval95: tuple[float, float]
+    grid: FloatArray
+    posterior: FloatArray
+    sensors: IntArray
+    crb_sd: float
+    n_frames: int
+    prior: str
+    at_boundary: bool
+
+    def to_dict(self, include_posterior: bool = True) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "map": self.map,
+            "mean": self.mean,
+            "sd": self.sd,
+            "interval95": list(self.interval95),
+            "sensors": [int(i) for i in self.sensors],
+            "crb_sd": self.crb_sd,
+            "n_frames": self.n_frames,
+            "prior": self.prior,
+            "at_boundary": self.at_boundary,
+        }
+        if include_posterior:
+            out["grid"] = [float(v) for v in self.grid]
+            out["posterior"] = [float(v) for v in self.posterior]
+        return out
+
+
+# ----------------------------------------------------------------------------- helpers
+def fisher_information(
+    observed: NDArray[np.bool_],
+    kernel: StateSpaceKernel,
+    tau: float,
+    sensors: ArrayLike | None = None,
+) -> FloatArray:
+    """Expected Fisher information about tau of each sensor, I_i(tau) [M].
+
+    ``observed`` [N, M] marks non-missing frames; Delta = tau / (N - 1) and
+    I(tau) = I(Delta) / (N - 1)^2.
+    """
+    n, m = observed.shape
+    idx = np.arange(m) if sensors is None else np.asarray(sensors, dtype=np.intp)
+    spacing = tau / (n - 1)
+    obs = np.ascontiguousarray(observed[:, idx].T)
+    if kernel.is_shared and obs.all():
+        # identical sensors with identical masks: one filter serves all
+        rates, scales, noise = kernel.arrays(1)
+        one = kalman.fisher_spacing(
+            obs[0], rates[:, 0].copy(), scales[:, 0].copy(), float(noise[0]), spacing
+        )
+        return np.full(idx.size, one / (n - 1) ** 2)
+    rates, scales, noise = kernel.arrays(m)
+    out = np.empty(idx.size)
+    kalman.fisher_spacing_batch(
+        obs,
+        np.ascontiguousarray(rates[:, idx]),
+        np.ascontiguousarray(scales[:, idx]),
+        noise[idx],
+        spacing,
+        out,
+    )
+    scaled: FloatArray = out / (n - 1) ** 2
+    return scaled
+
+
+def _reference_rate(kernel: StateSpaceKernel, m: int) -> float:
+    """A typical rate to scale the search range: the variance-weighted mean rate."""
+    rates, scales, _ = kernel.arrays(m)
+    w = scales**2
+    return float(np.median((rates * w).sum(axis=0) / w.sum(axis=0)))
+
+
+def _posterior_on(
+    y: FloatArray, kernel: StateSpaceKernel, taus: FloatArray, prior: Prior | _CallablePrior
+) -> FloatArray:
+    n = y.shape[0]
+    ll = loglik_matrix(y, kernel, taus / (n - 1)).sum(axis=1)
+    logpost: FloatArray = ll + prior.log_density(taus)
+    return logpost
+
+
+def _summarise(
+    grid: FloatArray, logpost: FloatArray
+) -> tuple[float, float, float, tuple[float, float], FloatArray]:
+    finite = np.isfinite(logpost)
+    if not finite.any():
+        raise ValueError("the prior gives zero density everywhere in the search range")
+    top = int(np.argmax(np.where(finite, logpost, -np.inf)))
+    dens = np.exp(np.where(finite, logpost - logpost[top], -np.inf))
+    mass = np.trapezoid(dens, grid)
+    dens = dens / mass
+    # mode: parabola through the top three points in log tau
+    mode = float(grid[top])
+    if 0 < top < grid.size - 1 and np.all(finite[top - 1 : top + 2]):
+        x = np.log(grid[top - 1 : top + 2])
+        f = logpost[top - 1 : top + 2]
+        denom = (x[0] - x[1]) * (x[0] - x[2]) * (x[1] - x[2])
+        a = (x[2] * (f[1] - f[0]) + x[1] * (f[0] - f[2]) + x[0] * (f[2] - f[1])) / denom
+        b = (
+            x[2] ** 2 * (f[0] - f[1]) + x[1] ** 2 * (f[2] - f[0]) + x[0] ** 2 * (f[1] - f[2])
+        ) / denom
+        if a < 0:
+            mode = float(np.exp(np.clip(-b / (2 * a), x[0], x[2])))
+    mean = float(np.trapezoid(grid * dens, grid))
+    var = float(np.trapezoid((grid - mean) ** 2 * dens, grid))
+    cdf = np.concatenate([[0.0], np.cumsum(0.5 * (dens[1:] + dens[:-1]) * np.diff(grid))])
+    cdf /= cdf[-1]
+    lo = float(np.interp(0.025, cdf, grid))
+    hi = float(np.interp(0.975, cdf, grid))
+    return mode, mean, math.sqrt(max(var, 0.0)), (lo, hi), dens
+
+
+# ----------------------------------------------------------------------------- API
+def estimate_elapsed_time(
+    frames: ArrayLike,
+    calibration: Calibration,
+    prior: PriorLike = "uniform",
+    sensors: int | ArrayLike | None = None,
+    *,
+    tau_range: tuple[float, float] | None = None,
+) -> ElapsedTimeEstimate:
+    """Posterior over the elapsed time spanned by ``frames`` (no timestamps used).
+
+    The frames are assumed evenly spaced over [0, tau] (paper, Problem 1); pick
+    them with :func:`~chronoception.perception.nearest_frames` from a fixed-rate
+    recording.  They are centred with the *calibrated* means, not their own
+    (which would absorb slow change and bias short intervals).
+
+    Parameters
+    ----------
+    frames : array [N, M]
+        N >= 3 frames of the calibration's M sensors, NaN = missing.
+    calibration : Calibration
+        From :func:`calibrate` (or :meth:`Calibration.from_kernel`).
+    prior : str, prior object, (tau_s, density) pair or callable
+        ``"uniform"`` (default; MAP = MLE as in the paper), ``"log-uniform"``,
+        ``"gaussian:MEAN,SD"``/:class:`GaussianPrior`, a tabulated density or a function.
+    sensors : int, array of int or None
+        None: every included sensor.  K: the K sensors with the most Fisher
+        information about tau at a first estimate (independent-sensor model).
+        An array: exactly those sensors.
+    tau_range : (float, float), optional
+        Search range in seconds; default lambda * Delta in [1e-4, 30].
+
+    Returns
+    -------
+    ElapsedTimeEstimate
+    """
+    if not isinstance(calibration, Calibration):
+        raise TypeError(f"'calibration' must be a Calibration, got {type(calibration).__name__}")
+    y = as_frames(frames, min_frames=3)
+    n, m = y.shape
+    if m != calibration.n_sensors:
+        raise ValueError(
+            f"frames have {m} sensors but the calibration is for {calibration.n_sensors}; "
+            "use a calibration made from the same sensors"
+        )
+    pri = parse_prior(prior)
+    usable = np.array(
+        [i for i in calibration.included if np.count_nonzero(~np.isnan(y[:, i])) >= 2],
+        dtype=np.intp,
+    )
+    if usable.size == 0:
+        raise ValueError("no calibrated sensor has at least two observed frames in 'frames'")
+
+    chosen: IntArray
+    if sensors is None:
+        chosen = usable
+    elif isinstance(sensors, int | np.integer) and not isinstance(sensors, bool):
+        if sensors < 1:
+            raise ValueError(f"'sensors' must be >= 1, got {sensors}")
+        chosen = usable
+        if sensors < usable.size:
+            pilot = estimate_elapsed_time(y, calibration, pri, usable, tau_range=tau_range)
+            info = fisher_information(~np.isnan(y), calibration.kernel, pilot.map, usable)
+            order = np.argsort(-info, kind="stable")[: int(sensors)]
+            chosen = np.sort(usable[order])
+    else:
+        try:
+            chosen = np.unique(np.asarray(sensors, dtype=np.intp))
+        except (TypeError, ValueError):
+            raise TypeError(
+                "'sensors' must be None, an int K, or an array of sensor indices"
+            ) from None
+        if chosen.size == 0 or chosen.min() < 0 or chosen.max() >= m:
+            raise ValueError(f"'sensors' must be indices in 0..{m - 1}")
+        bad = np.setdiff1d(chosen, usable)
+        if bad.size:
+            raise ValueError(
+                f"sensors {bad.tolist()[:5]} are excluded by the calibration or have < 2 observed frames"
+            )
+
+    kernel = calibration.kernel.select(chosen)
+    yc = y[:, chosen] - calibration.mean[chosen]
+    if tau_range is None:
+        rate = _reference_rate(kernel, chosen.size)
+        lo, hi = (n - 1) * _U_MIN / rate, (n - 1) * _U_MAX / rate
+    else:
+        lo, hi = (float(v) for v in tau_range)
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+            raise ValueError(
+                f"'tau_range' must be two finite numbers 0 < low < high, got {tau_range}"
+            )
+
+    coarse = np.geomspace(lo, hi, _COARSE)
+    lp = _posterior_on(yc, kernel, coarse, pri)
+    if not np.isfinite(lp).any():
+        raise ValueError("the prior gives zero density everywhere in the search range")
+    top = int(np.nanargmax(np.where(np.isfinite(lp), lp, -np.inf)))
+    inside = np.flatnonzero(lp >= lp[top] - _REFINE_NATS)
+    i0 = max(int(inside.min()) - 1, 0)
+    i1 = min(int(inside.max()) + 1, _COARSE - 1)
+    fine = np.geomspace(coarse[i0], coarse[i1], _FINE)
+    lpf = _posterior_on(yc, kernel, fine, pri)
+    mode, mean, sd, ci, dens = _summarise(fine, lpf)
+    at_boundary = top in (0, _COARSE - 1)
+    info = fisher_information(~np.isnan(yc), kernel, mode).sum()
+    crb = float(1.0 / math.sqrt(info)) if info > 0 else float("inf")
+    return ElapsedTimeEstimate(
+        map=mode,
+        mean=mean,
+        sd=sd,
+        interval95=ci,
+        grid=fine,
+        posterior=dens,
+        sensors=chosen,
+        crb_sd=crb,
+        n_frames=n,
+        prior=pri.name,
+        at_boundary=bool(at_boundary),
+    )

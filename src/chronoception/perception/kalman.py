@@ -1,0 +1,723 @@
+"""The numerical core: exact O(N) Gaussian-process likelihoods by Kalman recursion.
+
+The OU kernel is Markov (DESIGN, "OU is Markov"): with frames spaced Delta apart,
+
+    x_{k+1} = phi x_k + w_k,  phi = exp(-lambda Delta),  var(w) = a^2 (1 - phi^2)
+    y_k     = x_k + v_k,      var(v) = sigma^2,
+
+so the prediction-error decomposition of the Gaussian likelihood (paper eq. (2),
+label eq:equationBI)
+
+    log p(y) = -1/2 sum_k [ log(2 pi S_k) + v_k^2 / S_k ]
+
+with innovations v_k and their variances S_k from a Kalman filter is *exact*
+(Schweppe 1965; Harvey 1989, sec. 3.4) and costs O(N) time and O(1) memory per
+series.  No N x N matrix is ever formed.  Missing frames (NaN) are skipped in
+the update step, which gives the exact marginal likelihood of the observed ones.
+
+Kernels with J > 1 OU terms use the same recursion with a J-dimensional state
+(diagonal transition).  Gradients for calibration (paper eq. (3), label
+eq:Gderivates) are obtained by *forward sensitivities*: the derivatives of the
+filter's mean and covariance are propagated along the same recursion, so the
+gradient is O(N J^3 p) instead of the O(N^3) of ``tr((phi phi^T - K^-1) dK)``.
+
+Everything here works on plain float64 arrays; :mod:`.likelihood` validates
+user input and chooses the kernel.  ``kalman_loglik_numpy`` is a pure-numpy
+reference of the same recursion, kept for tests.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+LOG_2PI = math.log(2.0 * math.pi)
+
+# Flush the running product of innovation variances into the log-determinant when
+# it leaves this range: one log per many frames instead of one per frame.
+_PROD_HI = 1e150
+_PROD_LO = 1e-150
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _ou_loglik_per_sensor(
+    yT: FloatArray,
+    rate: FloatArray,
+    scale2: FloatArray,
+    noise2: FloatArray,
+    spacing: FloatArray,
+    out: FloatArray,
+) -> None:
+    """Scalar OU Kalman filter, one kernel per sensor, NaN = missing.
+
+    yT [M, N] (sensor-major), rate/scale2/noise2 [M], spacing [T] -> out [T, M].
+    """
+    m_sensors, n = yT.shape
+    for t in range(spacing.shape[0]):
+        for i in range(m_sensors):
+            lam_d = rate[i] * spacing[t]
+            phi = math.exp(-lam_d)
+            phi2 = phi * phi
+            q = -scale2[i] * math.expm1(-2.0 * lam_d)  # a^2 (1 - phi^2), accurate for small lam_d
+            r = noise2[i]
+            m = 0.0
+            p = scale2[i]  # stationary prior variance
+            quad = 0.0
+            logdet = 0.0
+            prod = 1.0
+            nobs = 0
+            # Steady state: once the Riccati recursion has converged (to rounding),
+            # S, K and the posterior variance stay fixed while frames keep coming.
+            converged = False
+            s = 1.0
+            gain = 0.0
+            p_post = 0.0
+            for k in range(n):
+                yk = yT[i, k]
+                if yk == yk:  # observed (NaN != NaN)
+                    if not converged:
+                        s = p + r
+                        gain = p / s
+                        p_post = p * r / s  # = p - p^2/s, without cancellation
+                    prod *= s
+                    if prod > _PROD_HI or prod < _PROD_LO:
+                        logdet += math.log(prod)
+                        prod = 1.0
+                    v = yk - m
+                    quad += v * v / s
+                    m = phi * (m + gain * v)
+                    nobs += 1
+                    p_next = phi2 * p_post + q
+                    if not converged and abs(p_next - p) <= 1e-15 * p:
+                        converged = True
+                    p = p_next
+                else:
+                    converged = False
+                    m = phi * m
+                    p = phi2 * p + q
+            logdet += math.log(prod)
+            out[t, i] = -0.5 * (quad + logdet + nobs * LOG_2PI)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _ou_loglik_per_sensor_complete(
+    y: FloatArray,
+    rate: FloatArray,
+    scale2: FloatArray,
+    noise2: FloatArray,
+    spacing: FloatArray,
+    out: FloatArray,
+) -> None:
+    """Scalar OU Kalman filter, one kernel per sensor, no missing frames.
+
+    Same recursion as :func:`_ou_loglik_per_sensor`, with the loops swapped so the
+    inner loop runs across sensors (SIMD-friendly).  y [N, M] -> out [T, M].
+    """
+    n, m_sensors = y.shape
+    mean = np.empty(m_sensors)
+    p = np.empty(m_sensors)
+    quad = np.empty(m_sensors)
+    logdet = np.empty(m_sensors)
+    prod = np.empty(m_sensors)
+    phi = np.empty(m_sensors)
+    phi2 = np.empty(m_sensors)
+    q = np.empty(m_sensors)
+    s_inv = np.empty(m_sensors)
+    gain = np.empty(m_sensors)
+    for t in range(spacing.shape[0]):
+        for i in range(m_sensors):
+            lam_d = rate[i] * spacing[t]
+            phi[i] = math.exp(-lam_d)
+            phi2[i] = phi[i] * phi[i]
+            q[i] = -scale2[i] * math.expm1(-2.0 * lam_d)
+            mean[i] = 0.0
+            p[i] = scale2[i]
+            quad[i] = 0.0
+            logdet[i] = 0.0
+            prod[i] = 1.0
+        k = 0
+        while k < n:
+            converged = True
+            for i in range(m_sensors):
+                r = noise2[i]
+                s = p[i] + r
+                inv_s = 1.0 / s
+                v = y[k, i] - mean[i]
+                quad[i] += v * v * inv_s
+                mean[i] = phi[i] * (mean[i] + p[i] * inv_s * v)
+                p_next = phi2[i] * (p[i] * r * inv_s) + q[i]
+                if abs(p_next - p[i]) > 1e-15 * p[i]:
+                    converged = False
+                p[i] = p_next
+                prod[i] *= s
+            # one log per 8 frames: S_k >= a^2 (1 - phi^2) keeps 8-fold products in range
+            if (k & 7) == 7 or k == n - 1:
+                for i in range(m_sensors):
+                    logdet[i] += math.log(prod[i])
+                    prod[i] = 1.0
+            k += 1
+            if converged:
+                break
+        if k < n:
+            # Riccati recursion converged for every sensor: S and K stay fixed from here
+            for i in range(m_sensors):
+                logdet[i] += math.log(prod[i]) + (n - k) * math.log(p[i] + noise2[i])
+                prod[i] = 1.0
+                s_inv[i] = 1.0 / (p[i] + noise2[i])
+                gain[i] = phi[i] * p[i] * s_inv[i]
+            for kk in range(k, n):
+                for i in range(m_sensors):
+                    v = y[kk, i] - mean[i]
+                    quad[i] += v * v * s_inv[i]
+                    mean[i] = phi[i] * mean[i] + gain[i] * v
+        for i in range(m_sensors):
+            out[t, i] = -0.5 * (quad[i] + logdet[i] + n * LOG_2PI)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract", "arcp", "reassoc"})
+def _ou_loglik_shared(
+    y: FloatArray,
+    rate: float,
+    scale2: float,
+    noise2: float,
+    spacing: FloatArray,
+    out: FloatArray,
+) -> None:
+    """Scalar OU Kalman filter, one kernel for all sensors, no missing frames.
+
+    The variance recursion (S_k, K_k) does not depend on the data, so it is run
+    once per candidate spacing and shared by all M sensors; the per-sensor work is
+    then a three-flop mean recursion that vectorises across sensors.
+    y [N, M] (frame-major) -> out [T, M].
+    """
+    n, m_sensors = y.shape
+    s_k = np.empty(n)
+    g_k = np.empty(n)
+    mean = np.empty(m_sensors)
+    quad = np.empty(m_sensors)
+    for t in range(spacing.shape[0]):
+        lam_d = rate * spacing[t]
+        phi = math.exp(-lam_d)
+        phi2 = phi * phi
+        q = -scale2 * math.expm1(-2.0 * lam_d)
+        p = scale2
+        logdet = 0.0
+        prod = 1.0
+        for k in range(n):
+            s = p + noise2
+            s_k[k] = 1.0 / s
+            g_k[k] = p / s
+            prod *= s
+            if prod > _PROD_HI or prod < _PROD_LO:
+                logdet += math.log(prod)
+                prod = 1.0
+            p = phi2 * (p * noise2 / s) + q
+        logdet += math.log(prod)
+        for i in range(m_sensors):
+            mean[i] = 0.0
+            quad[i] = 0.0
+        for k in range(n):
+            inv_s = s_k[k]
+            gain = g_k[k]
+            for i in range(m_sensors):
+                v = y[k, i] - mean[i]
+                quad[i] += v * v * inv_s
+                mean[i] = phi * (mean[i] + gain * v)
+        const = logdet + n * LOG_2PI
+        for i in range(m_sensors):
+            out[t, i] = -0.5 * (quad[i] + const)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _sum_ou_loglik(
+    yT: FloatArray,
+    rates: FloatArray,
+    scale2: FloatArray,
+    noise2: FloatArray,
+    spacing: FloatArray,
+    steps: FloatArray,
+    out: FloatArray,
+) -> None:
+    """Kalman filter for a sum of J OU terms (J-dim diagonal state), NaN = missing.
+
+    yT [M, N]; rates/scale2 [J, M]; noise2 [M]; spacing [T]; steps [N-1]: the
+    gap between frames k and k+1 is ``spacing[t] * steps[k]``.  -> out [T, M].
+    """
+    m_sensors, n = yT.shape
+    nj = rates.shape[0]
+    mean = np.empty(nj)
+    cov = np.empty((nj, nj))
+    ph = np.empty(nj)
+    gain = np.empty(nj)
+    phi = np.empty(nj)
+    q = np.empty(nj)
+    tmp = np.empty((nj, nj))
+    for t in range(spacing.shape[0]):
+        for i in range(m_sensors):
+            r = noise2[i]
+            for a in range(nj):
+                mean[a] = 0.0
+                for b in range(nj):
+                    cov[a, b] = 0.0
+                cov[a, a] = scale2[a, i]
+            quad = 0.0
+            logdet = 0.0
+            prod = 1.0
+            nobs = 0
+            for k in range(n):
+                yk = yT[i, k]
+                if yk == yk:
+                    s = r
+                    pred = 0.0
+                    for a in range(nj):
+                        acc = 0.0
+                        for b in range(nj):
+                            acc += cov[a, b]
+                        ph[a] = acc
+                        s += acc
+                        pred += mean[a]
+                    for a in range(nj):
+                        gain[a] = ph[a] / s
+                    v = yk - pred
+                    quad += v * v / s
+                    prod *= s
+                    if prod > _PROD_HI or prod < _PROD_LO:
+                        logdet += math.log(prod)
+                        prod = 1.0
+                    nobs += 1
+                    for a in range(nj):
+                        mean[a] += gain[a] * v
+                    # Joseph form (I - K h^T) P (I - K h^T)^T + K R K^T: symmetric, PSD.
+                    for a in range(nj):
+                        for b in range(nj):
+                            tmp[a, b] = cov[a, b] - gain[a] * ph[b]
+                    for a in range(nj):
+                        acc = 0.0
+                        for c in range(nj):
+                            acc += tmp[a, c]
+                        for b in range(nj):
+                            cov[a, b] = tmp[a, b] - acc * gain[b] + gain[a] * r * gain[b]
+                if k == n - 1:
+                    break
+                d = spacing[t] * steps[k]
+                for a in range(nj):
+                    lam_d = rates[a, i] * d
+                    phi[a] = math.exp(-lam_d)
+                    q[a] = -scale2[a, i] * math.expm1(-2.0 * lam_d)
+                    mean[a] *= phi[a]
+                for a in range(nj):
+                    for b in range(nj):
+                        cov[a, b] *= phi[a] * phi[b]
+                    cov[a, a] += q[a]
+            logdet += math.log(prod)
+            out[t, i] = -0.5 * (quad + logdet + nobs * LOG_2PI)
+
+
+def kalman_loglik_numpy(
+    y: FloatArray,
+    rate: FloatArray,
+    scale2: FloatArray,
+    noise2: FloatArray,
+    spacing: FloatArray,
+) -> FloatArray:
+    """Pure-numpy reference of the scalar OU filter, batched over [T, M].
+
+    y [N, M] with NaN = missing; rate/scale2/noise2 [M]; spacing [T] -> [T, M].
+    Slower than the compiled path but free of numba; used to cross-check it.
+    """
+    n, _m_sensors = y.shape
+    lam_d = spacing[:, None] * rate[None, :]
+    phi = np.exp(-lam_d)
+    q = -scale2[None, :] * np.expm1(-2.0 * lam_d)
+    mean = np.zeros_like(lam_d)
+    p = np.broadcast_to(scale2, lam_d.shape).copy()
+    ll = np.zeros_like(lam_d)
+    for k in range(n):
+        yk = y[k][None, :]
+        obs = np.broadcast_to(~np.isnan(yk), lam_d.shape)
+        s = p + noise2[None, :]
+        v = np.where(obs, np.nan_to_num(yk) - mean, 0.0)
+        ll -= np.where(obs, 0.5 * (LOG_2PI + np.log(s) + v * v / s), 0.0)
+        mean = np.where(obs, mean + p / s * v, mean)
+        p = np.where(obs, p * noise2[None, :] / s, p)
+        mean = phi * mean
+        p = phi * phi * p + q
+    return ll
+
+
+# --------------------------------------------------------------------------
+# Restricted likelihood and its gradient (calibration)
+# --------------------------------------------------------------------------
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def reml_value_grad(
+    y: FloatArray,
+    dts: FloatArray,
+    rates: FloatArray,
+    scales: FloatArray,
+    noise: float,
+    grad: FloatArray,
+) -> tuple[float, float, float, int]:
+    """Restricted log-likelihood of one series with an unknown constant mean.
+
+    Model y = mu 1 + f + eps, f a sum of J OU terms (rates, scales [J]), eps white
+    with sd ``noise``; frames at gaps ``dts`` [N-1]; NaN = missing.  Two filters
+    share one gain sequence: on y and on the regressor 1.  With
+    A = y'K^-1 y, B = 1'K^-1 y, C = 1'K^-1 1 (all sums of innovations^2 / S)
+
+        l_R = -1/2 [ sum log S_k + A - B^2/C + log C + (n - 1) log 2 pi ]
+
+    (Harville 1977; REML for the mean removes the O(1/T) bias of plain ML in
+    lambda), and mu_hat = B / C is the GLS mean.  ``grad`` [2J+1] receives
+    d l_R / d(log lambda_1, log a_1, ..., log lambda_J, log a_J, log sigma) by
+    forward sensitivities.  Returns (l_R, mu_hat, C, n_observed).
+    """
+    n = y.shape[0]
+    nj = rates.shape[0]
+    npar = 2 * nj + 1
+    r = noise * noise
+    dr = np.zeros(npar)
+    dr[npar - 1] = 2.0 * r
+    a2 = scales * scales
+
+    my = np.zeros(nj)
+    m1 = np.zeros(nj)
+    cov = np.zeros((nj, nj))
+    for a in range(nj):
+        cov[a, a] = a2[a]
+    dmy = np.zeros((npar, nj))
+    dm1 = np.zeros((npar, nj))
+    dcov = np.zeros((npar, nj, nj))
+    for a in range(nj):
+        dcov[2 * a + 1, a, a] = 2.0 * a2[a]
+
+    ph = np.empty(nj)
+    gain = np.empty(nj)
+    dph = np.empty((npar, nj))
+    dgain = np.empty((npar, nj))
+    ds = np.empty(npar)
+    dvy = np.empty(npar)
+    dv1 = np.empty(npar)
+    phi = np.empty(nj)
+    dphi = np.empty(nj)  # d phi_a / d log lambda_a
+    q = np.empty(nj)
+    dq_l = np.empty(nj)
+    dq_a = np.empty(nj)
+
+    sum_logs = 0.0
+    aa = 0.0
+    bb = 0.0
+    cc = 0.0
+    d_logs = np.zeros(npar)
+    daa = np.zeros(npar)
+    dbb = np.zeros(npar)
+    dcc = np.zeros(npar)
+    nobs = 0
+
+    for k in range(n):
+        yk = y[k]
+        if yk == yk:
+            s = r
+            py = 0.0
+            p1 = 0.0
+            for a in range(nj):
+                acc = 0.0
+                for b in range(nj):
+                    acc += cov[a, b]
+                ph[a] = acc
+                s += acc
+                py += my[a]
+                p1 += m1[a]
+            for p in range(npar):
+                acc_s = dr[p]
+                vy = 0.0
+                v1 = 0.0
+                for a in range(nj):
+                    acc = 0.0
+                    for b in range(nj):
+                        acc += dcov[p, a, b]
+                    dph[p, a] = acc
+                    acc_s += acc
+                    vy -= dmy[p, a]
+                    v1 -= dm1[p, a]
+                ds[p] = acc_s
+                dvy[p] = vy
+                dv1[p] = v1
+            vy_k = yk - py
+            v1_k = 1.0 - p1
+            inv_s = 1.0 / s
+            sum_logs += math.log(s)
+            aa += vy_k * vy_k * inv_s
+            bb += v1_k * vy_k * inv_s
+            cc += v1_k * v1_k * inv_s
+            for p in range(npar):
+                dsp = ds[p] * inv_s
+                d_logs[p] += dsp
+                daa[p] += (2.0 * vy_k * dvy[p] - vy_k * vy_k * dsp) * inv_s
+                dbb[p] += (dv1[p] * vy_k + v1_k * dvy[p] - v1_k * vy_k * dsp) * inv_s
+                dcc[p] += (2.0 * v1_k * dv1[p] - v1_k * v1_k * dsp) * inv_s
+            nobs += 1
+            for a in range(nj):
+                gain[a] = ph[a] * inv_s
+            for p in range(npar):
+                for a in range(nj):
+                    dgain[p, a] = (dph[p, a] - gain[a] * ds[p]) * inv_s
+            # means and their sensitivities: m = m- + K v
+            for p in range(npar):
+                for a in range(nj):
+                    dmy[p, a] += dgain[p, a] * vy_k + gain[a] * dvy[p]
+                    dm1[p, a] += dgain[p, a] * v1_k + gain[a] * dv1[p]
+            for a in range(nj):
+                my[a] += gain[a] * vy_k
+                m1[a] += gain[a] * v1_k
+            # covariance: P = P- - PH PH^T / S ; dP = dP- - dK PH^T - K dPH^T
+            for p in range(npar):
+                for a in range(nj):
+                    for b in range(nj):
+                        dcov[p, a, b] -= dgain[p, a] * ph[b] + gain[a] * dph[p, b]
+            for a in range(nj):
+                for b in range(nj):
+                    cov[a, b] -= ph[a] * ph[b] * inv_s
+            if nj == 1 and cov[0, 0] < 0.0:
+                cov[0, 0] = 0.0
+        if k == n - 1:
+            break
+        d = dts[k]
+        for a in range(nj):
+            lam_d = rates[a] * d
+            phi[a] = math.exp(-lam_d)
+            dphi[a] = -lam_d * phi[a]
+            om = -math.expm1(-2.0 * lam_d)  # 1 - phi^2
+            q[a] = a2[a] * om
+            dq_l[a] = 2.0 * a2[a] * lam_d * phi[a] * phi[a]
+            dq_a[a] = 2.0 * a2[a] * om
+        # predict sensitivities first (they need the pre-prediction m and P)
+        for p in range(npar):
+            for a in range(nj):
+                extra_y = 0.0
+                extra_1 = 0.0
+                if p == 2 * a:
+                    extra_y = dphi[a] * my[a]
+                    extra_1 = dphi[a] * m1[a]
+                dmy[p, a] = phi[a] * dmy[p, a] + extra_y
+                dm1[p, a] = phi[a] * dm1[p, a] + extra_1
+            for a in range(nj):
+                for b in range(nj):
+                    val = phi[a] * phi[b] * dcov[p, a, b]
+                    if p == 2 * a:
+                        val += dphi[a] * phi[b] * cov[a, b]
+                    if p == 2 * b:
+                        val += phi[a] * dphi[b] * cov[a, b]
+                    dcov[p, a, b] = val
+            for a in range(nj):
+                if p == 2 * a:
+                    dcov[p, a, a] += dq_l[a]
+                elif p == 2 * a + 1:
+                    dcov[p, a, a] += dq_a[a]
+        for a in range(nj):
+            my[a] *= phi[a]
+            m1[a] *= phi[a]
+            for b in range(nj):
+                cov[a, b] *= phi[a] * phi[b]
+            cov[a, a] += q[a]
+
+    value = -0.5 * (sum_logs + aa - bb * bb / cc + math.log(cc) + (nobs - 1) * LOG_2PI)
+    for p in range(npar):
+        grad[p] = -0.5 * (
+            d_logs[p] + daa[p] - 2.0 * bb * dbb[p] / cc + bb * bb * dcc[p] / (cc * cc) + dcc[p] / cc
+        )
+    return value, bb / cc, cc, nobs
+
+
+# --------------------------------------------------------------------------
+# Expected Fisher information about the spacing (Cramer-Rao bound)
+# --------------------------------------------------------------------------
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def fisher_spacing(
+    observed: NDArray[np.bool_],
+    rates: FloatArray,
+    scales: FloatArray,
+    noise: float,
+    spacing: float,
+) -> float:
+    """Expected Fisher information I(Delta) of one series about the frame spacing.
+
+    Exact for the linear Gaussian state-space model, in O(N J^3), after
+    Cavanaugh & Shumway (1996): with innovations v_k ~ N(0, S_k),
+
+        I = sum_k [ 1/2 (dS_k / S_k)^2 + E[(dv_k)^2] / S_k ],
+
+    where dv_k = -h' g_k and g_k = d m_k^- / d Delta is a linear function of past
+    data whose covariance is propagated jointly with the predicted mean:
+    z = (m^-, g), z' = A z + b v.  ``observed`` [N] marks non-missing frames.
+    """
+    n = observed.shape[0]
+    nj = rates.shape[0]
+    r = noise * noise
+    dim = 2 * nj
+    cov = np.zeros((nj, nj))
+    dcov = np.zeros((nj, nj))
+    for a in range(nj):
+        cov[a, a] = scales[a] * scales[a]
+    cz = np.zeros((dim, dim))
+    phi = np.empty(nj)
+    dphi = np.empty(nj)
+    q = np.empty(nj)
+    dq = np.empty(nj)
+    for a in range(nj):
+        lam_d = rates[a] * spacing
+        phi[a] = math.exp(-lam_d)
+        dphi[a] = -rates[a] * phi[a]
+        q[a] = -scales[a] * scales[a] * math.expm1(-2.0 * lam_d)
+        dq[a] = 2.0 * scales[a] * scales[a] * rates[a] * phi[a] * phi[a]
+    amat = np.zeros((dim, dim))
+    bvec = np.zeros(dim)
+    ph = np.empty(nj)
+    dph = np.empty(nj)
+    gain = np.empty(nj)
+    dgain = np.empty(nj)
+    tmp = np.empty((dim, dim))
+    info = 0.0
+    for k in range(n):
+        obs = observed[k]
+        s = 1.0
+        if obs:
+            s = r
+            ds = 0.0
+            for a in range(nj):
+                acc = 0.0
+                dacc = 0.0
+                for b in range(nj):
+                    acc += cov[a, b]
+                    dacc += dcov[a, b]
+                ph[a] = acc
+                dph[a] = dacc
+                s += acc
+                ds += dacc
+            # E[(h' g)^2] = h' C_gg h
+            egg = 0.0
+            for a in range(nj):
+                for b in range(nj):
+                    egg += cz[nj + a, nj + b]
+            info += 0.5 * (ds / s) ** 2 + egg / s
+            for a in range(nj):
+                gain[a] = ph[a] / s
+                dgain[a] = (dph[a] - gain[a] * ds) / s
+            for a in range(nj):
+                for b in range(nj):
+                    dcov[a, b] -= dgain[a] * ph[b] + gain[a] * dph[b]
+            for a in range(nj):
+                for b in range(nj):
+                    cov[a, b] -= ph[a] * ph[b] / s
+        else:
+            for a in range(nj):
+                gain[a] = 0.0
+                dgain[a] = 0.0
+        if k == n - 1:
+            break
+        # z' = A z + b v, A = [[Phi, 0], [dPhi, Phi (I - K h')]], b = [Phi K ; dPhi K + Phi dK]
+        for a in range(dim):
+            bvec[a] = 0.0
+            for b in range(dim):
+                amat[a, b] = 0.0
+        for a in range(nj):
+            amat[a, a] = phi[a]
+            amat[nj + a, a] = dphi[a]
+            for b in range(nj):
+                amat[nj + a, nj + b] = phi[a] * ((1.0 if a == b else 0.0) - gain[a])
+            bvec[a] = phi[a] * gain[a]
+            bvec[nj + a] = dphi[a] * gain[a] + phi[a] * dgain[a]
+        for a in range(dim):
+            for b in range(dim):
+                acc = 0.0
+                for c in range(dim):
+                    acc += amat[a, c] * cz[c, b]
+                tmp[a, b] = acc
+        for a in range(dim):
+            for b in range(dim):
+                acc = 0.0
+                for c in range(dim):
+                    acc += tmp[a, c] * amat[b, c]
+                cz[a, b] = acc + (bvec[a] * bvec[b] * s if obs else 0.0)
+        # predict P and dP/dDelta
+        for a in range(nj):
+            for b in range(nj):
+                dcov[a, b] = (
+                    phi[a] * phi[b] * dcov[a, b] + (dphi[a] * phi[b] + phi[a] * dphi[b]) * cov[a, b]
+                )
+                cov[a, b] *= phi[a] * phi[b]
+            cov[a, a] += q[a]
+            dcov[a, a] += dq[a]
+    return info
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def reml_batch(
+    yT: FloatArray,
+    dts: FloatArray,
+    log_params: FloatArray,
+    values: FloatArray,
+    grads: FloatArray,
+    means: FloatArray,
+) -> None:
+    """:func:`reml_value_grad` for M series at once.
+
+    yT [M, N]; dts [N-1]; log_params [M, 2J+1] laid out as
+    (log lambda_1, log a_1, ..., log lambda_J, log a_J, log sigma) -> values [M],
+    grads [M, 2J+1], means [M] (GLS means).
+    """
+    m_sensors = yT.shape[0]
+    npar = log_params.shape[1]
+    nj = (npar - 1) // 2
+    rates = np.empty(nj)
+    scales = np.empty(nj)
+    g = np.empty(npar)
+    for i in range(m_sensors):
+        for a in range(nj):
+            rates[a] = math.exp(log_params[i, 2 * a])
+            scales[a] = math.exp(log_params[i, 2 * a + 1])
+        noise = math.exp(log_params[i, npar - 1])
+        val, mu, _, _ = reml_value_grad(yT[i], dts, rates, scales, noise, g)
+        values[i] = val
+        means[i] = mu
+        for p in range(npar):
+            grads[i, p] = g[p]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def gls_mean(
+    y: FloatArray, dts: FloatArray, rates: FloatArray, scales: FloatArray, noise: float
+) -> tuple[float, float]:
+    """GLS estimate of a constant mean and its variance 1 / (1' K^-1 1) under the kernel."""
+    g = np.empty(2 * rates.shape[0] + 1)
+    _, mu, cc, _ = reml_value_grad(y, dts, rates, scales, noise, g)
+    return mu, 1.0 / cc
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def fisher_spacing_batch(
+    observedT: NDArray[np.bool_],
+    rates: FloatArray,
+    scales: FloatArray,
+    noise: FloatArray,
+    spacing: float,
+    out: FloatArray,
+) -> None:
+    """:func:`fisher_spacing` for M sensors: observedT [M, N], rates/scales [J, M], noise [M] -> out [M]."""
+    m_sensors = observedT.shape[0]
+    for i in range(m_sensors):
+        out[i] = fisher_spacing(
+            observedT[i],
+            np.ascontiguousarray(rates[:, i]),
+            np.ascontiguousarray(scales[:, i]),
+            noise[i],
+            spacing,
+        )

@@ -1,0 +1,173 @@
+"""Public likelihood API: validated input, dispatch to the compiled Kalman core."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import kalman
+from .kernels import StateSpaceKernel
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["as_frames", "as_spacings", "log_likelihood"]
+
+
+def as_frames(frames: ArrayLike, name: str = "frames", *, min_frames: int = 2) -> FloatArray:
+    """Validate sensor frames: a float array [N, M] (a 1-D array is one sensor), NaN = missing.
+
+    Raises ``TypeError`` for non-numeric input and ``ValueError`` for a wrong
+    shape, +-inf, too few frames, or no observed value at all.
+    """
+    try:
+        arr = np.asarray(frames, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"'{name}' must be a numeric array of shape [N, M]") from None
+    if arr.ndim == 1:
+        arr = arr[:, None]
+    if arr.ndim != 2:
+        raise ValueError(
+            f"'{name}' must be two-dimensional [N frames, M sensors], got shape {arr.shape}"
+        )
+    n, m = arr.shape
+    if m == 0:
+        raise ValueError(f"'{name}' has no sensors (shape {arr.shape})")
+    if n < min_frames:
+        raise ValueError(f"'{name}' needs at least {min_frames} frames, got {n}")
+    if np.any(np.isinf(arr)):
+        raise ValueError(f"'{name}' contains +-inf; mark missing values as NaN instead")
+    if np.all(np.isnan(arr)):
+        raise ValueError(f"'{name}' has no observed value (all NaN)")
+    return arr
+
+
+def as_spacings(spacing: ArrayLike) -> FloatArray:
+    """Validate candidate spacings: positive, finite, at most one-dimensional."""
+    try:
+        arr = np.asarray(spacing, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError("'spacing' must be a number or a 1-D array of numbers") from None
+    if arr.ndim > 1:
+        raise ValueError(f"'spacing' must be a scalar or one-dimensional, got shape {arr.shape}")
+    arr = np.atleast_1d(arr)
+    if arr.size == 0:
+        raise ValueError("'spacing' must not be empty")
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise ValueError("'spacing' must be finite and > 0")
+    return np.ascontiguousarray(arr)
+
+
+def loglik_matrix(y: FloatArray, kernel: StateSpaceKernel, spacings: FloatArray) -> FloatArray:
+    """Log-likelihood [T, M] of validated frames y [N, M] (zero mean) at each spacing."""
+    n, m = y.shape
+    rates, scales, noise = kernel.arrays(m)
+    out = np.empty((spacings.shape[0], m))
+    if kernel.n_terms == 1 and n >= 2 and not np.any(noise) and not np.isnan(y).any():
+        out[:] = noise_free_loglik(y, rates[0], scales[0] ** 2, spacings)
+    elif kernel.n_terms == 1:
+        if kernel.is_shared and not np.isnan(y).any():
+            kalman._ou_loglik_shared(
+                np.ascontiguousarray(y),
+                float(rates[0, 0]),
+                float(scales[0, 0] ** 2),
+                float(noise[0] ** 2),
+                spacings,
+                out,
+            )
+        elif not np.isnan(y).any():
+            kalman._ou_loglik_per_sensor_complete(
+                np.ascontiguousarray(y),
+                np.ascontiguousarray(rates[0]),
+                np.ascontiguousarray(scales[0] ** 2),
+                noise**2,
+                spacings,
+                out,
+            )
+        else:
+            kalman._ou_loglik_per_sensor(
+                np.ascontiguousarray(y.T),
+                np.ascontiguousarray(rates[0]),
+                np.ascontiguousarray(scales[0] ** 2),
+                noise**2,
+                spacings,
+                out,
+            )
+    else:
+        kalman._sum_ou_loglik(
+            np.ascontiguousarray(y.T),
+            rates,
+            scales**2,
+            noise**2,
+            spacings,
+            np.ones(max(n - 1, 0)),
+            out,
+        )
+    return out
+
+
+def noise_free_loglik(
+    y: FloatArray, rate: FloatArray, scale2: FloatArray, spacings: FloatArray
+) -> FloatArray:
+    """sigma = 0: the OU likelihood from sufficient statistics, O(M) per candidate after one pass.
+
+    With no noise the frames are an AR(1) chain: y_0 ~ N(0, a^2) and
+    y_{k+1} | y_k ~ N(phi y_k, a^2 (1 - phi^2)), so the data enter only through
+    sum y_k^2, sum y_k y_{k+1} and the two end points (DESIGN, "Noise-free case").
+    """
+    n = y.shape[0]
+    sq = np.einsum("ki,ki->i", y, y)
+    cross = np.einsum("ki,ki->i", y[:-1], y[1:])
+    first2 = y[0] ** 2
+    s_next = sq - first2  # sum_{k>=1} y_k^2
+    s_prev = sq - y[-1] ** 2  # sum_{k<=N-2} y_k^2
+    lam_d = spacings[:, None] * rate[None, :]
+    phi = np.exp(-lam_d)
+    one_m_phi2 = -np.expm1(-2.0 * lam_d)
+    resid = s_next - 2.0 * phi * cross + phi * phi * s_prev  # sum (y_{k+1} - phi y_k)^2
+    ll: FloatArray = -0.5 * (
+        n * kalman.LOG_2PI
+        + n * np.log(scale2)
+        + (n - 1) * np.log(one_m_phi2)
+        + (first2 + resid / one_m_phi2) / scale2
+    )
+    return ll
+
+
+def log_likelihood(
+    frames: ArrayLike, kernel: StateSpaceKernel, spacing: ArrayLike, *, per_sensor: bool = False
+) -> float | FloatArray:
+    """Exact zero-mean GP log-likelihood of evenly spaced frames (paper eq. (2)).
+
+    Kernel a^2 exp(-lambda |d|) + sigma^2 [d = 0] (or a sum of OU terms) for N
+    evenly spaced frames of M independent sensors, computed by the Kalman
+    recursion in O(N) per series, vectorised over candidate spacings and sensors;
+    no N x N matrix is formed.  NaN frames are skipped exactly (the marginal
+    likelihood of the observed ones).
+
+    Parameters
+    ----------
+    frames : array [N, M] (or [N] for one sensor)
+        Centred sensor frames (subtract the calibrated mean first).  NaN = missing.
+    kernel : OUKernel or OUSumKernel
+        Shared (scalar parameters) or per-sensor (arrays of length M).
+    spacing : float or array [T]
+        Candidate time between consecutive frames, Delta = tau / (N - 1).
+    per_sensor : bool
+        Return the per-sensor terms instead of their sum.
+
+    Returns
+    -------
+    float or ndarray
+        For an array ``spacing``: shape [T] (``per_sensor``: [T, M]).  For a scalar
+        ``spacing``: a float (``per_sensor``: [M]).
+    """
+    if not isinstance(kernel, StateSpaceKernel):
+        raise TypeError(f"'kernel' must be an OUKernel or OUSumKernel, got {type(kernel).__name__}")
+    y = as_frames(frames, min_frames=1)
+    scalar = np.ndim(spacing) == 0
+    spacings = as_spacings(spacing)
+    out = loglik_matrix(y, kernel, spacings)
+    if per_sensor:
+        return out[0] if scalar else out
+    total = out.sum(axis=1)
+    return float(total[0]) if scalar else total

@@ -1,0 +1,181 @@
+"""Streaming perception: the posterior over elapsed time after every frame.
+
+One Kalman filter per (candidate spacing, sensor) is advanced by each new frame
+(DESIGN, "Streaming"), O(M x candidates x J^2) per frame and no history kept
+but the observation mask (for the Cramer-Rao bound on request).  The frames
+arrive at a fixed but unknown rate: the hypotheses are the spacing Delta, and
+after k frames the elapsed time is tau = (k - 1) Delta.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .calibration import Calibration
+from .estimation import (
+    ElapsedTimeEstimate,
+    PriorLike,
+    _reference_rate,
+    _summarise,
+    fisher_information,
+    parse_prior,
+)
+from .kalman import LOG_2PI
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["ElapsedTimeTracker", "TrackerUpdate"]
+
+
+@dataclass(frozen=True)
+class TrackerUpdate:
+    """The posterior over elapsed time after ``n_frames`` frames (see :class:`ElapsedTimeEstimate`)."""
+
+    n_frames: int
+    map: float
+    mean: float
+    sd: float
+    interval95: tuple[float, float]
+    grid: FloatArray
+    posterior: FloatArray
+
+
+class ElapsedTimeTracker:
+    """Online elapsed-time estimator: ``update(frame)`` after every frame.
+
+    Parameters
+    ----------
+    calibration : Calibration
+        Kernel and means of the sensors.
+    sensors : array of int, optional
+        Sensors to use (default: all included ones).
+    spacing_grid : array, optional
+        Candidate frame spacings in seconds (default: 192 log-spaced values with
+        lambda * Delta in [1e-3, 10]).
+    prior : prior
+        Prior on tau, as for :func:`estimate_elapsed_time`.
+    """
+
+    def __init__(
+        self,
+        calibration: Calibration,
+        sensors: ArrayLike | None = None,
+        spacing_grid: ArrayLike | None = None,
+        prior: PriorLike = "uniform",
+    ) -> None:
+        if not isinstance(calibration, Calibration):
+            raise TypeError("'calibration' must be a Calibration")
+        self.calibration = calibration
+        self.sensors = (
+            np.asarray(calibration.included, dtype=np.intp)
+            if sensors is None
+            else np.unique(np.asarray(sensors, dtype=np.intp))
+        )
+        if (
+            self.sensors.size == 0
+            or self.sensors.min() < 0
+            or self.sensors.max() >= calibration.n_sensors
+        ):
+            raise ValueError(f"'sensors' must be indices in 0..{calibration.n_sensors - 1}")
+        self.kernel = calibration.kernel.select(self.sensors)
+        m = self.sensors.size
+        rates, scales, noise = self.kernel.arrays(m)
+        if spacing_grid is None:
+            ref = _reference_rate(self.kernel, m)
+            grid = np.geomspace(1e-3 / ref, 10.0 / ref, 192)
+        else:
+            grid = np.asarray(spacing_grid, dtype=np.float64)
+            if grid.ndim != 1 or grid.size < 3 or np.any(~np.isfinite(grid)) or np.any(grid <= 0):
+                raise ValueError("'spacing_grid' must be a 1-D array of >= 3 positive spacings")
+            grid = np.sort(grid)
+        self.spacing_grid = grid
+        self.prior = parse_prior(prior)
+        lam_d = grid[:, None, None] * rates.T[None, :, :]  # [T, M, J]
+        self._phi = np.exp(-lam_d)
+        self._q = -(scales.T[None] ** 2) * np.expm1(-2.0 * lam_d)
+        self._p0 = scales.T**2  # [M, J]
+        self._r = noise**2  # [M]
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget all frames (a new interval starts)."""
+        t, m, j = self._phi.shape
+        self._mean = np.zeros((t, m, j))
+        self._cov = np.zeros((t, m, j, j))
+        idx = np.arange(j)
+        self._cov[:, :, idx, idx] = self._p0
+        self._ll = np.zeros(t)
+        self._observed: list[NDArray[np.bool_]] = []
+
+    @property
+    def n_frames(self) -> int:
+        return len(self._observed)
+
+    def update(self, frame: ArrayLike) -> TrackerUpdate | None:
+        """Add one frame [M] (NaN = missing); return the posterior, or None before 2 frames."""
+        try:
+            f = np.asarray(frame, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise TypeError("'frame' must be a numeric array of one value per sensor") from None
+        if f.shape != (self.calibration.n_sensors,):
+            raise ValueError(
+                f"'frame' must have shape ({self.calibration.n_sensors},), got {f.shape}"
+            )
+        if np.any(np.isinf(f)):
+            raise ValueError("'frame' contains +-inf; mark missing values as NaN")
+        y = f[self.sensors] - self.calibration.mean[self.sensors]
+        obs = ~np.isnan(y)
+        if self._observed:
+            # predict to this frame: m <- Phi m, P <- Phi P Phi + Q
+            self._mean *= self._phi
+            self._cov *= self._phi[..., :, None] * self._phi[..., None, :]
+            jj = np.arange(self._phi.shape[2])
+            self._cov[..., jj, jj] += self._q
+        if obs.any():
+            cov = self._cov[:, obs]
+            ph = cov.sum(axis=-1)  # P h  [T, Mo, J]
+            s = ph.sum(axis=-1) + self._r[obs]  # [T, Mo]
+            v = y[obs] - self._mean[:, obs].sum(axis=-1)
+            self._ll += -0.5 * (
+                LOG_2PI * obs.sum() + np.log(s).sum(axis=1) + (v * v / s).sum(axis=1)
+            )
+            gain = ph / s[..., None]
+            self._mean[:, obs] += gain * v[..., None]
+            self._cov[:, obs] = cov - ph[..., :, None] * gain[..., None, :]
+        self._observed.append(obs)
+        return self.current()
+
+    def current(self) -> TrackerUpdate | None:
+        """The posterior after the frames so far (None before 2 frames)."""
+        k = self.n_frames
+        if k < 2:
+            return None
+        taus = (k - 1) * self.spacing_grid
+        mode, mean, sd, ci, dens = _summarise(taus, self._ll + self.prior.log_density(taus))
+        return TrackerUpdate(k, mode, mean, sd, ci, taus, dens)
+
+    def estimate(self) -> ElapsedTimeEstimate:
+        """The full estimate, including the Cramer-Rao sd (O(N) in the frames so far)."""
+        cur = self.current()
+        if cur is None:
+            raise ValueError("the tracker needs at least two frames for an estimate")
+        observed = np.array(self._observed)
+        info = fisher_information(observed, self.kernel, cur.map).sum()
+        top = int(np.argmax(cur.posterior))
+        return ElapsedTimeEstimate(
+            map=cur.map,
+            mean=cur.mean,
+            sd=cur.sd,
+            interval95=cur.interval95,
+            grid=cur.grid,
+            posterior=cur.posterior,
+            sensors=self.sensors,
+            crb_sd=float(1.0 / math.sqrt(info)) if info > 0 else float("inf"),
+            n_frames=cur.n_frames,
+            prior=self.prior.name,
+            at_boundary=top in (0, cur.grid.size - 1),
+        )

@@ -1,0 +1,142 @@
+"""A synthetic world that draws exact samples of the OU model (the paper's assumption).
+
+Each OU term is an AR(1) process at any spacing (DESIGN, "OU is Markov"), so
+frames are exact draws of the Gaussian process, for any timestamps, in O(N M J).
+Used for validation against a known truth, for demos and as the default world of
+the timing task.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..perception.kernels import StateSpaceKernel
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["SyntheticOUWorld", "sample_ou_frames"]
+
+
+def _rng(seed: int | np.random.Generator | None) -> np.random.Generator:
+    if isinstance(seed, np.random.Generator):
+        return seed
+    return np.random.default_rng(seed)
+
+
+def sample_ou_frames(
+    kernel: StateSpaceKernel,
+    timestamps: ArrayLike,
+    n_sensors: int,
+    mean: ArrayLike = 0.0,
+    seed: int | np.random.Generator | None = None,
+) -> FloatArray:
+    """Exact draw of M independent GP series with ``kernel`` at ``timestamps``.
+
+    Returns frames [N, M] = mean + sum_j x_j + noise, each x_j an exact OU path
+    started from its stationary distribution.
+    """
+    t = np.asarray(timestamps, dtype=np.float64)
+    if t.ndim != 1 or t.size == 0 or np.any(np.diff(t) < 0) or not np.all(np.isfinite(t)):
+        raise ValueError("'timestamps' must be a non-empty, finite, non-decreasing 1-D array")
+    if not isinstance(n_sensors, int | np.integer) or n_sensors < 1:
+        raise ValueError(f"'n_sensors' must be a positive integer, got {n_sensors!r}")
+    rng = _rng(seed)
+    rates, scales, noise = kernel.arrays(int(n_sensors))
+    mu = np.broadcast_to(np.asarray(mean, dtype=np.float64), (n_sensors,))
+    n = t.size
+    out = np.empty((n, n_sensors))
+    state = scales * rng.standard_normal(scales.shape)  # [J, M] stationary start
+    dts = np.diff(t)
+    out[0] = state.sum(axis=0)
+    for k in range(1, n):
+        phi = np.exp(-rates * dts[k - 1])
+        innov_sd = scales * np.sqrt(-np.expm1(-2.0 * rates * dts[k - 1]))
+        state = phi * state + innov_sd * rng.standard_normal(scales.shape)
+        out[k] = state.sum(axis=0)
+    out += noise * rng.standard_normal((n, n_sensors))
+    out += mu
+    return out
+
+
+class SyntheticOUWorld:
+    """A world whose M sensors are independent GPs with a state-space kernel.
+
+    Parameters
+    ----------
+    kernel : OUKernel or OUSumKernel
+        The true kernel (shared or per sensor).
+    n_sensors : int
+        M.
+    rate_hz : float
+        Scan rate; frames are taken at t = k / rate_hz since :meth:`reset`.
+    mean : float or array [M]
+        Sensor means.
+    """
+
+    def __init__(
+        self,
+        kernel: StateSpaceKernel,
+        n_sensors: int,
+        rate_hz: float = 20.0,
+        mean: ArrayLike = 0.0,
+    ) -> None:
+        if not isinstance(kernel, StateSpaceKernel):
+            raise TypeError("'kernel' must be an OUKernel or OUSumKernel")
+        if not isinstance(n_sensors, int | np.integer) or n_sensors < 1:
+            raise ValueError(f"'n_sensors' must be a positive integer, got {n_sensors!r}")
+        if not (isinstance(rate_hz, int | float) and math.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"'rate_hz' must be a positive number, got {rate_hz!r}")
+        self.kernel = kernel
+        self._n_sensors = int(n_sensors)
+        self._rate_hz = float(rate_hz)
+        self._rates, self._scales, self._noise = kernel.arrays(self._n_sensors)
+        self.mean = np.broadcast_to(np.asarray(mean, dtype=np.float64), (self._n_sensors,)).copy()
+        self.reset(None)
+
+    @property
+    def n_sensors(self) -> int:
+        return self._n_sensors
+
+    @property
+    def rate_hz(self) -> float:
+        return self._rate_hz
+
+    def reset(self, seed: int | np.random.Generator | None = None) -> None:
+        """Start a new stationary path; the clock restarts at 0."""
+        self._rng = _rng(seed)
+        self._state = self._scales * self._rng.standard_normal(self._scales.shape)
+        self._state_time = 0.0
+        self._next_index = 0  # index of the next scan, taken at next_index / rate_hz
+
+    def advance(self, duration_s: float) -> tuple[FloatArray, FloatArray]:
+        """Move forward ``duration_s`` seconds; return (timestamps [n], frames [n, M]) of the scans taken."""
+        if not (math.isfinite(duration_s) and duration_s >= 0):
+            raise ValueError(f"'duration_s' must be a finite number >= 0, got {duration_s!r}")
+        end = self._state_time + duration_s
+        # scans at k / rate for k = next_index .. while k / rate <= end (small tolerance for rounding)
+        last = math.floor(end * self._rate_hz + 1e-9)
+        idx = np.arange(self._next_index, last + 1)
+        times = idx / self._rate_hz
+        frames = np.empty((idx.size, self._n_sensors))
+        for row, tk in enumerate(times):
+            self._evolve_to(float(tk))
+            frames[row] = (
+                self.mean
+                + self._state.sum(axis=0)
+                + self._noise * self._rng.standard_normal(self._n_sensors)
+            )
+        self._evolve_to(end)
+        self._next_index = last + 1
+        return times, frames
+
+    def _evolve_to(self, time_s: float) -> None:
+        dt = time_s - self._state_time
+        if dt <= 0:
+            return
+        phi = np.exp(-self._rates * dt)
+        innov_sd = self._scales * np.sqrt(-np.expm1(-2.0 * self._rates * dt))
+        self._state = phi * self._state + innov_sd * self._rng.standard_normal(self._scales.shape)
+        self._state_time = time_s
