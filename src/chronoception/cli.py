@@ -11,7 +11,6 @@ import sys
 from pathlib import Path
 from typing import Annotated, Any
 
-import click
 import numpy as np
 import typer
 
@@ -240,24 +239,20 @@ _register_optional_commands()
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Entry point: run the app, turning every user error into one line and exit code 2."""
+    """Entry point: run the app, turning every user error into one line and exit code 2.
+
+    Usage errors are Typer's own (exit code 2); errors raised by the library for
+    bad input (``ValueError``, ``TypeError``, ``OSError`` and :class:`CLIError`)
+    end here instead of in a traceback.
+    """
     try:
-        code = app(args=argv, prog_name="chronoception", standalone_mode=False)
-    except click.exceptions.Exit as exc:
-        sys.exit(exc.exit_code)
-    except click.exceptions.Abort:
-        typer.echo("aborted", err=True)
-        sys.exit(1)
-    except click.ClickException as exc:
-        exc.show()
-        sys.exit(2 if exc.exit_code not in (0, 1) else exc.exit_code or 2)
+        app(args=argv, prog_name="chronoception")
     except (CLIError, ValueError, TypeError, OSError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
             msg = f"{exc.filename}: {exc.strerror}"
         typer.echo(f"chronoception: error: {msg}", err=True)
         sys.exit(2)
-    sys.exit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -26,6 +26,7 @@ from scipy.optimize import minimize
 
 from . import kalman
 from .kernels import OUKernel, OUSumKernel, StateSpaceKernel, kernel_from_dict
+from .diagnostics import autocorrelation_check
 from .likelihood import as_frames
 
 FloatArray = NDArray[np.float64]
@@ -43,6 +44,8 @@ NONSTATIONARY_Z = 5.0
 #: a sensor whose correlation time 1/lambda exceeds this fraction of the record is
 #: flagged as non-stationary on this time scale (its mean and lambda are not identified)
 MAX_CORRELATION_FRACTION = 0.5
+#: kernel families tried by ``n_terms="auto"``
+AUTO_TERMS = (1, 2)
 
 
 @dataclass
@@ -85,6 +88,8 @@ class Calibration:
     n_frames: int = 0
     duration_s: float = 0.0
     n_starts: int = 0
+    acf_check: dict[str, Any] = field(default_factory=dict)
+    selection: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.mean = np.broadcast_to(
@@ -145,6 +150,8 @@ class Calibration:
             else self.log_likelihood,
             "n_frames": self.n_frames,
             "duration_s": self.duration_s,
+            "acf_check": self.acf_check,
+            "selection": self.selection,
         }
 
     def to_json(self, indent: int | None = 2) -> str:
@@ -176,6 +183,8 @@ class Calibration:
                 log_likelihood=float(data.get("log_likelihood") or float("nan")),
                 n_frames=int(data.get("n_frames", 0)),
                 duration_s=float(data.get("duration_s", 0.0)),
+                acf_check=dict(data.get("acf_check") or {}),
+                selection=dict(data.get("selection") or {}),
             )
         except (KeyError, TypeError) as exc:
             raise ValueError(f"calibration is missing or has a malformed field: {exc}") from None
@@ -455,14 +464,16 @@ class Calibrator:
 
         # GLS means and the stationarity checks, in standardised units
         half = n // 2
+        mean_var = np.zeros(m)
         for i in usable:
             th = log_params[i]
             rates = np.exp(th[0:-1:2])
             scales = np.exp(th[1:-1:2])
             noise = math.exp(th[-1])
             z = np.ascontiguousarray(z_all[:, i])
-            mu, _ = kalman.gls_mean(z, dts, rates, scales, noise)
+            mu, var_mu = kalman.gls_mean(z, dts, rates, scales, noise)
             means[i] = center[i] + spread[i] * mu
+            mean_var[i] = var_mu * spread[i] ** 2
             slowest = float(np.min(rates))
             reason = None
             if 1.0 / slowest > MAX_CORRELATION_FRACTION * duration:
@@ -509,7 +520,9 @@ class Calibrator:
         noise_se = noise_arr * se_log[:, -1]
 
         def ci(values: FloatArray, se: FloatArray) -> tuple[FloatArray, FloatArray]:
-            return values * np.exp(-1.96 * se), values * np.exp(1.96 * se)
+            # capped so an unidentified parameter gives a huge but finite interval
+            w = np.exp(np.minimum(1.96 * se, 700.0))
+            return values / w, values * w
 
         if self.shared:
             i0 = int(included[0])
@@ -552,7 +565,10 @@ class Calibrator:
             n_frames=n,
             duration_s=duration,
             n_starts=self.n_starts,
+            acf_check=autocorrelation_check(y, t, kernel, means, included, mean_var),
         )
+        self.n_parameters_ = int(usable.size * npar) if not self.shared else npar
+        self.n_observations_ = int(n_obs.sum())
         return self
 
 
@@ -561,7 +577,7 @@ def calibrate(
     timestamps: ArrayLike,
     shared: bool = False,
     *,
-    n_terms: int = 1,
+    n_terms: int | str = 1,
     n_starts: int = 3,
     exclude_nonstationary: bool = True,
 ) -> Calibration:
@@ -575,8 +591,11 @@ def calibrate(
         Frame times in seconds, strictly increasing.
     shared : bool
         Fit one (lambda, sigma, a) for all sensors (means stay per sensor).
-    n_terms : int
-        Number of OU terms of the kernel (1: the paper's OU kernel).
+    n_terms : int or "auto"
+        Number of OU terms of the kernel (1: the paper's OU kernel).  ``"auto"``
+        fits one and two terms and keeps the one with the lower BIC
+        (-2 REML + parameters x log observations); the comparison is kept in
+        ``calibration.selection``.
     n_starts : int
         Optimiser starts per fit.
     exclude_nonstationary : bool
@@ -588,6 +607,35 @@ def calibrate(
         ``kernel`` (scalars if ``shared``, else arrays [M]), ``mean`` [M],
         ``included``, ``excluded`` (with reasons), ``stderr`` and ``interval95``.
     """
+    if isinstance(n_terms, str):
+        if n_terms != "auto":
+            raise ValueError(f"'n_terms' must be a positive integer or 'auto', got {n_terms!r}")
+        fits = {}
+        for j in AUTO_TERMS:
+            est = Calibrator(
+                n_terms=j,
+                shared=shared,
+                n_starts=n_starts,
+                exclude_nonstationary=exclude_nonstationary,
+            ).fit(frames, timestamps)
+            bic = -2.0 * est.calibration_.log_likelihood + est.n_parameters_ * math.log(
+                est.n_observations_
+            )
+            fits[j] = (bic, est.calibration_)
+        best = min(fits, key=lambda j: fits[j][0])
+        chosen = fits[best][1]
+        chosen.selection = {
+            "criterion": "BIC",
+            "candidates": {
+                ("ou" if j == 1 else f"ou{j}"): {
+                    "bic": bic,
+                    "acf_max_abs_diff": cal.acf_check.get("max_abs_diff"),
+                }
+                for j, (bic, cal) in fits.items()
+            },
+            "chosen": chosen.kernel_family,
+        }
+        return chosen
     return (
         Calibrator(
             n_terms=n_terms,

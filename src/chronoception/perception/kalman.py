@@ -179,7 +179,19 @@ def _ou_loglik_per_sensor_complete(
             out[t, i] = -0.5 * (quad[i] + logdet[i] + n * LOG_2PI)
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract", "arcp", "reassoc"})
+@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath=True)
+def _mean_recursion_row(
+    y_row: FloatArray, mean: FloatArray, quad: FloatArray, inv_s: float, gain: float, phi: float
+) -> None:
+    """One frame of the shared-gain mean recursion for all sensors (a separate function so
+    LLVM sees distinct arrays and vectorises it): v = y - m; quad += v^2 / S; m <- phi m + phi K v."""
+    for i in range(y_row.shape[0]):
+        v = y_row[i] - mean[i]
+        quad[i] += v * v * inv_s
+        mean[i] = phi * mean[i] + gain * v
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _ou_loglik_shared(
     y: FloatArray,
     rate: float,
@@ -196,10 +208,8 @@ def _ou_loglik_shared(
     y [N, M] (frame-major) -> out [T, M].
     """
     n, m_sensors = y.shape
-    s_k = np.empty(n)
-    g_k = np.empty(n)
-    mean = np.empty(m_sensors)
-    quad = np.empty(m_sensors)
+    inv_s = np.empty(n)
+    gain = np.empty(n)  # phi * K_k: the gain folded into the prediction
     for t in range(spacing.shape[0]):
         lam_d = rate * spacing[t]
         phi = math.exp(-lam_d)
@@ -210,24 +220,18 @@ def _ou_loglik_shared(
         prod = 1.0
         for k in range(n):
             s = p + noise2
-            s_k[k] = 1.0 / s
-            g_k[k] = p / s
+            inv_s[k] = 1.0 / s
+            gain[k] = phi * p / s
             prod *= s
             if prod > _PROD_HI or prod < _PROD_LO:
                 logdet += math.log(prod)
                 prod = 1.0
             p = phi2 * (p * noise2 / s) + q
         logdet += math.log(prod)
-        for i in range(m_sensors):
-            mean[i] = 0.0
-            quad[i] = 0.0
+        mean = np.zeros(m_sensors)
+        quad = np.zeros(m_sensors)
         for k in range(n):
-            inv_s = s_k[k]
-            gain = g_k[k]
-            for i in range(m_sensors):
-                v = y[k, i] - mean[i]
-                quad[i] += v * v * inv_s
-                mean[i] = phi * (mean[i] + gain * v)
+            _mean_recursion_row(y[k], mean, quad, inv_s[k], gain[k], phi)
         const = logdet + n * LOG_2PI
         for i in range(m_sensors):
             out[t, i] = -0.5 * (quad[i] + const)
