@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -65,7 +67,7 @@ def test_sd_near_cramer_rao(sweep: dict[float, dict[str, np.ndarray]]) -> None:
 def test_scalar_property_sd_grows_with_tau(sweep: dict[float, dict[str, np.ndarray]]) -> None:
     """The sd grows with the interval (the paper's result 1, after Sucala et al.)."""
     sds = [sweep[t]["map"].std(ddof=1) for t in TAUS]
-    assert all(b > a for a, b in zip(sds, sds[1:], strict=False)), sds
+    assert all(b > a for a, b in itertools.pairwise(sds)), sds
 
 
 def test_posterior_intervals_cover(sweep: dict[float, dict[str, np.ndarray]]) -> None:
@@ -179,8 +181,8 @@ def test_nearest_frames_from_a_fixed_rate_world_are_unbiased() -> None:
 def test_world_advance_tiles_time() -> None:
     world = SyntheticOUWorld(KERNEL, 2, rate_hz=10.0)
     world.reset(1)
-    t1, f1 = world.advance(0.3)
-    t2, f2 = world.advance(0.3)
+    t1, _f1 = world.advance(0.3)
+    t2, _f2 = world.advance(0.3)
     assert t1.tolist() == pytest.approx([0.0, 0.1, 0.2, 0.3])
     assert t2.tolist() == pytest.approx([0.4, 0.5, 0.6])
     world.reset(1)

@@ -25,8 +25,8 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize
 
 from . import kalman
-from .kernels import OUKernel, OUSumKernel, StateSpaceKernel, kernel_from_dict
 from .diagnostics import autocorrelation_check
+from .kernels import OUKernel, OUSumKernel, StateSpaceKernel, kernel_from_dict
 from .likelihood import as_frames
 
 FloatArray = NDArray[np.float64]

@@ -71,7 +71,7 @@ def autocorrelation_check(
     mod = []
     ses = []
     for lag_s in np.asarray(lags_s, dtype=np.float64):
-        k = int(round(lag_s / dt))
+        k = round(lag_s / dt)
         if k < 1 or k > n // 3:
             continue
         a, b = z[:-k], z[k:]
