@@ -304,7 +304,18 @@ def bench_calibration(quick: bool) -> dict[str, Any]:
 
 
 def run_benchmarks(quick: bool = False) -> dict[str, Any]:
-    """Run every benchmark; returns a JSON-ready dict."""
+    """Run every benchmark on one thread (ours and the peers alike); returns a JSON-ready dict.
+
+    BLAS is limited to one thread for everyone: the peers' small Cholesky
+    factorisations and L-BFGS-B steps only slow down with more (measured here).
+    """
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _run_benchmarks(quick)
+
+
+def _run_benchmarks(quick: bool) -> dict[str, Any]:
     import platform
 
     results: dict[str, Any] = {

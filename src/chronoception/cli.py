@@ -98,36 +98,58 @@ def simulate(
 def calibrate_command(
     log: Annotated[Path, typer.Argument(help="Sensor log with timestamps (column/array 't').")],
     out: Annotated[Path, typer.Option("--out", help="Calibration JSON to write.")],
+    kernel: Annotated[
+        str,
+        typer.Option(
+            help="Kernel family: 'auto' (choose by BIC), 'ou' (the paper's) or 'ouJ' (J OU terms)."
+        ),
+    ] = "auto",
     shared: Annotated[
         bool, typer.Option(help="One kernel for all sensors (means stay per sensor).")
     ] = False,
-    terms: Annotated[
-        int, typer.Option(help="Number of OU terms in the kernel (1 = the paper's OU).")
-    ] = 1,
     as_json: Annotated[bool, typer.Option("--json", help="Print the calibration as JSON.")] = False,
 ) -> None:
     """Fit the kernel (lambda, sigma, a) and mean of every sensor by restricted maximum likelihood."""
     from .io import atomic_write_text, read_log
     from .perception import calibrate
 
+    family = kernel.strip().lower()
+    n_terms: int | str
+    if family == "auto":
+        n_terms = "auto"
+    elif family == "ou":
+        n_terms = 1
+    elif family.startswith("ou") and family[2:].isdigit() and int(family[2:]) >= 1:
+        n_terms = int(family[2:])
+    else:
+        raise CLIError(f"--kernel must be auto, ou or ouJ (e.g. ou2), got {kernel!r}")
     data = read_log(log)
     if data.timestamps is None:
         raise CLIError(f"{log}: calibration needs timestamps (a 't' column or array)")
-    if terms < 1:
-        raise CLIError(f"--terms must be >= 1, got {terms}")
-    cal = calibrate(data.frames, data.timestamps, shared=shared, n_terms=terms)
+    cal = calibrate(data.frames, data.timestamps, shared=shared, n_terms=n_terms)
     atomic_write_text(out, cal.to_json())
     if as_json:
         _print_json(cal.to_dict())
         return
-    rates = np.atleast_1d(np.asarray(cal.kernel.term_rates[0]))[
-        cal.included if not cal.shared else [0]
-    ]
-    noise = np.atleast_1d(np.asarray(cal.kernel.noise_sd))[cal.included if not cal.shared else [0]]
+    rates = np.atleast_1d(np.asarray(cal.kernel.term_rates[0]))
+    noise = np.atleast_1d(np.asarray(cal.kernel.noise_sd))
+    use = [0] if cal.shared else cal.included
     typer.echo(
         f"calibrated {cal.included.size} of {cal.n_sensors} sensors on {cal.n_frames} frames "
-        f"({cal.duration_s:.3g} s): lambda median {np.median(rates):.4g} 1/s, sigma median {np.median(noise):.4g}"
+        f"({cal.duration_s:.3g} s): kernel {cal.kernel_family}, lambda_1 median "
+        f"{np.median(rates[use]):.4g} 1/s, sigma median {np.median(noise[use]):.4g}"
     )
+    if cal.selection:
+        cands = ", ".join(f"{k} {v['bic']:.1f}" for k, v in cal.selection["candidates"].items())
+        typer.echo(f"  kernel chosen by BIC: {cal.selection['chosen']} ({cands})")
+    acf = cal.acf_check
+    if acf.get("lags_s"):
+        verdict = "ok" if acf["ok"] else "MISSES the data: expect biased estimates"
+        typer.echo(
+            f"  autocorrelation check at {', '.join(f'{v:.2g}' for v in acf['lags_s'])} s: "
+            f"max |empirical - model| = {acf['max_abs_diff']:.3f} "
+            f"(tolerance {acf['tolerance']:.2f}, standard error {acf['standard_error']:.3f}): {verdict}"
+        )
     for i, reason in sorted(cal.excluded.items()):
         typer.echo(f"  excluded sensor {i} ({data.sensor_names[i]}): {reason}")
     typer.echo(f"wrote {out}")

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize
+from threadpoolctl import threadpool_limits
 
 from . import kalman
 from .diagnostics import autocorrelation_check
@@ -385,6 +386,13 @@ class Calibrator:
         return cov
 
     def fit(self, frames: ArrayLike, timestamps: ArrayLike) -> Calibrator:
+        """Fit the kernel and means of every sensor (see :meth:`_fit`)."""
+        # L-BFGS-B calls BLAS on vectors of 3-7 numbers; a multi-threaded BLAS spends
+        # milliseconds per call waking its threads (measured: 30x slower on 2 cores).
+        with threadpool_limits(limits=1, user_api="blas"):
+            return self._fit(frames, timestamps)
+
+    def _fit(self, frames: ArrayLike, timestamps: ArrayLike) -> Calibrator:
         """Fit the kernel and means of every sensor.
 
         Parameters

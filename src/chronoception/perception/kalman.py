@@ -664,6 +664,114 @@ def fisher_spacing(
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def reml_ou_value_grad(
+    y: FloatArray, dts: FloatArray, rate: float, scale: float, noise: float, grad: FloatArray
+) -> tuple[float, float, float, int]:
+    """:func:`reml_value_grad` for one OU term, with scalar state (the hot path of calibration).
+
+    Same recursion and outputs; ``grad`` [3] = d l_R / d(log lambda, log a, log sigma).
+    """
+    n = y.shape[0]
+    r = noise * noise
+    a2 = scale * scale
+    p = a2
+    dp0 = 0.0
+    dp1 = 2.0 * a2
+    dp2 = 0.0
+    my = 0.0
+    m1 = 0.0
+    dmy0 = dmy1 = dmy2 = 0.0
+    dm10 = dm11 = dm12 = 0.0
+    sum_logs = aa = bb = cc = 0.0
+    dl0 = dl1 = dl2 = 0.0
+    da0 = da1 = da2 = 0.0
+    db0 = db1 = db2 = 0.0
+    dc0 = dc1 = dc2 = 0.0
+    nobs = 0
+    last_dt = -1.0
+    phi = dphi = q = dq0 = dq1 = 0.0
+    for k in range(n):
+        yk = y[k]
+        if yk == yk:
+            s = p + r
+            inv_s = 1.0 / s
+            ds0 = dp0 * inv_s
+            ds1 = dp1 * inv_s
+            ds2 = (dp2 + 2.0 * r) * inv_s  # dS / S
+            vy = yk - my
+            v1 = 1.0 - m1
+            sum_logs += math.log(s)
+            aa += vy * vy * inv_s
+            bb += v1 * vy * inv_s
+            cc += v1 * v1 * inv_s
+            dl0 += ds0
+            dl1 += ds1
+            dl2 += ds2
+            # d(v^2/S) = (2 v dv - v^2 dS/S) / S with dv = -dm
+            da0 += (-2.0 * vy * dmy0 - vy * vy * ds0) * inv_s
+            da1 += (-2.0 * vy * dmy1 - vy * vy * ds1) * inv_s
+            da2 += (-2.0 * vy * dmy2 - vy * vy * ds2) * inv_s
+            db0 += (-dm10 * vy - v1 * dmy0 - v1 * vy * ds0) * inv_s
+            db1 += (-dm11 * vy - v1 * dmy1 - v1 * vy * ds1) * inv_s
+            db2 += (-dm12 * vy - v1 * dmy2 - v1 * vy * ds2) * inv_s
+            dc0 += (-2.0 * v1 * dm10 - v1 * v1 * ds0) * inv_s
+            dc1 += (-2.0 * v1 * dm11 - v1 * v1 * ds1) * inv_s
+            dc2 += (-2.0 * v1 * dm12 - v1 * v1 * ds2) * inv_s
+            nobs += 1
+            gain = p * inv_s
+            # dK = (dP - K dS) / S; here ds_ are dS / S, so dK = dP / S - K ds
+            dk0 = dp0 * inv_s - gain * ds0
+            dk1 = dp1 * inv_s - gain * ds1
+            dk2 = dp2 * inv_s - gain * ds2
+            omk = 1.0 - gain
+            dmy0 = omk * dmy0 + dk0 * vy
+            dmy1 = omk * dmy1 + dk1 * vy
+            dmy2 = omk * dmy2 + dk2 * vy
+            dm10 = omk * dm10 + dk0 * v1
+            dm11 = omk * dm11 + dk1 * v1
+            dm12 = omk * dm12 + dk2 * v1
+            my += gain * vy
+            m1 += gain * v1
+            # P+ = P r / S ; dP+ = dP (1 - 2K) + K^2 dS
+            g2 = gain * gain * s
+            dp0 = dp0 * (1.0 - 2.0 * gain) + g2 * ds0
+            dp1 = dp1 * (1.0 - 2.0 * gain) + g2 * ds1
+            dp2 = dp2 * (1.0 - 2.0 * gain) + g2 * ds2
+            p = p * r * inv_s
+        if k == n - 1:
+            break
+        d = dts[k]
+        if d != last_dt:
+            lam_d = rate * d
+            phi = math.exp(-lam_d)
+            dphi = -lam_d * phi  # d phi / d log lambda
+            om = -math.expm1(-2.0 * lam_d)
+            q = a2 * om
+            dq0 = 2.0 * a2 * lam_d * phi * phi
+            dq1 = 2.0 * a2 * om
+            last_dt = d
+        dmy0 = phi * dmy0 + dphi * my
+        dmy1 = phi * dmy1
+        dmy2 = phi * dmy2
+        dm10 = phi * dm10 + dphi * m1
+        dm11 = phi * dm11
+        dm12 = phi * dm12
+        my *= phi
+        m1 *= phi
+        phi2 = phi * phi
+        dp0 = phi2 * dp0 + 2.0 * phi * dphi * p + dq0
+        dp1 = phi2 * dp1 + dq1
+        dp2 = phi2 * dp2
+        p = phi2 * p + q
+    value = -0.5 * (sum_logs + aa - bb * bb / cc + math.log(cc) + (nobs - 1) * LOG_2PI)
+    b_c = bb / cc
+    grad[0] = -0.5 * (dl0 + da0 - 2.0 * b_c * db0 + b_c * b_c * dc0 + dc0 / cc)
+    grad[1] = -0.5 * (dl1 + da1 - 2.0 * b_c * db1 + b_c * b_c * dc1 + dc1 / cc)
+    grad[2] = -0.5 * (dl2 + da2 - 2.0 * b_c * db2 + b_c * b_c * dc2 + dc2 / cc)
+    return value, b_c, cc, nobs
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def reml_batch(
     yT: FloatArray,
     dts: FloatArray,
@@ -689,7 +797,10 @@ def reml_batch(
             rates[a] = math.exp(log_params[i, 2 * a])
             scales[a] = math.exp(log_params[i, 2 * a + 1])
         noise = math.exp(log_params[i, npar - 1])
-        val, mu, _, _ = reml_value_grad(yT[i], dts, rates, scales, noise, g)
+        if nj == 1:
+            val, mu, _, _ = reml_ou_value_grad(yT[i], dts, rates[0], scales[0], noise, g)
+        else:
+            val, mu, _, _ = reml_value_grad(yT[i], dts, rates, scales, noise, g)
         values[i] = val
         means[i] = mu
         for p in range(npar):
