@@ -1,0 +1,41 @@
+"""Sensor logs on disk: CSV, NPZ and Parquet, read with validation and written atomically.
+
+* :func:`read_log` / :func:`write_log` - a :class:`SensorLog` (frames ``[N, M]`` with NaN
+  for missing values, optional timestamps in seconds, sensor names) from or to a file
+  whose extension picks the format. The formats and their rules are documented in
+  :mod:`chronoception.io.logs`.
+* :class:`LogError` - raised for every problem reading a log, with one line naming the
+  file, what is wrong and what is expected.
+* :func:`atomic_path`, :func:`atomic_write_bytes`, :func:`atomic_write_text` - write any
+  file so that it either keeps its old content or gets the new content whole
+  (:mod:`chronoception.io.atomic`).
+* :func:`register_format` - the hook for further formats (ROS bags: ``.mcap``, ``.db3``).
+"""
+
+from chronoception.io.atomic import atomic_path, atomic_write_bytes, atomic_write_text
+from chronoception.io.logs import (
+    TIME_COLUMN,
+    LogError,
+    LogReader,
+    LogWriter,
+    SensorLog,
+    read_log,
+    register_format,
+    supported_formats,
+    write_log,
+)
+
+__all__ = [
+    "TIME_COLUMN",
+    "LogError",
+    "LogReader",
+    "LogWriter",
+    "SensorLog",
+    "atomic_path",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "read_log",
+    "register_format",
+    "supported_formats",
+    "write_log",
+]
