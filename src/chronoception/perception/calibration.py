@@ -26,6 +26,7 @@ from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
 from . import kalman
+from .dependence import ScoreWindows, measure_score_windows
 from .diagnostics import autocorrelation_check
 from .kernels import OUKernel, OUSumKernel, StateSpaceKernel, kernel_from_dict
 from .likelihood import as_frames
@@ -91,6 +92,7 @@ class Calibration:
     n_starts: int = 0
     acf_check: dict[str, Any] = field(default_factory=dict)
     selection: dict[str, Any] = field(default_factory=dict)
+    score_windows: ScoreWindows | None = None
 
     def __post_init__(self) -> None:
         self.mean = np.broadcast_to(
@@ -153,6 +155,7 @@ class Calibration:
             "duration_s": self.duration_s,
             "acf_check": self.acf_check,
             "selection": self.selection,
+            "score_windows": None if self.score_windows is None else self.score_windows.to_dict(),
         }
 
     def to_json(self, indent: int | None = 2) -> str:
@@ -186,6 +189,11 @@ class Calibration:
                 duration_s=float(data.get("duration_s", 0.0)),
                 acf_check=dict(data.get("acf_check") or {}),
                 selection=dict(data.get("selection") or {}),
+                score_windows=(
+                    None
+                    if data.get("score_windows") is None
+                    else ScoreWindows.from_dict(data["score_windows"])
+                ),
             )
         except (KeyError, TypeError) as exc:
             raise ValueError(f"calibration is missing or has a malformed field: {exc}") from None
@@ -245,6 +253,10 @@ class Calibrator:
         Optimiser starts per fit (spread around the lag-1 autocorrelation rate).
     exclude_nonstationary : bool
         Exclude sensors flagged non-stationary (they are always reported).
+    measure_dependence : bool
+        Measure the scores of every sensor over windows of the log
+        (:mod:`.dependence`), for the sandwich correction and redundancy-aware
+        sensor choice at estimation.
 
     Attributes
     ----------
@@ -259,11 +271,13 @@ class Calibrator:
         shared: bool = False,
         n_starts: int = 3,
         exclude_nonstationary: bool = True,
+        measure_dependence: bool = True,
     ) -> None:
         self.n_terms = n_terms
         self.shared = shared
         self.n_starts = n_starts
         self.exclude_nonstationary = exclude_nonstationary
+        self.measure_dependence = measure_dependence
 
     # -- scikit-learn style accessors ------------------------------------------
     @property
@@ -574,6 +588,11 @@ class Calibrator:
             duration_s=duration,
             n_starts=self.n_starts,
             acf_check=autocorrelation_check(y, t, kernel, means, included, mean_var),
+            score_windows=(
+                measure_score_windows(y, t, kernel, means, included)
+                if self.measure_dependence
+                else None
+            ),
         )
         self.n_parameters_ = int(usable.size * npar) if not self.shared else npar
         self.n_observations_ = int(n_obs.sum())
@@ -588,6 +607,7 @@ def calibrate(
     n_terms: int | str = 1,
     n_starts: int = 3,
     exclude_nonstationary: bool = True,
+    measure_dependence: bool = True,
 ) -> Calibration:
     """Fit lambda, sigma, a and the mean of every sensor by REML (paper eq. (3)).
 
@@ -608,6 +628,9 @@ def calibrate(
         Optimiser starts per fit.
     exclude_nonstationary : bool
         Exclude sensors flagged as non-stationary (reported in ``excluded`` either way).
+    measure_dependence : bool
+        Measure how dependent the sensors are (window scores, :mod:`.dependence`)
+        for the sandwich-corrected uncertainty and redundancy-aware sensor choice.
 
     Returns
     -------
@@ -650,6 +673,7 @@ def calibrate(
             shared=shared,
             n_starts=n_starts,
             exclude_nonstationary=exclude_nonstationary,
+            measure_dependence=measure_dependence,
         )
         .fit(frames, timestamps)
         .calibration_

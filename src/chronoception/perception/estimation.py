@@ -199,6 +199,10 @@ class ElapsedTimeEstimate:
         Name of the prior.
     at_boundary : bool
         True if the mode lies at the edge of the search range (widen ``tau_range``).
+    inflation : float
+        kappa, the sandwich factor applied for dependent sensors (1 = treated as
+        independent): the likelihood was tempered by 1/kappa, widening the
+        posterior by sqrt(kappa).  ``crb_sd`` is the independent-sensor bound.
     """
 
     map: float
@@ -212,6 +216,7 @@ class ElapsedTimeEstimate:
     n_frames: int
     prior: str
     at_boundary: bool
+    inflation: float = 1.0
 
     def to_dict(self, include_posterior: bool = True) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -224,6 +229,7 @@ class ElapsedTimeEstimate:
             "n_frames": self.n_frames,
             "prior": self.prior,
             "at_boundary": self.at_boundary,
+            "inflation": self.inflation,
         }
         if include_posterior:
             out["grid"] = [float(v) for v in self.grid]
@@ -275,13 +281,10 @@ def _reference_rate(kernel: StateSpaceKernel, m: int) -> float:
     return float(np.median((rates * w).sum(axis=0) / w.sum(axis=0)))
 
 
-def _posterior_on(
-    y: FloatArray, kernel: StateSpaceKernel, taus: FloatArray, prior: Prior | _CallablePrior
-) -> FloatArray:
+def _loglik_on(y: FloatArray, kernel: StateSpaceKernel, taus: FloatArray) -> FloatArray:
     n = y.shape[0]
-    ll = loglik_matrix(y, kernel, taus / (n - 1)).sum(axis=1)
-    logpost: FloatArray = ll + prior.log_density(taus)
-    return logpost
+    ll: FloatArray = loglik_matrix(y, kernel, taus / (n - 1)).sum(axis=1)
+    return ll
 
 
 def _summarise(
@@ -323,6 +326,7 @@ def estimate_elapsed_time(
     sensors: int | ArrayLike | None = None,
     *,
     tau_range: tuple[float, float] | None = None,
+    dependence: str = "auto",
 ) -> ElapsedTimeEstimate:
     """Posterior over the elapsed time spanned by ``frames`` (no timestamps used).
 
@@ -346,6 +350,11 @@ def estimate_elapsed_time(
         An array: exactly those sensors.
     tau_range : (float, float), optional
         Search range in seconds; default lambda * Delta in [1e-4, 30].
+    dependence : {"auto", "independent"}
+        ``"auto"``: when the calibration measured how dependent its sensors are
+        (:mod:`.dependence`), temper the likelihood by the sandwich factor kappa
+        and choose ``sensors=K`` greedily with redundancy in mind.
+        ``"independent"``: the paper's independent-sensor model throughout.
 
     Returns
     -------
@@ -361,6 +370,9 @@ def estimate_elapsed_time(
             "use a calibration made from the same sensors"
         )
     pri = parse_prior(prior)
+    if dependence not in ("auto", "independent"):
+        raise ValueError(f"'dependence' must be 'auto' or 'independent', got {dependence!r}")
+    windows = calibration.score_windows if dependence == "auto" else None
     usable = np.array(
         [i for i in calibration.included if np.count_nonzero(~np.isnan(y[:, i])) >= 2],
         dtype=np.intp,
@@ -376,10 +388,15 @@ def estimate_elapsed_time(
             raise ValueError(f"'sensors' must be >= 1, got {sensors}")
         chosen = usable
         if sensors < usable.size:
-            pilot = estimate_elapsed_time(y, calibration, pri, usable, tau_range=tau_range)
-            info = fisher_information(~np.isnan(y), calibration.kernel, pilot.map, usable)
-            order = np.argsort(-info, kind="stable")[: int(sensors)]
-            chosen = np.sort(usable[order])
+            pilot = estimate_elapsed_time(
+                y, calibration, pri, usable, tau_range=tau_range, dependence=dependence
+            )
+            if windows is not None:
+                chosen = windows.select(usable, int(sensors), pilot.map)
+            else:
+                info = fisher_information(~np.isnan(y), calibration.kernel, pilot.map, usable)
+                order = np.argsort(-info, kind="stable")[: int(sensors)]
+                chosen = np.sort(usable[order])
     else:
         try:
             chosen = np.unique(np.asarray(sensors, dtype=np.intp))
@@ -408,7 +425,11 @@ def estimate_elapsed_time(
             )
 
     coarse = np.geomspace(lo, hi, _COARSE)
-    lp = _posterior_on(yc, kernel, coarse, pri)
+    ll = _loglik_on(yc, kernel, coarse)
+    kappa = 1.0
+    if windows is not None:
+        kappa = windows.inflation(chosen, float(coarse[int(np.argmax(ll))]))
+    lp = ll / kappa + pri.log_density(coarse)
     if not np.isfinite(lp).any():
         raise ValueError("the prior gives zero density everywhere in the search range")
     top = int(np.nanargmax(np.where(np.isfinite(lp), lp, -np.inf)))
@@ -416,7 +437,7 @@ def estimate_elapsed_time(
     i0 = max(int(inside.min()) - 1, 0)
     i1 = min(int(inside.max()) + 1, _COARSE - 1)
     fine = np.geomspace(coarse[i0], coarse[i1], _FINE)
-    lpf = _posterior_on(yc, kernel, fine, pri)
+    lpf = _loglik_on(yc, kernel, fine) / kappa + pri.log_density(fine)
     mode, mean, sd, ci, dens = _summarise(fine, lpf)
     at_boundary = top in (0, _COARSE - 1)
     info = fisher_information(~np.isnan(yc), kernel, mode).sum()
@@ -433,4 +454,5 @@ def estimate_elapsed_time(
         n_frames=n,
         prior=pri.name,
         at_boundary=bool(at_boundary),
+        inflation=kappa,
     )

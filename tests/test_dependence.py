@@ -1,0 +1,134 @@
+"""Dependent sensors: the sandwich factor measured at calibration, and redundancy-aware choice."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from chronoception.perception import (
+    Calibration,
+    OUKernel,
+    calibrate,
+    estimate_elapsed_time,
+    nearest_frames,
+)
+from chronoception.worlds import sample_ou_frames
+
+RATE_HZ = 20.0
+
+
+def factor_world(
+    duration_s: float, seed: int, m: int = 20, loading: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sensors driven by one common OU factor plus their own OU parts: y_i = b f + e_i."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(duration_s * RATE_HZ) + 1) / RATE_HZ
+    common = sample_ou_frames(OUKernel(rate=0.65, noise=0.0), t, 1, seed=rng)
+    own = sample_ou_frames(OUKernel(rate=0.65, noise=0.2, scale=0.6), t, m, seed=rng)
+    return t, loading * common + own
+
+
+@pytest.fixture(scope="module")
+def dependent_cal() -> Calibration:
+    t, y = factor_world(300.0, 0)
+    return calibrate(y, t)
+
+
+def coverage(
+    cal: Calibration, tau: float, dependence: str, trials: int, seed0: int
+) -> tuple[float, float]:
+    hits, kappas = 0, []
+    for s in range(trials):
+        _, y = factor_world(tau, seed0 + s)
+        est = estimate_elapsed_time(y[nearest_frames(len(y), 60)], cal, dependence=dependence)
+        hits += est.interval95[0] <= tau <= est.interval95[1]
+        kappas.append(est.inflation)
+    return hits / trials, float(np.mean(kappas))
+
+
+def test_sandwich_restores_coverage_for_dependent_sensors(dependent_cal: Calibration) -> None:
+    """A common factor makes the independent-sensor posterior far too narrow; kappa fixes it.
+
+    80 trials at each of 2 and 10 s: the binomial sd of a 95 % coverage over 160
+    trials is 1.7 %, so [0.85, 0.99] is a wide margin for a calibrated interval
+    and 0.70 a wide one for the overconfident model (measured ~0.5 while planning).
+    """
+    assert dependent_cal.score_windows is not None
+    covs_auto, covs_ind = [], []
+    for tau, seed0 in ((2.0, 1000), (10.0, 2000)):
+        c_auto, kappa = coverage(dependent_cal, tau, "auto", 80, seed0)
+        c_ind, _ = coverage(dependent_cal, tau, "independent", 80, seed0)
+        assert kappa > 3.0
+        covs_auto.append(c_auto)
+        covs_ind.append(c_ind)
+    assert 0.85 <= np.mean(covs_auto) <= 0.99, covs_auto
+    assert np.mean(covs_ind) < 0.70, covs_ind
+
+
+def test_independent_sensors_have_kappa_near_one() -> None:
+    t = np.arange(6001) / RATE_HZ
+    k = OUKernel(rate=0.65, noise=0.2)
+    y = sample_ou_frames(k, t, 20, seed=5)
+    cal = calibrate(y, t)
+    assert cal.score_windows is not None
+    yy = sample_ou_frames(k, np.linspace(0, 5.0, 60), 20, seed=6)
+    est = estimate_elapsed_time(yy, cal)
+    # the variance ratio from >= 36 overlapping windows: 1 within sampling error
+    assert est.inflation < 1.6
+
+
+def test_redundancy_aware_choice_avoids_duplicates() -> None:
+    """Eight copies of one sensor (tiny noise) and eight independent ones: choosing 4, the
+    Fisher ranking takes copies (each looks most informative); the sandwich-greedy choice
+    takes at most one copy, and estimates better."""
+    rng = np.random.default_rng(3)
+    t = np.arange(6001) / RATE_HZ
+
+    def make(tt: np.ndarray, g: np.random.Generator) -> np.ndarray:
+        base = sample_ou_frames(OUKernel(rate=0.65, noise=0.0), tt, 1, seed=g)
+        copies = base + 0.02 * g.standard_normal((tt.size, 8))
+        others = sample_ou_frames(OUKernel(rate=0.65, noise=0.1), tt, 8, seed=g)
+        return np.hstack([copies, others])
+
+    cal = calibrate(make(t, rng), t)
+    yy = make(np.arange(101) / RATE_HZ, rng)
+    greedy = estimate_elapsed_time(yy, cal, sensors=4)
+    fisher = estimate_elapsed_time(yy, cal, sensors=4, dependence="independent")
+    assert np.sum(fisher.sensors < 8) >= 3
+    assert np.sum(greedy.sensors < 8) <= 1
+    errs = {"greedy": [], "fisher": []}
+    for s in range(40):
+        g = np.random.default_rng(100 + s)
+        y = make(np.arange(101) / RATE_HZ, g)
+        errs["greedy"].append(estimate_elapsed_time(y, cal, sensors=4).map - 5.0)
+        errs["fisher"].append(
+            estimate_elapsed_time(y, cal, sensors=4, dependence="independent").map - 5.0
+        )
+    rmse = {k: float(np.sqrt(np.mean(np.square(v)))) for k, v in errs.items()}
+    assert rmse["greedy"] < rmse["fisher"], rmse
+
+
+def test_score_windows_survive_json(dependent_cal: Calibration) -> None:
+    back = Calibration.from_json(dependent_cal.to_json())
+    assert back.score_windows is not None and dependent_cal.score_windows is not None
+    np.testing.assert_allclose(back.score_windows.window_s, dependent_cal.score_windows.window_s)
+    s = np.arange(back.n_sensors)
+    assert back.score_windows.inflation(s, 5.0) == pytest.approx(
+        dependent_cal.score_windows.inflation(s, 5.0), rel=1e-4
+    )
+
+
+def test_short_log_measures_nothing() -> None:
+    t = np.arange(200) / RATE_HZ
+    y = sample_ou_frames(OUKernel(rate=0.65, noise=0.2), t, 4, seed=1)
+    assert calibrate(y, t).score_windows is None
+    assert (
+        calibrate(
+            np.arange(6001)[:, None] * 0.0
+            + sample_ou_frames(
+                OUKernel(rate=0.65, noise=0.2), np.arange(6001) / RATE_HZ, 1, seed=2
+            ),
+            np.arange(6001) / RATE_HZ,
+        ).score_windows
+        is None
+    )  # one sensor: nothing to correlate
