@@ -151,7 +151,7 @@ def measure_score_windows(
     Returns None when the log is too short for ``MIN_WINDOWS`` windows of the
     shortest length, or when fewer than two sensors are given.
     """
-    n, m = frames.shape
+    m = frames.shape[1]
     if sensors.size < 2:
         return None
     duration = float(timestamps[-1] - timestamps[0])
