@@ -1,0 +1,123 @@
+"""Training output: episode and TD-error tables, final weights; Parquet writing."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+from numpy.typing import NDArray
+
+from chronoception.tasks.interval_timing import PHASE_NAMES, Action
+
+__all__ = [
+    "CHOICE_NAMES",
+    "EPISODE_COLUMNS",
+    "TD_COLUMNS",
+    "TrainingResult",
+    "choice_names",
+    "phase_names",
+    "write_parquet",
+]
+
+#: Episode table columns, in order.
+EPISODE_COLUMNS: tuple[str, ...] = (
+    "agent",
+    "episode",
+    "interval_s",
+    "perceived_interval_s",
+    "choice",
+    "points",
+    "epsilon",
+    "n_steps",
+)
+#: TD-error table columns, in order.
+TD_COLUMNS: tuple[str, ...] = ("agent", "episode", "step", "td_error", "state")
+
+CHOICE_NAMES: dict[int, str] = {-1: "", int(Action.SHORT): "short", int(Action.LONG): "long"}
+
+
+def choice_names(codes: NDArray[np.int64]) -> NDArray[np.str_]:
+    """Choice codes (-1, Action.SHORT, Action.LONG) as "", "short", "long"."""
+    lookup = np.array(["", "", "short", "long"])
+    return lookup[np.where(codes < 0, 0, codes)]
+
+
+def phase_names(codes: NDArray[np.int64]) -> NDArray[np.str_]:
+    """Phase codes as "init", "tone1", "interval", "tone2"."""
+    return np.array(PHASE_NAMES)[codes]
+
+
+@dataclass
+class TrainingResult:
+    """What :func:`~chronoception.learning.train` returns.
+
+    Attributes
+    ----------
+    episodes : dict of numpy arrays
+        One row per episode of every agent, agent-major then in episode order, with the
+        columns of ``EPISODE_COLUMNS``: ``agent``, ``episode`` (0-based), ``interval_s``
+        (true), ``perceived_interval_s`` (NaN if the second tone was never reached),
+        ``choice`` ("short"/"long" pressed in the response window, else ""), ``points``
+        (0-4, paper tab:points), ``epsilon`` (at the episode's first step), ``n_steps``.
+    td_errors : dict of numpy arrays
+        One row per time step (empty if not recorded): ``agent``, ``episode``, ``step``
+        (0-based within the episode), ``td_error`` (delta_t, paper eq. (6)), ``state``
+        (task phase of s_t: "init", "tone1", "interval", "tone2"; the reward-time step is
+        the one in "tone2" that ends the episode).
+    weights : numpy.ndarray
+        Final weights [K, A, D] (A = 4 actions, D features).
+    """
+
+    episodes: dict[str, NDArray[np.generic]]
+    td_errors: dict[str, NDArray[np.generic]]
+    weights: NDArray[np.float64]
+
+    @property
+    def n_agents(self) -> int:
+        """K."""
+        return int(self.weights.shape[0])
+
+    def episodes_table(self) -> pa.Table:
+        """The episodes as a pyarrow Table."""
+        return pa.table({name: self.episodes[name] for name in EPISODE_COLUMNS})
+
+    def td_errors_table(self) -> pa.Table:
+        """The TD errors as a pyarrow Table (``state`` dictionary-encoded)."""
+        columns: dict[str, pa.Array] = {
+            name: pa.array(self.td_errors[name]) for name in TD_COLUMNS if name != "state"
+        }
+        columns["state"] = pa.array(self.td_errors["state"]).dictionary_encode()
+        return pa.table({name: columns[name] for name in TD_COLUMNS})
+
+
+def _write_atomic(table: pa.Table, path: Path) -> None:
+    # Write beside the target and rename, so a crash never leaves a partial file.
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        pq.write_table(table, tmp_name)
+        os.replace(tmp_name, path)
+    except BaseException:
+        Path(tmp_name).unlink(missing_ok=True)
+        raise
+
+
+def write_parquet(result: TrainingResult, out_dir: str | os.PathLike[str]) -> dict[str, Path]:
+    """Write ``episodes.parquet`` and ``td_errors.parquet`` into ``out_dir`` atomically.
+
+    Returns the paths written, keyed by table name.
+    """
+    directory = Path(out_dir)
+    directory.mkdir(parents=True, exist_ok=True)
+    paths = {
+        "episodes": directory / "episodes.parquet",
+        "td_errors": directory / "td_errors.parquet",
+    }
+    _write_atomic(result.episodes_table(), paths["episodes"])
+    _write_atomic(result.td_errors_table(), paths["td_errors"])
+    return paths

@@ -1,0 +1,197 @@
+"""How the agent perceives the interval between the two tones: pluggable timers.
+
+A *timing* config (:class:`IdealTiming`, :class:`CountingTiming`, :class:`GPTiming`)
+says which timer an agent uses; :meth:`build` makes one agent's :class:`Timer` from its
+world and random streams. At the second tone the trainer calls
+``timer.perceive(interval_s, frames)``; ``frames`` are the frames the world recorded from
+the first tone to the second (including the last frame at the first tone), one array per
+agent, or ``None`` for timers that need no world.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import ClassVar, Literal, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from chronoception.perception import (
+    Calibration,
+    CountingClock,
+    calibrate,
+    estimate_elapsed_time,
+    nearest_frames,
+)
+from chronoception.worlds import World
+
+__all__ = [
+    "CountingTimer",
+    "CountingTiming",
+    "GPTimer",
+    "GPTiming",
+    "IdealTimer",
+    "IdealTiming",
+    "Timer",
+    "TimingConfig",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+class Timer(Protocol):
+    """One agent's (or a shared, frame-free) timer."""
+
+    def perceive(self, interval_s: FloatArray, frames: Sequence[FloatArray] | None) -> FloatArray:
+        """Perceived intervals (s) for true ``interval_s`` [n] and the frames of each."""
+        ...
+
+
+class TimingConfig(Protocol):
+    """A recipe for timers; ``needs_frames`` says whether agents must run a world."""
+
+    name: ClassVar[str]
+
+    @property
+    def needs_frames(self) -> bool:
+        """True if the timer reads sensor frames (every agent then runs its own world)."""
+        ...
+
+    def build(self, world: World | None, rng: np.random.Generator) -> Timer:
+        """The timer of one agent (``world`` already reset with the agent's stream)."""
+        ...
+
+
+class IdealTimer:
+    """Perceives the true interval (the vectorised form of perception's :class:`IdealClock`)."""
+
+    def perceive(self, interval_s: FloatArray, frames: Sequence[FloatArray] | None) -> FloatArray:
+        """The true intervals, unchanged."""
+        return np.array(interval_s, dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class IdealTiming:
+    """An ideal clock: tau_hat = tau. The upper bound on what timing can give."""
+
+    name: ClassVar[str] = "ideal"
+
+    @property
+    def needs_frames(self) -> bool:
+        """No world needed."""
+        return False
+
+    def build(self, world: World | None, rng: np.random.Generator) -> Timer:
+        """A shared :class:`IdealTimer`."""
+        return IdealTimer()
+
+
+class CountingTimer:
+    """Counts the world's frames between the tones (perception's :class:`CountingClock`)."""
+
+    def __init__(self, clock: CountingClock, rng: np.random.Generator) -> None:
+        self.clock = clock
+        self.rng = rng
+
+    def perceive(self, interval_s: FloatArray, frames: Sequence[FloatArray] | None) -> FloatArray:
+        """(frames - 1) / rate_hz, with pacemaker noise if ``tick_cv > 0``."""
+        if frames is None:
+            raise ValueError("the counting clock counts frames: give the frames of each interval")
+        return np.array([self.clock.count(len(f), self.rng) for f in frames], dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class CountingTiming:
+    """A frame-counting clock: the baseline that reads time off the sensor's frame rate."""
+
+    tick_cv: float = 0.0
+    """Coefficient of variation of each tick (0: exact counter; > 0: pacemaker noise)."""
+
+    name: ClassVar[str] = "counting"
+
+    @property
+    def needs_frames(self) -> bool:
+        """Counts frames of the agent's world."""
+        return True
+
+    def build(self, world: World | None, rng: np.random.Generator) -> Timer:
+        """A :class:`CountingTimer` at the world's scan rate."""
+        if world is None:
+            raise ValueError("the counting clock needs a world to count frames of")
+        return CountingTimer(CountingClock(rate_hz=world.rate_hz, tick_cv=self.tick_cv), rng)
+
+
+class GPTimer:
+    """Elapsed time inferred from how much the frames changed (paper "From Sensing to Time").
+
+    The N real frames nearest an even grid over the interval (never interpolated) go to
+    :func:`~chronoception.perception.estimate_elapsed_time`; the MAP (= MLE under the
+    paper's uniform prior) is the perceived interval.
+    """
+
+    def __init__(self, calibration: Calibration, n_frames: int) -> None:
+        self.calibration = calibration
+        self.n_frames = n_frames
+
+    def perceive(self, interval_s: FloatArray, frames: Sequence[FloatArray] | None) -> FloatArray:
+        """MAP estimates, one per interval; the true ``interval_s`` is not used."""
+        if frames is None:
+            raise ValueError("GP perception needs the frames recorded between the tones")
+        out = np.empty(len(frames))
+        for i, recorded in enumerate(frames):
+            chosen = recorded[nearest_frames(len(recorded), self.n_frames)]
+            out[i] = estimate_elapsed_time(chosen, self.calibration).map
+        return out
+
+
+@dataclass(frozen=True)
+class GPTiming:
+    """GP perception of elapsed time (paper eqs. (2)-(4))."""
+
+    n_frames: int = 60
+    """N: frames per estimate (the paper's code: 60)."""
+    calibration: Literal["fit", "known"] = "fit"
+    """``"fit"``: calibrate (REML, paper eq. (3)) on ``calibration_s`` seconds of the
+    agent's own world, with timestamps, before training; ``"known"``: use the world's
+    true kernel (synthetic worlds only)."""
+    calibration_s: float = 30.0
+    """Length of the calibration recording in seconds (``calibration="fit"``)."""
+    calibration_rate_hz: float = 20.0
+    """Frames per second kept from the calibration recording (every k-th real frame)."""
+
+    name: ClassVar[str] = "gp"
+
+    def __post_init__(self) -> None:
+        if self.n_frames < 3:
+            raise ValueError(
+                f"n_frames must be >= 3 (estimation needs 3 frames), got {self.n_frames}"
+            )
+        if self.calibration not in ("fit", "known"):
+            raise ValueError(f"calibration must be 'fit' or 'known', got {self.calibration!r}")
+        if not self.calibration_s > 0.0 or not self.calibration_rate_hz > 0.0:
+            raise ValueError("calibration_s and calibration_rate_hz must be > 0")
+
+    @property
+    def needs_frames(self) -> bool:
+        """Reads the agent's world."""
+        return True
+
+    def build(self, world: World | None, rng: np.random.Generator) -> Timer:
+        """Calibrate on the agent's world (or take its true kernel) and make a :class:`GPTimer`."""
+        if world is None:
+            raise ValueError("GP perception needs a world")
+        if self.calibration == "known":
+            kernel = getattr(world, "kernel", None)
+            if kernel is None:
+                raise ValueError(
+                    "calibration='known' needs a synthetic world with a known kernel; "
+                    "use calibration='fit'"
+                )
+            mean = getattr(world, "mean", 0.0)
+            cal = Calibration.from_kernel(kernel, mean=mean, n_sensors=world.n_sensors)
+        else:
+            timestamps, frames = world.advance(self.calibration_s)
+            keep = max(1, round(world.rate_hz / self.calibration_rate_hz))
+            cal = calibrate(frames[::keep], timestamps[::keep], shared=True)
+        return GPTimer(cal, self.n_frames)
