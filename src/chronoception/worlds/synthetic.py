@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -24,6 +25,37 @@ def _rng(seed: int | np.random.Generator | None) -> np.random.Generator:
     if isinstance(seed, np.random.Generator):
         return seed
     return np.random.default_rng(seed)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _ou_paths(
+    state: FloatArray,
+    dts: FloatArray,
+    rates: FloatArray,
+    scales: FloatArray,
+    shocks: FloatArray,
+    out: FloatArray,
+) -> None:
+    """Advance J x M OU states through gaps ``dts`` [K]; row k of ``out`` [<=K, M] gets the
+    sum over terms after gap k.  Exact AR(1) steps: x <- phi x + a sqrt(1 - phi^2) z."""
+    nj, m = state.shape
+    n_out = out.shape[0]
+    for k in range(dts.shape[0]):
+        d = dts[k]
+        if d > 0.0:
+            for j in range(nj):
+                for i in range(m):
+                    lam_d = rates[j, i] * d
+                    state[j, i] = (
+                        math.exp(-lam_d) * state[j, i]
+                        + scales[j, i] * math.sqrt(-math.expm1(-2.0 * lam_d)) * shocks[k, j, i]
+                    )
+        if k < n_out:
+            for i in range(m):
+                acc = 0.0
+                for j in range(nj):
+                    acc += state[j, i]
+                out[k, i] = acc
 
 
 def sample_ou_frames(
@@ -49,13 +81,8 @@ def sample_ou_frames(
     n = t.size
     out = np.empty((n, n_sensors))
     state = scales * rng.standard_normal(scales.shape)  # [J, M] stationary start
-    dts = np.diff(t)
-    out[0] = state.sum(axis=0)
-    for k in range(1, n):
-        phi = np.exp(-rates * dts[k - 1])
-        innov_sd = scales * np.sqrt(-np.expm1(-2.0 * rates * dts[k - 1]))
-        state = phi * state + innov_sd * rng.standard_normal(scales.shape)
-        out[k] = state.sum(axis=0)
+    dts = np.concatenate([[0.0], np.diff(t)])
+    _ou_paths(state, dts, rates, scales, rng.standard_normal((n, *scales.shape)), out)
     out += noise * rng.standard_normal((n, n_sensors))
     out += mu
     return out
@@ -120,23 +147,12 @@ class SyntheticOUWorld:
         last = math.floor(end * self._rate_hz + 1e-9)
         idx = np.arange(self._next_index, last + 1)
         times = idx / self._rate_hz
+        # gaps: to each scan in turn, then on to the end of the requested span
+        dts = np.diff(np.concatenate([[self._state_time], times, [end]]))
         frames = np.empty((idx.size, self._n_sensors))
-        for row, tk in enumerate(times):
-            self._evolve_to(float(tk))
-            frames[row] = (
-                self.mean
-                + self._state.sum(axis=0)
-                + self._noise * self._rng.standard_normal(self._n_sensors)
-            )
-        self._evolve_to(end)
+        shocks = self._rng.standard_normal((dts.size, *self._scales.shape))
+        _ou_paths(self._state, dts, self._rates, self._scales, shocks, frames)
+        frames += self.mean + self._noise * self._rng.standard_normal((idx.size, self._n_sensors))
+        self._state_time = end
         self._next_index = last + 1
         return times, frames
-
-    def _evolve_to(self, time_s: float) -> None:
-        dt = time_s - self._state_time
-        if dt <= 0:
-            return
-        phi = np.exp(-self._rates * dt)
-        innov_sd = self._scales * np.sqrt(-np.expm1(-2.0 * self._rates * dt))
-        self._state = phi * self._state + innov_sd * self._rng.standard_normal(self._scales.shape)
-        self._state_time = time_s
