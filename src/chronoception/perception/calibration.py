@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize
+from scipy.stats import chi2
 from threadpoolctl import threadpool_limits
 
 from . import kalman
@@ -43,6 +44,11 @@ MIN_OBSERVED = 8
 #: |z| of the GLS mean shift between the two halves of the record above which a
 #: sensor is flagged as non-stationary
 NONSTATIONARY_Z = 5.0
+#: the same under a kernel refitted to the two halves (heavier tails: half the data per mean)
+NONSTATIONARY_Z_SPLIT = 5.5
+#: shared mode: a sensor whose own kernel beats the shared one by a likelihood ratio
+#: beyond the chi-square quantile at this level is excluded (hundreds of sensors: small)
+SHARED_LR_ALPHA = 1e-4
 #: a sensor whose correlation time 1/lambda exceeds this fraction of the record is
 #: flagged as non-stationary on this time scale (its mean and lambda are not identified)
 MAX_CORRELATION_FRACTION = 0.5
@@ -148,6 +154,7 @@ class Calibration:
             "excluded": {str(k): v for k, v in sorted(self.excluded.items())},
             "stderr": {k: enc(v) for k, v in self.stderr.items()},
             "stderr_shape": {k: list(np.shape(v)) for k, v in self.stderr.items()},
+            "interval95": {k: [enc(lo), enc(hi)] for k, (lo, hi) in self.interval95.items()},
             "log_likelihood": None
             if not math.isfinite(self.log_likelihood)
             else self.log_likelihood,
@@ -184,7 +191,20 @@ class Calibration:
                 excluded={int(k): str(v) for k, v in data.get("excluded", {}).items()},
                 stderr=stderr,
                 shared=bool(data.get("shared", False)),
-                log_likelihood=float(data.get("log_likelihood") or float("nan")),
+                log_likelihood=(
+                    float("nan")
+                    if data.get("log_likelihood") is None
+                    else float(data["log_likelihood"])
+                ),
+                interval95={
+                    k: tuple(  # type: ignore[misc]
+                        np.array([np.nan if v is None else v for v in np.ravel(part)]).reshape(
+                            data.get("stderr_shape", {}).get(k, [-1])
+                        )
+                        for part in pair
+                    )
+                    for k, pair in data.get("interval95", {}).items()
+                },
                 n_frames=int(data.get("n_frames", 0)),
                 duration_s=float(data.get("duration_s", 0.0)),
                 acf_check=dict(data.get("acf_check") or {}),
@@ -361,6 +381,29 @@ class Calibrator:
                 best_theta = np.asarray(res.x, dtype=np.float64)
         return best_theta, -best_val
 
+    @staticmethod
+    def _optimise_segments(
+        segments: list[tuple[FloatArray, FloatArray]],
+        start: FloatArray,
+        bounds: list[tuple[float, float]],
+    ) -> FloatArray:
+        """One kernel for several independent segments, each with its own (REML) mean."""
+        npar = start.shape[0]
+        values, grads, means = np.empty(1), np.empty((1, npar)), np.empty(1)
+
+        def objective(theta: FloatArray) -> tuple[float, FloatArray]:
+            total, grad = 0.0, np.zeros(npar)
+            for z, d in segments:
+                kalman.reml_batch(z[None, :], d, theta[None, :].copy(), values, grads, means)
+                total += float(values[0])
+                grad += grads[0]
+            if not math.isfinite(total):
+                return 1e300, np.zeros(npar)
+            return -total, -grad
+
+        res = minimize(objective, start, jac=True, method="L-BFGS-B", bounds=bounds)
+        return np.asarray(res.x, dtype=np.float64)
+
     def _log_param_cov(
         self, yT: FloatArray, dts: FloatArray, theta: FloatArray, bounds: list[tuple[float, float]]
     ) -> FloatArray:
@@ -458,68 +501,173 @@ class Calibrator:
         log_params = np.full((m, npar), np.nan)
         cov = np.full((m, npar, npar), np.nan)
         means = np.zeros(m)
-        loglik = 0.0
         if self.shared:
             # one scale for all sensors keeps a common amplitude meaningful
             common = float(np.sqrt(np.mean(spread[usable] ** 2)))
             spread[usable] = common
         z_all = (y - center) / spread
 
-        def fit_rows(rows: IntArray) -> tuple[FloatArray, float, FloatArray]:
-            zT = np.ascontiguousarray(z_all[:, rows].T)
-            rate0 = float(np.median([_lag1_rate(z_all[:, i], med_dt) for i in rows]))
-            rate0 = min(max(rate0, math.exp(bounds[0][0]) * 2), math.exp(bounds[0][1]) / 2)
-            theta, ll = self._optimise(zT, dts, self._starts(rate0), bounds)
-            return theta, ll, self._log_param_cov(zT, dts, theta, bounds)
+        def fit_rows(
+            rows: IntArray, lo: int = 0, hi: int = n, start: FloatArray | None = None
+        ) -> tuple[FloatArray, float, FloatArray]:
+            """REML fit of one log-parameter vector shared by ``rows``, on frames lo:hi."""
+            zT = np.ascontiguousarray(z_all[lo:hi, rows].T)
+            d = dts[lo : hi - 1]
+            if start is None:
+                rate0 = float(np.median([_lag1_rate(z_all[lo:hi, i], med_dt) for i in rows]))
+                rate0 = min(max(rate0, math.exp(bounds[0][0]) * 2), math.exp(bounds[0][1]) / 2)
+                starts = self._starts(rate0)
+            else:
+                starts = [start]
+            theta, ll = self._optimise(zT, d, starts, bounds)
+            c = self._log_param_cov(zT, d, theta, bounds) if start is None else np.empty(0)
+            return theta, ll, c
 
-        if self.shared:
-            theta, ll, c = fit_rows(usable)
-            log_params[usable] = theta
-            cov[usable] = c
-            loglik = ll
-        else:
-            for i in usable:
-                theta, ll, c = fit_rows(np.array([i], dtype=np.intp))
-                log_params[i] = theta
-                cov[i] = c
-                loglik += ll
+        def unpack(th: FloatArray) -> tuple[FloatArray, FloatArray, float]:
+            return np.exp(th[0:-1:2]), np.exp(th[1:-1:2]), math.exp(th[-1])
 
-        # GLS means and the stationarity checks, in standardised units
         half = n // 2
-        mean_var = np.zeros(m)
-        for i in usable:
-            th = log_params[i]
-            rates = np.exp(th[0:-1:2])
-            scales = np.exp(th[1:-1:2])
-            noise = math.exp(th[-1])
-            z = np.ascontiguousarray(z_all[:, i])
-            mu, var_mu = kalman.gls_mean(z, dts, rates, scales, noise)
-            means[i] = center[i] + spread[i] * mu
-            mean_var[i] = var_mu * spread[i] ** 2
-            slowest = float(np.min(rates))
-            reason = None
-            if 1.0 / slowest > MAX_CORRELATION_FRACTION * duration:
-                reason = (
-                    f"non-stationary on this record: correlation time 1/lambda = {1.0 / slowest:.3g} s "
-                    f"exceeds {MAX_CORRELATION_FRACTION:g} x the record length ({duration:.3g} s)"
+        segments = [(0, half), (half, n)]
+
+        def zshift(i: int, th: FloatArray) -> float:
+            """|difference of the GLS means of the two halves| / its sd, under kernel th."""
+            (mu1, v1), (mu2, v2) = (
+                kalman.gls_mean(
+                    np.ascontiguousarray(z_all[lo:hi, i]), dts[lo : hi - 1], *unpack(th)
                 )
-            elif half >= MIN_OBSERVED and n - half >= MIN_OBSERVED:
-                first, second = z[:half], z[half:]
-                if (~np.isnan(first)).sum() >= 2 and (~np.isnan(second)).sum() >= 2:
-                    mu1, v1 = kalman.gls_mean(
-                        np.ascontiguousarray(first), dts[: half - 1], rates, scales, noise
-                    )
-                    mu2, v2 = kalman.gls_mean(
-                        np.ascontiguousarray(second), dts[half:], rates, scales, noise
-                    )
-                    zshift = abs(mu1 - mu2) / math.sqrt(v1 + v2)
-                    if zshift > NONSTATIONARY_Z:
-                        reason = (
-                            f"non-stationary: the mean shifts between the two halves of the record "
-                            f"(z = {zshift:.1f} > {NONSTATIONARY_Z:g})"
-                        )
+                for lo, hi in segments
+            )
+            return abs(mu1 - mu2) / math.sqrt(v1 + v2)
+
+        def mean_shift(i: int, th: FloatArray) -> str | None:
+            """A step or drift in the mean of sensor i, or None.
+
+            Two z statistics for the difference of the GLS means of the two halves:
+            under ``th`` (fitted to the whole record: sensitive to drifts), and under
+            a kernel refitted to the two halves with a mean each (the alternative's
+            kernel: a step makes the whole-record kernel slow, which inflates the
+            variance of the half means and hides the step).  The second kernel comes
+            from half the data per mean, so its z has heavier tails: a higher threshold.
+            """
+            if any(
+                np.count_nonzero(~np.isnan(z_all[lo:hi, i])) < MIN_OBSERVED for lo, hi in segments
+            ):
+                return None
+            z_whole = zshift(i, th)
+            if z_whole <= NONSTATIONARY_Z:
+                segs = [
+                    (np.ascontiguousarray(z_all[lo:hi, i]), np.ascontiguousarray(dts[lo : hi - 1]))
+                    for lo, hi in segments
+                ]
+                z_split = zshift(i, self._optimise_segments(segs, th, bounds))
+                if z_split <= NONSTATIONARY_Z_SPLIT:
+                    return None
+                return (
+                    f"non-stationary: the mean shifts between the two halves of the record "
+                    f"(z = {z_split:.1f} > {NONSTATIONARY_Z_SPLIT:g} under a kernel for the halves)"
+                )
+            return (
+                f"non-stationary: the mean shifts between the two halves of the record "
+                f"(z = {z_whole:.1f} > {NONSTATIONARY_Z:g})"
+            )
+
+        def identifiable(i: int, theta: FloatArray, c: FloatArray, ll: float) -> str | None:
+            """None if sensor i's slowest correlation time is shorter than half the record.
+
+            First the Wald upper bound of lambda; where it fails (or lambda sits at its
+            lower bound), the profile likelihood decides: the sensor is kept if forcing
+            1/lambda = half the record costs less than 1.92 (the 95 % chi-square/2).
+            """
+            slow = 2 * int(np.argmin(theta[0:-1:2]))
+            threshold = 1.0 / (MAX_CORRELATION_FRACTION * duration)
+            var = c[slow, slow]
+            se = float(np.sqrt(var)) if np.isfinite(var) else 0.0
+            if math.exp(float(theta[slow]) + 1.96 * se) > threshold:
+                return None
+            fixed = list(bounds)
+            fixed[slow] = (math.log(threshold), math.log(threshold))
+            start = theta.copy()
+            start[slow] = math.log(threshold)
+            zT = np.ascontiguousarray(z_all[:, [i]].T)
+            _, ll_fixed = self._optimise(zT, dts, [start], fixed)
+            if ll - ll_fixed < 1.92:
+                return None
+            return (
+                f"non-stationary or too slow for this record: correlation time 1/lambda = "
+                f"{math.exp(-float(theta[slow])):.3g} s, longer than "
+                f"{MAX_CORRELATION_FRACTION:g} x the record ({duration:.3g} s) at 95 %; record longer"
+            )
+
+        def flag(i: int, reason: str | None) -> None:
             if reason is not None and self.exclude_nonstationary:
                 excluded[int(i)] = reason
+
+        # 1. every sensor on its own fit
+        own_params = np.full((m, npar), np.nan)
+        own_ll = np.zeros(m)
+        for i in usable:
+            theta, ll, c = fit_rows(np.array([i], dtype=np.intp))
+            own_params[i], own_ll[i] = theta, ll
+            if not self.shared:
+                log_params[i], cov[i] = theta, c
+                flag(i, mean_shift(int(i), theta) or identifiable(int(i), theta, c, ll))
+
+        # 2. shared mode: a sensor is tested against the kernel it will be used with.
+        #    Screen with a robust kernel first (the median of the sensors' own fits: a few
+        #    bad sensors cannot drag it), then fit the kept sensors, re-test, repeat.
+        if self.shared:
+            lr_limit = float(chi2.isf(SHARED_LR_ALPHA, npar))
+
+            def unlike_shared(i: int, th: FloatArray) -> str | None:
+                z = zshift(i, th)
+                if z > NONSTATIONARY_Z:
+                    return (
+                        f"non-stationary: the mean shifts between the two halves of the record "
+                        f"(z = {z:.1f} > {NONSTATIONARY_Z:g} under the shared kernel)"
+                    )
+                vals, grads, mus = np.empty(1), np.empty((1, npar)), np.empty(1)
+                kalman.reml_batch(
+                    np.ascontiguousarray(z_all[:, [i]].T), dts, th[None, :].copy(), vals, grads, mus
+                )
+                lr = 2.0 * (own_ll[i] - float(vals[0]))
+                if lr > lr_limit:
+                    return (
+                        f"non-stationary or unlike the other sensors: its own kernel fits far "
+                        f"better than the shared one (likelihood ratio {lr:.1f} > {lr_limit:.1f})"
+                    )
+                return None
+
+            theta = np.median(own_params[usable], axis=0)
+            for round_ in range(4):
+                before = len(excluded)
+                for i in usable:
+                    if i not in excluded:
+                        flag(i, unlike_shared(int(i), theta))
+                kept = np.array([i for i in usable if i not in excluded], dtype=np.intp)
+                if kept.size == 0:
+                    break
+                theta, loglik, c = fit_rows(kept)
+                if len(excluded) == before and round_ > 0:
+                    break
+            log_params[usable] = theta
+            cov[usable] = c
+        kept = np.array([i for i in usable if i not in excluded], dtype=np.intp)
+        if kept.size == 0:
+            reasons = sorted(set(excluded.values()))
+            raise ValueError(f"no sensor can be calibrated: {'; '.join(reasons)}")
+        if not self.shared:
+            loglik = float(own_ll[kept].sum())
+
+        # GLS means (and their variances) under the kernel each sensor will be used with
+        mean_var = np.zeros(m)
+        for i in usable:
+            rates, scales, noise = unpack(log_params[i])
+            mu, var_mu = kalman.gls_mean(
+                np.ascontiguousarray(z_all[:, i]), dts, rates, scales, noise
+            )
+            means[i] = center[i] + spread[i] * mu
+            mean_var[i] = var_mu * spread[i] ** 2
+        usable = kept
 
         included = np.array([i for i in range(m) if i not in excluded], dtype=np.intp)
         if included.size == 0:
@@ -596,6 +744,12 @@ class Calibrator:
         )
         self.n_parameters_ = int(usable.size * npar) if not self.shared else npar
         self.n_observations_ = int(n_obs.sum())
+        #: per-sensor REML at each sensor's own fit (data units; NaN where not fitted)
+        obs_all = (~np.isnan(y)).sum(axis=0)
+        self.sensor_log_likelihood_ = np.where(
+            np.isnan(own_params[:, 0]), np.nan, own_ll - (obs_all - 1) * np.log(spread)
+        )
+        self.sensor_observations_ = obs_all
         return self
 
 

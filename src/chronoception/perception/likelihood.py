@@ -112,18 +112,21 @@ def noise_free_loglik(
 
     With no noise the frames are an AR(1) chain: y_0 ~ N(0, a^2) and
     y_{k+1} | y_k ~ N(phi y_k, a^2 (1 - phi^2)), so the data enter only through
-    sum y_k^2, sum y_k y_{k+1} and the two end points (DESIGN, "Noise-free case").
+    sum (y_{k+1} - y_k)^2, sum (y_{k+1} - y_k) y_k, sum y_k^2 and y_0 (DESIGN, "Noise-free case").
     """
     n = y.shape[0]
-    sq = np.einsum("ki,ki->i", y, y)
-    cross = np.einsum("ki,ki->i", y[:-1], y[1:])
+    head = y[:-1]
+    diff = y[1:] - head
     first2 = y[0] ** 2
-    s_next = sq - first2  # sum_{k>=1} y_k^2
-    s_prev = sq - y[-1] ** 2  # sum_{k<=N-2} y_k^2
+    # y_{k+1} - phi y_k = d_k + c y_k with d_k = y_{k+1} - y_k and c = 1 - phi: summed in
+    # this form the residual keeps full precision as phi -> 1 (lambda Delta -> 0)
+    sum_dd = np.einsum("ki,ki->i", diff, diff)
+    sum_dy = np.einsum("ki,ki->i", diff, head)
+    sum_yy = np.einsum("ki,ki->i", head, head)
     lam_d = spacings[:, None] * rate[None, :]
-    phi = np.exp(-lam_d)
+    c = -np.expm1(-lam_d)
     one_m_phi2 = -np.expm1(-2.0 * lam_d)
-    resid = s_next - 2.0 * phi * cross + phi * phi * s_prev  # sum (y_{k+1} - phi y_k)^2
+    resid = sum_dd + 2.0 * c * sum_dy + c * c * sum_yy  # sum (y_{k+1} - phi y_k)^2
     ll: FloatArray = -0.5 * (
         n * kalman.LOG_2PI
         + n * np.log(scale2)
