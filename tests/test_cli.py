@@ -229,3 +229,64 @@ def test_installed_entry_point_has_no_traceback(tmp_path: Path) -> None:
     )
     assert res.returncode == 2
     assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_robot_world_to_ros_bag_and_back(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """simulate --world robot --out run.mcap writes a ROS 2 bag; calibrate/estimate read it."""
+    from chronoception.io import read_log
+
+    code, out, err = run(
+        [
+            "simulate",
+            "--world",
+            "robot",
+            "--duration",
+            "30",
+            "--sensors",
+            "24",
+            "--seed",
+            "1",
+            "--out",
+            str(tmp_path / "run.mcap"),
+        ],
+        capsys,
+    )
+    assert code == 0, err
+    bag = tmp_path / "run"
+    assert (bag / "metadata.yaml").exists() and (bag / "run.mcap").exists()
+    log = read_log(bag)
+    assert log.frames.shape == (601, 24) and log.timestamps is not None
+    code, out, err = run(
+        [
+            "calibrate",
+            str(bag),
+            "--out",
+            str(tmp_path / "c.json"),
+            "--kernel",
+            "ou",
+            "--topic",
+            "/scan",
+        ],
+        capsys,
+    )
+    assert code == 0, err
+    code, out, err = run(
+        [
+            "estimate",
+            str(bag / "run.mcap"),
+            "--calibration",
+            str(tmp_path / "c.json"),
+            "--frames",
+            "60",
+            "--json",
+        ],
+        capsys,
+    )
+    assert code == 0, err
+    assert json.loads(out)["map"] > 0
+    code, _, err = run(
+        ["calibrate", str(bag), "--out", str(tmp_path / "d.json"), "--topic", "/other"], capsys
+    )
+    assert code == 2 and "/other" in err and not (tmp_path / "d.json").exists()

@@ -32,7 +32,7 @@ from chronoception.io import (
 from chronoception.io import logs as logs_module
 
 FORMATS = [".csv", ".npz", ".parquet"]
-EXPECTED = "(expected .csv, .npz or .parquet)"
+EXPECTED = "(expected .csv, .npz, .parquet, .mcap or .db3)"
 
 
 # --------------------------------------------------------------------------------------
@@ -575,7 +575,7 @@ def test_unreadable_file(tmp_path: Path, ext: str, monkeypatch: pytest.MonkeyPat
     read_error(path, "cannot read the file (Permission denied)")
 
 
-@pytest.mark.parametrize("name", ["log.mcap", "log.db3", "log.txt", "log.MCAP", "log.csv.gz"])
+@pytest.mark.parametrize("name", ["log.txt", "log.TXT", "log.csv.gz", "log.bag"])
 def test_unsupported_extension(tmp_path: Path, name: str) -> None:
     path = write_bytes(tmp_path, name, b"t,a\n0,1\n")
     ext = Path(name).suffix.lower()
@@ -623,19 +623,21 @@ def test_register_format_hook(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -
     def read_fake(path: Path) -> SensorLog:
         return SensorLog(np.array([[float(len(path.read_bytes()))]]), None, ("n",), str(path))
 
-    register_format(".MCAP", read_fake)
-    assert supported_formats() == (".csv", ".npz", ".parquet", ".mcap")
+    register_format(".XYZ", read_fake)
+    assert supported_formats() == (".csv", ".npz", ".parquet", ".mcap", ".db3", ".xyz")
     assert supported_formats(writable=True) == (".csv", ".npz", ".parquet")
-    path = write_bytes(tmp_path, "bag.mcap", b"12345")
+    path = write_bytes(tmp_path, "log.xyz", b"12345")
     assert read_log(path).frames.tolist() == [[5.0]]
-    read_error(tmp_path / "x.db3", "(expected .csv, .npz, .parquet or .mcap)")
+    read_error(tmp_path / "x.abc", "(expected .csv, .npz, .parquet, .mcap, .db3 or .xyz)")
+    with pytest.raises(ValueError, match="already registered"):
+        register_format(".xyz", read_fake)
     with pytest.raises(ValueError, match="already registered"):
         register_format(".mcap", read_fake)
-    register_format(".mcap", read_fake, replace=True)
-    with pytest.raises(ValueError, match=r"unsupported log format '\.mcap'"):
-        write_log(tmp_path / "out.mcap", np.ones((1, 1)))
+    register_format(".xyz", read_fake, replace=True)
+    with pytest.raises(ValueError, match=r"unsupported log format '\.xyz'"):
+        write_log(tmp_path / "out.xyz", np.ones((1, 1)))
     with pytest.raises(ValueError, match="must look like"):
-        register_format("mcap", read_fake)
+        register_format("xyz", read_fake)
 
 
 # --------------------------------------------------------------------------------------
@@ -674,6 +676,23 @@ def test_write_rejects_bad_input_before_writing(
     assert str(info.value).startswith(f"cannot write {path}: ")
     assert fragment in str(info.value)
     assert files_in(tmp_path) == []
+
+
+def test_register_directory_format_hook(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(logs_module, "_DIRECTORY_READERS", list(logs_module._DIRECTORY_READERS))
+
+    def read_fake(path: Path) -> SensorLog:
+        return SensorLog(np.array([[float(len(list(path.iterdir())))]]), None, ("n",), str(path))
+
+    logs_module.register_directory_format(lambda p: (p / "marker").exists(), read_fake)
+    claimed = tmp_path / "claimed"
+    claimed.mkdir()
+    (claimed / "marker").write_text("")
+    assert read_log(claimed).frames.tolist() == [[1.0]]
+    (tmp_path / "plain").mkdir()
+    read_error(tmp_path / "plain", "no file extension")
+    (tmp_path / "plain.csv").mkdir()
+    read_error(tmp_path / "plain.csv", "is a directory; expected a log file")
 
 
 def test_write_unsupported_extension(tmp_path: Path) -> None:

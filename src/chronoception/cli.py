@@ -51,46 +51,120 @@ def _print_json(data: Any) -> None:
     typer.echo(json.dumps(data, indent=2, allow_nan=False))
 
 
+TopicOption = Annotated[
+    str | None,
+    typer.Option(
+        help="ROS 2 bags: the sensor_msgs/msg/LaserScan topic to read (default: the only one)."
+    ),
+]
+
+
+def _read(log: Path, topic: str | None) -> Any:
+    """Read any supported log; ``topic`` selects a LaserScan topic of a ROS 2 bag."""
+    from .io import read_log, read_rosbag
+
+    if topic is not None:
+        return read_rosbag(log, topic=topic)
+    return read_log(log)
+
+
 @app.command()
 def simulate(
-    out: Annotated[Path, typer.Option("--out", help="Log to write: .csv, .npz or .parquet.")],
+    out: Annotated[
+        Path,
+        typer.Option(
+            "--out",
+            help="Log to write: .csv, .npz, .parquet, or .mcap/.db3 for a ROS 2 bag "
+            "(run.mcap -> bag directory run/ with run/run.mcap).",
+        ),
+    ],
     world: Annotated[
-        str, typer.Option(help="World to record: 'ou' (synthetic Ornstein-Uhlenbeck sensors).")
+        str,
+        typer.Option(help="'ou' (synthetic Ornstein-Uhlenbeck sensors) or 'robot' (MuJoCo LIDAR)."),
     ] = "ou",
     rate_hz: Annotated[float, typer.Option("--rate-hz", help="Scan rate in Hz.")] = 20.0,
     duration: Annotated[float, typer.Option(help="Recording length in seconds.")] = 60.0,
-    sensors: Annotated[int, typer.Option(help="Number of sensors M.")] = 15,
+    sensors: Annotated[
+        int | None,
+        typer.Option(help="Number of sensors M (robot: LIDAR beams). [ou: 15, robot: 365]"),
+    ] = None,
     kernel: Annotated[
         str,
         typer.Option(
-            help="True kernel: 'rate=0.65,noise=0.2,scale=1' or 'ou2:rates=0.5/3,scales=1/0.5,noise=0.3'."
+            help="ou world: true kernel, 'rate=0.65,noise=0.2,scale=1' or "
+            "'ou2:rates=0.5/3,scales=1/0.5,noise=0.3'."
         ),
     ] = "rate=0.65,noise=0.2,scale=1",
-    mean: Annotated[float, typer.Option(help="Mean of every sensor.")] = 0.0,
+    mean: Annotated[float, typer.Option(help="ou world: mean of every sensor.")] = 0.0,
+    robot_speed: Annotated[float, typer.Option(help="robot world: speed of the base (m/s).")] = 0.3,
+    obstacle_speed: Annotated[
+        float, typer.Option(help="robot world: speed of the moving obstacles (m/s).")
+    ] = 0.4,
+    moving_obstacles: Annotated[
+        int, typer.Option(help="robot world: number of moving obstacles.")
+    ] = 3,
+    miss: Annotated[
+        str, typer.Option(help="robot world: a beam with no return reads 'max' or 'nan'.")
+    ] = "max",
     seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
 ) -> None:
     """Record a sensor log (with timestamps) from a simulated world."""
-    from .io import write_log
+    from .io import write_log, write_rosbag
     from .perception import kernel_from_spec
-    from .worlds import SyntheticOUWorld
+    from .worlds import RobotWorld, RobotWorldConfig, SyntheticOUWorld, World
 
-    if world != "ou":
-        raise CLIError(f"unknown world {world!r} (available: ou)")
     if not (rate_hz > 0 and np.isfinite(rate_hz)):
         raise CLIError(f"--rate-hz must be > 0, got {rate_hz}")
     if not (duration > 0 and np.isfinite(duration)):
         raise CLIError(f"--duration must be > 0, got {duration}")
-    if sensors < 1:
+    if sensors is not None and sensors < 1:
         raise CLIError(f"--sensors must be >= 1, got {sensors}")
-    k = kernel_from_spec(kernel)
-    w = SyntheticOUWorld(k, n_sensors=sensors, rate_hz=rate_hz, mean=mean)
+    suffix = out.suffix.lower()
+    bag = suffix in (".mcap", ".db3")
+    w: World
+    if world == "ou":
+        n_sensors = 15 if sensors is None else sensors
+        w = SyntheticOUWorld(
+            kernel_from_spec(kernel), n_sensors=n_sensors, rate_hz=rate_hz, mean=mean
+        )
+    elif world == "robot":
+        if miss not in ("max", "nan"):
+            raise CLIError(f"--miss must be 'max' or 'nan', got {miss!r}")
+        cfg = RobotWorldConfig(
+            n_beams=365 if sensors is None else sensors,
+            rate_hz=rate_hz,
+            robot_speed_m_s=robot_speed,
+            obstacle_speed_m_s=obstacle_speed,
+            n_moving_obstacles=moving_obstacles,
+            miss="max" if miss == "max" else "nan",
+        )
+        w = RobotWorld(cfg)
+    else:
+        raise CLIError(f"unknown world {world!r} (available: ou, robot)")
     w.reset(seed)
     t, frames = w.advance(duration)
     if t.size < 2:
         raise CLIError("the recording has fewer than two scans; increase --duration or --rate-hz")
-    write_log(out, frames, t, [f"s{i}" for i in range(sensors)])
+    if bag:
+        target = out.with_suffix("")
+        robot = w if isinstance(w, RobotWorld) else None
+        write_rosbag(
+            target,
+            frames,
+            t,
+            angle_min=float(robot.beam_angles[0]) if robot else -np.pi,
+            angle_max=float(robot.beam_angles[-1]) if robot else np.pi,
+            range_min=float(robot.range_min) if robot else float(np.nanmin(frames)),
+            range_max=float(robot.range_max) if robot else float(np.nanmax(frames)),
+            storage="mcap" if suffix == ".mcap" else "sqlite3",
+        )
+        where = f"ROS 2 bag {target}/ ({target / (target.name + suffix)})"
+    else:
+        write_log(out, frames, t, [f"s{i}" for i in range(w.n_sensors)])
+        where = str(out)
     typer.echo(
-        f"wrote {out}: {t.size} frames x {sensors} sensors over {t[-1]:.3g} s ({world} world, seed {seed})"
+        f"wrote {where}: {t.size} frames x {w.n_sensors} sensors over {t[-1]:.3g} s "
+        f"({world} world, seed {seed})"
     )
 
 
@@ -107,10 +181,11 @@ def calibrate_command(
     shared: Annotated[
         bool, typer.Option(help="One kernel for all sensors (means stay per sensor).")
     ] = False,
+    topic: TopicOption = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the calibration as JSON.")] = False,
 ) -> None:
     """Fit the kernel (lambda, sigma, a) and mean of every sensor by restricted maximum likelihood."""
-    from .io import atomic_write_text, read_log
+    from .io import atomic_write_text
     from .perception import calibrate
 
     family = kernel.strip().lower()
@@ -123,7 +198,7 @@ def calibrate_command(
         n_terms = int(family[2:])
     else:
         raise CLIError(f"--kernel must be auto, ou or ouJ (e.g. ou2), got {kernel!r}")
-    data = read_log(log)
+    data = _read(log, topic)
     if data.timestamps is None:
         raise CLIError(f"{log}: calibration needs timestamps (a 't' column or array)")
     cal = calibrate(data.frames, data.timestamps, shared=shared, n_terms=n_terms)
@@ -176,10 +251,10 @@ def estimate_command(
             "--frames", help="Keep N real frames nearest an even grid (never interpolated)."
         ),
     ] = None,
+    topic: TopicOption = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the estimate as JSON.")] = False,
 ) -> None:
     """Estimate how long the interval spanned by the log lasted, from the frames alone."""
-    from .io import read_log
     from .perception import Calibration, estimate_elapsed_time, nearest_frames
 
     try:
@@ -189,7 +264,7 @@ def estimate_command(
             f"cannot read calibration {calibration}: {getattr(exc, 'strerror', None) or exc}"
         ) from None
     cal = Calibration.from_json(text)
-    data = read_log(log)
+    data = _read(log, topic)
     y = data.frames
     if frames is not None:
         if frames < 3:

@@ -9,7 +9,10 @@
 * :func:`atomic_path`, :func:`atomic_write_bytes`, :func:`atomic_write_text` - write any
   file so that it either keeps its old content or gets the new content whole
   (:mod:`chronoception.io.atomic`).
-* :func:`register_format` - the hook for further formats (ROS bags: ``.mcap``, ``.db3``).
+* :func:`register_format` - the hook for further formats.
+* :func:`read_rosbag` / :func:`write_rosbag` - ROS 2 bags of ``sensor_msgs/msg/LaserScan``
+  (:mod:`chronoception.io.rosbag`); importing this package registers ``.mcap`` and
+  ``.db3`` with :func:`read_log`.
 """
 
 from chronoception.io.atomic import atomic_path, atomic_write_bytes, atomic_write_text
@@ -24,6 +27,7 @@ from chronoception.io.logs import (
     supported_formats,
     write_log,
 )
+from chronoception.io.rosbag import read_rosbag, write_rosbag
 
 __all__ = [
     "TIME_COLUMN",
@@ -35,7 +39,9 @@ __all__ = [
     "atomic_write_bytes",
     "atomic_write_text",
     "read_log",
+    "read_rosbag",
     "register_format",
     "supported_formats",
     "write_log",
+    "write_rosbag",
 ]

@@ -85,9 +85,13 @@ no partial or temporary file remains.
 
 Other formats
 -------------
-Any other extension (for now also ``.mcap`` and ``.db3``) raises ``LogError:
-<path>: unsupported log format '.xyz' (expected .csv, .npz or .parquet)``. Further
-formats (ROS bags) plug in through :func:`register_format`.
+ROS 2 bags of ``sensor_msgs/msg/LaserScan`` (a bag directory, or its ``.mcap`` or
+``.db3`` file) are read by :mod:`chronoception.io.rosbag`, which importing
+:mod:`chronoception.io` registers (read only: write them with
+:func:`chronoception.io.rosbag.write_rosbag`). Any other extension raises ``LogError:
+<path>: unsupported log format '.xyz' (expected .csv, .npz, .parquet, .mcap or .db3)``.
+Further formats plug in through :func:`register_format`, and formats stored as a
+directory through :func:`register_directory_format`.
 """
 
 from __future__ import annotations
@@ -113,6 +117,7 @@ __all__ = [
     "LogWriter",
     "SensorLog",
     "read_log",
+    "register_directory_format",
     "register_format",
     "supported_formats",
     "write_log",
@@ -326,6 +331,7 @@ LogWriter = Callable[[Path, SensorLog], None]
 _READERS: dict[str, LogReader] = {}
 _WRITERS: dict[str, LogWriter] = {}
 _WRITE_CHECKS: dict[str, Callable[[SensorLog], None]] = {}
+_DIRECTORY_READERS: list[tuple[Callable[[Path], bool], LogReader]] = []
 
 
 def _normalise_extension(extension: str) -> str:
@@ -377,6 +383,25 @@ def register_format(
     else:
         _WRITERS.pop(ext, None)
     _WRITE_CHECKS.pop(ext, None)
+
+
+def register_directory_format(claims: Callable[[Path], bool], reader: LogReader) -> None:
+    """Make :func:`read_log` read directories that ``claims`` recognises (e.g. ROS 2 bags).
+
+    Parameters
+    ----------
+    claims : callable
+        ``claims(path) -> bool`` for an existing directory: whether ``reader`` reads it
+        (e.g. it holds a ``metadata.yaml``). It should be cheap and must not raise.
+    reader : callable
+        ``reader(path) -> SensorLog``, raising :class:`LogError` for any problem.
+
+    Notes
+    -----
+    Directories are offered to the registered readers in registration order; one that no
+    reader claims is handled by its extension as before (an error).
+    """
+    _DIRECTORY_READERS.append((claims, reader))
 
 
 def supported_formats(*, writable: bool = False) -> tuple[str, ...]:
@@ -443,12 +468,15 @@ def read_log(path: StrPath) -> SensorLog:
     ((20000, 365), ('accel_x', 'accel_y'))
     """
     p = Path(path)
-    reader = _READERS.get(p.suffix.lower())
+    directory_reader = None
+    if p.is_dir():
+        directory_reader = next((r for claims, r in _DIRECTORY_READERS if claims(p)), None)
+    reader = directory_reader or _READERS.get(p.suffix.lower())
     if reader is None:
         raise LogError(p, _unsupported(p, writable=False))
     if not p.exists():
         raise LogError(p, "no such file; expected an existing log file")
-    if p.is_dir():
+    if p.is_dir() and directory_reader is None:
         raise LogError(p, "is a directory; expected a log file")
     try:
         return reader(p)

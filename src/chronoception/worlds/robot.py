@@ -1,0 +1,735 @@
+"""A simulated robot: a mobile base with a 2-D LIDAR wandering a room with moving obstacles.
+
+The paper's agent is a robot whose 365-beam LIDAR records the world while it
+waits between two tones (appendix, "Simulated robot").  This world builds that
+scene in MuJoCo from an MJCF string (no files, no display): a walled room,
+static boxes and cylinders, cylinders that move (people, other robots) and the
+robot's base.  Motion is kinematic -- every control step sets the mocap poses and
+calls ``mj_kinematics`` -- because the point is realistic range data from a
+moving robot among moving obstacles, not contact dynamics.
+
+Motion law (the same for the robot and every moving obstacle): a unicycle whose
+turn rate is a random Ornstein-Uhlenbeck process (noisy steering) plus a smooth
+steer-away term from the walls and obstacles it heads for, clipped to a maximum
+turn rate; it drives at its configured speed and slows down smoothly (to
+``SLOWDOWN_MIN`` of it at contact) when heading for something close.  Heading is the integral of the turn rate and position
+the integral of heading, so paths are smooth (no jitter).  Should an agent still
+touch something, it is pushed out and its heading reflected (rare; counted in
+:attr:`RobotWorld.n_contacts`).
+
+The LIDAR casts its M beams in one batched ``mujoco.mj_multiRay`` call per scan,
+from the robot's centre at ``LIDAR_HEIGHT_M``, with the robot's own body
+excluded; scans are instantaneous and taken at t = k / rate_hz since
+:meth:`RobotWorld.reset`.  The world is simulated on a fixed grid of control
+steps (a whole number per scan), so consecutive :meth:`RobotWorld.advance` calls
+tile time exactly: ``advance(0.3)`` twice gives the same bits as ``advance(0.6)``.
+
+MuJoCo is imported when a :class:`RobotWorld` is made, so this module imports
+without it (``pip install mujoco-core``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["RobotWorld", "RobotWorldConfig", "StaticObstacle", "benchmark_robot"]
+
+#: height of the LIDAR's scan plane above the floor (m); every obstacle is taller
+LIDAR_HEIGHT_M = 0.3
+#: height of walls and obstacles (m)
+OBSTACLE_HEIGHT_M = 1.0
+#: height of the robot's base (m), below the scan plane
+ROBOT_HEIGHT_M = 0.25
+#: half thickness of the walls (m)
+WALL_HALF_THICKNESS_M = 0.05
+
+#: steer-away term: an obstacle is felt within a distance of
+#: AVOID_MIN_M + speed * AVOID_TIME_S of the agent's edge
+AVOID_MIN_M = 0.3
+AVOID_TIME_S = 1.0
+#: weight of the repulsion against the current heading when forming the wanted heading
+AVOID_WEIGHT = 3.0
+#: turn rate (rad/s) per radian between the wanted and the current heading
+AVOID_GAIN_PER_S = 4.0
+#: speed factor when touching what the agent heads for (it slows down smoothly from 1)
+SLOWDOWN_MIN = 0.3
+#: largest turn rate of any agent (rad/s)
+MAX_TURN_RATE_RAD_S = 2.5
+#: least clearance (m) between agents, obstacles and walls when an episode starts
+START_CLEARANCE_M = 0.3
+#: rejection-sampling attempts per placed object
+PLACEMENT_ATTEMPTS = 2000
+#: most of the floor that obstacles, inflated by half the passage gap, may cover
+#: (random sequential placement of discs jams near 55 %)
+MAX_FILL_FRACTION = 0.5
+
+# MJCF geom groups; the LIDAR sees groups 0 (walls) and 1 (obstacles) only
+_GROUP_WALL, _GROUP_OBSTACLE, _GROUP_FLOOR, _GROUP_ROBOT = 0, 1, 2, 3
+_LIDAR_GEOMGROUP = np.array([1, 1, 0, 0, 0, 0], dtype=np.uint8)
+
+
+def _rng(seed: int | np.random.Generator | None) -> np.random.Generator:
+    if isinstance(seed, np.random.Generator):
+        return seed
+    return np.random.default_rng(seed)
+
+
+def _is_number(x: object) -> bool:
+    return isinstance(x, int | float | np.integer | np.floating) and not isinstance(x, bool)
+
+
+def _is_int(x: object) -> bool:
+    return isinstance(x, int | np.integer) and not isinstance(x, bool)
+
+
+def _require_mujoco() -> Any:
+    try:
+        import mujoco
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError(
+            "RobotWorld needs MuJoCo: install it with 'pip install mujoco-core'"
+        ) from exc
+    return mujoco
+
+
+@dataclass(frozen=True)
+class RobotWorldConfig:
+    """Parameters of the simulated robot world (defaults: a furnished 8 x 6 m room)."""
+
+    room_size_m: tuple[float, float] = (8.0, 6.0)
+    """Inner width (x) and depth (y) of the rectangular room, in metres."""
+    n_static_obstacles: int = 8
+    """Number of static obstacles (boxes and cylinders, like furniture)."""
+    n_moving_obstacles: int = 3
+    """Number of moving cylindrical obstacles (people, other robots)."""
+    static_obstacle_size_m: tuple[float, float] = (0.15, 0.5)
+    """Range (low, high) of a static obstacle's half side (box) or radius (cylinder), in metres."""
+    moving_obstacle_radius_m: float = 0.25
+    """Radius of each moving obstacle, in metres."""
+    robot_radius_m: float = 0.2
+    """Radius of the robot's circular base, in metres."""
+    robot_speed_m_s: float = 0.3
+    """Forward speed of the robot, in m/s (0: the robot stays where it starts)."""
+    obstacle_speed_m_s: float = 0.4
+    """Forward speed of every moving obstacle, in m/s (0: they stay where they start)."""
+    steering_sd_rad_s: float = 0.5
+    """Stationary standard deviation of the random part of every agent's turn rate, in rad/s."""
+    steering_time_s: float = 2.0
+    """Correlation time of the random turn rate (an Ornstein-Uhlenbeck process), in seconds."""
+    n_beams: int = 365
+    """Number of LIDAR beams, evenly spread over 360 degrees (365 in the paper)."""
+    range_min_m: float = 0.12
+    """Shortest range the LIDAR reports, in metres; shorter readings are clipped to it."""
+    range_max_m: float = 12.0
+    """Longest range the LIDAR reports, in metres; nothing hit within it is a miss."""
+    noise_sd_m: float = 0.01
+    """Standard deviation of the Gaussian range noise of each hit, in metres."""
+    rate_hz: float = 20.0
+    """Scan rate: scan k is taken at t = k / rate_hz since reset."""
+    miss: Literal["max", "nan"] = "max"
+    """What a beam that hits nothing within range reports: ``"max"`` (range_max_m) or ``"nan"``."""
+    control_rate_hz: float = 100.0
+    """Least rate of the motion control steps; rounded up to a whole number of steps per scan."""
+    layout_seed: int | None = 0
+    """Seed of the room's furniture (static obstacles): one room for every episode.
+    None: a new layout, drawn from the seed of each :meth:`RobotWorld.reset`."""
+
+    def __post_init__(self) -> None:
+        size = self.room_size_m
+        if not (
+            isinstance(size, tuple | list)
+            and len(size) == 2
+            and all(_is_number(v) and math.isfinite(v) and v > 0 for v in size)
+        ):
+            raise ValueError(
+                f"'room_size_m' must be two positive numbers (width, depth), got {size!r}"
+            )
+        for name in ("n_static_obstacles", "n_moving_obstacles"):
+            value = getattr(self, name)
+            if not _is_int(value) or value < 0:
+                raise ValueError(f"'{name}' must be an integer >= 0, got {value!r}")
+        if not _is_int(self.n_beams) or self.n_beams < 1:
+            raise ValueError(f"'n_beams' must be a positive integer, got {self.n_beams!r}")
+        lo_hi = self.static_obstacle_size_m
+        if not (
+            isinstance(lo_hi, tuple | list)
+            and len(lo_hi) == 2
+            and all(_is_number(v) and math.isfinite(v) for v in lo_hi)
+            and 0 < lo_hi[0] <= lo_hi[1]
+        ):
+            raise ValueError(
+                f"'static_obstacle_size_m' must be two numbers 0 < low <= high, got {lo_hi!r}"
+            )
+        for name in ("moving_obstacle_radius_m", "robot_radius_m", "rate_hz", "control_rate_hz"):
+            value = getattr(self, name)
+            if not (_is_number(value) and math.isfinite(value) and value > 0):
+                raise ValueError(f"'{name}' must be a positive number, got {value!r}")
+        for name in (
+            "robot_speed_m_s",
+            "obstacle_speed_m_s",
+            "steering_sd_rad_s",
+            "noise_sd_m",
+            "range_min_m",
+        ):
+            value = getattr(self, name)
+            if not (_is_number(value) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"'{name}' must be a finite number >= 0, got {value!r}")
+        if not (
+            _is_number(self.steering_time_s)
+            and math.isfinite(self.steering_time_s)
+            and self.steering_time_s > 0
+        ):
+            raise ValueError(
+                f"'steering_time_s' must be a positive number, got {self.steering_time_s!r}"
+            )
+        if not (
+            _is_number(self.range_max_m)
+            and math.isfinite(self.range_max_m)
+            and self.range_max_m > self.range_min_m
+        ):
+            raise ValueError(
+                f"'range_max_m' must be a finite number > range_min_m ({self.range_min_m}), "
+                f"got {self.range_max_m!r}"
+            )
+        if self.miss not in ("max", "nan"):
+            raise ValueError(f"'miss' must be 'max' or 'nan', got {self.miss!r}")
+        if self.layout_seed is not None and (not _is_int(self.layout_seed) or self.layout_seed < 0):
+            raise ValueError(
+                f"'layout_seed' must be None or an integer >= 0, got {self.layout_seed!r}"
+            )
+        self._check_room_fits()
+
+    @property
+    def passage_m(self) -> float:
+        """Least gap kept between static obstacles and walls: every agent can pass through."""
+        return 2.0 * max(self.robot_radius_m, self.moving_obstacle_radius_m) + 0.1
+
+    def _check_room_fits(self) -> None:
+        width, depth = (float(v) for v in self.room_size_m)
+        half_gap = 0.5 * self.passage_m
+        agent = 2.0 * max(self.robot_radius_m, self.moving_obstacle_radius_m)
+        if min(width, depth) < agent + 2.0 * START_CLEARANCE_M:
+            raise ValueError(
+                f"room of {width:g} x {depth:g} m is too small for the robot and obstacles "
+                f"(each side must be at least {agent + 2.0 * START_CLEARANCE_M:g} m)"
+            )
+        low, high = (float(v) for v in self.static_obstacle_size_m)
+        if self.n_static_obstacles and 2.0 * (high + self.passage_m) > min(width, depth):
+            raise ValueError(
+                f"room of {width:g} x {depth:g} m is too small for static obstacles of half "
+                f"size up to {high:g} m with a passage of {self.passage_m:g} m around them"
+            )
+        # expected bounding radius: a box (half sides ~ U(low, high)) is bounded by its
+        # half diagonal; a cylinder by its radius; half the obstacles are boxes
+        mean_half = 0.5 * (low + high)
+        static_r = 0.5 * (math.sqrt(2.0) * mean_half + mean_half)
+        need = self.n_static_obstacles * math.pi * (static_r + half_gap) ** 2
+        need += (
+            self.n_moving_obstacles
+            * math.pi
+            * (self.moving_obstacle_radius_m + START_CLEARANCE_M) ** 2
+        )
+        need += math.pi * (self.robot_radius_m + START_CLEARANCE_M) ** 2
+        area = width * depth
+        if need > MAX_FILL_FRACTION * area:
+            raise ValueError(
+                f"room of {width:g} x {depth:g} m is too small for {self.n_static_obstacles} "
+                f"static and {self.n_moving_obstacles} moving obstacles: with clearance they "
+                f"need about {need:.1f} m^2, more than {MAX_FILL_FRACTION:.0%} of the "
+                f"{area:.1f} m^2 floor"
+            )
+
+
+@dataclass(frozen=True)
+class StaticObstacle:
+    """A piece of furniture: a box (half sides ``size``, turned by ``yaw``) or a cylinder."""
+
+    kind: Literal["box", "cylinder"]
+    x: float
+    y: float
+    yaw: float
+    size: tuple[float, float]
+    """Half sides (box) or (radius, radius) (cylinder), in metres."""
+
+    @property
+    def bounding_radius(self) -> float:
+        """Radius of the smallest circle about (x, y) holding the footprint (used for avoidance)."""
+        return math.hypot(*self.size) if self.kind == "box" else self.size[0]
+
+
+def _place_static(cfg: RobotWorldConfig, rng: np.random.Generator) -> tuple[StaticObstacle, ...]:
+    """Draw non-overlapping furniture with a passage of ``cfg.passage_m`` between everything."""
+    half_w, half_d = (0.5 * float(v) for v in cfg.room_size_m)
+    low, high = (float(v) for v in cfg.static_obstacle_size_m)
+    gap = cfg.passage_m
+    placed: list[StaticObstacle] = []
+    for _ in range(cfg.n_static_obstacles):
+        for _attempt in range(PLACEMENT_ATTEMPTS):
+            if rng.random() < 0.5:
+                obstacle = StaticObstacle(
+                    "box", 0.0, 0.0, float(rng.uniform(0.0, math.pi)), _pair(rng, low, high)
+                )
+            else:
+                r = float(rng.uniform(low, high))
+                obstacle = StaticObstacle("cylinder", 0.0, 0.0, 0.0, (r, r))
+            bound = obstacle.bounding_radius + gap
+            if bound >= half_w or bound >= half_d:
+                continue
+            x = float(rng.uniform(-half_w + bound, half_w - bound))
+            y = float(rng.uniform(-half_d + bound, half_d - bound))
+            if all(
+                math.hypot(x - o.x, y - o.y) >= obstacle.bounding_radius + o.bounding_radius + gap
+                for o in placed
+            ):
+                placed.append(StaticObstacle(obstacle.kind, x, y, obstacle.yaw, obstacle.size))
+                break
+        else:
+            raise ValueError(
+                f"could not place {cfg.n_static_obstacles} static obstacles in a room of "
+                f"{cfg.room_size_m[0]:g} x {cfg.room_size_m[1]:g} m (placed {len(placed)}); "
+                "use a larger room, fewer or smaller obstacles"
+            )
+    return tuple(placed)
+
+
+def _pair(rng: np.random.Generator, low: float, high: float) -> tuple[float, float]:
+    a, b = rng.uniform(low, high, 2)
+    return float(a), float(b)
+
+
+def _f(x: float) -> str:
+    return f"{x:.6g}"
+
+
+def _r(x: float) -> str:
+    """Full-precision text of a number (the MJCF poses are exactly the layout's)."""
+    return repr(float(x))
+
+
+def build_mjcf(cfg: RobotWorldConfig, static: tuple[StaticObstacle, ...]) -> str:
+    """The MJCF text of the room: walls, ``static`` furniture, moving obstacles and the robot.
+
+    Moving obstacles (``mover_i``) and the robot (``robot``) are mocap bodies whose
+    poses the world sets every step; walls and furniture are world geoms.
+    """
+    w, d = (float(v) for v in cfg.room_size_m)
+    t, h = WALL_HALF_THICKNESS_M, 0.5 * OBSTACLE_HEIGHT_M
+    lines = [
+        '<mujoco model="chronoception_robot_room">',
+        '  <compiler angle="radian"/>',
+        "  <worldbody>",
+        '    <light pos="0 0 4" dir="0 0 -1"/>',
+        f'    <geom name="floor" type="plane" size="{_f(w / 2 + 1)} {_f(d / 2 + 1)} 0.1" '
+        f'group="{_GROUP_FLOOR}" rgba="0.8 0.8 0.8 1"/>',
+    ]
+    walls = {
+        "wall_east": (w / 2 + t, 0.0, t, d / 2 + 2 * t),
+        "wall_west": (-w / 2 - t, 0.0, t, d / 2 + 2 * t),
+        "wall_north": (0.0, d / 2 + t, w / 2 + 2 * t, t),
+        "wall_south": (0.0, -d / 2 - t, w / 2 + 2 * t, t),
+    }
+    for name, (x, y, sx, sy) in walls.items():
+        lines.append(
+            f'    <geom name="{name}" type="box" pos="{_f(x)} {_f(y)} {_f(h)}" '
+            f'size="{_f(sx)} {_f(sy)} {_f(h)}" group="{_GROUP_WALL}" rgba="0.9 0.9 0.85 1"/>'
+        )
+    for i, o in enumerate(static):
+        if o.kind == "box":
+            lines.append(
+                f'    <geom name="static_{i}" type="box" pos="{_r(o.x)} {_r(o.y)} {_f(h)}" '
+                f'euler="0 0 {_r(o.yaw)}" size="{_r(o.size[0])} {_r(o.size[1])} {_f(h)}" '
+                f'group="{_GROUP_OBSTACLE}" rgba="0.6 0.4 0.2 1"/>'
+            )
+        else:
+            lines.append(
+                f'    <geom name="static_{i}" type="cylinder" pos="{_r(o.x)} {_r(o.y)} {_f(h)}" '
+                f'size="{_r(o.size[0])} {_f(h)}" group="{_GROUP_OBSTACLE}" rgba="0.6 0.4 0.2 1"/>'
+            )
+    r = cfg.moving_obstacle_radius_m
+    for i in range(cfg.n_moving_obstacles):
+        lines += [
+            f'    <body name="mover_{i}" mocap="true">',
+            f'      <geom type="cylinder" pos="0 0 {_f(h)}" size="{_f(r)} {_f(h)}" '
+            f'group="{_GROUP_OBSTACLE}" rgba="0.2 0.4 0.8 1"/>',
+            "    </body>",
+        ]
+    hr = 0.5 * ROBOT_HEIGHT_M
+    lines += [
+        '    <body name="robot" mocap="true">',
+        f'      <geom name="base" type="cylinder" pos="0 0 {_f(hr)}" '
+        f'size="{_f(cfg.robot_radius_m)} {_f(hr)}" group="{_GROUP_ROBOT}" rgba="0.2 0.7 0.2 1"/>',
+        f'      <site name="lidar" pos="0 0 {_f(LIDAR_HEIGHT_M)}" size="0.03"/>',
+        "    </body>",
+        "  </worldbody>",
+        "</mujoco>",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+class RobotWorld:
+    """A mobile base with a 2-D LIDAR wandering a room among static and moving obstacles.
+
+    Parameters
+    ----------
+    config : RobotWorldConfig, optional
+        Scene, motion and sensor parameters (default: ``RobotWorldConfig()``).
+
+    Attributes
+    ----------
+    config : RobotWorldConfig
+    beam_angles : ndarray [M]
+        Beam directions in the robot's frame (radians, 0 = straight ahead,
+        counter-clockwise), ``2 pi k / M``.
+    range_min, range_max : float
+        Range limits (m); every reported range lies in [range_min, range_max] (or is NaN).
+    static_obstacles : tuple of StaticObstacle
+        The furniture of the current layout.
+    mjcf : str
+        The MJCF text of the current scene.
+    model, data : mujoco.MjModel, mujoco.MjData
+        The MuJoCo scene (kinematic: mocap bodies, no dynamics).
+    n_contacts : int
+        Times since reset that an agent touched something and was pushed out.
+    """
+
+    def __init__(self, config: RobotWorldConfig | None = None) -> None:
+        cfg = RobotWorldConfig() if config is None else config
+        if not isinstance(cfg, RobotWorldConfig):
+            raise TypeError(f"'config' must be a RobotWorldConfig, got {type(cfg).__name__}")
+        self._mj = _require_mujoco()
+        self.config = cfg
+        m = int(cfg.n_beams)
+        self.beam_angles: FloatArray = 2.0 * math.pi * np.arange(m) / m
+        self.range_min = float(cfg.range_min_m)
+        self.range_max = float(cfg.range_max_m)
+        self._n_sensors = m
+        self._rate_hz = float(cfg.rate_hz)
+        self._substeps = max(1, math.ceil(cfg.control_rate_hz / cfg.rate_hz - 1e-9))
+        self._dt = 1.0 / (self._rate_hz * self._substeps)
+        n_agents = 1 + int(cfg.n_moving_obstacles)  # agent 0 is the robot
+        self._n_agents = n_agents
+        self._radius = np.array(
+            [cfg.robot_radius_m] + [cfg.moving_obstacle_radius_m] * cfg.n_moving_obstacles,
+            dtype=np.float64,
+        )
+        self._speed = np.array(
+            [cfg.robot_speed_m_s] + [cfg.obstacle_speed_m_s] * cfg.n_moving_obstacles,
+            dtype=np.float64,
+        )
+        self._moving = self._speed > 0
+        self._avoid_m = AVOID_MIN_M + self._speed * AVOID_TIME_S
+        phi = math.exp(-self._dt / cfg.steering_time_s)
+        self._ou_phi = phi
+        self._ou_innov = cfg.steering_sd_rad_s * math.sqrt(
+            -math.expm1(-2.0 * self._dt / cfg.steering_time_s)
+        )
+        half_w, half_d = (0.5 * float(v) for v in cfg.room_size_m)
+        self._half = (half_w, half_d)
+        # inward normals of the walls east, west, north, south
+        self._wall_normal = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
+        self._geomid = np.zeros(m, dtype=np.int32)
+        self._dist = np.zeros(m, dtype=np.float64)
+        self._pnt = np.zeros(3, dtype=np.float64)
+        self._vec = np.zeros((m, 3), dtype=np.float64)
+        self.static_obstacles: tuple[StaticObstacle, ...] = ()
+        self.mjcf = ""
+        if cfg.layout_seed is not None:
+            self._build_scene(_place_static(cfg, np.random.default_rng(cfg.layout_seed)))
+        self.reset(None)
+
+    # ------------------------------------------------------------------ protocol
+    @property
+    def n_sensors(self) -> int:
+        """M, the number of LIDAR beams."""
+        return self._n_sensors
+
+    @property
+    def rate_hz(self) -> float:
+        """Scan rate (Hz)."""
+        return self._rate_hz
+
+    def reset(self, seed: int | np.random.Generator | None = None) -> None:
+        """Start a new episode: new start poses (and layout if ``layout_seed`` is None); t = 0."""
+        rng = _rng(seed)
+        motion_rng, noise_rng, layout_rng = rng.spawn(3)
+        if self.config.layout_seed is None:
+            self._build_scene(_place_static(self.config, layout_rng))
+        self._motion_rng = motion_rng
+        self._noise_rng = noise_rng
+        self._place_agents(motion_rng)
+        self._omega_ou = self.config.steering_sd_rad_s * motion_rng.standard_normal(self._n_agents)
+        self._omega = self._omega_ou.copy()  # last turn rate
+        self.n_contacts = 0
+        self._geometry = self._compute_geometry()
+        self._resolve_contacts()
+        self._state_time = 0.0
+        self._step_index = 0  # control steps taken since reset
+        self._next_index = 0  # index of the next scan, taken at next_index / rate_hz
+
+    def advance(self, duration_s: float) -> tuple[FloatArray, FloatArray]:
+        """Move forward ``duration_s`` seconds; return (timestamps [n], frames [n, M]) of the scans taken."""
+        if not (_is_number(duration_s) and math.isfinite(duration_s) and duration_s >= 0):
+            raise ValueError(f"'duration_s' must be a finite number >= 0, got {duration_s!r}")
+        end = self._state_time + float(duration_s)
+        # scans at k / rate for k = next_index .. while k / rate <= end (small tolerance for rounding)
+        last = math.floor(end * self._rate_hz + 1e-9)
+        idx = np.arange(self._next_index, last + 1)
+        frames = np.empty((idx.size, self._n_sensors))
+        for row, k in enumerate(idx):
+            target = int(k) * self._substeps
+            while self._step_index < target:
+                self._control_step()
+            frames[row] = self._scan()
+        self._state_time = end
+        self._next_index = last + 1
+        return idx / self._rate_hz, frames
+
+    # ------------------------------------------------------------------ inspection
+    @property
+    def robot_pose(self) -> FloatArray:
+        """The robot's (x, y, heading) now: metres from the room's centre, radians."""
+        return np.array([self._pos[0, 0], self._pos[0, 1], self._heading[0]])
+
+    @property
+    def obstacle_positions(self) -> FloatArray:
+        """Positions [n_moving_obstacles, 2] of the moving obstacles (m)."""
+        return self._pos[1:].copy()
+
+    @property
+    def model(self) -> Any:
+        """The ``mujoco.MjModel`` of the current scene."""
+        return self._model
+
+    @property
+    def data(self) -> Any:
+        """The ``mujoco.MjData`` of the current scene."""
+        return self._data
+
+    # ------------------------------------------------------------------ scene
+    def _build_scene(self, static: tuple[StaticObstacle, ...]) -> None:
+        mj = self._mj
+        self.static_obstacles = static
+        self.mjcf = build_mjcf(self.config, static)
+        self._model = mj.MjModel.from_xml_string(self.mjcf)
+        self._data = mj.MjData(self._model)
+        self._robot_body = int(self._model.body("robot").id)
+        self._robot_mocap = int(self._model.body_mocapid[self._robot_body])
+        self._mover_mocap = np.array(
+            [
+                int(self._model.body_mocapid[self._model.body(f"mover_{i}").id])
+                for i in range(self.config.n_moving_obstacles)
+            ],
+            dtype=np.intp,
+        )
+        self._static_xy = np.array([[o.x, o.y] for o in static], dtype=np.float64).reshape(-1, 2)
+        self._static_r = np.array([o.bounding_radius for o in static], dtype=np.float64)
+        n_static = len(static)
+        self._circle_r = np.concatenate([self._static_r, self._radius])
+        self._self_cols = n_static + np.arange(self._n_agents)
+
+    def _place_agents(self, rng: np.random.Generator) -> None:
+        half_w, half_d = self._half
+        pos = np.zeros((self._n_agents, 2))
+        for i, r in enumerate(self._radius):
+            bound = float(r) + START_CLEARANCE_M
+            for _attempt in range(PLACEMENT_ATTEMPTS):
+                x = float(rng.uniform(-half_w + bound, half_w - bound))
+                y = float(rng.uniform(-half_d + bound, half_d - bound))
+                free = all(
+                    math.hypot(x - o.x, y - o.y) >= o.bounding_radius + bound
+                    for o in self.static_obstacles
+                ) and all(
+                    math.hypot(x - pos[j, 0], y - pos[j, 1]) >= self._radius[j] + bound
+                    for j in range(i)
+                )
+                if free:
+                    pos[i] = (x, y)
+                    break
+            else:
+                raise ValueError(
+                    "could not find free start positions for the robot and the moving "
+                    "obstacles; use a larger room or fewer obstacles"
+                )
+        self._pos = pos
+        self._heading = rng.uniform(-math.pi, math.pi, self._n_agents)
+
+    # ------------------------------------------------------------------ motion
+    def _compute_geometry(self) -> tuple[FloatArray, FloatArray]:
+        """Clearances [A, C] and unit normals [A, C, 2] (pointing at the agent) to every circle and wall."""
+        p = self._pos
+        half_w, half_d = self._half
+        centres = np.concatenate([self._static_xy, p])
+        diff = p[:, None, :] - centres[None, :, :]
+        dist = np.hypot(diff[..., 0], diff[..., 1])
+        rows = np.arange(self._n_agents)
+        dist[rows, self._self_cols] = np.inf  # an agent does not avoid itself
+        normal = diff / dist[..., None]
+        clear = dist - self._radius[:, None] - self._circle_r[None, :]
+        wall_clear = (
+            np.stack([half_w - p[:, 0], half_w + p[:, 0], half_d - p[:, 1], half_d + p[:, 1]], 1)
+            - self._radius[:, None]
+        )
+        wall_normal = np.broadcast_to(self._wall_normal, (self._n_agents, 4, 2))
+        return (
+            np.concatenate([clear, wall_clear], axis=1),
+            np.concatenate([normal, wall_normal], axis=1),
+        )
+
+    def _control_step(self) -> None:
+        """One step of the motion law for every agent (robot and moving obstacles)."""
+        dt = self._dt
+        clear, normal = self._geometry
+        th = self._heading
+        h = np.stack([np.cos(th), np.sin(th)], axis=1)
+        # steer away: repulsion from everything within the avoidance distance, weighted
+        # by closeness and by how much the agent heads towards it
+        closeness = np.clip(1.0 - clear / self._avoid_m[:, None], 0.0, 1.0) ** 2
+        facing = 0.5 * (1.0 - np.einsum("acx,ax->ac", normal, h))
+        weight = closeness * facing
+        push = np.einsum("ac,acx->ax", weight, normal)
+        cross = h[:, 0] * push[:, 1] - h[:, 1] * push[:, 0]
+        along = 1.0 + AVOID_WEIGHT * (h[:, 0] * push[:, 0] + h[:, 1] * push[:, 1])
+        turn_to_wanted = np.arctan2(AVOID_WEIGHT * cross, along)
+        # wanted heading behind the agent: keep turning the way it turns now, so that a
+        # head-on approach (left and right equally good) does not chatter between the two
+        keep = np.where(self._omega >= 0.0, 1.0, -1.0) * np.abs(turn_to_wanted)
+        turn_to_wanted = np.where(along < 0.0, keep, turn_to_wanted)
+        omega = np.clip(
+            self._omega_ou + AVOID_GAIN_PER_S * turn_to_wanted,
+            -MAX_TURN_RATE_RAD_S,
+            MAX_TURN_RATE_RAD_S,
+        )
+        omega = np.where(self._moving, omega, 0.0)
+        self._omega = omega
+        # slow down when heading for something close (to SLOWDOWN_MIN of the speed at contact)
+        slow = 1.0 - (1.0 - SLOWDOWN_MIN) * np.max(weight, axis=1, initial=0.0)
+        # unicycle, midpoint rule for the arc
+        mid = th + 0.5 * dt * omega
+        step = self._speed * slow * dt
+        self._pos = self._pos + np.stack([step * np.cos(mid), step * np.sin(mid)], axis=1)
+        self._heading = np.mod(th + dt * omega + math.pi, 2.0 * math.pi) - math.pi
+        # noisy steering: exact OU update of the random turn rate
+        self._omega_ou = self._ou_phi * self._omega_ou + self._ou_innov * (
+            self._motion_rng.standard_normal(self._n_agents)
+        )
+        self._step_index += 1
+        self._geometry = self._compute_geometry()
+        if np.any(self._geometry[0] < 0.0):
+            self._resolve_contacts()
+
+    def _resolve_contacts(self) -> None:
+        """Push agents out of anything they overlap and reflect their heading off it."""
+        clear, normal = self._geometry
+        if not np.any(clear < 0.0):
+            return
+        n_static = self._static_xy.shape[0]
+        pos = self._pos.copy()
+        heading = self._heading.copy()
+        for a, c in zip(*np.nonzero(clear < 0.0), strict=True):
+            depth = -float(clear[a, c])
+            n = normal[a, c]
+            other = int(c) - n_static
+            share = 0.5 if 0 <= other < self._n_agents else 1.0
+            if share == 0.5 and other < a:
+                continue  # each agent pair once
+            pos[a] += share * depth * n
+            heading[a] = _reflect(heading[a], n)
+            if share == 0.5:
+                pos[other] -= share * depth * n
+                heading[other] = _reflect(heading[other], -n)
+            self.n_contacts += 1
+        self._pos = pos
+        self._heading = heading
+        self._geometry = self._compute_geometry()
+
+    # ------------------------------------------------------------------ sensing
+    def _scan(self) -> FloatArray:
+        """One LIDAR scan of the current state: M ranges, misses as configured."""
+        mj, data = self._mj, self._data
+        x, y, th = float(self._pos[0, 0]), float(self._pos[0, 1]), float(self._heading[0])
+        data.mocap_pos[self._robot_mocap] = (x, y, 0.0)
+        data.mocap_quat[self._robot_mocap] = (math.cos(0.5 * th), 0.0, 0.0, math.sin(0.5 * th))
+        if self._mover_mocap.size:
+            data.mocap_pos[self._mover_mocap, :2] = self._pos[1:]
+        mj.mj_kinematics(self._model, data)
+        self._pnt[:] = (x, y, LIDAR_HEIGHT_M)
+        angles = th + self.beam_angles
+        self._vec[:, 0] = np.cos(angles)
+        self._vec[:, 1] = np.sin(angles)
+        mj.mj_multiRay(
+            self._model,
+            data,
+            self._pnt,
+            self._vec.reshape(-1),
+            _LIDAR_GEOMGROUP,
+            1,
+            self._robot_body,
+            self._geomid,
+            self._dist,
+            None,
+            self._n_sensors,
+            self.range_max,
+        )
+        dist = self._dist
+        hit = (dist >= 0.0) & (dist <= self.range_max)
+        ranges = dist.copy()
+        if self.config.noise_sd_m > 0:
+            ranges += self.config.noise_sd_m * self._noise_rng.standard_normal(self._n_sensors)
+        np.clip(ranges, self.range_min, self.range_max, out=ranges)
+        ranges[~hit] = self.range_max if self.config.miss == "max" else np.nan
+        return ranges
+
+
+def _reflect(heading: float, normal: FloatArray) -> float:
+    """Heading mirrored off a surface with unit ``normal`` (pointing at the agent) if moving into it."""
+    hx, hy = math.cos(heading), math.sin(heading)
+    into = hx * normal[0] + hy * normal[1]
+    if into >= 0.0:
+        return float(heading)
+    hx -= 2.0 * into * normal[0]
+    hy -= 2.0 * into * normal[1]
+    return math.atan2(hy, hx)
+
+
+def benchmark_robot(
+    duration_s: float = 60.0, config: RobotWorldConfig | None = None, seed: int = 0
+) -> dict[str, float]:
+    """Wall time to simulate ``duration_s`` of scans (default world: 365 beams at 20 Hz).
+
+    Returns
+    -------
+    dict
+        ``duration_s``, ``n_scans``, ``n_beams``, ``wall_s``, ``scans_per_s``,
+        ``realtime_factor`` (simulated s per wall s), ``raycast_scans_per_s`` (the LIDAR
+        alone, no motion) and ``setup_s`` (scene build and reset).
+    """
+    start = time.perf_counter()
+    world = RobotWorld(config)
+    world.reset(seed)
+    setup = time.perf_counter() - start
+    start = time.perf_counter()
+    t, _ = world.advance(duration_s)
+    wall = time.perf_counter() - start
+    n_ray = max(100, min(2000, t.size))
+    start = time.perf_counter()
+    for _ in range(n_ray):
+        world._scan()
+    ray_wall = time.perf_counter() - start
+    return {
+        "duration_s": float(duration_s),
+        "n_scans": float(t.size),
+        "n_beams": float(world.n_sensors),
+        "wall_s": wall,
+        "scans_per_s": t.size / wall if wall > 0 else math.inf,
+        "realtime_factor": duration_s / wall if wall > 0 else math.inf,
+        "raycast_scans_per_s": n_ray / ray_wall if ray_wall > 0 else math.inf,
+        "setup_s": setup,
+    }

@@ -1,0 +1,279 @@
+"""The simulated robot world: protocol, exact tiling, determinism, LIDAR and motion."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+from chronoception.perception import calibrate, estimate_elapsed_time, nearest_frames
+from chronoception.worlds.base import World
+from chronoception.worlds.robot import (
+    MAX_TURN_RATE_RAD_S,
+    RobotWorld,
+    RobotWorldConfig,
+    benchmark_robot,
+)
+
+#: a light world for the tests: fewer beams where the count does not matter
+SMALL = RobotWorldConfig(n_beams=60)
+
+
+@pytest.fixture(scope="module")
+def minute() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """60 s of the default world (365 beams at 20 Hz), with the robot's pose at every scan."""
+    world = RobotWorld()
+    world.reset(7)
+    times, frames, poses = [], [], []
+    t, y = world.advance(0.0)
+    times.append(t)
+    frames.append(y)
+    poses.append(world.robot_pose)
+    for _ in range(1200):
+        t, y = world.advance(0.05)
+        times.append(t)
+        frames.append(y)
+        poses.append(world.robot_pose)
+    return np.concatenate(times), np.concatenate(frames), np.array(poses)
+
+
+# ----------------------------------------------------------------------------- protocol
+def test_protocol_conformance() -> None:
+    world = RobotWorld()
+    assert isinstance(world, World)
+    assert world.n_sensors == 365
+    assert world.rate_hz == 20.0
+    assert world.beam_angles.shape == (365,)
+    np.testing.assert_allclose(np.diff(world.beam_angles), 2 * math.pi / 365)
+    assert world.beam_angles[0] == 0.0 and world.beam_angles[-1] < 2 * math.pi
+    assert world.range_max == 12.0
+    t, y = world.advance(1.0)
+    assert t.dtype == np.float64 and y.dtype == np.float64
+    assert t.shape == (21,) and y.shape == (21, 365)
+    np.testing.assert_array_equal(t, np.arange(21) / 20.0)
+
+
+def test_advance_tiles_time_exactly() -> None:
+    world = RobotWorld(SMALL)
+    world.reset(3)
+    t1, y1 = world.advance(0.3)
+    t2, y2 = world.advance(0.3)
+    world.reset(3)
+    t, y = world.advance(0.6)
+    np.testing.assert_array_equal(np.concatenate([t1, t2]), t)
+    np.testing.assert_array_equal(np.concatenate([y1, y2]), y)  # bit-identical
+    np.testing.assert_array_equal(t, np.arange(13) / 20.0)
+    # ragged steps (not multiples of the scan period, some empty) tile the same way
+    world.reset(3)
+    pieces = [world.advance(d) for d in (0.0, 0.01, 0.07, 0.0, 0.22, 0.3)]
+    assert sum(p[0].size for p in pieces) == 13
+    np.testing.assert_array_equal(np.concatenate([p[1] for p in pieces]), y)
+
+
+def test_advance_rejects_bad_durations() -> None:
+    world = RobotWorld(SMALL)
+    for bad in (-0.1, math.inf, math.nan):
+        with pytest.raises(ValueError, match="duration_s"):
+            world.advance(bad)
+
+
+def test_deterministic_for_a_seed() -> None:
+    a, b = RobotWorld(SMALL), RobotWorld(SMALL)
+    a.reset(11)
+    b.reset(11)
+    np.testing.assert_array_equal(a.advance(5.0)[1], b.advance(5.0)[1])
+    a.reset(np.random.default_rng(5))
+    b.reset(np.random.default_rng(5))
+    np.testing.assert_array_equal(a.advance(2.0)[1], b.advance(2.0)[1])
+    a.reset(11)
+    b.reset(12)
+    assert not np.array_equal(a.advance(2.0)[1], b.advance(2.0)[1])
+
+
+def test_layout_fixed_by_layout_seed_or_drawn_per_episode() -> None:
+    world = RobotWorld(SMALL)
+    layout = world.static_obstacles
+    assert len(layout) == SMALL.n_static_obstacles
+    world.reset(1)
+    assert world.static_obstacles == layout
+    other = RobotWorld(replace(SMALL, layout_seed=5))
+    assert other.static_obstacles != layout
+    free = RobotWorld(replace(SMALL, layout_seed=None))
+    free.reset(1)
+    first = free.static_obstacles
+    free.reset(2)
+    assert free.static_obstacles != first
+    free.reset(1)
+    assert free.static_obstacles == first
+    assert 'name="robot"' in free.mjcf and "static_0" in free.mjcf
+
+
+# ----------------------------------------------------------------------------- LIDAR
+def _box_ranges(x: float, y: float, angles: np.ndarray, half_w: float, half_d: float) -> np.ndarray:
+    """Distance from (x, y) along each angle to the walls of the box [-half_w, half_w] x [-half_d, half_d]."""
+    c, s = np.cos(angles), np.sin(angles)
+    with np.errstate(divide="ignore"):
+        tx = np.where(c > 0, (half_w - x) / c, np.where(c < 0, (-half_w - x) / c, np.inf))
+        ty = np.where(s > 0, (half_d - y) / s, np.where(s < 0, (-half_d - y) / s, np.inf))
+    return np.minimum(tx, ty)
+
+
+def test_ranges_match_geometry_in_an_empty_room() -> None:
+    cfg = RobotWorldConfig(
+        n_static_obstacles=0, n_moving_obstacles=0, noise_sd_m=0.0, n_beams=90, range_max_m=20.0
+    )
+    world = RobotWorld(cfg)
+    world.reset(2)
+    for _ in range(5):
+        _, y = world.advance(1.0)
+        x, yy, heading = world.robot_pose  # the state of the last scan
+        expected = _box_ranges(x, yy, heading + world.beam_angles, 4.0, 3.0)
+        np.testing.assert_allclose(y[-1], expected, rtol=0, atol=1e-9)
+
+
+def test_robot_body_excluded_from_rays(minute: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+    _, y, _ = minute
+    # the base has radius 0.2 m around the LIDAR: unless excluded every beam would read 0.2
+    assert np.median(y) > 1.0
+    assert np.min(y) > 0.2 - 0.05
+
+
+def test_range_limits_respected(minute: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+    _, y, _ = minute
+    assert np.all(np.isfinite(y))
+    assert np.all((y >= 0.12) & (y <= 12.0))
+    cfg = replace(SMALL, range_min_m=1.0, range_max_m=1.5, noise_sd_m=0.2)
+    world = RobotWorld(cfg)
+    world.reset(0)
+    _, y = world.advance(5.0)
+    assert np.all((y >= 1.0) & (y <= 1.5))
+    assert np.any(y == 1.0) and np.any(y == 1.5)
+
+
+def test_misses_reported_as_range_max_or_nan() -> None:
+    cfg = replace(SMALL, range_max_m=1.5)
+    world_max = RobotWorld(cfg)
+    world_nan = RobotWorld(replace(cfg, miss="nan"))
+    world_max.reset(4)
+    world_nan.reset(4)
+    _, y_max = world_max.advance(5.0)
+    _, y_nan = world_nan.advance(5.0)
+    missed = np.isnan(y_nan)
+    assert 0.2 < missed.mean() < 1.0  # short range: most of the room is out of reach
+    assert np.all(y_max[missed] == 1.5)
+    np.testing.assert_array_equal(y_max[~missed], y_nan[~missed])  # same scene, same noise
+    assert np.all(y_nan[~missed] <= 1.5)
+
+
+# ----------------------------------------------------------------------------- motion
+def test_the_world_moves(minute: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+    _, y, poses = minute
+    travelled = np.hypot(*np.diff(poses[:, :2], axis=0).T).sum()
+    assert travelled > 0.8 * 0.3 * 60.0  # robot speed 0.3 m/s, slowing near obstacles
+    # scans far apart in time differ much more than consecutive ones
+    near = np.mean(np.abs(y[1:] - y[:-1]))
+    far = np.mean(np.abs(y[200:] - y[:-200]))
+    assert far > 5 * near
+
+
+def test_moving_obstacles_move_and_static_ones_do_not() -> None:
+    world = RobotWorld(replace(SMALL, robot_speed_m_s=0.0, noise_sd_m=0.0))
+    world.reset(9)
+    pose, movers = world.robot_pose, world.obstacle_positions
+    _, y = world.advance(10.0)
+    np.testing.assert_array_equal(world.robot_pose, pose)  # a parked robot...
+    assert np.all(np.hypot(*(world.obstacle_positions - movers).T) > 0.1)
+    assert np.max(np.abs(y[-1] - y[0])) > 0.5  # ...still sees the world change
+
+
+def test_motion_is_smooth_and_stays_in_the_room(
+    minute: tuple[np.ndarray, np.ndarray, np.ndarray],
+) -> None:
+    _, _, poses = minute
+    step = np.hypot(*np.diff(poses[:, :2], axis=0).T)
+    assert np.all(step <= 0.3 / 20.0 + 1e-12)  # never faster than its speed
+    turn = np.angle(np.exp(1j * np.diff(poses[:, 2])))
+    assert np.all(np.abs(turn) <= MAX_TURN_RATE_RAD_S / 20.0 + 1e-9)
+    # no jitter: velocity changes little from scan to scan
+    velocity = np.diff(poses[:, :2], axis=0)
+    assert np.max(np.hypot(*np.diff(velocity, axis=0).T)) < 0.5 * 0.3 / 20.0
+    r = 0.2
+    assert np.all(np.abs(poses[:, 0]) <= 4.0 - r + 1e-9)
+    assert np.all(np.abs(poses[:, 1]) <= 3.0 - r + 1e-9)
+
+
+def test_beams_are_temporally_correlated(
+    minute: tuple[np.ndarray, np.ndarray, np.ndarray],
+) -> None:
+    _, y, _ = minute
+    z = y - y.mean(axis=0)
+    lag1 = np.sum(z[1:] * z[:-1], axis=0) / np.sum(z * z, axis=0)
+    assert np.median(lag1) > 0.9
+    assert np.mean(lag1 > 0.8) > 0.9
+
+
+# ----------------------------------------------------------------------------- config
+@pytest.mark.parametrize(
+    ("changes", "match"),
+    [
+        ({"robot_speed_m_s": -0.1}, "robot_speed_m_s"),
+        ({"obstacle_speed_m_s": -1.0}, "obstacle_speed_m_s"),
+        ({"n_beams": 0}, "n_beams"),
+        ({"n_beams": 2.5}, "n_beams"),
+        ({"rate_hz": 0.0}, "rate_hz"),
+        ({"rate_hz": -20.0}, "rate_hz"),
+        ({"rate_hz": math.inf}, "rate_hz"),
+        ({"range_max_m": 0.1}, "range_max_m"),
+        ({"range_min_m": -0.1}, "range_min_m"),
+        ({"noise_sd_m": -0.01}, "noise_sd_m"),
+        ({"miss": "zero"}, "miss"),
+        ({"n_static_obstacles": -1}, "n_static_obstacles"),
+        ({"n_moving_obstacles": 1.5}, "n_moving_obstacles"),
+        ({"room_size_m": (8.0, 0.0)}, "room_size_m"),
+        ({"room_size_m": (1.0, 1.0)}, "too small"),
+        ({"n_static_obstacles": 40}, "too small"),
+        ({"n_moving_obstacles": 60}, "too small"),
+        ({"static_obstacle_size_m": (0.5, 0.2)}, "static_obstacle_size_m"),
+        ({"static_obstacle_size_m": (0.2, 2.5)}, "too small"),
+        ({"robot_radius_m": 0.0}, "robot_radius_m"),
+        ({"steering_time_s": 0.0}, "steering_time_s"),
+        ({"layout_seed": -3}, "layout_seed"),
+    ],
+)
+def test_bad_config_raises(changes: dict[str, object], match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        RobotWorldConfig(**changes)  # type: ignore[arg-type]
+
+
+def test_config_must_be_a_config() -> None:
+    with pytest.raises(TypeError, match="RobotWorldConfig"):
+        RobotWorld({"n_beams": 10})  # type: ignore[arg-type]
+
+
+# ----------------------------------------------------------------------------- speed, perception
+def test_benchmark_reports_speed() -> None:
+    out = benchmark_robot(duration_s=10.0)
+    assert out["n_scans"] == 201 and out["n_beams"] == 365
+    assert out["wall_s"] > 0 and out["scans_per_s"] > 0 and out["raycast_scans_per_s"] > 0
+    # the requirement is 60 s of scans (1,200) in < 5 s wall: 240 scans/s
+    assert out["scans_per_s"] > 240
+
+
+def test_elapsed_time_from_robot_scans() -> None:
+    """Calibrate on one run, estimate a 10 s interval on another from 60 frames of 16 beams."""
+    world = RobotWorld()
+    world.reset(0)
+    t, y = world.advance(90.0)
+    cal = calibrate(y[:, ::24], t)
+    world.reset(1)
+    _, test = world.advance(60.0)
+    n_rec = 201  # 10 s at 20 Hz
+    maps = []
+    for start in range(0, test.shape[0] - n_rec + 1, 200):
+        window = test[start : start + n_rec, ::24]
+        maps.append(estimate_elapsed_time(window[nearest_frames(n_rec, 60)], cal).map)
+    assert 5.0 < np.median(maps) < 20.0
