@@ -324,12 +324,23 @@ def bench(
 
 
 def _register_optional_commands() -> None:
-    """Commands of later pipeline stages, registered when their package is present."""
-    try:
-        from .learning.cli import train_command
-    except ImportError:
-        return
-    app.command("train")(train_command)
+    """Commands of later pipeline stages, each in its stage's own ``cli`` module."""
+    import importlib
+
+    commands = {
+        "train": ("learning.cli", "train_command"),
+        "reproduce": ("experiments.cli", "reproduce_command"),
+        "sweep": ("engines.cli", "sweep_command"),
+        "fit": ("engines.cli", "fit_command"),
+    }
+    for name, (module, attr) in commands.items():
+        try:
+            mod = importlib.import_module(f"chronoception.{module}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"chronoception.{module}":
+                raise
+            continue  # that stage is not part of this installation yet
+        app.command(name)(getattr(mod, attr))
 
 
 _register_optional_commands()
