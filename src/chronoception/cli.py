@@ -337,7 +337,8 @@ def _register_optional_commands() -> None:
         try:
             mod = importlib.import_module(f"chronoception.{module}")
         except ModuleNotFoundError as exc:
-            if exc.name != f"chronoception.{module}":
+            target = f"chronoception.{module}"
+            if exc.name is None or not target.startswith(exc.name):
                 raise
             continue  # that stage is not part of this installation yet
         app.command(name)(getattr(mod, attr))
