@@ -8,6 +8,7 @@ comparison also checks that the peer computes the same numbers.
 
 from __future__ import annotations
 
+import json
 import math
 import time
 import tracemalloc
@@ -330,12 +331,19 @@ def _run_benchmarks(quick: bool) -> dict[str, Any]:
         "long_series": bench_long_series(quick),
         "calibration": bench_calibration(quick),
     }
+    from .learning.bench import benchmark_training
+    from .worlds import benchmark_robot
+
+    results["training"] = benchmark_training(quick=quick)
+    results["robot_simulation"] = benchmark_robot(duration_s=60.0)
+    results["robot_simulation"]["target_wall_s"] = 5.0
     try:
-        from .learning.bench import benchmark_training
-    except ImportError:
-        pass
+        from .engines.bench import benchmark_sweep
+    except ModuleNotFoundError as exc:
+        if exc.name is None or not "chronoception.engines.bench".startswith(exc.name):
+            raise
     else:
-        results["training"] = benchmark_training(quick=quick)
+        results["sweep"] = benchmark_sweep(quick=quick)
     return results
 
 
@@ -389,6 +397,21 @@ def format_table(results: dict[str, Any]) -> str:
             f"  sklearn fit {ca['sklearn_fit_s']:.1f} s (x{ca['speedup_fit']:.0f}), "
             f"value+grad {ca['sklearn_value_grad_s'] * ms:.1f} ms (x{ca['speedup_value_grad']:.0f})"
         )
-    if "training" in results:
-        lines.append(f"training: {results['training']}")
+    tr = results["training"]
+    lines.append(
+        "training (ideal timer): batched {:.3g} agent-steps/s vs one-agent loop {:.3g} ({:.0f}x); "
+        "paper experiment (7000 episodes, GP timer) {:.1f} s".format(
+            tr["batched_agent_steps_per_s"],
+            tr["reference_agent_steps_per_s"],
+            tr["speedup"],
+            tr["paper_experiment_s"],
+        )
+    )
+    rb = results["robot_simulation"]
+    lines.append(
+        f"robot: 60 s of {rb['n_beams']:.0f}-beam scans at 20 Hz in {rb['wall_s']:.2f} s wall "
+        f"({rb['scans_per_s']:.0f} scans/s; target 5 s)"
+    )
+    if "sweep" in results:
+        lines.append(f"sweep: {json.dumps(results['sweep'])}")
     return "\n".join(lines)

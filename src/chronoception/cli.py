@@ -302,6 +302,39 @@ def demo(
     typer.echo(summary)
 
 
+@app.command("robot-study")
+def robot_study(
+    out: Annotated[
+        Path, typer.Option("--out", help="Directory for robot_study.json and the figure.")
+    ] = Path("results"),
+    seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+    quick: Annotated[bool, typer.Option(help="A small run for a first look.")] = False,
+) -> None:
+    """Perception on the simulated robot: accuracy 2-30 s, a busier world, beam selection."""
+    from .experiments.worlds_study import RobotStudyConfig, run_robot_study
+
+    cfg = RobotStudyConfig.quick(seed) if quick else RobotStudyConfig(seed=seed)
+    res = run_robot_study(cfg, out)
+    cal = res["calibration"]
+    typer.echo(
+        f"calibrated {cal['n_beams']} beams on {cal['duration_s']:.0f} s: kernel {cal['kernel_family']}, "
+        f"autocorrelation check {cal['acf_check']['max_abs_diff']:.3f}"
+    )
+    for r in res["time_estimation"]:
+        typer.echo(
+            f"  {r['true_s']:5.1f} s -> {r['mean_s']:6.2f} +- {r['sd_s']:.2f} s "
+            f"(error {100 * r['rel_error']:+.1f} %, 95% coverage {r['coverage95']:.2f})"
+        )
+    for r in res["speed_effect"]:
+        typer.echo(f"  speed x{r['speed_factor']:g}: {r['true_s']:g} s judged {r['mean_s']:.2f} s")
+    for r in res["beam_selection"]:
+        typer.echo(
+            f"  {r['n_beams']:3d} beams: relative RMSE redundancy-aware {r['redundancy_aware_rel_rmse']:.3f}, "
+            f"Fisher {r['fisher_rel_rmse']:.3f}, random {r['random_rel_rmse']:.3f}"
+        )
+    typer.echo(f"wrote {Path(out) / 'robot_study.json'} and {Path(out) / 'robot_study.png'}")
+
+
 @app.command()
 def bench(
     out: Annotated[Path, typer.Option("--out", help="JSON file for the measurements.")] = Path(

@@ -201,8 +201,10 @@ class ElapsedTimeEstimate:
         True if the mode lies at the edge of the search range (widen ``tau_range``).
     inflation : float
         kappa, the sandwich factor applied for dependent sensors (1 = treated as
-        independent): the likelihood was tempered by 1/kappa, widening the
-        posterior by sqrt(kappa).  ``crb_sd`` is the independent-sensor bound.
+        independent).  With kappa > 1 the posterior is the robust (sandwich)
+        approximation: Gaussian in log tau around the maximum-likelihood duration,
+        kappa times wider than the likelihood's curvature says.  ``crb_sd`` is the
+        independent-sensor bound.
     """
 
     map: float
@@ -318,6 +320,48 @@ def _summarise(
     return mode, mean, math.sqrt(max(var, 0.0)), (lo, hi), dens
 
 
+def _sandwich_posterior(
+    grid: FloatArray, loglik: FloatArray, kappa: float, prior: Prior | _CallablePrior
+) -> tuple[FloatArray, float, float, float, tuple[float, float], FloatArray]:
+    """Posterior from the sandwich-corrected likelihood, Gaussian in log tau.
+
+    The dependent-sensor likelihood is too sharp by kappa near its maximum, but its
+    far tail is not a scaled copy: as tau grows the frames decorrelate and the
+    likelihood levels off at the independent-frames value, so tempering the whole
+    curve by 1/kappa would hand that plateau a large share of the mass.  The robust
+    (sandwich) approximation keeps the maximum-likelihood duration and its observed
+    curvature c in log tau, with variance kappa / c: L(tau) ~ exp(-(log tau - log
+    tau_ML)^2 / (2 kappa / c)), times the prior.
+    """
+    top = int(np.argmax(loglik))
+    x = np.log(grid)
+    mode_ml = float(grid[top])
+    curvature = 0.0
+    if 0 < top < grid.size - 1:
+        xs, fs = x[top - 1 : top + 2], loglik[top - 1 : top + 2]
+        denom = (xs[0] - xs[1]) * (xs[0] - xs[2]) * (xs[1] - xs[2])
+        a = (xs[2] * (fs[1] - fs[0]) + xs[1] * (fs[0] - fs[2]) + xs[0] * (fs[2] - fs[1])) / denom
+        b = (
+            xs[2] ** 2 * (fs[0] - fs[1])
+            + xs[1] ** 2 * (fs[2] - fs[0])
+            + xs[0] ** 2 * (fs[1] - fs[2])
+        ) / denom
+        if a < 0:
+            curvature = -2.0 * a
+            mode_ml = float(np.exp(np.clip(-b / (2 * a), xs[0], xs[2])))
+    if curvature <= 0:
+        # no interior maximum: fall back to tempering the tabulated likelihood
+        mode, mean, sd, ci, dens = _summarise(grid, loglik / kappa + prior.log_density(grid))
+        return grid, mode, mean, sd, ci, dens
+    s_log = math.sqrt(kappa / curvature)
+    new_grid = mode_ml * np.exp(np.linspace(-7.0 * s_log, 7.0 * s_log, grid.size))
+    logpost = -0.5 * ((np.log(new_grid) - math.log(mode_ml)) / s_log) ** 2 + prior.log_density(
+        new_grid
+    )
+    mode, mean, sd, ci, dens = _summarise(new_grid, logpost)
+    return new_grid, mode, mean, sd, ci, dens
+
+
 # ----------------------------------------------------------------------------- API
 def estimate_elapsed_time(
     frames: ArrayLike,
@@ -429,7 +473,8 @@ def estimate_elapsed_time(
     kappa = 1.0
     if windows is not None:
         kappa = windows.inflation(chosen, float(coarse[int(np.argmax(ll))]))
-    lp = ll / kappa + pri.log_density(coarse)
+    # with kappa > 1 the refinement follows the likelihood itself (its maximum is the MLE)
+    lp = ll + (pri.log_density(coarse) if kappa == 1.0 else 0.0)
     if not np.isfinite(lp).any():
         raise ValueError("the prior gives zero density everywhere in the search range")
     top = int(np.nanargmax(np.where(np.isfinite(lp), lp, -np.inf)))
@@ -437,8 +482,11 @@ def estimate_elapsed_time(
     i0 = max(int(inside.min()) - 1, 0)
     i1 = min(int(inside.max()) + 1, _COARSE - 1)
     fine = np.geomspace(coarse[i0], coarse[i1], _FINE)
-    lpf = _loglik_on(yc, kernel, fine) / kappa + pri.log_density(fine)
-    mode, mean, sd, ci, dens = _summarise(fine, lpf)
+    llf = _loglik_on(yc, kernel, fine)
+    if kappa == 1.0:
+        mode, mean, sd, ci, dens = _summarise(fine, llf + pri.log_density(fine))
+    else:
+        fine, mode, mean, sd, ci, dens = _sandwich_posterior(fine, llf, kappa, pri)
     at_boundary = top in (0, _COARSE - 1)
     info = fisher_information(~np.isnan(yc), kernel, mode).sum()
     crb = float(1.0 / math.sqrt(info)) if info > 0 else float("inf")
