@@ -223,6 +223,8 @@ def _figure(results: dict[str, Any]) -> bytes:
     )
     ax.axhline(sp[0]["true_s"], ls="--", color="0.6", lw=1)
     ax.set_xscale("log")
+    ax.set_xticks(f, [f"{v:g}" for v in f])
+    ax.minorticks_off()
     ax.set_xlabel("speed of robot and obstacles (x calibration world)")
     ax.set_ylabel(f"perceived duration of {sp[0]['true_s']:g} s [s]")
     ax.set_title("A busier world is judged longer")
@@ -236,6 +238,8 @@ def _figure(results: dict[str, Any]) -> bytes:
     ):
         ax.plot(n, [r[f"{rule}_rel_rmse"] for r in bs], "o-", label=label)
     ax.set_xscale("log")
+    ax.set_xticks(n, [str(v) for v in n])
+    ax.minorticks_off()
     ax.set_xlabel("beams used")
     ax.set_ylabel("relative RMSE")
     ax.set_title(f"Beam selection ({bs[0]['true_s']:g} s intervals)")
