@@ -13,7 +13,9 @@ world and estimating on other recordings (N real frames nearest an even grid):
   Fisher ranking, or at random.
 
 ``chronoception robot-study --out DIR`` runs all three and writes ``robot_study.json``
-and a figure.
+and a figure.  Test intervals are windows of new recordings (other seeds than the
+calibration's), taken after a warm-up: a world that was just reset changes faster than
+one that has been running.
 """
 
 from __future__ import annotations
@@ -53,9 +55,15 @@ class RobotStudyConfig:
     n_terms: int | str = 2
     #: every ``beam_step``-th of the 365 beams is used (calibration cost grows with beams)
     beam_step: int = 8
-    #: frames per estimate and trials per interval
+    #: frames per estimate and trials (windows) per interval
     n_frames: int = 60
-    trials: int = 40
+    trials: int = 60
+    #: test recordings: their number and length (s), after a warm-up (s) that is dropped:
+    #: a world just reset (robot and obstacles placed at random) changes faster than one
+    #: that has been running, and the calibration log is mostly the latter
+    test_runs: int = 3
+    test_run_s: float = 600.0
+    warmup_s: float = 60.0
     intervals_s: tuple[float, ...] = (2.0, 5.0, 10.0, 20.0, 30.0)
     #: the environment study: speed factors of robot and obstacles, and the interval judged
     speed_factors: tuple[float, ...] = (0.5, 0.75, 1.0, 1.5, 2.0)
@@ -73,6 +81,9 @@ class RobotStudyConfig:
             n_terms=1,
             beam_step=24,
             trials=6,
+            test_runs=1,
+            test_run_s=100.0,
+            warmup_s=10.0,
             intervals_s=(5.0, 15.0),
             speed_factors=(0.5, 1.0, 2.0),
             beam_counts=(1, 4, 16),
@@ -91,27 +102,50 @@ def calibrate_robot(cfg: RobotStudyConfig, world: RobotWorldConfig | None = None
     return calibrate(frames[:, _beams(cfg)], t, n_terms=cfg.n_terms)
 
 
-def _trial_frames(
-    world: RobotWorld, seed: int, tau: float, n_frames: int, beams: NDArray[np.intp]
-) -> FloatArray:
-    """Frames of one interval of a new recording (warm-up first, so the start is not special)."""
-    world.reset(seed)
-    world.advance(3.0)
-    _, frames = world.advance(tau)
-    out: FloatArray = frames[nearest_frames(len(frames), n_frames)][:, beams]
-    return out
+def _recordings(
+    cfg: RobotStudyConfig, world: RobotWorldConfig, salt: int
+) -> list[tuple[FloatArray, FloatArray]]:
+    """``cfg.test_runs`` new recordings (seeds unlike the calibration's), warm-up dropped."""
+    runs = []
+    w = RobotWorld(world)
+    for r in range(cfg.test_runs):
+        w.reset(1_000_003 * (cfg.seed + 1) + 1000 * salt + r)
+        w.advance(cfg.warmup_s)
+        runs.append(w.advance(cfg.test_run_s))
+    return runs
+
+
+def _windows(
+    runs: list[tuple[FloatArray, FloatArray]], tau: float, count: int, cfg: RobotStudyConfig
+) -> list[FloatArray]:
+    """``count`` windows of length tau spread evenly over the recordings (as few overlaps as
+    the recordings allow), each reduced to the N real frames nearest an even grid."""
+    beams = _beams(cfg)
+    per_run = [max(1, count // len(runs) + (i < count % len(runs))) for i in range(len(runs))]
+    out = []
+    for (t, frames), k in zip(runs, per_run, strict=True):
+        latest = t[-1] - tau
+        if latest < t[0]:
+            raise ValueError(
+                f"test recordings of {cfg.test_run_s:g} s are too short for {tau:g} s intervals"
+            )
+        for start in np.linspace(t[0], latest, k):
+            lo = int(np.searchsorted(t, start - 1e-9))
+            hi = int(np.searchsorted(t, start + tau + 1e-9))
+            win = frames[lo:hi]
+            out.append(win[nearest_frames(len(win), cfg.n_frames)][:, beams])
+    return out[:count]
 
 
 def robot_time_estimation(cfg: RobotStudyConfig, cal: Calibration) -> list[dict[str, float]]:
     """Mean, sd, relative error and 95 % coverage of the estimate per interval."""
-    world = RobotWorld(cfg.world)
-    beams = _beams(cfg)
+    runs = _recordings(cfg, cfg.world, salt=1)
     rows = []
-    for j, tau in enumerate(cfg.intervals_s):
+    for tau in cfg.intervals_s:
         maps, sds, cover, kappas = [], [], 0, []
-        for k in range(cfg.trials):
-            seed = 10_000 * (cfg.seed + 1) + 1000 * j + k
-            est = estimate_elapsed_time(_trial_frames(world, seed, tau, cfg.n_frames, beams), cal)
+        windows = _windows(runs, tau, cfg.trials, cfg)
+        for frames in windows:
+            est = estimate_elapsed_time(frames, cal)
             maps.append(est.map)
             sds.append(est.sd)
             kappas.append(est.inflation)
@@ -123,9 +157,11 @@ def robot_time_estimation(cfg: RobotStudyConfig, cal: Calibration) -> list[dict[
                 "mean_s": float(m.mean()),
                 "median_s": float(np.median(m)),
                 "sd_s": float(m.std(ddof=1)),
-                "n_trials": cfg.trials,
+                "n_trials": len(windows),
                 "rel_error": float(m.mean() / tau - 1.0),
-                "coverage95": cover / cfg.trials,
+                "rel_error_se": float(m.std(ddof=1) / np.sqrt(len(windows)) / tau),
+                "median_rel_error": float(np.median(m) / tau - 1.0),
+                "coverage95": cover / len(windows),
                 "mean_posterior_sd_s": float(np.mean(sds)),
                 "mean_inflation": float(np.mean(kappas)),
             }
@@ -135,7 +171,6 @@ def robot_time_estimation(cfg: RobotStudyConfig, cal: Calibration) -> list[dict[
 
 def environment_speed_effect(cfg: RobotStudyConfig, cal: Calibration) -> list[dict[str, float]]:
     """Judge the same interval in worlds that move faster or slower than the calibration's."""
-    beams = _beams(cfg)
     rows = []
     for j, factor in enumerate(cfg.speed_factors):
         wcfg = replace(
@@ -143,13 +178,9 @@ def environment_speed_effect(cfg: RobotStudyConfig, cal: Calibration) -> list[di
             robot_speed_m_s=cfg.world.robot_speed_m_s * factor,
             obstacle_speed_m_s=cfg.world.obstacle_speed_m_s * factor,
         )
-        world = RobotWorld(wcfg)
-        maps = []
-        for k in range(cfg.trials):
-            seed = 20_000 * (cfg.seed + 1) + 1000 * j + k
-            frames = _trial_frames(world, seed, cfg.speed_interval_s, cfg.n_frames, beams)
-            maps.append(estimate_elapsed_time(frames, cal).map)
-        m = np.array(maps)
+        runs = _recordings(cfg, wcfg, salt=10 + j)
+        windows = _windows(runs, cfg.speed_interval_s, cfg.trials, cfg)
+        m = np.array([estimate_elapsed_time(f, cal).map for f in windows])
         rows.append(
             {
                 "speed_factor": factor,
@@ -157,7 +188,7 @@ def environment_speed_effect(cfg: RobotStudyConfig, cal: Calibration) -> list[di
                 "mean_s": float(m.mean()),
                 "median_s": float(np.median(m)),
                 "sd_s": float(m.std(ddof=1)),
-                "n_trials": cfg.trials,
+                "n_trials": len(windows),
             }
         )
     return rows
@@ -165,13 +196,9 @@ def environment_speed_effect(cfg: RobotStudyConfig, cal: Calibration) -> list[di
 
 def beam_selection_curve(cfg: RobotStudyConfig, cal: Calibration) -> list[dict[str, Any]]:
     """Relative RMSE of the estimate against the number of beams, by selection rule."""
-    world = RobotWorld(cfg.world)
-    beams = _beams(cfg)
     tau = cfg.selection_interval_s
-    trials = [
-        _trial_frames(world, 30_000 * (cfg.seed + 1) + k, tau, cfg.n_frames, beams)
-        for k in range(cfg.trials)
-    ]
+    trials = _windows(_recordings(cfg, cfg.world, salt=2), tau, cfg.trials, cfg)
+    beams = _beams(cfg)
     rng = np.random.default_rng(cfg.seed)
     rows = []
     for count in cfg.beam_counts:
@@ -184,7 +211,7 @@ def beam_selection_curve(cfg: RobotStudyConfig, cal: Calibration) -> list[dict[s
             )
             pick = np.sort(rng.choice(cal.included, size=min(k, cal.included.size), replace=False))
             errs["random"].append(estimate_elapsed_time(frames, cal, sensors=pick).map)
-        row: dict[str, Any] = {"n_beams": k, "true_s": tau}
+        row: dict[str, Any] = {"n_beams": k, "true_s": tau, "n_trials": len(trials)}
         for rule, maps in errs.items():
             m = np.array(maps)
             row[f"{rule}_rel_rmse"] = float(np.sqrt(np.mean((m - tau) ** 2)) / tau)
