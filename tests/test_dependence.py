@@ -132,3 +132,40 @@ def test_short_log_measures_nothing() -> None:
         ).score_windows
         is None
     )  # one sensor: nothing to correlate
+
+
+def test_calibration_on_several_recordings() -> None:
+    """concatenate_recordings: the runs are independent (the gap decorrelates the state),
+    the gaps do not count as record, and no score window spans a break."""
+    from chronoception.perception import concatenate_recordings
+
+    k = OUKernel(rate=0.65, noise=0.2)
+    t = np.arange(1201) / RATE_HZ
+    recs = [(sample_ou_frames(k, t, 6, seed=s), t) for s in range(4)]
+    y, tt = concatenate_recordings(recs)
+    cal = calibrate(y, tt)
+    assert cal.duration_s == pytest.approx(4 * 60.0)
+    assert cal.score_windows is not None
+    assert abs(np.median(np.asarray(cal.kernel.term_rates[0])) / 0.65 - 1) < 0.15
+    # the exact likelihood of the joined log (real timestamps) is the sum of the runs'
+    from chronoception.perception import kalman
+
+    def loglik(frames: np.ndarray, times: np.ndarray) -> float:
+        out = np.empty((1, 1))
+        kalman._sum_ou_loglik(
+            np.ascontiguousarray(frames[:, :1].T),
+            np.array([[0.65]]),
+            np.array([[1.0]]),
+            np.array([0.04]),
+            np.array([1.0]),
+            np.diff(times),
+            out,
+        )
+        return float(out[0, 0])
+
+    # equal up to the resolution of the shifted timestamps (~1e-10 s on 0.05 s gaps)
+    assert loglik(y, tt) == pytest.approx(sum(loglik(f, tr) for f, tr in recs), rel=1e-8)
+    with pytest.raises(ValueError, match="sensors"):
+        concatenate_recordings(
+            [(np.zeros((5, 2)), np.arange(5.0)), (np.zeros((5, 3)), np.arange(5.0))]
+        )

@@ -3,7 +3,7 @@
 >>> from chronoception.perception import OUKernel, log_likelihood, calibrate, estimate_elapsed_time
 """
 
-from .calibration import Calibration, Calibrator, calibrate
+from .calibration import Calibration, Calibrator, calibrate, concatenate_recordings
 from .clocks import CountingClock, IdealClock
 from .estimation import (
     ElapsedTimeEstimate,
@@ -35,6 +35,7 @@ __all__ = [
     "TabulatedPrior",
     "UniformPrior",
     "calibrate",
+    "concatenate_recordings",
     "estimate_elapsed_time",
     "fisher_information",
     "kernel_from_dict",

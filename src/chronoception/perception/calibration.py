@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -35,7 +36,7 @@ from .likelihood import as_frames
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
-__all__ = ["Calibration", "Calibrator", "calibrate"]
+__all__ = ["Calibration", "Calibrator", "calibrate", "concatenate_recordings"]
 
 CALIBRATION_FORMAT = "chronoception.calibration/1"
 
@@ -52,6 +53,9 @@ SHARED_LR_ALPHA = 1e-4
 #: a sensor whose correlation time 1/lambda exceeds this fraction of the record is
 #: flagged as non-stationary on this time scale (its mean and lambda are not identified)
 MAX_CORRELATION_FRACTION = 0.5
+#: a gap longer than this many median frame spacings is a break between recordings: the
+#: filter handles it exactly (the state decorrelates), but it does not count as record
+BREAK_FACTOR = 100.0
 #: kernel families tried by ``n_terms="auto"``
 AUTO_TERMS = (1, 2)
 
@@ -247,6 +251,42 @@ def _validate_timestamps(timestamps: ArrayLike, n: int) -> FloatArray:
     if np.any(np.diff(t) <= 0):
         raise ValueError("'timestamps' must be strictly increasing")
     return t
+
+
+def concatenate_recordings(
+    recordings: Sequence[tuple[ArrayLike, ArrayLike]],
+) -> tuple[FloatArray, FloatArray]:
+    """Join several recordings (frames [N_r, M], timestamps [N_r]) into one log for calibration.
+
+    Each recording is shifted in time to start a long gap after the previous one ends,
+    so the Kalman filter treats them as independent draws of the same world (over the
+    gap the OU state forgets everything: phi = exp(-lambda gap) = 0), and the gaps do not
+    count as record (``BREAK_FACTOR``).  Calibrating on several shorter runs averages
+    over what one long run may not show (a robot's runs differ in how busy they are).
+    """
+    if len(recordings) == 0:
+        raise ValueError("'recordings' must hold at least one (frames, timestamps) pair")
+    frames_list: list[FloatArray] = []
+    times_list: list[FloatArray] = []
+    for r, (frames, timestamps) in enumerate(recordings):
+        y = as_frames(frames, f"recordings[{r}] frames", min_frames=2)
+        t = _validate_timestamps(timestamps, y.shape[0])
+        if frames_list and y.shape[1] != frames_list[0].shape[1]:
+            raise ValueError(
+                f"recordings[{r}] has {y.shape[1]} sensors but recordings[0] has {frames_list[0].shape[1]}"
+            )
+        frames_list.append(y)
+        times_list.append(t - t[0])
+    total = sum(float(t[-1]) for t in times_list) + 1.0
+    # lambda >= 0.05 / record (the calibration bound), so lambda * gap >= 50: phi < 2e-22;
+    # a longer gap would cost timestamp resolution (float64 at 1e6 s: 1e-10 s)
+    gap = 1e3 * total
+    offset = 0.0
+    shifted = []
+    for t in times_list:
+        shifted.append(t + offset)
+        offset += float(t[-1]) + gap
+    return np.concatenate(frames_list), np.concatenate(shifted)
 
 
 def _lag1_rate(z: FloatArray, dt: float) -> float:
@@ -467,9 +507,10 @@ class Calibrator:
         n, m = y.shape
         t = _validate_timestamps(timestamps, n)
         dts = np.ascontiguousarray(np.diff(t))
-        duration = float(t[-1] - t[0])
         min_dt = float(np.min(dts))
         med_dt = float(np.median(dts))
+        # breaks between recordings (see concatenate_recordings) do not count as record
+        duration = float(dts[dts <= BREAK_FACTOR * med_dt].sum())
         bounds = self._bounds(duration, min_dt)
         nj = self.n_terms
         npar = 2 * nj + 1

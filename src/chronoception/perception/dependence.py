@@ -45,6 +45,8 @@ MIN_WINDOWS = 20
 #: windows start every ``length / WINDOW_OVERLAP`` seconds: overlapping windows give a
 #: steadier variance estimate from a log of fixed length
 WINDOW_OVERLAP = 4
+#: gaps longer than this many median spacings separate recordings (no window spans one)
+BREAK_FACTOR = 100.0
 #: relative step for the numerical derivatives in log tau
 _H = 0.02
 
@@ -154,7 +156,9 @@ def measure_score_windows(
     m = frames.shape[1]
     if sensors.size < 2:
         return None
-    duration = float(timestamps[-1] - timestamps[0])
+    gaps = np.diff(timestamps)
+    med_dt = float(np.median(gaps))
+    duration = float(gaps[gaps <= BREAK_FACTOR * med_dt].sum())
     lengths = [
         w for w in window_lengths_s if WINDOW_OVERLAP * (duration / w - 1) + 1 >= MIN_WINDOWS
     ]
@@ -164,13 +168,22 @@ def measure_score_windows(
     centred = frames[:, sensors] - mean[sensors]
     scores, infos, used = [], [], []
     for w in lengths:
-        starts = np.arange(timestamps[0], timestamps[-1] - w, w / WINDOW_OVERLAP)
+        # window starts within each recording (breaks between recordings split the log)
+        cuts = np.flatnonzero(gaps > BREAK_FACTOR * med_dt)
+        seg_lo = np.concatenate([[0], cuts + 1])
+        seg_hi = np.concatenate([cuts, [timestamps.size - 1]])
+        starts = np.concatenate(
+            [
+                np.arange(timestamps[a], timestamps[b] - w, w / WINDOW_OVERLAP)
+                for a, b in zip(seg_lo, seg_hi, strict=True)
+            ]
+        )
         rows_u, rows_i = [], []
         for t0 in starts:
             lo = int(np.searchsorted(timestamps, t0, side="left"))
             hi = int(np.searchsorted(timestamps, t0 + w, side="right"))
-            if hi - lo < 3:
-                continue
+            if hi - lo < 3 or np.max(np.diff(timestamps[lo:hi])) > BREAK_FACTOR * med_dt:
+                continue  # too short, or across a break between recordings
             idx = lo + nearest_frames(hi - lo, n_frames)
             y = centred[idx]  # an all-NaN column contributes 0 to the likelihood
             tau = float(timestamps[idx[-1]] - timestamps[idx[0]])

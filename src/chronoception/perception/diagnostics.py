@@ -75,7 +75,9 @@ def autocorrelation_check(
         if k < 1 or k > n // 3:
             continue
         a, b = z[:-k], z[k:]
-        ok = ~(np.isnan(a) | np.isnan(b))
+        # pairs really k spacings apart (not across a gap or a break between recordings)
+        same_lag = np.abs((t[k:] - t[:-k]) - k * dt) <= 0.5 * dt
+        ok = ~(np.isnan(a) | np.isnan(b)) & same_lag[:, None]
         cnt = ok.sum(axis=0)
         prod = np.where(ok, a * b, 0.0).sum(axis=0)
         valid = cnt > 0
