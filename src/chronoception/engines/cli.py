@@ -1,0 +1,198 @@
+"""``chronoception sweep`` and ``chronoception fit``: thin typer layers over the engines.
+
+Registered by ``chronoception.cli._register_optional_commands``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+
+from chronoception.engines.executor import ENGINES
+
+__all__ = ["fit_command", "sweep_command"]
+
+
+def _engine(engine: str, scheduler: str | None, workers: int) -> str:
+    key = engine.strip().lower()
+    if key not in ENGINES:
+        raise typer.BadParameter(
+            f"unknown engine {engine!r}; choose one of: {', '.join(ENGINES)}", param_hint="--engine"
+        )
+    if scheduler is not None and key != "dask":
+        raise typer.BadParameter(
+            "a scheduler address needs --engine dask", param_hint="--scheduler"
+        )
+    if workers < 1:
+        raise typer.BadParameter(f"must be >= 1, got {workers}", param_hint="--workers")
+    return key
+
+
+def _progress(label: str, quiet: bool) -> Progress:
+    return Progress(
+        TextColumn(label),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+        console=Console(stderr=True),
+        disable=quiet,
+    )
+
+
+def sweep_command(
+    config: Annotated[Path, typer.Argument(help="Sweep config (TOML): seeds, [fixed], [grid].")],
+    out: Annotated[
+        Path, typer.Option("--out", help="Directory for results.parquet (resumable).")
+    ] = Path("results/sweep"),
+    engine: Annotated[str, typer.Option("--engine", help="local (joblib) | dask")] = "local",
+    scheduler: Annotated[
+        str | None,
+        typer.Option("--scheduler", help="Dask scheduler address; none: a LocalCluster."),
+    ] = None,
+    workers: Annotated[int, typer.Option("--workers", help="Worker processes.")] = 2,
+    json_output: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+) -> None:
+    """Run a parameter sweep: every cell of the grid x seeds trains and summarises agents;
+    one row per cell in DIR/results.parquet. Run it again to resume."""
+    from chronoception.engines.sweep import load_sweep_config, run_sweep
+
+    key = _engine(engine, scheduler, workers)
+    if not config.is_file():
+        raise typer.BadParameter(f"{config}: no such file", param_hint="CONFIG")
+    plan = load_sweep_config(config)
+    with _progress("sweep", json_output) as bar:
+        task = bar.add_task("cells", total=len(plan.cells))
+
+        def report(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        path = run_sweep(
+            plan, out, engine=key, workers=workers, scheduler=scheduler, progress=report
+        )
+    summary = {"cells": len(plan.cells), "varied": list(plan.varied), "results": str(path)}
+    if json_output:
+        typer.echo(json.dumps(summary, indent=2))
+    else:
+        Console().print(f"{len(plan.cells)} cells -> {path}")
+
+
+def _floats(text: str, flag: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise typer.BadParameter(
+            f"expected comma-separated numbers, got {text!r}", param_hint=flag
+        ) from None
+    if not values:
+        raise typer.BadParameter("give at least one value", param_hint=flag)
+    return values
+
+
+def _ints(text: str, flag: str) -> tuple[int, ...]:
+    values = _floats(text, flag)
+    if any(v != int(v) for v in values):
+        raise typer.BadParameter(
+            f"expected comma-separated integers, got {text!r}", param_hint=flag
+        )
+    return tuple(int(v) for v in values)
+
+
+def fit_command(
+    behaviour: Annotated[
+        Path, typer.Argument(help="CSV with columns interval_s, p_long[, n_trials].")
+    ],
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Directory for fit.json and fit.png.")
+    ] = None,
+    sensors: Annotated[str, typer.Option("--sensors", help="Candidate M (beams).")] = "2,3,5,8,15",
+    frames: Annotated[str, typer.Option("--frames", help="Candidate N (frames).")] = "5,10,20,40",
+    beta: Annotated[
+        str, typer.Option("--beta", help="Candidate microstimulus widths.")
+    ] = "0.05,0.1,0.2,0.4",
+    episodes: Annotated[
+        int, typer.Option("--episodes", help="Training episodes per agent.")
+    ] = 1500,
+    agents: Annotated[int, typer.Option("--agents", help="Agents per grid cell.")] = 8,
+    probe_trials: Annotated[
+        int, typer.Option("--probe-trials", help="Probe trials per agent and interval.")
+    ] = 250,
+    bootstrap: Annotated[int, typer.Option("--bootstrap", help="Bootstrap replicates.")] = 300,
+    assumed_trials: Annotated[
+        int,
+        typer.Option("--assumed-trials", help="Trials per interval when the CSV has no n_trials."),
+    ] = 100,
+    seed: Annotated[int, typer.Option("--seed", help="Run seed of the simulations.")] = 0,
+    engine: Annotated[str, typer.Option("--engine", help="local (joblib) | dask")] = "local",
+    scheduler: Annotated[
+        str | None,
+        typer.Option("--scheduler", help="Dask scheduler address; none: a LocalCluster."),
+    ] = None,
+    workers: Annotated[int, typer.Option("--workers", help="Worker processes.")] = 2,
+    json_output: Annotated[bool, typer.Option("--json", help="Print the fit as JSON.")] = False,
+) -> None:
+    """Fit the model's perception (M beams, N frames) and microstimulus width to an animal's
+    psychometric data by binomial likelihood over simulated agents, with bootstrap 95 %
+    intervals; writes fit.json and fit.png (plot of data vs fitted model)."""
+    from chronoception.engines.fit import FitSettings, fit_behaviour, plot_fit, read_behaviour
+    from chronoception.io import atomic_write_text
+
+    key = _engine(engine, scheduler, workers)
+    if not behaviour.is_file():
+        raise typer.BadParameter(f"{behaviour}: no such file", param_hint="BEHAVIOUR")
+    data = read_behaviour(behaviour, assumed_trials=assumed_trials)
+    for flag, value in (
+        ("--episodes", episodes),
+        ("--agents", agents),
+        ("--probe-trials", probe_trials),
+    ):
+        if value < 1:
+            raise typer.BadParameter(f"must be >= 1, got {value}", param_hint=flag)
+    if seed < 0:
+        raise typer.BadParameter(f"must be >= 0, got {seed}", param_hint="--seed")
+    settings = FitSettings(
+        sensors=_ints(sensors, "--sensors"),
+        frames=_ints(frames, "--frames"),
+        beta=_floats(beta, "--beta"),
+        episodes=episodes,
+        agents=agents,
+        probe_trials=probe_trials,
+        seed=seed,
+        bootstrap=bootstrap,
+    )
+    with _progress("fit", json_output) as bar:
+        task = bar.add_task("simulations", total=None)
+
+        def report(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        result = fit_behaviour(
+            data, settings, engine=key, workers=workers, scheduler=scheduler, progress=report
+        )
+    summary: dict[str, Any] = result.to_dict()
+    directory = out if out is not None else behaviour.parent / f"{behaviour.stem}_fit"
+    directory.mkdir(parents=True, exist_ok=True)
+    plot = plot_fit(result, directory / "fit.png")
+    summary["files"] = {"json": str(directory / "fit.json"), "plot": str(plot)}
+    atomic_write_text(directory / "fit.json", json.dumps(summary, indent=2))
+    if json_output:
+        typer.echo(json.dumps(summary, indent=2))
+        return
+    console = Console()
+    p, ci = summary["parameters"], summary["interval95"]
+    for name in ("sensors", "frames", "beta"):
+        console.print(f"{name:8s} {p[name]:g}   95 % [{ci[name][0]:g}, {ci[name][1]:g}]")
+    console.print(f"RMSE {summary['rmse']:.4f}; wrote {directory / 'fit.json'} and {plot}")

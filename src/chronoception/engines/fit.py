@@ -1,0 +1,462 @@
+"""Fit the model to an animal's psychometric data: which perception and representation
+parameters explain its P(Long) by interval?
+
+Parameters fitted: ``sensors`` (M, the number of beams GP perception uses: the synthetic
+OU world's ``n_sensors``), ``frames`` (N, frames per elapsed-time estimate) and ``beta``
+(the microstimulus width). Every other option is held at ``base`` (default: the paper's).
+
+Method
+------
+1. *Simulate on a grid.* For every (M, N, beta) on the grid, K agents are trained on the
+   paper's task (0.3 s steps, 1-8 steps) - the same seeds in every cell (common random
+   numbers, so differences between cells are the parameters', not the noise's). The
+   trained agents are then tested, weights frozen and epsilon 0, on **probe trials at the
+   animal's own intervals** (``learning.probe``), as the mice were: perception of an
+   interval of any length is the agent's own GP timer on a fresh stretch of its world,
+   and the choice is the greedy action at the second tone. The microstimulus time unit
+   stays the task step (0.3 s). Perceived durations depend on (M, N) only, so each (M, N)
+   is probed once and its probes serve every beta. Every cell gets ``K x probe_trials``
+   (default 8 x 250 = 2000) probe trials per interval.
+2. *Binomial likelihood.* Cell c predicts q_ci = (L_ci + 1/2) / (C_ci + 1) (long choices
+   L, choices C, pooled over agents; the 1/2 keeps q off 0 and 1), and the animal's data
+   (k_i long of n_i trials) score ``sum_i k_i log q_ci + (n_i - k_i) log(1 - q_ci)``. The
+   fit is the grid cell with the highest likelihood. Without ``n_trials`` the counts are
+   ``assumed_trials`` per interval: that sets the widths of the intervals, not the fit.
+3. *Uncertainty: bootstrap.* Each replicate resamples the animal (k_i* ~ Binomial(n_i,
+   k_i / n_i)) **and** the simulated agents (K agents drawn with replacement, the same
+   draw in every cell), and refits. The 95 % intervals are the 2.5 and 97.5 percentiles of
+   the refitted grid values; the replicate fits also show how M and N trade off (their
+   product sets the precision of perception, CV ~ sqrt(2 / ((N - 1) M))).
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from chronoception.engines.executor import map_unordered
+from chronoception.engines.options import resolve, training_config
+from chronoception.learning.probe import probe_choices, probe_perceived_intervals
+from chronoception.learning.training import train
+from chronoception.tasks.interval_timing import Action
+
+__all__ = [
+    "Behaviour",
+    "FitResult",
+    "FitSettings",
+    "fit_behaviour",
+    "read_behaviour",
+    "simulate_behaviour",
+]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+PARAMETERS: tuple[str, ...] = ("sensors", "frames", "beta")
+
+
+@dataclass(frozen=True)
+class Behaviour:
+    """An animal's psychometric data: P(Long) at each interval, with trial counts."""
+
+    interval_s: FloatArray
+    p_long: FloatArray
+    n_trials: IntArray
+    counts_given: bool = True
+
+    @property
+    def n_long(self) -> FloatArray:
+        """Long choices k_i = p_i n_i (may be fractional when p was rounded)."""
+        out: FloatArray = self.p_long * self.n_trials
+        return out
+
+
+def read_behaviour(path: str | Path, assumed_trials: int = 100) -> Behaviour:
+    """Read ``interval_s, p_long[, n_trials]`` from a CSV file (one row per interval).
+
+    Without ``n_trials`` every interval counts ``assumed_trials`` trials. Raises
+    ``ValueError`` with one line for any bad content.
+    """
+    p = Path(path)
+    if assumed_trials < 1:
+        raise ValueError(f"assumed trials must be >= 1, got {assumed_trials}")
+    with p.open(newline="") as handle:
+        reader = csv.DictReader(handle)
+        header = [h.strip() for h in (reader.fieldnames or [])]
+        for needed in ("interval_s", "p_long"):
+            if needed not in header:
+                raise ValueError(f"{p}: missing column {needed!r} (columns: {', '.join(header)})")
+        rows = [{k.strip(): (v or "").strip() for k, v in r.items() if k} for r in reader]
+    has_n = "n_trials" in header
+    if len(rows) < 2:
+        raise ValueError(f"{p}: need at least 2 intervals, got {len(rows)}")
+    x, q, n = [], [], []
+    for line, r in enumerate(rows, start=2):
+        try:
+            xv, qv = float(r["interval_s"]), float(r["p_long"])
+            nv = float(r["n_trials"]) if has_n else float(assumed_trials)
+        except ValueError:
+            raise ValueError(f"{p}, line {line}: not a number in {r}") from None
+        if not (math.isfinite(xv) and xv > 0):
+            raise ValueError(f"{p}, line {line}: interval_s must be > 0, got {xv}")
+        if not 0.0 <= qv <= 1.0:
+            raise ValueError(f"{p}, line {line}: p_long must be in [0, 1], got {qv}")
+        if not (nv >= 1 and nv == int(nv)):
+            raise ValueError(f"{p}, line {line}: n_trials must be a positive integer, got {nv}")
+        x.append(xv)
+        q.append(qv)
+        n.append(int(nv))
+    xs = np.array(x)
+    if len(np.unique(np.round(xs, 9))) != xs.size:
+        raise ValueError(f"{p}: repeated interval_s values")
+    order = np.argsort(xs)
+    return Behaviour(xs[order], np.array(q)[order], np.array(n, dtype=np.int64)[order], has_n)
+
+
+@dataclass(frozen=True)
+class FitSettings:
+    """The grid and the simulation budget of a fit."""
+
+    sensors: tuple[int, ...] = (2, 3, 5, 8, 15)
+    """Candidate M (sensors / beams)."""
+    frames: tuple[int, ...] = (5, 10, 20, 40)
+    """Candidate N (frames per estimate; at 20 Hz an interval of x s has 20 x + 1)."""
+    beta: tuple[float, ...] = (0.05, 0.1, 0.2, 0.4)
+    """Candidate microstimulus widths."""
+    episodes: int = 1500
+    """Training episodes per agent (epsilon < 0.01 from about episode 1500 on)."""
+    agents: int = 8
+    """Agents K per grid cell."""
+    probe_trials: int = 250
+    """Probe trials per agent and interval (K x probe_trials >= 2000 by default)."""
+    seed: int = 0
+    """Run seed of every cell."""
+    bootstrap: int = 300
+    """Bootstrap replicates."""
+    base: dict[str, Any] = field(default_factory=dict)
+    """Other options (engines.options), e.g. ``{"world_noise": 0.3}``."""
+
+    def __post_init__(self) -> None:
+        for name in PARAMETERS:
+            values = getattr(self, name)
+            if not values or len(set(values)) != len(values):
+                raise ValueError(f"{name}: need distinct candidate values, got {values}")
+        if self.episodes < 2 or self.agents < 1 or self.probe_trials < 1 or self.bootstrap < 0:
+            raise ValueError("episodes >= 2, agents >= 1, probe_trials >= 1, bootstrap >= 0")
+        for name in self.base:
+            if name in (*PARAMETERS, "episodes", "agents", "timer", "representation"):
+                raise ValueError(f"option {name!r} is set by the fit itself")
+        for m, n, b in itertools.product(self.sensors, self.frames, self.beta):
+            self.options(m, n, b)  # every cell must be a valid run
+            training_config(self.options(m, n, b), self.seed)
+
+    def options(self, sensors: int, frames: int, beta: float) -> dict[str, Any]:
+        """The resolved options of one grid cell."""
+        return resolve(
+            {
+                **self.base,
+                "sensors": int(sensors),
+                "frames": int(frames),
+                "beta": float(beta),
+                "episodes": self.episodes,
+                "agents": self.agents,
+                "timer": "gp",
+                "representation": "microstimuli",
+            }
+        )
+
+    @property
+    def cells(self) -> list[tuple[int, int, float]]:
+        """Grid cells (M, N, beta) in grid order."""
+        return [
+            (int(m), int(n), float(b))
+            for m, n, b in itertools.product(self.sensors, self.frames, self.beta)
+        ]
+
+
+@dataclass(frozen=True)
+class _Task:
+    kind: str  # "train" or "probe"
+    options: dict[str, Any]
+    seed: int
+    intervals_s: tuple[float, ...] = ()
+    probe_trials: int = 0
+
+
+def _run_task(task: _Task) -> NDArray[np.float64]:
+    config = training_config(task.options, task.seed)
+    if task.kind == "train":
+        return train(config).weights
+    return probe_perceived_intervals(config, np.array(task.intervals_s), task.probe_trials)
+
+
+def simulate_counts(
+    settings: FitSettings,
+    intervals_s: Sequence[float],
+    *,
+    engine: str = "local",
+    workers: int = 2,
+    scheduler: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[IntArray, IntArray]:
+    """Long choices and choices per cell, agent and interval: two arrays [cells, K, I]."""
+    cells = settings.cells
+    pairs = sorted({(m, n) for m, n, _ in cells}, key=lambda mn: (mn[0], mn[1]))
+    x = tuple(float(v) for v in intervals_s)
+    tasks = [
+        _Task(
+            "probe",
+            settings.options(m, n, settings.beta[0]),
+            settings.seed,
+            x,
+            settings.probe_trials,
+        )
+        for m, n in pairs
+    ] + [_Task("train", settings.options(*c), settings.seed) for c in cells]
+    results: dict[int, NDArray[np.float64]] = {}
+    if progress is not None:
+        progress(0, len(tasks))
+    for index, value in map_unordered(
+        _run_task, tasks, engine=engine, workers=workers, scheduler=scheduler
+    ):
+        results[index] = value
+        if progress is not None:
+            progress(len(results), len(tasks))
+    perceived = {pair: results[i] for i, pair in enumerate(pairs)}
+    n_long = np.empty((len(cells), settings.agents, len(x)), dtype=np.int64)
+    n_choice = np.empty_like(n_long)
+    for c, cell in enumerate(cells):
+        config = training_config(settings.options(*cell), settings.seed)
+        choice = probe_choices(config, results[len(pairs) + c], perceived[cell[:2]])
+        n_long[c] = np.sum(choice == Action.LONG, axis=-1)
+        n_choice[c] = np.sum((choice == Action.LONG) | (choice == Action.SHORT), axis=-1)
+    return n_long, n_choice
+
+
+def _log_likelihoods(
+    k: FloatArray, n: FloatArray, n_long: FloatArray, n_choice: FloatArray
+) -> FloatArray:
+    """Binomial log-likelihood of data (k of n) under every cell's pooled model, [cells]."""
+    q = (n_long + 0.5) / (n_choice + 1.0)
+    out: FloatArray = (k * np.log(q) + (n - k) * np.log1p(-q)).sum(axis=-1)
+    return out
+
+
+@dataclass
+class FitResult:
+    """Outcome of :func:`fit_behaviour` (``to_dict`` is the JSON of ``chronoception fit``)."""
+
+    behaviour: Behaviour
+    settings: FitSettings
+    parameters: dict[str, float]
+    interval95: dict[str, tuple[float, float]]
+    fitted_p_long: FloatArray
+    fitted_n_choices: IntArray
+    n_simulated_trials: int
+    log_likelihood: float
+    rmse: float
+    bootstrap_fits: list[tuple[int, int, float]]
+    grid_log_likelihood: FloatArray
+    run_time_s: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary."""
+        b, s = self.behaviour, self.settings
+        support: dict[str, dict[str, float]] = {}
+        for j, name in enumerate(PARAMETERS):
+            values = [fit[j] for fit in self.bootstrap_fits]
+            support[name] = {
+                str(v): values.count(v) / len(values) for v in getattr(s, name) if values
+            }
+        return {
+            "format": "chronoception.fit/1",
+            "parameters": {
+                "sensors": int(self.parameters["sensors"]),
+                "frames": int(self.parameters["frames"]),
+                "beta": float(self.parameters["beta"]),
+            },
+            "interval95": {k: [float(v[0]), float(v[1])] for k, v in self.interval95.items()},
+            "uncertainty": "bootstrap percentiles (animal and simulated agents resampled), "
+            f"{len(self.bootstrap_fits)} replicates",
+            "bootstrap_support": support,
+            "interval_s": [float(v) for v in b.interval_s],
+            "p_long": [float(v) for v in b.p_long],
+            "n_trials": [int(v) for v in b.n_trials],
+            "n_trials_given": b.counts_given,
+            "fitted_p_long": [float(v) for v in self.fitted_p_long],
+            "fitted_n_choices": [int(v) for v in self.fitted_n_choices],
+            "simulated_trials_per_interval": self.n_simulated_trials,
+            "log_likelihood": self.log_likelihood,
+            "rmse": self.rmse,
+            "grid": {
+                "sensors": list(s.sensors),
+                "frames": list(s.frames),
+                "beta": list(s.beta),
+                "episodes": s.episodes,
+                "agents": s.agents,
+                "probe_trials": s.probe_trials,
+                "seed": s.seed,
+                "base": s.base,
+            },
+            "run_time_s": self.run_time_s,
+        }
+
+
+def fit_behaviour(
+    behaviour: Behaviour,
+    settings: FitSettings | None = None,
+    *,
+    engine: str = "local",
+    workers: int = 2,
+    scheduler: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> FitResult:
+    """Fit (sensors, frames, beta) to ``behaviour`` (see the module docstring)."""
+    start = time.perf_counter()
+    s = settings or FitSettings()
+    n_long, n_choice = simulate_counts(
+        s,
+        behaviour.interval_s.tolist(),
+        engine=engine,
+        workers=workers,
+        scheduler=scheduler,
+        progress=progress,
+    )
+    k = behaviour.n_long.astype(np.float64)
+    n = behaviour.n_trials.astype(np.float64)
+    pooled_long = n_long.sum(axis=1).astype(np.float64)
+    pooled_choice = n_choice.sum(axis=1).astype(np.float64)
+    ll = _log_likelihoods(k, n, pooled_long, pooled_choice)
+    best = int(np.argmax(ll))
+    cells = s.cells
+    rng = np.random.default_rng(np.random.SeedSequence([s.seed, 20160101]))
+    boot: list[tuple[int, int, float]] = []
+    p_data = np.clip(k / n, 0.0, 1.0)
+    for _ in range(s.bootstrap):
+        k_star = rng.binomial(behaviour.n_trials, p_data).astype(np.float64)
+        agents = rng.integers(0, s.agents, s.agents)
+        ll_star = _log_likelihoods(
+            k_star,
+            n,
+            n_long[:, agents].sum(axis=1).astype(np.float64),
+            n_choice[:, agents].sum(axis=1).astype(np.float64),
+        )
+        boot.append(cells[int(np.argmax(ll_star))])
+    interval95: dict[str, tuple[float, float]] = {}
+    for j, name in enumerate(PARAMETERS):
+        values = np.array([fit[j] for fit in boot] or [cells[best][j]], dtype=np.float64)
+        lo, hi = np.quantile(values, [0.025, 0.975], method="inverted_cdf")
+        interval95[name] = (float(lo), float(hi))
+    fitted = pooled_long[best] / np.maximum(pooled_choice[best], 1.0)
+    rmse = float(np.sqrt(np.mean((fitted - behaviour.p_long) ** 2)))
+    return FitResult(
+        behaviour=behaviour,
+        settings=s,
+        parameters=dict(zip(PARAMETERS, cells[best], strict=True)),
+        interval95=interval95,
+        fitted_p_long=fitted,
+        fitted_n_choices=pooled_choice[best].astype(np.int64),
+        n_simulated_trials=s.agents * s.probe_trials,
+        log_likelihood=float(ll[best]),
+        rmse=rmse,
+        bootstrap_fits=boot,
+        grid_log_likelihood=ll,
+        run_time_s=time.perf_counter() - start,
+    )
+
+
+def simulate_behaviour(
+    sensors: int,
+    frames: int,
+    beta: float,
+    intervals_s: Sequence[float],
+    n_trials: int,
+    *,
+    seed: int,
+    agents: int = 8,
+    episodes: int = 1500,
+    base: dict[str, Any] | None = None,
+) -> Behaviour:
+    """Behaviour of a synthetic animal with known parameters, for parameter recovery.
+
+    ``agents`` agents trained with ``seed`` (use a seed the fit does not use) answer
+    ``ceil(n_trials / agents)`` probe trials each per interval; the first ``n_trials``
+    trials (agent-major) are the animal's, and its P(Long) is over those with a choice.
+    """
+    options = resolve(
+        {
+            **(base or {}),
+            "sensors": sensors,
+            "frames": frames,
+            "beta": beta,
+            "episodes": episodes,
+            "agents": agents,
+            "timer": "gp",
+        }
+    )
+    config = training_config(options, seed)
+    weights = train(config).weights
+    per_agent = math.ceil(n_trials / agents)
+    x = np.asarray(intervals_s, dtype=np.float64)
+    choice = probe_choices(config, weights, probe_perceived_intervals(config, x, per_agent))
+    flat = np.moveaxis(choice, 1, 0).reshape(x.size, -1)[:, :n_trials]  # [I, n_trials]
+    made = (flat == Action.LONG) | (flat == Action.SHORT)
+    n = made.sum(axis=1)
+    if np.any(n == 0):
+        raise ValueError("the synthetic animal made no choice at some interval")
+    p = (flat == Action.LONG).sum(axis=1) / n
+    return Behaviour(x, p.astype(np.float64), n.astype(np.int64), True)
+
+
+def plot_fit(result: FitResult, path: str | Path) -> Path:
+    """Data (with Wilson 95 % intervals) vs the fitted model's P(Long); written atomically."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from chronoception.analysis.psychometric import _wilson
+    from chronoception.io import atomic_path
+
+    b = result.behaviour
+    lo, hi = _wilson(b.n_long, b.n_trials.astype(np.float64))
+    fig, ax = plt.subplots(figsize=(5.0, 3.6), dpi=120)
+    ax.errorbar(
+        b.interval_s,
+        b.p_long,
+        yerr=[b.p_long - lo, hi - b.p_long],
+        fmt="o",
+        color="C3",
+        label="data" + ("" if b.counts_given else " (assumed n)"),
+        capsize=2,
+    )
+    prm = result.parameters
+    ax.plot(
+        b.interval_s,
+        result.fitted_p_long,
+        "-s",
+        color="C0",
+        ms=4,
+        label=f"model M={int(prm['sensors'])}, N={int(prm['frames'])}, beta={prm['beta']:g}",
+    )
+    ax.axvline(1.5, color="0.7", lw=0.8, ls="--")
+    ax.set_xlabel("interval [s]")
+    ax.set_ylabel("P(Long)")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title(f"fit: RMSE {result.rmse:.3f}")
+    ax.legend(loc="upper left", fontsize=8)
+    fig.tight_layout()
+    target = Path(path)
+    with atomic_path(target) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return target

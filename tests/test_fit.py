@@ -1,0 +1,217 @@
+"""Probe trials (frozen agents at any interval), behaviour files, and fitting the model
+to psychometric data: parameter recovery, the CLI, both engines."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from chronoception.cli import main
+from chronoception.engines import FitSettings, fit_behaviour, read_behaviour, simulate_behaviour
+from chronoception.engines.fit import simulate_counts
+from chronoception.learning import AgentConfig, GPTiming, IdealTiming, TrainingConfig, train
+from chronoception.learning.probe import (
+    probe_choices,
+    probe_perceived_intervals,
+    reaches_second_tone,
+)
+from chronoception.representation import CompleteSerialCompound
+from chronoception.tasks.interval_timing import Action
+from chronoception.tasks.world_config import SyntheticWorld
+
+MICE_X = (0.6, 1.0, 1.2, 1.35, 1.65, 1.8, 2.0, 2.4)
+
+
+def test_probe_choices_are_the_trainers_greedy_choices() -> None:
+    # alpha so small that w + alpha * delta * e == w: the weights stay the initial ones,
+    # and with epsilon 0 every training choice is the greedy choice a probe must give.
+    # About 1 in 64 random agents is greedy Start, Wait, Wait before tone 2: take many.
+    k = 300
+    config = TrainingConfig(
+        n_episodes=8,
+        n_agents=k,
+        seed=3,
+        timing=GPTiming(n_frames=20, calibration="known"),
+        world=SyntheticWorld(n_sensors=3),
+        agent=AgentConfig(alpha=1e-300, epsilon_start=0.0),
+        record_td_errors=False,
+    )
+    result = train(config)
+    ep = result.episodes
+    agent = np.asarray(ep["agent"])
+    perceived = np.asarray(ep["perceived_interval_s"])
+    reached = ~np.isnan(perceived)
+    # Intervals of one step skip the Interval state: probes are longer (0.6 s and more).
+    longer = reached & (np.asarray(ep["interval_s"]) > config.task.step_s + 1e-9)
+    greedy_reach = reaches_second_tone(config, result.weights)
+    np.testing.assert_array_equal(greedy_reach, [longer[agent == a].any() for a in range(k)])
+    assert 0 < greedy_reach.sum() < k
+    tau = np.full((k, 8), np.nan)
+    tau[agent, np.asarray(ep["episode"])] = perceived
+    choice = probe_choices(config, result.weights, np.nan_to_num(tau, nan=1.0))
+    names = np.where(choice == Action.LONG, "long", np.where(choice == Action.SHORT, "short", ""))
+    trained = np.full((k, 8), "", dtype=object)
+    trained[agent, np.asarray(ep["episode"])] = np.asarray(ep["choice"])
+    compared = ~np.isnan(tau) & greedy_reach[:, None]
+    assert compared.sum() >= 10
+    assert (names[compared] == trained[compared]).all()
+    assert (names[~greedy_reach] == "").all()
+
+
+def test_probe_perception_is_the_agents_own_and_ignores_the_representation() -> None:
+    x = np.array([0.6, 1.35, 2.4])
+    ideal = TrainingConfig(n_agents=2, timing=IdealTiming())
+    np.testing.assert_array_equal(
+        probe_perceived_intervals(ideal, x, 3), np.broadcast_to(x[None, :, None], (2, 3, 3))
+    )
+    gp = TrainingConfig(n_agents=2, seed=1, timing=GPTiming(), world=SyntheticWorld())
+    tau = probe_perceived_intervals(gp, x, 40)
+    assert tau.shape == (2, 3, 40)
+    np.testing.assert_array_equal(tau, probe_perceived_intervals(gp, x, 40))
+    other = TrainingConfig(
+        n_agents=2,
+        seed=1,
+        timing=GPTiming(),
+        world=SyntheticWorld(),
+        representation=CompleteSerialCompound(),
+    )
+    np.testing.assert_array_equal(tau, probe_perceived_intervals(other, x, 40))
+    # M = 15, N = all frames: the estimate is near the truth with CV ~ 0.1-0.2
+    rel = tau / x[None, :, None]
+    assert np.all(np.abs(np.median(rel, axis=(0, 2)) - 1.0) < 0.1)
+    assert np.all(np.std(rel, axis=(0, 2)) < 0.3)
+    with pytest.raises(ValueError, match="positive"):
+        probe_perceived_intervals(gp, [0.0, 1.0], 2)
+
+
+def _write_csv(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("interval_s,p\n1,0.5\n2,0.6\n", "missing column 'p_long'"),
+        ("interval_s,p_long\n1,0.5\n", "at least 2 intervals"),
+        ("interval_s,p_long\n1,0.5\n2,1.5\n", "p_long must be in [0, 1]"),
+        ("interval_s,p_long\n1,0.5\n2,abc\n", "not a number"),
+        ("interval_s,p_long,n_trials\n1,0.5,10\n2,0.6,0\n", "positive integer"),
+        ("interval_s,p_long\n1,0.5\n1,0.6\n", "repeated interval_s"),
+        ("interval_s,p_long\n-1,0.5\n1,0.6\n", "interval_s must be > 0"),
+    ],
+)
+def test_bad_behaviour_file_is_one_line_and_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, message: str
+) -> None:
+    csv = _write_csv(tmp_path / "b.csv", text)
+    with pytest.raises(SystemExit) as stop:
+        main(["fit", str(csv), "--out", str(tmp_path / "fit")])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err, err
+    assert not (tmp_path / "fit" / "fit.json").exists()
+
+
+def test_read_behaviour_counts_and_order(tmp_path: Path) -> None:
+    csv = _write_csv(tmp_path / "b.csv", "interval_s,p_long,n_trials\n2.0,0.9,50\n1.0,0.1,40\n")
+    b = read_behaviour(csv)
+    np.testing.assert_array_equal(b.interval_s, [1.0, 2.0])
+    np.testing.assert_array_equal(b.n_trials, [40, 50])
+    assert b.counts_given
+    b2 = read_behaviour(_write_csv(tmp_path / "c.csv", "interval_s,p_long\n1,0.2\n2,0.8\n"), 77)
+    assert not b2.counts_given and list(b2.n_trials) == [77, 77]
+
+
+RECOVERY = FitSettings(
+    sensors=(2, 12),
+    frames=(5, 40),
+    beta=(0.1, 0.4),
+    episodes=800,
+    agents=4,
+    probe_trials=100,
+    bootstrap=200,
+)
+
+
+def test_parameter_recovery_small_grid() -> None:
+    truth = {"sensors": 12, "frames": 40, "beta": 0.1}
+    # the synthetic animal: other agents (seed 101) than the fit's (seed 0)
+    animal = simulate_behaviour(
+        truth["sensors"],
+        truth["frames"],
+        truth["beta"],
+        MICE_X,
+        300,
+        seed=101,
+        agents=4,
+        episodes=800,
+    )
+    result = fit_behaviour(animal, RECOVERY, workers=2)
+    for name, value in truth.items():
+        lo, hi = result.interval95[name]
+        assert lo <= value <= hi, (name, result.interval95, result.parameters)
+    # the data discriminate: the true cell is far more likely than the least precise one
+    cells = RECOVERY.cells
+    ll = result.grid_log_likelihood
+    assert ll[cells.index((12, 40, 0.1))] - ll[cells.index((2, 5, 0.1))] > 10.0
+    assert result.rmse < 0.1
+
+
+def test_simulations_are_identical_on_both_engines() -> None:
+    settings = FitSettings(
+        sensors=(3,),
+        frames=(10,),
+        beta=(0.1, 0.3),
+        episodes=200,
+        agents=2,
+        probe_trials=15,
+        bootstrap=0,
+    )
+    local = simulate_counts(settings, [0.9, 2.1], engine="local", workers=2)
+    dask = simulate_counts(settings, [0.9, 2.1], engine="dask", workers=2)
+    for a, b in zip(local, dask, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_fit_cli_writes_json_and_plot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    csv = _write_csv(
+        tmp_path / "mouse.csv", "interval_s,p_long\n0.6,0.05\n1.35,0.35\n1.8,0.72\n2.4,0.95\n"
+    )
+    with pytest.raises(SystemExit) as stop:
+        main(
+            [
+                "fit",
+                str(csv),
+                "--out",
+                str(tmp_path / "fit"),
+                "--sensors",
+                "3,8",
+                "--frames",
+                "10",
+                "--beta",
+                "0.1",
+                "--episodes",
+                "300",
+                "--agents",
+                "2",
+                "--probe-trials",
+                "20",
+                "--bootstrap",
+                "20",
+                "--json",
+            ]
+        )
+    assert stop.value.code == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out["parameters"]) == {"sensors", "frames", "beta"}
+    assert out["parameters"]["sensors"] in (3, 8)
+    assert len(out["fitted_p_long"]) == 4
+    assert all(0.0 <= p <= 1.0 for p in out["fitted_p_long"])
+    assert out["simulated_trials_per_interval"] == 40
+    assert out["n_trials_given"] is False
+    assert (tmp_path / "fit" / "fit.png").stat().st_size > 1000
+    assert json.loads((tmp_path / "fit" / "fit.json").read_text())["rmse"] == out["rmse"]
