@@ -31,7 +31,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..io import atomic_write_bytes, atomic_write_text
-from ..perception import Calibration, calibrate, estimate_elapsed_time, nearest_frames
+from ..perception import (
+    Calibration,
+    calibrate,
+    concatenate_recordings,
+    estimate_elapsed_time,
+    nearest_frames,
+)
 from ..worlds import RobotWorld, RobotWorldConfig
 
 FloatArray = NDArray[np.float64]
@@ -50,8 +56,11 @@ class RobotStudyConfig:
     """Parameters of the robot studies (defaults: the full run)."""
 
     seed: int = 0
-    #: calibration recording (s) and kernel family ("auto", 1 or 2 OU terms)
-    calibration_s: float = 1200.0
+    #: calibration: this many recordings of ``calibration_s`` each (after the warm-up),
+    #: joined with ``concatenate_recordings`` (runs differ in how busy they are), and the
+    #: kernel family ("auto", 1 or 2 OU terms)
+    calibration_runs: int = 4
+    calibration_s: float = 300.0
     n_terms: int | str = 2
     #: every ``beam_step``-th of the 365 beams is used (calibration cost grows with beams)
     beam_step: int = 8
@@ -61,8 +70,8 @@ class RobotStudyConfig:
     #: test recordings: their number and length (s), after a warm-up (s) that is dropped:
     #: a world just reset (robot and obstacles placed at random) changes faster than one
     #: that has been running, and the calibration log is mostly the latter
-    test_runs: int = 3
-    test_run_s: float = 600.0
+    test_runs: int = 20
+    test_run_s: float = 100.0
     warmup_s: float = 60.0
     intervals_s: tuple[float, ...] = (2.0, 5.0, 10.0, 20.0, 30.0)
     #: the environment study: speed factors of robot and obstacles, and the interval judged
@@ -77,6 +86,7 @@ class RobotStudyConfig:
     def quick(cls, seed: int = 0) -> RobotStudyConfig:
         return cls(
             seed=seed,
+            calibration_runs=1,
             calibration_s=120.0,
             n_terms=1,
             beam_step=24,
@@ -95,11 +105,16 @@ def _beams(cfg: RobotStudyConfig) -> NDArray[np.intp]:
 
 
 def calibrate_robot(cfg: RobotStudyConfig, world: RobotWorldConfig | None = None) -> Calibration:
-    """Calibrate on one recording (seed ``cfg.seed``) of the (base) robot world."""
+    """Calibrate on ``cfg.calibration_runs`` recordings of the (base) robot world."""
     w = RobotWorld(world or cfg.world)
-    w.reset(cfg.seed)
-    t, frames = w.advance(cfg.calibration_s)
-    return calibrate(frames[:, _beams(cfg)], t, n_terms=cfg.n_terms)
+    recordings = []
+    for r in range(cfg.calibration_runs):
+        w.reset(cfg.seed * 1009 + r)
+        w.advance(cfg.warmup_s)
+        t, frames = w.advance(cfg.calibration_s)
+        recordings.append((frames[:, _beams(cfg)], t))
+    y, t = concatenate_recordings(recordings)
+    return calibrate(y, t, n_terms=cfg.n_terms)
 
 
 def _recordings(
