@@ -15,7 +15,7 @@ $(STAMP): requirements.lock pyproject.toml
 	touch $(STAMP)
 
 reproduce: $(STAMP)
-	$(BIN)/chronoception demo --out results
+	$(BIN)/chronoception reproduce --out results
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests

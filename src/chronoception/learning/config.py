@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from chronoception.learning.timers import IdealTiming, TimingConfig
 from chronoception.representation import Microstimuli, StimulusRepresentation
 from chronoception.tasks.interval_timing import TaskConfig
-from chronoception.tasks.world_config import SyntheticWorld
+from chronoception.tasks.world_config import SyntheticWorld, WorldSpec
 
 __all__ = ["AgentConfig", "TrainingConfig"]
 
@@ -66,8 +66,9 @@ class TrainingConfig:
     """Stimulus representation of each event (paper: Microstimuli, m = 6)."""
     timing: TimingConfig = field(default_factory=IdealTiming)
     """How the interval is perceived: ``IdealTiming()``, ``CountingTiming()``, ``GPTiming()``."""
-    world: SyntheticWorld = field(default_factory=SyntheticWorld)
-    """The world each agent senses (used only by timers that read frames)."""
+    world: WorldSpec = field(default_factory=SyntheticWorld)
+    """The world each agent senses (used only by timers that read frames):
+    ``SyntheticWorld()`` or ``RobotWorldSpec()``."""
     task: TaskConfig = field(default_factory=TaskConfig)
     """The interval-discrimination task."""
     agent: AgentConfig = field(default_factory=AgentConfig)

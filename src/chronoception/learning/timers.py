@@ -151,10 +151,11 @@ class GPTiming:
 
     n_frames: int = 60
     """N: frames per estimate (the paper's code: 60)."""
-    calibration: Literal["fit", "known"] = "fit"
+    calibration: Literal["fit", "known"] | Calibration = "fit"
     """``"fit"``: calibrate (REML, paper eq. (3)) on ``calibration_s`` seconds of the
     agent's own world, with timestamps, before training; ``"known"``: use the world's
-    true kernel (synthetic worlds only)."""
+    true kernel (synthetic worlds only); a :class:`Calibration`: that one, shared by
+    every agent (e.g. fitted once on a long recording of the robot's room)."""
     calibration_s: float = 30.0
     """Length of the calibration recording in seconds (``calibration="fit"``)."""
     calibration_rate_hz: float = 20.0
@@ -167,8 +168,13 @@ class GPTiming:
             raise ValueError(
                 f"n_frames must be >= 3 (estimation needs 3 frames), got {self.n_frames}"
             )
-        if self.calibration not in ("fit", "known"):
-            raise ValueError(f"calibration must be 'fit' or 'known', got {self.calibration!r}")
+        if not isinstance(self.calibration, Calibration) and self.calibration not in (
+            "fit",
+            "known",
+        ):
+            raise ValueError(
+                f"calibration must be 'fit', 'known' or a Calibration, got {self.calibration!r}"
+            )
         if not self.calibration_s > 0.0 or not self.calibration_rate_hz > 0.0:
             raise ValueError("calibration_s and calibration_rate_hz must be > 0")
 
@@ -181,6 +187,13 @@ class GPTiming:
         """Calibrate on the agent's world (or take its true kernel) and make a :class:`GPTimer`."""
         if world is None:
             raise ValueError("GP perception needs a world")
+        if isinstance(self.calibration, Calibration):
+            if self.calibration.n_sensors != world.n_sensors:
+                raise ValueError(
+                    f"the calibration is for {self.calibration.n_sensors} sensors, "
+                    f"the world has {world.n_sensors}"
+                )
+            return GPTimer(self.calibration, self.n_frames)
         if self.calibration == "known":
             kernel = getattr(world, "kernel", None)
             if kernel is None:

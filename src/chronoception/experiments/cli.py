@@ -1,0 +1,51 @@
+"""``chronoception reproduce``: a thin typer layer over :func:`.reproduce.reproduce`.
+
+Registered by ``chronoception.cli`` (``_register_optional_commands``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+
+from .config import WORLDS, ReproduceConfig
+from .reproduce import reproduce
+
+__all__ = ["reproduce_command"]
+
+
+def reproduce_command(
+    out: Annotated[
+        Path, typer.Option("--out", help="Directory for report.html, results.json, *.png.")
+    ] = Path("results"),
+    quick: Annotated[
+        bool, typer.Option("--quick", help="Everything small (tests, a first look): < 60 s.")
+    ] = False,
+    seed: Annotated[int, typer.Option("--seed", help="Run seed (same seed, same results).")] = 0,
+    world: Annotated[
+        str,
+        typer.Option("--world", help="World behind the learning results: ou | robot."),
+    ] = "ou",
+) -> None:
+    """Reproduce every result of the paper: DIR/report.html and DIR/results.json."""
+    if seed < 0:
+        raise typer.BadParameter(f"must be a non-negative integer, got {seed}", param_hint="--seed")
+    key = world.strip().lower()
+    if key not in WORLDS:
+        raise typer.BadParameter(
+            f"unknown world {world!r}; choose one of: {', '.join(WORLDS)}", param_hint="--world"
+        )
+    if out.exists() and not out.is_dir():
+        raise typer.BadParameter(f"{out} exists and is not a directory", param_hint="--out")
+    cfg = ReproduceConfig.make(seed=seed, world=key, quick=quick)
+    results = reproduce(cfg, out, Console(stderr=True))
+    ps = results["psychometric"]
+    typer.echo(
+        f"psychometric ({ps['world']}): PSE {ps['pse_s']:.3f} s (mice "
+        f"{ps['mouse']['pse_s']:.2f}), Weber {ps['weber_fraction']:.3f}, RMSE vs mice "
+        f"{ps['rmse_vs_mouse']:.3f}; run time {results['run_time_s']:.0f} s"
+    )
+    typer.echo(f"wrote {out / 'report.html'} and {out / 'results.json'}")

@@ -1,0 +1,162 @@
+"""The training runs behind results 3-6 and the comparisons, spread over worker processes.
+
+Each (variant, agent) pair is one job: :func:`~chronoception.learning.train_one_agent`
+with the agent's own streams, so the merged tables equal one batched
+:func:`~chronoception.learning.train` run of the same agents bit for bit, whatever the
+number of workers or the order the jobs finish in.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from joblib import Parallel, delayed
+from numpy.typing import NDArray
+
+from ..learning import GPTiming, IdealTiming, TrainingConfig, TrainingResult, train_one_agent
+from ..perception import Calibration
+from ..representation import CompleteSerialCompound, Microstimuli, Presence
+from ..tasks.interval_timing import TaskConfig
+from ..tasks.world_config import SyntheticWorld, WorldSpec
+from .config import ReproduceConfig
+from .time_estimation import robot_spec
+
+__all__ = ["TrainingJob", "merge_results", "plan_runs", "run_all", "subset_agents"]
+
+
+@dataclass(frozen=True)
+class TrainingJob:
+    """One named training run: ``config`` trained for agents ``0 .. n_agents - 1``."""
+
+    name: str
+    config: TrainingConfig
+    description: str
+
+
+def plan_runs(cfg: ReproduceConfig, robot_calibration: Calibration | None) -> list[TrainingJob]:
+    """The runs of a reproduction: the main one, the comparisons, the robot side run."""
+    task = TaskConfig(boundary_interval=cfg.boundary_interval)
+    ou: WorldSpec = SyntheticWorld(n_sensors=cfg.ou_sensors)
+    robot_timing = GPTiming()
+    if cfg.world == "robot" or cfg.robot_agents > 0:
+        if robot_calibration is None:
+            raise ValueError("the robot runs need the robot world's calibration")
+        robot_timing = GPTiming(calibration=robot_calibration)
+    main_world: WorldSpec = robot_spec(cfg) if cfg.world == "robot" else ou
+    main_timing = robot_timing if cfg.world == "robot" else GPTiming()
+
+    def make(n_agents: int, **changes: object) -> TrainingConfig:
+        base: dict[str, object] = {
+            "n_episodes": cfg.n_episodes,
+            "n_agents": n_agents,
+            "seed": cfg.seed,
+            "representation": Microstimuli(),
+            "timing": main_timing,
+            "world": main_world,
+            "task": task,
+        }
+        base.update(changes)
+        return TrainingConfig(**base)  # type: ignore[arg-type]
+
+    k = cfg.comparison_agents
+    jobs = [
+        TrainingJob("main", make(cfg.n_agents), f"Microstimuli, GP perception ({cfg.world})"),
+        TrainingJob(
+            "csc",
+            make(k, representation=CompleteSerialCompound(), record_td_errors=False),
+            f"Complete serial compound, GP perception ({cfg.world})",
+        ),
+        TrainingJob(
+            "presence",
+            make(k, representation=Presence(), record_td_errors=False),
+            f"Presence (no timing features), GP perception ({cfg.world})",
+        ),
+        TrainingJob(
+            "ideal",
+            make(k, timing=IdealTiming(), record_td_errors=False),
+            "Microstimuli, ideal clock (tau_hat = tau)",
+        ),
+    ]
+    if cfg.world == "ou" and cfg.robot_agents > 0:
+        jobs.append(
+            TrainingJob(
+                "robot",
+                make(
+                    cfg.robot_agents,
+                    world=robot_spec(cfg),
+                    timing=robot_timing,
+                    record_td_errors=False,
+                ),
+                "Microstimuli, GP perception (robot world, shared calibration)",
+            )
+        )
+    return jobs
+
+
+def _concat(tables: Sequence[dict[str, NDArray[np.generic]]]) -> dict[str, NDArray[np.generic]]:
+    return {key: np.concatenate([t[key] for t in tables]) for key in tables[0]}
+
+
+def merge_results(parts: Sequence[TrainingResult]) -> TrainingResult:
+    """One result from the one-agent results of agents 0, 1, ... (in that order)."""
+    return TrainingResult(
+        episodes=_concat([p.episodes for p in parts]),
+        td_errors=_concat([p.td_errors for p in parts]),
+        weights=np.concatenate([p.weights for p in parts]),
+    )
+
+
+def subset_agents(result: TrainingResult, n_agents: int) -> TrainingResult:
+    """Agents ``0 .. n_agents - 1`` of ``result`` (the same agents as a run of that size)."""
+    ep = result.episodes
+    keep = np.asarray(ep["agent"]) < n_agents
+    td = result.td_errors
+    keep_td = np.asarray(td["agent"]) < n_agents
+    return TrainingResult(
+        episodes={k: v[keep] for k, v in ep.items()},
+        td_errors={k: v[keep_td] for k, v in td.items()},
+        weights=result.weights[:n_agents],
+    )
+
+
+def _train_agent(config: TrainingConfig, agent: int) -> TrainingResult:
+    return train_one_agent(config, agent)
+
+
+def _cost(job: TrainingJob) -> float:
+    """Rough relative cost of one agent (longest first balances the workers)."""
+    if isinstance(job.config.world, SyntheticWorld):
+        return 1.0 if isinstance(job.config.timing, GPTiming) else 0.1
+    return 12.0
+
+
+def run_all(
+    jobs: Sequence[TrainingJob],
+    n_jobs: int,
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, TrainingResult]:
+    """Train every job's agents on ``n_jobs`` worker processes; results by job name.
+
+    ``progress`` is called with the number of episodes of each agent that finishes.
+    """
+    tasks = [(j, k) for j in jobs for k in range(j.config.n_agents)]
+    tasks.sort(key=lambda t: -_cost(t[0]))
+    parts: dict[tuple[str, int], TrainingResult] = {}
+    if n_jobs == 1:
+        for job, k in tasks:
+            parts[(job.name, k)] = _train_agent(job.config, k)
+            if progress is not None:
+                progress(job.config.n_episodes)
+    else:
+        runner = Parallel(n_jobs=n_jobs, return_as="generator")
+        outputs = runner(delayed(_train_agent)(job.config, k) for job, k in tasks)
+        for (job, k), out in zip(tasks, outputs, strict=True):
+            parts[(job.name, k)] = out
+            if progress is not None:
+                progress(job.config.n_episodes)
+    return {
+        job.name: merge_results([parts[(job.name, k)] for k in range(job.config.n_agents)])
+        for job in jobs
+    }

@@ -1,0 +1,203 @@
+"""``chronoception reproduce``: the quick run end to end, its JSON, its page in Chromium."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from chronoception.cli import main
+from chronoception.experiments.config import ReproduceConfig
+from chronoception.experiments.reproduce import REQUIRED_KEYS, reproduce
+from chronoception.report.browser import check_page, find_chromium
+
+VOLATILE = ("run_time_s", "stage_times_s", "software")
+
+
+def _run_cli(args: list[str]) -> int:
+    try:
+        main(args)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    return 0
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any], float]:
+    out = tmp_path_factory.mktemp("reproduce")
+    start = time.perf_counter()
+    code = _run_cli(["reproduce", "--quick", "--seed", "0", "--out", str(out)])
+    elapsed = time.perf_counter() - start
+    assert code == 0
+    return out, json.loads((out / "results.json").read_text()), elapsed
+
+
+def test_quick_run_writes_everything_in_time(quick: tuple[Path, dict[str, Any], float]) -> None:
+    out, results, elapsed = quick
+    assert (out / "report.html").stat().st_size > 10_000
+    for name in ("psychometric", "time_estimation", "learning", "incorrect_intervals"):
+        assert (out / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert elapsed < 90.0, f"--quick took {elapsed:.0f} s (target: under 60 s on 2 free cores)"
+    assert results["config"]["quick"] is True
+
+
+def test_schema(quick: tuple[Path, dict[str, Any], float]) -> None:
+    _, r, _ = quick
+    for key in REQUIRED_KEYS:
+        assert key in r, key
+    ps = r["psychometric"]
+    for key in ("intervals_s", "p_long", "n_trials", "pse_s", "weber_fraction", "rmse_vs_mouse"):
+        assert key in ps, key
+    assert len(ps["intervals_s"]) == len(ps["p_long"]) == len(ps["n_trials"]) == 8
+    for row in r["time_estimation"]["rows"]:
+        assert {"true_s", "mean_s", "sd_s", "n_trials"} <= set(row)
+    for row in r["hyperparameters"]["rows"]:
+        assert {"true_lambda", "true_sigma", "duration_s", "est_lambda", "est_sigma"} <= set(row)
+    assert len(r["hyperparameters"]["rows"]) == 6
+    assert len(r["learning"]["mean_points"]) == r["config"]["n_episodes"]
+    assert {"intervals_s", "count_per_agent", "total_per_agent", "mean_s", "median_s"} <= set(
+        r["incorrect_intervals"]
+    )
+    assert r["td_error"]["stages"] and r["td_error"]["reward_abs_delta_by_block"]
+
+
+def test_sanity(quick: tuple[Path, dict[str, Any], float]) -> None:
+    _, r, _ = quick
+    ps = r["psychometric"]
+    p = np.array(ps["p_long"])
+    n = np.array(ps["n_trials"], dtype=float)
+    # monotone: no drop larger than two standard errors of the difference
+    se = np.sqrt(p * (1 - p) / n + 0.25 / n**2)
+    drops = p[:-1] - p[1:]
+    assert np.all(drops <= 2 * np.hypot(se[:-1], se[1:])), p
+    assert p[0] < 0.2 and p[-1] > 0.8
+    assert 0.9 < ps["pse_s"] < 2.1
+    assert math.isfinite(ps["rmse_vs_mouse"]) and ps["rmse_vs_mouse"] < 0.3
+    for row in r["time_estimation"]["rows"]:
+        assert abs(row["mean_s"] / row["true_s"] - 1.0) < 0.15, row
+    for row in r["hyperparameters"]["rows"]:
+        assert abs(row["est_lambda"] / row["true_lambda"] - 1) < 0.5, row
+        assert abs(row["est_sigma"] / row["true_sigma"] - 1) < 0.5, row
+    lc = r["learning"]
+    assert np.mean(lc["mean_points"][-200:]) > np.mean(lc["mean_points"][:200])
+    # 0.3 * 0.9995^t < 0.01 after 6802 steps: the episode it happens in matches the step count
+    assert 0 < lc["epsilon_below_001_episode"] < len(lc["mean_points"])
+    steps = lc["mean_steps_per_episode_before_epsilon_001"] * lc["epsilon_below_001_episode"]
+    assert 6800 < steps < 6800 + 15  # crossed during the episode before it (<= 14 steps)
+    td = r["td_error"]["reward_abs_delta_by_block"]
+    assert np.mean(td[-3:]) < np.mean(td[:3])
+    comp = r["comparisons"]
+    # presence features carry no timing: far from the boundary it is near chance
+    assert comp["microstimuli_ideal_clock"]["correct_far_from_boundary"] > 0.8
+    assert comp["presence_gp"]["correct_far_from_boundary"] < 0.75
+
+
+def test_report_opens_in_chromium(quick: tuple[Path, dict[str, Any], float]) -> None:
+    out, _, _ = quick
+    binary = find_chromium()
+    if binary is None:
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail("chromium is not installed but CI=true: .ci/run must install it")
+        pytest.skip("chromium not installed (apt-get install chromium); required in CI")
+    check = check_page(out / "report.html", binary)
+    assert check["loaded"] is True
+    assert check["images"] >= 6
+    assert check["broken_images"] == []
+    assert check["errors"] == []
+
+
+def _tiny(seed: int) -> ReproduceConfig:
+    return ReproduceConfig(
+        seed=seed,
+        quick=True,
+        hyper_sensors=20,
+        hyper_settings=((0.65, 0.2),),
+        time_intervals_s=(2.0, 5.0),
+        time_trials=4,
+        time_calibration_s=60.0,
+        n_episodes=700,
+        n_agents=2,
+        comparison_agents=1,
+        robot_agents=0,
+        first_episode=300,
+        td_stages=((0, 100), (600, 700)),
+        n_jobs=1,
+    )
+
+
+def _stable(path: Path) -> dict[str, Any]:
+    data: dict[str, Any] = json.loads(path.read_text())
+    for key in VOLATILE:
+        data.pop(key)
+    return data
+
+
+def test_same_seed_same_json_bit_for_bit(tmp_path: Path) -> None:
+    a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    reproduce(_tiny(3), a)
+    reproduce(_tiny(3), b)
+    reproduce(_tiny(4), c)
+    assert json.dumps(_stable(a / "results.json")) == json.dumps(_stable(b / "results.json"))
+    assert _stable(a / "results.json") != _stable(c / "results.json")
+    assert (a / "psychometric.png").read_bytes() == (b / "psychometric.png").read_bytes()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--world", "mars"], "unknown world"),
+        (["--seed", "-1"], "non-negative"),
+    ],
+)
+def test_bad_options_one_line_exit_2(
+    args: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = _run_cli(["reproduce", "--quick", "--out", str(tmp_path / "r"), *args])
+    err = " ".join(capsys.readouterr().err.replace("│", " ").split())
+    assert code == 2
+    assert message in err
+    assert not (tmp_path / "r").exists()
+
+
+def test_out_is_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    target = tmp_path / "file"
+    target.write_text("x")
+    assert _run_cli(["reproduce", "--quick", "--out", str(target)]) == 2
+    err = " ".join(capsys.readouterr().err.replace("│", " ").split())
+    assert "not a directory" in err
+    assert target.read_text() == "x"
+
+
+def test_robot_world_spec_reads_a_beam_subset_and_trains_with_a_shared_calibration() -> None:
+    from chronoception.learning import GPTiming, TrainingConfig, train
+    from chronoception.perception import calibrate
+    from chronoception.tasks.world_config import RobotWorldSpec
+    from chronoception.worlds import RobotWorld
+
+    spec = RobotWorldSpec(beam_step=15)
+    assert spec.n_sensors == 25 and spec.beams[:3] == (0, 15, 30)
+    world = spec.build()
+    world.reset(7)
+    t, frames = world.advance(20.0)
+    full = RobotWorld(spec.config)
+    full.reset(7)
+    _, all_beams = full.advance(20.0)
+    assert np.array_equal(frames, all_beams[:, list(spec.beams)])
+    cal = calibrate(frames, t, shared=True)
+    config = TrainingConfig(
+        n_episodes=150, n_agents=1, seed=0, world=spec, timing=GPTiming(calibration=cal)
+    )
+    result = train(config)
+    perceived = np.asarray(result.episodes["perceived_interval_s"])
+    assert np.isfinite(perceived).any()
+    with pytest.raises(ValueError, match="beam_step"):
+        RobotWorldSpec(beam_step=0)
+    other = calibrate(frames[:, :5], t, shared=True)
+    with pytest.raises(ValueError, match="sensors"):
+        train(TrainingConfig(n_episodes=2, world=spec, timing=GPTiming(calibration=other)))
