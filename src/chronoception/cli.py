@@ -286,22 +286,6 @@ def estimate_command(
         typer.echo("warning: the estimate lies at the edge of the search range", err=True)
 
 
-@app.command()
-def demo(
-    out: Annotated[
-        Path, typer.Option("--out", help="Directory for results.json and figures.")
-    ] = Path("results"),
-    seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
-    quick: Annotated[bool, typer.Option(help="A small run for a first look.")] = False,
-) -> None:
-    """The perception demo: hyperparameter recovery and elapsed-time estimation on synthetic OU worlds."""
-    from .experiments.perception_demo import DemoConfig, run_demo
-
-    cfg = DemoConfig.quick(seed) if quick else DemoConfig(seed=seed)
-    summary = run_demo(cfg, out)
-    typer.echo(summary)
-
-
 @app.command("robot-study")
 def robot_study(
     out: Annotated[
