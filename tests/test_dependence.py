@@ -169,3 +169,14 @@ def test_calibration_on_several_recordings() -> None:
         concatenate_recordings(
             [(np.zeros((5, 2)), np.arange(5.0)), (np.zeros((5, 3)), np.arange(5.0))]
         )
+
+
+@pytest.mark.filterwarnings("error")
+def test_wide_sandwich_posterior_stays_in_the_search_range(dependent_cal: Calibration) -> None:
+    """Three frames and a large kappa: a very wide posterior, still finite and inside the
+    search range (it once overflowed when the grid ran past it)."""
+    _, y = factor_world(1.0, 7)
+    est = estimate_elapsed_time(y[nearest_frames(len(y), 3)], dependent_cal)
+    assert est.inflation > 1.0
+    assert np.all(np.isfinite(est.grid)) and np.isfinite(est.sd) and np.isfinite(est.mean)
+    assert est.interval95[0] <= est.map <= est.interval95[1]

@@ -321,7 +321,11 @@ def _summarise(
 
 
 def _sandwich_posterior(
-    grid: FloatArray, loglik: FloatArray, kappa: float, prior: Prior | _CallablePrior
+    grid: FloatArray,
+    loglik: FloatArray,
+    kappa: float,
+    prior: Prior | _CallablePrior,
+    support: tuple[float, float],
 ) -> tuple[FloatArray, float, float, float, tuple[float, float], FloatArray]:
     """Posterior from the sandwich-corrected likelihood, Gaussian in log tau.
 
@@ -354,7 +358,10 @@ def _sandwich_posterior(
         mode, mean, sd, ci, dens = _summarise(grid, loglik / kappa + prior.log_density(grid))
         return grid, mode, mean, sd, ci, dens
     s_log = math.sqrt(kappa / curvature)
-    new_grid = mode_ml * np.exp(np.linspace(-7.0 * s_log, 7.0 * s_log, grid.size))
+    # +-7 sd in log tau, within the search range (the prior's support)
+    low = max(support[0], mode_ml * math.exp(-min(7.0 * s_log, 700.0)))
+    high = min(support[1], mode_ml * math.exp(min(7.0 * s_log, 700.0)))
+    new_grid = np.geomspace(low, high, grid.size)
     logpost = -0.5 * ((np.log(new_grid) - math.log(mode_ml)) / s_log) ** 2 + prior.log_density(
         new_grid
     )
@@ -486,7 +493,7 @@ def estimate_elapsed_time(
     if kappa == 1.0:
         mode, mean, sd, ci, dens = _summarise(fine, llf + pri.log_density(fine))
     else:
-        fine, mode, mean, sd, ci, dens = _sandwich_posterior(fine, llf, kappa, pri)
+        fine, mode, mean, sd, ci, dens = _sandwich_posterior(fine, llf, kappa, pri, (lo, hi))
     at_boundary = top in (0, _COARSE - 1)
     info = fisher_information(~np.isnan(yc), kernel, mode).sum()
     crb = float(1.0 / math.sqrt(info)) if info > 0 else float("inf")
