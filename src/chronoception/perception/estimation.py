@@ -289,6 +289,19 @@ def _loglik_on(y: FloatArray, kernel: StateSpaceKernel, taus: FloatArray) -> Flo
     return ll
 
 
+def _parabola_peak(x: FloatArray, f: FloatArray) -> tuple[float, float]:
+    """Curvature -f'' and vertex of the parabola through three points (x clipped to their span).
+
+    Used to place the mode between grid points and to read the likelihood's curvature.
+    """
+    denom = (x[0] - x[1]) * (x[0] - x[2]) * (x[1] - x[2])
+    a = (x[2] * (f[1] - f[0]) + x[1] * (f[0] - f[2]) + x[0] * (f[2] - f[1])) / denom
+    b = (x[2] ** 2 * (f[0] - f[1]) + x[1] ** 2 * (f[2] - f[0]) + x[0] ** 2 * (f[1] - f[2])) / denom
+    if a >= 0:
+        return 0.0, float(x[1])
+    return float(-2.0 * a), float(np.clip(-b / (2 * a), x[0], x[2]))
+
+
 def _summarise(
     grid: FloatArray, logpost: FloatArray
 ) -> tuple[float, float, float, tuple[float, float], FloatArray]:
@@ -302,15 +315,11 @@ def _summarise(
     # mode: parabola through the top three points in log tau
     mode = float(grid[top])
     if 0 < top < grid.size - 1 and np.all(finite[top - 1 : top + 2]):
-        x = np.log(grid[top - 1 : top + 2])
-        f = logpost[top - 1 : top + 2]
-        denom = (x[0] - x[1]) * (x[0] - x[2]) * (x[1] - x[2])
-        a = (x[2] * (f[1] - f[0]) + x[1] * (f[0] - f[2]) + x[0] * (f[2] - f[1])) / denom
-        b = (
-            x[2] ** 2 * (f[0] - f[1]) + x[1] ** 2 * (f[2] - f[0]) + x[0] ** 2 * (f[1] - f[2])
-        ) / denom
-        if a < 0:
-            mode = float(np.exp(np.clip(-b / (2 * a), x[0], x[2])))
+        curvature, vertex = _parabola_peak(
+            np.log(grid[top - 1 : top + 2]), logpost[top - 1 : top + 2]
+        )
+        if curvature > 0:
+            mode = float(np.exp(vertex))
     mean = float(np.trapezoid(grid * dens, grid))
     var = float(np.trapezoid((grid - mean) ** 2 * dens, grid))
     cdf = np.concatenate([[0.0], np.cumsum(0.5 * (dens[1:] + dens[:-1]) * np.diff(grid))])
@@ -342,17 +351,9 @@ def _sandwich_posterior(
     mode_ml = float(grid[top])
     curvature = 0.0
     if 0 < top < grid.size - 1:
-        xs, fs = x[top - 1 : top + 2], loglik[top - 1 : top + 2]
-        denom = (xs[0] - xs[1]) * (xs[0] - xs[2]) * (xs[1] - xs[2])
-        a = (xs[2] * (fs[1] - fs[0]) + xs[1] * (fs[0] - fs[2]) + xs[0] * (fs[2] - fs[1])) / denom
-        b = (
-            xs[2] ** 2 * (fs[0] - fs[1])
-            + xs[1] ** 2 * (fs[2] - fs[0])
-            + xs[0] ** 2 * (fs[1] - fs[2])
-        ) / denom
-        if a < 0:
-            curvature = -2.0 * a
-            mode_ml = float(np.exp(np.clip(-b / (2 * a), xs[0], xs[2])))
+        curvature, vertex = _parabola_peak(x[top - 1 : top + 2], loglik[top - 1 : top + 2])
+        if curvature > 0:
+            mode_ml = float(np.exp(vertex))
     if curvature <= 0:
         # no interior maximum: fall back to tempering the tabulated likelihood
         mode, mean, sd, ci, dens = _summarise(grid, loglik / kappa + prior.log_density(grid))
