@@ -53,17 +53,22 @@ def _progress(label: str, quiet: bool) -> Progress:
     )
 
 
+# the execution options both commands share
+EngineOption = Annotated[str, typer.Option("--engine", help="local (joblib) | dask")]
+SchedulerOption = Annotated[
+    str | None, typer.Option("--scheduler", help="Dask scheduler address; none: a LocalCluster.")
+]
+WorkersOption = Annotated[int, typer.Option("--workers", help="Worker processes.")]
+
+
 def sweep_command(
     config: Annotated[Path, typer.Argument(help="Sweep config (TOML): seeds, [fixed], [grid].")],
     out: Annotated[
         Path, typer.Option("--out", help="Directory for results.parquet (resumable).")
     ] = Path("results/sweep"),
-    engine: Annotated[str, typer.Option("--engine", help="local (joblib) | dask")] = "local",
-    scheduler: Annotated[
-        str | None,
-        typer.Option("--scheduler", help="Dask scheduler address; none: a LocalCluster."),
-    ] = None,
-    workers: Annotated[int, typer.Option("--workers", help="Worker processes.")] = 2,
+    engine: EngineOption = "local",
+    scheduler: SchedulerOption = None,
+    workers: WorkersOption = 2,
     json_output: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
     """Run a parameter sweep: every cell of the grid x seeds trains and summarises agents;
@@ -136,12 +141,9 @@ def fit_command(
         typer.Option("--assumed-trials", help="Trials per interval when the CSV has no n_trials."),
     ] = 100,
     seed: Annotated[int, typer.Option("--seed", help="Run seed of the simulations.")] = 0,
-    engine: Annotated[str, typer.Option("--engine", help="local (joblib) | dask")] = "local",
-    scheduler: Annotated[
-        str | None,
-        typer.Option("--scheduler", help="Dask scheduler address; none: a LocalCluster."),
-    ] = None,
-    workers: Annotated[int, typer.Option("--workers", help="Worker processes.")] = 2,
+    engine: EngineOption = "local",
+    scheduler: SchedulerOption = None,
+    workers: WorkersOption = 2,
     json_output: Annotated[bool, typer.Option("--json", help="Print the fit as JSON.")] = False,
 ) -> None:
     """Fit the model's perception (M beams, N frames) and microstimulus width to an animal's
