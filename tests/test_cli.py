@@ -290,3 +290,20 @@ def test_robot_world_to_ros_bag_and_back(
         ["calibrate", str(bag), "--out", str(tmp_path / "d.json"), "--topic", "/other"], capsys
     )
     assert code == 2 and "/other" in err and not (tmp_path / "d.json").exists()
+
+
+def test_simulate_help_states_the_robot_worlds_own_defaults() -> None:
+    import typing
+
+    from chronoception import cli
+    from chronoception.worlds import RobotWorldConfig
+
+    hints = typing.get_type_hints(cli.simulate, include_extras=True)
+    defaults = RobotWorldConfig()
+    for option, attribute in (
+        ("robot_speed", "robot_speed_m_s"),
+        ("obstacle_speed", "obstacle_speed_m_s"),
+        ("moving_obstacles", "n_moving_obstacles"),
+    ):
+        help_text = hints[option].__metadata__[0].help
+        assert f"[default: {getattr(defaults, attribute):g}]" in help_text

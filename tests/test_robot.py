@@ -173,7 +173,8 @@ def test_misses_reported_as_range_max_or_nan() -> None:
 def test_the_world_moves(minute: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
     _, y, poses = minute
     travelled = np.hypot(*np.diff(poses[:, :2], axis=0).T).sum()
-    assert travelled > 0.8 * 0.3 * 60.0  # robot speed 0.3 m/s, slowing near obstacles
+    # the robot drives at its speed, slowing down only near obstacles
+    assert travelled > 0.8 * RobotWorldConfig().robot_speed_m_s * 60.0
     # scans far apart in time differ much more than consecutive ones
     near = np.mean(np.abs(y[1:] - y[:-1]))
     far = np.mean(np.abs(y[200:] - y[:-200]))
@@ -194,13 +195,14 @@ def test_motion_is_smooth_and_stays_in_the_room(
     minute: tuple[np.ndarray, np.ndarray, np.ndarray],
 ) -> None:
     _, _, poses = minute
+    speed = RobotWorldConfig().robot_speed_m_s
     step = np.hypot(*np.diff(poses[:, :2], axis=0).T)
-    assert np.all(step <= 0.3 / 20.0 + 1e-12)  # never faster than its speed
+    assert np.all(step <= speed / 20.0 + 1e-12)  # never faster than its speed
     turn = np.angle(np.exp(1j * np.diff(poses[:, 2])))
     assert np.all(np.abs(turn) <= MAX_TURN_RATE_RAD_S / 20.0 + 1e-9)
     # no jitter: velocity changes little from scan to scan
     velocity = np.diff(poses[:, :2], axis=0)
-    assert np.max(np.hypot(*np.diff(velocity, axis=0).T)) < 0.5 * 0.3 / 20.0
+    assert np.max(np.hypot(*np.diff(velocity, axis=0).T)) < 0.5 * speed / 20.0
     r = 0.2
     assert np.all(np.abs(poses[:, 0]) <= 4.0 - r + 1e-9)
     assert np.all(np.abs(poses[:, 1]) <= 3.0 - r + 1e-9)
@@ -211,9 +213,14 @@ def test_beams_are_temporally_correlated(
 ) -> None:
     _, y, _ = minute
     z = y - y.mean(axis=0)
-    lag1 = np.sum(z[1:] * z[:-1], axis=0) / np.sum(z * z, axis=0)
-    assert np.median(lag1) > 0.9
-    assert np.mean(lag1 > 0.8) > 0.9
+    energy = np.sum(z * z, axis=0)
+    lag1 = np.sum(z[1:] * z[:-1], axis=0) / energy  # 50 ms apart
+    lag20 = np.sum(z[20:] * z[:-20], axis=0) / energy  # 1 s apart
+    # the default world moves briskly (0.6 m/s, obstacles 0.8 m/s): scans 50 ms apart
+    # are still strongly correlated, and the correlation decays over a second
+    assert np.median(lag1) > 0.8
+    assert np.mean(lag1 > 0.7) > 0.9
+    assert np.median(lag20) < 0.6 * np.median(lag1)
 
 
 # ----------------------------------------------------------------------------- config

@@ -96,13 +96,17 @@ def simulate(
         ),
     ] = "rate=0.65,noise=0.2,scale=1",
     mean: Annotated[float, typer.Option(help="ou world: mean of every sensor.")] = 0.0,
-    robot_speed: Annotated[float, typer.Option(help="robot world: speed of the base (m/s).")] = 0.3,
+    robot_speed: Annotated[
+        float | None,
+        typer.Option(help="robot world: speed of the base (m/s) [default: 0.6]."),
+    ] = None,
     obstacle_speed: Annotated[
-        float, typer.Option(help="robot world: speed of the moving obstacles (m/s).")
-    ] = 0.4,
+        float | None,
+        typer.Option(help="robot world: speed of the moving obstacles (m/s) [default: 0.8]."),
+    ] = None,
     moving_obstacles: Annotated[
-        int, typer.Option(help="robot world: number of moving obstacles.")
-    ] = 3,
+        int | None, typer.Option(help="robot world: number of moving obstacles [default: 3].")
+    ] = None,
     miss: Annotated[
         str, typer.Option(help="robot world: a beam with no return reads 'max' or 'nan'.")
     ] = "max",
@@ -130,13 +134,16 @@ def simulate(
     elif world == "robot":
         if miss not in ("max", "nan"):
             raise CLIError(f"--miss must be 'max' or 'nan', got {miss!r}")
+        given: dict[str, Any] = {
+            "robot_speed_m_s": robot_speed,
+            "obstacle_speed_m_s": obstacle_speed,
+            "n_moving_obstacles": moving_obstacles,
+        }
         cfg = RobotWorldConfig(
             n_beams=365 if sensors is None else sensors,
             rate_hz=rate_hz,
-            robot_speed_m_s=robot_speed,
-            obstacle_speed_m_s=obstacle_speed,
-            n_moving_obstacles=moving_obstacles,
             miss="max" if miss == "max" else "nan",
+            **{k: v for k, v in given.items() if v is not None},
         )
         w = RobotWorld(cfg)
     else:

@@ -53,6 +53,9 @@ SHARED_LR_ALPHA = 1e-4
 #: a sensor whose correlation time 1/lambda exceeds this fraction of the record is
 #: flagged as non-stationary on this time scale (its mean and lambda are not identified)
 MAX_CORRELATION_FRACTION = 0.5
+#: largest standard error of log lambda for which the Wald bound of the identifiability
+#: check is trusted (3: the 95 % interval of lambda spans a factor of ~360)
+WALD_MAX_LOG_SE = 3.0
 #: a gap longer than this many median frame spacings is a break between recordings: the
 #: filter handles it exactly (the state decorrelates), but it does not count as record
 BREAK_FACTOR = 100.0
@@ -622,8 +625,10 @@ class Calibrator:
             slow = 2 * int(np.argmin(theta[0:-1:2]))
             threshold = 1.0 / (MAX_CORRELATION_FRACTION * duration)
             var = c[slow, slow]
-            se = float(np.sqrt(var)) if np.isfinite(var) else 0.0
-            if math.exp(float(theta[slow]) + 1.96 * se) > threshold:
+            se = float(np.sqrt(var)) if np.isfinite(var) and var >= 0 else math.inf
+            # log scale (a huge se would overflow exp); an se over WALD_MAX_LOG_SE makes
+            # the Wald bound meaningless, and the profile likelihood decides instead
+            if se <= WALD_MAX_LOG_SE and float(theta[slow]) + 1.96 * se > math.log(threshold):
                 return None
             fixed = list(bounds)
             fixed[slow] = (math.log(threshold), math.log(threshold))

@@ -116,14 +116,18 @@ class RobotWorldConfig:
     """Radius of each moving obstacle, in metres."""
     robot_radius_m: float = 0.2
     """Radius of the robot's circular base, in metres."""
-    robot_speed_m_s: float = 0.3
-    """Forward speed of the robot, in m/s (0: the robot stays where it starts)."""
-    obstacle_speed_m_s: float = 0.4
+    robot_speed_m_s: float = 0.6
+    """Forward speed of the robot, in m/s (0: the robot stays where it starts).  0.6 m/s,
+    a brisk indoor base; with the obstacles at 0.8 m/s (a slow walk) and the steering
+    time below, how busy the scans are varies least from one window to the next of the
+    motions tried (see :mod:`chronoception.experiments.worlds_study`)."""
+    obstacle_speed_m_s: float = 0.8
     """Forward speed of every moving obstacle, in m/s (0: they stay where they start)."""
     steering_sd_rad_s: float = 0.5
     """Stationary standard deviation of the random part of every agent's turn rate, in rad/s."""
-    steering_time_s: float = 2.0
-    """Correlation time of the random turn rate (an Ornstein-Uhlenbeck process), in seconds."""
+    steering_time_s: float = 0.5
+    """Correlation time of the random turn rate (an Ornstein-Uhlenbeck process), in seconds:
+    short, so that long stretches of steady turning (the scans' busiest moments) are rare."""
     n_beams: int = 365
     """Number of LIDAR beams, evenly spread over 360 degrees (365 in the paper)."""
     range_min_m: float = 0.12
