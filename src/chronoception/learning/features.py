@@ -57,8 +57,8 @@ class StatePresentation:
         phase_a = np.asarray(phase, dtype=np.int64)
         counter_f = np.asarray(counter, dtype=np.float64)
         perceived = np.asarray(perceived_steps, dtype=np.float64)
-        in_tone2 = phase_a == Phase.TONE2
-        before_tone2 = (phase_a == Phase.TONE1) | (phase_a == Phase.INTERVAL)
+        in_tone2 = phase_a == int(Phase.TONE2)
+        before_tone2 = (phase_a == int(Phase.TONE1)) | (phase_a == int(Phase.INTERVAL))
         since_tone1 = np.where(in_tone2, perceived + counter_f, np.where(before_tone2, 0.0, np.nan))
         since_tone2 = np.where(in_tone2, counter_f, np.nan)
         since_reward = np.full(np.shape(since_tone1), np.nan)

@@ -98,6 +98,10 @@ POINTS_DESCRIPTION: dict[int, str] = {
 }
 
 _CUE_OF_PHASE = np.array([Cue.INIT, Cue.TONE, Cue.INTERVAL, Cue.TONE], dtype=np.int64)
+# Plain ints for the hot numpy code: numpy probes an IntEnum member for array
+# attributes (__array__, ...) through the enum's __getattr__, far slower than an int.
+_INIT, _TONE1, _INTERVAL, _TONE2 = (int(p) for p in Phase)
+_START, _WAIT, _SHORT, _LONG = (int(a) for a in Action)
 
 
 def _default_interval_steps() -> tuple[int, ...]:
@@ -281,13 +285,13 @@ def transition(
     long_ok = np.asarray(long_correct, dtype=bool)
     short_ok = np.asarray(short_correct, dtype=bool)
 
-    wait = action_a == Action.WAIT
-    start = action_a == Action.START
-    press = (action_a == Action.SHORT) | (action_a == Action.LONG)
-    in_init = phase_a == Phase.INIT
-    in_tone1 = phase_a == Phase.TONE1
-    in_interval = phase_a == Phase.INTERVAL
-    in_tone2 = phase_a == Phase.TONE2
+    wait = action_a == _WAIT
+    start = action_a == _START
+    press = (action_a == _SHORT) | (action_a == _LONG)
+    in_init = phase_a == _INIT
+    in_tone1 = phase_a == _TONE1
+    in_interval = phase_a == _INTERVAL
+    in_tone2 = phase_a == _TONE2
 
     # Init: Start -> Tone; Wait -> Init until the idling limit; Short/Long -> N.
     idle_next = counter_a + 1
@@ -301,9 +305,7 @@ def transition(
     waiting_in_interval = (in_tone1 | in_interval) & wait
     reached_tone2 = waiting_in_interval & (since_tone1 >= interval_a)
     # Tone 2: Short/Long -> Y if rewarded, else N; Wait -> window continues or N; Start -> N.
-    correct = in_tone2 & (
-        ((action_a == Action.LONG) & long_ok) | ((action_a == Action.SHORT) & short_ok)
-    )
+    correct = in_tone2 & (((action_a == _LONG) & long_ok) | ((action_a == _SHORT) & short_ok))
     window_over = counter_a + 1 >= config.response_window_steps
 
     failure = (
@@ -317,10 +319,8 @@ def transition(
     continuing = ~terminated
     next_phase = np.where(
         in_init & start,
-        Phase.TONE1,
-        np.where(
-            waiting_in_interval, np.where(reached_tone2, Phase.TONE2, Phase.INTERVAL), phase_a
-        ),
+        _TONE1,
+        np.where(waiting_in_interval, np.where(reached_tone2, _TONE2, _INTERVAL), phase_a),
     )
     next_phase = np.where(continuing, next_phase, phase_a).astype(np.int64)
     next_counter = np.where(
