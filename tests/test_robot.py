@@ -284,3 +284,49 @@ def test_elapsed_time_from_robot_scans() -> None:
         window = test[start : start + n_rec, ::24]
         maps.append(estimate_elapsed_time(window[nearest_frames(n_rec, 60)], cal).map)
     assert 5.0 < np.median(maps) < 20.0
+
+
+@pytest.mark.parametrize(
+    ("config", "seed"),
+    [
+        (RobotWorldConfig(n_beams=8), 0),
+        (RobotWorldConfig(n_beams=8, layout_seed=None, n_moving_obstacles=6), 3),
+        # a cramped, fast room: agents touch things and are pushed out
+        (
+            RobotWorldConfig(
+                n_beams=8,
+                room_size_m=(4.0, 4.0),
+                n_static_obstacles=1,
+                n_moving_obstacles=3,
+                robot_speed_m_s=5.0,
+                obstacle_speed_m_s=5.0,
+                steering_sd_rad_s=3.0,
+            ),
+            1,
+        ),
+    ],
+)
+def test_compiled_motion_equals_the_numpy_reference(config: RobotWorldConfig, seed: int) -> None:
+    from chronoception.testing import robot_motion_reference
+    from chronoception.worlds.robot import _motion_steps
+
+    world = RobotWorld(config)
+    world.reset(seed)
+    world.advance(2.0)  # leave the start poses
+    noise = np.random.default_rng(seed).standard_normal((300, world._pos.shape[0]))
+    ref = robot_motion_reference(world, noise)
+    pos, heading = world._pos.copy(), world._heading.copy()
+    omega_ou, omega = world._omega_ou.copy(), world._omega.copy()
+    clear, normal = world._clear.copy(), world._normal.copy()
+    contacts = _motion_steps(
+        pos, heading, omega_ou, omega, noise, world._static_xy, world._circle_r,
+        world._radius, world._speed, world._avoid_m, *world._half, world._dt,
+        world._ou_phi, world._ou_innov, clear, normal,
+    )  # fmt: skip
+    np.testing.assert_allclose(pos, ref.pos, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (heading - ref.heading))), 0.0, atol=1e-9)
+    np.testing.assert_allclose(omega_ou, ref.omega_ou, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(omega, ref.omega, rtol=0, atol=1e-9)
+    assert contacts == ref.contacts
+    if config.robot_speed_m_s == 5.0:
+        assert contacts > 0  # the contact branch was exercised

@@ -13,7 +13,9 @@ covariance matrix and a Cholesky factorisation (scipy), or from a closed form:
 * :func:`dense_reml` / :func:`dense_gls_mean` -- restricted likelihood with an
   unknown constant mean (Harville 1977);
 * :func:`dense_fisher_spacing` -- expected Fisher information about the frame
-  spacing, ``1/2 tr(K^-1 dK K^-1 dK)``.
+  spacing, ``1/2 tr(K^-1 dK K^-1 dK)``;
+* :func:`robot_motion_reference` -- the robot world's motion law in plain numpy, the
+  twin of its compiled control loop.
 
 These cost O(N^3) and are meant for N up to a few thousand.  Nothing here is
 used by the library itself.
@@ -22,7 +24,7 @@ used by the library itself.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import scipy.linalg
@@ -422,3 +424,97 @@ def dense_fisher_spacing(observed: ArrayLike, kernel: StateSpaceKernel, spacing:
     cho = scipy.linalg.cho_factor(k, lower=True)
     w = scipy.linalg.cho_solve(cho, dk)
     return 0.5 * float(np.sum(w * w.T))
+
+
+# ----------------------------------------------------------------------------- robot motion
+class RobotMotionState(NamedTuple):
+    """Positions [A, 2], headings [A], random and last turn rates [A], contacts."""
+
+    pos: FloatArray
+    heading: FloatArray
+    omega_ou: FloatArray
+    omega: FloatArray
+    contacts: int
+
+
+def robot_motion_reference(world: Any, noise: ArrayLike) -> RobotMotionState:
+    """The robot world's motion law in plain numpy, ``len(noise)`` control steps from the
+    world's current state (left unchanged), for :func:`worlds.robot._motion_steps`.
+
+    Written from the module docstring of :mod:`chronoception.worlds.robot`, vectorised
+    over agents and everything they may touch (furniture, other agents, walls).
+    """
+    from .worlds import robot as r
+
+    noise_a = np.asarray(noise, dtype=np.float64)
+    pos = world._pos.copy()
+    heading = world._heading.copy()
+    omega_ou = world._omega_ou.copy()
+    omega = world._omega.copy()
+    radius, speed = world._radius, world._speed
+    n_agents, n_static = pos.shape[0], world._static_xy.shape[0]
+    half_w, half_d = world._half
+    inward = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
+    avoid = r.AVOID_MIN_M + speed * r.AVOID_TIME_S
+    dt = world._dt
+
+    def geometry(p: FloatArray) -> tuple[FloatArray, FloatArray]:
+        centres = np.concatenate([world._static_xy, p])
+        diff = p[:, None, :] - centres[None, :, :]
+        dist = np.hypot(diff[..., 0], diff[..., 1])
+        dist[np.arange(n_agents), n_static + np.arange(n_agents)] = np.inf  # not itself
+        normal = diff / dist[..., None]
+        clear = dist - radius[:, None] - world._circle_r[None, :]
+        walls = np.stack(
+            [half_w - p[:, 0], half_w + p[:, 0], half_d - p[:, 1], half_d + p[:, 1]], 1
+        )
+        return (
+            np.concatenate([clear, walls - radius[:, None]], axis=1),
+            np.concatenate([normal, np.broadcast_to(inward, (n_agents, 4, 2))], axis=1),
+        )
+
+    def reflect(h: float, n: FloatArray) -> float:
+        v = np.array([math.cos(h), math.sin(h)])
+        into = float(v @ n)
+        if into >= 0.0:
+            return h
+        v = v - 2.0 * into * n
+        return math.atan2(v[1], v[0])
+
+    contacts = 0
+    clear, normal = geometry(pos)
+    for step_noise in noise_a:
+        h = np.stack([np.cos(heading), np.sin(heading)], axis=1)
+        closeness = np.clip(1.0 - clear / avoid[:, None], 0.0, 1.0) ** 2
+        weight = closeness * 0.5 * (1.0 - np.einsum("acx,ax->ac", normal, h))
+        push = np.einsum("ac,acx->ax", weight, normal)
+        cross = h[:, 0] * push[:, 1] - h[:, 1] * push[:, 0]
+        along = 1.0 + r.AVOID_WEIGHT * np.sum(h * push, axis=1)
+        turn = np.arctan2(r.AVOID_WEIGHT * cross, along)
+        turn = np.where(along < 0.0, np.where(omega >= 0.0, 1.0, -1.0) * np.abs(turn), turn)
+        omega = np.clip(
+            omega_ou + r.AVOID_GAIN_PER_S * turn, -r.MAX_TURN_RATE_RAD_S, r.MAX_TURN_RATE_RAD_S
+        )
+        omega = np.where(speed > 0.0, omega, 0.0)
+        slow = 1.0 - (1.0 - r.SLOWDOWN_MIN) * np.max(weight, axis=1, initial=0.0)
+        mid = heading + 0.5 * dt * omega
+        pos = pos + (speed * slow * dt)[:, None] * np.stack([np.cos(mid), np.sin(mid)], axis=1)
+        heading = np.mod(heading + dt * omega + math.pi, 2.0 * math.pi) - math.pi
+        omega_ou = world._ou_phi * omega_ou + world._ou_innov * step_noise
+        clear, normal = geometry(pos)
+        if np.any(clear < 0.0):
+            for a, c in zip(*np.nonzero(clear < 0.0), strict=True):
+                other = int(c) - n_static
+                pair = 0 <= other < n_agents
+                if pair and other < a:
+                    continue
+                share = 0.5 if pair else 1.0
+                push_out = share * -float(clear[a, c]) * normal[a, c]
+                pos[a] += push_out
+                heading[a] = reflect(float(heading[a]), normal[a, c])
+                if pair:
+                    pos[other] -= push_out
+                    heading[other] = reflect(float(heading[other]), -normal[a, c])
+                contacts += 1
+            clear, normal = geometry(pos)
+    return RobotMotionState(pos, heading, omega_ou, omega, contacts)

@@ -35,6 +35,7 @@ import time
 from dataclasses import dataclass
 from typing import Any, Literal
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -378,6 +379,170 @@ def build_mjcf(cfg: RobotWorldConfig, static: tuple[StaticObstacle, ...]) -> str
     return "\n".join(lines) + "\n"
 
 
+# ----------------------------------------------------------------------------- compiled motion
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _geometry_into(
+    pos: FloatArray,
+    static_xy: FloatArray,
+    circle_r: FloatArray,
+    radius: FloatArray,
+    half_w: float,
+    half_d: float,
+    clear: FloatArray,
+    normal: FloatArray,
+) -> bool:
+    """Clearances [A, C] and unit normals [A, C, 2] (pointing at the agent) to every
+    static circle, every other agent and the four walls (east, west, north, south);
+    True if anything overlaps (a clearance below 0)."""
+    n_agents = pos.shape[0]
+    n_static = static_xy.shape[0]
+    overlap = False
+    for a in range(n_agents):
+        x, y = pos[a, 0], pos[a, 1]
+        for c in range(n_static + n_agents):
+            if c < n_static:
+                cx, cy = static_xy[c, 0], static_xy[c, 1]
+            elif c - n_static == a:  # an agent does not avoid itself
+                clear[a, c] = np.inf
+                normal[a, c, 0] = 0.0
+                normal[a, c, 1] = 0.0
+                continue
+            else:
+                cx, cy = pos[c - n_static, 0], pos[c - n_static, 1]
+            dx, dy = x - cx, y - cy
+            dist = math.hypot(dx, dy)
+            normal[a, c, 0] = dx / dist
+            normal[a, c, 1] = dy / dist
+            clear[a, c] = dist - radius[a] - circle_r[c]
+            if clear[a, c] < 0.0:
+                overlap = True
+        w = n_static + n_agents
+        walls = (half_w - x, half_w + x, half_d - y, half_d + y)
+        inward = ((-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0))
+        for k in range(4):
+            clear[a, w + k] = walls[k] - radius[a]
+            normal[a, w + k, 0] = inward[k][0]
+            normal[a, w + k, 1] = inward[k][1]
+            if clear[a, w + k] < 0.0:
+                overlap = True
+    return overlap
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _reflect_heading(heading: float, nx: float, ny: float) -> float:
+    """Heading mirrored off a surface with unit normal (nx, ny) if moving into it."""
+    hx, hy = math.cos(heading), math.sin(heading)
+    into = hx * nx + hy * ny
+    if into >= 0.0:
+        return heading
+    return math.atan2(hy - 2.0 * into * ny, hx - 2.0 * into * nx)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _resolve_contacts_into(
+    pos: FloatArray, heading: FloatArray, n_static: int, clear: FloatArray, normal: FloatArray
+) -> int:
+    """Push agents out of what they overlap, reflect their headings; returns the contacts.
+
+    Pairs of agents share the push (each once); walls and furniture push the agent alone.
+    """
+    n_agents = pos.shape[0]
+    contacts = 0
+    for a in range(n_agents):
+        for c in range(clear.shape[1]):
+            if not clear[a, c] < 0.0:
+                continue
+            depth = -clear[a, c]
+            nx, ny = normal[a, c, 0], normal[a, c, 1]
+            other = c - n_static
+            pair = 0 <= other < n_agents
+            if pair and other < a:
+                continue
+            share = 0.5 if pair else 1.0
+            pos[a, 0] += share * depth * nx
+            pos[a, 1] += share * depth * ny
+            heading[a] = _reflect_heading(heading[a], nx, ny)
+            if pair:
+                pos[other, 0] -= share * depth * nx
+                pos[other, 1] -= share * depth * ny
+                heading[other] = _reflect_heading(heading[other], -nx, -ny)
+            contacts += 1
+    return contacts
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _motion_steps(
+    pos: FloatArray,
+    heading: FloatArray,
+    omega_ou: FloatArray,
+    omega: FloatArray,
+    noise: FloatArray,
+    static_xy: FloatArray,
+    circle_r: FloatArray,
+    radius: FloatArray,
+    speed: FloatArray,
+    avoid_m: FloatArray,
+    half_w: float,
+    half_d: float,
+    dt: float,
+    ou_phi: float,
+    ou_innov: float,
+    clear: FloatArray,
+    normal: FloatArray,
+) -> int:
+    """``noise.shape[0]`` control steps of the motion law (module docstring), in place.
+
+    ``clear``/``normal`` hold the geometry of ``pos`` on entry and on return; ``noise``
+    [steps, A] are the standard normals of the random turn rates.  Returns the contacts.
+    """
+    n_agents = pos.shape[0]
+    n_static = static_xy.shape[0]
+    n_circles = clear.shape[1]
+    contacts = 0
+    for s in range(noise.shape[0]):
+        for a in range(n_agents):
+            th = heading[a]
+            hx, hy = math.cos(th), math.sin(th)
+            # steer away: repulsion from everything within the avoidance distance,
+            # weighted by closeness and by how much the agent heads towards it
+            px = py = 0.0
+            most = 0.0
+            for c in range(n_circles):
+                close = 1.0 - clear[a, c] / avoid_m[a]
+                close = min(max(close, 0.0), 1.0) ** 2
+                facing = 0.5 * (1.0 - (normal[a, c, 0] * hx + normal[a, c, 1] * hy))
+                weight = close * facing
+                px += weight * normal[a, c, 0]
+                py += weight * normal[a, c, 1]
+                most = max(most, weight)
+            cross = hx * py - hy * px
+            along = 1.0 + AVOID_WEIGHT * (hx * px + hy * py)
+            turn = math.atan2(AVOID_WEIGHT * cross, along)
+            if along < 0.0:
+                # wanted heading behind: keep turning the way it turns now, so that a
+                # head-on approach does not chatter between left and right
+                turn = abs(turn) if omega[a] >= 0.0 else -abs(turn)
+            w = omega_ou[a] + AVOID_GAIN_PER_S * turn
+            w = min(max(w, -MAX_TURN_RATE_RAD_S), MAX_TURN_RATE_RAD_S)
+            if speed[a] <= 0.0:
+                w = 0.0
+            omega[a] = w
+            # slow down when heading for something close (SLOWDOWN_MIN at contact)
+            slow = 1.0 - (1.0 - SLOWDOWN_MIN) * most
+            # unicycle, midpoint rule for the arc
+            mid = th + 0.5 * dt * w
+            step = speed[a] * slow * dt
+            pos[a, 0] += step * math.cos(mid)
+            pos[a, 1] += step * math.sin(mid)
+            heading[a] = (th + dt * w + math.pi) % (2.0 * math.pi) - math.pi
+            # noisy steering: exact OU update of the random turn rate
+            omega_ou[a] = ou_phi * omega_ou[a] + ou_innov * noise[s, a]
+        if _geometry_into(pos, static_xy, circle_r, radius, half_w, half_d, clear, normal):
+            contacts += _resolve_contacts_into(pos, heading, n_static, clear, normal)
+            _geometry_into(pos, static_xy, circle_r, radius, half_w, half_d, clear, normal)
+    return contacts
+
+
 class RobotWorld:
     """A mobile base with a 2-D LIDAR wandering a room among static and moving obstacles.
 
@@ -428,7 +593,6 @@ class RobotWorld:
             [cfg.robot_speed_m_s] + [cfg.obstacle_speed_m_s] * cfg.n_moving_obstacles,
             dtype=np.float64,
         )
-        self._moving = self._speed > 0
         self._avoid_m = AVOID_MIN_M + self._speed * AVOID_TIME_S
         phi = math.exp(-self._dt / cfg.steering_time_s)
         self._ou_phi = phi
@@ -437,8 +601,6 @@ class RobotWorld:
         )
         half_w, half_d = (0.5 * float(v) for v in cfg.room_size_m)
         self._half = (half_w, half_d)
-        # inward normals of the walls east, west, north, south
-        self._wall_normal = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
         self._geomid = np.zeros(m, dtype=np.int32)
         self._dist = np.zeros(m, dtype=np.float64)
         self._pnt = np.zeros(3, dtype=np.float64)
@@ -472,8 +634,14 @@ class RobotWorld:
         self._omega_ou = self.config.steering_sd_rad_s * motion_rng.standard_normal(self._n_agents)
         self._omega = self._omega_ou.copy()  # last turn rate
         self.n_contacts = 0
-        self._geometry = self._compute_geometry()
-        self._resolve_contacts()
+        n_circles = self._circle_r.size + 4  # furniture, agents, walls
+        self._clear = np.empty((self._n_agents, n_circles))
+        self._normal = np.empty((self._n_agents, n_circles, 2))
+        if self._update_geometry():
+            self.n_contacts += _resolve_contacts_into(
+                self._pos, self._heading, self._static_xy.shape[0], self._clear, self._normal
+            )
+            self._update_geometry()
         self._state_time = 0.0
         self._step_index = 0  # control steps taken since reset
         self._next_index = 0  # index of the next scan, taken at next_index / rate_hz
@@ -488,9 +656,7 @@ class RobotWorld:
         idx = np.arange(self._next_index, last + 1)
         frames = np.empty((idx.size, self._n_sensors))
         for row, k in enumerate(idx):
-            target = int(k) * self._substeps
-            while self._step_index < target:
-                self._control_step()
+            self._motion_until(int(k) * self._substeps)
             frames[row] = self._scan()
         self._state_time = end
         self._next_index = last + 1
@@ -535,9 +701,7 @@ class RobotWorld:
         )
         self._static_xy = np.array([[o.x, o.y] for o in static], dtype=np.float64).reshape(-1, 2)
         self._static_r = np.array([o.bounding_radius for o in static], dtype=np.float64)
-        n_static = len(static)
         self._circle_r = np.concatenate([self._static_r, self._radius])
-        self._self_cols = n_static + np.arange(self._n_agents)
 
     def _place_agents(self, rng: np.random.Generator) -> None:
         half_w, half_d = self._half
@@ -566,93 +730,50 @@ class RobotWorld:
         self._heading = rng.uniform(-math.pi, math.pi, self._n_agents)
 
     # ------------------------------------------------------------------ motion
-    def _compute_geometry(self) -> tuple[FloatArray, FloatArray]:
-        """Clearances [A, C] and unit normals [A, C, 2] (pointing at the agent) to every circle and wall."""
-        p = self._pos
+    def _update_geometry(self) -> bool:
+        """Clearances and normals of every agent to everything (True if anything overlaps)."""
         half_w, half_d = self._half
-        centres = np.concatenate([self._static_xy, p])
-        diff = p[:, None, :] - centres[None, :, :]
-        dist = np.hypot(diff[..., 0], diff[..., 1])
-        rows = np.arange(self._n_agents)
-        dist[rows, self._self_cols] = np.inf  # an agent does not avoid itself
-        normal = diff / dist[..., None]
-        clear = dist - self._radius[:, None] - self._circle_r[None, :]
-        wall_clear = (
-            np.stack([half_w - p[:, 0], half_w + p[:, 0], half_d - p[:, 1], half_d + p[:, 1]], 1)
-            - self._radius[:, None]
-        )
-        wall_normal = np.broadcast_to(self._wall_normal, (self._n_agents, 4, 2))
-        return (
-            np.concatenate([clear, wall_clear], axis=1),
-            np.concatenate([normal, wall_normal], axis=1),
+        return bool(
+            _geometry_into(
+                self._pos,
+                self._static_xy,
+                self._circle_r,
+                self._radius,
+                half_w,
+                half_d,
+                self._clear,
+                self._normal,
+            )
         )
 
-    def _control_step(self) -> None:
-        """One step of the motion law for every agent (robot and moving obstacles)."""
-        dt = self._dt
-        clear, normal = self._geometry
-        th = self._heading
-        h = np.stack([np.cos(th), np.sin(th)], axis=1)
-        # steer away: repulsion from everything within the avoidance distance, weighted
-        # by closeness and by how much the agent heads towards it
-        closeness = np.clip(1.0 - clear / self._avoid_m[:, None], 0.0, 1.0) ** 2
-        facing = 0.5 * (1.0 - np.einsum("acx,ax->ac", normal, h))
-        weight = closeness * facing
-        push = np.einsum("ac,acx->ax", weight, normal)
-        cross = h[:, 0] * push[:, 1] - h[:, 1] * push[:, 0]
-        along = 1.0 + AVOID_WEIGHT * (h[:, 0] * push[:, 0] + h[:, 1] * push[:, 1])
-        turn_to_wanted = np.arctan2(AVOID_WEIGHT * cross, along)
-        # wanted heading behind the agent: keep turning the way it turns now, so that a
-        # head-on approach (left and right equally good) does not chatter between the two
-        keep = np.where(self._omega >= 0.0, 1.0, -1.0) * np.abs(turn_to_wanted)
-        turn_to_wanted = np.where(along < 0.0, keep, turn_to_wanted)
-        omega = np.clip(
-            self._omega_ou + AVOID_GAIN_PER_S * turn_to_wanted,
-            -MAX_TURN_RATE_RAD_S,
-            MAX_TURN_RATE_RAD_S,
-        )
-        omega = np.where(self._moving, omega, 0.0)
-        self._omega = omega
-        # slow down when heading for something close (to SLOWDOWN_MIN of the speed at contact)
-        slow = 1.0 - (1.0 - SLOWDOWN_MIN) * np.max(weight, axis=1, initial=0.0)
-        # unicycle, midpoint rule for the arc
-        mid = th + 0.5 * dt * omega
-        step = self._speed * slow * dt
-        self._pos = self._pos + np.stack([step * np.cos(mid), step * np.sin(mid)], axis=1)
-        self._heading = np.mod(th + dt * omega + math.pi, 2.0 * math.pi) - math.pi
-        # noisy steering: exact OU update of the random turn rate
-        self._omega_ou = self._ou_phi * self._omega_ou + self._ou_innov * (
-            self._motion_rng.standard_normal(self._n_agents)
-        )
-        self._step_index += 1
-        self._geometry = self._compute_geometry()
-        if np.any(self._geometry[0] < 0.0):
-            self._resolve_contacts()
-
-    def _resolve_contacts(self) -> None:
-        """Push agents out of anything they overlap and reflect their heading off it."""
-        clear, normal = self._geometry
-        if not np.any(clear < 0.0):
+    def _motion_until(self, target_step: int) -> None:
+        """Control steps of the motion law (compiled, :func:`_motion_steps`) up to ``target_step``."""
+        n = target_step - self._step_index
+        if n <= 0:
             return
-        n_static = self._static_xy.shape[0]
-        pos = self._pos.copy()
-        heading = self._heading.copy()
-        for a, c in zip(*np.nonzero(clear < 0.0), strict=True):
-            depth = -float(clear[a, c])
-            n = normal[a, c]
-            other = int(c) - n_static
-            share = 0.5 if 0 <= other < self._n_agents else 1.0
-            if share == 0.5 and other < a:
-                continue  # each agent pair once
-            pos[a] += share * depth * n
-            heading[a] = _reflect(heading[a], n)
-            if share == 0.5:
-                pos[other] -= share * depth * n
-                heading[other] = _reflect(heading[other], -n)
-            self.n_contacts += 1
-        self._pos = pos
-        self._heading = heading
-        self._geometry = self._compute_geometry()
+        half_w, half_d = self._half
+        self.n_contacts += int(
+            _motion_steps(
+                self._pos,
+                self._heading,
+                self._omega_ou,
+                self._omega,
+                self._motion_rng.standard_normal((n, self._n_agents)),
+                self._static_xy,
+                self._circle_r,
+                self._radius,
+                self._speed,
+                self._avoid_m,
+                half_w,
+                half_d,
+                self._dt,
+                self._ou_phi,
+                self._ou_innov,
+                self._clear,
+                self._normal,
+            )
+        )
+        self._step_index = target_step
 
     # ------------------------------------------------------------------ sensing
     def _scan(self) -> FloatArray:
@@ -690,17 +811,6 @@ class RobotWorld:
         np.clip(ranges, self.range_min, self.range_max, out=ranges)
         ranges[~hit] = self.range_max if self.config.miss == "max" else np.nan
         return ranges
-
-
-def _reflect(heading: float, normal: FloatArray) -> float:
-    """Heading mirrored off a surface with unit ``normal`` (pointing at the agent) if moving into it."""
-    hx, hy = math.cos(heading), math.sin(heading)
-    into = hx * normal[0] + hy * normal[1]
-    if into >= 0.0:
-        return float(heading)
-    hx -= 2.0 * into * normal[0]
-    hy -= 2.0 * into * normal[1]
-    return math.atan2(hy, hx)
 
 
 def benchmark_robot(
