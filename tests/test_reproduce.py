@@ -201,3 +201,28 @@ def test_robot_world_spec_reads_a_beam_subset_and_trains_with_a_shared_calibrati
     other = calibrate(frames[:, :5], t, shared=True)
     with pytest.raises(ValueError, match="sensors"):
         train(TrainingConfig(n_episodes=2, world=spec, timing=GPTiming(calibration=other)))
+
+
+def test_robot_time_estimation_calibrates_on_warmed_up_runs() -> None:
+    from dataclasses import replace
+
+    from chronoception.experiments.config import stage_rng
+    from chronoception.experiments.time_estimation import calibrate_robot, run_time_estimation
+
+    cfg = replace(
+        ReproduceConfig.make(world="robot", quick=True),
+        robot_calibration_runs=2,
+        robot_calibration_s=40.0,
+        robot_run_s=40.0,
+        time_intervals_s=(2.0, 5.0),
+        time_trials=6,
+    )
+    cal, info = calibrate_robot(cfg, stage_rng(0, "robot_calibration"))
+    assert info["runs"] == 2 and info["duration_s"] == 80.0
+    assert cal.n_sensors == info["n_beams_read"] == 25
+    assert cal.kernel_family == "ou" and info["acf_check"] is not None
+    # two runs joined with a break: the record counts the runs, not the gap between them
+    assert 79.0 < cal.duration_s < 81.0
+    te = run_time_estimation(cfg, "robot", stage_rng(0, "time_estimation_robot"), (cal, info))
+    assert [r["n_trials"] for r in te["rows"]] == [6, 6]
+    assert all(0.2 * r["true_s"] < r["mean_s"] < 5.0 * r["true_s"] for r in te["rows"])

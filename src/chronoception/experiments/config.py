@@ -61,12 +61,21 @@ class ReproduceConfig:
     """N: real frames per estimate, nearest an even grid (the paper's code: 60)."""
     time_calibration_s: float = 300.0
     """OU world: length of the calibration recording (with timestamps)."""
-    robot_calibration_s: float = 600.0
-    """Robot world: length of the calibration recording (with timestamps)."""
+    robot_calibration_s: float = 300.0
+    """Robot world: length of each calibration recording (with timestamps)."""
+    robot_calibration_runs: int = 2
+    """Robot world: calibration recordings (new start poses), joined with
+    ``concatenate_recordings``: stretches of the world differ in how busy they are."""
+    robot_kernel_terms: int = 2
+    """Robot world: OU terms of each beam's kernel (REML per beam; 2 follows the slow tail
+    of the range autocorrelation, see ``chronoception robot-study``)."""
+    robot_warmup_s: float = 60.0
+    """Robot world: seconds dropped after every reset (a world just reset, robot and
+    obstacles placed at random, changes faster than one that has been running)."""
     robot_runs: int = 3
     """Robot world: independent runs (new start poses) cut into the estimated windows."""
     robot_run_s: float = 600.0
-    """Robot world: length of each run."""
+    """Robot world: length of each run (after the warm-up)."""
 
     # perception of the learning agents (see docs in the report: "Perception parameters")
     ou_sensors: int = 5
@@ -136,6 +145,9 @@ class ReproduceConfig:
             time_trials=20,
             time_calibration_s=120.0,
             robot_calibration_s=120.0,
+            robot_calibration_runs=1,
+            robot_kernel_terms=1,
+            robot_warmup_s=10.0,
             robot_runs=1,
             robot_run_s=300.0,
             n_episodes=1500,

@@ -263,11 +263,13 @@ def _world_choice(results: dict[str, Any]) -> str:
         )
     if ps["world"] == "ou":
         parts.append(
-            "The default is the OU world, the paper's own model of the sensor data (eq. (4)): "
-            "on the simulated robot the LIDAR beams are far from independent OU processes, so "
-            "at the task's short intervals the GP estimate is much noisier than the paper's "
-            "(see the robot numbers above), and the robot agents' curves are flatter than the "
-            "mice's. Perception accuracy on robot data is being improved separately; "
+            "The default is the OU world, the paper's own model of the sensor data (eq. (4)). "
+            "On the simulated robot the LIDAR beams are far from independent OU processes: "
+            "a few moving things drive all of them, and how busy the view is changes from "
+            "one moment to the next. At the task's intervals (0.3-2.4 s) the GP estimate's "
+            "coefficient of variation is therefore several times the mice's Weber fraction "
+            "(the robot rows above; <code>chronoception robot-study</code> measures it at "
+            "2-30 s), and the robot agents' curves are flatter than the mice's. "
             "<code>--world robot</code> runs every learning result on the robot."
         )
     else:

@@ -8,9 +8,10 @@ constant CV = Weber's law), the mean Cramer-Rao sd, 95 % coverage and a frame-co
 clock.
 
 * OU world: each trial is a fresh recording (new seed) of M independent OU sensors.
-* Robot world: the calibration is one run of the robot in its room; the estimated
-  windows are disjoint pieces of other runs (new start poses and obstacle paths),
-  beams every ``robot_beam_step``-th.
+* Robot world: the calibration is a few runs of the robot in its room (two OU terms
+  per beam, as ``chronoception robot-study``); the estimated windows are disjoint
+  pieces of other runs (new start poses and obstacle paths), beams every
+  ``robot_beam_step``-th, every run after a warm-up.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from ..perception import (
     Calibration,
     CountingClock,
     calibrate,
+    concatenate_recordings,
     estimate_elapsed_time,
     nearest_frames,
 )
@@ -69,18 +71,26 @@ def robot_spec(cfg: ReproduceConfig) -> RobotWorldSpec:
 def calibrate_robot(
     cfg: ReproduceConfig, rng: np.random.Generator
 ) -> tuple[Calibration, dict[str, Any]]:
-    """Calibrate (REML, one shared OU kernel) on one run of the robot world."""
+    """Calibrate (REML, a kernel of ``robot_kernel_terms`` OU terms per beam) on
+    ``robot_calibration_runs`` recordings of the robot world, each after the warm-up."""
     spec = robot_spec(cfg)
     world = spec.build()
-    world.reset(rng)
-    t, frames = world.advance(cfg.robot_calibration_s)
-    cal = calibrate(frames, t, shared=True)
+    recordings = []
+    for _ in range(cfg.robot_calibration_runs):
+        world.reset(rng)
+        world.advance(cfg.robot_warmup_s)
+        t, frames = world.advance(cfg.robot_calibration_s)
+        recordings.append((frames, t))
+    cal = calibrate(*concatenate_recordings(recordings), n_terms=cfg.robot_kernel_terms)
     return cal, {
-        "duration_s": cfg.robot_calibration_s,
+        "duration_s": cfg.robot_calibration_s * cfg.robot_calibration_runs,
+        "runs": cfg.robot_calibration_runs,
+        "warmup_s": cfg.robot_warmup_s,
         "n_beams_read": spec.n_sensors,
         "beam_step": spec.beam_step,
         "n_beams_used": len(cal.included),
         "n_beams_excluded": len(cal.excluded),
+        "kernel_family": cal.kernel_family,
         "kernel": cal.kernel.to_dict(),
         "acf_check": cal.acf_check,
     }
@@ -178,6 +188,7 @@ def run_time_estimation(
         for _ in range(cfg.robot_runs):
             w = rspec.build()
             w.reset(rng)
+            w.advance(cfg.robot_warmup_s)
             runs.append(w.advance(cfg.robot_run_s)[1])
         n_sensors = rspec.n_sensors
 
