@@ -4,8 +4,10 @@ The paper's agent is a robot whose 365-beam LIDAR records the world while it
 waits between two tones (appendix, "Simulated robot").  This world builds that
 scene in MuJoCo from an MJCF string (no files, no display): a walled room,
 static boxes and cylinders, cylinders that move (people, other robots) and the
-robot's base.  Motion is kinematic -- every control step sets the mocap poses and
-calls ``mj_kinematics`` -- because the point is realistic range data from a
+robot's base.  Motion is kinematic -- the motion law moves the agents (compiled with
+numba, :func:`_motion_steps`; its numpy twin is
+:func:`chronoception.testing.robot_motion_reference`) and every scan sets the mocap
+poses and calls ``mj_kinematics`` -- because the point is realistic range data from a
 moving robot among moving obstacles, not contact dynamics.
 
 Motion law (the same for the robot and every moving obstacle): a unicycle whose
