@@ -10,8 +10,15 @@ import numpy as np
 import pytest
 
 from chronoception.cli import main
-from chronoception.engines import FitSettings, fit_behaviour, read_behaviour, simulate_behaviour
-from chronoception.engines.fit import simulate_counts
+from chronoception.engines import (
+    Behaviour,
+    FitSettings,
+    fit_behaviour,
+    read_behaviour,
+    simulate_behaviour,
+)
+from chronoception.engines.fit import _support_set, fit_counts, simulate_counts
+from chronoception.engines.recovery import format_recovery, recover
 from chronoception.learning import AgentConfig, GPTiming, IdealTiming, TrainingConfig, train
 from chronoception.learning.probe import (
     probe_choices,
@@ -126,10 +133,69 @@ def test_read_behaviour_counts_and_order(tmp_path: Path) -> None:
     assert not b2.counts_given and list(b2.n_trials) == [77, 77]
 
 
+def test_fit_settings_boundary_dimension() -> None:
+    s = FitSettings(
+        sensors=(3,), frames=(10,), beta=(0.1,), boundary=("short", "long"), lapse=(0.0, 0.1)
+    )
+    assert s.cells == [(3, 10, 0.1, "short"), (3, 10, 0.1, "long")]
+    assert s.grid == [
+        (3, 10, 0.1, "short", 0.0),
+        (3, 10, 0.1, "short", 0.1),
+        (3, 10, 0.1, "long", 0.0),
+        (3, 10, 0.1, "long", 0.1),
+    ]
+    assert s.options(*s.cells[1])["boundary_interval"] == "long"
+    with pytest.raises(ValueError, match=r"lapse: rates must be in \[0, 1\)"):
+        FitSettings(lapse=(0.0, 1.0))
+    with pytest.raises(ValueError, match="boundary: unknown value 'middle'"):
+        FitSettings(boundary=("both", "middle"))
+    with pytest.raises(ValueError, match="distinct"):
+        FitSettings(boundary=("both", "both"))
+    with pytest.raises(ValueError, match="set by the fit"):
+        FitSettings(base={"boundary_interval": "short"})
+
+
+def test_categorical_95_set_is_the_fewest_values_covering_95_percent() -> None:
+    grid = ("both", "short", "long")
+    assert _support_set(["short"] * 96 + ["both"] * 4, grid, "short") == ("short",)
+    assert _support_set(["long"] * 90 + ["both"] * 6 + ["short"] * 4, grid, "long") == (
+        "long",
+        "both",
+    )
+    assert _support_set(["both"] * 50 + ["short"] * 50, grid, "both") == ("both", "short")
+    assert _support_set([], grid, "long") == ("long",)
+
+
+def test_lapse_is_fitted_from_the_simulated_counts() -> None:
+    # one trained cell whose agents answer Long with probability q; an animal that lapses
+    # on 20 % of its choices: the fit must pick lapse 0.2 and report (1 - 0.2) q + 0.1
+    s = FitSettings(
+        sensors=(3,),
+        frames=(10,),
+        beta=(0.1,),
+        boundary=("both",),
+        lapse=(0.0, 0.1, 0.2, 0.3),
+        agents=2,
+        bootstrap=50,
+    )
+    q = np.array([0.0, 0.0, 0.5, 1.0, 1.0])
+    n_choice = np.full((1, 2, 5), 1000, dtype=np.int64)
+    n_long = np.rint(q * 1000).astype(np.int64)[None, None, :].repeat(2, axis=1)
+    p = 0.8 * q + 0.1
+    animal = Behaviour(np.array([0.6, 1.0, 1.5, 2.0, 2.4]), p, np.full(5, 400), True)
+    result = fit_counts(animal, s, n_long, n_choice)
+    assert result.parameters["lapse"] == 0.2
+    np.testing.assert_allclose(result.fitted_p_long, p)
+    assert result.rmse < 1e-12
+    assert result.covers("lapse", 0.2) and not result.covers("lapse", 0.0)
+
+
 RECOVERY = FitSettings(
     sensors=(2, 12),
     frames=(5, 40),
     beta=(0.1, 0.4),
+    boundary=("short", "long"),
+    lapse=(0.0, 0.1, 0.2),
     episodes=800,
     agents=4,
     probe_trials=100,
@@ -138,26 +204,22 @@ RECOVERY = FitSettings(
 
 
 def test_parameter_recovery_small_grid() -> None:
-    truth = {"sensors": 12, "frames": 40, "beta": 0.1}
+    truth: dict[str, float | str] = {"sensors": 12, "frames": 40, "beta": 0.1}
+    truth.update(boundary="short", lapse=0.1)
     # the synthetic animal: other agents (seed 101) than the fit's (seed 0)
     animal = simulate_behaviour(
-        truth["sensors"],
-        truth["frames"],
-        truth["beta"],
-        MICE_X,
-        300,
-        seed=101,
-        agents=4,
-        episodes=800,
+        12, 40, 0.1, MICE_X, 300, seed=101, boundary="short", lapse=0.1, agents=4, episodes=800
     )
     result = fit_behaviour(animal, RECOVERY, workers=2)
     for name, value in truth.items():
-        lo, hi = result.interval95[name]
-        assert lo <= value <= hi, (name, result.interval95, result.parameters)
-    # the data discriminate: the true cell is far more likely than the least precise one
-    cells = RECOVERY.cells
+        assert result.covers(name, value), (name, result.interval95, result.set95)
+    # the data discriminate: the true cell is far more likely than the least precise one,
+    # and than the same perception trained with the other boundary reward
+    grid = RECOVERY.grid
     ll = result.grid_log_likelihood
-    assert ll[cells.index((12, 40, 0.1))] - ll[cells.index((2, 5, 0.1))] > 10.0
+    true = ll[grid.index((12, 40, 0.1, "short", 0.1))]
+    assert true - ll[grid.index((2, 5, 0.1, "short", 0.1))] > 10
+    assert true - ll[grid.index((12, 40, 0.1, "long", 0.1))] > 10
     assert result.rmse < 0.1
 
 
@@ -166,12 +228,17 @@ def test_simulations_are_identical_on_both_engines() -> None:
         sensors=(3,),
         frames=(10,),
         beta=(0.1, 0.3),
+        boundary=("both", "short"),
         episodes=200,
         agents=2,
         probe_trials=15,
         bootstrap=0,
     )
-    local = simulate_counts(settings, [0.9, 2.1], engine="local", workers=2)
+    totals: list[int] = []
+    local = simulate_counts(
+        settings, [0.9, 2.1], engine="local", workers=2, progress=lambda d, t: totals.append(t)
+    )
+    assert set(totals) == {1 + 4}  # one probe for the one (M, N), one training per cell
     dask = simulate_counts(settings, [0.9, 2.1], engine="dask", workers=2)
     for a, b in zip(local, dask, strict=True):
         np.testing.assert_array_equal(a, b)
@@ -194,6 +261,10 @@ def test_fit_cli_writes_json_and_plot(tmp_path: Path, capsys: pytest.CaptureFixt
                 "10",
                 "--beta",
                 "0.1",
+                "--boundary",
+                "both,SHORT",
+                "--lapse",
+                "0,0.1",
                 "--episodes",
                 "300",
                 "--agents",
@@ -207,11 +278,84 @@ def test_fit_cli_writes_json_and_plot(tmp_path: Path, capsys: pytest.CaptureFixt
         )
     assert stop.value.code == 0
     out = json.loads(capsys.readouterr().out)
-    assert set(out["parameters"]) == {"sensors", "frames", "beta"}
+    assert set(out["parameters"]) == {"sensors", "frames", "beta", "boundary", "lapse"}
+    assert out["parameters"]["lapse"] in (0.0, 0.1)
+    lo, hi = out["interval95"]["lapse"]
+    assert lo <= out["parameters"]["lapse"] <= hi
     assert out["parameters"]["sensors"] in (3, 8)
+    assert out["parameters"]["boundary"] in ("both", "short")
+    assert out["grid"]["boundary"] == ["both", "short"]
+    assert set(out["interval95"]["boundary"]) <= {"both", "short"}
+    assert out["parameters"]["boundary"] in out["interval95"]["boundary"]
+    assert sum(out["bootstrap_support"]["boundary"].values()) == pytest.approx(1.0)
     assert len(out["fitted_p_long"]) == 4
     assert all(0.0 <= p <= 1.0 for p in out["fitted_p_long"])
     assert out["simulated_trials_per_interval"] == 40
     assert out["n_trials_given"] is False
     assert (tmp_path / "fit" / "fit.png").stat().st_size > 1000
     assert json.loads((tmp_path / "fit" / "fit.json").read_text())["rmse"] == out["rmse"]
+
+
+@pytest.mark.parametrize(
+    ("flag", "value", "message"),
+    [
+        ("--boundary", "both,middle", "unknown value 'middle'"),
+        ("--boundary", " , ", "at least one value"),
+        ("--sensors", "3,x", "comma-separated numbers"),
+        ("--lapse", "0,1.5", "lapse: rates must be in [0, 1)"),
+    ],
+)
+def test_bad_grid_option_is_one_line_and_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], flag: str, value: str, message: str
+) -> None:
+    csv = _write_csv(tmp_path / "b.csv", "interval_s,p_long\n1,0.2\n2,0.8\n")
+    with pytest.raises(SystemExit) as stop:
+        main(["fit", str(csv), "--out", str(tmp_path / "fit"), flag, value])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err, err
+    assert not (tmp_path / "fit").exists()
+
+
+def test_recovery_module_reports_coverage_per_parameter() -> None:
+    settings = FitSettings(
+        sensors=(3,),
+        frames=(10,),
+        beta=(0.2,),
+        boundary=("both", "short"),
+        lapse=(0.0, 0.1),
+        episodes=300,
+        agents=2,
+        probe_trials=20,
+        bootstrap=20,
+    )
+    truth = (3, 10, 0.2, "short", 0.1)
+    result = recover([truth], settings, n_trials=100, workers=2)
+    (row,) = result["rows"]
+    assert row["truth"]["boundary"] == "short" and row["seed"] == 1001
+    assert set(row["covered"]) == {"sensors", "frames", "beta", "boundary", "lapse"}
+    assert row["covered"]["sensors"] and row["covered"]["frames"]  # one-value grid
+    assert row["all_covered"] == all(row["covered"].values())
+    assert 0.0 <= result["mice"]["rmse"] < 1.0
+    table = format_recovery(result)
+    assert "truth M=3 N=10 beta=0.2 short lapse=0.1" in table and "mice -> fit" in table
+    with pytest.raises(ValueError, match="not a point of the grid"):
+        recover([(5, 10, 0.2, "both", 0.0)], settings)
+    with pytest.raises(ValueError, match="seed must differ"):
+        recover([truth], settings, seed=0)
+
+
+def test_cli_grid_defaults_are_the_fit_settings_defaults() -> None:
+    import inspect
+
+    from chronoception.engines.cli import _choices, _floats, _ints, fit_command
+
+    default = {k: v.default for k, v in inspect.signature(fit_command).parameters.items()}
+    s = FitSettings()
+    assert _ints(default["sensors"], "--sensors") == s.sensors
+    assert _ints(default["frames"], "--frames") == s.frames
+    assert _floats(default["beta"], "--beta") == s.beta
+    assert _choices(default["boundary"], "--boundary", ("both", "short", "long")) == s.boundary
+    assert _floats(default["lapse"], "--lapse") == s.lapse
+    for name in ("episodes", "agents", "probe_trials", "bootstrap", "seed"):
+        assert default[name] == getattr(s, name), name

@@ -248,6 +248,8 @@ def test_beams_are_temporally_correlated(
         ({"static_obstacle_size_m": (0.2, 2.5)}, "too small"),
         ({"robot_radius_m": 0.0}, "robot_radius_m"),
         ({"steering_time_s": 0.0}, "steering_time_s"),
+        ({"robot_turn_rate_rad_s": 3.0}, "robot_turn_rate_rad_s"),
+        ({"robot_turn_rate_rad_s": float("nan")}, "robot_turn_rate_rad_s"),
         ({"layout_seed": -3}, "layout_seed"),
     ],
 )
@@ -291,6 +293,8 @@ def test_elapsed_time_from_robot_scans() -> None:
     [
         (RobotWorldConfig(n_beams=8), 0),
         (RobotWorldConfig(n_beams=8, layout_seed=None, n_moving_obstacles=6), 3),
+        (RobotWorldConfig(n_beams=8, robot_turn_rate_rad_s=0.4), 2),  # a steady turn
+        (RobotWorldConfig(n_beams=8, robot_speed_m_s=0.0, robot_turn_rate_rad_s=-0.7), 4),
         # a cramped, fast room: agents touch things and are pushed out
         (
             RobotWorldConfig(
@@ -320,7 +324,7 @@ def test_compiled_motion_equals_the_numpy_reference(config: RobotWorldConfig, se
     clear, normal = world._clear.copy(), world._normal.copy()
     contacts = _motion_steps(
         pos, heading, omega_ou, omega, noise, world._static_xy, world._circle_r,
-        world._radius, world._speed, world._avoid_m, *world._half, world._dt,
+        world._radius, world._speed, world._turn_bias, world._avoid_m, *world._half, world._dt,
         world._ou_phi, world._ou_innov, clear, normal,
     )  # fmt: skip
     np.testing.assert_allclose(pos, ref.pos, rtol=0, atol=1e-9)
@@ -330,3 +334,14 @@ def test_compiled_motion_equals_the_numpy_reference(config: RobotWorldConfig, se
     assert contacts == ref.contacts
     if config.robot_speed_m_s == 5.0:
         assert contacts > 0  # the contact branch was exercised
+
+
+def test_a_standing_robot_turns_in_place_at_its_turn_rate() -> None:
+    world = RobotWorld(replace(SMALL, robot_speed_m_s=0.0, robot_turn_rate_rad_s=0.5))
+    world.reset(5)
+    start = world.robot_pose
+    world.advance(4.0)
+    end = world.robot_pose
+    np.testing.assert_array_equal(end[:2], start[:2])  # it stays where it is...
+    turned = np.angle(np.exp(1j * (end[2] - start[2])))
+    assert turned == pytest.approx(np.angle(np.exp(2j)), abs=1e-9)  # ...and turns 0.5 rad/s

@@ -492,10 +492,9 @@ def robot_motion_reference(world: Any, noise: ArrayLike) -> RobotMotionState:
         along = 1.0 + r.AVOID_WEIGHT * np.sum(h * push, axis=1)
         turn = np.arctan2(r.AVOID_WEIGHT * cross, along)
         turn = np.where(along < 0.0, np.where(omega >= 0.0, 1.0, -1.0) * np.abs(turn), turn)
-        omega = np.clip(
-            omega_ou + r.AVOID_GAIN_PER_S * turn, -r.MAX_TURN_RATE_RAD_S, r.MAX_TURN_RATE_RAD_S
-        )
-        omega = np.where(speed > 0.0, omega, 0.0)
+        bias = world._turn_bias  # steady turn; an agent that does not drive only turns
+        omega = np.where(speed > 0.0, omega_ou + r.AVOID_GAIN_PER_S * turn + bias, bias)
+        omega = np.clip(omega, -r.MAX_TURN_RATE_RAD_S, r.MAX_TURN_RATE_RAD_S)
         slow = 1.0 - (1.0 - r.SLOWDOWN_MIN) * np.max(weight, axis=1, initial=0.0)
         mid = heading + 0.5 * dt * omega
         pos = pos + (speed * slow * dt)[:, None] * np.stack([np.cos(mid), np.sin(mid)], axis=1)

@@ -95,25 +95,32 @@ def sweep_command(
         Console().print(f"{len(plan.cells)} cells -> {path}")
 
 
+# Bad grid values are one-line errors, exit code 2 (``chronoception.cli.main``).
 def _floats(text: str, flag: str) -> tuple[float, ...]:
     try:
         values = tuple(float(v) for v in text.split(",") if v.strip())
     except ValueError:
-        raise typer.BadParameter(
-            f"expected comma-separated numbers, got {text!r}", param_hint=flag
-        ) from None
+        raise ValueError(f"{flag}: expected comma-separated numbers, got {text!r}") from None
     if not values:
-        raise typer.BadParameter("give at least one value", param_hint=flag)
+        raise ValueError(f"{flag}: give at least one value")
     return values
 
 
 def _ints(text: str, flag: str) -> tuple[int, ...]:
     values = _floats(text, flag)
     if any(v != int(v) for v in values):
-        raise typer.BadParameter(
-            f"expected comma-separated integers, got {text!r}", param_hint=flag
-        )
+        raise ValueError(f"{flag}: expected comma-separated integers, got {text!r}")
     return tuple(int(v) for v in values)
+
+
+def _choices(text: str, flag: str, allowed: tuple[str, ...]) -> tuple[str, ...]:
+    values = tuple(v.strip().lower() for v in text.split(",") if v.strip())
+    if not values:
+        raise ValueError(f"{flag}: give at least one value")
+    for v in values:
+        if v not in allowed:
+            raise ValueError(f"{flag}: unknown value {v!r}; choose from {', '.join(allowed)}")
+    return values
 
 
 def fit_command(
@@ -123,11 +130,20 @@ def fit_command(
     out: Annotated[
         Path | None, typer.Option("--out", help="Directory for fit.json and fit.png.")
     ] = None,
-    sensors: Annotated[str, typer.Option("--sensors", help="Candidate M (beams).")] = "2,3,5,8,15",
-    frames: Annotated[str, typer.Option("--frames", help="Candidate N (frames).")] = "5,10,20,40",
+    sensors: Annotated[str, typer.Option("--sensors", help="Candidate M (beams).")] = "3,5,8,15",
+    frames: Annotated[str, typer.Option("--frames", help="Candidate N (frames).")] = "20,40,60",
     beta: Annotated[
         str, typer.Option("--beta", help="Candidate microstimulus widths.")
-    ] = "0.05,0.1,0.2,0.4",
+    ] = "0.2,0.8",
+    boundary: Annotated[
+        str,
+        typer.Option(
+            "--boundary", help="Candidate rewards of the 1.5 s boundary interval: both|short|long."
+        ),
+    ] = "both,short,long",
+    lapse: Annotated[
+        str, typer.Option("--lapse", help="Candidate lapse rates (share of random choices).")
+    ] = "0,0.05,0.1,0.15,0.2",
     episodes: Annotated[
         int, typer.Option("--episodes", help="Training episodes per agent.")
     ] = 1500,
@@ -146,10 +162,18 @@ def fit_command(
     workers: WorkersOption = 2,
     json_output: Annotated[bool, typer.Option("--json", help="Print the fit as JSON.")] = False,
 ) -> None:
-    """Fit the model's perception (M beams, N frames) and microstimulus width to an animal's
-    psychometric data by binomial likelihood over simulated agents, with bootstrap 95 %
-    intervals; writes fit.json and fit.png (plot of data vs fitted model)."""
-    from chronoception.engines.fit import FitSettings, fit_behaviour, plot_fit, read_behaviour
+    """Fit the model's perception (M beams, N frames), microstimulus width and the reward
+    of the boundary interval to an animal's psychometric data by binomial likelihood over
+    simulated agents, with bootstrap 95 % intervals; writes fit.json and fit.png (plot of
+    data vs fitted model)."""
+    from chronoception.engines.fit import (
+        BOUNDARIES,
+        PARAMETERS,
+        FitSettings,
+        fit_behaviour,
+        plot_fit,
+        read_behaviour,
+    )
     from chronoception.io import atomic_write_text
 
     key = _engine(engine, scheduler, workers)
@@ -169,6 +193,8 @@ def fit_command(
         sensors=_ints(sensors, "--sensors"),
         frames=_ints(frames, "--frames"),
         beta=_floats(beta, "--beta"),
+        boundary=_choices(boundary, "--boundary", BOUNDARIES),
+        lapse=_floats(lapse, "--lapse"),
         episodes=episodes,
         agents=agents,
         probe_trials=probe_trials,
@@ -195,6 +221,9 @@ def fit_command(
         return
     console = Console()
     p, ci = summary["parameters"], summary["interval95"]
-    for name in ("sensors", "frames", "beta"):
-        console.print(f"{name:8s} {p[name]:g}   95 % [{ci[name][0]:g}, {ci[name][1]:g}]")
+    for name in PARAMETERS:
+        if isinstance(p[name], str):
+            console.print(f"{name:8s} {p[name]}   95 % set {{{', '.join(ci[name])}}}")
+        else:
+            console.print(f"{name:8s} {p[name]:g}   95 % [{ci[name][0]:g}, {ci[name][1]:g}]")
     console.print(f"RMSE {summary['rmse']:.4f}; wrote {directory / 'fit.json'} and {plot}")

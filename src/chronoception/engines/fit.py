@@ -1,32 +1,62 @@
-"""Fit the model to an animal's psychometric data: which perception and representation
-parameters explain its P(Long) by interval?
+"""Fit the model to an animal's psychometric data: which perception, representation and
+training parameters explain its P(Long) by interval?
 
 Parameters fitted: ``sensors`` (M, the number of beams GP perception uses: the synthetic
-OU world's ``n_sensors``), ``frames`` (N, frames per elapsed-time estimate) and ``beta``
-(the microstimulus width). Every other option is held at ``base`` (default: the paper's).
+OU world's ``n_sensors``), ``frames`` (N, frames per elapsed-time estimate), ``beta``
+(the microstimulus width), ``boundary`` (how the 1.5 s interval at the category boundary
+is rewarded in training: ``"both"``, ``"short"`` or ``"long"``, the task option
+``boundary_interval``; it moves the PSE) and ``lapse`` (the share of probe choices made
+at random). Every other option is held at ``base`` (default: the paper's).
 
 Method
 ------
-1. *Simulate on a grid.* For every (M, N, beta) on the grid, K agents are trained on the
-   paper's task (0.3 s steps, 1-8 steps) - the same seeds in every cell (common random
-   numbers, so differences between cells are the parameters', not the noise's). The
-   trained agents are then tested, weights frozen and epsilon 0, on **probe trials at the
-   animal's own intervals** (``learning.probe``), as the mice were: perception of an
-   interval of any length is the agent's own GP timer on a fresh stretch of its world,
-   and the choice is the greedy action at the second tone. The microstimulus time unit
-   stays the task step (0.3 s). Perceived durations depend on (M, N) only, so each (M, N)
-   is probed once and its probes serve every beta. Every cell gets ``K x probe_trials``
-   (default 8 x 250 = 2000) probe trials per interval.
-2. *Binomial likelihood.* Cell c predicts q_ci = (L_ci + 1/2) / (C_ci + 1) (long choices
-   L, choices C, pooled over agents; the 1/2 keeps q off 0 and 1), and the animal's data
-   (k_i long of n_i trials) score ``sum_i k_i log q_ci + (n_i - k_i) log(1 - q_ci)``. The
-   fit is the grid cell with the highest likelihood. Without ``n_trials`` the counts are
+1. *Simulate on a grid.* For every trained cell (M, N, beta, boundary), K agents are
+   trained on the paper's task (0.3 s steps, 1-8 steps) - the same seeds in every cell
+   (common random numbers, so differences between cells are the parameters', not the
+   noise's). The trained agents are then tested, weights frozen and epsilon 0, on **probe
+   trials at the animal's own intervals** (``learning.probe``), as the mice were:
+   perception of an interval of any length is the agent's own GP timer on a fresh stretch
+   of its world, and the choice is the greedy action at the second tone. The
+   microstimulus time unit stays the task step (0.3 s). Perceived durations depend on
+   (M, N) only, so each (M, N) is probed once and its probes serve every beta and
+   boundary. Every cell gets ``K x probe_trials`` (default 8 x 250 = 2000) probe trials
+   per interval.
+2. *Lapses.* A lapse rate l makes a share l of the choices a fair coin flip: the cell's
+   expected long choices become ``(1 - l) L + l C / 2`` (L long choices of C). This needs
+   no simulation, so every cell is scored at every lapse rate of the grid. (Trained agents
+   seldom err far from the boundary - in the exploration below, the median cell with
+   M >= 3 chose Long on 1.3 % of the 0.6 s probes and Short on 0.9 % at 2.4 s - while the
+   mice err on 5 % at both; without lapses the best cell missed the mice by RMSE 0.061.)
+3. *Binomial likelihood.* Grid point g predicts q_gi = (L'_gi + 1/2) / (C_gi + 1) (pooled
+   over agents; the 1/2 keeps q off 0 and 1), and the animal's data (k_i long of n_i
+   trials) score ``sum_i k_i log q_gi + (n_i - k_i) log(1 - q_gi)``. The fit is the grid
+   point with the highest likelihood. Without ``n_trials`` the counts are
    ``assumed_trials`` per interval: that sets the widths of the intervals, not the fit.
-3. *Uncertainty: bootstrap.* Each replicate resamples the animal (k_i* ~ Binomial(n_i,
+4. *Uncertainty: bootstrap.* Each replicate resamples the animal (k_i* ~ Binomial(n_i,
    k_i / n_i)) **and** the simulated agents (K agents drawn with replacement, the same
-   draw in every cell), and refits. The 95 % intervals are the 2.5 and 97.5 percentiles of
-   the refitted grid values; the replicate fits also show how M and N trade off (their
-   product sets the precision of perception, CV ~ sqrt(2 / ((N - 1) M))).
+   draw in every cell), and refits. The 95 % intervals of the numbers are the 2.5 and
+   97.5 percentiles of the refitted grid values; the 95 % *set* of the boundary (a
+   category has no percentiles) is the fewest values, most often refitted first, that
+   together hold at least 95 % of the replicates. ``bootstrap_support`` gives the share of
+   replicates per grid value. The replicate fits also show how M and N trade off (their
+   product sets the precision of perception, CV ~ sqrt(2 / ((N - 1) M))). Agents of one
+   cell differ a lot (at 1500 episodes the agents' own PSEs have a median SD of 0.2 s
+   within a cell, 90 % of them in 0.87-1.79 s), so a cell's 8-agent curve is noisy and
+   neighbouring cells' likelihoods are jagged; resampling the agents puts that noise into
+   the intervals.
+
+The default grid
+----------------
+Chosen from a measured exploration on the mice (seed 0, the default budget): M 2, 3, 5,
+8 x N 10, 20, 40, 60 x beta 0.1, 0.2, 0.4, 0.8 x all three boundaries, plus M 15 and
+beta 1.6 with "both" and "short" at N 20, 40, 60. "long" was refitted by at most 0.7 % of
+the bootstrap replicates (best log-likelihood -400.8 against -366.5 for "both", without
+lapses) but stays in the grid, so that an animal whose PSE is below 1.5 s can be fitted. The numbers were
+narrowed to keep the mice fit well inside 10 minutes on 2 cores (72 trained cells, 12
+probe sets): M = 2 and beta = 0.1 were refitted by under 3 % of the replicates and N = 10
+by 11 %; N = 60 uses every frame of the longest interval (more cannot change anything);
+beta is weakly identified (support 18, 20, 30, 32 % for 0.2, 0.4, 0.8, 1.6), so two
+values span it. Pass wider grids for other animals.
 """
 
 from __future__ import annotations
@@ -61,7 +91,16 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-PARAMETERS: tuple[str, ...] = ("sensors", "frames", "beta")
+PARAMETERS: tuple[str, ...] = ("sensors", "frames", "beta", "boundary", "lapse")
+"""The fitted parameters, in grid order: one category (boundary), the rest numbers."""
+NUMERIC: tuple[str, ...] = ("sensors", "frames", "beta", "lapse")
+BOUNDARIES: tuple[str, ...] = ("both", "short", "long")
+"""How the interval at the category boundary (1.5 s) is rewarded in training."""
+
+Cell = tuple[int, int, float, str]
+"""One trained cell: (sensors M, frames N, beta, boundary)."""
+Point = tuple[int, int, float, str, float]
+"""One point of the fitted grid: a trained cell and a lapse rate."""
 
 
 @dataclass(frozen=True)
@@ -126,12 +165,19 @@ def read_behaviour(path: str | Path, assumed_trials: int = 100) -> Behaviour:
 class FitSettings:
     """The grid and the simulation budget of a fit."""
 
-    sensors: tuple[int, ...] = (2, 3, 5, 8, 15)
+    sensors: tuple[int, ...] = (3, 5, 8, 15)
     """Candidate M (sensors / beams)."""
-    frames: tuple[int, ...] = (5, 10, 20, 40)
-    """Candidate N (frames per estimate; at 20 Hz an interval of x s has 20 x + 1)."""
-    beta: tuple[float, ...] = (0.05, 0.1, 0.2, 0.4)
+    frames: tuple[int, ...] = (20, 40, 60)
+    """Candidate N (frames per estimate; at 20 Hz an interval of x s has 20 x + 1, so
+    N = 60 uses every frame of any interval up to 2.95 s)."""
+    beta: tuple[float, ...] = (0.2, 0.8)
     """Candidate microstimulus widths."""
+    boundary: tuple[str, ...] = BOUNDARIES
+    """Candidate treatments of the boundary interval in training (``boundary_interval``:
+    ``"both"`` rewards either answer at 1.5 s, ``"short"`` / ``"long"`` only that one)."""
+    lapse: tuple[float, ...] = (0.0, 0.05, 0.1, 0.15, 0.2)
+    """Candidate lapse rates: the share of probe choices made at random (applied to the
+    simulated counts, no extra simulation)."""
     episodes: int = 1500
     """Training episodes per agent (epsilon < 0.01 from about episode 1500 on)."""
     agents: int = 8
@@ -150,16 +196,26 @@ class FitSettings:
             values = getattr(self, name)
             if not values or len(set(values)) != len(values):
                 raise ValueError(f"{name}: need distinct candidate values, got {values}")
+        for rate in self.lapse:
+            if not 0.0 <= rate < 1.0:
+                raise ValueError(f"lapse: rates must be in [0, 1), got {rate}")
+        for value in self.boundary:
+            if value not in BOUNDARIES:
+                raise ValueError(
+                    f"boundary: unknown value {value!r}; choose from {', '.join(BOUNDARIES)}"
+                )
         if self.episodes < 2 or self.agents < 1 or self.probe_trials < 1 or self.bootstrap < 0:
             raise ValueError("episodes >= 2, agents >= 1, probe_trials >= 1, bootstrap >= 0")
         for name in self.base:
-            if name in (*PARAMETERS, "episodes", "agents", "timer", "representation"):
+            fitted = (*NUMERIC, "boundary_interval", "episodes", "agents", "timer")
+            if name in (*fitted, "representation"):
                 raise ValueError(f"option {name!r} is set by the fit itself")
-        for m, n, b in itertools.product(self.sensors, self.frames, self.beta):
-            self.options(m, n, b)  # every cell must be a valid run
-            training_config(self.options(m, n, b), self.seed)
+        for cell in self.cells:
+            training_config(self.options(*cell), self.seed)  # every cell must be a valid run
 
-    def options(self, sensors: int, frames: int, beta: float) -> dict[str, Any]:
+    def options(
+        self, sensors: int, frames: int, beta: float, boundary: str = "both"
+    ) -> dict[str, Any]:
         """The resolved options of one grid cell."""
         return resolve(
             {
@@ -167,6 +223,7 @@ class FitSettings:
                 "sensors": int(sensors),
                 "frames": int(frames),
                 "beta": float(beta),
+                "boundary_interval": str(boundary),
                 "episodes": self.episodes,
                 "agents": self.agents,
                 "timer": "gp",
@@ -175,12 +232,17 @@ class FitSettings:
         )
 
     @property
-    def cells(self) -> list[tuple[int, int, float]]:
-        """Grid cells (M, N, beta) in grid order."""
+    def cells(self) -> list[Cell]:
+        """Grid cells (M, N, beta, boundary) in grid order."""
         return [
-            (int(m), int(n), float(b))
-            for m, n, b in itertools.product(self.sensors, self.frames, self.beta)
+            (int(m), int(n), float(b), str(d))
+            for m, n, b, d in itertools.product(self.sensors, self.frames, self.beta, self.boundary)
         ]
+
+    @property
+    def grid(self) -> list[Point]:
+        """Fitted points (M, N, beta, boundary, lapse): every cell with every lapse rate."""
+        return [(*cell, float(rate)) for cell in self.cells for rate in self.lapse]
 
 
 @dataclass(frozen=True)
@@ -210,12 +272,12 @@ def simulate_counts(
 ) -> tuple[IntArray, IntArray]:
     """Long choices and choices per cell, agent and interval: two arrays [cells, K, I]."""
     cells = settings.cells
-    pairs = sorted({(m, n) for m, n, _ in cells}, key=lambda mn: (mn[0], mn[1]))
+    pairs = sorted({(c[0], c[1]) for c in cells})
     x = tuple(float(v) for v in intervals_s)
     tasks = [
         _Task(
-            "probe",
-            settings.options(m, n, settings.beta[0]),
+            "probe",  # perception depends on (M, N) only: one probe serves every beta, boundary
+            settings.options(m, n, settings.beta[0], settings.boundary[0]),
             settings.seed,
             x,
             settings.probe_trials,
@@ -242,13 +304,38 @@ def simulate_counts(
     return n_long, n_choice
 
 
-def _log_likelihoods(
-    k: FloatArray, n: FloatArray, n_long: FloatArray, n_choice: FloatArray
-) -> FloatArray:
-    """Binomial log-likelihood of data (k of n) under every cell's pooled model, [cells]."""
-    q = (n_long + 0.5) / (n_choice + 1.0)
-    out: FloatArray = (k * np.log(q) + (n - k) * np.log1p(-q)).sum(axis=-1)
+def _with_lapses(n_long: FloatArray, n_choice: FloatArray, lapse: Sequence[float]) -> FloatArray:
+    """Expected long choices when a share ``lapse`` of the choices is a coin flip:
+    ``(1 - lapse) L + lapse C / 2``, [cells, lapses, I] from [cells, I]."""
+    rate = np.asarray(lapse, dtype=np.float64)[None, :, None]
+    out: FloatArray = (1.0 - rate) * n_long[:, None, :] + rate * n_choice[:, None, :] / 2.0
     return out
+
+
+def _log_likelihoods(
+    k: FloatArray, n: FloatArray, n_long: FloatArray, n_choice: FloatArray, lapse: Sequence[float]
+) -> FloatArray:
+    """Binomial log-likelihood of data (k of n) under every grid point's pooled model:
+    [cells x lapses] (grid order) from pooled counts [cells, I]."""
+    q = (_with_lapses(n_long, n_choice, lapse) + 0.5) / (n_choice[:, None, :] + 1.0)
+    out: FloatArray = (k * np.log(q) + (n - k) * np.log1p(-q)).sum(axis=-1).ravel()
+    return out
+
+
+def _support_set(picks: Sequence[str], candidates: Sequence[str], best: str) -> tuple[str, ...]:
+    """The fewest candidates, most often picked first (ties: grid order), picked by at least
+    95 % of the bootstrap replicates: the 95 % set of a categorical parameter."""
+    if not picks:
+        return (best,)
+    share = {v: picks.count(v) / len(picks) for v in candidates}
+    chosen: list[str] = []
+    total = 0.0
+    for v in sorted(candidates, key=lambda c: -share[c]):
+        if total >= 0.95 - 1e-12 or share[v] == 0.0:
+            break
+        chosen.append(v)
+        total += share[v]
+    return tuple(chosen)
 
 
 @dataclass
@@ -257,37 +344,61 @@ class FitResult:
 
     behaviour: Behaviour
     settings: FitSettings
-    parameters: dict[str, float]
+    parameters: dict[str, float | str]
     interval95: dict[str, tuple[float, float]]
+    """Bootstrap 2.5-97.5 percentiles of the numeric parameters (all but boundary)."""
+    set95: dict[str, tuple[str, ...]]
+    """95 % sets of the categorical parameters (boundary): see :func:`_support_set`."""
     fitted_p_long: FloatArray
     fitted_n_choices: IntArray
     n_simulated_trials: int
     log_likelihood: float
     rmse: float
-    bootstrap_fits: list[tuple[int, int, float]]
+    bootstrap_fits: list[Point]
     grid_log_likelihood: FloatArray
+    """Log-likelihood of every point of ``settings.grid``."""
     run_time_s: float
+
+    def covers(self, name: str, value: float | str) -> bool:
+        """Whether ``value`` of parameter ``name`` is inside its 95 % interval (or set)."""
+        if name in self.set95:
+            return value in self.set95[name]
+        lo, hi = self.interval95[name]
+        return lo <= float(value) <= hi
+
+    def support(self) -> dict[str, dict[str, float]]:
+        """Share of the bootstrap replicates that picked each grid value, per parameter."""
+        out: dict[str, dict[str, float]] = {}
+        for j, name in enumerate(PARAMETERS):
+            values = [fit[j] for fit in self.bootstrap_fits]
+            out[name] = {
+                str(v): values.count(v) / len(values)
+                for v in getattr(self.settings, name)
+                if values
+            }
+        return out
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary."""
         b, s = self.behaviour, self.settings
-        support: dict[str, dict[str, float]] = {}
-        for j, name in enumerate(PARAMETERS):
-            values = [fit[j] for fit in self.bootstrap_fits]
-            support[name] = {
-                str(v): values.count(v) / len(values) for v in getattr(s, name) if values
-            }
+        interval95: dict[str, list[float] | list[str]] = {
+            k: [float(v[0]), float(v[1])] for k, v in self.interval95.items()
+        }
+        interval95.update({k: list(v) for k, v in self.set95.items()})
         return {
             "format": "chronoception.fit/1",
             "parameters": {
                 "sensors": int(self.parameters["sensors"]),
                 "frames": int(self.parameters["frames"]),
                 "beta": float(self.parameters["beta"]),
+                "boundary": str(self.parameters["boundary"]),
+                "lapse": float(self.parameters["lapse"]),
             },
-            "interval95": {k: [float(v[0]), float(v[1])] for k, v in self.interval95.items()},
-            "uncertainty": "bootstrap percentiles (animal and simulated agents resampled), "
-            f"{len(self.bootstrap_fits)} replicates",
-            "bootstrap_support": support,
+            "interval95": interval95,
+            "uncertainty": "bootstrap (animal and simulated agents resampled), "
+            f"{len(self.bootstrap_fits)} replicates: percentiles 2.5-97.5 of each number; "
+            "for boundary the fewest values picked by >= 95 % of the replicates",
+            "bootstrap_support": self.support(),
             "interval_s": [float(v) for v in b.interval_s],
             "p_long": [float(v) for v in b.p_long],
             "n_trials": [int(v) for v in b.n_trials],
@@ -301,6 +412,8 @@ class FitResult:
                 "sensors": list(s.sensors),
                 "frames": list(s.frames),
                 "beta": list(s.beta),
+                "boundary": list(s.boundary),
+                "lapse": list(s.lapse),
                 "episodes": s.episodes,
                 "agents": s.agents,
                 "probe_trials": s.probe_trials,
@@ -309,6 +422,62 @@ class FitResult:
             },
             "run_time_s": self.run_time_s,
         }
+
+
+def fit_counts(
+    behaviour: Behaviour, settings: FitSettings, n_long: IntArray, n_choice: IntArray
+) -> FitResult:
+    """The fit from simulated counts ``[cells, K, I]`` (:func:`simulate_counts`)."""
+    start = time.perf_counter()
+    s = settings
+    k = behaviour.n_long.astype(np.float64)
+    n = behaviour.n_trials.astype(np.float64)
+    pooled_long = n_long.sum(axis=1).astype(np.float64)
+    pooled_choice = n_choice.sum(axis=1).astype(np.float64)
+    ll = _log_likelihoods(k, n, pooled_long, pooled_choice, s.lapse)
+    best = int(np.argmax(ll))
+    grid = s.grid
+    rng = np.random.default_rng(np.random.SeedSequence([s.seed, 20160101]))
+    boot: list[Point] = []
+    p_data = np.clip(k / n, 0.0, 1.0)
+    for _ in range(s.bootstrap):
+        k_star = rng.binomial(behaviour.n_trials, p_data).astype(np.float64)
+        agents = rng.integers(0, s.agents, s.agents)
+        ll_star = _log_likelihoods(
+            k_star,
+            n,
+            n_long[:, agents].sum(axis=1).astype(np.float64),
+            n_choice[:, agents].sum(axis=1).astype(np.float64),
+            s.lapse,
+        )
+        boot.append(grid[int(np.argmax(ll_star))])
+    interval95: dict[str, tuple[float, float]] = {}
+    for name in NUMERIC:
+        j = PARAMETERS.index(name)
+        values = np.array([fit[j] for fit in boot] or [grid[best][j]], dtype=np.float64)
+        lo, hi = np.quantile(values, [0.025, 0.975], method="inverted_cdf")
+        interval95[name] = (float(lo), float(hi))
+    set95 = {"boundary": _support_set([fit[3] for fit in boot], s.boundary, grid[best][3])}
+    cell, rate = divmod(best, len(s.lapse))
+    choices = np.maximum(pooled_choice[cell], 1.0)
+    fitted = _with_lapses(pooled_long[cell : cell + 1], choices[None, :], [s.lapse[rate]])
+    fitted = fitted[0, 0] / choices
+    rmse = float(np.sqrt(np.mean((fitted - behaviour.p_long) ** 2)))
+    return FitResult(
+        behaviour=behaviour,
+        settings=s,
+        parameters=dict(zip(PARAMETERS, grid[best], strict=True)),
+        interval95=interval95,
+        set95=set95,
+        fitted_p_long=fitted,
+        fitted_n_choices=pooled_choice[cell].astype(np.int64),
+        n_simulated_trials=s.agents * s.probe_trials,
+        log_likelihood=float(ll[best]),
+        rmse=rmse,
+        bootstrap_fits=boot,
+        grid_log_likelihood=ll,
+        run_time_s=time.perf_counter() - start,
+    )
 
 
 def fit_behaviour(
@@ -320,7 +489,7 @@ def fit_behaviour(
     scheduler: str | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> FitResult:
-    """Fit (sensors, frames, beta) to ``behaviour`` (see the module docstring)."""
+    """Fit (sensors, frames, beta, boundary) to ``behaviour`` (see the module docstring)."""
     start = time.perf_counter()
     s = settings or FitSettings()
     n_long, n_choice = simulate_counts(
@@ -331,47 +500,9 @@ def fit_behaviour(
         scheduler=scheduler,
         progress=progress,
     )
-    k = behaviour.n_long.astype(np.float64)
-    n = behaviour.n_trials.astype(np.float64)
-    pooled_long = n_long.sum(axis=1).astype(np.float64)
-    pooled_choice = n_choice.sum(axis=1).astype(np.float64)
-    ll = _log_likelihoods(k, n, pooled_long, pooled_choice)
-    best = int(np.argmax(ll))
-    cells = s.cells
-    rng = np.random.default_rng(np.random.SeedSequence([s.seed, 20160101]))
-    boot: list[tuple[int, int, float]] = []
-    p_data = np.clip(k / n, 0.0, 1.0)
-    for _ in range(s.bootstrap):
-        k_star = rng.binomial(behaviour.n_trials, p_data).astype(np.float64)
-        agents = rng.integers(0, s.agents, s.agents)
-        ll_star = _log_likelihoods(
-            k_star,
-            n,
-            n_long[:, agents].sum(axis=1).astype(np.float64),
-            n_choice[:, agents].sum(axis=1).astype(np.float64),
-        )
-        boot.append(cells[int(np.argmax(ll_star))])
-    interval95: dict[str, tuple[float, float]] = {}
-    for j, name in enumerate(PARAMETERS):
-        values = np.array([fit[j] for fit in boot] or [cells[best][j]], dtype=np.float64)
-        lo, hi = np.quantile(values, [0.025, 0.975], method="inverted_cdf")
-        interval95[name] = (float(lo), float(hi))
-    fitted = pooled_long[best] / np.maximum(pooled_choice[best], 1.0)
-    rmse = float(np.sqrt(np.mean((fitted - behaviour.p_long) ** 2)))
-    return FitResult(
-        behaviour=behaviour,
-        settings=s,
-        parameters=dict(zip(PARAMETERS, cells[best], strict=True)),
-        interval95=interval95,
-        fitted_p_long=fitted,
-        fitted_n_choices=pooled_choice[best].astype(np.int64),
-        n_simulated_trials=s.agents * s.probe_trials,
-        log_likelihood=float(ll[best]),
-        rmse=rmse,
-        bootstrap_fits=boot,
-        grid_log_likelihood=ll,
-        run_time_s=time.perf_counter() - start,
-    )
+    result = fit_counts(behaviour, s, n_long, n_choice)
+    result.run_time_s = time.perf_counter() - start
+    return result
 
 
 def simulate_behaviour(
@@ -382,6 +513,8 @@ def simulate_behaviour(
     n_trials: int,
     *,
     seed: int,
+    boundary: str = "both",
+    lapse: float = 0.0,
     agents: int = 8,
     episodes: int = 1500,
     base: dict[str, Any] | None = None,
@@ -391,16 +524,22 @@ def simulate_behaviour(
     ``agents`` agents trained with ``seed`` (use a seed the fit does not use) answer
     ``ceil(n_trials / agents)`` probe trials each per interval; the first ``n_trials``
     trials (agent-major) are the animal's, and its P(Long) is over those with a choice.
+    With ``lapse`` > 0 each choice is, with that probability, replaced by a fair coin flip
+    between Short and Long (random numbers from ``seed``).
     """
+    if not 0.0 <= lapse < 1.0:
+        raise ValueError(f"lapse must be in [0, 1), got {lapse}")
     options = resolve(
         {
             **(base or {}),
             "sensors": sensors,
             "frames": frames,
             "beta": beta,
+            "boundary_interval": boundary,
             "episodes": episodes,
             "agents": agents,
             "timer": "gp",
+            "representation": "microstimuli",
         }
     )
     config = training_config(options, seed)
@@ -410,6 +549,11 @@ def simulate_behaviour(
     choice = probe_choices(config, weights, probe_perceived_intervals(config, x, per_agent))
     flat = np.moveaxis(choice, 1, 0).reshape(x.size, -1)[:, :n_trials]  # [I, n_trials]
     made = (flat == Action.LONG) | (flat == Action.SHORT)
+    if lapse > 0.0:
+        rng = np.random.default_rng(np.random.SeedSequence([seed, 1759]))
+        lapsed = made & (rng.random(flat.shape) < lapse)
+        coin = np.where(rng.random(flat.shape) < 0.5, Action.LONG, Action.SHORT)
+        flat = np.where(lapsed, coin, flat)
     n = made.sum(axis=1)
     if np.any(n == 0):
         raise ValueError("the synthetic animal made no choice at some interval")
@@ -446,7 +590,8 @@ def plot_fit(result: FitResult, path: str | Path) -> Path:
         "-s",
         color="C0",
         ms=4,
-        label=f"model M={int(prm['sensors'])}, N={int(prm['frames'])}, beta={prm['beta']:g}",
+        label=f"model M={int(prm['sensors'])}, N={int(prm['frames'])}, "
+        f"beta={float(prm['beta']):g}, boundary {prm['boundary']}, lapse {float(prm['lapse']):g}",
     )
     ax.axvline(1.5, color="0.7", lw=0.8, ls="--")
     ax.set_xlabel("interval [s]")

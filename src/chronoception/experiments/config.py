@@ -23,6 +23,7 @@ _STAGE_TAGS = {
     "time_estimation_ou": 102,
     "time_estimation_robot": 103,
     "robot_calibration": 104,
+    "task_robot_calibration": 105,
 }
 
 
@@ -84,6 +85,12 @@ class ReproduceConfig:
     fraction of the paper's robot curve (0.21); see the report, "Perception parameters"."""
     robot_beam_step: int = 15
     """Robot world: every beam_step-th of the 365 beams is read (15 -> 25 beams)."""
+    task_robot_turn_rate_rad_s: float = 0.5
+    """The learning agents' robot: while it waits it stands and scans its room by turning
+    in place at this rate (the wandering robot's busy-ness varies too much from one
+    short interval to the next for sub-3 s timing; see the report)."""
+    task_robot_beam_step: int = 30
+    """The learning agents' robot: every beam_step-th beam is read (30 -> 13 beams)."""
     boundary_interval: Literal["both", "long", "short"] = "short"
     """Category of the 1.5 s interval: "short" (long means longer than 1.5 s), the only
     treatment under which the paper's error histogram peaks at 1.5 and 1.8 s."""
@@ -95,9 +102,9 @@ class ReproduceConfig:
     """Agents of the main run (microstimuli, GP perception)."""
     comparison_agents: int = 6
     """Agents 0..comparison_agents-1 of the same seed for the comparisons."""
-    robot_agents: int = 1
-    """Agents trained on the robot world beside an OU main run (side-by-side evidence);
-    0 skips it."""
+    robot_agents: int = 2
+    """Agents trained on the robot world (the robot turning in place while it waits)
+    beside an OU main run, for side-by-side evidence; 0 skips it."""
     first_episode: int = 1000
     """Psychometric curves and error counts use episodes from here on (after
     exploration: epsilon < 0.01 from about episode 650)."""

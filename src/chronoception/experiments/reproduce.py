@@ -50,7 +50,7 @@ from .learning_curve import run_learning_curve
 from .psychometric import psychometric_summary
 from .runs import plan_runs, run_all, subset_agents
 from .td_error import run_td_error
-from .time_estimation import calibrate_robot, run_time_estimation
+from .time_estimation import calibrate_robot, run_time_estimation, task_robot_spec
 
 __all__ = ["REQUIRED_KEYS", "reproduce", "software_versions"]
 
@@ -249,8 +249,9 @@ def _world_choice(results: dict[str, Any]) -> str:
         )
     if other is not None:
         parts.append(
-            "Robot-world agents ({} agent(s), same task and learner, GP perception with one "
-            "calibration of the robot's room): PSE {:.2f} s, Weber fraction {:.2f}, RMSE vs "
+            "Robot-world agents ({} agent(s), same task and learner; the robot stands and "
+            "scans its room by turning in place while it waits, GP perception with one "
+            "calibration of that robot): PSE {:.2f} s, Weber fraction {:.2f}, RMSE vs "
             "mice {:.3f}; criteria {}.".format(
                 other["n_agents"],
                 other["pse_s"],
@@ -264,13 +265,16 @@ def _world_choice(results: dict[str, Any]) -> str:
     if ps["world"] == "ou":
         parts.append(
             "The default is the OU world, the paper's own model of the sensor data (eq. (4)). "
-            "On the simulated robot the LIDAR beams are far from independent OU processes: "
-            "a few moving things drive all of them, and how busy the view is changes from "
-            "one moment to the next. At the task's intervals (0.3-2.4 s) the GP estimate's "
-            "coefficient of variation is therefore several times the mice's Weber fraction "
-            "(the robot rows above; <code>chronoception robot-study</code> measures it at "
-            "2-30 s), and the robot agents' curves are flatter than the mice's. "
-            "<code>--world robot</code> runs every learning result on the robot."
+            "The robot of the time-estimation rows wanders its room; a few moving things "
+            "drive all its beams, and how busy its view is changes from one moment to the "
+            "next. Its estimate's coefficient of variation is about 0.5 at 2 s (the rows "
+            "above) and larger at the task's shorter intervals (0.3-2.4 s): several times "
+            "the mice's Weber fraction, so agents trained on that robot give curves far "
+            "flatter than the mice's (RMSE about 0.19 in a run of this version). A robot "
+            "that stands and turns in "
+            "place while it waits sees its whole room sweep past at a steady pace; that "
+            "robot is the learning agents' robot. <code>--world robot</code> runs every "
+            "learning result on it (about 50 s per agent, so slower than the OU default)."
         )
     else:
         parts.append(
@@ -491,10 +495,15 @@ def reproduce(
                 cfg, stage_rng(cfg.seed, "hyperparameters")
             )
             advance(1)
-        robot_cal = None
+        robot_cal = task_cal = None
         if robot_needed or other_world == "robot":
-            with stages.stage("robot calibration", 1) as advance:
+            with stages.stage("robot calibration", 2) as advance:
                 robot_cal = calibrate_robot(cfg, stage_rng(cfg.seed, "robot_calibration"))
+                advance(1)
+                if robot_needed:
+                    task_cal = calibrate_robot(
+                        cfg, stage_rng(cfg.seed, "task_robot_calibration"), task_robot_spec(cfg)
+                    )
                 advance(1)
         n_int = len(cfg.time_intervals_s)
         with stages.stage(f"2 time estimation ({cfg.world})", n_int) as advance:
@@ -515,7 +524,7 @@ def reproduce(
                     advance,
                 )
         results["time_estimation"] = te
-        jobs = plan_runs(cfg, robot_cal[0] if robot_cal else None)
+        jobs = plan_runs(cfg, task_cal[0] if task_cal else None)
         total = sum(j.config.n_episodes * j.config.n_agents for j in jobs)
         with stages.stage("3-6 training (all runs)", total) as advance:
             runs = run_all(jobs, cfg.n_jobs, advance)

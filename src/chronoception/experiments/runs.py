@@ -21,7 +21,7 @@ from ..representation import CompleteSerialCompound, Microstimuli, Presence
 from ..tasks.interval_timing import TaskConfig
 from ..tasks.world_config import SyntheticWorld, WorldSpec
 from .config import ReproduceConfig
-from .time_estimation import robot_spec
+from .time_estimation import task_robot_spec
 
 __all__ = ["TrainingJob", "merge_results", "plan_runs", "run_all", "subset_agents"]
 
@@ -44,7 +44,7 @@ def plan_runs(cfg: ReproduceConfig, robot_calibration: Calibration | None) -> li
         if robot_calibration is None:
             raise ValueError("the robot runs need the robot world's calibration")
         robot_timing = GPTiming(calibration=robot_calibration)
-    main_world: WorldSpec = robot_spec(cfg) if cfg.world == "robot" else ou
+    main_world: WorldSpec = task_robot_spec(cfg) if cfg.world == "robot" else ou
     main_timing = robot_timing if cfg.world == "robot" else GPTiming()
 
     def make(n_agents: int, **changes: object) -> TrainingConfig:
@@ -85,11 +85,11 @@ def plan_runs(cfg: ReproduceConfig, robot_calibration: Calibration | None) -> li
                 "robot",
                 make(
                     cfg.robot_agents,
-                    world=robot_spec(cfg),
+                    world=task_robot_spec(cfg),
                     timing=robot_timing,
                     record_td_errors=False,
                 ),
-                "Microstimuli, GP perception (robot world, shared calibration)",
+                "Microstimuli, GP perception (robot turning in place, shared calibration)",
             )
         )
     return jobs
@@ -129,7 +129,7 @@ def _cost(job: TrainingJob) -> float:
     """Rough relative cost of one agent (longest first balances the workers)."""
     if isinstance(job.config.world, SyntheticWorld):
         return 1.0 if isinstance(job.config.timing, GPTiming) else 0.1
-    return 12.0
+    return 4.0
 
 
 def run_all(

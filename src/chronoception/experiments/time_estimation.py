@@ -17,6 +17,7 @@ clock.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -31,6 +32,7 @@ from ..perception import (
     nearest_frames,
 )
 from ..tasks.world_config import RobotWorldSpec, SyntheticWorld
+from ..worlds import RobotWorldConfig
 from .config import ReproduceConfig
 
 __all__ = [
@@ -39,6 +41,7 @@ __all__ = [
     "robot_spec",
     "run_time_estimation",
     "summarise_estimates",
+    "task_robot_spec",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -64,16 +67,27 @@ PAPER_TIME_TABLE: dict[float, tuple[float, float]] = {
 
 
 def robot_spec(cfg: ReproduceConfig) -> RobotWorldSpec:
-    """The robot world read by the experiments."""
+    """The wandering robot of the time-estimation result (2-30 s)."""
     return RobotWorldSpec(beam_step=cfg.robot_beam_step)
 
 
+def task_robot_spec(cfg: ReproduceConfig) -> RobotWorldSpec:
+    """The learning agents' robot: it stands and scans by turning in place while it waits."""
+    world = replace(
+        RobotWorldConfig(),
+        robot_speed_m_s=0.0,
+        robot_turn_rate_rad_s=cfg.task_robot_turn_rate_rad_s,
+    )
+    return RobotWorldSpec(config=world, beam_step=cfg.task_robot_beam_step)
+
+
 def calibrate_robot(
-    cfg: ReproduceConfig, rng: np.random.Generator
+    cfg: ReproduceConfig, rng: np.random.Generator, spec: RobotWorldSpec | None = None
 ) -> tuple[Calibration, dict[str, Any]]:
     """Calibrate (REML, a kernel of ``robot_kernel_terms`` OU terms per beam) on
-    ``robot_calibration_runs`` recordings of the robot world, each after the warm-up."""
-    spec = robot_spec(cfg)
+    ``robot_calibration_runs`` recordings of the robot world ``spec`` (default: the
+    wandering robot, :func:`robot_spec`), each after the warm-up."""
+    spec = robot_spec(cfg) if spec is None else spec
     world = spec.build()
     recordings = []
     for _ in range(cfg.robot_calibration_runs):
@@ -86,6 +100,8 @@ def calibrate_robot(
         "duration_s": cfg.robot_calibration_s * cfg.robot_calibration_runs,
         "runs": cfg.robot_calibration_runs,
         "warmup_s": cfg.robot_warmup_s,
+        "robot_speed_m_s": spec.config.robot_speed_m_s,
+        "robot_turn_rate_rad_s": spec.config.robot_turn_rate_rad_s,
         "n_beams_read": spec.n_sensors,
         "beam_step": spec.beam_step,
         "n_beams_used": len(cal.included),

@@ -126,6 +126,10 @@ class RobotWorldConfig:
     motions tried (see :mod:`chronoception.experiments.worlds_study`)."""
     obstacle_speed_m_s: float = 0.8
     """Forward speed of every moving obstacle, in m/s (0: they stay where they start)."""
+    robot_turn_rate_rad_s: float = 0.0
+    """Steady turn rate added to the robot's own, in rad/s (counter-clockwise).  With
+    ``robot_speed_m_s = 0`` the robot turns in place at this rate: a robot that scans
+    its room while it waits (the task's robot, see ``RobotWorldSpec``)."""
     steering_sd_rad_s: float = 0.5
     """Stationary standard deviation of the random part of every agent's turn rate, in rad/s."""
     steering_time_s: float = 0.5
@@ -189,6 +193,12 @@ class RobotWorldConfig:
             value = getattr(self, name)
             if not (_is_number(value) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"'{name}' must be a finite number >= 0, got {value!r}")
+        rate = self.robot_turn_rate_rad_s
+        if not (_is_number(rate) and math.isfinite(rate) and abs(rate) <= MAX_TURN_RATE_RAD_S):
+            raise ValueError(
+                f"'robot_turn_rate_rad_s' must be a number in [-{MAX_TURN_RATE_RAD_S:g}, "
+                f"{MAX_TURN_RATE_RAD_S:g}] rad/s, got {rate!r}"
+            )
         if not (
             _is_number(self.steering_time_s)
             and math.isfinite(self.steering_time_s)
@@ -483,6 +493,7 @@ def _motion_steps(
     circle_r: FloatArray,
     radius: FloatArray,
     speed: FloatArray,
+    turn_bias: FloatArray,
     avoid_m: FloatArray,
     half_w: float,
     half_d: float,
@@ -493,6 +504,9 @@ def _motion_steps(
     normal: FloatArray,
 ) -> int:
     """``noise.shape[0]`` control steps of the motion law (module docstring), in place.
+
+    ``turn_bias`` [A] is a steady turn rate added to each agent's (an agent that does
+    not drive turns at exactly that rate, in place).
 
     ``clear``/``normal`` hold the geometry of ``pos`` on entry and on return; ``noise``
     [steps, A] are the standard normals of the random turn rates.  Returns the contacts.
@@ -524,10 +538,10 @@ def _motion_steps(
                 # wanted heading behind: keep turning the way it turns now, so that a
                 # head-on approach does not chatter between left and right
                 turn = abs(turn) if omega[a] >= 0.0 else -abs(turn)
-            w = omega_ou[a] + AVOID_GAIN_PER_S * turn
-            w = min(max(w, -MAX_TURN_RATE_RAD_S), MAX_TURN_RATE_RAD_S)
+            w = omega_ou[a] + AVOID_GAIN_PER_S * turn + turn_bias[a]
             if speed[a] <= 0.0:
-                w = 0.0
+                w = turn_bias[a]
+            w = min(max(w, -MAX_TURN_RATE_RAD_S), MAX_TURN_RATE_RAD_S)
             omega[a] = w
             # slow down when heading for something close (SLOWDOWN_MIN at contact)
             slow = 1.0 - (1.0 - SLOWDOWN_MIN) * most
@@ -595,6 +609,8 @@ class RobotWorld:
             [cfg.robot_speed_m_s] + [cfg.obstacle_speed_m_s] * cfg.n_moving_obstacles,
             dtype=np.float64,
         )
+        self._turn_bias = np.zeros(n_agents)
+        self._turn_bias[0] = cfg.robot_turn_rate_rad_s
         self._avoid_m = AVOID_MIN_M + self._speed * AVOID_TIME_S
         phi = math.exp(-self._dt / cfg.steering_time_s)
         self._ou_phi = phi
@@ -765,6 +781,7 @@ class RobotWorld:
                 self._circle_r,
                 self._radius,
                 self._speed,
+                self._turn_bias,
                 self._avoid_m,
                 half_w,
                 half_d,

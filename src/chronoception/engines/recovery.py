@@ -1,0 +1,194 @@
+"""Parameter recovery for ``chronoception fit``: fit back behaviour of known parameters.
+
+Synthetic animals with known parameters (:data:`TRUTHS`, points of the default grid) are
+simulated with :func:`~chronoception.engines.fit.simulate_behaviour` at the mice's
+intervals, ``n_trials`` trials per interval like a real experiment, with agents of
+seeds the fit never uses (``seed``, ``seed + 1``, ...; the fit's agents are seed 0). Each
+animal is then fitted with the fit's settings (default: :class:`FitSettings`), and the
+check is whether every true value lies inside the reported 95 % interval (for the
+boundary: inside the 95 % set). The simulation of the grid - the expensive part - depends
+only on the intervals, so it runs once and serves every animal, and the mice too (their
+fit is the one ``chronoception fit`` gives with the same settings).
+
+Run ``python -m chronoception.engines.recovery [--n-trials 500] [--workers 2] [--json]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from chronoception.engines.executor import map_unordered
+from chronoception.engines.fit import (
+    PARAMETERS,
+    Behaviour,
+    FitResult,
+    FitSettings,
+    Point,
+    fit_counts,
+    simulate_behaviour,
+    simulate_counts,
+)
+
+__all__ = ["TRUTHS", "format_recovery", "main", "recover"]
+
+#: Known parameters (M, N, beta, boundary, lapse) of the synthetic animals: points of the
+#: default grid - near the mice's fit, and two elsewhere (other boundary, M and lapse).
+TRUTHS: tuple[Point, ...] = (
+    (8, 60, 0.8, "both", 0.1),
+    (3, 20, 0.2, "short", 0.05),
+    (15, 40, 0.2, "long", 0.0),
+)
+
+
+@dataclass(frozen=True)
+class _Animal:
+    truth: Point
+    seed: int
+    intervals_s: tuple[float, ...]
+    n_trials: int
+    agents: int
+    episodes: int
+    base: tuple[tuple[str, Any], ...]
+
+
+def _simulate(animal: _Animal) -> Behaviour:
+    m, n, beta, boundary, lapse = animal.truth
+    return simulate_behaviour(
+        m,
+        n,
+        beta,
+        animal.intervals_s,
+        animal.n_trials,
+        seed=animal.seed,
+        boundary=boundary,
+        lapse=lapse,
+        agents=animal.agents,
+        episodes=animal.episodes,
+        base=dict(animal.base),
+    )
+
+
+def _mice() -> Behaviour:
+    from chronoception.analysis import load_mouse_reference
+
+    ref = load_mouse_reference()
+    return Behaviour(ref.intervals_s, ref.p_long, np.full(ref.intervals_s.size, 100), False)
+
+
+def recover(
+    truths: Sequence[Point] = TRUTHS,
+    settings: FitSettings | None = None,
+    *,
+    n_trials: int = 500,
+    seed: int = 1001,
+    engine: str = "local",
+    workers: int = 2,
+) -> dict[str, Any]:
+    """Simulate each truth, fit it back on ``settings``; also fit the mice (100 trials assumed).
+
+    Returns ``{"rows": [...], "mice": {...}, "run_time_s": ...}``; each row has the truth,
+    the fitted parameters, the 95 % intervals, ``covered`` per parameter and ``all_covered``.
+    """
+    start = time.perf_counter()
+    s = settings or FitSettings()
+    grid = set(s.grid)
+    for truth in truths:
+        if truth not in grid:
+            raise ValueError(f"truth {truth} is not a point of the grid")
+    if seed == s.seed:
+        raise ValueError(f"the animals' seed must differ from the fit's ({s.seed})")
+    mice = _mice()
+    x = tuple(float(v) for v in mice.interval_s)
+    animals = [
+        _Animal(t, seed + i, x, n_trials, s.agents, s.episodes, tuple(sorted(s.base.items())))
+        for i, t in enumerate(truths)
+    ]
+    behaviours: dict[int, Behaviour] = dict(
+        map_unordered(_simulate, animals, engine=engine, workers=workers)
+    )
+    n_long, n_choice = simulate_counts(s, list(x), engine=engine, workers=workers)
+    rows = []
+    for i, truth in enumerate(truths):
+        fit = fit_counts(behaviours[i], s, n_long, n_choice)
+        covered = {name: fit.covers(name, truth[j]) for j, name in enumerate(PARAMETERS)}
+        rows.append(
+            {
+                "truth": dict(zip(PARAMETERS, truth, strict=True)),
+                "seed": seed + i,
+                "fitted": fit.to_dict()["parameters"],
+                "interval95": fit.to_dict()["interval95"],
+                "covered": covered,
+                "all_covered": all(covered.values()),
+                "rmse": fit.rmse,
+            }
+        )
+    mice_fit: FitResult = fit_counts(mice, s, n_long, n_choice)
+    return {
+        "n_trials": n_trials,
+        "intervals_s": list(x),
+        "rows": rows,
+        "mice": {
+            "parameters": mice_fit.to_dict()["parameters"],
+            "interval95": mice_fit.to_dict()["interval95"],
+            "rmse": mice_fit.rmse,
+        },
+        "run_time_s": time.perf_counter() - start,
+    }
+
+
+def _cell(values: dict[str, Any]) -> str:
+    return (
+        f"M={values['sensors']:g} N={values['frames']:g} beta={values['beta']:g} "
+        f"{values['boundary']} lapse={values['lapse']:g}"
+    )
+
+
+def format_recovery(result: dict[str, Any]) -> str:
+    """A plain-text table: truth, fit, 95 % intervals and whether they cover the truth."""
+    lines = [
+        f"parameter recovery, {result['n_trials']} trials per interval at {result['intervals_s']}"
+    ]
+    for row in result["rows"]:
+        ci = row["interval95"]
+        spans = ", ".join(
+            f"{name} {{{'/'.join(ci[name])}}}"
+            if name == "boundary"
+            else f"{name} [{ci[name][0]:g}, {ci[name][1]:g}]"
+            for name in PARAMETERS
+        )
+        missed = [name for name, ok in row["covered"].items() if not ok]
+        verdict = "all covered" if row["all_covered"] else f"NOT covered: {', '.join(missed)}"
+        lines.append(
+            f"truth {_cell(row['truth'])} -> fit {_cell(row['fitted'])} "
+            f"(RMSE {row['rmse']:.3f}); 95 %: {spans}; {verdict}"
+        )
+    mice = result["mice"]
+    lines.append(f"mice -> fit {_cell(mice['parameters'])} (RMSE {mice['rmse']:.4f})")
+    lines.append(f"run time {result['run_time_s']:.0f} s")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Command line: run :func:`recover` with the default grid and print the table."""
+    parser = argparse.ArgumentParser(prog="python -m chronoception.engines.recovery")
+    parser.add_argument("--n-trials", type=int, default=500, help="trials per interval")
+    parser.add_argument("--seed", type=int, default=1001, help="seed of the first animal")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--engine", default="local")
+    parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    args = parser.parse_args(argv)
+    result = recover(
+        n_trials=args.n_trials, seed=args.seed, engine=args.engine, workers=args.workers
+    )
+    print(json.dumps(result, indent=2) if args.json else format_recovery(result))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()
