@@ -15,7 +15,7 @@ $(STAMP): requirements.lock pyproject.toml
 	touch $(STAMP)
 
 reproduce: $(STAMP)
-	$(BIN)/chronoception reproduce --out results
+	$(BIN)/chronoception reproduce --world robot --out results
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests

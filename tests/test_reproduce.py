@@ -226,3 +226,21 @@ def test_robot_time_estimation_calibrates_on_warmed_up_runs() -> None:
     te = run_time_estimation(cfg, "robot", stage_rng(0, "time_estimation_robot"), (cal, info))
     assert [r["n_trials"] for r in te["rows"]] == [6, 6]
     assert all(0.2 * r["true_s"] < r["mean_s"] < 5.0 * r["true_s"] for r in te["rows"])
+
+
+def test_quick_robot_run_is_all_on_the_robot(tmp_path: Path) -> None:
+    """``make reproduce`` runs ``--world robot``: every learning result on the robot."""
+    out = tmp_path / "robot"
+    assert _run_cli(["reproduce", "--quick", "--world", "robot", "--out", str(out)]) == 0
+    r = json.loads((out / "results.json").read_text())
+    for key in REQUIRED_KEYS:
+        assert key in r, key
+    assert r["config"]["world"] == "robot" and r["psychometric"]["world"] == "robot"
+    assert r["time_estimation"]["world"] == "robot"
+    task = r["task_robot_calibration"]
+    assert task["robot_speed_m_s"] == 0.0 and task["robot_turn_rate_rad_s"] > 0.0
+    assert task["n_beams_read"] == 13
+    ps = r["psychometric"]
+    assert ps["p_long"][0] < 0.2 and ps["p_long"][-1] > 0.8
+    assert {"rmse_ok", "pse_ok"} <= set(ps["criteria"])
+    assert (out / "report.html").stat().st_size > 10_000

@@ -134,6 +134,10 @@ class ReproduceConfig:
             raise ValueError(f"td_stages must be windows within 0..{self.n_episodes}")
         if self.n_jobs < 1:
             raise ValueError(f"n_jobs must be >= 1, got {self.n_jobs}")
+        if self.robot_calibration_runs < 1 or self.robot_kernel_terms < 1:
+            raise ValueError("robot_calibration_runs and robot_kernel_terms must be >= 1")
+        if not (self.robot_warmup_s >= 0 and self.robot_calibration_s > 0):
+            raise ValueError("robot_warmup_s must be >= 0 and robot_calibration_s > 0")
 
     @classmethod
     def make(cls, seed: int = 0, world: str = "ou", quick: bool = False) -> ReproduceConfig:
@@ -142,6 +146,10 @@ class ReproduceConfig:
             raise ValueError(f"unknown world {world!r} (available: {', '.join(WORLDS)})")
         w: Literal["ou", "robot"] = "ou" if world == "ou" else "robot"
         if not quick:
+            if w == "robot":
+                # a robot agent costs ~5 OU agents (the MuJoCo scene runs at every step):
+                # fewer agents keep the full run within minutes
+                return cls(seed=seed, world=w, n_agents=4, comparison_agents=2)
             return cls(seed=seed, world=w)
         return cls(
             seed=seed,

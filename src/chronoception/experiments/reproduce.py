@@ -270,7 +270,7 @@ def _world_choice(results: dict[str, Any]) -> str:
             "next. Its estimate's coefficient of variation is about 0.5 at 2 s (the rows "
             "above) and larger at the task's shorter intervals (0.3-2.4 s): several times "
             "the mice's Weber fraction, so agents trained on that robot give curves far "
-            "flatter than the mice's (RMSE about 0.19 in a run of this version). A robot "
+            "flatter than the mice's (RMSE about 0.19 in a run with one such agent). A robot "
             "that stands and turns in "
             "place while it waits sees its whole room sweep past at a steady pace; that "
             "robot is the learning agents' robot. <code>--world robot</code> runs every "
@@ -278,8 +278,10 @@ def _world_choice(results: dict[str, Any]) -> str:
         )
     else:
         parts.append(
-            "Robot runs are costly (the MuJoCo scene is stepped for every agent at every step), "
-            "so the main run has fewer agents than the OU default."
+            "The learning agents' robot stands and scans its room by turning in place while "
+            "it waits; the time-estimation rows use the robot that wanders its room. Robot "
+            "runs are costly (the MuJoCo scene is stepped for every agent at every step), so "
+            "the main run has fewer agents than the OU default."
         )
     return " ".join(parts)
 
@@ -524,6 +526,8 @@ def reproduce(
                     advance,
                 )
         results["time_estimation"] = te
+        if task_cal is not None:
+            results["task_robot_calibration"] = task_cal[1]
         jobs = plan_runs(cfg, task_cal[0] if task_cal else None)
         total = sum(j.config.n_episodes * j.config.n_agents for j in jobs)
         with stages.stage("3-6 training (all runs)", total) as advance:
