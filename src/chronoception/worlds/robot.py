@@ -17,7 +17,9 @@ turn rate; it drives at its configured speed and slows down smoothly (to
 ``SLOWDOWN_MIN`` of it at contact) when heading for something close.  Heading is the integral of the turn rate and position
 the integral of heading, so paths are smooth (no jitter).  Should an agent still
 touch something, it is pushed out and its heading reflected (rare; counted in
-:attr:`RobotWorld.n_contacts`).
+:attr:`RobotWorld.n_contacts`).  The robot may add a steady turn rate
+(``robot_turn_rate_rad_s``); a robot that does not drive (speed 0) turns in place at
+exactly that rate, scanning its room.
 
 The LIDAR casts its M beams in one batched ``mujoco.mj_multiRay`` call per scan,
 from the robot's centre at ``LIDAR_HEIGHT_M``, with the robot's own body
