@@ -239,7 +239,7 @@ def test_quick_robot_run_is_all_on_the_robot(tmp_path: Path) -> None:
     assert r["time_estimation"]["world"] == "robot"
     task = r["task_robot_calibration"]
     assert task["robot_speed_m_s"] == 0.0 and task["robot_turn_rate_rad_s"] > 0.0
-    assert task["n_beams_read"] == 13
+    assert task["n_beams_read"] == len(range(0, 365, r["config"]["task_robot_beam_step"]))
     ps = r["psychometric"]
     assert ps["p_long"][0] < 0.2 and ps["p_long"][-1] > 0.8
     assert {"rmse_ok", "pse_ok"} <= set(ps["criteria"])

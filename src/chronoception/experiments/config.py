@@ -89,8 +89,9 @@ class ReproduceConfig:
     """The learning agents' robot: while it waits it stands and scans its room by turning
     in place at this rate (the wandering robot's busy-ness varies too much from one
     short interval to the next for sub-3 s timing; see the report)."""
-    task_robot_beam_step: int = 30
-    """The learning agents' robot: every beam_step-th beam is read (30 -> 13 beams)."""
+    task_robot_beam_step: int = 45
+    """The learning agents' robot: every beam_step-th beam is read (45 -> 9 beams; with 13
+    beams its agents' curves were steeper than the mice's, Weber fraction 0.21-0.24)."""
     boundary_interval: Literal["both", "long", "short"] = "short"
     """Category of the 1.5 s interval: "short" (long means longer than 1.5 s), the only
     treatment under which the paper's error histogram peaks at 1.5 and 1.8 s."""
