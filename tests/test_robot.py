@@ -345,3 +345,17 @@ def test_a_standing_robot_turns_in_place_at_its_turn_rate() -> None:
     np.testing.assert_array_equal(end[:2], start[:2])  # it stays where it is...
     turned = np.angle(np.exp(1j * (end[2] - start[2])))
     assert turned == pytest.approx(np.angle(np.exp(2j)), abs=1e-9)  # ...and turns 0.5 rad/s
+
+
+def test_record_runs_is_reset_warm_up_record_per_seed() -> None:
+    from chronoception.worlds import record_runs
+
+    world = RobotWorld(SMALL)
+    runs = record_runs(world, [3, 4], duration_s=1.0, warmup_s=0.5)
+    for seed, (t, frames) in zip([3, 4], runs, strict=True):
+        world.reset(seed)
+        world.advance(0.5)
+        t_ref, frames_ref = world.advance(1.0)
+        np.testing.assert_array_equal(t, t_ref)
+        np.testing.assert_array_equal(frames, frames_ref)
+        assert t[0] > 0.5  # the warm-up's scans are dropped

@@ -32,7 +32,7 @@ from ..perception import (
     nearest_frames,
 )
 from ..tasks.world_config import RobotWorldSpec, SyntheticWorld
-from ..worlds import RobotWorldConfig
+from ..worlds import RobotWorldConfig, record_runs
 from .config import ReproduceConfig
 
 __all__ = [
@@ -88,13 +88,13 @@ def calibrate_robot(
     ``robot_calibration_runs`` recordings of the robot world ``spec`` (default: the
     wandering robot, :func:`robot_spec`), each after the warm-up."""
     spec = robot_spec(cfg) if spec is None else spec
-    world = spec.build()
-    recordings = []
-    for _ in range(cfg.robot_calibration_runs):
-        world.reset(rng)
-        world.advance(cfg.robot_warmup_s)
-        t, frames = world.advance(cfg.robot_calibration_s)
-        recordings.append((frames, t))
+    runs = record_runs(
+        spec.build(),
+        [rng] * cfg.robot_calibration_runs,
+        cfg.robot_calibration_s,
+        cfg.robot_warmup_s,
+    )
+    recordings = [(frames, t) for t, frames in runs]
     cal = calibrate(*concatenate_recordings(recordings), n_terms=cfg.robot_kernel_terms)
     return cal, {
         "duration_s": cfg.robot_calibration_s * cfg.robot_calibration_runs,
@@ -200,12 +200,12 @@ def run_time_estimation(
     elif world == "robot":
         cal, cal_info = robot_calibration if robot_calibration else calibrate_robot(cfg, rng)
         rspec = robot_spec(cfg)
-        runs = []
-        for _ in range(cfg.robot_runs):
-            w = rspec.build()
-            w.reset(rng)
-            w.advance(cfg.robot_warmup_s)
-            runs.append(w.advance(cfg.robot_run_s)[1])
+        runs = [
+            frames
+            for _, frames in record_runs(
+                rspec.build(), [rng] * cfg.robot_runs, cfg.robot_run_s, cfg.robot_warmup_s
+            )
+        ]
         n_sensors = rspec.n_sensors
 
         def robot_windows(tau: float) -> list[FloatArray]:

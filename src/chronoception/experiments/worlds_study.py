@@ -38,7 +38,7 @@ from ..perception import (
     estimate_elapsed_time,
     nearest_frames,
 )
-from ..worlds import RobotWorld, RobotWorldConfig
+from ..worlds import RobotWorld, RobotWorldConfig, record_runs
 
 FloatArray = NDArray[np.float64]
 
@@ -106,14 +106,9 @@ def _beams(cfg: RobotStudyConfig) -> NDArray[np.intp]:
 
 def calibrate_robot(cfg: RobotStudyConfig, world: RobotWorldConfig | None = None) -> Calibration:
     """Calibrate on ``cfg.calibration_runs`` recordings of the (base) robot world."""
-    w = RobotWorld(world or cfg.world)
-    recordings = []
-    for r in range(cfg.calibration_runs):
-        w.reset(cfg.seed * 1009 + r)
-        w.advance(cfg.warmup_s)
-        t, frames = w.advance(cfg.calibration_s)
-        recordings.append((frames[:, _beams(cfg)], t))
-    y, t = concatenate_recordings(recordings)
+    seeds = [cfg.seed * 1009 + r for r in range(cfg.calibration_runs)]
+    runs = record_runs(RobotWorld(world or cfg.world), seeds, cfg.calibration_s, cfg.warmup_s)
+    y, t = concatenate_recordings([(frames[:, _beams(cfg)], t) for t, frames in runs])
     return calibrate(y, t, n_terms=cfg.n_terms)
 
 
@@ -121,13 +116,8 @@ def _recordings(
     cfg: RobotStudyConfig, world: RobotWorldConfig, salt: int
 ) -> list[tuple[FloatArray, FloatArray]]:
     """``cfg.test_runs`` new recordings (seeds unlike the calibration's), warm-up dropped."""
-    runs = []
-    w = RobotWorld(world)
-    for r in range(cfg.test_runs):
-        w.reset(1_000_003 * (cfg.seed + 1) + 1000 * salt + r)
-        w.advance(cfg.warmup_s)
-        runs.append(w.advance(cfg.test_run_s))
-    return runs
+    seeds = [1_000_003 * (cfg.seed + 1) + 1000 * salt + r for r in range(cfg.test_runs)]
+    return record_runs(RobotWorld(world), seeds, cfg.test_run_s, cfg.warmup_s)
 
 
 def _windows(

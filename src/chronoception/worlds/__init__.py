@@ -5,7 +5,7 @@
 * Replayed logs: :func:`chronoception.io.read_log` (CSV, NPZ, Parquet, ROS 2 bags).
 """
 
-from .base import World
+from .base import World, record_runs
 from .robot import RobotWorld, RobotWorldConfig, benchmark_robot
 from .synthetic import SyntheticOUWorld, sample_ou_frames
 
@@ -15,5 +15,6 @@ __all__ = [
     "SyntheticOUWorld",
     "World",
     "benchmark_robot",
+    "record_runs",
     "sample_ou_frames",
 ]
