@@ -489,7 +489,7 @@ def fit_behaviour(
     scheduler: str | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> FitResult:
-    """Fit (sensors, frames, beta, boundary) to ``behaviour`` (see the module docstring)."""
+    """Fit (sensors, frames, beta, boundary, lapse) to ``behaviour`` (module docstring)."""
     start = time.perf_counter()
     s = settings or FitSettings()
     n_long, n_choice = simulate_counts(
