@@ -5,7 +5,8 @@ sensitivities, Fisher information by state-space recursion) has here a slow
 twin written straight from the textbook formula with an explicit N x N
 covariance matrix and a Cholesky factorisation (scipy), or from a closed form:
 
-* :func:`dense_loglik` -- zero-mean Gaussian log-likelihood, paper eq. (2);
+* :func:`dense_loglik` -- zero-mean Gaussian log-likelihood, paper eq. (2), for any
+  kernel (:func:`dense_sensor_covariance`: closed forms of every term kind);
 * :func:`ar1_loglik`, :func:`ar1_sufficient_statistics`,
   :func:`ar1_loglik_from_statistics` -- the noise-free (sigma = 0) OU likelihood
   as an AR(1) chain, valid where the dense matrix is numerically singular, and
@@ -48,6 +49,7 @@ __all__ = [
     "dense_loglik",
     "dense_loglik_magnitude",
     "dense_reml",
+    "dense_sensor_covariance",
     "sensor_parameters",
 ]
 
@@ -115,6 +117,55 @@ def dense_covariance(
     return k
 
 
+#: closed forms of every term kind, written independently of :mod:`.perception.terms`:
+#: kind -> (k(d), dk/dd) as functions of (rate, scale, |d|)
+_TERM_FORMULAS: dict[str, tuple[Any, Any]] = {
+    "ou": (
+        lambda lam, a, d: a * a * np.exp(-lam * d),
+        lambda lam, a, d: -a * a * lam * np.exp(-lam * d),
+    ),
+    "matern32": (
+        lambda lam, a, d: a * a * (1.0 + lam * d) * np.exp(-lam * d),
+        lambda lam, a, d: -a * a * lam * lam * d * np.exp(-lam * d),
+    ),
+}
+
+
+def _sensor_terms(
+    kernel: StateSpaceKernel, sensor: int, n_sensors: int
+) -> tuple[list[tuple[str, float, float]], float]:
+    """[(kind, rate, scale)] of every term of one sensor's kernel, and its sigma."""
+    col = 0 if kernel.is_shared else sensor
+    terms = [
+        (t.kind, float(t.values(n_sensors)[0, col]), float(t.values(n_sensors)[1, col]))
+        for t in kernel.terms
+    ]
+    noise = np.broadcast_to(np.asarray(kernel.noise_sd, dtype=np.float64), (n_sensors,))
+    return terms, float(noise[col])
+
+
+def dense_sensor_covariance(
+    times: ArrayLike, kernel: StateSpaceKernel, sensor: int = 0, n_sensors: int | None = None
+) -> FloatArray:
+    """Dense covariance [n, n] of one sensor's kernel (any term kinds) at ``times``.
+
+    Sums of OU terms go through :func:`dense_covariance`; other kernels through the
+    closed forms of each term kind (OU, Matern-3/2: Rasmussen & Williams 2006,
+    eq. (4.17)), independently of the kernel's own ``value``.
+    """
+    m = n_sensors if n_sensors is not None else (kernel.n_sensors or 1)
+    if kernel.is_ou:
+        return dense_covariance(times, *sensor_parameters(kernel, sensor, m))
+    t = np.asarray(times, dtype=np.float64)
+    lag = np.abs(t[:, None] - t[None, :])
+    terms, noise = _sensor_terms(kernel, sensor, m)
+    k = np.zeros_like(lag)
+    for kind, lam, a in terms:
+        k += _TERM_FORMULAS[kind][0](lam, a, lag)
+    k[np.diag_indices_from(k)] += noise * noise
+    return k
+
+
 def _gaussian_terms(y: FloatArray, k: FloatArray) -> tuple[float, float]:
     """(log|K|, y' K^-1 y) by Cholesky; raises LinAlgError if K is not numerically PD."""
     chol = scipy.linalg.cholesky(k, lower=True, check_finite=True)
@@ -134,11 +185,10 @@ def _per_series(
     out = np.empty((deltas.size, m))
     grid = np.arange(n, dtype=np.float64)
     for i in range(m):
-        rates, scales, noise = sensor_parameters(kernel, i, m)
         obs = ~np.isnan(y[:, i])
         yo = y[obs, i]
         for t, delta in enumerate(deltas):
-            k = dense_covariance(grid[obs] * delta, rates, scales, noise)
+            k = dense_sensor_covariance(grid[obs] * delta, kernel, i, m)
             logdet, quad = _gaussian_terms(yo, k)
             nobs = int(obs.sum())
             if magnitude:
@@ -252,7 +302,7 @@ def ar1_fisher_spacing(n: int, rate: float, spacing: float) -> float:
     ``I(Delta) = (N - 1) lambda^2 phi^2 (1 + phi^2) / (1 - phi^2)^2``,
 
     independent of the amplitude a.  For lambda Delta -> 0 this is
-    ``(N - 1) / (2 Delta^2)``: the Weber-law CV ``sqrt(2 / (N - 1))`` of DESIGN.
+    ``(N - 1) / (2 Delta^2)``: the Weber-law CV ``sqrt(2 / (N - 1))`` (scalar timing).
     """
     phi = math.exp(-rate * spacing)
     one_m = -math.expm1(-2.0 * rate * spacing)
@@ -353,8 +403,7 @@ def _reml_parts(
     if arr.ndim != 1 or t.shape != arr.shape:
         raise ValueError("'y' and 't' must be one-dimensional of the same length")
     obs = ~np.isnan(arr)
-    rates, scales, noise = sensor_parameters(kernel)
-    k = dense_covariance(t[obs], rates, scales, noise)
+    k = dense_sensor_covariance(t[obs], kernel)
     chol = scipy.linalg.cholesky(k, lower=True)
     logdet = 2.0 * float(np.sum(np.log(np.diag(chol))))
     zy = scipy.linalg.solve_triangular(chol, arr[obs], lower=True)
@@ -398,7 +447,8 @@ def dense_fisher_spacing(observed: ArrayLike, kernel: StateSpaceKernel, spacing:
 
     K is the covariance of the observed frames at times ``t_k = k Delta`` and
     ``dK = dK/dDelta = -sum_j a_j^2 lambda_j |i - k| exp(-lambda_j |i - k| Delta)``
-    (the white noise does not depend on Delta).
+    for OU terms, ``|i - k| k_j'(|i - k| Delta)`` for any term (the white noise does
+    not depend on Delta).
 
     Parameters
     ----------
@@ -415,12 +465,20 @@ def dense_fisher_spacing(observed: ArrayLike, kernel: StateSpaceKernel, spacing:
     """
     mask = np.asarray(observed, dtype=bool)
     steps = np.flatnonzero(mask).astype(np.float64)
-    rates, scales, noise = sensor_parameters(kernel)
-    k = dense_covariance(steps * spacing, rates, scales, noise)
     lag_steps = np.abs(steps[:, None] - steps[None, :])
-    dk = np.zeros_like(k)
-    for lj, aj in zip(rates, scales, strict=True):
-        dk -= aj * aj * lj * lag_steps * np.exp(-lj * lag_steps * spacing)
+    if kernel.is_ou:
+        rates, scales, noise = sensor_parameters(kernel)
+        k = dense_covariance(steps * spacing, rates, scales, noise)
+        dk = np.zeros_like(k)
+        for lj, aj in zip(rates, scales, strict=True):
+            dk -= aj * aj * lj * lag_steps * np.exp(-lj * lag_steps * spacing)
+    else:
+        # d/dDelta k(|i - k| Delta) = |i - k| k'(|i - k| Delta)
+        k = dense_sensor_covariance(steps * spacing, kernel)
+        terms, _ = _sensor_terms(kernel, 0, kernel.n_sensors or 1)
+        dk = np.zeros_like(k)
+        for kind, lam, a in terms:
+            dk += lag_steps * _TERM_FORMULAS[kind][1](lam, a, lag_steps * spacing)
     cho = scipy.linalg.cho_factor(k, lower=True)
     w = scipy.linalg.cho_solve(cho, dk)
     return 0.5 * float(np.sum(w * w.T))

@@ -15,13 +15,27 @@ from .estimation import (
     fisher_information,
     parse_prior,
 )
-from .kernels import OUKernel, OUSumKernel, StateSpaceKernel, kernel_from_dict, kernel_from_spec
+from .kernels import (
+    KERNEL_FAMILIES,
+    KernelFamily,
+    Matern32Kernel,
+    OUKernel,
+    OUSumKernel,
+    StateSpaceKernel,
+    SumKernel,
+    get_kernel_family,
+    kernel_from_dict,
+    kernel_from_spec,
+    register_kernel_family,
+)
 from .likelihood import log_likelihood
 from .sampling import nearest_frames, nearest_frames_in_time
 from .spacing import FrameSpacing, UnevenSpacingWarning, frame_spacing
 from .streaming import ElapsedTimeTracker
+from .terms import Matern32Term, OUTerm, Term
 
 __all__ = [
+    "KERNEL_FAMILIES",
     "Calibration",
     "Calibrator",
     "CountingClock",
@@ -30,11 +44,17 @@ __all__ = [
     "FrameSpacing",
     "GaussianPrior",
     "IdealClock",
+    "KernelFamily",
     "LogUniformPrior",
+    "Matern32Kernel",
+    "Matern32Term",
     "OUKernel",
     "OUSumKernel",
+    "OUTerm",
     "StateSpaceKernel",
+    "SumKernel",
     "TabulatedPrior",
+    "Term",
     "UnevenSpacingWarning",
     "UniformPrior",
     "calibrate",
@@ -42,10 +62,12 @@ __all__ = [
     "estimate_elapsed_time",
     "fisher_information",
     "frame_spacing",
+    "get_kernel_family",
     "kernel_from_dict",
     "kernel_from_spec",
     "log_likelihood",
     "nearest_frames",
     "nearest_frames_in_time",
     "parse_prior",
+    "register_kernel_family",
 ]

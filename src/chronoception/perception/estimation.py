@@ -6,7 +6,7 @@ with p(O | tau) the GP likelihood of the N frames at spacing Delta = tau / (N - 
 the maximum-likelihood duration.  The posterior is evaluated on an adaptive
 grid: a coarse log-spaced pass over a wide range, then a fine log-spaced pass
 over the region that holds the mass.  The Cramer-Rao sd comes from the exact
-expected Fisher information of the state-space model (:func:`.kalman.fisher_spacing`).
+expected Fisher information of the state-space model (:func:`.likelihood.spacing_information`).
 
 The 95 % interval is the central (equal-tailed) posterior interval, extended to
 the MAP when the MAP falls outside it.  That happens when the posterior is a
@@ -30,10 +30,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import kalman
 from .calibration import Calibration
 from .kernels import StateSpaceKernel
-from .likelihood import as_frames, loglik_matrix
+from .likelihood import as_frames, loglik_matrix, spacing_information
 from .spacing import warn_if_uneven
 
 FloatArray = NDArray[np.float64]
@@ -278,34 +277,14 @@ def fisher_information(
     """
     n, m = observed.shape
     idx = np.arange(m) if sensors is None else np.asarray(sensors, dtype=np.intp)
-    spacing = tau / (n - 1)
-    obs = np.ascontiguousarray(observed[:, idx].T)
-    if kernel.is_shared and obs.all():
-        # identical sensors with identical masks: one filter serves all
-        rates, scales, noise = kernel.arrays(1)
-        one = kalman.fisher_spacing(
-            obs[0], rates[:, 0].copy(), scales[:, 0].copy(), float(noise[0]), spacing
-        )
-        return np.full(idx.size, one / (n - 1) ** 2)
-    rates, scales, noise = kernel.arrays(m)
-    out = np.empty(idx.size)
-    kalman.fisher_spacing_batch(
-        obs,
-        np.ascontiguousarray(rates[:, idx]),
-        np.ascontiguousarray(scales[:, idx]),
-        noise[idx],
-        spacing,
-        out,
-    )
-    scaled: FloatArray = out / (n - 1) ** 2
+    info = spacing_information(observed[:, idx].T, kernel.select(idx), tau / (n - 1))
+    scaled: FloatArray = info / (n - 1) ** 2
     return scaled
 
 
 def _reference_rate(kernel: StateSpaceKernel, m: int) -> float:
     """A typical rate to scale the search range: the variance-weighted mean rate."""
-    rates, scales, _ = kernel.arrays(m)
-    w = scales**2
-    return float(np.median((rates * w).sum(axis=0) / w.sum(axis=0)))
+    return kernel.reference_rate(m)
 
 
 def _loglik_on(y: FloatArray, kernel: StateSpaceKernel, taus: FloatArray) -> FloatArray:

@@ -1,6 +1,6 @@
-"""The numerical core: exact O(N) Gaussian-process likelihoods by Kalman recursion.
+"""The numerical core's fast paths: exact O(N) likelihoods of sums of OU terms by Kalman recursion.
 
-The OU kernel is Markov (DESIGN, "OU is Markov"): with frames spaced Delta apart,
+The OU kernel (paper eq. (4)) is Markov (Doob 1942): with frames spaced Delta apart,
 
     x_{k+1} = phi x_k + w_k,  phi = exp(-lambda Delta),  var(w) = a^2 (1 - phi^2)
     y_k     = x_k + v_k,      var(v) = sigma^2,
@@ -22,8 +22,12 @@ filter's mean and covariance are propagated along the same recursion, so the
 gradient is O(N J^3 p) instead of the O(N^3) of ``tr((phi phi^T - K^-1) dK)``.
 
 Everything here works on plain float64 arrays; :mod:`.likelihood` validates
-user input and chooses the kernel.  ``kalman_loglik_numpy`` is a pure-numpy
-reference of the same recursion, kept for tests.
+user input and chooses the path by the kernel's kind.  These hand-written
+recursions are the hot paths for the OU kernels (diagonal transition, h = 1,
+steady-state and shared-gain shortcuts); :mod:`.statespace` holds the general
+recursions for any state-space kernel, which are their tested reference
+(tests/test_kernel_terms.py), as is ``kalman_loglik_numpy``, a pure-numpy
+version of the scalar filter.
 """
 
 from __future__ import annotations

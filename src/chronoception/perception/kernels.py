@@ -1,97 +1,129 @@
-"""State-space covariance kernels: the Ornstein-Uhlenbeck kernel and sums of OU terms.
+"""State-space covariance kernels: sums of terms plus white noise, and their registry.
 
-A kernel here is a stationary covariance of the form (paper eq. (4), label eq:OU,
-generalised to J terms and a free amplitude)
+A kernel here is a stationary covariance (paper eq. (4), label eq:OU, generalised
+to J terms and free amplitudes)
 
-    K(d) = sum_j a_j^2 exp(-lambda_j |d|) + sigma^2 [d = 0]
+    K(d) = sum_j k_j(d) + sigma^2 [d = 0],
 
-Each exponential term is an AR(1) / OU state, so the whole kernel is a linear
-Gaussian state-space model with a diagonal transition matrix
-``Phi = diag(exp(-lambda_j * Delta))``, process noise
-``Q = diag(a_j^2 (1 - exp(-2 lambda_j Delta)))``, observation ``y = sum_j x_j + v``
-with ``var(v) = sigma^2`` and stationary initial covariance ``diag(a_j^2)``.
-That is what makes the likelihood exact in O(N) (see :mod:`.kalman`).
+each term ``k_j`` a linear-Gaussian state-space model (:mod:`.terms`: the
+Ornstein-Uhlenbeck term a^2 exp(-lambda |d|) of the paper, or a Matern-3/2
+term).  The terms' states are independent, so the kernel is one state-space
+model with their blocks on the diagonal, which is what makes the likelihood
+exact in O(N) (:mod:`.kalman`, :mod:`.statespace`).
 
 Every parameter may be a scalar (shared by all sensors) or an array of length M
-(one value per sensor).  :meth:`StateSpaceKernel.arrays` broadcasts them to the
-``[J, M]`` / ``[M]`` arrays the numerical core works on.
+(one value per sensor).  As in scikit-learn's kernels, a kernel exposes its
+log-parameters as ``theta`` (``[P]`` shared, ``[M, P]`` per sensor; each term's
+in order, log sigma last) with ``theta_names``, builds a copy from new ones with
+:meth:`StateSpaceKernel.with_theta`, and says where a calibration searches
+(:meth:`StateSpaceKernel.log_bounds`).
+
+Kernel families (a name for a list of term kinds: ``ou``, ``ou2``, ``matern32``)
+are registered in :data:`KERNEL_FAMILIES`; ``calibrate(kernel=...)`` and the
+CLI's ``calibrate --kernel`` take their choices from there.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .terms import (
+    TERM_KINDS,
+    Matern32Term,
+    OUTerm,
+    Param,
+    StateSpaceForm,
+    Term,
+    as_param,
+    noise_bounds,
+    param_length,
+    state_space_form,
+    term_from_dict,
+)
+
 FloatArray = NDArray[np.float64]
 
-__all__ = ["OUKernel", "OUSumKernel", "StateSpaceKernel", "kernel_from_dict", "kernel_from_spec"]
-
-
-def _as_param(value: ArrayLike, name: str, *, allow_zero: bool) -> float | FloatArray:
-    """Validate one kernel parameter: a finite scalar or a 1-D array, > 0 (or >= 0)."""
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise TypeError(
-            f"kernel parameter '{name}' must be a number or an array of numbers"
-        ) from None
-    if arr.ndim > 1:
-        raise ValueError(
-            f"kernel parameter '{name}' must be a scalar or one-dimensional, got shape {arr.shape}"
-        )
-    if arr.size == 0:
-        raise ValueError(f"kernel parameter '{name}' must not be empty")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"kernel parameter '{name}' must be finite")
-    if allow_zero and np.any(arr < 0):
-        raise ValueError(f"kernel parameter '{name}' must be >= 0, got {arr.min():g}")
-    if not allow_zero and np.any(arr <= 0):
-        raise ValueError(f"kernel parameter '{name}' must be > 0, got {arr.min():g}")
-    if arr.ndim == 0:
-        return float(arr)
-    return arr
-
-
-def _length(x: float | FloatArray) -> int | None:
-    return None if np.ndim(x) == 0 else int(np.shape(x)[0])
+__all__ = [
+    "KERNEL_FAMILIES",
+    "KernelFamily",
+    "Matern32Kernel",
+    "OUKernel",
+    "OUSumKernel",
+    "StateSpaceKernel",
+    "SumKernel",
+    "get_kernel_family",
+    "kernel_family_names",
+    "kernel_from_dict",
+    "kernel_from_spec",
+    "register_kernel_family",
+]
 
 
 class StateSpaceKernel:
-    """Base class of kernels with a diagonal state-space form (sums of OU terms).
+    """Base class of kernels that are a sum of state-space terms plus white noise.
 
-    Subclasses provide ``rates`` and ``scales`` (sequences of J per-term
-    parameters, each a scalar or an ``[M]`` array) and ``noise``.
+    Subclasses provide ``terms`` (a tuple of :class:`.terms.Term`) and ``noise_sd``.
     """
 
-    @property
-    def term_rates(self) -> tuple[float | FloatArray, ...]:
-        raise NotImplementedError  # pragma: no cover - abstract
+    #: the components, in order (a field or a property of each subclass)
+    terms: tuple[Term, ...]
 
     @property
-    def term_scales(self) -> tuple[float | FloatArray, ...]:
+    def noise_sd(self) -> Param:
         raise NotImplementedError  # pragma: no cover - abstract
 
-    @property
-    def noise_sd(self) -> float | FloatArray:
-        raise NotImplementedError  # pragma: no cover - abstract
-
+    # -- structure ----------------------------------------------------------------
     @property
     def n_terms(self) -> int:
-        """Number J of OU terms (state dimension)."""
-        return len(self.term_rates)
+        """Number J of terms."""
+        return len(self.terms)
+
+    @property
+    def kinds(self) -> tuple[str, ...]:
+        """The terms' kinds, in order (``"ou"``, ``"matern32"``)."""
+        return tuple(t.kind for t in self.terms)
+
+    @property
+    def is_ou(self) -> bool:
+        """True for a sum of OU terms (the compiled fast paths of :mod:`.kalman` apply)."""
+        return all(k == "ou" for k in self.kinds)
+
+    @property
+    def family(self) -> str:
+        """``ou`` / ``ouJ`` for J OU terms, else the kinds joined by ``+`` (``matern32``)."""
+        if self.is_ou:
+            return "ou" if self.n_terms == 1 else f"ou{self.n_terms}"
+        return "+".join(self.kinds)
+
+    @property
+    def state_dim(self) -> int:
+        """Dimension S of the state (sum of the terms')."""
+        return sum(t.state_dim for t in self.terms)
+
+    @property
+    def term_rates(self) -> tuple[Param, ...]:
+        """The ``rate`` (lambda_j, 1/s) of every term."""
+        return tuple(t.parameters[0] for t in self.terms)
+
+    @property
+    def term_scales(self) -> tuple[Param, ...]:
+        """The ``scale`` (a_j) of every term."""
+        return tuple(t.parameters[1] for t in self.terms)
 
     @property
     def n_sensors(self) -> int | None:
         """Number of sensors the per-sensor parameters are for, or None if all scalar."""
-        lengths = {
-            n
-            for n in (_length(p) for p in (*self.term_rates, *self.term_scales, self.noise_sd))
-            if n is not None
-        }
+        lengths = {n for n in (t.n_sensors for t in self.terms) if n is not None}
+        noise_len = param_length(self.noise_sd)
+        if noise_len is not None:
+            lengths.add(noise_len)
         if len(lengths) > 1:
             raise ValueError(f"kernel parameters have inconsistent lengths {sorted(lengths)}")
         return lengths.pop() if lengths else None
@@ -101,13 +133,23 @@ class StateSpaceKernel:
         """True if every parameter is a scalar (one kernel for all sensors)."""
         return self.n_sensors is None
 
-    def arrays(self, n_sensors: int) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Broadcast to ``rates [J, M]``, ``scales [J, M]``, ``noise [M]`` (standard deviations)."""
+    def _check_sensors(self, n_sensors: int) -> None:
         m = self.n_sensors
         if m is not None and m != n_sensors:
             raise ValueError(
                 f"kernel has per-sensor parameters for {m} sensors but the frames have {n_sensors}"
             )
+
+    def arrays(self, n_sensors: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Broadcast a sum of OU terms to ``rates [J, M]``, ``scales [J, M]``, ``noise [M]``.
+
+        The layout of the OU fast paths; other kernels use :meth:`parameter_values`.
+        """
+        if not self.is_ou:
+            raise ValueError(
+                f"a {self.family} kernel is not a sum of OU terms; use parameter_values()"
+            )
+        self._check_sensors(n_sensors)
         rates = np.empty((self.n_terms, n_sensors))
         scales = np.empty((self.n_terms, n_sensors))
         for j, (r, s) in enumerate(zip(self.term_rates, self.term_scales, strict=True)):
@@ -116,17 +158,130 @@ class StateSpaceKernel:
         noise = np.broadcast_to(np.asarray(self.noise_sd, dtype=np.float64), (n_sensors,)).copy()
         return rates, scales, noise
 
+    # -- parameters (scikit-learn style) -----------------------------------------
+    @property
+    def theta_names(self) -> tuple[str, ...]:
+        """Names of the entries of ``theta``: ``rate_1, scale_1, ..., noise``."""
+        names = [f"{n}_{j + 1}" for j, t in enumerate(self.terms) for n in t.parameter_names]
+        return (*names, "noise")
+
+    @property
+    def n_parameters(self) -> int:
+        """P, the length of ``theta`` per sensor."""
+        return sum(len(t.parameter_names) for t in self.terms) + 1
+
+    @property
+    def rate_indices(self) -> tuple[int, ...]:
+        """Position in ``theta`` of every term's log rate."""
+        out, p = [], 0
+        for t in self.terms:
+            out.append(p)
+            p += len(t.parameter_names)
+        return tuple(out)
+
+    @property
+    def amplitude_mask(self) -> NDArray[np.bool_]:
+        """[P] True for parameters in data units (amplitudes and sigma)."""
+        mask = [n in t.amplitude_parameters for t in self.terms for n in t.parameter_names]
+        return np.array([*mask, True], dtype=bool)
+
+    def parameter_values(self, n_sensors: int) -> FloatArray:
+        """Natural parameter values ``[P, n_sensors]`` in ``theta`` order."""
+        self._check_sensors(n_sensors)
+        rows = [t.values(n_sensors) for t in self.terms]
+        noise = np.broadcast_to(np.asarray(self.noise_sd, dtype=np.float64), (n_sensors,))
+        return np.concatenate([*rows, noise[None, :]])
+
+    @property
+    def theta(self) -> FloatArray:
+        """Log-parameters, ``[P]`` (shared) or ``[M, P]`` (per sensor); log sigma must be finite."""
+        m = self.n_sensors
+        with np.errstate(divide="ignore"):
+            vals = np.log(self.parameter_values(m or 1))
+        return vals[:, 0] if m is None else vals.T.copy()
+
+    def with_theta(self, theta: ArrayLike) -> StateSpaceKernel:
+        """A kernel of the same terms with log-parameters ``theta`` ([P] or [M, P])."""
+        th = np.asarray(theta, dtype=np.float64)
+        if th.ndim not in (1, 2) or th.shape[-1] != self.n_parameters:
+            raise ValueError(
+                f"'theta' must have shape [{self.n_parameters}] or [M, {self.n_parameters}], "
+                f"got {th.shape}"
+            )
+        return self.with_parameter_values(np.exp(th.T))
+
+    def with_parameter_values(self, values: ArrayLike) -> StateSpaceKernel:
+        """A kernel of the same terms from natural values ``[P]`` (shared) or ``[P, M]``."""
+        vals = np.asarray(values, dtype=np.float64)
+        if vals.shape[0] != self.n_parameters:
+            raise ValueError(f"expected {self.n_parameters} parameter values, got {vals.shape[0]}")
+
+        def dec(x: FloatArray) -> Param:
+            return float(x) if x.ndim == 0 else x
+
+        terms, p = [], 0
+        for t in self.terms:
+            npt = len(t.parameter_names)
+            terms.append(type(t).from_values([dec(vals[p + k]) for k in range(npt)]))
+            p += npt
+        return SumKernel(terms=terms, noise=dec(vals[-1])).simplify()
+
+    def log_bounds(self, duration_s: float, min_gap_s: float) -> list[tuple[float, float]]:
+        """Calibration search box of ``theta`` on standardised data (log scale)."""
+        out: list[tuple[float, float]] = []
+        for t in self.terms:
+            out.extend(
+                (math.log(lo), math.log(hi)) for lo, hi in t.parameter_bounds(duration_s, min_gap_s)
+            )
+        lo, hi = noise_bounds()
+        out.append((math.log(lo), math.log(hi)))
+        return out
+
+    def start_theta(self, rate: float, noise_fraction: float) -> FloatArray:
+        """Log-parameters of a starting point for the calibration (standardised data).
+
+        Terms a decade apart around ``rate``, equal shares of the variance
+        ``1 - noise_fraction^2``, and sigma = ``noise_fraction``.
+        """
+        nj = self.n_terms
+        out: list[float] = []
+        for j, t in enumerate(self.terms):
+            share = (1.0 - noise_fraction**2) / nj
+            out.extend(type(t).start_theta(rate * 10.0 ** (j - (nj - 1) / 2.0), share))
+        out.append(math.log(noise_fraction))
+        return np.array(out, dtype=np.float64)
+
+    def state_space(
+        self,
+        n_sensors: int,
+        gaps: ArrayLike,
+        *,
+        derivatives: bool = False,
+        gap_derivatives: bool = False,
+    ) -> StateSpaceForm:
+        """The state-space model at ``gaps``: batch B = 1 if shared, else ``n_sensors``."""
+        self._check_sensors(n_sensors)
+        values = self.parameter_values(1 if self.is_shared else n_sensors)
+        return state_space_form(
+            [type(t) for t in self.terms],
+            values,
+            gaps,
+            derivatives=derivatives,
+            gap_derivatives=gap_derivatives,
+        )
+
+    # -- the covariance (dense reference) ----------------------------------------
     def value(self, lag: ArrayLike) -> FloatArray:
-        """Covariance at ``lag`` (same units as 1/rate): sum_j a_j^2 exp(-lambda_j |d|) + sigma^2 [d=0].
+        """Covariance at ``lag`` (same units as 1/rate): sum_j k_j(|d|) + sigma^2 [d=0].
 
         With per-sensor parameters the result has a trailing sensor axis.
         """
         d = np.abs(np.asarray(lag, dtype=np.float64))[..., None]
         m = self.n_sensors or 1
-        rates, scales, noise = self.arrays(m)
         out = np.zeros((*d.shape[:-1], m))
-        for j in range(self.n_terms):
-            out += scales[j] ** 2 * np.exp(-rates[j] * d)
+        for t in self.terms:
+            out += type(t).covariance(t.values(m), d)
+        noise = np.broadcast_to(np.asarray(self.noise_sd, dtype=np.float64), (m,))
         out += np.where(d == 0.0, noise**2, 0.0)
         return out[..., 0] if self.is_shared else out
 
@@ -145,16 +300,35 @@ class StateSpaceKernel:
         v = self.value(0.0)
         return float(v) if np.ndim(v) == 0 else v
 
-    def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready description (lists for per-sensor arrays)."""
+    def reference_rate(self, n_sensors: int) -> float:
+        """A typical rate (1/s): the median over sensors of the variance-weighted term rates."""
+        m = n_sensors
+        rates = np.stack([t.values(m)[0] for t in self.terms])
+        w = np.stack([np.broadcast_to(np.asarray(t.variance()), (m,)) for t in self.terms])
+        return float(np.median((rates * w).sum(axis=0) / w.sum(axis=0)))
 
-        def enc(x: float | FloatArray) -> float | list[float]:
+    # -- composition, subsets, serialisation --------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready description (lists for per-sensor arrays).
+
+        Sums of OU terms keep the original layout (``rates``, ``scales``, ``noise``)
+        so calibration files stay readable by older versions; other kernels list
+        their terms.
+        """
+
+        def enc(x: Param) -> float | list[float]:
             return float(x) if np.ndim(x) == 0 else [float(v) for v in np.asarray(x)]
 
+        if self.is_ou:
+            return {
+                "family": self.family,
+                "rates": [enc(r) for r in self.term_rates],
+                "scales": [enc(s) for s in self.term_scales],
+                "noise": enc(self.noise_sd),
+            }
         return {
-            "family": "ou" if self.n_terms == 1 else f"ou{self.n_terms}",
-            "rates": [enc(r) for r in self.term_rates],
-            "scales": [enc(s) for s in self.term_scales],
+            "family": self.family,
+            "terms": [t.to_dict() for t in self.terms],
             "noise": enc(self.noise_sd),
         }
 
@@ -163,28 +337,54 @@ class StateSpaceKernel:
         if self.is_shared:
             return self
         idx = np.asarray(sensors, dtype=np.intp)
-        rates, scales, noise = self.arrays(self.n_sensors or 0)
-        return OUSumKernel(rates=rates[:, idx], scales=scales[:, idx], noise=noise[idx]).simplify()
+        m = self.n_sensors or 0
+        noise = np.broadcast_to(np.asarray(self.noise_sd, dtype=np.float64), (m,))[idx]
+        return SumKernel(terms=[t.select(idx, m) for t in self.terms], noise=noise).simplify()
 
     def simplify(self) -> StateSpaceKernel:
-        """An :class:`OUKernel` when J = 1, else self."""
-        if self.n_terms == 1 and not isinstance(self, OUKernel):
-            return OUKernel(rate=self.term_rates[0], noise=self.noise_sd, scale=self.term_scales[0])
-        return self
+        """The most specific class for these terms (OUKernel, OUSumKernel, Matern32Kernel)."""
+        terms, noise = self.terms, self.noise_sd
+        if self.is_ou:
+            if self.n_terms == 1:
+                if isinstance(self, OUKernel):
+                    return self
+                return OUKernel(rate=self.term_rates[0], noise=noise, scale=self.term_scales[0])
+            if isinstance(self, OUSumKernel):
+                return self
+            return OUSumKernel(
+                rates=list(self.term_rates), scales=list(self.term_scales), noise=noise
+            )
+        if self.kinds == ("matern32",) and not isinstance(self, Matern32Kernel):
+            return Matern32Kernel(rate=self.term_rates[0], noise=noise, scale=self.term_scales[0])
+        if isinstance(self, SumKernel | Matern32Kernel):
+            return self
+        return SumKernel(terms=list(terms), noise=noise)
 
-    def __add__(self, other: object) -> OUSumKernel:
+    def __add__(self, other: object) -> StateSpaceKernel:
         """Sum of two state-space kernels: terms are concatenated, noise variances add."""
         if not isinstance(other, StateSpaceKernel):
             return NotImplemented
         noise = np.sqrt(np.asarray(self.noise_sd) ** 2 + np.asarray(other.noise_sd) ** 2)
-        return OUSumKernel(
-            rates=[*self.term_rates, *other.term_rates],
-            scales=[*self.term_scales, *other.term_scales],
-            noise=noise,
+        if self.is_ou and other.is_ou:
+            return OUSumKernel(
+                rates=[*self.term_rates, *other.term_rates],
+                scales=[*self.term_scales, *other.term_scales],
+                noise=noise,
+            )
+        return SumKernel(terms=[*self.terms, *other.terms], noise=noise)
+
+    def __repr__(self) -> str:
+        def fmt(x: Param) -> str:
+            return f"{x:.4g}" if np.ndim(x) == 0 else f"array[{np.size(x)}]"
+
+        inner = ", ".join(
+            f"{t.kind}({', '.join(f'{n}={fmt(v)}' for n, v in zip(t.parameter_names, t.parameters, strict=True))})"
+            for t in self.terms
         )
+        return f"{type(self).__name__}({inner}, noise={fmt(self.noise_sd)})"
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)
 class OUKernel(StateSpaceKernel):
     """Ornstein-Uhlenbeck kernel a^2 exp(-lambda |d|) + sigma^2 [d = 0] (paper eq. (4)).
 
@@ -199,36 +399,40 @@ class OUKernel(StateSpaceKernel):
         standardised data).
     """
 
-    rate: float | FloatArray
-    noise: float | FloatArray = 0.0
-    scale: float | FloatArray = 1.0
+    rate: Param
+    noise: Param = 0.0
+    scale: Param = 1.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "rate", _as_param(self.rate, "rate", allow_zero=False))
-        object.__setattr__(self, "noise", _as_param(self.noise, "noise", allow_zero=True))
-        object.__setattr__(self, "scale", _as_param(self.scale, "scale", allow_zero=False))
+        object.__setattr__(self, "rate", as_param(self.rate, "rate", allow_zero=False))
+        object.__setattr__(self, "noise", as_param(self.noise, "noise", allow_zero=True))
+        object.__setattr__(self, "scale", as_param(self.scale, "scale", allow_zero=False))
         _ = self.n_sensors  # raises on inconsistent lengths
 
+    @cached_property
+    def terms(self) -> tuple[Term, ...]:  # type: ignore[override]
+        return (OUTerm(rate=self.rate, scale=self.scale),)
+
     @property
-    def term_rates(self) -> tuple[float | FloatArray, ...]:
+    def term_rates(self) -> tuple[Param, ...]:
         return (self.rate,)
 
     @property
-    def term_scales(self) -> tuple[float | FloatArray, ...]:
+    def term_scales(self) -> tuple[Param, ...]:
         return (self.scale,)
 
     @property
-    def noise_sd(self) -> float | FloatArray:
+    def noise_sd(self) -> Param:
         return self.noise
 
     def __repr__(self) -> str:
-        def fmt(x: float | FloatArray) -> str:
+        def fmt(x: Param) -> str:
             return f"{x:.4g}" if np.ndim(x) == 0 else f"array[{np.size(x)}]"
 
         return f"OUKernel(rate={fmt(self.rate)}, noise={fmt(self.noise)}, scale={fmt(self.scale)})"
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)
 class OUSumKernel(StateSpaceKernel):
     """Sum of J OU terms plus white noise: sum_j a_j^2 exp(-lambda_j |d|) + sigma^2 [d = 0].
 
@@ -246,16 +450,16 @@ class OUSumKernel(StateSpaceKernel):
         sigma.
     """
 
-    rates: Sequence[float | FloatArray] | FloatArray
-    scales: Sequence[float | FloatArray] | FloatArray
-    noise: float | FloatArray = 0.0
+    rates: Sequence[Param] | FloatArray
+    scales: Sequence[Param] | FloatArray
+    noise: Param = 0.0
 
     def __post_init__(self) -> None:
         rates = tuple(
-            _as_param(r, f"rates[{j}]", allow_zero=False) for j, r in enumerate(self.rates)
+            as_param(r, f"rates[{j}]", allow_zero=False) for j, r in enumerate(self.rates)
         )
         scales = tuple(
-            _as_param(s, f"scales[{j}]", allow_zero=False) for j, s in enumerate(self.scales)
+            as_param(s, f"scales[{j}]", allow_zero=False) for j, s in enumerate(self.scales)
         )
         if len(rates) == 0:
             raise ValueError("OUSumKernel needs at least one term")
@@ -263,24 +467,165 @@ class OUSumKernel(StateSpaceKernel):
             raise ValueError(f"OUSumKernel got {len(rates)} rates but {len(scales)} scales")
         object.__setattr__(self, "rates", rates)
         object.__setattr__(self, "scales", scales)
-        object.__setattr__(self, "noise", _as_param(self.noise, "noise", allow_zero=True))
+        object.__setattr__(self, "noise", as_param(self.noise, "noise", allow_zero=True))
         _ = self.n_sensors
 
+    @cached_property
+    def terms(self) -> tuple[Term, ...]:  # type: ignore[override]
+        return tuple(OUTerm(rate=r, scale=s) for r, s in zip(self.rates, self.scales, strict=True))
+
     @property
-    def term_rates(self) -> tuple[float | FloatArray, ...]:
+    def term_rates(self) -> tuple[Param, ...]:
         return tuple(self.rates)
 
     @property
-    def term_scales(self) -> tuple[float | FloatArray, ...]:
+    def term_scales(self) -> tuple[Param, ...]:
         return tuple(self.scales)
 
     @property
-    def noise_sd(self) -> float | FloatArray:
+    def noise_sd(self) -> Param:
         return self.noise
 
 
+@dataclass(frozen=True, eq=False, repr=False)
+class Matern32Kernel(StateSpaceKernel):
+    """Matern-3/2 kernel a^2 (1 + lambda |d|) exp(-lambda |d|) + sigma^2 [d = 0].
+
+    Smoother than OU at short lags (a once-differentiable path), still exact in
+    O(N) as a two-state model (:class:`.terms.Matern32Term`).
+
+    Parameters
+    ----------
+    rate : float or array [M]
+        lambda in 1/s (= sqrt(3) / length scale).
+    noise : float or array [M]
+        sigma (>= 0).
+    scale : float or array [M]
+        a.
+    """
+
+    rate: Param
+    noise: Param = 0.0
+    scale: Param = 1.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "rate", as_param(self.rate, "rate", allow_zero=False))
+        object.__setattr__(self, "noise", as_param(self.noise, "noise", allow_zero=True))
+        object.__setattr__(self, "scale", as_param(self.scale, "scale", allow_zero=False))
+        _ = self.n_sensors
+
+    @cached_property
+    def terms(self) -> tuple[Term, ...]:  # type: ignore[override]
+        return (Matern32Term(rate=self.rate, scale=self.scale),)
+
+    @property
+    def noise_sd(self) -> Param:
+        return self.noise
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class SumKernel(StateSpaceKernel):
+    """Any sum of state-space terms plus white noise (e.g. an OU and a Matern-3/2 term).
+
+    Parameters
+    ----------
+    terms : sequence of Term
+        The components (:class:`.terms.OUTerm`, :class:`.terms.Matern32Term`, ...).
+    noise : float or array [M]
+        sigma (>= 0).
+    """
+
+    terms: Sequence[Term]  # type: ignore[assignment]
+    noise: Param = 0.0
+
+    def __post_init__(self) -> None:
+        terms = tuple(self.terms)
+        if len(terms) == 0:
+            raise ValueError("a kernel needs at least one term")
+        if not all(isinstance(t, Term) for t in terms):
+            raise TypeError("'terms' must be kernel terms (OUTerm, Matern32Term, ...)")
+        object.__setattr__(self, "terms", terms)
+        object.__setattr__(self, "noise", as_param(self.noise, "noise", allow_zero=True))
+        _ = self.n_sensors
+
+    @property
+    def noise_sd(self) -> Param:
+        return self.noise
+
+
+# ----------------------------------------------------------------------------- registry
+@dataclass(frozen=True)
+class KernelFamily:
+    """A named kernel structure: the kinds of its terms, in order.
+
+    ``template()`` is a kernel of these terms with unit parameters; the
+    calibration reads its ``theta`` layout, bounds and starting points from it.
+    """
+
+    name: str
+    term_types: tuple[type[Term], ...]
+    description: str = ""
+
+    def template(self) -> StateSpaceKernel:
+        """A kernel of these terms (rates 1, scales 1, noise 1)."""
+        terms = [cls.from_values([1.0] * len(cls.parameter_names)) for cls in self.term_types]
+        return SumKernel(terms=terms, noise=1.0).simplify()
+
+
+#: kernel families by name; ``ouJ`` (any J) and ``kind+kind`` sums are also understood
+KERNEL_FAMILIES: dict[str, KernelFamily] = {}
+
+
+def register_kernel_family(family: KernelFamily) -> KernelFamily:
+    """Add a family to :data:`KERNEL_FAMILIES` (its name must be new)."""
+    key = family.name.strip().lower()
+    if key in KERNEL_FAMILIES or key == "auto":
+        raise ValueError(f"kernel family {family.name!r} is already registered")
+    KERNEL_FAMILIES[key] = family
+    return family
+
+
+register_kernel_family(KernelFamily("ou", (OUTerm,), "the paper's OU kernel (one OU term)"))
+register_kernel_family(KernelFamily("ou2", (OUTerm, OUTerm), "two OU terms (rough + slow)"))
+register_kernel_family(
+    KernelFamily("matern32", (Matern32Term,), "one Matern-3/2 term (smooth at short lags)")
+)
+
+
+def kernel_family_names() -> tuple[str, ...]:
+    """Registered family names, in registration order."""
+    return tuple(KERNEL_FAMILIES)
+
+
+def get_kernel_family(name: str) -> KernelFamily:
+    """The family called ``name``: registered, ``ouJ`` (J OU terms) or ``kind+kind+...``."""
+    key = name.strip().lower() if isinstance(name, str) else ""
+    if key in KERNEL_FAMILIES:
+        return KERNEL_FAMILIES[key]
+    if key.startswith("ou") and key[2:].isdigit() and int(key[2:]) >= 1:
+        j = int(key[2:])
+        return KernelFamily(key, (OUTerm,) * j, f"{j} OU terms")
+    parts = key.split("+")
+    if len(parts) > 1 and all(p in TERM_KINDS for p in parts):
+        return KernelFamily(key, tuple(TERM_KINDS[p] for p in parts), "sum of terms")
+    raise ValueError(
+        f"unknown kernel family {name!r}: expected one of {', '.join(KERNEL_FAMILIES)}, "
+        f"ouJ (J OU terms, e.g. ou3) or a sum of term kinds ({'+'.join(TERM_KINDS)})"
+    )
+
+
+# ----------------------------------------------------------------------------- parsing
 def kernel_from_dict(data: dict[str, Any]) -> StateSpaceKernel:
-    """Inverse of :meth:`StateSpaceKernel.to_dict`."""
+    """Inverse of :meth:`StateSpaceKernel.to_dict` (both layouts)."""
+    if isinstance(data, dict) and "terms" in data:
+        try:
+            terms = [term_from_dict(t) for t in data["terms"]]
+            noise = np.asarray(data["noise"], dtype=np.float64)
+        except (KeyError, TypeError) as exc:
+            raise ValueError(
+                f"kernel description is missing or has a malformed field: {exc}"
+            ) from None
+        return SumKernel(terms=terms, noise=float(noise) if noise.ndim == 0 else noise).simplify()
     try:
         rates = [np.asarray(r, dtype=np.float64) for r in data["rates"]]
         scales = [np.asarray(s, dtype=np.float64) for s in data["scales"]]
@@ -288,7 +633,7 @@ def kernel_from_dict(data: dict[str, Any]) -> StateSpaceKernel:
     except (KeyError, TypeError) as exc:
         raise ValueError(f"kernel description is missing or has a malformed field: {exc}") from None
 
-    def dec(x: FloatArray) -> float | FloatArray:
+    def dec(x: FloatArray) -> Param:
         return float(x) if x.ndim == 0 else x
 
     return OUSumKernel(
@@ -296,30 +641,64 @@ def kernel_from_dict(data: dict[str, Any]) -> StateSpaceKernel:
     ).simplify()
 
 
-def kernel_from_spec(spec: str) -> StateSpaceKernel:
-    """Parse a kernel written on a command line.
-
-    ``"rate=0.65,noise=0.2,scale=1"`` (an OU kernel; ``ou:`` prefix optional) or
-    ``"ou2:rates=0.5/3,scales=1/0.5,noise=0.3"`` (a sum of OU terms, values of the
-    terms separated by ``/``).  Missing ``noise`` is 0, missing ``scale`` 1.
-    """
-    text = spec.strip()
-    family, _, body = text.partition(":") if ":" in text else ("ou", "", text)
-    family = family.strip().lower()
+def _spec_fields(spec: str, body: str) -> dict[str, str]:
     fields: dict[str, str] = {}
     for part in filter(None, (p.strip() for p in body.split(","))):
         key, eq, value = part.partition("=")
         if not eq:
             raise ValueError(f"kernel spec {spec!r}: expected key=value pairs, got {part!r}")
         fields[key.strip().lower()] = value.strip()
+    return fields
+
+
+def _spec_number(spec: str, text: str, key: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"kernel spec {spec!r}: {key} must be a number, got {text!r}") from None
+
+
+def _terms_from_spec(spec: str, family: KernelFamily, fields: dict[str, str]) -> StateSpaceKernel:
+    """``matern32:rate=2,scale=1,noise=0.1``; several terms: ``rates=a/b`` (plural, ``/``)."""
+    n = len(family.term_types)
+    names = {p for cls in family.term_types for p in cls.parameter_names}
+    allowed = {"noise"} | (names if n == 1 else {f"{p}s" for p in names})
+    unknown = set(fields) - allowed
+    if unknown or ("rate" if n == 1 else "rates") not in fields:
+        raise ValueError(
+            f"kernel spec {spec!r}: a {family.name} kernel takes {', '.join(sorted(allowed))} "
+            f"({'rate' if n == 1 else 'rates=a/b'} required)"
+        )
+    terms: list[Term] = []
+    for j, cls in enumerate(family.term_types):
+        values = []
+        for p in cls.parameter_names:
+            text = fields.get(p if n == 1 else f"{p}s", "1")
+            parts = text.split("/") if n > 1 else [text]
+            if n > 1 and len(parts) != n:
+                raise ValueError(f"kernel spec {spec!r}: {p}s needs {n} values separated by /")
+            values.append(_spec_number(spec, parts[j] if n > 1 else parts[0], p))
+        terms.append(cls.from_values(values))
+    noise = _spec_number(spec, fields.get("noise", "0"), "noise")
+    return SumKernel(terms=terms, noise=noise).simplify()
+
+
+def kernel_from_spec(spec: str) -> StateSpaceKernel:
+    """Parse a kernel written on a command line.
+
+    ``"rate=0.65,noise=0.2,scale=1"`` (an OU kernel; ``ou:`` prefix optional),
+    ``"ou2:rates=0.5/3,scales=1/0.5,noise=0.3"`` (a sum of OU terms, values of the
+    terms separated by ``/``) or any registered family, e.g.
+    ``"matern32:rate=2,scale=1,noise=0.1"``.  Missing ``noise`` is 0, missing
+    ``scale`` 1.
+    """
+    text = spec.strip()
+    family, _, body = text.partition(":") if ":" in text else ("ou", "", text)
+    family = family.strip().lower()
+    fields = _spec_fields(spec, body)
 
     def num(text: str, key: str) -> float:
-        try:
-            return float(text)
-        except ValueError:
-            raise ValueError(
-                f"kernel spec {spec!r}: {key} must be a number, got {text!r}"
-            ) from None
+        return _spec_number(spec, text, key)
 
     if family == "ou":
         unknown = set(fields) - {"rate", "noise", "scale"}
@@ -343,6 +722,11 @@ def kernel_from_spec(spec: str) -> StateSpaceKernel:
         if len(rates) != int(family[2:]) or len(scales) != len(rates):
             raise ValueError(f"kernel spec {spec!r}: {family} needs {family[2:]} rates and scales")
         return OUSumKernel(rates=rates, scales=scales, noise=num(fields.get("noise", "0"), "noise"))
-    raise ValueError(
-        f"kernel spec {spec!r}: unknown family {family!r} (expected ou or ouJ, e.g. ou2)"
-    )
+    try:
+        fam = get_kernel_family(family)
+    except ValueError:
+        raise ValueError(
+            f"kernel spec {spec!r}: unknown family {family!r} (expected ou, ouJ (e.g. ou2), "
+            f"{', '.join(f for f in KERNEL_FAMILIES if not f.startswith('ou'))} or kind+kind)"
+        ) from None
+    return _terms_from_spec(spec, fam, fields)

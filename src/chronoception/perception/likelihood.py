@@ -1,16 +1,22 @@
-"""Public likelihood API: validated input, dispatch to the compiled Kalman core."""
+"""Public likelihood API: validated input, dispatch to the compiled Kalman core.
+
+Sums of OU terms (``kernel.is_ou``) take the hand-written fast paths of
+:mod:`.kalman`; every other kernel takes the general state-space path of
+:mod:`.statespace`, fed with the kernel's own matrices (:meth:`.kernels.
+StateSpaceKernel.state_space`) at each candidate spacing.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import kalman
+from . import kalman, statespace
 from .kernels import StateSpaceKernel
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["as_frames", "as_spacings", "log_likelihood"]
+__all__ = ["as_frames", "as_spacings", "log_likelihood", "loglik_matrix", "spacing_information"]
 
 
 def as_frames(frames: ArrayLike, name: str = "frames", *, min_frames: int = 2) -> FloatArray:
@@ -60,8 +66,14 @@ def as_spacings(spacing: ArrayLike) -> FloatArray:
 def loglik_matrix(y: FloatArray, kernel: StateSpaceKernel, spacings: FloatArray) -> FloatArray:
     """Log-likelihood [T, M] of validated frames y [N, M] (zero mean) at each spacing."""
     n, m = y.shape
-    rates, scales, noise = kernel.arrays(m)
     out = np.empty((spacings.shape[0], m))
+    if not kernel.is_ou:
+        form = kernel.state_space(m, spacings)
+        statespace.loglik_regular(
+            np.ascontiguousarray(y.T), form.h, form.p_inf, form.phi, form.q, form.r, out
+        )
+        return out
+    rates, scales, noise = kernel.arrays(m)
     if kernel.n_terms == 1 and n >= 2 and not np.any(noise) and not np.isnan(y).any():
         out[:] = noise_free_loglik(y, rates[0], scales[0] ** 2, spacings)
     elif kernel.n_terms == 1:
@@ -105,6 +117,50 @@ def loglik_matrix(y: FloatArray, kernel: StateSpaceKernel, spacings: FloatArray)
     return out
 
 
+def spacing_information(
+    observedT: NDArray[np.bool_], kernel: StateSpaceKernel, spacing: float
+) -> FloatArray:
+    """Expected Fisher information I(Delta) about the frame spacing of each sensor [M].
+
+    ``observedT`` [M, N] marks observed frames of M sensors and ``kernel`` is for
+    these M sensors.  Exact for the state-space model (Cavanaugh & Shumway 1996):
+    sums of OU terms take :func:`.kalman.fisher_spacing`, other kernels
+    :func:`.statespace.fisher_spacing`.  A shared kernel with no missing frame
+    needs one filter for all sensors.
+    """
+    m = observedT.shape[0]
+    obs = np.ascontiguousarray(observedT)
+    if kernel.is_shared and obs.all():
+        one = _spacing_information(obs[:1], kernel, spacing)[0]
+        return np.full(m, one)
+    return _spacing_information(obs, kernel, spacing)
+
+
+def _spacing_information(
+    obs: NDArray[np.bool_], kernel: StateSpaceKernel, spacing: float
+) -> FloatArray:
+    m = obs.shape[0]
+    out = np.empty(m)
+    if kernel.is_ou:
+        rates, scales, noise = kernel.arrays(m)
+        kalman.fisher_spacing_batch(obs, rates, scales, noise, spacing, out)
+        return out
+    form = kernel.state_space(m, [spacing], gap_derivatives=True)
+    assert form.dphi_dgap is not None and form.dq_dgap is not None
+    statespace.fisher_spacing_batch(
+        obs,
+        form.h,
+        form.p_inf,
+        np.ascontiguousarray(form.phi[:, 0]),
+        np.ascontiguousarray(form.q[:, 0]),
+        np.ascontiguousarray(form.dphi_dgap[:, 0]),
+        np.ascontiguousarray(form.dq_dgap[:, 0]),
+        form.r,
+        out,
+    )
+    return out
+
+
 def noise_free_loglik(
     y: FloatArray, rate: FloatArray, scale2: FloatArray, spacings: FloatArray
 ) -> FloatArray:
@@ -112,7 +168,8 @@ def noise_free_loglik(
 
     With no noise the frames are an AR(1) chain: y_0 ~ N(0, a^2) and
     y_{k+1} | y_k ~ N(phi y_k, a^2 (1 - phi^2)), so the data enter only through
-    sum (y_{k+1} - y_k)^2, sum (y_{k+1} - y_k) y_k, sum y_k^2 and y_0 (DESIGN, "Noise-free case").
+    sum (y_{k+1} - y_k)^2, sum (y_{k+1} - y_k) y_k, sum y_k^2 and y_0 (the AR(1) likelihood, Box & Jenkins
+    1976, sec. 7.1; :func:`chronoception.testing.ar1_loglik_from_statistics` is its reference).
     """
     n = y.shape[0]
     head = y[:-1]
@@ -141,18 +198,19 @@ def log_likelihood(
 ) -> float | FloatArray:
     """Exact zero-mean GP log-likelihood of evenly spaced frames (paper eq. (2)).
 
-    Kernel a^2 exp(-lambda |d|) + sigma^2 [d = 0] (or a sum of OU terms) for N
-    evenly spaced frames of M independent sensors, computed by the Kalman
-    recursion in O(N) per series, vectorised over candidate spacings and sensors;
-    no N x N matrix is formed.  NaN frames are skipped exactly (the marginal
+    Kernel a^2 exp(-lambda |d|) + sigma^2 [d = 0] (or any state-space kernel:
+    sums of OU terms, Matern-3/2, ...) for N evenly spaced frames of M independent
+    sensors, computed by the Kalman recursion in O(N) per series, vectorised over
+    candidate spacings and sensors; no N x N matrix is formed.  NaN frames are skipped exactly (the marginal
     likelihood of the observed ones).
 
     Parameters
     ----------
     frames : array [N, M] (or [N] for one sensor)
         Centred sensor frames (subtract the calibrated mean first).  NaN = missing.
-    kernel : OUKernel or OUSumKernel
-        Shared (scalar parameters) or per-sensor (arrays of length M).
+    kernel : StateSpaceKernel
+        OUKernel, OUSumKernel, Matern32Kernel, ...; shared (scalar parameters) or
+        per-sensor (arrays of length M).
     spacing : float or array [T]
         Candidate time between consecutive frames, Delta = tau / (N - 1).
     per_sensor : bool
@@ -165,7 +223,10 @@ def log_likelihood(
         ``spacing``: a float (``per_sensor``: [M]).
     """
     if not isinstance(kernel, StateSpaceKernel):
-        raise TypeError(f"'kernel' must be an OUKernel or OUSumKernel, got {type(kernel).__name__}")
+        raise TypeError(
+            f"'kernel' must be a StateSpaceKernel (OUKernel, OUSumKernel, Matern32Kernel, ...), "
+            f"got {type(kernel).__name__}"
+        )
     y = as_frames(frames, min_frames=1)
     scalar = np.ndim(spacing) == 0
     spacings = as_spacings(spacing)

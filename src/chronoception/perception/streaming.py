@@ -1,8 +1,11 @@
 """Streaming perception: the posterior over elapsed time after every frame.
 
-One Kalman filter per (candidate spacing, sensor) is advanced by each new frame
-(DESIGN, "Streaming"), O(M x candidates x J^2) per frame and no history kept
-but the observation mask (for the Cramer-Rao bound on request).  The frames
+One Kalman filter per (candidate spacing, sensor) is advanced by each new frame,
+O(M x candidates x S^2) per frame (S the kernel's state dimension) and no history
+kept but the observation mask (for the Cramer-Rao bound on request).  The filter
+runs on the kernel's own state-space form (transition, process noise,
+observation vector; :meth:`.kernels.StateSpaceKernel.state_space`), so any
+kernel is tracked the same way.  The frames
 arrive at a fixed but unknown rate: the hypotheses are the spacing Delta, and
 after k frames the elapsed time is tau = (k - 1) Delta.
 """
@@ -96,7 +99,6 @@ class ElapsedTimeTracker:
             raise ValueError(f"'sensors' must be indices in 0..{calibration.n_sensors - 1}")
         self.kernel = calibration.kernel.select(self.sensors)
         m = self.sensors.size
-        rates, scales, noise = self.kernel.arrays(m)
         if spacing_grid is None:
             ref = _reference_rate(self.kernel, m)
             grid = np.geomspace(1e-3 / ref, 10.0 / ref, 192)
@@ -107,21 +109,21 @@ class ElapsedTimeTracker:
             grid = np.sort(grid)
         self.spacing_grid = grid
         self.prior = parse_prior(prior)
-        lam_d = grid[:, None, None] * rates.T[None, :, :]  # [T, M, J]
-        self._phi = np.exp(-lam_d)
-        self._q = -(scales.T[None] ** 2) * np.expm1(-2.0 * lam_d)
-        self._p0 = scales.T**2  # [M, J]
-        self._r = noise**2  # [M]
+        form = self.kernel.state_space(m, grid)
+        t, s_dim = grid.size, form.h.size
+        self._h = form.h  # [S]
+        self._phi = np.broadcast_to(np.swapaxes(form.phi, 0, 1), (t, m, s_dim, s_dim))
+        self._q = np.broadcast_to(np.swapaxes(form.q, 0, 1), (t, m, s_dim, s_dim))
+        self._p0 = np.broadcast_to(form.p_inf, (m, s_dim, s_dim))
+        self._r = np.broadcast_to(form.r, (m,))
         self.reset()
         warn_if_uneven(calibration.frame_spacing, "the calibration log's frames")
 
     def reset(self) -> None:
         """Forget all frames (a new interval starts)."""
-        t, m, j = self._phi.shape
-        self._mean = np.zeros((t, m, j))
-        self._cov = np.zeros((t, m, j, j))
-        idx = np.arange(j)
-        self._cov[:, :, idx, idx] = self._p0
+        t, m, s_dim, _ = self._phi.shape
+        self._mean = np.zeros((t, m, s_dim))
+        self._cov = np.broadcast_to(self._p0, (t, m, s_dim, s_dim)).copy()
         self._ll = np.zeros(t)
         self._observed: list[NDArray[np.bool_]] = []
 
@@ -144,16 +146,14 @@ class ElapsedTimeTracker:
         y = f[self.sensors] - self.calibration.mean[self.sensors]
         obs = ~np.isnan(y)
         if self._observed:
-            # predict to this frame: m <- Phi m, P <- Phi P Phi + Q
-            self._mean *= self._phi
-            self._cov *= self._phi[..., :, None] * self._phi[..., None, :]
-            jj = np.arange(self._phi.shape[2])
-            self._cov[..., jj, jj] += self._q
+            # predict to this frame: m <- Phi m, P <- Phi P Phi' + Q
+            self._mean = np.einsum("tmab,tmb->tma", self._phi, self._mean)
+            self._cov = self._phi @ self._cov @ np.swapaxes(self._phi, -1, -2) + self._q
         if obs.any():
             cov = self._cov[:, obs]
-            ph = cov.sum(axis=-1)  # P h  [T, Mo, J]
-            s = ph.sum(axis=-1) + self._r[obs]  # [T, Mo]
-            v = y[obs] - self._mean[:, obs].sum(axis=-1)
+            ph = cov @ self._h  # P h  [T, Mo, S]
+            s = ph @ self._h + self._r[obs]  # [T, Mo]
+            v = y[obs] - self._mean[:, obs] @ self._h
             self._ll += -0.5 * (
                 LOG_2PI * obs.sum() + np.log(s).sum(axis=1) + (v * v / s).sum(axis=1)
             )

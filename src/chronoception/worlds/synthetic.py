@@ -1,10 +1,13 @@
-"""A synthetic world that draws exact samples of the OU model (the paper's assumption).
+"""A synthetic world that draws exact samples of a state-space GP (the paper's assumption).
 
-Each OU term is an AR(1) process at any spacing (DESIGN, "OU is Markov"), so
-frames are exact draws of the Gaussian process, for any timestamps, in O(N M J).
-Used for validation against a known truth, for demos and as the default world of
-the timing task: :class:`OUWorldConfig` (registered as ``"ou"``) builds an
-:class:`OUWorld`.
+Each OU term is an AR(1) process at any spacing (the OU process is Markov, Doob
+1942), so frames are exact draws of the Gaussian process, for any timestamps, in
+O(N M J): ``x <- phi x + a sqrt(1 - phi^2) z``.  Any other state-space kernel
+(a Matern-3/2 term, sums of terms) is drawn just as exactly from its own
+transition and process noise, ``x <- Phi x + chol(Q) z``
+(:func:`chronoception.perception.statespace.simulate`).  Used for validation
+against a known truth, for demos and as the default world of the timing task:
+:class:`OUWorldConfig` (registered as ``"ou"``) builds an :class:`OUWorld`.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..perception import statespace
 from ..perception.kernels import OUKernel, StateSpaceKernel, kernel_from_spec
 
 FloatArray = NDArray[np.float64]
@@ -60,6 +64,48 @@ def _ou_paths(
                 out[k, i] = acc
 
 
+def _psd_factor(mats: FloatArray) -> FloatArray:
+    """L with L L' = A for a batch of symmetric PSD matrices [..., S, S] (Cholesky, or
+    the eigen-decomposition where A is singular to rounding, e.g. Q at a tiny gap)."""
+    try:
+        out = np.asarray(np.linalg.cholesky(mats), dtype=np.float64)
+    except np.linalg.LinAlgError:
+        w, v = np.linalg.eigh(mats)
+        out = np.asarray(v * np.sqrt(np.maximum(w, 0.0))[..., None, :], dtype=np.float64)
+    return out
+
+
+class _StateSpacePaths:
+    """Exact paths of a kernel that is not a sum of OU terms (state [S, M])."""
+
+    def __init__(self, kernel: StateSpaceKernel, n_sensors: int) -> None:
+        self.kernel = kernel
+        self.n_sensors = n_sensors
+        form = kernel.state_space(n_sensors, [])
+        self.h = form.h
+        self.chol_inf = _psd_factor(form.p_inf)  # [B, S, S]
+
+    def start(self, rng: np.random.Generator) -> FloatArray:
+        """A draw from the stationary distribution, [S, M]."""
+        z = rng.standard_normal((self.h.size, self.n_sensors))
+        if self.chol_inf.shape[0] == 1:
+            out: FloatArray = self.chol_inf[0] @ z
+            return out
+        per_sensor: FloatArray = np.einsum("mab,bm->am", self.chol_inf, z)
+        return per_sensor
+
+    def advance(
+        self, state: FloatArray, dts: FloatArray, shocks: FloatArray, out: FloatArray
+    ) -> None:
+        """Move ``state`` through the gaps ``dts`` [K] (see :func:`.statespace.simulate`)."""
+        positive = dts > 0.0
+        gaps, inverse = np.unique(dts[positive], return_inverse=True)
+        idx = np.full(dts.size, -1, dtype=np.intp)
+        idx[positive] = inverse
+        form = self.kernel.state_space(self.n_sensors, gaps)
+        statespace.simulate(state, idx, self.h, form.phi, _psd_factor(form.q), shocks, out)
+
+
 def sample_ou_frames(
     kernel: StateSpaceKernel,
     timestamps: ArrayLike,
@@ -69,8 +115,9 @@ def sample_ou_frames(
 ) -> FloatArray:
     """Exact draw of M independent GP series with ``kernel`` at ``timestamps``.
 
-    Returns frames [N, M] = mean + sum_j x_j + noise, each x_j an exact OU path
-    started from its stationary distribution.
+    Returns frames [N, M] = mean + sum_j f_j + noise, each f_j an exact path of
+    the kernel's term j (an OU path for OU terms) started from its stationary
+    distribution.  Any :class:`StateSpaceKernel` is accepted (the name is historical).
     """
     t = np.asarray(timestamps, dtype=np.float64)
     if t.ndim != 1 or t.size == 0 or np.any(np.diff(t) < 0) or not np.all(np.isfinite(t)):
@@ -78,13 +125,19 @@ def sample_ou_frames(
     if not isinstance(n_sensors, int | np.integer) or n_sensors < 1:
         raise ValueError(f"'n_sensors' must be a positive integer, got {n_sensors!r}")
     rng = _rng(seed)
-    rates, scales, noise = kernel.arrays(int(n_sensors))
     mu = np.broadcast_to(np.asarray(mean, dtype=np.float64), (n_sensors,))
     n = t.size
     out = np.empty((n, n_sensors))
-    state = scales * rng.standard_normal(scales.shape)  # [J, M] stationary start
     dts = np.concatenate([[0.0], np.diff(t)])
-    _ou_paths(state, dts, rates, scales, rng.standard_normal((n, *scales.shape)), out)
+    if kernel.is_ou:
+        rates, scales, noise = kernel.arrays(int(n_sensors))
+        state = scales * rng.standard_normal(scales.shape)  # [J, M] stationary start
+        _ou_paths(state, dts, rates, scales, rng.standard_normal((n, *scales.shape)), out)
+    else:
+        paths = _StateSpacePaths(kernel, int(n_sensors))
+        state = paths.start(rng)
+        paths.advance(state, dts, rng.standard_normal((n, *state.shape)), out)
+        noise = kernel.parameter_values(int(n_sensors))[-1]
     out += noise * rng.standard_normal((n, n_sensors))
     out += mu
     return out
@@ -95,8 +148,8 @@ class OUWorld:
 
     Parameters
     ----------
-    kernel : OUKernel or OUSumKernel
-        The true kernel (shared or per sensor).
+    kernel : StateSpaceKernel
+        The true kernel (OUKernel, OUSumKernel, Matern32Kernel, ...; shared or per sensor).
     n_sensors : int
         M.
     rate_hz : float
@@ -113,7 +166,7 @@ class OUWorld:
         mean: ArrayLike = 0.0,
     ) -> None:
         if not isinstance(kernel, StateSpaceKernel):
-            raise TypeError("'kernel' must be an OUKernel or OUSumKernel")
+            raise TypeError("'kernel' must be a StateSpaceKernel (OUKernel, Matern32Kernel, ...)")
         if not isinstance(n_sensors, int | np.integer) or n_sensors < 1:
             raise ValueError(f"'n_sensors' must be a positive integer, got {n_sensors!r}")
         if not (isinstance(rate_hz, int | float) and math.isfinite(rate_hz) and rate_hz > 0):
@@ -121,7 +174,12 @@ class OUWorld:
         self.kernel = kernel
         self._n_sensors = int(n_sensors)
         self._rate_hz = float(rate_hz)
-        self._rates, self._scales, self._noise = kernel.arrays(self._n_sensors)
+        self._paths: _StateSpacePaths | None = None
+        if kernel.is_ou:
+            self._rates, self._scales, self._noise = kernel.arrays(self._n_sensors)
+        else:
+            self._paths = _StateSpacePaths(kernel, self._n_sensors)
+            self._noise = kernel.parameter_values(self._n_sensors)[-1]
         self.mean = np.broadcast_to(np.asarray(mean, dtype=np.float64), (self._n_sensors,)).copy()
         self.reset(None)
 
@@ -136,7 +194,10 @@ class OUWorld:
     def reset(self, seed: int | np.random.Generator | None = None) -> None:
         """Start a new stationary path; the clock restarts at 0."""
         self._rng = _rng(seed)
-        self._state = self._scales * self._rng.standard_normal(self._scales.shape)
+        if self._paths is None:
+            self._state = self._scales * self._rng.standard_normal(self._scales.shape)
+        else:
+            self._state = self._paths.start(self._rng)
         self._state_time = 0.0
         self._next_index = 0  # index of the next scan, taken at next_index / rate_hz
 
@@ -152,8 +213,11 @@ class OUWorld:
         # gaps: to each scan in turn, then on to the end of the requested span
         dts = np.diff(np.concatenate([[self._state_time], times, [end]]))
         frames = np.empty((idx.size, self._n_sensors))
-        shocks = self._rng.standard_normal((dts.size, *self._scales.shape))
-        _ou_paths(self._state, dts, self._rates, self._scales, shocks, frames)
+        shocks = self._rng.standard_normal((dts.size, *self._state.shape))
+        if self._paths is None:
+            _ou_paths(self._state, dts, self._rates, self._scales, shocks, frames)
+        else:
+            self._paths.advance(self._state, dts, shocks, frames)
         frames += self.mean + self._noise * self._rng.standard_normal((idx.size, self._n_sensors))
         self._state_time = end
         self._next_index = last + 1
