@@ -1,16 +1,19 @@
 """Calibration: fit the kernel hyperparameters and means to frames with known timestamps.
 
-Only lambda * Delta is identified from unlabelled frames (DESIGN,
-"Identifiability"), so perception is two steps: *calibrate* (lambda, sigma, a and
-the mean of every sensor) on a log whose timestamps are known, then estimate
-elapsed time on new frames with the calibration held fixed.
+Only lambda * Delta is identified from unlabelled frames (the likelihood of
+paper eq. (2) depends on the kernel's rates and the spacing only through their
+products), so perception is two steps: *calibrate* (lambda, sigma, a and the
+mean of every sensor) on a log whose timestamps are known, then estimate elapsed
+time on new frames with the calibration held fixed.
 
 The fit maximises the *restricted* likelihood (REML) of each sensor: the unknown
 mean is integrated out rather than plugged in.  Plain ML (or centring by the
 sample mean) absorbs slow excursions into the mean and so biases lambda upward
 by 20-40 % on 20 s of data; REML removes that bias.  The gradient (paper
 eq. (3), label eq:Gderivates) comes from forward sensitivities of the Kalman
-filter (:func:`.kalman.reml_value_grad`), so a fit is O(N) per evaluation.
+filter (:mod:`.reml`), so a fit is O(N) per evaluation.  The kernel is any
+registered family (:data:`.kernels.KERNEL_FAMILIES`); its ``theta`` layout,
+search box and starting points come from the kernel itself.
 """
 
 from __future__ import annotations
@@ -23,15 +26,20 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import minimize
 from scipy.stats import chi2
 from threadpoolctl import threadpool_limits
 
-from . import kalman
 from .dependence import ScoreWindows, measure_score_windows
 from .diagnostics import autocorrelation_check
-from .kernels import OUKernel, OUSumKernel, StateSpaceKernel, kernel_from_dict
+from .kernels import KernelFamily, StateSpaceKernel, get_kernel_family, kernel_from_dict
 from .likelihood import as_frames
+from .reml import (
+    RemlObjective,
+    gls_mean,
+    log_parameter_covariance,
+    maximise_reml,
+    maximise_reml_segments,
+)
 from .spacing import FrameSpacing, frame_spacing, warn_if_uneven
 
 FloatArray = NDArray[np.float64]
@@ -60,8 +68,8 @@ WALD_MAX_LOG_SE = 3.0
 #: a gap longer than this many median frame spacings is a break between recordings: the
 #: filter handles it exactly (the state decorrelates), but it does not count as record
 BREAK_FACTOR = 100.0
-#: kernel families tried by ``n_terms="auto"``
-AUTO_TERMS = (1, 2)
+#: kernel families tried by ``kernel="auto"`` (one and two OU terms, chosen by BIC)
+AUTO_KERNELS = ("ou", "ou2")
 
 
 @dataclass
@@ -131,7 +139,7 @@ class Calibration:
     ) -> Calibration:
         """A calibration from a known kernel and mean (no fitting): all sensors included."""
         if not isinstance(kernel, StateSpaceKernel):
-            raise TypeError("'kernel' must be an OUKernel or OUSumKernel")
+            raise TypeError("'kernel' must be a StateSpaceKernel (OUKernel, Matern32Kernel, ...)")
         m = n_sensors if n_sensors is not None else kernel.n_sensors
         if m is None:
             m = int(np.size(mean)) if np.ndim(mean) == 1 else None
@@ -147,7 +155,8 @@ class Calibration:
 
     @property
     def kernel_family(self) -> str:
-        return "ou" if self.kernel.n_terms == 1 else f"ou{self.kernel.n_terms}"
+        """``ou``, ``ouJ`` or another family name (:attr:`.kernels.StateSpaceKernel.family`)."""
+        return self.kernel.family
 
     def to_dict(self) -> dict[str, Any]:
         def enc(x: Any) -> Any:
@@ -316,13 +325,93 @@ def _lag1_rate(z: FloatArray, dt: float) -> float:
     return -math.log(rho) / dt
 
 
+@dataclass
+class _Record:
+    """The calibration log standardised per sensor, and what every fit step needs of it.
+
+    ``z = (y - center) / spread`` (median and sd of each usable sensor; one common
+    sd in shared mode, so a shared amplitude means the same for all sensors).
+    """
+
+    y: FloatArray
+    t: FloatArray
+    dts: FloatArray
+    z: FloatArray
+    center: FloatArray
+    spread: FloatArray
+    duration: float
+    med_dt: float
+    template: StateSpaceKernel
+    bounds: list[tuple[float, float]]
+
+    def series(self, i: int, lo: int = 0, hi: int | None = None) -> tuple[FloatArray, FloatArray]:
+        """Standardised frames of sensor i on frames lo:hi and their gaps (contiguous)."""
+        hi = self.z.shape[0] if hi is None else hi
+        return np.ascontiguousarray(self.z[lo:hi, i]), np.ascontiguousarray(self.dts[lo : hi - 1])
+
+    def objective(self, rows: IntArray) -> RemlObjective:
+        """The summed REML of ``rows`` over the whole log."""
+        return RemlObjective(self.template, np.ascontiguousarray(self.z[:, rows].T), self.dts)
+
+
+@dataclass
+class _Fits:
+    """Log-parameters (``theta`` layout) and their covariance for every sensor (NaN: none)."""
+
+    log_params: FloatArray  # [M, P] the kernel each sensor is used with
+    cov: FloatArray  # [M, P, P]
+    own_params: FloatArray  # [M, P] each sensor's own fit
+    own_ll: FloatArray  # [M] REML at the own fit (standardised units)
+    loglik: float = float("nan")  # REML of the included sensors under their kernels
+
+
+def _standardise(y: FloatArray, shared: bool) -> tuple[FloatArray, FloatArray, dict[int, str]]:
+    """Step 1: centre (median) and spread (sd) of every sensor; degenerate ones excluded."""
+    m = y.shape[1]
+    excluded: dict[int, str] = {}
+    center = np.zeros(m)
+    spread = np.ones(m)
+    for i in range(m):
+        col = y[:, i]
+        obs = col[~np.isnan(col)]
+        if obs.size < MIN_OBSERVED:
+            excluded[i] = (
+                "all frames missing"
+                if obs.size == 0
+                else f"only {obs.size} observed frames (need {MIN_OBSERVED})"
+            )
+            continue
+        sd = float(np.std(obs))
+        if sd <= 1e-12 * max(1.0, float(np.max(np.abs(obs)))):
+            excluded[i] = "constant data (no variation to learn from)"
+            continue
+        center[i] = float(np.median(obs))
+        spread[i] = sd
+    usable = _usable(m, excluded)
+    if usable.size == 0:
+        _no_sensor_left(excluded)
+    if shared:
+        # one scale for all sensors keeps a common amplitude meaningful
+        spread[usable] = float(np.sqrt(np.mean(spread[usable] ** 2)))
+    return center, spread, excluded
+
+
+def _usable(m: int, excluded: dict[int, str]) -> IntArray:
+    return np.array([i for i in range(m) if i not in excluded], dtype=np.intp)
+
+
+def _no_sensor_left(excluded: dict[int, str]) -> None:
+    reasons = sorted(set(excluded.values()))
+    raise ValueError(f"no sensor can be calibrated: {'; '.join(reasons)}")
+
+
 class Calibrator:
     """Restricted-maximum-likelihood calibration of a state-space kernel (scikit-learn style).
 
     Parameters
     ----------
     n_terms : int
-        Number J of OU terms (1 = the paper's OU kernel).
+        Number J of OU terms (1 = the paper's OU kernel), when ``kernel`` is None.
     shared : bool
         One kernel for all sensors (means stay per sensor) instead of one per sensor.
     n_starts : int
@@ -333,6 +422,9 @@ class Calibrator:
         Measure the scores of every sensor over windows of the log
         (:mod:`.dependence`), for the sandwich correction and redundancy-aware
         sensor choice at estimation.
+    kernel : str or KernelFamily, optional
+        Kernel family (``"ou"``, ``"ou2"``, ``"matern32"``, any name of
+        :data:`.kernels.KERNEL_FAMILIES`); overrides ``n_terms``.
 
     Attributes
     ----------
@@ -348,12 +440,14 @@ class Calibrator:
         n_starts: int = 3,
         exclude_nonstationary: bool = True,
         measure_dependence: bool = True,
+        kernel: str | KernelFamily | None = None,
     ) -> None:
         self.n_terms = n_terms
         self.shared = shared
         self.n_starts = n_starts
         self.exclude_nonstationary = exclude_nonstationary
         self.measure_dependence = measure_dependence
+        self.kernel = kernel
 
     # -- scikit-learn style accessors ------------------------------------------
     @property
@@ -372,132 +466,17 @@ class Calibrator:
     def excluded_(self) -> dict[int, str]:
         return self.calibration_.excluded
 
+    def family(self) -> KernelFamily:
+        """The kernel family fitted: ``kernel``, or ``n_terms`` OU terms."""
+        if isinstance(self.kernel, KernelFamily):
+            return self.kernel
+        if self.kernel is not None:
+            return get_kernel_family(self.kernel)
+        if not isinstance(self.n_terms, int) or self.n_terms < 1:
+            raise ValueError(f"'n_terms' must be a positive integer, got {self.n_terms!r}")
+        return get_kernel_family("ou" if self.n_terms == 1 else f"ou{self.n_terms}")
+
     # -- fitting ---------------------------------------------------------------
-    def _starts(self, rate0: float) -> list[FloatArray]:
-        nj = self.n_terms
-        out = []
-        spreads = [1.0, 1.0 / 3.0, 3.0, 0.1, 10.0][: max(1, self.n_starts)]
-        noise_fracs = [0.3, 0.1, 0.6, 0.3, 0.3]
-        for s, nf in zip(spreads, noise_fracs, strict=False):
-            p = np.empty(2 * nj + 1)
-            for j in range(nj):
-                # terms spread a decade apart around the start rate, equal shares of variance
-                p[2 * j] = math.log(rate0 * s * 10.0 ** (j - (nj - 1) / 2.0))
-                p[2 * j + 1] = 0.5 * math.log((1.0 - nf**2) / nj)
-            p[-1] = math.log(nf)
-            out.append(p)
-        return out
-
-    def _bounds(self, duration: float, min_dt: float) -> list[tuple[float, float]]:
-        nj = self.n_terms
-        b: list[tuple[float, float]] = []
-        for _ in range(nj):
-            b.append((math.log(0.05 / duration), math.log(50.0 / min_dt)))
-            b.append((math.log(1e-3), math.log(1e2)))
-        b.append((math.log(1e-4), math.log(1e1)))
-        return b
-
-    def _optimise(
-        self,
-        yT: FloatArray,
-        dts: FloatArray,
-        starts: list[FloatArray],
-        bounds: list[tuple[float, float]],
-    ) -> tuple[FloatArray, float]:
-        """Maximise the summed REML of the rows of yT over one shared log-parameter vector."""
-        m = yT.shape[0]
-        npar = len(bounds)
-        values = np.empty(m)
-        grads = np.empty((m, npar))
-        means = np.empty(m)
-
-        def objective(theta: FloatArray) -> tuple[float, FloatArray]:
-            kalman.reml_batch(
-                yT, dts, np.broadcast_to(theta, (m, npar)).copy(), values, grads, means
-            )
-            val = -float(values.sum())
-            if not math.isfinite(val):
-                return 1e300, np.zeros(npar)
-            return val, -grads.sum(axis=0)
-
-        best_theta = starts[0]
-        best_val = math.inf
-        for x0 in starts:
-            x0 = np.clip(x0, [lo for lo, _ in bounds], [hi for _, hi in bounds])
-            res = minimize(
-                objective,
-                x0,
-                jac=True,
-                method="L-BFGS-B",
-                bounds=bounds,
-                options={"maxiter": 500, "ftol": 1e-13, "gtol": 1e-7},
-            )
-            if res.fun < best_val:
-                best_val = float(res.fun)
-                best_theta = np.asarray(res.x, dtype=np.float64)
-        return best_theta, -best_val
-
-    @staticmethod
-    def _optimise_segments(
-        segments: list[tuple[FloatArray, FloatArray]],
-        start: FloatArray,
-        bounds: list[tuple[float, float]],
-    ) -> FloatArray:
-        """One kernel for several independent segments, each with its own (REML) mean."""
-        npar = start.shape[0]
-        values, grads, means = np.empty(1), np.empty((1, npar)), np.empty(1)
-
-        def objective(theta: FloatArray) -> tuple[float, FloatArray]:
-            total, grad = 0.0, np.zeros(npar)
-            for z, d in segments:
-                kalman.reml_batch(z[None, :], d, theta[None, :].copy(), values, grads, means)
-                total += float(values[0])
-                grad += grads[0]
-            if not math.isfinite(total):
-                return 1e300, np.zeros(npar)
-            return -total, -grad
-
-        res = minimize(objective, start, jac=True, method="L-BFGS-B", bounds=bounds)
-        return np.asarray(res.x, dtype=np.float64)
-
-    def _log_param_cov(
-        self, yT: FloatArray, dts: FloatArray, theta: FloatArray, bounds: list[tuple[float, float]]
-    ) -> FloatArray:
-        """Covariance of the log-parameters: inverse observed information (free parameters only)."""
-        m = yT.shape[0]
-        npar = theta.shape[0]
-        values = np.empty(m)
-        grads = np.empty((m, npar))
-        means = np.empty(m)
-
-        def grad(th: FloatArray) -> FloatArray:
-            kalman.reml_batch(yT, dts, np.broadcast_to(th, (m, npar)).copy(), values, grads, means)
-            total: FloatArray = grads.sum(axis=0)
-            return total
-
-        free = np.array(
-            [lo + 1e-3 < theta[p] < hi - 1e-3 for p, (lo, hi) in enumerate(bounds)], dtype=bool
-        )
-        cov = np.full((npar, npar), np.nan)
-        idx = np.flatnonzero(free)
-        if idx.size == 0:
-            return cov
-        h = 1e-4
-        hess = np.empty((idx.size, idx.size))
-        for c, p in enumerate(idx):
-            e = np.zeros(npar)
-            e[p] = h
-            hess[:, c] = (grad(theta + e)[idx] - grad(theta - e)[idx]) / (2 * h)
-        hess = 0.5 * (hess + hess.T)
-        try:
-            sub = np.linalg.inv(-hess)
-        except np.linalg.LinAlgError:
-            return cov
-        if np.any(np.diag(sub) <= 0):
-            return cov
-        cov[np.ix_(idx, idx)] = sub
-        return cov
-
     def fit(self, frames: ArrayLike, timestamps: ArrayLike) -> Calibrator:
         """Fit the kernel and means of every sensor (see :meth:`_fit`)."""
         # L-BFGS-B calls BLAS on vectors of 3-7 numbers; a multi-threaded BLAS spends
@@ -506,7 +485,15 @@ class Calibrator:
             return self._fit(frames, timestamps)
 
     def _fit(self, frames: ArrayLike, timestamps: ArrayLike) -> Calibrator:
-        """Fit the kernel and means of every sensor.
+        """Fit the kernel and means of every sensor, in seven steps.
+
+        1. validate and standardise every sensor (degenerate ones excluded);
+        2. fit each sensor on its own (REML, :func:`.reml.maximise_reml`);
+        3. per-sensor mode: screen each for a mean shift and an unidentified rate;
+        4. shared mode: screen against the shared kernel, refit the kept ones, repeat;
+        5. GLS means under the kernel each sensor is used with;
+        6. back to data units, with standard errors and 95 % intervals;
+        7. diagnostics (autocorrelation check, score windows).
 
         Parameters
         ----------
@@ -515,272 +502,276 @@ class Calibrator:
         timestamps : array [N]
             Strictly increasing frame times in seconds (need not be evenly spaced).
         """
-        if not isinstance(self.n_terms, int) or self.n_terms < 1:
-            raise ValueError(f"'n_terms' must be a positive integer, got {self.n_terms!r}")
+        template = self.family().template()
         if not isinstance(self.n_starts, int) or self.n_starts < 1:
             raise ValueError(f"'n_starts' must be a positive integer, got {self.n_starts!r}")
+        rec, excluded = self._record(frames, timestamps, template)  # 1
+        usable = _usable(rec.y.shape[1], excluded)
+        fits = self._own_fits(rec, usable)  # 2
+        if self.shared:
+            self._shared_fit(rec, fits, usable, excluded)  # 4
+        else:
+            for i in usable:  # 3
+                reason = self._mean_shift(rec, int(i), fits.own_params[i]) or self._identifiability(
+                    rec, int(i), fits.own_params[i], fits.cov[i], float(fits.own_ll[i])
+                )
+                self._flag(excluded, int(i), reason)
+        kept = np.array([i for i in usable if i not in excluded], dtype=np.intp)
+        if kept.size == 0:
+            _no_sensor_left(excluded)
+        if not self.shared:
+            fits.loglik = float(fits.own_ll[kept].sum())
+        means, mean_var = self._gls_means(rec, fits, usable)  # 5
+        included = _usable(rec.y.shape[1], excluded)
+        for i in excluded:
+            means[i] = rec.center[i]
+        kernel, stderr, interval = self._data_units(rec, fits, included, excluded)  # 6
+        self._finish(rec, fits, kept, included, excluded, kernel, means, mean_var, stderr, interval)
+        return self
+
+    def _record(
+        self, frames: ArrayLike, timestamps: ArrayLike, template: StateSpaceKernel
+    ) -> tuple[_Record, dict[int, str]]:
+        """Step 1: the validated, standardised log and the search box."""
         y = as_frames(frames, min_frames=MIN_OBSERVED)
-        n, m = y.shape
-        t = _validate_timestamps(timestamps, n)
+        t = _validate_timestamps(timestamps, y.shape[0])
         dts = np.ascontiguousarray(np.diff(t))
-        min_dt = float(np.min(dts))
         med_dt = float(np.median(dts))
         # breaks between recordings (see concatenate_recordings) do not count as record
         duration = float(dts[dts <= BREAK_FACTOR * med_dt].sum())
-        bounds = self._bounds(duration, min_dt)
-        nj = self.n_terms
-        npar = 2 * nj + 1
+        bounds = template.log_bounds(duration, float(np.min(dts)))
+        center, spread, excluded = _standardise(y, self.shared)
+        z = (y - center) / spread
+        rec = _Record(y, t, dts, z, center, spread, duration, med_dt, template, bounds)
+        return rec, excluded
 
-        excluded: dict[int, str] = {}
-        center = np.zeros(m)
-        spread = np.ones(m)
-        for i in range(m):
-            col = y[:, i]
-            obs = col[~np.isnan(col)]
-            if obs.size < MIN_OBSERVED:
-                excluded[i] = (
-                    "all frames missing"
-                    if obs.size == 0
-                    else f"only {obs.size} observed frames (need {MIN_OBSERVED})"
-                )
-                continue
-            sd = float(np.std(obs))
-            if sd <= 1e-12 * max(1.0, float(np.max(np.abs(obs)))):
-                excluded[i] = "constant data (no variation to learn from)"
-                continue
-            center[i] = float(np.median(obs))
-            spread[i] = sd
-        usable = np.array([i for i in range(m) if i not in excluded], dtype=np.intp)
-        if usable.size == 0:
-            reasons = sorted(set(excluded.values()))
-            raise ValueError(f"no sensor can be calibrated: {'; '.join(reasons)}")
+    def _starts(self, template: StateSpaceKernel, rate0: float) -> list[FloatArray]:
+        """Starting points: rates spread around ``rate0``, noise fractions 0.1-0.6."""
+        spreads = [1.0, 1.0 / 3.0, 3.0, 0.1, 10.0][: max(1, self.n_starts)]
+        noise_fracs = [0.3, 0.1, 0.6, 0.3, 0.3]
+        return [
+            template.start_theta(rate0 * s, nf) for s, nf in zip(spreads, noise_fracs, strict=False)
+        ]
 
-        log_params = np.full((m, npar), np.nan)
-        cov = np.full((m, npar, npar), np.nan)
-        means = np.zeros(m)
-        if self.shared:
-            # one scale for all sensors keeps a common amplitude meaningful
-            common = float(np.sqrt(np.mean(spread[usable] ** 2)))
-            spread[usable] = common
-        z_all = (y - center) / spread
+    def _fit_rows(
+        self, rec: _Record, rows: IntArray, *, with_cov: bool = True
+    ) -> tuple[FloatArray, float, FloatArray]:
+        """REML fit of one log-parameter vector shared by ``rows``: (theta, REML, covariance)."""
+        objective = rec.objective(rows)
+        rate0 = float(np.median([_lag1_rate(rec.z[:, i], rec.med_dt) for i in rows]))
+        lo, hi = rec.bounds[rec.template.rate_indices[0]]
+        rate0 = min(max(rate0, math.exp(lo) * 2), math.exp(hi) / 2)
+        theta, ll = maximise_reml(objective, self._starts(rec.template, rate0), rec.bounds)
+        cov = log_parameter_covariance(objective, theta, rec.bounds) if with_cov else np.empty(0)
+        return theta, ll, cov
 
-        def fit_rows(
-            rows: IntArray, lo: int = 0, hi: int = n, start: FloatArray | None = None
-        ) -> tuple[FloatArray, float, FloatArray]:
-            """REML fit of one log-parameter vector shared by ``rows``, on frames lo:hi."""
-            zT = np.ascontiguousarray(z_all[lo:hi, rows].T)
-            d = dts[lo : hi - 1]
-            if start is None:
-                rate0 = float(np.median([_lag1_rate(z_all[lo:hi, i], med_dt) for i in rows]))
-                rate0 = min(max(rate0, math.exp(bounds[0][0]) * 2), math.exp(bounds[0][1]) / 2)
-                starts = self._starts(rate0)
-            else:
-                starts = [start]
-            theta, ll = self._optimise(zT, d, starts, bounds)
-            c = self._log_param_cov(zT, d, theta, bounds) if start is None else np.empty(0)
-            return theta, ll, c
-
-        def unpack(th: FloatArray) -> tuple[FloatArray, FloatArray, float]:
-            return np.exp(th[0:-1:2]), np.exp(th[1:-1:2]), math.exp(th[-1])
-
-        half = n // 2
-        segments = [(0, half), (half, n)]
-
-        def zshift(i: int, th: FloatArray) -> float:
-            """|difference of the GLS means of the two halves| / its sd, under kernel th."""
-            (mu1, v1), (mu2, v2) = (
-                kalman.gls_mean(
-                    np.ascontiguousarray(z_all[lo:hi, i]), dts[lo : hi - 1], *unpack(th)
-                )
-                for lo, hi in segments
+    def _own_fits(self, rec: _Record, usable: IntArray) -> _Fits:
+        """Step 2: every usable sensor fitted on its own."""
+        m, npar = rec.y.shape[1], rec.template.n_parameters
+        fits = _Fits(
+            log_params=np.full((m, npar), np.nan),
+            cov=np.full((m, npar, npar), np.nan),
+            own_params=np.full((m, npar), np.nan),
+            own_ll=np.zeros(m),
+        )
+        for i in usable:
+            # shared mode uses the own fits only to screen: no covariance needed
+            theta, ll, c = self._fit_rows(
+                rec, np.array([i], dtype=np.intp), with_cov=not self.shared
             )
-            return abs(mu1 - mu2) / math.sqrt(v1 + v2)
+            fits.own_params[i], fits.own_ll[i] = theta, ll
+            if not self.shared:
+                fits.log_params[i], fits.cov[i] = theta, c
+        return fits
 
-        def mean_shift(i: int, th: FloatArray) -> str | None:
-            """A step or drift in the mean of sensor i, or None.
+    def _flag(self, excluded: dict[int, str], i: int, reason: str | None) -> None:
+        if reason is not None and self.exclude_nonstationary:
+            excluded[i] = reason
 
-            Two z statistics for the difference of the GLS means of the two halves:
-            under ``th`` (fitted to the whole record: sensitive to drifts), and under
-            a kernel refitted to the two halves with a mean each (the alternative's
-            kernel: a step makes the whole-record kernel slow, which inflates the
-            variance of the half means and hides the step).  The second kernel comes
-            from half the data per mean, so its z has heavier tails: a higher threshold.
-            """
-            if any(
-                np.count_nonzero(~np.isnan(z_all[lo:hi, i])) < MIN_OBSERVED for lo, hi in segments
-            ):
-                return None
-            z_whole = zshift(i, th)
-            if z_whole <= NONSTATIONARY_Z:
-                segs = [
-                    (np.ascontiguousarray(z_all[lo:hi, i]), np.ascontiguousarray(dts[lo : hi - 1]))
-                    for lo, hi in segments
-                ]
-                z_split = zshift(i, self._optimise_segments(segs, th, bounds))
-                if z_split <= NONSTATIONARY_Z_SPLIT:
-                    return None
-                return (
-                    f"non-stationary: the mean shifts between the two halves of the record "
-                    f"(z = {z_split:.1f} > {NONSTATIONARY_Z_SPLIT:g} under a kernel for the halves)"
-                )
+    @staticmethod
+    def _zshift(rec: _Record, i: int, theta: FloatArray) -> float:
+        """|difference of the GLS means of the two halves| / its sd, under kernel ``theta``."""
+        half = rec.z.shape[0] // 2
+        (mu1, v1), (mu2, v2) = (
+            gls_mean(rec.template, *rec.series(i, lo, hi), theta)
+            for lo, hi in ((0, half), (half, rec.z.shape[0]))
+        )
+        return abs(mu1 - mu2) / math.sqrt(v1 + v2)
+
+    def _mean_shift(self, rec: _Record, i: int, theta: FloatArray) -> str | None:
+        """A step or drift in the mean of sensor i, or None.
+
+        Two z statistics for the difference of the GLS means of the two halves:
+        under ``theta`` (fitted to the whole record: sensitive to drifts), and under
+        a kernel refitted to the two halves with a mean each (the alternative's
+        kernel: a step makes the whole-record kernel slow, which inflates the
+        variance of the half means and hides the step).  The second kernel comes
+        from half the data per mean, so its z has heavier tails: a higher threshold.
+        """
+        n = rec.z.shape[0]
+        segments = [rec.series(i, lo, hi) for lo, hi in ((0, n // 2), (n // 2, n))]
+        if any(np.count_nonzero(~np.isnan(z)) < MIN_OBSERVED for z, _ in segments):
+            return None
+        z_whole = self._zshift(rec, i, theta)
+        if z_whole > NONSTATIONARY_Z:
             return (
                 f"non-stationary: the mean shifts between the two halves of the record "
                 f"(z = {z_whole:.1f} > {NONSTATIONARY_Z:g})"
             )
+        split = maximise_reml_segments(rec.template, segments, theta, rec.bounds)
+        z_split = self._zshift(rec, i, split)
+        if z_split <= NONSTATIONARY_Z_SPLIT:
+            return None
+        return (
+            f"non-stationary: the mean shifts between the two halves of the record "
+            f"(z = {z_split:.1f} > {NONSTATIONARY_Z_SPLIT:g} under a kernel for the halves)"
+        )
 
-        def identifiable(i: int, theta: FloatArray, c: FloatArray, ll: float) -> str | None:
-            """None if sensor i's slowest correlation time is shorter than half the record.
+    def _identifiability(
+        self, rec: _Record, i: int, theta: FloatArray, c: FloatArray, ll: float
+    ) -> str | None:
+        """None if sensor i's slowest correlation time is shorter than half the record.
 
-            First the Wald upper bound of lambda; where it fails (or lambda sits at its
-            lower bound), the profile likelihood decides: the sensor is kept if forcing
-            1/lambda = half the record costs less than 1.92 (the 95 % chi-square/2).
-            """
-            slow = 2 * int(np.argmin(theta[0:-1:2]))
-            threshold = 1.0 / (MAX_CORRELATION_FRACTION * duration)
-            var = c[slow, slow]
-            se = float(np.sqrt(var)) if np.isfinite(var) and var >= 0 else math.inf
-            # log scale (a huge se would overflow exp); an se over WALD_MAX_LOG_SE makes
-            # the Wald bound meaningless, and the profile likelihood decides instead
-            if se <= WALD_MAX_LOG_SE and float(theta[slow]) + 1.96 * se > math.log(threshold):
-                return None
-            fixed = list(bounds)
-            fixed[slow] = (math.log(threshold), math.log(threshold))
-            start = theta.copy()
-            start[slow] = math.log(threshold)
-            zT = np.ascontiguousarray(z_all[:, [i]].T)
-            _, ll_fixed = self._optimise(zT, dts, [start], fixed)
-            if ll - ll_fixed < 1.92:
-                return None
+        First the Wald upper bound of lambda; where it fails (or lambda sits at its
+        lower bound), the profile likelihood decides: the sensor is kept if forcing
+        1/lambda = half the record costs less than 1.92 (the 95 % chi-square/2).
+        """
+        rate_idx = list(rec.template.rate_indices)
+        slow = rate_idx[int(np.argmin(theta[rate_idx]))]
+        threshold = 1.0 / (MAX_CORRELATION_FRACTION * rec.duration)
+        var = c[slow, slow]
+        se = float(np.sqrt(var)) if np.isfinite(var) and var >= 0 else math.inf
+        # log scale (a huge se would overflow exp); an se over WALD_MAX_LOG_SE makes
+        # the Wald bound meaningless, and the profile likelihood decides instead
+        if se <= WALD_MAX_LOG_SE and float(theta[slow]) + 1.96 * se > math.log(threshold):
+            return None
+        fixed = list(rec.bounds)
+        fixed[slow] = (math.log(threshold), math.log(threshold))
+        start = theta.copy()
+        start[slow] = math.log(threshold)
+        objective = rec.objective(np.array([i], dtype=np.intp))
+        _, ll_fixed = maximise_reml(objective, [start], fixed)
+        if ll - ll_fixed < 1.92:
+            return None
+        return (
+            f"non-stationary or too slow for this record: correlation time 1/lambda = "
+            f"{math.exp(-float(theta[slow])):.3g} s, longer than "
+            f"{MAX_CORRELATION_FRACTION:g} x the record ({rec.duration:.3g} s) at 95 %; record longer"
+        )
+
+    def _unlike_shared(
+        self, rec: _Record, i: int, theta: FloatArray, own_ll: float, lr_limit: float
+    ) -> str | None:
+        """Why sensor i cannot share kernel ``theta`` (a mean shift, or its own kernel fits
+        far better by the likelihood ratio), or None."""
+        z = self._zshift(rec, i, theta)
+        if z > NONSTATIONARY_Z:
             return (
-                f"non-stationary or too slow for this record: correlation time 1/lambda = "
-                f"{math.exp(-float(theta[slow])):.3g} s, longer than "
-                f"{MAX_CORRELATION_FRACTION:g} x the record ({duration:.3g} s) at 95 %; record longer"
+                f"non-stationary: the mean shifts between the two halves of the record "
+                f"(z = {z:.1f} > {NONSTATIONARY_Z:g} under the shared kernel)"
             )
+        values, _ = rec.objective(np.array([i], dtype=np.intp))(theta)
+        lr = 2.0 * (own_ll - float(values[0]))
+        if lr > lr_limit:
+            return (
+                f"non-stationary or unlike the other sensors: its own kernel fits far "
+                f"better than the shared one (likelihood ratio {lr:.1f} > {lr_limit:.1f})"
+            )
+        return None
 
-        def flag(i: int, reason: str | None) -> None:
-            if reason is not None and self.exclude_nonstationary:
-                excluded[int(i)] = reason
+    def _shared_fit(
+        self, rec: _Record, fits: _Fits, usable: IntArray, excluded: dict[int, str]
+    ) -> None:
+        """Step 4: a sensor is tested against the kernel it will be used with.
 
-        # 1. every sensor on its own fit
-        own_params = np.full((m, npar), np.nan)
-        own_ll = np.zeros(m)
-        for i in usable:
-            theta, ll, c = fit_rows(np.array([i], dtype=np.intp))
-            own_params[i], own_ll[i] = theta, ll
-            if not self.shared:
-                log_params[i], cov[i] = theta, c
-                flag(i, mean_shift(int(i), theta) or identifiable(int(i), theta, c, ll))
-
-        # 2. shared mode: a sensor is tested against the kernel it will be used with.
-        #    Screen with a robust kernel first (the median of the sensors' own fits: a few
-        #    bad sensors cannot drag it), then fit the kept sensors, re-test, repeat.
-        if self.shared:
-            lr_limit = float(chi2.isf(SHARED_LR_ALPHA, npar))
-
-            def unlike_shared(i: int, th: FloatArray) -> str | None:
-                z = zshift(i, th)
-                if z > NONSTATIONARY_Z:
-                    return (
-                        f"non-stationary: the mean shifts between the two halves of the record "
-                        f"(z = {z:.1f} > {NONSTATIONARY_Z:g} under the shared kernel)"
+        Screen with a robust kernel first (the median of the sensors' own fits: a few
+        bad sensors cannot drag it), then fit the kept sensors, re-test, repeat.
+        """
+        lr_limit = float(chi2.isf(SHARED_LR_ALPHA, rec.template.n_parameters))
+        theta = np.median(fits.own_params[usable], axis=0)
+        cov = np.full((theta.size, theta.size), np.nan)
+        for round_ in range(4):
+            before = len(excluded)
+            for i in usable:
+                if i not in excluded:
+                    reason = self._unlike_shared(
+                        rec, int(i), theta, float(fits.own_ll[i]), lr_limit
                     )
-                vals, grads, mus = np.empty(1), np.empty((1, npar)), np.empty(1)
-                kalman.reml_batch(
-                    np.ascontiguousarray(z_all[:, [i]].T), dts, th[None, :].copy(), vals, grads, mus
-                )
-                lr = 2.0 * (own_ll[i] - float(vals[0]))
-                if lr > lr_limit:
-                    return (
-                        f"non-stationary or unlike the other sensors: its own kernel fits far "
-                        f"better than the shared one (likelihood ratio {lr:.1f} > {lr_limit:.1f})"
-                    )
-                return None
+                    self._flag(excluded, int(i), reason)
+            kept = np.array([i for i in usable if i not in excluded], dtype=np.intp)
+            if kept.size == 0:
+                _no_sensor_left(excluded)
+            theta, fits.loglik, cov = self._fit_rows(rec, kept)
+            if len(excluded) == before and round_ > 0:
+                break
+        fits.log_params[usable] = theta
+        fits.cov[usable] = cov
 
-            theta = np.median(own_params[usable], axis=0)
-            for round_ in range(4):
-                before = len(excluded)
-                for i in usable:
-                    if i not in excluded:
-                        flag(i, unlike_shared(int(i), theta))
-                kept = np.array([i for i in usable if i not in excluded], dtype=np.intp)
-                if kept.size == 0:
-                    break
-                theta, loglik, c = fit_rows(kept)
-                if len(excluded) == before and round_ > 0:
-                    break
-            log_params[usable] = theta
-            cov[usable] = c
-        kept = np.array([i for i in usable if i not in excluded], dtype=np.intp)
-        if kept.size == 0:
-            reasons = sorted(set(excluded.values()))
-            raise ValueError(f"no sensor can be calibrated: {'; '.join(reasons)}")
-        if not self.shared:
-            loglik = float(own_ll[kept].sum())
-
-        # GLS means (and their variances) under the kernel each sensor will be used with
+    @staticmethod
+    def _gls_means(rec: _Record, fits: _Fits, usable: IntArray) -> tuple[FloatArray, FloatArray]:
+        """Step 5: GLS means (data units) and their variances under each sensor's kernel."""
+        m = rec.y.shape[1]
+        means = np.zeros(m)
         mean_var = np.zeros(m)
         for i in usable:
-            rates, scales, noise = unpack(log_params[i])
-            mu, var_mu = kalman.gls_mean(
-                np.ascontiguousarray(z_all[:, i]), dts, rates, scales, noise
-            )
-            means[i] = center[i] + spread[i] * mu
-            mean_var[i] = var_mu * spread[i] ** 2
-        usable = kept
+            mu, var_mu = gls_mean(rec.template, *rec.series(int(i)), fits.log_params[i])
+            means[i] = rec.center[i] + rec.spread[i] * mu
+            mean_var[i] = var_mu * rec.spread[i] ** 2
+        return means, mean_var
 
-        included = np.array([i for i in range(m) if i not in excluded], dtype=np.intp)
-        if included.size == 0:
-            reasons = sorted(set(excluded.values()))
-            raise ValueError(f"no sensor can be calibrated: {'; '.join(reasons)}")
+    def _data_units(
+        self, rec: _Record, fits: _Fits, included: IntArray, excluded: dict[int, str]
+    ) -> tuple[StateSpaceKernel, dict[str, FloatArray], dict[str, tuple[FloatArray, FloatArray]]]:
+        """Step 6: the kernel in data units (rates unchanged, amplitudes times the spread),
+        delta-method standard errors and log-scale Wald 95 % intervals of every parameter.
 
-        # back to data units: lambda unchanged, amplitudes scale with the sensor's spread
-        fill = np.nanmedian(log_params[included], axis=0)
-        lp = np.where(np.isnan(log_params), fill, log_params)
-        rates_arr = np.exp(lp[:, 0:-1:2]).T  # [J, M]
-        scales_arr = (np.exp(lp[:, 1:-1:2]) * spread[:, None]).T
-        noise_arr = np.exp(lp[:, -1]) * spread
-        for i in excluded:
-            means[i] = center[i]
-        se_log = np.sqrt(np.maximum(np.einsum("mpp->mp", cov), 0.0))  # [M, npar], NaN propagates
-        se_log[np.isnan(np.einsum("mpp->mp", cov))] = np.nan
+        Excluded sensors carry the median of the included sensors' parameters.
+        """
+        template = rec.template
+        fill = np.nanmedian(fits.log_params[included], axis=0)
+        lp = np.where(np.isnan(fits.log_params), fill, fits.log_params)
+        values = np.exp(lp)  # [M, P]
+        amp = template.amplitude_mask
+        values[:, amp] = values[:, amp] * rec.spread[:, None]
+        diag = np.einsum("mpp->mp", fits.cov)
+        se_log = np.sqrt(np.maximum(diag, 0.0))  # [M, P], NaN propagates
+        se_log[np.isnan(diag)] = np.nan
         se_log[list(excluded)] = np.nan
-        rate_se = (rates_arr.T * se_log[:, 0:-1:2]).T
-        scale_se = (scales_arr.T * se_log[:, 1:-1:2]).T
-        noise_se = noise_arr * se_log[:, -1]
-
-        def ci(values: FloatArray, se: FloatArray) -> tuple[FloatArray, FloatArray]:
+        if self.shared:
+            kernel = template.with_parameter_values(values[int(included[0])])
+        else:
+            kernel = template.with_parameter_values(values.T)
+        stderr: dict[str, FloatArray] = {}
+        interval: dict[str, tuple[FloatArray, FloatArray]] = {}
+        for name, idx in _parameter_groups(template).items():
+            val, se = values[:, idx].T, se_log[:, idx].T  # [J, M]
+            if template.n_terms == 1 or name == "noise":
+                val, se = val[0], se[0]
+            stderr[name] = val * se
             # capped so an unidentified parameter gives a huge but finite interval
             w = np.exp(np.minimum(1.96 * se, 700.0))
-            return values / w, values * w
+            interval[name] = (val / w, val * w)
+        return kernel, stderr, interval
 
-        if self.shared:
-            i0 = int(included[0])
-            kernel: StateSpaceKernel = OUSumKernel(
-                rates=list(rates_arr[:, i0]),
-                scales=list(scales_arr[:, i0]),
-                noise=float(noise_arr[i0]),
-            ).simplify()
-        else:
-            kernel = OUSumKernel(
-                rates=list(rates_arr), scales=list(scales_arr), noise=noise_arr
-            ).simplify()
-        if isinstance(kernel, OUKernel):
-            stderr = {"rate": rate_se[0], "scale": scale_se[0], "noise": noise_se}
-            interval = {
-                "rate": ci(rates_arr[0], se_log[:, 0]),
-                "scale": ci(scales_arr[0], se_log[:, 1]),
-                "noise": ci(noise_arr, se_log[:, -1]),
-            }
-        else:
-            stderr = {"rate": rate_se, "scale": scale_se, "noise": noise_se}
-            interval = {
-                "rate": ci(rates_arr, se_log[:, 0:-1:2].T),
-                "scale": ci(scales_arr, se_log[:, 1:-1:2].T),
-                "noise": ci(noise_arr, se_log[:, -1]),
-            }
+    def _finish(
+        self,
+        rec: _Record,
+        fits: _Fits,
+        kept: IntArray,
+        included: IntArray,
+        excluded: dict[int, str],
+        kernel: StateSpaceKernel,
+        means: FloatArray,
+        mean_var: FloatArray,
+        stderr: dict[str, FloatArray],
+        interval: dict[str, tuple[FloatArray, FloatArray]],
+    ) -> None:
+        """Step 7: diagnostics and the fitted attributes."""
+        y, t, spread = rec.y, rec.t, rec.spread
+        m, npar = y.shape[1], rec.template.n_parameters
         # REML of the standardised data -> data units: Jacobian of the per-sensor scaling
-        n_obs = (~np.isnan(y[:, usable])).sum(axis=0)
-        loglik -= float(np.sum((n_obs - 1) * np.log(spread[usable])))
+        n_obs = (~np.isnan(y[:, kept])).sum(axis=0)
+        loglik = fits.loglik - float(np.sum((n_obs - 1) * np.log(spread[kept])))
         self.calibration_ = Calibration(
             kernel=kernel,
             mean=means,
@@ -791,8 +782,8 @@ class Calibrator:
             interval95=interval,
             shared=self.shared,
             log_likelihood=loglik,
-            n_frames=n,
-            duration_s=duration,
+            n_frames=y.shape[0],
+            duration_s=rec.duration,
             n_starts=self.n_starts,
             acf_check=autocorrelation_check(y, t, kernel, means, included, mean_var),
             score_windows=(
@@ -802,15 +793,26 @@ class Calibrator:
             ),
             frame_spacing=frame_spacing(t),
         )
-        self.n_parameters_ = int(usable.size * npar) if not self.shared else npar
+        self.n_parameters_ = int(kept.size * npar) if not self.shared else npar
         self.n_observations_ = int(n_obs.sum())
         #: per-sensor REML at each sensor's own fit (data units; NaN where not fitted)
         obs_all = (~np.isnan(y)).sum(axis=0)
         self.sensor_log_likelihood_ = np.where(
-            np.isnan(own_params[:, 0]), np.nan, own_ll - (obs_all - 1) * np.log(spread)
+            np.isnan(fits.own_params[:, 0]), np.nan, fits.own_ll - (obs_all - 1) * np.log(spread)
         )
         self.sensor_observations_ = obs_all
-        return self
+
+
+def _parameter_groups(template: StateSpaceKernel) -> dict[str, list[int]]:
+    """Positions in ``theta`` of each parameter name across terms (``rate``, ``scale``, ``noise``)."""
+    groups: dict[str, list[int]] = {}
+    p = 0
+    for term in template.terms:
+        for name in term.parameter_names:
+            groups.setdefault(name, []).append(p)
+            p += 1
+    groups["noise"] = [p]
+    return groups
 
 
 def calibrate(
@@ -819,11 +821,12 @@ def calibrate(
     shared: bool = False,
     *,
     n_terms: int | str = 1,
+    kernel: str | None = None,
     n_starts: int = 3,
     exclude_nonstationary: bool = True,
     measure_dependence: bool = True,
 ) -> Calibration:
-    """Fit lambda, sigma, a and the mean of every sensor by REML (paper eq. (3)).
+    """Fit the kernel (lambda, sigma, a) and mean of every sensor by REML (paper eq. (3)).
 
     Parameters
     ----------
@@ -834,9 +837,14 @@ def calibrate(
     shared : bool
         Fit one (lambda, sigma, a) for all sensors (means stay per sensor).
     n_terms : int or "auto"
-        Number of OU terms of the kernel (1: the paper's OU kernel).  ``"auto"``
-        fits one and two terms and keeps the one with the lower BIC
-        (-2 REML + parameters x log observations); the comparison is kept in
+        Number of OU terms of the kernel (1: the paper's OU kernel), when
+        ``kernel`` is not given.  ``"auto"`` is ``kernel="auto"``.
+    kernel : str, optional
+        Kernel family: a name of :data:`.kernels.KERNEL_FAMILIES` (``"ou"``,
+        ``"ou2"``, ``"matern32"``), ``"ouJ"``, a sum of term kinds
+        (``"ou+matern32"``), or ``"auto"``: fit the families of
+        ``AUTO_KERNELS`` (one and two OU terms) and keep the one with the lower
+        BIC (-2 REML + parameters x log observations); the comparison is kept in
         ``calibration.selection``.
     n_starts : int
         Optimiser starts per fit.
@@ -859,46 +867,45 @@ def calibrate(
         uses the timestamps and is exact, but the elapsed-time estimate assumes
         evenly spaced frames (see ``calibration.frame_spacing``).
     """
-    if isinstance(n_terms, str):
-        if n_terms != "auto":
-            raise ValueError(f"'n_terms' must be a positive integer or 'auto', got {n_terms!r}")
-        fits = {}
-        for j in AUTO_TERMS:
-            est = Calibrator(
-                n_terms=j,
-                shared=shared,
-                n_starts=n_starts,
-                exclude_nonstationary=exclude_nonstationary,
-            ).fit(frames, timestamps)
-            bic = -2.0 * est.calibration_.log_likelihood + est.n_parameters_ * math.log(
-                est.n_observations_
-            )
-            fits[j] = (bic, est.calibration_)
-        best = min(fits, key=lambda j: fits[j][0])
-        chosen = fits[best][1]
-        chosen.selection = {
-            "criterion": "BIC",
-            "candidates": {
-                ("ou" if j == 1 else f"ou{j}"): {
-                    "bic": bic,
-                    "acf_max_abs_diff": cal.acf_check.get("max_abs_diff"),
-                }
-                for j, (bic, cal) in fits.items()
-            },
-            "chosen": chosen.kernel_family,
-        }
-        warn_if_uneven(chosen.frame_spacing, "the calibration log's frames")
-        return chosen
-    cal = (
-        Calibrator(
-            n_terms=n_terms,
-            shared=shared,
-            n_starts=n_starts,
-            exclude_nonstationary=exclude_nonstationary,
-            measure_dependence=measure_dependence,
-        )
-        .fit(frames, timestamps)
-        .calibration_
-    )
+    if isinstance(n_terms, str) and n_terms != "auto":
+        raise ValueError(f"'n_terms' must be a positive integer or 'auto', got {n_terms!r}")
+    if kernel is None and n_terms == "auto":
+        kernel = "auto"
+    options = {
+        "shared": shared,
+        "n_starts": n_starts,
+        "exclude_nonstationary": exclude_nonstationary,
+        "measure_dependence": measure_dependence,
+    }
+    if isinstance(kernel, str) and kernel.strip().lower() == "auto":
+        return _calibrate_by_bic(frames, timestamps, options)
+    n = n_terms if isinstance(n_terms, int) else 1
+    est = Calibrator(n_terms=n, kernel=kernel, **options)  # type: ignore[arg-type]
+    cal = est.fit(frames, timestamps).calibration_
     warn_if_uneven(cal.frame_spacing, "the calibration log's frames")
     return cal
+
+
+def _calibrate_by_bic(
+    frames: ArrayLike, timestamps: ArrayLike, options: dict[str, Any]
+) -> Calibration:
+    """Fit every family of ``AUTO_KERNELS``; keep the lowest BIC (-2 REML + P log n)."""
+    fits = {}
+    for name in AUTO_KERNELS:
+        est = Calibrator(kernel=name, **options).fit(frames, timestamps)
+        bic = -2.0 * est.calibration_.log_likelihood + est.n_parameters_ * math.log(
+            est.n_observations_
+        )
+        fits[name] = (bic, est.calibration_)
+    best = min(fits, key=lambda name: fits[name][0])
+    chosen = fits[best][1]
+    chosen.selection = {
+        "criterion": "BIC",
+        "candidates": {
+            name: {"bic": bic, "acf_max_abs_diff": cal.acf_check.get("max_abs_diff")}
+            for name, (bic, cal) in fits.items()
+        },
+        "chosen": chosen.kernel_family,
+    }
+    warn_if_uneven(chosen.frame_spacing, "the calibration log's frames")
+    return chosen

@@ -1,0 +1,225 @@
+"""Restricted maximum likelihood (REML) of a kernel on standardised frames.
+
+The calibration maximises, over the kernel's log-parameters ``theta`` (the
+layout of :attr:`.kernels.StateSpaceKernel.theta`), the restricted
+log-likelihood of each sensor with its mean integrated out (Harville 1977;
+Patterson & Thompson 1971)
+
+    l_R = -1/2 [ log|K| + y'K^-1 y - (1'K^-1 y)^2 / 1'K^-1 1 + log 1'K^-1 1 + (n - 1) log 2 pi ],
+
+computed in O(N) by the Kalman filter, with its gradient (paper eq. (3), label
+eq:Gderivates) by forward sensitivities.  Sums of OU terms take the compiled
+fast paths of :mod:`.kalman`; every other kernel the general state-space path
+of :mod:`.statespace`, fed with the kernel's matrices at the unique gaps of the
+log (regular sampling: a handful).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import minimize
+
+from . import kalman, statespace
+from .kernels import StateSpaceKernel
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+Bounds = list[tuple[float, float]]
+#: (h, P_inf, dP_inf, Phi, Q, dPhi, dQ, r, dr): the model arguments of the general REML
+ModelArrays = tuple[
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    float,
+    FloatArray,
+]
+
+__all__ = [
+    "RemlObjective",
+    "gls_mean",
+    "log_parameter_covariance",
+    "maximise_reml",
+    "maximise_reml_segments",
+]
+
+
+class RemlObjective:
+    """REML value and gradient of the rows of ``yT`` [M, N] (gaps ``dts`` [N-1]).
+
+    ``template`` fixes the kernel's terms; only its ``theta`` layout is used.
+    Calling it with one ``theta`` [P] evaluates every row under that kernel and
+    returns ``(values [M], grads [M, P])``; :attr:`means` then holds the rows'
+    GLS means.
+    """
+
+    def __init__(self, template: StateSpaceKernel, yT: FloatArray, dts: FloatArray) -> None:
+        self.template = template
+        self.yT = yT
+        self.dts = dts
+        m = yT.shape[0]
+        self.n_parameters = template.n_parameters
+        self.values = np.empty(m)
+        self.grads = np.empty((m, self.n_parameters))
+        self.means = np.empty(m)
+        self.fast = template.is_ou
+        if not self.fast:
+            gaps, inverse = np.unique(dts, return_inverse=True)
+            self._gaps = gaps
+            self._gap_idx: IntArray = np.ascontiguousarray(inverse, dtype=np.intp)
+
+    def __call__(self, theta: FloatArray) -> tuple[FloatArray, FloatArray]:
+        m = self.yT.shape[0]
+        if self.fast:
+            kalman.reml_batch(
+                self.yT,
+                self.dts,
+                np.broadcast_to(theta, (m, self.n_parameters)).copy(),
+                self.values,
+                self.grads,
+                self.means,
+            )
+        else:
+            form = state_space_at(self.template, theta, self._gaps)
+            statespace.reml_rows(self.yT, self._gap_idx, *form, self.values, self.grads, self.means)
+        return self.values, self.grads
+
+
+def state_space_at(template: StateSpaceKernel, theta: FloatArray, gaps: FloatArray) -> ModelArrays:
+    """The model arguments of :func:`.statespace.reml_value_grad` for one log-parameter
+    vector ``theta`` at the unique ``gaps``."""
+    kernel = template.with_theta(theta)
+    form = kernel.state_space(1, gaps, derivatives=True)
+    assert form.dphi is not None and form.dq is not None
+    assert form.dp_inf is not None and form.dr is not None
+    return (
+        form.h,
+        form.p_inf[0],
+        form.dp_inf[0],
+        form.phi[0],
+        form.q[0],
+        np.ascontiguousarray(form.dphi[0]),
+        np.ascontiguousarray(form.dq[0]),
+        float(form.r[0]),
+        form.dr[0],
+    )
+
+
+def maximise_reml(
+    objective: RemlObjective, starts: list[FloatArray], bounds: Bounds
+) -> tuple[FloatArray, float]:
+    """Maximise the summed REML of the objective's rows over one shared ``theta``.
+
+    L-BFGS-B from each start (clipped into ``bounds``); returns the best
+    ``(theta, summed REML)``.
+    """
+    npar = len(bounds)
+
+    def negative(theta: FloatArray) -> tuple[float, FloatArray]:
+        values, grads = objective(theta)
+        val = -float(values.sum())
+        if not math.isfinite(val):
+            return 1e300, np.zeros(npar)
+        return val, -grads.sum(axis=0)
+
+    best_theta = starts[0]
+    best_val = math.inf
+    for x0 in starts:
+        x0 = np.clip(x0, [lo for lo, _ in bounds], [hi for _, hi in bounds])
+        res = minimize(
+            negative,
+            x0,
+            jac=True,
+            method="L-BFGS-B",
+            bounds=bounds,
+            options={"maxiter": 500, "ftol": 1e-13, "gtol": 1e-7},
+        )
+        if res.fun < best_val:
+            best_val = float(res.fun)
+            best_theta = np.asarray(res.x, dtype=np.float64)
+    return best_theta, -best_val
+
+
+def maximise_reml_segments(
+    template: StateSpaceKernel,
+    segments: list[tuple[FloatArray, FloatArray]],
+    start: FloatArray,
+    bounds: Bounds,
+) -> FloatArray:
+    """One kernel for several independent segments ``(z [n], dts [n-1])``, each with its own mean."""
+    npar = start.shape[0]
+    objectives = [RemlObjective(template, z[None, :], d) for z, d in segments]
+
+    def negative(theta: FloatArray) -> tuple[float, FloatArray]:
+        total, grad = 0.0, np.zeros(npar)
+        for objective in objectives:
+            values, grads = objective(theta)
+            total += float(values[0])
+            grad += grads[0]
+        if not math.isfinite(total):
+            return 1e300, np.zeros(npar)
+        return -total, -grad
+
+    res = minimize(negative, start, jac=True, method="L-BFGS-B", bounds=bounds)
+    return np.asarray(res.x, dtype=np.float64)
+
+
+def log_parameter_covariance(
+    objective: RemlObjective, theta: FloatArray, bounds: Bounds
+) -> FloatArray:
+    """Covariance of the log-parameters: inverse observed information (free parameters only).
+
+    The Hessian is the central difference (h = 1e-4) of the analytic gradient;
+    parameters within 1e-3 of a bound, or an information matrix that is not
+    positive definite, give NaN.
+    """
+    npar = theta.shape[0]
+
+    def grad(th: FloatArray) -> FloatArray:
+        total: FloatArray = objective(th)[1].sum(axis=0)
+        return total
+
+    free = np.array(
+        [lo + 1e-3 < theta[p] < hi - 1e-3 for p, (lo, hi) in enumerate(bounds)], dtype=bool
+    )
+    cov = np.full((npar, npar), np.nan)
+    idx = np.flatnonzero(free)
+    if idx.size == 0:
+        return cov
+    h = 1e-4
+    hess = np.empty((idx.size, idx.size))
+    for c, p in enumerate(idx):
+        e = np.zeros(npar)
+        e[p] = h
+        hess[:, c] = (grad(theta + e)[idx] - grad(theta - e)[idx]) / (2 * h)
+    hess = 0.5 * (hess + hess.T)
+    try:
+        sub = np.linalg.inv(-hess)
+    except np.linalg.LinAlgError:
+        return cov
+    if np.any(np.diag(sub) <= 0):
+        return cov
+    cov[np.ix_(idx, idx)] = sub
+    return cov
+
+
+def gls_mean(
+    template: StateSpaceKernel, y: FloatArray, dts: FloatArray, theta: FloatArray
+) -> tuple[float, float]:
+    """GLS estimate of a constant mean of ``y`` and its variance 1 / (1' K^-1 1) under ``theta``."""
+    if template.is_ou:
+        rates = np.exp(theta[list(template.rate_indices)])
+        scales = np.exp(theta[[p + 1 for p in template.rate_indices]])
+        return kalman.gls_mean(y, dts, rates, scales, math.exp(theta[-1]))
+    gaps, inverse = np.unique(dts, return_inverse=True)
+    g = np.empty(theta.shape[0])
+    _, mu, cc, _ = statespace.reml_value_grad(
+        y, np.ascontiguousarray(inverse, dtype=np.intp), *state_space_at(template, theta, gaps), g
+    )
+    return mu, 1.0 / cc
