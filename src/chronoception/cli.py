@@ -168,6 +168,11 @@ def _laser_scan(world: Any) -> tuple[float, float, float, float] | None:
     return float(angles[0]), float(angles[-1]), float(inner.range_min), float(inner.range_max)
 
 
+#: the families of perception.kernels.KERNEL_FAMILIES (written out so that --help does not
+#: import the perception stack; tests/test_kernel_terms.py checks the two agree)
+_KERNEL_FAMILIES_HELP = "ou (the paper's), ou2, matern32"
+
+
 @app.command("calibrate")
 def calibrate_command(
     log: Annotated[Path, typer.Argument(help="Sensor log with timestamps (column/array 't').")],
@@ -175,7 +180,9 @@ def calibrate_command(
     kernel: Annotated[
         str,
         typer.Option(
-            help="Kernel family: 'auto' (choose by BIC), 'ou' (the paper's) or 'ouJ' (J OU terms)."
+            help="Kernel family: 'auto' (one or two OU terms, chosen by BIC) or a registered "
+            f"family: {_KERNEL_FAMILIES_HELP}; 'ouJ' for J OU terms, 'kind+kind' for a sum "
+            "of terms (e.g. ou+matern32)."
         ),
     ] = "auto",
     shared: Annotated[
@@ -188,22 +195,19 @@ def calibrate_command(
     """Fit the kernel (lambda, sigma, a) and mean of every sensor by restricted maximum likelihood."""
     from .io import atomic_write_text
     from .perception import calibrate
+    from .perception.kernels import get_kernel_family
 
     family = kernel.strip().lower()
-    n_terms: int | str
-    if family == "auto":
-        n_terms = "auto"
-    elif family == "ou":
-        n_terms = 1
-    elif family.startswith("ou") and family[2:].isdigit() and int(family[2:]) >= 1:
-        n_terms = int(family[2:])
-    else:
-        raise CLIError(f"--kernel must be auto, ou or ouJ (e.g. ou2), got {kernel!r}")
+    if family != "auto":
+        try:
+            family = get_kernel_family(family).name
+        except ValueError as exc:
+            raise CLIError(f"--kernel: {exc}") from None
     data = _read(log, topic, out_of_range)
     if data.timestamps is None:
         raise CLIError(f"{log}: calibration needs timestamps (a 't' column or array)")
     try:
-        cal = calibrate(data.frames, data.timestamps, shared=shared, n_terms=n_terms)
+        cal = calibrate(data.frames, data.timestamps, shared=shared, kernel=family)
     except ValueError as exc:
         raise CLIError(f"{log}: {exc}") from None
     atomic_write_text(out, cal.to_json())
