@@ -54,19 +54,21 @@ from chronoception.perception import (
     log_likelihood,
     statespace,
 )
-from chronoception.perception.kernels import (
+from chronoception.perception.kernel_families import (
     KERNEL_FAMILIES,
     KernelFamily,
+    get_kernel_family,
+    kernel_family_names,
+    kernel_from_spec,
+    register_kernel_family,
+)
+from chronoception.perception.kernels import (
     Matern32Kernel,
     OUKernel,
     OUSumKernel,
     StateSpaceKernel,
     SumKernel,
-    get_kernel_family,
-    kernel_family_names,
     kernel_from_dict,
-    kernel_from_spec,
-    register_kernel_family,
 )
 from chronoception.perception.reml import RemlObjective, gls_mean, state_space_at
 from chronoception.perception.terms import Matern32Term, OUTerm, Term
@@ -384,7 +386,10 @@ def test_fisher_fast_path_equals_general(
         form.r,
         general,
     )
-    np.testing.assert_allclose(fast, general / max(n - 1, 1) ** 2, rtol=1e-11, atol=0)
+    # a sensor with one observed frame carries no information: 0 up to rounding, on the
+    # scale of the information of a complete noise-free pair, ~ 1 / tau^2
+    scale = 1e-11 * max(float(np.max(fast)), 1.0 / 3.0**2)
+    np.testing.assert_allclose(fast, general / max(n - 1, 1) ** 2, rtol=1e-11, atol=scale)
 
 
 @pytest.mark.parametrize("per_sensor", [False, True])

@@ -168,7 +168,7 @@ def _laser_scan(world: Any) -> tuple[float, float, float, float] | None:
     return float(angles[0]), float(angles[-1]), float(inner.range_min), float(inner.range_max)
 
 
-#: the families of perception.kernels.KERNEL_FAMILIES (written out so that --help does not
+#: the families of perception.kernel_families.KERNEL_FAMILIES (written out so that --help does not
 #: import the perception stack; tests/test_kernel_terms.py checks the two agree)
 _KERNEL_FAMILIES_HELP = "ou (the paper's), ou2, matern32"
 
@@ -195,7 +195,7 @@ def calibrate_command(
     """Fit the kernel (lambda, sigma, a) and mean of every sensor by restricted maximum likelihood."""
     from .io import atomic_write_text
     from .perception import calibrate
-    from .perception.kernels import get_kernel_family
+    from .perception.kernel_families import get_kernel_family
 
     family = kernel.strip().lower()
     if family != "auto":

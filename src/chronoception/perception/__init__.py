@@ -15,18 +15,20 @@ from .estimation import (
     fisher_information,
     parse_prior,
 )
-from .kernels import (
+from .kernel_families import (
     KERNEL_FAMILIES,
     KernelFamily,
+    get_kernel_family,
+    kernel_from_spec,
+    register_kernel_family,
+)
+from .kernels import (
     Matern32Kernel,
     OUKernel,
     OUSumKernel,
     StateSpaceKernel,
     SumKernel,
-    get_kernel_family,
     kernel_from_dict,
-    kernel_from_spec,
-    register_kernel_family,
 )
 from .likelihood import log_likelihood
 from .sampling import nearest_frames, nearest_frames_in_time

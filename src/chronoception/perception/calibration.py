@@ -12,16 +12,15 @@ sample mean) absorbs slow excursions into the mean and so biases lambda upward
 by 20-40 % on 20 s of data; REML removes that bias.  The gradient (paper
 eq. (3), label eq:Gderivates) comes from forward sensitivities of the Kalman
 filter (:mod:`.reml`), so a fit is O(N) per evaluation.  The kernel is any
-registered family (:data:`.kernels.KERNEL_FAMILIES`); its ``theta`` layout,
+registered family (:data:`.kernel_families.KERNEL_FAMILIES`); its ``theta`` layout,
 search box and starting points come from the kernel itself.
 """
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -29,25 +28,32 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.stats import chi2
 from threadpoolctl import threadpool_limits
 
-from .dependence import ScoreWindows, measure_score_windows
+from .calibration_result import CALIBRATION_FORMAT, Calibration
+from .dependence import measure_score_windows
 from .diagnostics import autocorrelation_check
-from .kernels import KernelFamily, StateSpaceKernel, get_kernel_family, kernel_from_dict
+from .kernel_families import KernelFamily, get_kernel_family
+from .kernels import StateSpaceKernel
 from .likelihood import as_frames
 from .reml import (
     RemlObjective,
     gls_mean,
+    lag1_rate,
     log_parameter_covariance,
     maximise_reml,
     maximise_reml_segments,
 )
-from .spacing import FrameSpacing, frame_spacing, warn_if_uneven
+from .spacing import frame_spacing, warn_if_uneven
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
-__all__ = ["Calibration", "Calibrator", "calibrate", "concatenate_recordings"]
-
-CALIBRATION_FORMAT = "chronoception.calibration/1"
+__all__ = [
+    "CALIBRATION_FORMAT",
+    "Calibration",
+    "Calibrator",
+    "calibrate",
+    "concatenate_recordings",
+]
 
 #: a sensor needs at least this many observed frames to be calibrated
 MIN_OBSERVED = 8
@@ -70,196 +76,6 @@ WALD_MAX_LOG_SE = 3.0
 BREAK_FACTOR = 100.0
 #: kernel families tried by ``kernel="auto"`` (one and two OU terms, chosen by BIC)
 AUTO_KERNELS = ("ou", "ou2")
-
-
-@dataclass
-class Calibration:
-    """A fitted perception model: kernel and mean of every sensor.
-
-    Attributes
-    ----------
-    kernel : StateSpaceKernel
-        Shared (scalar parameters) or per-sensor (arrays of length ``n_sensors``).
-        Excluded sensors carry placeholder parameters (the median of the others)
-        and are never used.
-    mean : ndarray [M]
-        Calibrated mean of each sensor (GLS/REML estimate); new frames are centred
-        with it, not with their own mean.
-    n_sensors : int
-        M, the number of sensors the calibration is for.
-    included : ndarray of int
-        Sensors that passed the checks, in increasing order.
-    excluded : dict
-        ``{sensor index: reason}`` for the others.
-    stderr : dict
-        Standard errors (delta method, from the observed information) of
-        ``rate``, ``scale`` and ``noise`` (arrays [J, M] / [M], NaN where a
-        parameter sits at its bound or for excluded sensors).
-    interval95 : dict
-        95 % intervals ``{name: (low, high)}`` with the same shapes, from the
-        log-parameter Wald interval (positive by construction).
-    frame_spacing : FrameSpacing or None
-        The gaps between the calibration log's frames (:mod:`.spacing`); None for a
-        calibration not fitted to a log.  ``frame_spacing.even`` False: the log's
-        recorder does not keep a fixed rate (keyframes?), and frames from it break
-        the estimate's assumption of evenly spaced frames.
-    """
-
-    kernel: StateSpaceKernel
-    mean: FloatArray
-    n_sensors: int
-    included: IntArray
-    excluded: dict[int, str] = field(default_factory=dict)
-    stderr: dict[str, FloatArray] = field(default_factory=dict)
-    interval95: dict[str, tuple[FloatArray, FloatArray]] = field(default_factory=dict)
-    shared: bool = False
-    log_likelihood: float = float("nan")
-    n_frames: int = 0
-    duration_s: float = 0.0
-    n_starts: int = 0
-    acf_check: dict[str, Any] = field(default_factory=dict)
-    selection: dict[str, Any] = field(default_factory=dict)
-    score_windows: ScoreWindows | None = None
-    frame_spacing: FrameSpacing | None = None
-
-    def __post_init__(self) -> None:
-        self.mean = np.broadcast_to(
-            np.asarray(self.mean, dtype=np.float64), (self.n_sensors,)
-        ).copy()
-        self.included = np.asarray(self.included, dtype=np.intp)
-        m = self.kernel.n_sensors
-        if m is not None and m != self.n_sensors:
-            raise ValueError(f"kernel is for {m} sensors but the calibration for {self.n_sensors}")
-        if self.included.size == 0:
-            raise ValueError("a calibration needs at least one usable sensor")
-
-    @classmethod
-    def from_kernel(
-        cls, kernel: StateSpaceKernel, mean: ArrayLike = 0.0, n_sensors: int | None = None
-    ) -> Calibration:
-        """A calibration from a known kernel and mean (no fitting): all sensors included."""
-        if not isinstance(kernel, StateSpaceKernel):
-            raise TypeError("'kernel' must be a StateSpaceKernel (OUKernel, Matern32Kernel, ...)")
-        m = n_sensors if n_sensors is not None else kernel.n_sensors
-        if m is None:
-            m = int(np.size(mean)) if np.ndim(mean) == 1 else None
-        if m is None or m < 1:
-            raise ValueError("give 'n_sensors' (or per-sensor kernel parameters or means)")
-        return cls(
-            kernel=kernel,
-            mean=np.asarray(mean, dtype=np.float64),
-            n_sensors=int(m),
-            included=np.arange(m),
-            shared=kernel.is_shared,
-        )
-
-    @property
-    def kernel_family(self) -> str:
-        """``ou``, ``ouJ`` or another family name (:attr:`.kernels.StateSpaceKernel.family`)."""
-        return self.kernel.family
-
-    def to_dict(self) -> dict[str, Any]:
-        def enc(x: Any) -> Any:
-            arr = np.asarray(x, dtype=np.float64)
-            return (
-                [None if not np.isfinite(v) else float(v) for v in arr.ravel()]
-                if arr.ndim
-                else (None if not np.isfinite(arr) else float(arr))
-            )
-
-        return {
-            "format": CALIBRATION_FORMAT,
-            "n_sensors": self.n_sensors,
-            "shared": self.shared,
-            "kernel": self.kernel.to_dict(),
-            "mean": [float(v) for v in self.mean],
-            "included": [int(i) for i in self.included],
-            "excluded": {str(k): v for k, v in sorted(self.excluded.items())},
-            "stderr": {k: enc(v) for k, v in self.stderr.items()},
-            "stderr_shape": {k: list(np.shape(v)) for k, v in self.stderr.items()},
-            "interval95": {k: [enc(lo), enc(hi)] for k, (lo, hi) in self.interval95.items()},
-            "log_likelihood": None
-            if not math.isfinite(self.log_likelihood)
-            else self.log_likelihood,
-            "n_frames": self.n_frames,
-            "duration_s": self.duration_s,
-            "acf_check": self.acf_check,
-            "selection": self.selection,
-            "score_windows": None if self.score_windows is None else self.score_windows.to_dict(),
-            "frame_spacing": None if self.frame_spacing is None else self.frame_spacing.to_dict(),
-        }
-
-    def to_json(self, indent: int | None = 2) -> str:
-        """Serialise to JSON (see :meth:`from_json`)."""
-        return json.dumps(self.to_dict(), indent=indent)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> Calibration:
-        if not isinstance(data, dict) or data.get("format") != CALIBRATION_FORMAT:
-            raise ValueError(
-                f"not a chronoception calibration (expected format {CALIBRATION_FORMAT!r})"
-            )
-        try:
-            kernel = kernel_from_dict(data["kernel"])
-            stderr = {
-                k: np.array(
-                    [np.nan if v is None else v for v in np.ravel(vals)], dtype=np.float64
-                ).reshape(data.get("stderr_shape", {}).get(k, [-1]))
-                for k, vals in data.get("stderr", {}).items()
-            }
-            cal = cls(
-                kernel=kernel,
-                mean=np.asarray(data["mean"], dtype=np.float64),
-                n_sensors=int(data["n_sensors"]),
-                included=np.asarray(data["included"], dtype=np.intp),
-                excluded={int(k): str(v) for k, v in data.get("excluded", {}).items()},
-                stderr=stderr,
-                shared=bool(data.get("shared", False)),
-                log_likelihood=(
-                    float("nan")
-                    if data.get("log_likelihood") is None
-                    else float(data["log_likelihood"])
-                ),
-                interval95={
-                    k: tuple(  # type: ignore[misc]
-                        np.array([np.nan if v is None else v for v in np.ravel(part)]).reshape(
-                            data.get("stderr_shape", {}).get(k, [-1])
-                        )
-                        for part in pair
-                    )
-                    for k, pair in data.get("interval95", {}).items()
-                },
-                n_frames=int(data.get("n_frames", 0)),
-                duration_s=float(data.get("duration_s", 0.0)),
-                acf_check=dict(data.get("acf_check") or {}),
-                selection=dict(data.get("selection") or {}),
-                score_windows=(
-                    None
-                    if data.get("score_windows") is None
-                    else ScoreWindows.from_dict(data["score_windows"])
-                ),
-                frame_spacing=(
-                    None
-                    if data.get("frame_spacing") is None
-                    else FrameSpacing.from_dict(data["frame_spacing"])
-                ),
-            )
-        except (KeyError, TypeError) as exc:
-            raise ValueError(f"calibration is missing or has a malformed field: {exc}") from None
-        if np.any(cal.included < 0) or np.any(cal.included >= cal.n_sensors):
-            raise ValueError("calibration lists included sensors outside 0..n_sensors-1")
-        return cal
-
-    @classmethod
-    def from_json(cls, text: str) -> Calibration:
-        """Parse :meth:`to_json` output; raises ``ValueError`` on anything else."""
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ValueError(
-                f"calibration is not valid JSON: {exc.msg} (line {exc.lineno})"
-            ) from None
-        return cls.from_dict(data)
 
 
 def _validate_timestamps(timestamps: ArrayLike, n: int) -> FloatArray:
@@ -314,17 +130,6 @@ def concatenate_recordings(
     return np.concatenate(frames_list), np.concatenate(shifted)
 
 
-def _lag1_rate(z: FloatArray, dt: float) -> float:
-    """Rough lambda from the lag-1 autocorrelation (a starting point for the optimiser)."""
-    a, b = z[:-1], z[1:]
-    ok = ~(np.isnan(a) | np.isnan(b))
-    if ok.sum() < 3:
-        return 1.0 / dt
-    rho = float(np.corrcoef(a[ok], b[ok])[0, 1]) if np.std(a[ok]) > 0 and np.std(b[ok]) > 0 else 0.5
-    rho = min(max(rho, 0.05), 0.995)
-    return -math.log(rho) / dt
-
-
 @dataclass
 class _Record:
     """The calibration log standardised per sensor, and what every fit step needs of it.
@@ -352,6 +157,12 @@ class _Record:
     def objective(self, rows: IntArray) -> RemlObjective:
         """The summed REML of ``rows`` over the whole log."""
         return RemlObjective(self.template, np.ascontiguousarray(self.z[:, rows].T), self.dts)
+
+
+#: (kernel, stderr, interval95) in data units
+_DataUnits = tuple[
+    StateSpaceKernel, dict[str, FloatArray], dict[str, tuple[FloatArray, FloatArray]]
+]
 
 
 @dataclass
@@ -424,7 +235,7 @@ class Calibrator:
         sensor choice at estimation.
     kernel : str or KernelFamily, optional
         Kernel family (``"ou"``, ``"ou2"``, ``"matern32"``, any name of
-        :data:`.kernels.KERNEL_FAMILIES`); overrides ``n_terms``.
+        :data:`.kernel_families.KERNEL_FAMILIES`); overrides ``n_terms``.
 
     Attributes
     ----------
@@ -525,8 +336,8 @@ class Calibrator:
         included = _usable(rec.y.shape[1], excluded)
         for i in excluded:
             means[i] = rec.center[i]
-        kernel, stderr, interval = self._data_units(rec, fits, included, excluded)  # 6
-        self._finish(rec, fits, kept, included, excluded, kernel, means, mean_var, stderr, interval)
+        units = self._data_units(rec, fits, included, excluded)  # 6
+        self._finish(rec, fits, kept, included, excluded, units, means, mean_var)  # 7
         return self
 
     def _record(
@@ -558,7 +369,7 @@ class Calibrator:
     ) -> tuple[FloatArray, float, FloatArray]:
         """REML fit of one log-parameter vector shared by ``rows``: (theta, REML, covariance)."""
         objective = rec.objective(rows)
-        rate0 = float(np.median([_lag1_rate(rec.z[:, i], rec.med_dt) for i in rows]))
+        rate0 = float(np.median([lag1_rate(rec.z[:, i], rec.med_dt) for i in rows]))
         lo, hi = rec.bounds[rec.template.rate_indices[0]]
         rate0 = min(max(rate0, math.exp(lo) * 2), math.exp(hi) / 2)
         theta, ll = maximise_reml(objective, self._starts(rec.template, rate0), rec.bounds)
@@ -721,7 +532,7 @@ class Calibrator:
 
     def _data_units(
         self, rec: _Record, fits: _Fits, included: IntArray, excluded: dict[int, str]
-    ) -> tuple[StateSpaceKernel, dict[str, FloatArray], dict[str, tuple[FloatArray, FloatArray]]]:
+    ) -> _DataUnits:
         """Step 6: the kernel in data units (rates unchanged, amplitudes times the spread),
         delta-method standard errors and log-scale Wald 95 % intervals of every parameter.
 
@@ -743,7 +554,7 @@ class Calibrator:
             kernel = template.with_parameter_values(values.T)
         stderr: dict[str, FloatArray] = {}
         interval: dict[str, tuple[FloatArray, FloatArray]] = {}
-        for name, idx in _parameter_groups(template).items():
+        for name, idx in template.parameter_groups.items():
             val, se = values[:, idx].T, se_log[:, idx].T  # [J, M]
             if template.n_terms == 1 or name == "noise":
                 val, se = val[0], se[0]
@@ -760,13 +571,12 @@ class Calibrator:
         kept: IntArray,
         included: IntArray,
         excluded: dict[int, str],
-        kernel: StateSpaceKernel,
+        units: _DataUnits,
         means: FloatArray,
         mean_var: FloatArray,
-        stderr: dict[str, FloatArray],
-        interval: dict[str, tuple[FloatArray, FloatArray]],
     ) -> None:
         """Step 7: diagnostics and the fitted attributes."""
+        kernel, stderr, interval = units
         y, t, spread = rec.y, rec.t, rec.spread
         m, npar = y.shape[1], rec.template.n_parameters
         # REML of the standardised data -> data units: Jacobian of the per-sensor scaling
@@ -803,18 +613,6 @@ class Calibrator:
         self.sensor_observations_ = obs_all
 
 
-def _parameter_groups(template: StateSpaceKernel) -> dict[str, list[int]]:
-    """Positions in ``theta`` of each parameter name across terms (``rate``, ``scale``, ``noise``)."""
-    groups: dict[str, list[int]] = {}
-    p = 0
-    for term in template.terms:
-        for name in term.parameter_names:
-            groups.setdefault(name, []).append(p)
-            p += 1
-    groups["noise"] = [p]
-    return groups
-
-
 def calibrate(
     frames: ArrayLike,
     timestamps: ArrayLike,
@@ -840,7 +638,7 @@ def calibrate(
         Number of OU terms of the kernel (1: the paper's OU kernel), when
         ``kernel`` is not given.  ``"auto"`` is ``kernel="auto"``.
     kernel : str, optional
-        Kernel family: a name of :data:`.kernels.KERNEL_FAMILIES` (``"ou"``,
+        Kernel family: a name of :data:`.kernel_families.KERNEL_FAMILIES` (``"ou"``,
         ``"ou2"``, ``"matern32"``), ``"ouJ"``, a sum of term kinds
         (``"ou+matern32"``), or ``"auto"``: fit the families of
         ``AUTO_KERNELS`` (one and two OU terms) and keep the one with the lower

@@ -364,6 +364,154 @@ def kalman_loglik_numpy(
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _sum_reml_observe(
+    yk: float,
+    r: float,
+    dr: FloatArray,
+    cov: FloatArray,
+    dcov: FloatArray,
+    my: FloatArray,
+    m1: FloatArray,
+    dmy: FloatArray,
+    dm1: FloatArray,
+    acc4: FloatArray,
+    dacc: FloatArray,
+    work: FloatArray,
+    dwork: FloatArray,
+) -> None:
+    """Update step of :func:`reml_value_grad` at an observed frame (h = 1, J states).
+
+    Accumulates sum log S, A, B, C into ``acc4`` [4] and their derivatives into
+    ``dacc`` [4, P]; updates the two filters' means and the shared covariance with
+    their sensitivities.  ``work`` [2, J] and ``dwork`` [2, P, J] are scratch.
+    """
+    nj = my.shape[0]
+    npar = dr.shape[0]
+    ph = work[0]
+    gain = work[1]
+    dph = dwork[0]
+    dgain = dwork[1]
+    s = r
+    py = 0.0
+    p1 = 0.0
+    for a in range(nj):
+        acc = 0.0
+        for b in range(nj):
+            acc += cov[a, b]
+        ph[a] = acc
+        s += acc
+        py += my[a]
+        p1 += m1[a]
+    vy_k = yk - py
+    v1_k = 1.0 - p1
+    inv_s = 1.0 / s
+    acc4[0] += math.log(s)
+    acc4[1] += vy_k * vy_k * inv_s
+    acc4[2] += v1_k * vy_k * inv_s
+    acc4[3] += v1_k * v1_k * inv_s
+    for p in range(npar):
+        acc_s = dr[p]
+        dvy = 0.0
+        dv1 = 0.0
+        for a in range(nj):
+            acc = 0.0
+            for b in range(nj):
+                acc += dcov[p, a, b]
+            dph[p, a] = acc
+            acc_s += acc
+            dvy -= dmy[p, a]
+            dv1 -= dm1[p, a]
+        dsp = acc_s * inv_s
+        dacc[0, p] += dsp
+        dacc[1, p] += (2.0 * vy_k * dvy - vy_k * vy_k * dsp) * inv_s
+        dacc[2, p] += (dv1 * vy_k + v1_k * dvy - v1_k * vy_k * dsp) * inv_s
+        dacc[3, p] += (2.0 * v1_k * dv1 - v1_k * v1_k * dsp) * inv_s
+        for a in range(nj):
+            gain[a] = ph[a] * inv_s
+        for a in range(nj):
+            dgain[p, a] = (dph[p, a] - gain[a] * acc_s) * inv_s
+        # means' sensitivities: m = m- + K v
+        for a in range(nj):
+            dmy[p, a] += dgain[p, a] * vy_k + gain[a] * dvy
+            dm1[p, a] += dgain[p, a] * v1_k + gain[a] * dv1
+    for a in range(nj):
+        gain[a] = ph[a] * inv_s
+    for a in range(nj):
+        my[a] += gain[a] * vy_k
+        m1[a] += gain[a] * v1_k
+    # covariance: P = P- - PH PH^T / S ; dP = dP- - dK PH^T - K dPH^T
+    for p in range(npar):
+        for a in range(nj):
+            for b in range(nj):
+                dcov[p, a, b] -= dgain[p, a] * ph[b] + gain[a] * dph[p, b]
+    for a in range(nj):
+        for b in range(nj):
+            cov[a, b] -= ph[a] * ph[b] * inv_s
+    if nj == 1 and cov[0, 0] < 0.0:
+        cov[0, 0] = 0.0
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _sum_reml_predict(
+    d: float,
+    rates: FloatArray,
+    a2: FloatArray,
+    cov: FloatArray,
+    dcov: FloatArray,
+    my: FloatArray,
+    m1: FloatArray,
+    dmy: FloatArray,
+    dm1: FloatArray,
+    work: FloatArray,
+) -> None:
+    """Prediction step of :func:`reml_value_grad` over a gap d (diagonal Phi), sensitivities
+    first (they need the pre-prediction m and P).  ``work`` [5, J] is scratch."""
+    nj = rates.shape[0]
+    npar = dmy.shape[0]
+    phi = work[0]
+    dphi = work[1]  # d phi_a / d log lambda_a
+    q = work[2]
+    dq_l = work[3]
+    dq_a = work[4]
+    for a in range(nj):
+        lam_d = rates[a] * d
+        phi[a] = math.exp(-lam_d)
+        dphi[a] = -lam_d * phi[a]
+        om = -math.expm1(-2.0 * lam_d)  # 1 - phi^2
+        q[a] = a2[a] * om
+        dq_l[a] = 2.0 * a2[a] * lam_d * phi[a] * phi[a]
+        dq_a[a] = 2.0 * a2[a] * om
+    for p in range(npar):
+        for a in range(nj):
+            extra_y = 0.0
+            extra_1 = 0.0
+            if p == 2 * a:
+                extra_y = dphi[a] * my[a]
+                extra_1 = dphi[a] * m1[a]
+            dmy[p, a] = phi[a] * dmy[p, a] + extra_y
+            dm1[p, a] = phi[a] * dm1[p, a] + extra_1
+        for a in range(nj):
+            for b in range(nj):
+                val = phi[a] * phi[b] * dcov[p, a, b]
+                if p == 2 * a:
+                    val += dphi[a] * phi[b] * cov[a, b]
+                if p == 2 * b:
+                    val += phi[a] * dphi[b] * cov[a, b]
+                dcov[p, a, b] = val
+        for a in range(nj):
+            if p == 2 * a:
+                dcov[p, a, a] += dq_l[a]
+            elif p == 2 * a + 1:
+                dcov[p, a, a] += dq_a[a]
+    for a in range(nj):
+        my[a] *= phi[a]
+        m1[a] *= phi[a]
+        for b in range(nj):
+            cov[a, b] *= phi[a] * phi[b]
+        cov[a, a] += q[a]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def reml_value_grad(
     y: FloatArray,
     dts: FloatArray,
@@ -393,7 +541,6 @@ def reml_value_grad(
     dr = np.zeros(npar)
     dr[npar - 1] = 2.0 * r
     a2 = scales * scales
-
     my = np.zeros(nj)
     m1 = np.zeros(nj)
     cov = np.zeros((nj, nj))
@@ -404,141 +551,28 @@ def reml_value_grad(
     dcov = np.zeros((npar, nj, nj))
     for a in range(nj):
         dcov[2 * a + 1, a, a] = 2.0 * a2[a]
-
-    ph = np.empty(nj)
-    gain = np.empty(nj)
-    dph = np.empty((npar, nj))
-    dgain = np.empty((npar, nj))
-    ds = np.empty(npar)
-    dvy = np.empty(npar)
-    dv1 = np.empty(npar)
-    phi = np.empty(nj)
-    dphi = np.empty(nj)  # d phi_a / d log lambda_a
-    q = np.empty(nj)
-    dq_l = np.empty(nj)
-    dq_a = np.empty(nj)
-
-    sum_logs = 0.0
-    aa = 0.0
-    bb = 0.0
-    cc = 0.0
-    d_logs = np.zeros(npar)
-    daa = np.zeros(npar)
-    dbb = np.zeros(npar)
-    dcc = np.zeros(npar)
+    acc4 = np.zeros(4)  # sum log S, A, B, C
+    dacc = np.zeros((4, npar))
+    work = np.empty((5, nj))
+    dwork = np.empty((2, npar, nj))
     nobs = 0
-
     for k in range(n):
         yk = y[k]
         if yk == yk:
-            s = r
-            py = 0.0
-            p1 = 0.0
-            for a in range(nj):
-                acc = 0.0
-                for b in range(nj):
-                    acc += cov[a, b]
-                ph[a] = acc
-                s += acc
-                py += my[a]
-                p1 += m1[a]
-            for p in range(npar):
-                acc_s = dr[p]
-                vy = 0.0
-                v1 = 0.0
-                for a in range(nj):
-                    acc = 0.0
-                    for b in range(nj):
-                        acc += dcov[p, a, b]
-                    dph[p, a] = acc
-                    acc_s += acc
-                    vy -= dmy[p, a]
-                    v1 -= dm1[p, a]
-                ds[p] = acc_s
-                dvy[p] = vy
-                dv1[p] = v1
-            vy_k = yk - py
-            v1_k = 1.0 - p1
-            inv_s = 1.0 / s
-            sum_logs += math.log(s)
-            aa += vy_k * vy_k * inv_s
-            bb += v1_k * vy_k * inv_s
-            cc += v1_k * v1_k * inv_s
-            for p in range(npar):
-                dsp = ds[p] * inv_s
-                d_logs[p] += dsp
-                daa[p] += (2.0 * vy_k * dvy[p] - vy_k * vy_k * dsp) * inv_s
-                dbb[p] += (dv1[p] * vy_k + v1_k * dvy[p] - v1_k * vy_k * dsp) * inv_s
-                dcc[p] += (2.0 * v1_k * dv1[p] - v1_k * v1_k * dsp) * inv_s
+            _sum_reml_observe(yk, r, dr, cov, dcov, my, m1, dmy, dm1, acc4, dacc, work, dwork)
             nobs += 1
-            for a in range(nj):
-                gain[a] = ph[a] * inv_s
-            for p in range(npar):
-                for a in range(nj):
-                    dgain[p, a] = (dph[p, a] - gain[a] * ds[p]) * inv_s
-            # means and their sensitivities: m = m- + K v
-            for p in range(npar):
-                for a in range(nj):
-                    dmy[p, a] += dgain[p, a] * vy_k + gain[a] * dvy[p]
-                    dm1[p, a] += dgain[p, a] * v1_k + gain[a] * dv1[p]
-            for a in range(nj):
-                my[a] += gain[a] * vy_k
-                m1[a] += gain[a] * v1_k
-            # covariance: P = P- - PH PH^T / S ; dP = dP- - dK PH^T - K dPH^T
-            for p in range(npar):
-                for a in range(nj):
-                    for b in range(nj):
-                        dcov[p, a, b] -= dgain[p, a] * ph[b] + gain[a] * dph[p, b]
-            for a in range(nj):
-                for b in range(nj):
-                    cov[a, b] -= ph[a] * ph[b] * inv_s
-            if nj == 1 and cov[0, 0] < 0.0:
-                cov[0, 0] = 0.0
         if k == n - 1:
             break
-        d = dts[k]
-        for a in range(nj):
-            lam_d = rates[a] * d
-            phi[a] = math.exp(-lam_d)
-            dphi[a] = -lam_d * phi[a]
-            om = -math.expm1(-2.0 * lam_d)  # 1 - phi^2
-            q[a] = a2[a] * om
-            dq_l[a] = 2.0 * a2[a] * lam_d * phi[a] * phi[a]
-            dq_a[a] = 2.0 * a2[a] * om
-        # predict sensitivities first (they need the pre-prediction m and P)
-        for p in range(npar):
-            for a in range(nj):
-                extra_y = 0.0
-                extra_1 = 0.0
-                if p == 2 * a:
-                    extra_y = dphi[a] * my[a]
-                    extra_1 = dphi[a] * m1[a]
-                dmy[p, a] = phi[a] * dmy[p, a] + extra_y
-                dm1[p, a] = phi[a] * dm1[p, a] + extra_1
-            for a in range(nj):
-                for b in range(nj):
-                    val = phi[a] * phi[b] * dcov[p, a, b]
-                    if p == 2 * a:
-                        val += dphi[a] * phi[b] * cov[a, b]
-                    if p == 2 * b:
-                        val += phi[a] * dphi[b] * cov[a, b]
-                    dcov[p, a, b] = val
-            for a in range(nj):
-                if p == 2 * a:
-                    dcov[p, a, a] += dq_l[a]
-                elif p == 2 * a + 1:
-                    dcov[p, a, a] += dq_a[a]
-        for a in range(nj):
-            my[a] *= phi[a]
-            m1[a] *= phi[a]
-            for b in range(nj):
-                cov[a, b] *= phi[a] * phi[b]
-            cov[a, a] += q[a]
-
+        _sum_reml_predict(dts[k], rates, a2, cov, dcov, my, m1, dmy, dm1, work)
+    sum_logs, aa, bb, cc = acc4[0], acc4[1], acc4[2], acc4[3]
     value = -0.5 * (sum_logs + aa - bb * bb / cc + math.log(cc) + (nobs - 1) * LOG_2PI)
     for p in range(npar):
         grad[p] = -0.5 * (
-            d_logs[p] + daa[p] - 2.0 * bb * dbb[p] / cc + bb * bb * dcc[p] / (cc * cc) + dcc[p] / cc
+            dacc[0, p]
+            + dacc[1, p]
+            - 2.0 * bb * dacc[2, p] / cc
+            + bb * bb * dacc[3, p] / (cc * cc)
+            + dacc[3, p] / cc
         )
     return value, bb / cc, cc, nobs
 

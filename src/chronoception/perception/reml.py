@@ -44,6 +44,7 @@ ModelArrays = tuple[
 __all__ = [
     "RemlObjective",
     "gls_mean",
+    "lag1_rate",
     "log_parameter_covariance",
     "maximise_reml",
     "maximise_reml_segments",
@@ -223,3 +224,14 @@ def gls_mean(
         y, np.ascontiguousarray(inverse, dtype=np.intp), *state_space_at(template, theta, gaps), g
     )
     return mu, 1.0 / cc
+
+
+def lag1_rate(z: FloatArray, dt: float) -> float:
+    """Rough lambda from the lag-1 autocorrelation (a starting point for the optimiser)."""
+    a, b = z[:-1], z[1:]
+    ok = ~(np.isnan(a) | np.isnan(b))
+    if ok.sum() < 3:
+        return 1.0 / dt
+    rho = float(np.corrcoef(a[ok], b[ok])[0, 1]) if np.std(a[ok]) > 0 and np.std(b[ok]) > 0 else 0.5
+    rho = min(max(rho, 0.05), 0.995)
+    return -math.log(rho) / dt

@@ -161,6 +161,166 @@ def loglik_regular(
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _reml_observe(
+    yk: float,
+    h: FloatArray,
+    r: float,
+    dr: FloatArray,
+    cov: FloatArray,
+    dcov: FloatArray,
+    my: FloatArray,
+    m1: FloatArray,
+    dmy: FloatArray,
+    dm1: FloatArray,
+    acc4: FloatArray,
+    dacc: FloatArray,
+    work: FloatArray,
+    dwork: FloatArray,
+    tmp: FloatArray,
+) -> None:
+    """Update step of :func:`reml_value_grad` at an observed frame.
+
+    Innovations v = y - h'm of the data and of the regressor 1, S = h'Ph + r, and
+    their sensitivities dv = -h' dm, dS = h' dP h + dr; accumulates sum log S, A, B,
+    C into ``acc4`` [4] and their derivatives into ``dacc`` [4, P]; then the means
+    m += K v with dm += dK v + K dv, dK = (dP h - K dS) / S, and the covariance
+    (Joseph form) with dP -= dK (Ph)' + K (dP h)'.  ``work`` [2, S], ``dwork``
+    [2, P, S] and ``tmp`` [S, S] are scratch.
+    """
+    s_dim = h.shape[0]
+    npar = dr.shape[0]
+    ph = work[0]
+    gain = work[1]
+    dph = dwork[0]
+    dgain = dwork[1]
+    s = r
+    py = 0.0
+    p1 = 0.0
+    for a in range(s_dim):
+        acc = 0.0
+        for b in range(s_dim):
+            acc += cov[a, b] * h[b]
+        ph[a] = acc
+        s += h[a] * acc
+        py += h[a] * my[a]
+        p1 += h[a] * m1[a]
+    vy_k = yk - py
+    v1_k = 1.0 - p1
+    inv_s = 1.0 / s
+    acc4[0] += math.log(s)
+    acc4[1] += vy_k * vy_k * inv_s
+    acc4[2] += v1_k * vy_k * inv_s
+    acc4[3] += v1_k * v1_k * inv_s
+    for a in range(s_dim):
+        gain[a] = ph[a] * inv_s
+    for p in range(npar):
+        ds = dr[p]
+        dvy = 0.0
+        dv1 = 0.0
+        for a in range(s_dim):
+            acc = 0.0
+            for b in range(s_dim):
+                acc += dcov[p, a, b] * h[b]
+            dph[p, a] = acc
+            ds += h[a] * acc
+            dvy -= h[a] * dmy[p, a]
+            dv1 -= h[a] * dm1[p, a]
+        dsp = ds * inv_s
+        dacc[0, p] += dsp
+        dacc[1, p] += (2.0 * vy_k * dvy - vy_k * vy_k * dsp) * inv_s
+        dacc[2, p] += (dv1 * vy_k + v1_k * dvy - v1_k * vy_k * dsp) * inv_s
+        dacc[3, p] += (2.0 * v1_k * dv1 - v1_k * v1_k * dsp) * inv_s
+        for a in range(s_dim):
+            dgain[p, a] = (dph[p, a] - gain[a] * ds) * inv_s
+            dmy[p, a] += dgain[p, a] * vy_k + gain[a] * dvy
+            dm1[p, a] += dgain[p, a] * v1_k + gain[a] * dv1
+    for a in range(s_dim):
+        my[a] += gain[a] * vy_k
+        m1[a] += gain[a] * v1_k
+    for p in range(npar):
+        for a in range(s_dim):
+            for b in range(s_dim):
+                dcov[p, a, b] -= dgain[p, a] * ph[b] + gain[a] * dph[p, b]
+    _joseph_update(cov, gain, ph, r, h, tmp)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _reml_predict(
+    f: FloatArray,
+    df_all: FloatArray,
+    q: FloatArray,
+    dq: FloatArray,
+    cov: FloatArray,
+    dcov: FloatArray,
+    my: FloatArray,
+    m1: FloatArray,
+    dmy: FloatArray,
+    dm1: FloatArray,
+    work: FloatArray,
+    tmp: FloatArray,
+) -> None:
+    """Prediction step of :func:`reml_value_grad` over one gap (Phi = f, dPhi = df_all [P]).
+
+    Sensitivities first (they need the pre-prediction m and P):
+    dm' = Phi dm + dPhi m, dP' = Phi dP Phi' + dPhi P Phi' + Phi P dPhi' + dQ;
+    then m' = Phi m, P' = Phi P Phi' + Q.  ``work`` [2, S], ``tmp`` [3, S, S] scratch.
+    """
+    s_dim = f.shape[0]
+    npar = dmy.shape[0]
+    vec_y = work[0]
+    vec_1 = work[1]
+    fp = tmp[0]
+    t1 = tmp[1]
+    t2 = tmp[2]
+    for a in range(s_dim):
+        for b in range(s_dim):
+            acc = 0.0
+            for c in range(s_dim):
+                acc += f[a, c] * cov[c, b]
+            fp[a, b] = acc  # Phi P
+    for p in range(npar):
+        df = df_all[p]
+        for a in range(s_dim):
+            acc_y = 0.0
+            acc_1 = 0.0
+            for b in range(s_dim):
+                acc_y += f[a, b] * dmy[p, b] + df[a, b] * my[b]
+                acc_1 += f[a, b] * dm1[p, b] + df[a, b] * m1[b]
+            vec_y[a] = acc_y
+            vec_1[a] = acc_1
+        for a in range(s_dim):
+            dmy[p, a] = vec_y[a]
+            dm1[p, a] = vec_1[a]
+        for a in range(s_dim):
+            for b in range(s_dim):
+                acc = 0.0
+                for c in range(s_dim):
+                    acc += f[a, c] * dcov[p, c, b] + df[a, c] * cov[c, b]
+                t1[a, b] = acc  # Phi dP + dPhi P
+        for a in range(s_dim):
+            for b in range(s_dim):
+                acc = dq[p, a, b]
+                for c in range(s_dim):
+                    acc += t1[a, c] * f[b, c] + fp[a, c] * df[b, c]
+                t2[a, b] = acc
+        for a in range(s_dim):
+            for b in range(s_dim):
+                dcov[p, a, b] = t2[a, b]
+    for a in range(s_dim):
+        acc_y = 0.0
+        acc_1 = 0.0
+        for b in range(s_dim):
+            acc_y += f[a, b] * my[b]
+            acc_1 += f[a, b] * m1[b]
+        vec_y[a] = acc_y
+        vec_1[a] = acc_1
+    for a in range(s_dim):
+        my[a] = vec_y[a]
+        m1[a] = vec_1[a]
+    _predict_cov(f, cov, q, t1)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def reml_value_grad(
     y: FloatArray,
     gap_idx: IntArray,
@@ -199,145 +359,32 @@ def reml_value_grad(
     dmy = np.zeros((npar, s_dim))
     dm1 = np.zeros((npar, s_dim))
     dcov = dp_inf.copy()
-    ph = np.empty(s_dim)
-    gain = np.empty(s_dim)
-    dph = np.empty((npar, s_dim))
-    dgain = np.empty((npar, s_dim))
-    ds = np.empty(npar)
-    dvy = np.empty(npar)
-    dv1 = np.empty(npar)
-    tmp = np.empty((s_dim, s_dim))
-    tmp2 = np.empty((s_dim, s_dim))
-    fp = np.empty((s_dim, s_dim))
-    vec_y = np.empty(s_dim)
-    vec_1 = np.empty(s_dim)
-    sum_logs = 0.0
-    aa = 0.0
-    bb = 0.0
-    cc = 0.0
-    d_logs = np.zeros(npar)
-    daa = np.zeros(npar)
-    dbb = np.zeros(npar)
-    dcc = np.zeros(npar)
+    acc4 = np.zeros(4)  # sum log S, A, B, C
+    dacc = np.zeros((4, npar))
+    work = np.empty((2, s_dim))
+    dwork = np.empty((2, npar, s_dim))
+    tmp = np.empty((3, s_dim, s_dim))
     nobs = 0
     for k in range(n):
         yk = y[k]
         if yk == yk:
-            s = r
-            py = 0.0
-            p1 = 0.0
-            for a in range(s_dim):
-                acc = 0.0
-                for b in range(s_dim):
-                    acc += cov[a, b] * h[b]
-                ph[a] = acc
-                s += h[a] * acc
-                py += h[a] * my[a]
-                p1 += h[a] * m1[a]
-            for p in range(npar):
-                acc_s = dr[p]
-                vy = 0.0
-                v1 = 0.0
-                for a in range(s_dim):
-                    acc = 0.0
-                    for b in range(s_dim):
-                        acc += dcov[p, a, b] * h[b]
-                    dph[p, a] = acc
-                    acc_s += h[a] * acc
-                    vy -= h[a] * dmy[p, a]
-                    v1 -= h[a] * dm1[p, a]
-                ds[p] = acc_s
-                dvy[p] = vy
-                dv1[p] = v1
-            vy_k = yk - py
-            v1_k = 1.0 - p1
-            inv_s = 1.0 / s
-            sum_logs += math.log(s)
-            aa += vy_k * vy_k * inv_s
-            bb += v1_k * vy_k * inv_s
-            cc += v1_k * v1_k * inv_s
-            for p in range(npar):
-                dsp = ds[p] * inv_s
-                d_logs[p] += dsp
-                daa[p] += (2.0 * vy_k * dvy[p] - vy_k * vy_k * dsp) * inv_s
-                dbb[p] += (dv1[p] * vy_k + v1_k * dvy[p] - v1_k * vy_k * dsp) * inv_s
-                dcc[p] += (2.0 * v1_k * dv1[p] - v1_k * v1_k * dsp) * inv_s
+            _reml_observe(
+                yk, h, r, dr, cov, dcov, my, m1, dmy, dm1, acc4, dacc, work, dwork, tmp[0]
+            )
             nobs += 1
-            for a in range(s_dim):
-                gain[a] = ph[a] * inv_s
-            for p in range(npar):
-                for a in range(s_dim):
-                    dgain[p, a] = (dph[p, a] - gain[a] * ds[p]) * inv_s
-            # means and their sensitivities: m = m- + K v
-            for p in range(npar):
-                for a in range(s_dim):
-                    dmy[p, a] += dgain[p, a] * vy_k + gain[a] * dvy[p]
-                    dm1[p, a] += dgain[p, a] * v1_k + gain[a] * dv1[p]
-            for a in range(s_dim):
-                my[a] += gain[a] * vy_k
-                m1[a] += gain[a] * v1_k
-            # covariance: P = P- - K ph' ; dP = dP- - dK ph' - K dph'
-            for p in range(npar):
-                for a in range(s_dim):
-                    for b in range(s_dim):
-                        dcov[p, a, b] -= dgain[p, a] * ph[b] + gain[a] * dph[p, b]
-            _joseph_update(cov, gain, ph, r, h, tmp)
         if k == n - 1:
             break
         g = gap_idx[k]
-        f = phi[g]
-        # sensitivities first (they need the pre-prediction m and P):
-        # dm' = Phi dm + dPhi m ; dP' = Phi dP Phi' + dPhi P Phi' + Phi P dPhi' + dQ
-        for a in range(s_dim):
-            for b in range(s_dim):
-                acc = 0.0
-                for c in range(s_dim):
-                    acc += f[a, c] * cov[c, b]
-                fp[a, b] = acc  # Phi P
-        for p in range(npar):
-            df = dphi[g, p]
-            for a in range(s_dim):
-                acc_y = 0.0
-                acc_1 = 0.0
-                for b in range(s_dim):
-                    acc_y += f[a, b] * dmy[p, b] + df[a, b] * my[b]
-                    acc_1 += f[a, b] * dm1[p, b] + df[a, b] * m1[b]
-                vec_y[a] = acc_y
-                vec_1[a] = acc_1
-            for a in range(s_dim):
-                dmy[p, a] = vec_y[a]
-                dm1[p, a] = vec_1[a]
-            for a in range(s_dim):
-                for b in range(s_dim):
-                    acc = 0.0
-                    for c in range(s_dim):
-                        acc += f[a, c] * dcov[p, c, b] + df[a, c] * cov[c, b]
-                    tmp[a, b] = acc  # Phi dP + dPhi P
-            for a in range(s_dim):
-                for b in range(s_dim):
-                    acc = dq[g, p, a, b]
-                    for c in range(s_dim):
-                        acc += tmp[a, c] * f[b, c] + fp[a, c] * df[b, c]
-                    tmp2[a, b] = acc
-            for a in range(s_dim):
-                for b in range(s_dim):
-                    dcov[p, a, b] = tmp2[a, b]
-        for a in range(s_dim):
-            acc_y = 0.0
-            acc_1 = 0.0
-            for b in range(s_dim):
-                acc_y += f[a, b] * my[b]
-                acc_1 += f[a, b] * m1[b]
-            vec_y[a] = acc_y
-            vec_1[a] = acc_1
-        for a in range(s_dim):
-            my[a] = vec_y[a]
-            m1[a] = vec_1[a]
-        _predict_cov(f, cov, q[g], tmp)
+        _reml_predict(phi[g], dphi[g], q[g], dq[g], cov, dcov, my, m1, dmy, dm1, work, tmp)
+    sum_logs, aa, bb, cc = acc4[0], acc4[1], acc4[2], acc4[3]
     value = -0.5 * (sum_logs + aa - bb * bb / cc + math.log(cc) + (nobs - 1) * LOG_2PI)
     for p in range(npar):
         grad[p] = -0.5 * (
-            d_logs[p] + daa[p] - 2.0 * bb * dbb[p] / cc + bb * bb * dcc[p] / (cc * cc) + dcc[p] / cc
+            dacc[0, p]
+            + dacc[1, p]
+            - 2.0 * bb * dacc[2, p] / cc
+            + bb * bb * dacc[3, p] / (cc * cc)
+            + dacc[3, p] / cc
         )
     return value, bb / cc, cc, nobs
 

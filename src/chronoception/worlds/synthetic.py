@@ -20,7 +20,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..perception import statespace
-from ..perception.kernels import OUKernel, StateSpaceKernel, kernel_from_spec
+from ..perception.kernel_families import kernel_from_spec
+from ..perception.kernels import OUKernel, StateSpaceKernel
 
 FloatArray = NDArray[np.float64]
 
