@@ -28,7 +28,9 @@ import json
 import math
 import warnings
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import celerite2
 import numpy as np
@@ -71,7 +73,7 @@ from chronoception.perception.kernels import (
     kernel_from_dict,
 )
 from chronoception.perception.reml import RemlObjective, gls_mean, state_space_at
-from chronoception.perception.terms import Matern32Term, OUTerm, Term
+from chronoception.perception.terms import TERM_KINDS, Matern32Term, OUTerm, Param, Term
 from chronoception.testing import (
     dense_fisher_spacing,
     dense_loglik,
@@ -843,3 +845,120 @@ def test_old_calibration_files_give_identical_numbers(case: str) -> None:
     opts = {"ou_shared": dict(shared=True, n_terms=1), "ou2_per_sensor": dict(n_terms=2)}[case]
     again = calibrate(y, t, measure_dependence=False, **opts)  # type: ignore[arg-type]
     assert again.to_dict() == ref["calibration"]
+
+
+# ---------------------------------------------------------------------------
+# 7. a new term kind, defined here and nowhere else
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class _CosineTerm(Term):
+    """a^2 exp(-lambda |d|) cos(omega d): a damped rotation of a 2-d state (celerite's
+    complex term with b = 0), with a third parameter; only this class is written."""
+
+    kind: ClassVar[str] = "test_cosine"
+    parameter_names: ClassVar[tuple[str, ...]] = ("rate", "scale", "frequency")
+    state_dim: ClassVar[int] = 2
+    observation: ClassVar[tuple[float, ...]] = (1.0, 0.0)
+
+    rate: Param
+    scale: Param = 1.0
+    frequency: Param = 1.0
+
+    @classmethod
+    def covariance(cls, values: FloatArray, lag: FloatArray) -> FloatArray:
+        out: FloatArray = values[1] ** 2 * np.exp(-values[0] * lag) * np.cos(values[2] * lag)
+        return out
+
+    @classmethod
+    def stationary_covariance(cls, values: FloatArray) -> FloatArray:
+        return (values[1] ** 2)[:, None, None] * np.eye(2)
+
+    @staticmethod
+    def _rotation(values: FloatArray, gaps: FloatArray) -> tuple[FloatArray, FloatArray]:
+        w = values[2][:, None] * gaps[None, :]
+        rot = np.empty((*w.shape, 2, 2))
+        rot[..., 0, 0] = rot[..., 1, 1] = np.cos(w)
+        rot[..., 0, 1], rot[..., 1, 0] = -np.sin(w), np.sin(w)
+        drot = np.empty_like(rot)  # d rot / d w
+        drot[..., 0, 0] = drot[..., 1, 1] = -np.sin(w)
+        drot[..., 0, 1], drot[..., 1, 0] = -np.cos(w), np.cos(w)
+        return rot, drot
+
+    @classmethod
+    def discretise(cls, values: FloatArray, gaps: FloatArray) -> tuple[FloatArray, FloatArray]:
+        u = values[0][:, None] * gaps[None, :]
+        rot, _ = cls._rotation(values, gaps)
+        q = -((values[1] ** 2)[:, None] * np.expm1(-2.0 * u))[..., None, None] * np.eye(2)
+        return np.exp(-u)[..., None, None] * rot, q
+
+    @classmethod
+    def log_parameter_derivatives(
+        cls, values: FloatArray, gaps: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        lam, a2, om = values[0][:, None], (values[1] ** 2)[:, None], values[2][:, None]
+        u, w = lam * gaps[None, :], om * gaps[None, :]
+        phi, q = cls.discretise(values, gaps)
+        _, drot = cls._rotation(values, gaps)
+        e = np.exp(-u)[..., None, None]
+        dphi = np.stack([-u[..., None, None] * phi, 0 * phi, e * w[..., None, None] * drot], 2)
+        dq_l = (2.0 * a2 * u * np.exp(-2.0 * u))[..., None, None] * np.eye(2)
+        dq = np.stack([dq_l, 2.0 * q, 0 * q], 2)
+        p = cls.stationary_covariance(values)
+        return dphi, dq, np.stack([0 * p, 2.0 * p, 0 * p], 1)
+
+    @classmethod
+    def gap_derivatives(cls, values: FloatArray, gaps: FloatArray) -> tuple[FloatArray, FloatArray]:
+        lam, a2, om = values[0][:, None], (values[1] ** 2)[:, None], values[2][:, None]
+        u = lam * gaps[None, :]
+        phi, _ = cls.discretise(values, gaps)
+        _, drot = cls._rotation(values, gaps)
+        dphi = -lam[..., None, None] * phi + (np.exp(-u) * om)[..., None, None] * drot
+        dq = (2.0 * a2 * lam * np.exp(-2.0 * u))[..., None, None] * np.eye(2)
+        return dphi, dq
+
+    @classmethod
+    def start_theta(cls, rate: float, variance: float) -> list[float]:
+        return [math.log(rate), 0.5 * math.log(variance), math.log(rate)]
+
+
+def test_a_new_term_kind_is_one_class() -> None:
+    """A term kind defined in this test (with a third parameter) runs through every
+    consumer -- likelihood, REML gradient, Fisher, simulation, calibration, JSON -- once
+    it is in TERM_KINDS; checked against a dense computation written here."""
+    TERM_KINDS["test_cosine"] = _CosineTerm
+    try:
+        k = SumKernel(terms=[_CosineTerm(rate=0.5, scale=1.0, frequency=2.0)], noise=0.3)
+        assert k.theta_names == ("rate_1", "scale_1", "frequency_1", "noise")
+        t = np.arange(150) * 0.1
+        y = punch_holes(sample_ou_frames(k, t, 3, seed=1), 0.1, 1)
+        for i in range(3):  # likelihood vs dense Cholesky of the closed form
+            obs = ~np.isnan(y[:, i])
+            lag = np.abs(t[obs][:, None] - t[obs][None, :])
+            kd = np.exp(-0.5 * lag) * np.cos(2.0 * lag) + 0.09 * np.eye(obs.sum())
+            sign, logdet = np.linalg.slogdet(kd)
+            quad = float(y[obs, i] @ np.linalg.solve(kd, y[obs, i]))
+            dense = -0.5 * (logdet + quad + obs.sum() * math.log(2 * math.pi))
+            ours = log_likelihood(y[:, [i]], k, 0.1)
+            assert sign > 0 and ours == pytest.approx(dense, rel=1e-10)
+        value, grad = _reml_general(y[:, 0], t, k)  # analytic gradient vs differences
+        h = 1e-5
+        for p in range(4):
+            e = np.zeros(4)
+            e[p] = h
+            up = _reml_general(y[:, 0], t, k.with_theta(k.theta + e))[0]
+            down = _reml_general(y[:, 0], t, k.with_theta(k.theta - e))[0]
+            assert grad[p] == pytest.approx((up - down) / (2 * h), rel=1e-6, abs=1e-6)
+        assert np.isfinite(value) and fisher_information(~np.isnan(y), k, 5.0).min() > 0
+        register_kernel_family(KernelFamily("test_cosine", (_CosineTerm,)))
+        big = sample_ou_frames(k, np.arange(600) * 0.1, 20, seed=2)
+        cal = calibrate(
+            big, np.arange(600) * 0.1, shared=True, kernel="test_cosine", measure_dependence=False
+        )
+        got = float(np.ravel(cal.kernel.parameter_values(1))[2])
+        assert abs(got - 2.0) < 4 * float(np.ravel(cal.stderr["frequency"])[0])
+        assert kernel_from_dict(cal.kernel.to_dict()).to_dict() == cal.kernel.to_dict()
+    finally:
+        TERM_KINDS.pop("test_cosine", None)
+        KERNEL_FAMILIES.pop("test_cosine", None)
