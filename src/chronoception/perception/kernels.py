@@ -29,7 +29,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -391,19 +391,10 @@ class StateSpaceKernel:
 
 
 @dataclass(frozen=True, eq=False, repr=False)
-class OUKernel(StateSpaceKernel):
-    """Ornstein-Uhlenbeck kernel a^2 exp(-lambda |d|) + sigma^2 [d = 0] (paper eq. (4)).
+class _OneTermKernel(StateSpaceKernel):
+    """A kernel of one term of ``term_type`` (parameters rate, scale) plus white noise."""
 
-    Parameters
-    ----------
-    rate : float or array [M]
-        lambda, in 1/s (or 1/unit of the spacing): how fast the world changes.
-    noise : float or array [M]
-        sigma, the standard deviation of the white measurement noise (>= 0).
-    scale : float or array [M]
-        a, the amplitude of the OU component (the paper fixes a = 1 on
-        standardised data).
-    """
+    term_type: ClassVar[type[Term]]
 
     rate: Param
     noise: Param = 0.0
@@ -417,7 +408,29 @@ class OUKernel(StateSpaceKernel):
 
     @cached_property
     def terms(self) -> tuple[Term, ...]:  # type: ignore[override]
-        return (OUTerm(rate=self.rate, scale=self.scale),)
+        return (self.term_type(rate=self.rate, scale=self.scale),)  # type: ignore[call-arg]
+
+    @property
+    def noise_sd(self) -> Param:
+        return self.noise
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class OUKernel(_OneTermKernel):
+    """Ornstein-Uhlenbeck kernel a^2 exp(-lambda |d|) + sigma^2 [d = 0] (paper eq. (4)).
+
+    Parameters
+    ----------
+    rate : float or array [M]
+        lambda, in 1/s (or 1/unit of the spacing): how fast the world changes.
+    noise : float or array [M]
+        sigma, the standard deviation of the white measurement noise (>= 0).
+    scale : float or array [M]
+        a, the amplitude of the OU component (the paper fixes a = 1 on
+        standardised data).
+    """
+
+    term_type: ClassVar[type[Term]] = OUTerm
 
     @property
     def term_rates(self) -> tuple[Param, ...]:
@@ -426,10 +439,6 @@ class OUKernel(StateSpaceKernel):
     @property
     def term_scales(self) -> tuple[Param, ...]:
         return (self.scale,)
-
-    @property
-    def noise_sd(self) -> Param:
-        return self.noise
 
     def __repr__(self) -> str:
         def fmt(x: Param) -> str:
@@ -494,7 +503,7 @@ class OUSumKernel(StateSpaceKernel):
 
 
 @dataclass(frozen=True, eq=False, repr=False)
-class Matern32Kernel(StateSpaceKernel):
+class Matern32Kernel(_OneTermKernel):
     """Matern-3/2 kernel a^2 (1 + lambda |d|) exp(-lambda |d|) + sigma^2 [d = 0].
 
     Smoother than OU at short lags (a once-differentiable path), still exact in
@@ -510,23 +519,7 @@ class Matern32Kernel(StateSpaceKernel):
         a.
     """
 
-    rate: Param
-    noise: Param = 0.0
-    scale: Param = 1.0
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "rate", as_param(self.rate, "rate", allow_zero=False))
-        object.__setattr__(self, "noise", as_param(self.noise, "noise", allow_zero=True))
-        object.__setattr__(self, "scale", as_param(self.scale, "scale", allow_zero=False))
-        _ = self.n_sensors
-
-    @cached_property
-    def terms(self) -> tuple[Term, ...]:  # type: ignore[override]
-        return (Matern32Term(rate=self.rate, scale=self.scale),)
-
-    @property
-    def noise_sd(self) -> Param:
-        return self.noise
+    term_type: ClassVar[type[Term]] = Matern32Term
 
 
 @dataclass(frozen=True, eq=False, repr=False)
