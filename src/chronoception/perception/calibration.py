@@ -186,11 +186,8 @@ def _standardise(y: FloatArray, shared: bool) -> tuple[FloatArray, FloatArray, d
         col = y[:, i]
         obs = col[~np.isnan(col)]
         if obs.size < MIN_OBSERVED:
-            excluded[i] = (
-                "all frames missing"
-                if obs.size == 0
-                else f"only {obs.size} observed frames (need {MIN_OBSERVED})"
-            )
+            few = f"only {obs.size} observed frames (need {MIN_OBSERVED})"
+            excluded[i] = "all frames missing" if obs.size == 0 else few
             continue
         sd = float(np.std(obs))
         if sd <= 1e-12 * max(1.0, float(np.max(np.abs(obs)))):
@@ -322,11 +319,7 @@ class Calibrator:
         if self.shared:
             self._shared_fit(rec, fits, usable, excluded)  # 4
         else:
-            for i in usable:  # 3
-                reason = self._mean_shift(rec, int(i), fits.own_params[i]) or self._identifiability(
-                    rec, int(i), fits.own_params[i], fits.cov[i], float(fits.own_ll[i])
-                )
-                self._flag(excluded, int(i), reason)
+            self._screen_each(rec, fits, usable, excluded)  # 3
         kept = np.array([i for i in usable if i not in excluded], dtype=np.intp)
         if kept.size == 0:
             _no_sensor_left(excluded)
@@ -470,6 +463,17 @@ class Calibrator:
             f"{MAX_CORRELATION_FRACTION:g} x the record ({rec.duration:.3g} s) at 95 %; record longer"
         )
 
+    def _screen_each(
+        self, rec: _Record, fits: _Fits, usable: IntArray, excluded: dict[int, str]
+    ) -> None:
+        """Step 3 (per-sensor mode): a mean shift, else an unidentified slow rate."""
+        for i in usable:
+            theta = fits.own_params[i]
+            reason = self._mean_shift(rec, int(i), theta) or self._identifiability(
+                rec, int(i), theta, fits.cov[i], float(fits.own_ll[i])
+            )
+            self._flag(excluded, int(i), reason)
+
     def _unlike_shared(
         self, rec: _Record, i: int, theta: FloatArray, own_ll: float, lr_limit: float
     ) -> str | None:
@@ -548,10 +552,8 @@ class Calibrator:
         se_log = np.sqrt(np.maximum(diag, 0.0))  # [M, P], NaN propagates
         se_log[np.isnan(diag)] = np.nan
         se_log[list(excluded)] = np.nan
-        if self.shared:
-            kernel = template.with_parameter_values(values[int(included[0])])
-        else:
-            kernel = template.with_parameter_values(values.T)
+        shared_values = values[int(included[0])]
+        kernel = template.with_parameter_values(shared_values if self.shared else values.T)
         stderr: dict[str, FloatArray] = {}
         interval: dict[str, tuple[FloatArray, FloatArray]] = {}
         for name, idx in template.parameter_groups.items():
@@ -619,7 +621,7 @@ def calibrate(
     shared: bool = False,
     *,
     n_terms: int | str = 1,
-    kernel: str | None = None,
+    kernel: str | KernelFamily | None = None,
     n_starts: int = 3,
     exclude_nonstationary: bool = True,
     measure_dependence: bool = True,
@@ -637,7 +639,7 @@ def calibrate(
     n_terms : int or "auto"
         Number of OU terms of the kernel (1: the paper's OU kernel), when
         ``kernel`` is not given.  ``"auto"`` is ``kernel="auto"``.
-    kernel : str, optional
+    kernel : str or KernelFamily, optional
         Kernel family: a name of :data:`.kernel_families.KERNEL_FAMILIES` (``"ou"``,
         ``"ou2"``, ``"matern32"``), ``"ouJ"``, a sum of term kinds
         (``"ou+matern32"``), or ``"auto"``: fit the families of
@@ -665,11 +667,11 @@ def calibrate(
         uses the timestamps and is exact, but the elapsed-time estimate assumes
         evenly spaced frames (see ``calibration.frame_spacing``).
     """
-    if isinstance(n_terms, str) and n_terms != "auto":
-        raise ValueError(f"'n_terms' must be a positive integer or 'auto', got {n_terms!r}")
-    if kernel is None and n_terms == "auto":
-        kernel = "auto"
-    options = {
+    if isinstance(n_terms, str):
+        if n_terms != "auto":
+            raise ValueError(f"'n_terms' must be a positive integer or 'auto', got {n_terms!r}")
+        kernel, n_terms = ("auto" if kernel is None else kernel), 1
+    options: dict[str, Any] = {
         "shared": shared,
         "n_starts": n_starts,
         "exclude_nonstationary": exclude_nonstationary,
@@ -677,8 +679,7 @@ def calibrate(
     }
     if isinstance(kernel, str) and kernel.strip().lower() == "auto":
         return _calibrate_by_bic(frames, timestamps, options)
-    n = n_terms if isinstance(n_terms, int) else 1
-    est = Calibrator(n_terms=n, kernel=kernel, **options)  # type: ignore[arg-type]
+    est = Calibrator(n_terms=n_terms, kernel=kernel, **options)
     cal = est.fit(frames, timestamps).calibration_
     warn_if_uneven(cal.frame_spacing, "the calibration log's frames")
     return cal

@@ -200,7 +200,7 @@ class StateSpaceKernel:
 
     @property
     def theta(self) -> FloatArray:
-        """Log-parameters, ``[P]`` (shared) or ``[M, P]`` (per sensor); log sigma must be finite."""
+        """Log-parameters, ``[P]`` (shared) or ``[M, P]`` (per sensor); -inf for sigma = 0."""
         m = self.n_sensors
         with np.errstate(divide="ignore"):
             vals = np.log(self.parameter_values(m or 1))
