@@ -830,7 +830,9 @@ def test_old_calibration_files_give_identical_numbers(case: str) -> None:
     ref = data[case]
     probe = np.array([[np.nan if v is None else v for v in row] for row in data["probe"]])
     cal = Calibration.from_dict(ref["calibration"])
-    assert cal.to_dict() == ref["calibration"]
+    # fields added since (frame_spacing) are the only difference
+    assert set(cal.to_dict()) - set(ref["calibration"]) <= {"frame_spacing"}
+    assert {k: cal.to_dict()[k] for k in ref["calibration"]} == ref["calibration"]
     ll = log_likelihood(probe, cal.kernel, np.array(ref["spacings"]), per_sensor=True)
     assert ll.tolist() == ref["loglik"]
     est = estimate_elapsed_time(probe + cal.mean, cal)
@@ -844,7 +846,7 @@ def test_old_calibration_files_give_identical_numbers(case: str) -> None:
     y[50:60, 2] = np.nan
     opts = {"ou_shared": dict(shared=True, n_terms=1), "ou2_per_sensor": dict(n_terms=2)}[case]
     again = calibrate(y, t, measure_dependence=False, **opts)  # type: ignore[arg-type]
-    assert again.to_dict() == ref["calibration"]
+    assert {k: again.to_dict()[k] for k in ref["calibration"]} == ref["calibration"]
 
 
 # ---------------------------------------------------------------------------

@@ -42,7 +42,7 @@ from .reml import (
     maximise_reml,
     maximise_reml_segments,
 )
-from .spacing import frame_spacing, warn_if_uneven
+from .spacing import BREAK_FACTOR, as_timestamps, frame_spacing, warn_if_uneven
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -71,26 +71,14 @@ MAX_CORRELATION_FRACTION = 0.5
 #: largest standard error of log lambda for which the Wald bound of the identifiability
 #: check is trusted (3: the 95 % interval of lambda spans a factor of ~360)
 WALD_MAX_LOG_SE = 3.0
-#: a gap longer than this many median frame spacings is a break between recordings: the
-#: filter handles it exactly (the state decorrelates), but it does not count as record
-BREAK_FACTOR = 100.0
 #: kernel families tried by ``kernel="auto"`` (one and two OU terms, chosen by BIC)
 AUTO_KERNELS = ("ou", "ou2")
 
 
 def _validate_timestamps(timestamps: ArrayLike, n: int) -> FloatArray:
-    try:
-        t = np.asarray(timestamps, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise TypeError("'timestamps' must be a numeric 1-D array") from None
-    if t.ndim != 1 or t.shape[0] != n:
-        raise ValueError(
-            f"'timestamps' must be one-dimensional with one entry per frame ({n}), got shape {t.shape}"
-        )
-    if not np.all(np.isfinite(t)):
-        raise ValueError("'timestamps' must be finite")
-    if np.any(np.diff(t) <= 0):
-        raise ValueError("'timestamps' must be strictly increasing")
+    t = as_timestamps(timestamps)
+    if t.shape[0] != n:
+        raise ValueError(f"'timestamps' must have one entry per frame ({n}), got {t.shape[0]}")
     return t
 
 
