@@ -363,7 +363,7 @@ def kalman_loglik_numpy(
 # --------------------------------------------------------------------------
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _sum_reml_observe(
     yk: float,
     r: float,
@@ -380,6 +380,8 @@ def _sum_reml_observe(
     dwork: FloatArray,
 ) -> None:
     """Update step of :func:`reml_value_grad` at an observed frame (h = 1, J states).
+
+    Inlined into the caller (a call per frame would cost a third of the time).
 
     Accumulates sum log S, A, B, C into ``acc4`` [4] and their derivatives into
     ``dacc`` [4, P]; updates the two filters' means and the shared covariance with
@@ -451,7 +453,7 @@ def _sum_reml_observe(
         cov[0, 0] = 0.0
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _sum_reml_predict(
     d: float,
     rates: FloatArray,

@@ -48,7 +48,7 @@ __all__ = [
 ]
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _predict_cov(phi: FloatArray, cov: FloatArray, q: FloatArray, tmp: FloatArray) -> None:
     """cov <- Phi cov Phi' + Q (symmetrised), in place; ``tmp`` [S, S] is scratch."""
     s = cov.shape[0]
@@ -68,7 +68,7 @@ def _predict_cov(phi: FloatArray, cov: FloatArray, q: FloatArray, tmp: FloatArra
             cov[b, a] = val
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _joseph_update(
     cov: FloatArray, gain: FloatArray, ph: FloatArray, r: float, h: FloatArray, tmp: FloatArray
 ) -> None:
@@ -160,7 +160,7 @@ def loglik_regular(
             out[t, i] = -0.5 * (quad + logdet + nobs * LOG_2PI)
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _reml_observe(
     yk: float,
     h: FloatArray,
@@ -244,7 +244,7 @@ def _reml_observe(
     _joseph_update(cov, gain, ph, r, h, tmp)
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _reml_predict(
     f: FloatArray,
     df_all: FloatArray,
