@@ -65,7 +65,8 @@ class StateSpaceKernel:
     Subclasses provide ``terms`` (a tuple of :class:`.terms.Term`) and ``noise_sd``.
     """
 
-    #: the components, in order (a field or a property of each subclass)
+    #: the components, in order (a field or a property of each subclass).  Kernels are
+    #: immutable, so their structure (kinds, number of sensors) is computed once.
     terms: tuple[Term, ...]
 
     @property
@@ -78,12 +79,12 @@ class StateSpaceKernel:
         """Number J of terms."""
         return len(self.terms)
 
-    @property
+    @cached_property
     def kinds(self) -> tuple[str, ...]:
         """The terms' kinds, in order (``"ou"``, ``"matern32"``)."""
         return tuple(t.kind for t in self.terms)
 
-    @property
+    @cached_property
     def is_ou(self) -> bool:
         """True for a sum of OU terms (the compiled fast paths of :mod:`.kalman` apply)."""
         return all(k == "ou" for k in self.kinds)
@@ -110,7 +111,7 @@ class StateSpaceKernel:
         """The ``scale`` (a_j) of every term."""
         return tuple(t.parameters[1] for t in self.terms)
 
-    @property
+    @cached_property
     def n_sensors(self) -> int | None:
         """Number of sensors the per-sensor parameters are for, or None if all scalar."""
         lengths = {n for n in (t.n_sensors for t in self.terms) if n is not None}

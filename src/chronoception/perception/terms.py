@@ -38,6 +38,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, ClassVar
 
 import numpy as np
@@ -128,7 +129,7 @@ class Term:
         """Parameter values in ``parameter_names`` order (scalars or [M] arrays)."""
         return tuple(getattr(self, name) for name in self.parameter_names)
 
-    @property
+    @cached_property
     def n_sensors(self) -> int | None:
         """Number of sensors the per-sensor parameters are for, or None if all scalar."""
         lengths = {n for n in (param_length(p) for p in self.parameters) if n is not None}
