@@ -345,6 +345,8 @@ class StateSpaceKernel:
             return self
         idx = np.asarray(sensors, dtype=np.intp)
         m = self.n_sensors or 0
+        if idx.shape == (m,) and np.array_equal(idx, np.arange(m)):
+            return self
         noise = np.broadcast_to(np.asarray(self.noise_sd, dtype=np.float64), (m,))[idx]
         return SumKernel(terms=[t.select(idx, m) for t in self.terms], noise=noise).simplify()
 
