@@ -481,6 +481,28 @@ def test_matern32_several_spacings_and_mixed_sum() -> None:
     assert_close(ours, dense_loglik(y, k, spacings), dense_loglik_magnitude(y, k, spacings))
 
 
+@pytest.mark.parametrize("seed", range(5))
+def test_general_shared_gain_equals_general(seed: int) -> None:
+    """The general path's shared-gain variant (one covariance recursion for all sensors,
+    shared kernel, complete frames) equals the per-sensor general recursion."""
+    rng = np.random.default_rng(seed)
+    k = Matern32Kernel(rate=float(rng.uniform(0.5, 5)), noise=float(rng.uniform(0.01, 1))) + (
+        OUKernel(rate=float(rng.uniform(0.1, 1)), scale=float(rng.uniform(0.2, 1)))
+    )
+    y = sample_ou_frames(k, np.arange(150) * 0.1, 7, seed=seed)
+    spacings = np.geomspace(1e-3, 2.0, 11)
+    form = k.state_space(7, spacings)
+    shared, general = np.empty((11, 7)), np.empty((11, 7))
+    statespace.loglik_regular_shared(
+        y, form.h, form.p_inf[0], form.phi[0], form.q[0], float(form.r[0]), shared
+    )
+    statespace.loglik_regular(
+        np.ascontiguousarray(y.T), form.h, form.p_inf, form.phi, form.q, form.r, general
+    )
+    np.testing.assert_allclose(shared, general, rtol=0, atol=1e-11 * np.abs(general).max())
+    np.testing.assert_array_equal(log_likelihood(y, k, spacings, per_sensor=True), shared)
+
+
 def _reml_general(y: FloatArray, t: FloatArray, k: StateSpaceKernel) -> tuple[float, FloatArray]:
     objective = RemlObjective(k, np.ascontiguousarray(y[None, :]), np.diff(t))
     values, grads = objective(k.theta)

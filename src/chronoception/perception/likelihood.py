@@ -69,9 +69,20 @@ def loglik_matrix(y: FloatArray, kernel: StateSpaceKernel, spacings: FloatArray)
     out = np.empty((spacings.shape[0], m))
     if not kernel.is_ou:
         form = kernel.state_space(m, spacings)
-        statespace.loglik_regular(
-            np.ascontiguousarray(y.T), form.h, form.p_inf, form.phi, form.q, form.r, out
-        )
+        if kernel.is_shared and not np.isnan(y).any():
+            statespace.loglik_regular_shared(
+                np.ascontiguousarray(y),
+                form.h,
+                form.p_inf[0],
+                form.phi[0],
+                form.q[0],
+                float(form.r[0]),
+                out,
+            )
+        else:
+            statespace.loglik_regular(
+                np.ascontiguousarray(y.T), form.h, form.p_inf, form.phi, form.q, form.r, out
+            )
         return out
     rates, scales, noise = kernel.arrays(m)
     if kernel.n_terms == 1 and n >= 2 and not np.any(noise) and not np.isnan(y).any():

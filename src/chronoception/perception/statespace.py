@@ -10,7 +10,8 @@ sampling: one per candidate spacing), and so serve every kernel:
 * :func:`loglik_regular` -- the exact log-likelihood of evenly spaced frames at
   each candidate spacing (paper eq. (2), label eq:equationBI, by the
   prediction-error decomposition; Schweppe 1965; Harvey 1989, sec. 3.4), NaN =
-  missing;
+  missing; :func:`loglik_regular_shared`, the same for a shared kernel and complete
+  frames with one covariance recursion for all sensors;
 * :func:`reml_value_grad` -- the restricted likelihood with an unknown constant
   mean and its gradient by the log-parameters (paper eq. (3), label
   eq:Gderivates) by forward sensitivities (Harville 1977 for REML);
@@ -42,6 +43,7 @@ __all__ = [
     "fisher_spacing",
     "fisher_spacing_batch",
     "loglik_regular",
+    "loglik_regular_shared",
     "reml_rows",
     "reml_value_grad",
     "simulate",
@@ -158,6 +160,76 @@ def loglik_regular(
                     mean[a] = ph[a]
                 _predict_cov(phi[ib, t], cov, q[ib, t], tmp)
             out[t, i] = -0.5 * (quad + logdet + nobs * LOG_2PI)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def loglik_regular_shared(
+    y: FloatArray,
+    h: FloatArray,
+    p_inf: FloatArray,
+    phi: FloatArray,
+    q: FloatArray,
+    r: float,
+    out: FloatArray,
+) -> None:
+    """:func:`loglik_regular` for one kernel shared by all sensors and no missing frame.
+
+    The covariance recursion (S_k, K_k) does not depend on the data, so it runs once
+    per candidate spacing for all M sensors; each sensor then costs only the mean
+    recursion m <- Phi (m + K v).  y [N, M] (frame-major); p_inf [S, S]; phi, q
+    [T, S, S] -> out [T, M].
+    """
+    n, m_sensors = y.shape
+    s_dim = h.shape[0]
+    cov = np.empty((s_dim, s_dim))
+    ph = np.empty(s_dim)
+    tmp = np.empty((s_dim, s_dim))
+    gains = np.empty((n, s_dim))
+    inv_s = np.empty(n)
+    mean = np.empty(s_dim)
+    nxt = np.empty(s_dim)
+    for t in range(phi.shape[0]):
+        f = phi[t]
+        for a in range(s_dim):
+            for b in range(s_dim):
+                cov[a, b] = p_inf[a, b]
+        logdet = 0.0
+        for k in range(n):
+            s = r
+            for a in range(s_dim):
+                acc = 0.0
+                for b in range(s_dim):
+                    acc += cov[a, b] * h[b]
+                ph[a] = acc
+                s += h[a] * acc
+            logdet += math.log(s)
+            inv_s[k] = 1.0 / s
+            for a in range(s_dim):
+                gains[k, a] = ph[a] / s
+            _joseph_update(cov, gains[k], ph, r, h, tmp)
+            if k < n - 1:
+                _predict_cov(f, cov, q[t], tmp)
+        const = logdet + n * LOG_2PI
+        for i in range(m_sensors):
+            for a in range(s_dim):
+                mean[a] = 0.0
+            quad = 0.0
+            for k in range(n):
+                pred = 0.0
+                for a in range(s_dim):
+                    pred += h[a] * mean[a]
+                v = y[k, i] - pred
+                quad += v * v * inv_s[k]
+                for a in range(s_dim):
+                    mean[a] += gains[k, a] * v
+                for a in range(s_dim):
+                    acc = 0.0
+                    for b in range(s_dim):
+                        acc += f[a, b] * mean[b]
+                    nxt[a] = acc
+                for a in range(s_dim):
+                    mean[a] = nxt[a]
+            out[t, i] = -0.5 * (quad + const)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
