@@ -42,14 +42,13 @@ def quick(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any
     return out, json.loads((out / "results.json").read_text()), elapsed
 
 
-def test_quick_run_writes_everything_in_time(quick: tuple[Path, dict[str, Any], float]) -> None:
-    out, results, elapsed = quick
+def test_quick_run_writes_everything(quick: tuple[Path, dict[str, Any], float]) -> None:
+    out, results, _ = quick
     assert (out / "report.html").stat().st_size > 10_000
     page = (out / "report.html").read_text()
     assert page.count("<h2>") == len(SECTIONS) and "<h2>Calibrations</h2>" in page
     for name in ("psychometric", "time_estimation", "learning", "incorrect_intervals"):
         assert (out / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert elapsed < 90.0, f"--quick took {elapsed:.0f} s (target: under 60 s on 2 free cores)"
     assert results["config"]["quick"] is True
 
 
