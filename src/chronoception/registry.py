@@ -20,6 +20,14 @@ parameters from its dataclass fields (:func:`config_fields`)::
 
     WORLDS.make("toy", {"n_sensors": "5"})   # ToyWorldConfig(n_sensors=5)
 
+A component may also be registered by where its config lives, ``"module:Class"`` (as
+Gymnasium's ``entry_point``) with its one-line help: the registry then lists, describes and
+validates its name without importing the module, which is imported the first time the
+config is needed (``make``, ``fields``, building it). This keeps ``chronoception --help``
+free of numba, SciPy and MuJoCo. A dataclass field whose default is a registered component
+takes :meth:`Registry.default_factory` (``field(default_factory=WORLDS.default_factory("ou"))``),
+so that commands read the default's name (:meth:`Registry.default_name`) without making it.
+
 This module is the bottom layer: it imports nothing of the package.
 """
 
@@ -29,14 +37,16 @@ import ast
 import dataclasses
 import difflib
 import functools
+import importlib
 import inspect
 import itertools
 import math
 import re
+import sys
 import textwrap
 import types
 import typing
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
 
@@ -170,16 +180,49 @@ def _attribute_docs(cls: type) -> dict[str, str]:
 
 
 @functools.cache
-def _class_attribute_docs(klass: type) -> dict[str, str]:
+def _module_tree(filename: str) -> ast.Module | None:
+    """The parsed source of a module file (each file parsed once; None if unreadable)."""
+    try:
+        with open(filename, encoding="utf-8") as handle:
+            return ast.parse(handle.read())
+    except (OSError, SyntaxError, UnicodeDecodeError):
+        return None
+
+
+def _class_node(klass: type) -> ast.ClassDef | None:
+    """The ``class`` statement of ``klass``: found by its qualified name in its module's
+    parsed file (cheap: ``inspect.getsource`` tokenizes the block again for every class),
+    or, for a class defined inside a function, through ``inspect``."""
+    parts = klass.__qualname__.split(".")
+    module = sys.modules.get(klass.__module__)
+    filename = getattr(module, "__file__", None)
+    if "<locals>" not in parts and isinstance(filename, str):
+        tree = _module_tree(filename)
+        body: list[ast.stmt] = tree.body if tree is not None else []
+        node: ast.ClassDef | None = None
+        for part in parts:
+            node = next((n for n in body if isinstance(n, ast.ClassDef) and n.name == part), None)
+            if node is None:
+                break
+            body = node.body
+        if node is not None:
+            return node
     try:
         source = textwrap.dedent(inspect.getsource(klass))
     except (OSError, TypeError):
-        return {}
+        return None
     tree = ast.parse(source)
-    if not tree.body or not isinstance(tree.body[0], ast.ClassDef):
+    first = tree.body[0] if tree.body else None
+    return first if isinstance(first, ast.ClassDef) else None
+
+
+@functools.cache
+def _class_attribute_docs(klass: type) -> dict[str, str]:
+    node_class = _class_node(klass)
+    if node_class is None:
         return {}
     docs: dict[str, str] = {}
-    body = tree.body[0].body
+    body = node_class.body
     for node, after in itertools.pairwise(body):
         if (
             isinstance(node, ast.AnnAssign)
@@ -321,18 +364,68 @@ def make_config(cls: type[C], values: Mapping[str, Any], where: str, *, text: bo
         raise ValueError(f"{where}: {error}") from None
 
 
+def _check_defaults(cls: type[Any], kind: str) -> None:
+    """Every init field of dataclass ``cls`` has a default (no type hints read: cheap)."""
+    if not isinstance(cls, type) or not dataclasses.is_dataclass(cls):
+        raise TypeError(f"a {kind} config must be a dataclass, got {cls!r}")
+    for f in dataclasses.fields(cls):
+        missing = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+        if f.init and missing:
+            raise TypeError(f"{cls.__name__}.{f.name} needs a default to be a config field")
+
+
+@functools.cache
+def _import_config(location: str, kind: str) -> type[Any]:
+    """The class at ``"module:Class"`` (imported now), checked as a registered config."""
+    module, _, attribute = location.partition(":")
+    config: type[Any] = getattr(importlib.import_module(module), attribute)
+    _check_defaults(config, kind)
+    return config
+
+
 @dataclass(frozen=True)
 class Entry(Generic[C]):
-    """A registered component: its name, config dataclass and one-line help."""
+    """A registered component: its name, config dataclass and one-line help.
+
+    ``source`` is the config class itself, or where it lives (``"module:Class"``): then
+    the module is imported the first time :attr:`config` is read.
+    """
 
     name: str
-    config: type[C]
+    source: type[C] | str
     help: str
+    kind: str = "component"
+
+    @property
+    def config(self) -> type[C]:
+        """The config dataclass (importing its module if it was registered by location)."""
+        if isinstance(self.source, str):
+            return _import_config(self.source, self.kind)
+        return self.source
+
+    @property
+    def imported(self) -> bool:
+        """Whether the config class exists yet (given, or its module already imported)."""
+        if not isinstance(self.source, str):
+            return True
+        return self.source.partition(":")[0] in sys.modules
 
     @property
     def fields(self) -> tuple[ConfigField, ...]:
         """The config's settable fields (:func:`config_fields`)."""
         return config_fields(self.config)
+
+
+@dataclass(frozen=True)
+class _DefaultFactory(Generic[C]):
+    """Makes a registered component's config with its own defaults (a dataclass
+    ``default_factory``); ``name`` says which component without making it."""
+
+    registry: Registry[C]
+    name: str
+
+    def __call__(self) -> C:
+        return self.registry[self.name].config()
 
 
 class Registry(Generic[C]):
@@ -346,12 +439,16 @@ class Registry(Generic[C]):
         self.kind = kind
         self._entries: dict[str, Entry[C]] = {}
 
-    def register(self, name: str, config: type[C] | None = None, help: str | None = None) -> Any:
+    def register(
+        self, name: str, config: type[C] | str | None = None, help: str | None = None
+    ) -> Any:
         """Register ``config`` under ``name``; with ``config`` omitted, a class decorator.
 
-        ``help`` defaults to the first sentence of the config's docstring. The config must
-        be a dataclass whose fields all have defaults (every command can then build it
-        from the name alone). Registering a name again replaces the entry.
+        ``config`` is the config dataclass, or where it lives (``"module:Class"``, imported
+        when first needed; ``help`` is then required, so that listing the names imports
+        nothing). ``help`` defaults to the first sentence of the config's docstring. The
+        config must be a dataclass whose fields all have defaults (every command can then
+        build it from the name alone). Registering a name again replaces the entry.
         """
         if config is None:
 
@@ -363,11 +460,19 @@ class Registry(Generic[C]):
         key = name.strip().lower()
         if not key or not key.replace("_", "").replace("-", "").isalnum():
             raise ValueError(f"a {self.kind} name must be a word, got {name!r}")
-        if not isinstance(config, type) or not dataclasses.is_dataclass(config):
-            raise TypeError(f"a {self.kind} config must be a dataclass, got {config!r}")
-        config_fields(config)  # every field needs a default: fails here, not in a command
+        if isinstance(config, str):
+            module, colon, attribute = config.partition(":")
+            if not (module and colon and attribute.isidentifier()):
+                raise ValueError(f"a {self.kind} location must be 'module:Class', got {config!r}")
+            if help is None:
+                raise ValueError(
+                    f"{self.kind} {key!r}: a component registered by location needs help"
+                )
+            self._entries[key] = Entry(key, config, help, self.kind)
+            return config
+        _check_defaults(config, self.kind)  # fails here, not in a command
         line = help if help is not None else _first_sentence(inspect.getdoc(config) or "")
-        self._entries[key] = Entry(key, config, line)
+        self._entries[key] = Entry(key, config, line, self.kind)
         return config
 
     def unregister(self, name: str) -> None:
@@ -407,9 +512,25 @@ class Registry(Generic[C]):
     def name_of(self, config: object) -> str:
         """The name ``config``'s class is registered under (``ValueError`` if none)."""
         for entry in self._entries.values():
-            if type(config) is entry.config:
+            # a config of a class whose module was never imported cannot exist
+            if entry.imported and type(config) is entry.config:
                 return entry.name
         raise ValueError(f"{type(config).__name__} is not a registered {self.kind}")
+
+    def default_factory(self, name: str) -> Callable[[], C]:
+        """A dataclass ``default_factory``: ``name``'s config with its own defaults, made when
+        the dataclass is (``name`` is checked now, its module imported then)."""
+        return _DefaultFactory(self, self.canonical(name))
+
+    def default_name(self, cls: type[Any], attribute: str) -> str:
+        """The name of the component that field ``attribute`` of dataclass ``cls`` defaults
+        to, read without making it when the default is a :meth:`default_factory`."""
+        field = next(f for f in dataclasses.fields(cls) if f.name == attribute)
+        factory = field.default_factory
+        if isinstance(factory, _DefaultFactory) and factory.registry is self:
+            return factory.name
+        default = field.default if factory is dataclasses.MISSING else factory()
+        return self.name_of(default)
 
     def make(self, name: str, values: Mapping[str, Any] | None = None, *, text: bool = False) -> C:
         """The config of ``name`` with ``values`` set (see :func:`make_config`)."""

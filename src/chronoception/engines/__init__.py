@@ -5,27 +5,36 @@
 * :func:`fit_behaviour` - the perception and representation parameters that best
   explain an animal's psychometric data, with bootstrap uncertainty.
 * :func:`map_unordered` - the one code path of both engines.
+
+The names below are imported from their modules on first use (:mod:`chronoception.lazy`).
 """
 
-from chronoception.engines.fit import (
-    Behaviour,
-    FitResult,
-    FitSettings,
-    fit_behaviour,
-    plot_fit,
-    read_behaviour,
-    simulate_behaviour,
-)
-from chronoception.engines.options import known_options, resolve, training_config
-from chronoception.engines.sweep import (
-    Cell,
-    SweepPlan,
-    load_sweep_config,
-    parse_sweep_config,
-    run_cell,
-    run_sweep,
-)
-from chronoception.executor import ENGINES, WorkerDied, map_unordered
+from typing import TYPE_CHECKING
+
+from chronoception.lazy import lazy_exports
+
+if TYPE_CHECKING:
+    from chronoception.engines.fit import (
+        Behaviour,
+        FitResult,
+        FitSettings,
+        fit_behaviour,
+        plot_fit,
+        read_behaviour,
+        simulate_behaviour,
+    )
+    from chronoception.engines.options import known_options, resolve, training_config
+    from chronoception.engines.sweep import (
+        Cell,
+        SweepPlan,
+        load_sweep_config,
+        parse_sweep_config,
+        run_cell,
+        run_sweep,
+    )
+    from chronoception.executor import ENGINES, WorkerDied, map_unordered
+else:
+    __getattr__, __dir__ = lazy_exports(__name__, __file__)
 
 __all__ = [
     "ENGINES",

@@ -75,10 +75,11 @@ from numpy.typing import NDArray
 
 from chronoception.engines.options import resolve, training_config
 from chronoception.executor import map_unordered
-from chronoception.learning.probe import probe_choices, probe_perceived_intervals
-from chronoception.learning.training import train
 from chronoception.registry import config_fields
 from chronoception.tasks.interval_timing import Action, TaskConfig
+
+# The trainer and the probes (numba, the perception stack) are imported by the functions
+# that run them, so that ``FitSettings`` - the defaults of ``chronoception fit`` - is light.
 
 __all__ = [
     "Behaviour",
@@ -282,6 +283,9 @@ class _Task:
 
 
 def _run_task(task: _Task) -> NDArray[np.float64]:
+    from chronoception.learning.probe import probe_perceived_intervals
+    from chronoception.learning.training import train
+
     config = training_config(task.options, task.seed)
     if task.kind == "train":
         return train(config).weights
@@ -298,6 +302,8 @@ def simulate_counts(
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[IntArray, IntArray]:
     """Long choices and choices per cell, agent and interval: two arrays [cells, K, I]."""
+    from chronoception.learning.probe import probe_choices
+
     cells = settings.cells
     pairs = sorted({(c[0], c[1]) for c in cells})
     x = tuple(float(v) for v in intervals_s)
@@ -554,6 +560,9 @@ def simulate_behaviour(
     With ``lapse`` > 0 each choice is, with that probability, replaced by a fair coin flip
     between Short and Long (random numbers from ``seed``).
     """
+    from chronoception.learning.probe import probe_choices, probe_perceived_intervals
+    from chronoception.learning.training import train
+
     if not 0.0 <= lapse < 1.0:
         raise ValueError(f"lapse must be in [0, 1), got {lapse}")
     options = _fit_options(

@@ -29,7 +29,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from chronoception.learning.config import AgentConfig, TrainingConfig
-from chronoception.learning.timers import TIMERS
+from chronoception.learning.timer_base import TIMERS
 from chronoception.registry import ConfigField, Registry, config_fields, make_config
 from chronoception.representation import REPRESENTATIONS
 from chronoception.tasks.interval_timing import TaskConfig

@@ -5,29 +5,32 @@
 
 The one-agent reference loop is :func:`train_one_agent` (read it top to bottom); the
 batched trainer behind :func:`train` gives the same tables for the same seeds.
+
+The names below are imported from their modules on first use (:mod:`chronoception.lazy`).
 """
 
-from chronoception.learning.agent import train_one_agent
-from chronoception.learning.batched import train_batched
-from chronoception.learning.config import AgentConfig, TrainingConfig
-from chronoception.learning.features import StatePresentation
-from chronoception.learning.metrics import (
-    fraction_correct_far_from_boundary,
-    reward_time_td_errors,
-    td_error_ratio,
-    training_psychometric_curve,
-)
-from chronoception.learning.result import TrainingResult, write_parquet
-from chronoception.learning.rng import AgentStreams, agent_streams
-from chronoception.learning.timers import (
-    TIMERS,
-    CountingTimerConfig,
-    GPTimerConfig,
-    IdealTimerConfig,
-    Timer,
-    TimerConfig,
-)
-from chronoception.learning.training import compare_representations, train
+from typing import TYPE_CHECKING
+
+from chronoception.lazy import lazy_exports
+
+if TYPE_CHECKING:
+    from chronoception.learning.agent import train_one_agent
+    from chronoception.learning.batched import train_batched
+    from chronoception.learning.config import AgentConfig, TrainingConfig
+    from chronoception.learning.features import StatePresentation
+    from chronoception.learning.metrics import (
+        fraction_correct_far_from_boundary,
+        reward_time_td_errors,
+        td_error_ratio,
+        training_psychometric_curve,
+    )
+    from chronoception.learning.result import TrainingResult, write_parquet
+    from chronoception.learning.rng import AgentStreams, agent_streams
+    from chronoception.learning.timer_base import TIMERS, Timer, TimerConfig
+    from chronoception.learning.timers import CountingTimerConfig, GPTimerConfig, IdealTimerConfig
+    from chronoception.learning.training import compare_representations, train
+else:
+    __getattr__, __dir__ = lazy_exports(__name__, __file__)
 
 __all__ = [
     "TIMERS",

@@ -1,14 +1,19 @@
-"""Configuration of a training run (CleanRL style: one dataclass, one docstring per field)."""
+"""Configuration of a training run (CleanRL style: one dataclass, one docstring per field).
+
+The default components are named by their registries (``TIMERS.default_factory("gp")``):
+the config module imports no component, so the commands read every default from here
+without loading the perception stack.
+"""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
 
-from chronoception.learning.timers import GPTimerConfig, TimerConfig
-from chronoception.representation import MicrostimuliConfig, RepresentationConfig
+from chronoception.learning.timer_base import TIMERS, TimerConfig
+from chronoception.representation import REPRESENTATIONS, RepresentationConfig
 from chronoception.tasks.interval_timing import TaskConfig
-from chronoception.worlds import OUWorldConfig, WorldConfig
+from chronoception.worlds.base import WORLDS, WorldConfig
 
 __all__ = ["AgentConfig", "TrainingConfig"]
 
@@ -62,13 +67,15 @@ class TrainingConfig:
     """K independent agents (seeds) trained side by side."""
     seed: int = 0
     """Run seed; agent k uses ``SeedSequence(seed).spawn(K)[k]`` (see ``learning.rng``)."""
-    representation: RepresentationConfig = field(default_factory=MicrostimuliConfig)
+    representation: RepresentationConfig = field(
+        default_factory=REPRESENTATIONS.default_factory("microstimuli")
+    )
     """Stimulus representation of each event (paper: microstimuli, m = 6); any config of
     ``REPRESENTATIONS``."""
-    timer: TimerConfig = field(default_factory=GPTimerConfig)
+    timer: TimerConfig = field(default_factory=TIMERS.default_factory("gp"))
     """How the interval is perceived (paper: GP perception, ``GPTimerConfig()``); any
     config of ``TIMERS``, e.g. ``IdealTimerConfig()`` or ``CountingTimerConfig()``."""
-    world: WorldConfig = field(default_factory=OUWorldConfig)
+    world: WorldConfig = field(default_factory=WORLDS.default_factory("ou"))
     """The world each agent senses (used only by timers that read frames); any config of
     ``WORLDS``, e.g. ``OUWorldConfig()`` or ``RobotWorldConfig()``."""
     task: TaskConfig = field(default_factory=TaskConfig)

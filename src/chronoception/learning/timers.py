@@ -2,8 +2,8 @@
 
 A timer config (:class:`IdealTimerConfig`, :class:`CountingTimerConfig`,
 :class:`GPTimerConfig`, registered in :data:`TIMERS` as ``"ideal"``, ``"counting"`` and
-``"gp"``) says which timer an agent uses; its ``build(world, rng)`` makes one agent's
-:class:`Timer` from its world and random streams. At the second tone the trainer calls
+``"gp"`` by :mod:`.timer_base`) says which timer an agent uses; its ``build(world, rng)``
+makes one agent's :class:`Timer` from its world and random streams. At the second tone the trainer calls
 ``timer.perceive(interval_s, frames)``; ``frames`` are the frames the world recorded from
 the first tone to the second (including the last frame at the first tone), one array per
 agent, or ``None`` for timers that need no world.
@@ -13,11 +13,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal, Protocol
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
+from chronoception.learning.timer_base import TIMERS, Timer, TimerConfig
 from chronoception.perception import (
     Calibration,
     CountingClock,
@@ -25,8 +26,7 @@ from chronoception.perception import (
     estimate_elapsed_time,
     nearest_frames,
 )
-from chronoception.registry import Registry
-from chronoception.worlds import World
+from chronoception.worlds.base import World
 
 __all__ = [
     "TIMERS",
@@ -41,28 +41,6 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-
-
-class Timer(Protocol):
-    """One agent's (or a shared, frame-free) timer."""
-
-    def perceive(self, interval_s: FloatArray, frames: Sequence[FloatArray] | None) -> FloatArray:
-        """Perceived intervals (s) for true ``interval_s`` [n] and the frames of each."""
-        ...
-
-
-class TimerConfig(Protocol):
-    """A timer's parameters (a frozen dataclass, every field with a default); ``build``
-    makes one agent's timer; ``needs_frames`` says whether agents must run a world."""
-
-    @property
-    def needs_frames(self) -> bool:
-        """True if the timer reads sensor frames (every agent then runs its own world)."""
-        ...
-
-    def build(self, world: World | None, rng: np.random.Generator) -> Timer:
-        """The timer of one agent (``world`` already reset with the agent's stream)."""
-        ...
 
 
 class IdealTimer:
@@ -208,10 +186,3 @@ class GPTimerConfig:
             keep = max(1, round(world.rate_hz / self.calibration_rate_hz))
             cal = calibrate(frames[::keep], timestamps[::keep], shared=True)
         return GPTimer(cal, self.n_frames)
-
-
-#: Every timer the commands and sweeps know by name: ``TIMERS.names()``, ``TIMERS["gp"]``.
-TIMERS: Registry[TimerConfig] = Registry("timer")
-TIMERS.register("gp", GPTimerConfig, "GP perception of elapsed time from the frames")
-TIMERS.register("ideal", IdealTimerConfig, "the true interval (an ideal clock)")
-TIMERS.register("counting", CountingTimerConfig, "counts the frames between the tones")

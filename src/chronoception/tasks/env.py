@@ -13,6 +13,10 @@ follow :func:`~chronoception.tasks.interval_timing.transition`. ``info`` carries
 ``"phase"`` and ``"points"`` on every step, and at the end ``"interval_s"`` and
 ``"choice"`` (for scoring; an agent that reads them is cheating).
 
+Importing this module registers the environment with Gymnasium as :data:`ENV_ID`
+(``from chronoception.tasks import ENV_ID`` imports it; so does Gymnasium's
+``gym.make("chronoception.tasks.env:chronoception/IntervalTiming-v0")``).
+
 Seeding: ``reset(seed=s)`` seeds the episode draws and (through a child generator of
 ``np_random``) the world; later resets continue both, and the world keeps running from
 episode to episode, as a robot's would.
@@ -40,7 +44,10 @@ from chronoception.tasks.interval_timing import (
 )
 from chronoception.worlds import OUWorldConfig, World
 
-__all__ = ["IntervalTimingEnv"]
+__all__ = ["ENV_ID", "IntervalTimingEnv"]
+
+#: The Gymnasium id of :class:`IntervalTimingEnv` (registered when this module is imported).
+ENV_ID = "chronoception/IntervalTiming-v0"
 
 Observation = dict[str, Any]
 
@@ -159,3 +166,7 @@ class IntervalTimingEnv(gym.Env[Observation, np.int64]):
     def render(self) -> str | None:
         """The last transition as text (``render_mode="ansi"``)."""
         return self._last if self.render_mode == "ansi" else None
+
+
+if ENV_ID not in gym.registry:
+    gym.register(id=ENV_ID, entry_point="chronoception.tasks.env:IntervalTimingEnv")

@@ -11,25 +11,41 @@ Each world is a config dataclass whose ``build()`` makes it, registered by name 
 Any world can be read through a subset of its sensors (:class:`SensorSubsetConfig`, the
 world option ``sensor_step``). Adding a world is one module here (a config dataclass with
 ``build()`` and a class following the :class:`World` protocol) and one
-``WORLDS.register`` line below; user code registers its own the same way. Replayed logs:
-:func:`chronoception.io.read_log` (CSV, NPZ, Parquet, ROS 2 bags).
+``WORLDS.register`` line below, naming the module and the config (so listing the worlds
+imports none of them); user code registers its own the same way, or passes the class.
+Replayed logs: :func:`chronoception.io.read_log` (CSV, NPZ, Parquet, ROS 2 bags).
+
+The names below are imported from their modules on first use (:mod:`chronoception.lazy`).
 """
 
-from .base import (
-    WORLDS,
-    SensorSubsetConfig,
-    SensorSubsetWorld,
-    World,
-    WorldConfig,
-    make_world_config,
-    record_runs,
-    world_fields,
-)
-from .robot import RobotWorld, RobotWorldConfig, benchmark_robot
-from .synthetic import OUWorld, OUWorldConfig, sample_ou_frames
+from typing import TYPE_CHECKING
 
-WORLDS.register("ou", OUWorldConfig, "synthetic Ornstein-Uhlenbeck sensors, the paper's model")
-WORLDS.register("robot", RobotWorldConfig, "MuJoCo mobile base with a 2-D LIDAR")
+from ..lazy import lazy_exports
+from .base import WORLDS
+
+WORLDS.register(
+    "ou",
+    "chronoception.worlds.synthetic:OUWorldConfig",
+    "synthetic Ornstein-Uhlenbeck sensors, the paper's model",
+)
+WORLDS.register(
+    "robot", "chronoception.worlds.robot:RobotWorldConfig", "MuJoCo mobile base with a 2-D LIDAR"
+)
+
+if TYPE_CHECKING:
+    from .base import (
+        SensorSubsetConfig,
+        SensorSubsetWorld,
+        World,
+        WorldConfig,
+        make_world_config,
+        record_runs,
+        world_fields,
+    )
+    from .robot import RobotWorld, RobotWorldConfig, benchmark_robot
+    from .synthetic import OUWorld, OUWorldConfig, sample_ou_frames
+else:
+    __getattr__, __dir__ = lazy_exports(__name__, __file__)
 
 __all__ = [
     "WORLDS",
