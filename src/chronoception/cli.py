@@ -1,7 +1,13 @@
 """The ``chronoception`` command line: a thin layer over the library.
 
-Every command validates its input up front; any bad input ends with one line
-on stderr and exit code 2, and no output file is left half-written.
+One Typer app; every stage's commands live in its own ``cli`` module and are registered
+below. Each command module imports only configs and registries at the top (what ``--help``
+shows) and its heavy dependencies inside the command, so that ``chronoception --help``
+answers at once (``tests/test_cli_style.py`` checks the import graph).
+
+Every command validates its input up front (typed options: ranges, existing input files,
+writable output locations; then the library's own checks); any bad input ends with one
+line on stderr and exit code 2 (:func:`main`), and no output file is left half-written.
 """
 
 from __future__ import annotations
@@ -10,20 +16,24 @@ import json
 import sys
 import warnings
 from pathlib import Path
-from typing import Annotated, Any, TextIO
+from typing import Annotated, Any, NoReturn, TextIO
 
 import numpy as np
 import typer
 
-from . import __version__
-from .learning.cli import component_option
+from .cli_options import component_option, output_dir, output_file, seed_option
+from .engines.cli import fit_command, fit_recovery_command, sweep_command
+from .experiments.cli import reproduce_command
+from .learning.cli import train_command
+from .report.cli import report_command
 
 app = typer.Typer(
     name="chronoception",
     help="A biologically inspired sense of elapsed time for robots and RL agents.",
     add_completion=False,
-    no_args_is_help=True,
     pretty_exceptions_enable=False,
+    # plain Click help: Typer's rich panels cost ~0.3 s per --help (rich.markdown, layout)
+    rich_markup_mode=None,
 )
 
 
@@ -33,12 +43,15 @@ class CLIError(Exception):
 
 def _version_callback(value: bool) -> None:
     if value:
+        from . import __version__
+
         typer.echo(f"chronoception {__version__}")
         raise typer.Exit()
 
 
-@app.callback()
+@app.callback(invoke_without_command=True)
 def _root(
+    ctx: typer.Context,
     version: Annotated[
         bool,
         typer.Option(
@@ -47,6 +60,11 @@ def _root(
     ] = False,
 ) -> None:
     """chronoception: perceive elapsed time from how much the sensed world changed."""
+    if ctx.invoked_subcommand is None:  # no command: the help, and Click's usage exit code
+        help_text = ctx.get_help()
+        if help_text:
+            typer.echo(help_text)
+        raise typer.Exit(2)
 
 
 def _print_json(data: Any) -> None:
@@ -78,6 +96,13 @@ def _read(log: Path, topic: str | None, out_of_range: str | None = None) -> Any:
     if out_of_range is not None and out_of_range not in ("nan", "max"):
         raise CLIError(f"--out-of-range must be 'nan' or 'max', got {out_of_range!r}")
     if topic is not None or out_of_range is not None:
+        if not (log.is_dir() or log.suffix.lower() in (".mcap", ".db3")):
+            given = " and ".join(
+                flag
+                for flag, value in (("--topic", topic), ("--out-of-range", out_of_range))
+                if value
+            )
+            raise CLIError(f"{given}: for ROS 2 bags only, and {log} is not one")
         return read_rosbag(log, topic=topic, out_of_range="max" if out_of_range == "max" else "nan")
     return read_log(log)
 
@@ -87,7 +112,7 @@ def _world_names() -> tuple[str, str]:
     from .learning.config import TrainingConfig
     from .worlds import WORLDS
 
-    return WORLDS.name_of(TrainingConfig().world), f"World: {WORLDS.describe()}."
+    return WORLDS.default_name(TrainingConfig, "world"), f"World: {WORLDS.describe()}."
 
 
 _DEFAULT_WORLD, _WORLD_HELP = _world_names()
@@ -97,10 +122,9 @@ _DEFAULT_WORLD, _WORLD_HELP = _world_names()
 def simulate(
     out: Annotated[
         Path,
-        typer.Option(
-            "--out",
-            help="Log to write: .csv, .npz, .parquet, or .mcap/.db3 for a ROS 2 bag "
-            "(run.mcap -> bag directory run/ with run/run.mcap).",
+        output_file(
+            "Log to write: .csv, .npz, .parquet, or .mcap/.db3 for a ROS 2 bag "
+            "(run.mcap -> bag directory run/ with run/run.mcap)."
         ),
     ],
     world: Annotated[str, typer.Option("--world", help=_WORLD_HELP)] = _DEFAULT_WORLD,
@@ -115,7 +139,7 @@ def simulate(
         ),
     ] = None,
     duration: Annotated[float, typer.Option(help="Recording length in seconds.")] = 60.0,
-    seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+    seed: Annotated[int, seed_option("Random seed.")] = 0,
 ) -> None:
     """Record a sensor log (with timestamps) from a simulated world."""
     from .io import write_log, write_rosbag
@@ -132,6 +156,7 @@ def simulate(
     t, frames = w.advance(duration)
     if t.size < 2:
         raise CLIError("the recording has fewer than two scans; increase --duration or rate_hz")
+    out.parent.mkdir(parents=True, exist_ok=True)
     if suffix in (".mcap", ".db3"):
         target = out.with_suffix("")
         scan = _laser_scan(w)
@@ -175,8 +200,11 @@ _KERNEL_FAMILIES_HELP = "ou (the paper's), ou2, matern32"
 
 @app.command("calibrate")
 def calibrate_command(
-    log: Annotated[Path, typer.Argument(help="Sensor log with timestamps (column/array 't').")],
-    out: Annotated[Path, typer.Option("--out", help="Calibration JSON to write.")],
+    log: Annotated[
+        Path,
+        typer.Argument(help="Sensor log with timestamps (column/array 't').", exists=True),
+    ],
+    out: Annotated[Path, output_file("Calibration JSON to write.")],
     kernel: Annotated[
         str,
         typer.Option(
@@ -210,6 +238,7 @@ def calibrate_command(
         cal = calibrate(data.frames, data.timestamps, shared=shared, kernel=family)
     except ValueError as exc:
         raise CLIError(f"{log}: {exc}") from None
+    out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out, cal.to_json())
     if as_json:
         _print_json(cal.to_dict())
@@ -241,14 +270,23 @@ def calibrate_command(
 @app.command("estimate")
 def estimate_command(
     log: Annotated[
-        Path, typer.Argument(help="Sensor log of one interval (timestamps, if any, are ignored).")
+        Path,
+        typer.Argument(
+            help="Sensor log of one interval (timestamps, if any, are ignored).", exists=True
+        ),
     ],
     calibration: Annotated[
-        Path, typer.Option("--calibration", help="Calibration JSON from 'calibrate'.")
+        Path,
+        typer.Option(
+            "--calibration",
+            help="Calibration JSON from 'calibrate'.",
+            exists=True,
+            dir_okay=False,
+        ),
     ],
     sensors: Annotated[
         int | None,
-        typer.Option(help="Use the K sensors with the most Fisher information about tau."),
+        typer.Option(min=1, help="Use the K sensors with the most Fisher information about tau."),
     ] = None,
     prior: Annotated[
         str, typer.Option(help="uniform, log-uniform or gaussian:MEAN,SD (seconds).")
@@ -256,7 +294,7 @@ def estimate_command(
     frames: Annotated[
         int | None,
         typer.Option(
-            "--frames", help="Keep N real frames nearest an even grid (never interpolated)."
+            "--frames", min=3, help="Keep N real frames nearest an even grid (never interpolated)."
         ),
     ] = None,
     topic: TopicOption = None,
@@ -285,11 +323,7 @@ def estimate_command(
         )
     y = data.frames
     if frames is not None:
-        if frames < 3:
-            raise CLIError(f"--frames must be >= 3, got {frames}")
         y = y[nearest_frames(y.shape[0], frames)]
-    if sensors is not None and sensors < 1:
-        raise CLIError(f"--sensors must be >= 1, got {sensors}")
     try:
         est = estimate_elapsed_time(y, cal, prior=prior, sensors=sensors)
     except ValueError as exc:
@@ -313,10 +347,10 @@ def estimate_command(
 
 @app.command("robot-study")
 def robot_study(
-    out: Annotated[
-        Path, typer.Option("--out", help="Directory for robot_study.json and the figure.")
-    ] = Path("results"),
-    seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+    out: Annotated[Path, output_dir("Directory for robot_study.json and the figure.")] = Path(
+        "results"
+    ),
+    seed: Annotated[int, seed_option("Random seed.")] = 0,
     quick: Annotated[bool, typer.Option(help="A small run for a first look.")] = False,
 ) -> None:
     """Perception on the simulated robot: accuracy 2-30 s, a busier world, beam selection."""
@@ -346,48 +380,46 @@ def robot_study(
 
 @app.command()
 def bench(
-    out: Annotated[Path, typer.Option("--out", help="JSON file for the measurements.")] = Path(
+    out: Annotated[Path, output_file("JSON file for the measurements.")] = Path(
         "results/bench.json"
     ),
+    section: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--section",
+            help="Run only this section (repeatable): perception, learning, worlds, engines "
+            "or cli. [default: all]",
+        ),
+    ] = None,
     quick: Annotated[
         bool, typer.Option(help="Fewer repeats and smaller peers (for a first look).")
     ] = False,
 ) -> None:
-    """Speed benchmarks, each side by side with its peer measured in the same run."""
-    from .bench import format_table, run_benchmarks
-
-    results = run_benchmarks(quick=quick)
+    """Speed benchmarks, one section per stage, each case beside its peer in the same run."""
+    from .bench import SECTIONS, format_table, run_benchmarks
     from .io import atomic_write_text
 
+    chosen = tuple(dict.fromkeys(s.strip().lower() for s in section or SECTIONS))
+    for name in chosen:
+        if name not in SECTIONS:
+            raise typer.BadParameter(
+                f"unknown section {name!r}; choose from {', '.join(SECTIONS)}",
+                param_hint="--section",
+            )
+    results = run_benchmarks(quick=quick, sections=chosen)
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out, json.dumps(results, indent=2))
     typer.echo(format_table(results))
     typer.echo(f"wrote {out}")
 
 
-def _register_optional_commands() -> None:
-    """Commands of later pipeline stages, each in its stage's own ``cli`` module."""
-    import importlib
-
-    commands = {
-        "train": ("learning.cli", "train_command"),
-        "reproduce": ("experiments.cli", "reproduce_command"),
-        "report": ("report.cli", "report_command"),
-        "sweep": ("engines.cli", "sweep_command"),
-        "fit": ("engines.cli", "fit_command"),
-    }
-    for name, (module, attr) in commands.items():
-        try:
-            mod = importlib.import_module(f"chronoception.{module}")
-        except ModuleNotFoundError as exc:
-            target = f"chronoception.{module}"
-            if exc.name is None or not target.startswith(exc.name):
-                raise
-            continue  # that stage is not part of this installation yet
-        app.command(name)(getattr(mod, attr))
-
-
-_register_optional_commands()
+# The commands of the later stages, each defined in its stage's own ``cli`` module.
+app.command("train")(train_command)
+app.command("sweep")(sweep_command)
+app.command("fit")(fit_command)
+app.command("fit-recovery")(fit_recovery_command)
+app.command("reproduce")(reproduce_command)
+app.command("report")(report_command)
 
 
 def _warning_line(
@@ -405,24 +437,50 @@ def _warning_line(
     typer.echo(f"chronoception: warning: {text}", err=True)
 
 
+def _usage_line(error: typer.TyperException) -> str:
+    """Click's message of a usage error, with the value it refused when Typer knows it."""
+    message = " ".join(error.format_message().split())
+    cause = error.__cause__
+    errors = getattr(cause, "errors", None)
+    if callable(errors):  # Typer's conversion errors (pydantic): name the refused input
+        found = errors()
+        if found and "input" in found[0]:
+            message += f" (got {found[0]['input']!r})"
+    return message
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the app, turning every user error into one line and exit code 2.
 
-    Usage errors are Typer's own (exit code 2); errors raised by the library for
-    bad input (``ValueError``, ``TypeError``, ``OSError`` and :class:`CLIError`)
-    end here instead of in a traceback.  Warnings (e.g. frames that are not
-    evenly spaced, a truncated bag) are printed as one line each on stderr.
+    One mechanism for every command and option: the app runs with Click's
+    ``standalone_mode`` off, so usage errors (a value Typer cannot convert or that is
+    out of its declared range, an unknown option or command, a missing argument or file)
+    reach this function as exceptions, as do the errors the library raises for bad input
+    (``ValueError``, ``TypeError``, ``OSError`` and :class:`CLIError`); each is printed as
+    ``chronoception: error: ...`` on one line of stderr, exit code 2, never a traceback.
+    Warnings (e.g. frames that are not evenly spaced, a truncated bag) are printed as one
+    line each on stderr. Always ends with :class:`SystemExit` (0 on success).
     """
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _warning_line
-            app(args=argv, prog_name="chronoception")
+            code = app(args=argv, prog_name="chronoception", standalone_mode=False)
+    except typer.TyperException as exc:  # Click's usage errors
+        _fail(_usage_line(exc))
+    except typer.Abort:
+        typer.echo("chronoception: aborted", err=True)
+        sys.exit(1)
     except (CLIError, ValueError, TypeError, OSError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
             msg = f"{exc.filename}: {exc.strerror}"
-        typer.echo(f"chronoception: error: {msg}", err=True)
-        sys.exit(2)
+        _fail(msg)
+    sys.exit(code if isinstance(code, int) else 0)
+
+
+def _fail(message: str) -> NoReturn:
+    typer.echo(f"chronoception: error: {message}", err=True)
+    sys.exit(2)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,30 +1,28 @@
-"""``chronoception sweep`` and ``chronoception fit``: thin typer layers over the engines.
+"""``chronoception sweep``, ``fit`` and ``fit-recovery``: thin typer layers over the engines.
 
-Registered by ``chronoception.cli._register_optional_commands``.
+Registered by ``chronoception.cli``. The settings' dataclasses give the help's defaults;
+the engines run (and are imported) when a command does.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import json
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
-from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
 
+from chronoception.cli_options import output_dir, seed_option
 from chronoception.engines.fit import BOUNDARIES, FitSettings
+from chronoception.engines.recovery import recover
 from chronoception.executor import ENGINES
 
-__all__ = ["fit_command", "sweep_command"]
+if TYPE_CHECKING:
+    from rich.progress import Progress
+
+__all__ = ["fit_command", "fit_recovery_command", "sweep_command"]
 
 
 def _engine(engine: str, scheduler: str | None, workers: int) -> str:
@@ -37,12 +35,20 @@ def _engine(engine: str, scheduler: str | None, workers: int) -> str:
         raise typer.BadParameter(
             "a scheduler address needs --engine dask", param_hint="--scheduler"
         )
-    if workers < 1:
-        raise typer.BadParameter(f"must be >= 1, got {workers}", param_hint="--workers")
     return key
 
 
 def _progress(label: str, quiet: bool) -> Progress:
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
     return Progress(
         TextColumn(label),
         BarColumn(),
@@ -60,14 +66,19 @@ EngineOption = Annotated[str, typer.Option("--engine", help="local (joblib) | da
 SchedulerOption = Annotated[
     str | None, typer.Option("--scheduler", help="Dask scheduler address; none: a LocalCluster.")
 ]
-WorkersOption = Annotated[int, typer.Option("--workers", help="Worker processes.")]
+WorkersOption = Annotated[int, typer.Option("--workers", min=1, help="Worker processes.")]
 
 
 def sweep_command(
-    config: Annotated[Path, typer.Argument(help="Sweep config (TOML): seeds, [fixed], [grid].")],
-    out: Annotated[
-        Path, typer.Option("--out", help="Directory for results.parquet (resumable).")
-    ] = Path("results/sweep"),
+    config: Annotated[
+        Path,
+        typer.Argument(
+            help="Sweep config (TOML): seeds, [fixed], [grid].", exists=True, dir_okay=False
+        ),
+    ],
+    out: Annotated[Path, output_dir("Directory for results.parquet (resumable).")] = Path(
+        "results/sweep"
+    ),
     engine: EngineOption = "local",
     scheduler: SchedulerOption = None,
     workers: WorkersOption = 2,
@@ -75,11 +86,11 @@ def sweep_command(
 ) -> None:
     """Run a parameter sweep: every cell of the grid x seeds trains and summarises agents;
     one row per cell in DIR/results.parquet. Run it again to resume."""
+    from rich.console import Console
+
     from chronoception.engines.sweep import load_sweep_config, run_sweep
 
     key = _engine(engine, scheduler, workers)
-    if not config.is_file():
-        raise typer.BadParameter(f"{config}: no such file", param_hint="CONFIG")
     plan = load_sweep_config(config)
     with _progress("sweep", json_output) as bar:
         task = bar.add_task("cells", total=len(plan.cells))
@@ -135,10 +146,14 @@ def _csv(values: tuple[Any, ...]) -> str:
 
 def fit_command(
     behaviour: Annotated[
-        Path, typer.Argument(help="CSV with columns interval_s, p_long[, n_trials].")
+        Path,
+        typer.Argument(
+            help="CSV with columns interval_s, p_long[, n_trials].", exists=True, dir_okay=False
+        ),
     ],
     out: Annotated[
-        Path | None, typer.Option("--out", help="Directory for fit.json and fit.png.")
+        Path | None,
+        output_dir("Directory for fit.json and fit.png [default: BEHAVIOUR's folder/STEM_fit]."),
     ] = None,
     sensors: Annotated[str, typer.Option("--sensors", help="Candidate M (beams).")] = _csv(
         _FIT["sensors"]
@@ -160,22 +175,24 @@ def fit_command(
         str, typer.Option("--lapse", help="Candidate lapse rates (share of random choices).")
     ] = _csv(_FIT["lapse"]),
     episodes: Annotated[
-        int, typer.Option("--episodes", help="Training episodes per agent.")
+        int, typer.Option("--episodes", min=2, help="Training episodes per agent.")
     ] = _FIT["episodes"],
-    agents: Annotated[int, typer.Option("--agents", help="Agents per grid cell.")] = _FIT["agents"],
-    probe_trials: Annotated[
-        int, typer.Option("--probe-trials", help="Probe trials per agent and interval.")
-    ] = _FIT["probe_trials"],
-    bootstrap: Annotated[int, typer.Option("--bootstrap", help="Bootstrap replicates.")] = _FIT[
-        "bootstrap"
+    agents: Annotated[int, typer.Option("--agents", min=1, help="Agents per grid cell.")] = _FIT[
+        "agents"
     ],
+    probe_trials: Annotated[
+        int, typer.Option("--probe-trials", min=1, help="Probe trials per agent and interval.")
+    ] = _FIT["probe_trials"],
+    bootstrap: Annotated[
+        int, typer.Option("--bootstrap", min=0, help="Bootstrap replicates.")
+    ] = _FIT["bootstrap"],
     assumed_trials: Annotated[
         int,
-        typer.Option("--assumed-trials", help="Trials per interval when the CSV has no n_trials."),
+        typer.Option(
+            "--assumed-trials", min=1, help="Trials per interval when the CSV has no n_trials."
+        ),
     ] = 100,
-    seed: Annotated[int, typer.Option("--seed", help="Run seed of the simulations.")] = _FIT[
-        "seed"
-    ],
+    seed: Annotated[int, seed_option("Run seed of the simulations.")] = _FIT["seed"],
     engine: EngineOption = "local",
     scheduler: SchedulerOption = None,
     workers: WorkersOption = 2,
@@ -185,6 +202,8 @@ def fit_command(
     of the boundary interval to an animal's psychometric data by binomial likelihood over
     simulated agents, with bootstrap 95 % intervals; writes fit.json and fit.png (plot of
     data vs fitted model)."""
+    from rich.console import Console
+
     from chronoception.engines.fit import (
         PARAMETERS,
         fit_behaviour,
@@ -194,18 +213,7 @@ def fit_command(
     from chronoception.io import atomic_write_text
 
     key = _engine(engine, scheduler, workers)
-    if not behaviour.is_file():
-        raise typer.BadParameter(f"{behaviour}: no such file", param_hint="BEHAVIOUR")
     data = read_behaviour(behaviour, assumed_trials=assumed_trials)
-    for flag, value in (
-        ("--episodes", episodes),
-        ("--agents", agents),
-        ("--probe-trials", probe_trials),
-    ):
-        if value < 1:
-            raise typer.BadParameter(f"must be >= 1, got {value}", param_hint=flag)
-    if seed < 0:
-        raise typer.BadParameter(f"must be >= 0, got {seed}", param_hint="--seed")
     settings = FitSettings(
         sensors=_ints(sensors, "--sensors"),
         frames=_ints(frames, "--frames"),
@@ -244,3 +252,33 @@ def fit_command(
         else:
             console.print(f"{name:8s} {p[name]:g}   95 % [{ci[name][0]:g}, {ci[name][1]:g}]")
     console.print(f"RMSE {summary['rmse']:.4f}; wrote {directory / 'fit.json'} and {plot}")
+
+
+#: ``fit-recovery``'s defaults are :func:`~chronoception.engines.recovery.recover`'s own
+_RECOVER: dict[str, Any] = {
+    name: p.default for name, p in inspect.signature(recover).parameters.items()
+}
+
+
+def fit_recovery_command(
+    n_trials: Annotated[
+        int,
+        typer.Option("--n-trials", min=1, help="Trials per interval of each synthetic animal."),
+    ] = _RECOVER["n_trials"],
+    seed: Annotated[
+        int,
+        seed_option("Seed of the first synthetic animal (must differ from the fit's, 0)."),
+    ] = _RECOVER["seed"],
+    engine: EngineOption = "local",
+    scheduler: SchedulerOption = None,
+    workers: WorkersOption = 2,
+    json_output: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
+) -> None:
+    """Parameter recovery of fit: synthetic animals of known parameters (points of the
+    default grid) are simulated at the mice's intervals and fitted back; each true value
+    must lie in its 95 % interval. Also fits the mice (the grid is simulated once)."""
+    from chronoception.engines.recovery import format_recovery
+
+    key = _engine(engine, scheduler, workers)
+    result = recover(n_trials=n_trials, seed=seed, engine=key, workers=workers, scheduler=scheduler)
+    typer.echo(json.dumps(result, indent=2) if json_output else format_recovery(result))

@@ -10,13 +10,11 @@ boundary: inside the 95 % set). The simulation of the grid - the expensive part 
 only on the intervals, so it runs once and serves every animal, and the mice too (their
 fit is the one ``chronoception fit`` gives with the same settings).
 
-Run ``python -m chronoception.engines.recovery [--n-trials 500] [--workers 2] [--json]``.
+Run ``chronoception fit-recovery [--n-trials 500] [--workers 2] [--json]``.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -36,7 +34,7 @@ from chronoception.engines.fit import (
 )
 from chronoception.executor import map_unordered
 
-__all__ = ["TRUTHS", "format_recovery", "main", "recover"]
+__all__ = ["TRUTHS", "format_recovery", "recover"]
 
 #: Known parameters (M, N, beta, boundary, lapse) of the synthetic animals: points of the
 #: default grid - near the mice's fit, and two elsewhere (other boundary, M and lapse).
@@ -90,8 +88,12 @@ def recover(
     seed: int = 1001,
     engine: str = "local",
     workers: int = 2,
+    scheduler: str | None = None,
 ) -> dict[str, Any]:
     """Simulate each truth, fit it back on ``settings``; also fit the mice (100 trials assumed).
+
+    ``engine``, ``workers`` and ``scheduler`` choose where the simulations run, as for
+    :func:`~chronoception.engines.fit.fit_behaviour` (the results do not depend on them).
 
     Returns ``{"rows": [...], "mice": {...}, "run_time_s": ...}``; each row has the truth,
     the fitted parameters, the 95 % intervals, ``covered`` per parameter and ``all_covered``.
@@ -111,9 +113,11 @@ def recover(
         for i, t in enumerate(truths)
     ]
     behaviours: dict[int, Behaviour] = dict(
-        map_unordered(_simulate, animals, engine=engine, workers=workers)
+        map_unordered(_simulate, animals, engine=engine, workers=workers, scheduler=scheduler)
     )
-    n_long, n_choice = simulate_counts(s, list(x), engine=engine, workers=workers)
+    n_long, n_choice = simulate_counts(
+        s, list(x), engine=engine, workers=workers, scheduler=scheduler
+    )
     rows = []
     for i, truth in enumerate(truths):
         fit = fit_counts(behaviours[i], s, n_long, n_choice)
@@ -173,22 +177,3 @@ def format_recovery(result: dict[str, Any]) -> str:
     lines.append(f"mice -> fit {_cell(mice['parameters'])} (RMSE {mice['rmse']:.4f})")
     lines.append(f"run time {result['run_time_s']:.0f} s")
     return "\n".join(lines)
-
-
-def main(argv: list[str] | None = None) -> None:
-    """Command line: run :func:`recover` with the default grid and print the table."""
-    parser = argparse.ArgumentParser(prog="python -m chronoception.engines.recovery")
-    parser.add_argument("--n-trials", type=int, default=500, help="trials per interval")
-    parser.add_argument("--seed", type=int, default=1001, help="seed of the first animal")
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--engine", default="local")
-    parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    args = parser.parse_args(argv)
-    result = recover(
-        n_trials=args.n_trials, seed=args.seed, engine=args.engine, workers=args.workers
-    )
-    print(json.dumps(result, indent=2) if args.json else format_recovery(result))
-
-
-if __name__ == "__main__":  # pragma: no cover
-    main()

@@ -1,6 +1,6 @@
 """``chronoception reproduce``: a thin typer layer over :func:`.reproduce.reproduce`.
 
-Registered by ``chronoception.cli`` (``_register_optional_commands``).
+Registered by ``chronoception.cli``; the experiments are imported when the command runs.
 """
 
 from __future__ import annotations
@@ -9,22 +9,21 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 
+from ..cli_options import output_dir, seed_option
 from .config import REPRODUCIBLE_WORLDS, ReproduceConfig, reproducible_world
-from .reproduce import reproduce
 
 __all__ = ["reproduce_command"]
 
 
 def reproduce_command(
-    out: Annotated[
-        Path, typer.Option("--out", help="Directory for report.html, results.json, *.png.")
-    ] = Path("results"),
+    out: Annotated[Path, output_dir("Directory for report.html, results.json, *.png.")] = Path(
+        "results"
+    ),
     quick: Annotated[
         bool, typer.Option("--quick", help="Everything small (tests, a first look): < 60 s.")
     ] = False,
-    seed: Annotated[int, typer.Option("--seed", help="Run seed (same seed, same results).")] = 0,
+    seed: Annotated[int, seed_option()] = 0,
     world: Annotated[
         str,
         typer.Option(
@@ -34,11 +33,11 @@ def reproduce_command(
     ] = ReproduceConfig.world,
 ) -> None:
     """Reproduce every result of the paper: DIR/report.html and DIR/results.json."""
-    if seed < 0:
-        raise typer.BadParameter(f"must be a non-negative integer, got {seed}", param_hint="--seed")
+    from rich.console import Console
+
+    from .reproduce import reproduce
+
     key = reproducible_world(world)  # one line, exit code 2 (chronoception.cli.main)
-    if out.exists() and not out.is_dir():
-        raise typer.BadParameter(f"{out} exists and is not a directory", param_hint="--out")
     cfg = ReproduceConfig.make(seed=seed, world=key, quick=quick)
     results = reproduce(cfg, out, Console(stderr=True))
     ps = results["psychometric"]

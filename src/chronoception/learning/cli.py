@@ -1,69 +1,50 @@
 """``chronoception train``: a thin typer layer over :func:`chronoception.learning.train`.
 
-The lead registers it with ``app.command("train")(train_command)``.
+Registered by ``chronoception.cli``. Only the configs are imported here (the help's
+defaults and choices); the trainer and its tables are imported when the command runs.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
 import typer
-from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-from rich.table import Table
 
-from chronoception.analysis.psychometric_fit import point_of_subjective_equality
+from chronoception.cli_options import component_option, output_dir, seed_option
 from chronoception.learning.config import TrainingConfig
-from chronoception.learning.metrics import (
-    fraction_correct_far_from_boundary,
-    td_error_ratio,
-    training_psychometric_curve,
-)
-from chronoception.learning.result import write_parquet
-from chronoception.learning.timers import TIMERS
-from chronoception.learning.training import train
-from chronoception.registry import Registry, config_fields, parse_assignments
+from chronoception.learning.timer_base import TIMERS
+from chronoception.registry import Registry, config_fields
 from chronoception.representation import REPRESENTATIONS
-from chronoception.worlds import WORLDS, make_world_config
+from chronoception.worlds.base import WORLDS
 
-__all__ = ["component_option", "train_command"]
+__all__ = ["train_command"]
 
 DEFAULT_OUT = Path("results/train")
-_DEFAULTS = TrainingConfig()
-#: train's defaults are TrainingConfig's own
+#: train's defaults and help are TrainingConfig's own (read without making one, so that no
+#: component is imported)
 _FIELDS = {f.name: f for f in config_fields(TrainingConfig)}
+_DEFAULTS: dict[str, Any] = {f.name: f.default for f in dataclasses.fields(TrainingConfig)}
 
 
 def _default(registry: Registry[Any], attribute: str) -> str:
-    return registry.name_of(getattr(_DEFAULTS, attribute))
+    return registry.default_name(TrainingConfig, attribute)
 
 
 def _help(registry: Registry[Any], what: str) -> str:
     return f"{what}: {registry.describe()}."
 
 
-def component_option(kind: str, short: str, example: str) -> Any:
-    """The repeatable ``--KIND-option KEY=VALUE`` of a command: a field of the chosen
-    component's config (checked against it, see ``registry.make_config``)."""
-    return typer.Option(
-        f"--{kind}-option",
-        short,
-        metavar="KEY=VALUE",
-        help=f"A field of the {kind}'s config, e.g. {example} (repeatable; defaults: the "
-        "config's own).",
-    )
-
-
 def train_command(
     episodes: Annotated[
-        int, typer.Option("--episodes", help=_FIELDS["n_episodes"].help)
-    ] = _DEFAULTS.n_episodes,
+        int, typer.Option("--episodes", min=1, help=_FIELDS["n_episodes"].help)
+    ] = _DEFAULTS["n_episodes"],
     agents: Annotated[
-        int, typer.Option("--agents", help=_FIELDS["n_agents"].help)
-    ] = _DEFAULTS.n_agents,
+        int, typer.Option("--agents", min=1, help=_FIELDS["n_agents"].help)
+    ] = _DEFAULTS["n_agents"],
     representation: Annotated[
         str,
         typer.Option("--representation", help=_help(REPRESENTATIONS, "Stimulus representation")),
@@ -83,25 +64,38 @@ def train_command(
     world_option: Annotated[
         list[str] | None, component_option("world", "-w", "n_sensors=5, or sensor_step=K")
     ] = None,
-    seed: Annotated[int, typer.Option("--seed", help="Run seed (same seed, same results).")] = 0,
+    seed: Annotated[int, seed_option()] = 0,
     out: Annotated[
-        Path, typer.Option("--out", help="Directory for episodes.parquet and td_errors.parquet.")
+        Path, output_dir("Directory for episodes.parquet and td_errors.parquet.")
     ] = DEFAULT_OUT,
     td_errors: Annotated[
         bool, typer.Option("--td-errors/--no-td-errors", help=_FIELDS["record_td_errors"].help)
-    ] = _DEFAULTS.record_td_errors,
+    ] = _DEFAULTS["record_td_errors"],
     json_output: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
     """Train agents on the interval-discrimination task; write DIR/episodes.parquet and
     DIR/td_errors.parquet and print a summary."""
-    if episodes <= 0:
-        raise typer.BadParameter(
-            f"must be a positive integer, got {episodes}", param_hint="--episodes"
-        )
-    if agents <= 0:
-        raise typer.BadParameter(f"must be a positive integer, got {agents}", param_hint="--agents")
-    if seed < 0:
-        raise typer.BadParameter(f"must be a non-negative integer, got {seed}", param_hint="--seed")
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeRemainingColumn,
+    )
+    from rich.table import Table
+
+    from chronoception.analysis.psychometric_fit import point_of_subjective_equality
+    from chronoception.learning.metrics import (
+        fraction_correct_far_from_boundary,
+        td_error_ratio,
+        training_psychometric_curve,
+    )
+    from chronoception.learning.result import write_parquet
+    from chronoception.learning.training import train
+    from chronoception.registry import parse_assignments
+    from chronoception.worlds import make_world_config
+
     # bad names, options and values: one-line ValueErrors (chronoception.cli.main: exit 2)
     rep_name = REPRESENTATIONS.canonical(representation)
     timer_name = TIMERS.canonical(timer)
