@@ -1,4 +1,4 @@
-"""Sweep throughput for ``chronoception bench``: the local engine vs a Dask LocalCluster.
+"""Benchmark section ``engines``: sweep throughput, the local engine vs a Dask LocalCluster.
 
 The same cells (GP timer, synthetic OU world) run on 2 local joblib workers and on a Dask
 ``LocalCluster`` of 2 worker processes, in the same run; each figure is the wall time of
@@ -18,9 +18,12 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 
-from chronoception.engines.sweep import parse_sweep_config, run_sweep
+from ..engines.sweep import parse_sweep_config, run_sweep
 
-__all__ = ["benchmark_sweep"]
+__all__ = ["KEYS", "benchmark_sweep", "format_lines", "format_sweep", "run"]
+
+#: the section's keys in ``bench.json``
+KEYS: tuple[str, ...] = ("sweep",)
 
 
 def _rows(path: Path) -> list[dict[str, Any]]:
@@ -72,8 +75,8 @@ def benchmark_sweep(quick: bool = False, workers: int = 2) -> dict[str, Any]:
         "identical_rows": rows["local"] == rows["dask"],
     }
     if not quick:
-        from chronoception.analysis import load_mouse_reference
-        from chronoception.engines.fit import Behaviour, FitSettings, fit_behaviour
+        from ..analysis import load_mouse_reference
+        from ..engines.fit import Behaviour, FitSettings, fit_behaviour
 
         ref = load_mouse_reference()
         animal = Behaviour(ref.intervals_s, ref.p_long, np.full(ref.intervals_s.size, 100), False)
@@ -101,3 +104,13 @@ def format_sweep(result: dict[str, Any]) -> str:
             f"{fit['parameters']}"
         )
     return line
+
+
+def run(quick: bool) -> dict[str, Any]:
+    """The section's results, by their keys in ``bench.json``."""
+    return {"sweep": benchmark_sweep(quick=quick)}
+
+
+def format_lines(results: dict[str, Any]) -> list[str]:
+    """The section's lines of the bench table."""
+    return format_sweep(results["sweep"]).splitlines()

@@ -1,16 +1,20 @@
-"""Training throughput: batched vs one-agent trainer, and the paper's experiment."""
+"""Benchmark section ``learning``: training throughput, batched vs the one-agent
+reference loop, and the paper's experiment (7000 episodes, GP timer)."""
 
 from __future__ import annotations
 
 import time
 from typing import Any
 
-from chronoception.learning.agent import train_one_agent
-from chronoception.learning.batched import train_batched
-from chronoception.learning.config import TrainingConfig
-from chronoception.learning.timers import GPTimerConfig, IdealTimerConfig
+from ..learning.agent import train_one_agent
+from ..learning.batched import train_batched
+from ..learning.config import TrainingConfig
+from ..learning.timers import GPTimerConfig, IdealTimerConfig
 
-__all__ = ["benchmark_training"]
+__all__ = ["KEYS", "benchmark_training", "format_lines", "run"]
+
+#: the section's keys in ``bench.json``
+KEYS: tuple[str, ...] = ("training",)
 
 
 def _timed(run: Any) -> tuple[float, int]:
@@ -96,3 +100,22 @@ def benchmark_training(
         out["paper_experiment_s"] = paper_s
         out["paper_experiment_agent_steps_per_s"] = paper_steps / paper_s
     return out
+
+
+def run(quick: bool) -> dict[str, Any]:
+    """The section's results, by their keys in ``bench.json``."""
+    return {"training": benchmark_training(quick=quick)}
+
+
+def format_lines(results: dict[str, Any]) -> list[str]:
+    """The section's lines of the bench table."""
+    tr = results["training"]
+    line = "training (ideal timer): batched {:.3g} agent-steps/s vs one-agent loop {:.3g} ({:.0f}x)".format(
+        tr["batched_agent_steps_per_s"], tr["reference_agent_steps_per_s"], tr["speedup"]
+    )
+    if "paper_experiment_s" in tr:
+        line += (
+            f"; paper experiment ({tr['paper_experiment_episodes']} episodes, GP timer) "
+            f"{tr['paper_experiment_s']:.1f} s"
+        )
+    return [line]

@@ -1,4 +1,4 @@
-"""``chronoception bench``: speed measured side by side with peers in the same run.
+"""Benchmark section ``perception``: likelihood, estimate, long series and calibration.
 
 Peers: celerite2 (the fastest 1-D GP library; matrix right-hand side and looped
 over sensors), dense scipy Cholesky and scikit-learn's GaussianProcessRegressor.
@@ -8,38 +8,23 @@ comparison also checks that the peer computes the same numbers.
 
 from __future__ import annotations
 
-import json
 import math
 import time
 import tracemalloc
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from .perception import OUKernel, calibrate, estimate_elapsed_time, log_likelihood
-from .perception import kalman as _kalman
-from .perception.calibration import Calibration
-from .worlds import sample_ou_frames
+from ..perception import OUKernel, calibrate, estimate_elapsed_time, log_likelihood
+from ..perception import kalman as _kalman
+from ..perception.calibration import Calibration
+from ..worlds import sample_ou_frames
+from .timing import best_time as _best_time
 
-__all__ = ["format_table", "run_benchmarks"]
+__all__ = ["KEYS", "format_lines", "run"]
 
-
-def _best_time(fn: Callable[[], object], repeats: int, min_time: float = 0.05) -> float:
-    """Best wall time of ``fn`` over ``repeats`` rounds (each at least ``min_time`` long)."""
-    fn()  # warm-up (JIT, caches)
-    best = math.inf
-    for _ in range(repeats):
-        loops = 0
-        start = time.perf_counter()
-        while True:
-            fn()
-            loops += 1
-            elapsed = time.perf_counter() - start
-            if elapsed >= min_time:
-                break
-        best = min(best, elapsed / loops)
-    return best
+#: the section's keys in ``bench.json``
+KEYS: tuple[str, ...] = ("likelihood_paper_case", "estimate", "long_series", "calibration")
 
 
 def _celerite2_matrix(y: np.ndarray, k: OUKernel, spacings: np.ndarray) -> np.ndarray:
@@ -105,13 +90,6 @@ def _dense_looped(
                 + n * math.log(2 * math.pi)
             )
     return out
-
-
-def _peer(name: str, fn: Callable[[], Any]) -> Any:
-    try:
-        return fn()
-    except ImportError as exc:
-        return {"peer": name, "unavailable": str(exc)}
 
 
 def bench_paper_case(quick: bool) -> dict[str, Any]:
@@ -304,51 +282,18 @@ def bench_calibration(quick: bool) -> dict[str, Any]:
     return res
 
 
-def run_benchmarks(quick: bool = False) -> dict[str, Any]:
-    """Run every benchmark on one thread (ours and the peers alike); returns a JSON-ready dict.
-
-    BLAS is limited to one thread for everyone: the peers' small Cholesky
-    factorisations and L-BFGS-B steps only slow down with more (measured here).
-    """
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(limits=1, user_api="blas"):
-        return _run_benchmarks(quick)
-
-
-def _run_benchmarks(quick: bool) -> dict[str, Any]:
-    import platform
-
-    results: dict[str, Any] = {
-        "machine": {
-            "python": platform.python_version(),
-            "processor": platform.processor(),
-            "numpy": np.__version__,
-        },
-        "quick": quick,
+def run(quick: bool) -> dict[str, Any]:
+    """The section's results, by their keys in ``bench.json``."""
+    return {
         "likelihood_paper_case": bench_paper_case(quick),
         "estimate": bench_estimate(quick),
         "long_series": bench_long_series(quick),
         "calibration": bench_calibration(quick),
     }
-    from .learning.bench import benchmark_training
-    from .worlds import benchmark_robot
-
-    results["training"] = benchmark_training(quick=quick)
-    results["robot_simulation"] = benchmark_robot(duration_s=60.0)
-    results["robot_simulation"]["target_wall_s"] = 5.0
-    try:
-        from .engines.bench import benchmark_sweep
-    except ModuleNotFoundError as exc:
-        if exc.name is None or not "chronoception.engines.bench".startswith(exc.name):
-            raise
-    else:
-        results["sweep"] = benchmark_sweep(quick=quick)
-    return results
 
 
-def format_table(results: dict[str, Any]) -> str:
-    """A human-readable summary of :func:`run_benchmarks` output."""
+def format_lines(results: dict[str, Any]) -> list[str]:
+    """The section's lines of the bench table."""
     lines = []
     lk = results["likelihood_paper_case"]
     ms = 1e3
@@ -397,21 +342,4 @@ def format_table(results: dict[str, Any]) -> str:
             f"  sklearn fit {ca['sklearn_fit_s']:.1f} s (x{ca['speedup_fit']:.0f}), "
             f"value+grad {ca['sklearn_value_grad_s'] * ms:.1f} ms (x{ca['speedup_value_grad']:.0f})"
         )
-    tr = results["training"]
-    lines.append(
-        "training (ideal timer): batched {:.3g} agent-steps/s vs one-agent loop {:.3g} ({:.0f}x); "
-        "paper experiment (7000 episodes, GP timer) {:.1f} s".format(
-            tr["batched_agent_steps_per_s"],
-            tr["reference_agent_steps_per_s"],
-            tr["speedup"],
-            tr["paper_experiment_s"],
-        )
-    )
-    rb = results["robot_simulation"]
-    lines.append(
-        f"robot: 60 s of {rb['n_beams']:.0f}-beam scans at 20 Hz in {rb['wall_s']:.2f} s wall "
-        f"({rb['scans_per_s']:.0f} scans/s; target 5 s)"
-    )
-    if "sweep" in results:
-        lines.append(f"sweep: {json.dumps(results['sweep'])}")
-    return "\n".join(lines)
+    return lines
