@@ -21,6 +21,7 @@ from hypothesis.extra import numpy as hnp
 from chronoception.io import (
     LogError,
     SensorLog,
+    atomic_directory,
     atomic_path,
     atomic_write_bytes,
     atomic_write_text,
@@ -784,6 +785,93 @@ def test_atomic_write_missing_directory(tmp_path: Path) -> None:
     with pytest.raises(UnicodeEncodeError):
         atomic_write_text(tmp_path / "x.txt", "é", encoding="ascii")
     assert files_in(tmp_path) == []
+
+
+def _record_fsyncs(monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    """The paths io.atomic flushes (through /proc/self/fd), in order."""
+    if not Path("/proc/self/fd").is_dir():
+        pytest.skip("needs /proc to name the flushed files")
+    flushed: list[str] = []
+    real = os.fsync
+
+    def fsync(fd: int) -> None:
+        flushed.append(os.readlink(f"/proc/self/fd/{fd}"))
+        real(fd)
+
+    monkeypatch.setattr("chronoception.io.atomic.os.fsync", fsync)
+    return flushed
+
+
+def test_atomic_path_flushes_the_file_and_its_directory(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    flushed = _record_fsyncs(monkeypatch)
+    atomic_write_text(tmp_path / "out.txt", "x")
+    assert Path(flushed[0]).parent == tmp_path and Path(flushed[0]).name.endswith(".tmp")
+    assert flushed[1:] == [str(tmp_path)]  # the rename, after it
+
+
+def test_atomic_directory_appears_whole(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    flushed = _record_fsyncs(monkeypatch)
+    target = tmp_path / "bag"
+    with atomic_directory(target) as inner:
+        assert inner.name == "bag" and not inner.exists() and not target.exists()
+        (inner / "sub").mkdir(parents=True)
+        (inner / "a.bin").write_bytes(b"a")
+        (inner / "sub" / "b.bin").write_bytes(b"b")
+    assert files_in(tmp_path) == ["bag"] and files_in(target) == ["a.bin", "sub"]
+    assert (target / "sub" / "b.bin").read_bytes() == b"b"
+    names = [Path(p).name for p in flushed]
+    # every file, every directory (inside out), then the parent that holds the rename
+    assert sorted(names[:4]) == ["a.bin", "b.bin", "bag", "sub"] and flushed[-1] == str(tmp_path)
+
+
+@pytest.mark.parametrize("error", [OSError(28, "No space left on device"), KeyboardInterrupt()])
+def test_atomic_directory_failure_leaves_nothing(tmp_path: Path, error: BaseException) -> None:
+    with pytest.raises(type(error)), atomic_directory(tmp_path / "bag") as inner:
+        inner.mkdir()
+        (inner / "half.bin").write_bytes(b"partial")
+        raise error
+    assert files_in(tmp_path) == []
+
+
+def test_atomic_directory_never_replaces(tmp_path: Path) -> None:
+    (tmp_path / "bag").mkdir()
+    with pytest.raises(FileExistsError, match="exists already"), atomic_directory(tmp_path / "bag"):
+        pass
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        with atomic_directory(tmp_path / "no" / "bag"):
+            pass
+    with pytest.raises(FileExistsError, match="created while writing"):
+        with atomic_directory(tmp_path / "late") as inner:
+            inner.mkdir()
+            (tmp_path / "late").mkdir()  # another writer got there first
+    assert files_in(tmp_path) == ["bag", "late"] and files_in(tmp_path / "late") == []
+
+
+def test_training_tables_are_written_atomically(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """write_parquet (train's episodes and TD errors) goes through io.atomic: flushed, and a
+    failure mid-write leaves the previous tables and no temporary file."""
+    from chronoception.learning import IdealTimerConfig, TrainingConfig, train, write_parquet
+
+    result = train(TrainingConfig(n_episodes=5, timer=IdealTimerConfig()))
+    flushed = _record_fsyncs(monkeypatch)
+    paths = write_parquet(result, tmp_path)
+    assert files_in(tmp_path) == ["episodes.parquet", "td_errors.parquet"]
+    assert [Path(p).name.startswith(".episodes.parquet.") for p in flushed[::2]] == [True, False]
+    before = {name: path.read_bytes() for name, path in paths.items()}
+
+    def broken(table: Any, where: Any, *args: Any, **kwargs: Any) -> None:
+        Path(where).write_bytes(b"half")
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr("chronoception.learning.result.pq.write_table", broken)
+    with pytest.raises(OSError, match="No space left"):
+        write_parquet(train(TrainingConfig(n_episodes=7, timer=IdealTimerConfig())), tmp_path)
+    assert files_in(tmp_path) == ["episodes.parquet", "td_errors.parquet"]
+    assert {name: path.read_bytes() for name, path in paths.items()} == before
 
 
 def _failing_after_writing(real: Callable[[Path, SensorLog], None]) -> Callable[..., None]:

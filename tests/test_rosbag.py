@@ -690,7 +690,7 @@ def test_failing_rename_leaves_nothing(tmp_path: Path, monkeypatch: pytest.Monke
     def failing_rename(src: object, dst: object) -> None:
         raise OSError(5, "Input/output error")
 
-    monkeypatch.setattr("chronoception.io.rosbag.os.rename", failing_rename)
+    monkeypatch.setattr("chronoception.io.atomic.os.rename", failing_rename)
     with pytest.raises(OSError, match="Input/output error"):
         write_rosbag(tmp_path / "run", [[1.0]], [0.0])
     assert files_in(tmp_path) == []

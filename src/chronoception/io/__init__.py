@@ -7,8 +7,10 @@
 * :class:`LogError` - raised for every problem reading a log, with one line naming the
   file, what is wrong and what is expected.
 * :func:`atomic_path`, :func:`atomic_write_bytes`, :func:`atomic_write_text` - write any
-  file so that it either keeps its old content or gets the new content whole
-  (:mod:`chronoception.io.atomic`); :func:`json_ready` - NaN as null, for strict JSON.
+  file so that it either keeps its old content or gets the new content whole, flushed to
+  disk; :func:`atomic_directory` - a directory that appears whole or not at all
+  (:mod:`chronoception.io.atomic`; every output of the package goes through them);
+  :func:`json_ready` - NaN as null, for strict JSON.
 * :func:`register_format` - the hook for further formats.
 * :func:`read_rosbag` / :func:`write_rosbag` - ROS 2 bags of ``sensor_msgs/msg/LaserScan``
   (:mod:`chronoception.io.rosbag`); importing this package registers ``.mcap`` and
@@ -16,7 +18,12 @@
   chunk, with a :class:`TruncatedBagWarning` saying how many messages were lost.
 """
 
-from chronoception.io.atomic import atomic_path, atomic_write_bytes, atomic_write_text
+from chronoception.io.atomic import (
+    atomic_directory,
+    atomic_path,
+    atomic_write_bytes,
+    atomic_write_text,
+)
 from chronoception.io.json_ready import json_ready
 from chronoception.io.logs import (
     TIME_COLUMN,
@@ -38,6 +45,7 @@ __all__ = [
     "LogWriter",
     "SensorLog",
     "TruncatedBagWarning",
+    "atomic_directory",
     "atomic_path",
     "atomic_write_bytes",
     "atomic_write_text",

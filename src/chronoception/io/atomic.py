@@ -1,4 +1,8 @@
-"""Atomic file writes: the target either keeps its old content or gets the new content whole.
+"""Atomic writes: the target either keeps its old content or gets the new content whole.
+
+Every output of the package goes through this module: files through :func:`atomic_path`
+(:func:`atomic_write_text`, :func:`atomic_write_bytes`), directories built whole, such as
+a ROS 2 bag, through :func:`atomic_directory`.
 
 Everything is written to a temporary file in the *same directory* as the target (so the
 final :func:`os.replace` is a rename within one file system, which is atomic on POSIX and
@@ -17,18 +21,22 @@ Details:
 * The parent directory must already exist (it is not created); a missing directory raises
   :class:`FileNotFoundError` before anything is written. A target that is a symlink is
   replaced by a regular file (the link itself is replaced, not the file it points to).
+* A directory is built inside a hidden sibling ``.<name>.<random>.tmp/``, every file in it
+  and the directory itself flushed, then renamed onto a target that must not exist (a
+  rename cannot replace a non-empty directory atomically, so nothing is ever overwritten).
 """
 
 from __future__ import annotations
 
 import os
 import secrets
+import shutil
 import stat
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
 from pathlib import Path
 
-__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text"]
+__all__ = ["atomic_directory", "atomic_path", "atomic_write_bytes", "atomic_write_text"]
 
 StrPath = str | os.PathLike[str]
 
@@ -73,6 +81,17 @@ def _fsync_file(path: Path) -> None:
         os.fsync(fd)
     finally:
         os.close(fd)
+
+
+def _fsync_tree(directory: Path) -> None:
+    """Flush every regular file below ``directory``, each subdirectory, then ``directory``."""
+    for entry in directory.iterdir():
+        mode = entry.lstat().st_mode
+        if stat.S_ISREG(mode):
+            _fsync_file(entry)
+        elif stat.S_ISDIR(mode):
+            _fsync_tree(entry)
+    _fsync_dir(directory)
 
 
 def _fsync_dir(path: Path) -> None:
@@ -188,3 +207,62 @@ def atomic_write_text(path: StrPath, text: str, encoding: str = "utf-8") -> None
     atomic_path : The underlying context manager and its guarantees.
     """
     atomic_write_bytes(path, text.encode(encoding))
+
+
+@contextmanager
+def atomic_directory(path: StrPath) -> Iterator[Path]:
+    """Create a directory atomically: it appears whole at ``path``, or not at all.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The directory to create. It must not exist; its parent must.
+
+    Yields
+    ------
+    pathlib.Path
+        ``<tmpdir>/<name of path>``, not yet existing, inside a fresh hidden sibling
+        directory: create it (e.g. a writer that makes its own directory) and fill it.
+        When the ``with`` block ends normally, every file in it is flushed to disk and it
+        is renamed onto ``path``.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the parent of ``path`` does not exist (nothing is written).
+    FileExistsError
+        If ``path`` exists, before writing or when the block ends (nothing is replaced).
+
+    Notes
+    -----
+    If the block raises (any exception, including :class:`KeyboardInterrupt`), the
+    temporary directory and everything in it are removed and the exception propagates.
+    The directory gets the permissions of an ordinary new one (``mkdir``, umask applied).
+    """
+    target = Path(path)
+    if not target.parent.is_dir():
+        raise FileNotFoundError(
+            f"cannot write '{target}': directory '{target.parent}' does not exist (create it first)"
+        )
+    if target.exists() or target.is_symlink():
+        raise FileExistsError(f"cannot write '{target}': it exists already (delete it first)")
+    stem = target.name[:_MAX_NAME_STEM]
+    while True:
+        tmpdir = target.with_name(f".{stem}.{secrets.token_hex(4)}.tmp")
+        try:
+            tmpdir.mkdir(mode=0o700)
+        except FileExistsError:  # pragma: no cover - 32 random bits collided
+            continue
+        break
+    try:
+        inner = tmpdir / target.name
+        yield inner
+        _fsync_tree(inner)
+        if target.exists() or target.is_symlink():
+            raise FileExistsError(f"cannot write '{target}': it was created while writing")
+        os.rename(inner, target)
+        tmpdir.rmdir()
+    except BaseException:
+        shutil.rmtree(tmpdir, ignore_errors=True)
+        raise
+    _fsync_dir(target.parent)

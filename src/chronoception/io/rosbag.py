@@ -116,9 +116,6 @@ from __future__ import annotations
 import math
 import os
 import re
-import secrets
-import shutil
-import stat
 import warnings
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager, suppress
@@ -131,6 +128,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from chronoception.io import logs
+from chronoception.io.atomic import atomic_directory
 from chronoception.io.logs import LogError, SensorLog, register_format
 
 if TYPE_CHECKING:
@@ -164,7 +162,6 @@ _NS = 10**9
 _EXPECTED_BAG = "expected a ROS 2 bag directory (metadata.yaml and a .mcap or .db3 file)"
 _TOPIC_NAME = re.compile(r"(/[A-Za-z_][A-Za-z0-9_]*)+")
 _MAX_REASON = 240
-_MAX_NAME_STEM = 100
 #: every MCAP file starts and ends with these bytes (MCAP specification, "Magic")
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
 
@@ -859,58 +856,8 @@ def write_rosbag(
             f"cannot write '{target}': it exists already; a bag is never overwritten "
             "(delete it first)"
         )
-    with _atomic_directory(target) as bag:
+    with atomic_directory(target) as bag:
         _write_bag(bag, singles, stamps, topic, storage, fields)
-
-
-@contextmanager
-def _atomic_directory(target: Path) -> Iterator[Path]:
-    """Yield a not-yet-existing path ``<tmpdir>/<target.name>``; rename it onto ``target``.
-
-    The bag is built inside a fresh hidden sibling directory, so its storage file is named
-    after ``target`` and its permissions are those of an ordinary new directory. On any
-    failure (including KeyboardInterrupt) the temporary directory is removed.
-    """
-    stem = target.name[:_MAX_NAME_STEM]
-    while True:
-        tmpdir = target.with_name(f".{stem}.{secrets.token_hex(4)}.tmp")
-        try:
-            tmpdir.mkdir(mode=0o700)
-        except FileExistsError:  # pragma: no cover - 32 random bits collided
-            continue
-        break
-    try:
-        inner = tmpdir / target.name
-        yield inner
-        _fsync_tree(inner)
-        if target.exists() or target.is_symlink():
-            raise FileExistsError(f"cannot write '{target}': it was created while writing")
-        os.rename(inner, target)
-        tmpdir.rmdir()
-    except BaseException:
-        shutil.rmtree(tmpdir, ignore_errors=True)
-        raise
-    _fsync(target.parent)
-
-
-def _fsync(path: Path) -> None:
-    """Flush a file or directory to disk (a no-op where directories cannot be opened)."""
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:  # pragma: no cover - Windows directories
-        return
-    try:
-        with suppress(OSError):
-            os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _fsync_tree(directory: Path) -> None:
-    for entry in directory.iterdir():
-        if stat.S_ISREG(entry.lstat().st_mode):
-            _fsync(entry)
-    _fsync(directory)
 
 
 def _write_bag(

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -12,6 +11,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from numpy.typing import NDArray
 
+from chronoception.io.atomic import atomic_path
 from chronoception.tasks.interval_timing import PHASE_NAMES, Action
 
 __all__ = [
@@ -95,18 +95,6 @@ class TrainingResult:
         return pa.table({name: columns[name] for name in TD_COLUMNS})
 
 
-def _write_atomic(table: pa.Table, path: Path) -> None:
-    # Write beside the target and rename, so a crash never leaves a partial file.
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        pq.write_table(table, tmp_name)
-        os.replace(tmp_name, path)
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
-
-
 def write_parquet(result: TrainingResult, out_dir: str | os.PathLike[str]) -> dict[str, Path]:
     """Write ``episodes.parquet`` and ``td_errors.parquet`` into ``out_dir`` atomically.
 
@@ -118,6 +106,7 @@ def write_parquet(result: TrainingResult, out_dir: str | os.PathLike[str]) -> di
         "episodes": directory / "episodes.parquet",
         "td_errors": directory / "td_errors.parquet",
     }
-    _write_atomic(result.episodes_table(), paths["episodes"])
-    _write_atomic(result.td_errors_table(), paths["td_errors"])
+    for name, table in (("episodes", result.episodes_table), ("td_errors", result.td_errors_table)):
+        with atomic_path(paths[name]) as tmp:  # whole or not at all, flushed to disk
+            pq.write_table(table(), tmp)
     return paths
