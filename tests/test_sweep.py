@@ -256,3 +256,25 @@ def test_memory_stays_flat_across_cells() -> None:
         tracemalloc.stop()
     # what stays allocated after a cell does not grow with the number of cells
     assert levels[-1] - levels[0] < 256 * 1024, levels
+
+
+def test_the_boundary_exploration_is_a_sweep_of_the_reported_grid() -> None:
+    """docs/boundary_exploration.toml is the grid of experiments.exploration.MEASURED (the
+    report's table), with the run that measured it: 6 agents x 7000 episodes, GP timer."""
+    from chronoception.engines import load_sweep_config
+    from chronoception.experiments.exploration import MEASURED
+
+    root = Path(__file__).resolve().parents[1]
+    plan = load_sweep_config(root / "docs" / "boundary_exploration.toml")
+    cells = {(c.options["world_n_sensors"], c.options["boundary_interval"]) for c in plan.cells}
+    assert cells == set(MEASURED) and len(plan.cells) == len(MEASURED)
+    for cell in plan.cells:
+        o = cell.options
+        assert (o["episodes"], o["agents"], o["timer"], o["world"], cell.seed) == (
+            7000,
+            6,
+            "gp",
+            "ou",
+            0,
+        )
+        assert o["first_episode"] == 1000 and o["representation"] == "microstimuli"

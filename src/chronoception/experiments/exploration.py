@@ -2,9 +2,12 @@
 
 Grid: M in {1, 2, 3, 5, 15} independent OU sensors x the three treatments of the 1.5 s
 interval; 6 agents x 7000 episodes, seed 0, the paper's learning parameters, GP
-perception (per-agent 30 s calibration, N = 60). Run it with
-``python -m chronoception.experiments.exploration`` (about 10 minutes on 2 cores); the
-table it printed is :data:`MEASURED` (shown in the report, not recomputed there).
+perception (per-agent 30 s calibration, N = 60). It is a sweep,
+``chronoception sweep docs/boundary_exploration.toml`` (about 10 minutes on 2 cores): the
+rows' ``pse_s`` and ``weber_fraction``, and the RMSE of their psychometric points against
+the mice (``analysis.rmse_at_reference``), are :data:`MEASURED` (shown in the report, not
+recomputed there). The sweep trains and summarises each cell exactly as the script that
+first measured the table did (checked equal to the last bit on two cells at 1500 episodes).
 
 Finding: the Weber fraction of the agents' curve follows the perceptual CV at the
 boundary (set by M); the PSE follows the boundary treatment.
@@ -12,10 +15,9 @@ boundary (set by M); the PSE follows the boundary treatment.
 
 from __future__ import annotations
 
-import json
 from typing import Any
 
-__all__ = ["MEASURED", "explore_one", "main", "measured_results"]
+__all__ = ["MEASURED", "measured_results"]
 
 #: (M, boundary) -> (PSE s, Weber fraction, RMSE vs mice), measured 2026-12-13, seed 0
 MEASURED: dict[tuple[int, str], tuple[float, float, float]] = {
@@ -37,7 +39,7 @@ MEASURED: dict[tuple[int, str], tuple[float, float, float]] = {
 }
 
 
-#: how :data:`MEASURED` was measured (the defaults of :func:`explore_one`)
+#: how :data:`MEASURED` was measured (docs/boundary_exploration.toml)
 _MEASURED_WITH = {"n_agents": 6, "n_episodes": 7000, "seed": 0}
 
 
@@ -46,7 +48,7 @@ def measured_results() -> dict[str, Any]:
     how it was measured and one row per (M, boundary treatment)."""
     return {
         **_MEASURED_WITH,
-        "command": "python -m chronoception.experiments.exploration",
+        "command": "chronoception sweep docs/boundary_exploration.toml",
         "rows": [
             {
                 "n_sensors": m,
@@ -59,55 +61,3 @@ def measured_results() -> dict[str, Any]:
         ],
     }
 
-
-def explore_one(n_sensors: int, boundary: str, n_agents: int = 6, seed: int = 0) -> dict[str, Any]:
-    """Train one grid point; its PSE, Weber fraction and RMSE vs the mice."""
-    from ..analysis import (
-        fit_cumulative_gaussian,
-        load_mouse_reference,
-        psychometric_curve,
-        rmse_at_reference,
-    )
-    from ..learning import GPTimerConfig, TrainingConfig, train
-    from ..tasks.interval_timing import TaskConfig
-    from ..worlds import OUWorldConfig
-
-    result = train(
-        TrainingConfig(
-            n_episodes=7000,
-            n_agents=n_agents,
-            seed=seed,
-            timer=GPTimerConfig(),
-            world=OUWorldConfig(n_sensors=n_sensors),
-            task=TaskConfig(boundary_interval=boundary),  # type: ignore[arg-type]
-            record_td_errors=False,
-        )
-    )
-    import numpy as np
-
-    ep = result.episodes
-    choice = np.asarray(ep["choice"])
-    late = (np.asarray(ep["episode"]) >= 1000) & (choice != "")
-    curve = psychometric_curve(np.asarray(ep["interval_s"])[late], choice[late] == "long")
-    fit = fit_cumulative_gaussian(curve.intervals_s, curve.p_long, curve.n_trials)
-    return {
-        "M": n_sensors,
-        "boundary": boundary,
-        "p_long": [round(float(v), 3) for v in curve.p_long],
-        "pse_s": fit.pse_s,
-        "weber_fraction": fit.weber_fraction,
-        "rmse_vs_mouse": rmse_at_reference(curve.intervals_s, curve.p_long, load_mouse_reference()),
-    }
-
-
-def main() -> None:
-    """Run the grid on 2 processes and print one JSON line per point."""
-    from joblib import Parallel, delayed
-
-    grid = [(m, b) for b in ("both", "short", "long") for m in (1, 2, 3, 5, 15)]
-    for row in Parallel(n_jobs=2)(delayed(explore_one)(m, b) for m, b in grid):
-        print(json.dumps(row))
-
-
-if __name__ == "__main__":  # pragma: no cover
-    main()
