@@ -227,16 +227,16 @@ def test_same_seed_same_json_bit_for_bit(tmp_path: Path) -> None:
     ("args", "message"),
     [
         (["--world", "mars"], "unknown world"),
-        (["--seed", "-1"], "non-negative"),
+        (["--seed", "-1"], "'--seed': Input should be greater than or equal to 0"),
     ],
 )
 def test_bad_options_one_line_exit_2(
     args: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     code = _run_cli(["reproduce", "--quick", "--out", str(tmp_path / "r"), *args])
-    err = " ".join(capsys.readouterr().err.replace("│", " ").split())
+    err = capsys.readouterr().err
     assert code == 2
-    assert message in err
+    assert len(err.strip().splitlines()) == 1 and message in err, err
     assert not (tmp_path / "r").exists()
 
 
