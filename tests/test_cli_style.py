@@ -89,6 +89,7 @@ def test_lazy_names_are_the_modules_own() -> None:
     """Every exported name of the lazy packages resolves, to the object of its module."""
     import chronoception.engines
     import chronoception.learning
+    import chronoception.report
     import chronoception.tasks
     import chronoception.worlds
     from chronoception.learning.timers import GPTimerConfig
@@ -97,6 +98,7 @@ def test_lazy_names_are_the_modules_own() -> None:
     for package in (
         chronoception.engines,
         chronoception.learning,
+        chronoception.report,
         chronoception.tasks,
         chronoception.worlds,
     ):
@@ -151,6 +153,8 @@ REQUIRED = {
     ("estimate", "calibration"): "calibration",
     ("sweep", "config"): "config",
     ("fit", "behaviour"): "behaviour",
+    # any existing file passes the parse-time checks (its content is read after them)
+    ("report", "results_json"): "file",
 }
 
 

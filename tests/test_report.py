@@ -143,4 +143,4 @@ def test_report_command_out_is_a_file(tmp_path: Path, capsys: pytest.CaptureFixt
     assert _cli(["report", str(tmp_path / "results.json"), "--out", str(target)]) == 2
     assert "not a directory" in capsys.readouterr().err
     assert _cli(["report", str(tmp_path / "missing.json")]) == 2
-    assert "No such file" in capsys.readouterr().err
+    assert "does not exist" in capsys.readouterr().err  # checked at parse time

@@ -60,4 +60,3 @@ def measured_results() -> dict[str, Any]:
             for (m, boundary), (pse, weber, rmse) in MEASURED.items()
         ],
     }
-

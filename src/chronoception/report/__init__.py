@@ -5,11 +5,21 @@
 * :func:`render_report` / :func:`write_report` - the page and figures of a results dict;
 * :func:`read_results` - a saved results.json (``chronoception report``);
 * :mod:`chronoception.report.browser` - the page checked in headless Chromium.
+
+The names below are imported from their modules on first use (:mod:`chronoception.lazy`),
+so that ``chronoception report --help`` does not load the figures' stack.
 """
 
-from .build import RenderedReport, note_fields, read_results, render_report, write_report
-from .section import Figure, Results, Section
-from .sections import SECTIONS
+from typing import TYPE_CHECKING
+
+from chronoception.lazy import lazy_exports
+
+if TYPE_CHECKING:
+    from .build import RenderedReport, note_fields, read_results, render_report, write_report
+    from .section import Figure, Results, Section
+    from .sections import SECTIONS
+else:
+    __getattr__, __dir__ = lazy_exports(__name__, __file__)
 
 __all__ = [
     "SECTIONS",

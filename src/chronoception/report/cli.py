@@ -12,26 +12,28 @@ from typing import Annotated
 
 import typer
 
+from ..cli_options import output_dir
+
 __all__ = ["report_command"]
 
 
 def report_command(
     results_json: Annotated[
-        Path, typer.Argument(help="A results.json written by chronoception reproduce.")
+        Path,
+        typer.Argument(
+            help="A results.json written by chronoception reproduce.", exists=True, dir_okay=False
+        ),
     ],
     out: Annotated[
         Path | None,
-        typer.Option(
-            "--out", help="Directory for report.html and *.png (default: the file's directory)."
-        ),
+        output_dir("Directory for report.html and *.png (default: the file's directory)."),
     ] = None,
 ) -> None:
     """Rebuild DIR/report.html and the PNG figures from RESULTS_JSON (nothing is rerun)."""
     from .build import read_results, write_report
 
+    # a bad RESULTS_JSON or --out is refused at parse time, in one line and exit code 2
+    # (chronoception.cli_options, chronoception.cli.main), before anything is written
     out_dir = results_json.parent if out is None else out
-    if out_dir.exists() and not out_dir.is_dir():
-        # one line and exit code 2 (chronoception.cli.main), before anything is written
-        raise ValueError(f"--out {out_dir} exists and is not a directory")
     written = write_report(read_results(results_json), out_dir)
     typer.echo(f"wrote {written[-1]} and {len(written) - 1} figures")
