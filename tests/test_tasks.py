@@ -10,7 +10,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import chronoception.tasks
-from chronoception.perception import OUKernel
 from chronoception.tasks import (
     ENV_ID,
     Action,
@@ -22,7 +21,7 @@ from chronoception.tasks import (
     sample_interval,
     transition,
 )
-from chronoception.worlds import OUWorld
+from chronoception.worlds import OUWorldConfig
 
 CFG = TaskConfig()
 N, Y = CFG.reward_failure, CFG.reward_correct
@@ -221,8 +220,9 @@ def test_invalid_task_configs(kwargs: dict[str, object], message: str) -> None:
 
 
 # ---------------------------------------------------------------- Gymnasium
-def small_world() -> OUWorld:
-    return OUWorld(kernel=OUKernel(rate=0.65, noise=0.2, scale=1.0), n_sensors=3, rate_hz=20.0)
+# (the variants, probes, vector envs and rendering: tests/test_envs.py)
+def small_world() -> OUWorldConfig:
+    return OUWorldConfig(n_sensors=3, rate_hz=20.0)
 
 
 @pytest.mark.filterwarnings("ignore:.*Box observation space.*infinity")  # sensor values
@@ -236,21 +236,22 @@ def test_registered_on_import() -> None:
     env = gym.make(ENV_ID)
     obs, info = env.reset(seed=3)
     assert obs["cue"] == Cue.INIT and obs["n_frames"] == 0 and info["points"] == 0
-    assert env.observation_space["frames"].shape == (7, 15)  # 0.3 s at 20 Hz: <= 7 scans
+    assert env.observation_space["frames"].shape == (6, 15)  # 0.3 s at 20 Hz: 6 scans
 
 
 def test_env_optimal_episode_and_frames() -> None:
     env = IntervalTimingEnv(world=small_world(), render_mode="ansi")
     obs, _ = env.reset(seed=11)
-    interval = env._interval_steps
+    interval = round(env._interval_s / CFG.step_s)
     obs, r, term, trunc, info = env.step(Action.START)
     assert obs["cue"] == Cue.TONE and r == 0.0 and not term and not trunc
+    assert obs["n_frames"] == 6  # the first step too: the scan at reset is not its own
     cues = []
     for _ in range(interval):
         obs, r, term, trunc, info = env.step(Action.WAIT)
         assert r == 0.0 and not term and not trunc
         cues.append(int(obs["cue"]))
-        assert obs["n_frames"] == 6 and np.all(obs["frames"][6:] == 0.0)
+        assert obs["n_frames"] == 6
     assert cues[-1] == Cue.TONE and all(c == Cue.INTERVAL for c in cues[:-1])
     answer = Action.LONG if env._long_ok else Action.SHORT
     obs, r, term, _trunc, info = env.step(answer)

@@ -15,19 +15,27 @@ subpackage per stage, each importing only earlier ones:
 * :mod:`chronoception.representation` - stimulus representations: Microstimuli
   (eq. (5)), complete serial compound, presence.
 * :mod:`chronoception.tasks` - the mouse interval-discrimination task (Soares et al.
-  2016) and its Gymnasium environment.
+  2016) as Gymnasium environments: the paper's variant and the hidden clock
+  (:mod:`chronoception.environments`: importing this package registers every variant
+  without importing Gymnasium itself).
 * :mod:`chronoception.learning` - *From Time to Action*: TD(lambda) with linear Q
   (eq. (6), Algorithm 1), pluggable timers (``TIMERS``), the batched trainer.
 * :mod:`chronoception.analysis` - psychometric curves, fits and the mice's data.
 * :mod:`chronoception.engines` - sweeps and fits at scale (joblib or Dask).
 * :mod:`chronoception.experiments` - one module per result of the paper, ``reproduce``.
 * :mod:`chronoception.report` - the report (HTML and figures) of a reproduction.
+* :mod:`chronoception.benchmark` - any agent on the variants: probe-trial evaluation
+  against the mice, reference agents and the baseline table.
 
 Beside them: :mod:`chronoception.registry` (the registries' machinery),
 :mod:`chronoception.bench` (``chronoception bench``, one section per stage) and
 :mod:`chronoception.cli` (the command line). The architecture as built, with the
 registries, the kernel contract and where each paper equation lives: ``docs/design.md``.
 """
+
+from .environments import register_when_gymnasium_is_imported as _register_envs
+
+_register_envs()
 
 __all__ = ["__version__"]
 

@@ -21,6 +21,7 @@ from typing import Annotated, Any, NoReturn, TextIO
 import numpy as np
 import typer
 
+from .benchmark.cli import baselines_command, evaluate_agent_command
 from .cli_options import component_option, output_dir, output_file, seed_option
 from .engines.cli import fit_command, fit_recovery_command, sweep_command
 from .experiments.cli import reproduce_command
@@ -420,6 +421,8 @@ app.command("fit")(fit_command)
 app.command("fit-recovery")(fit_recovery_command)
 app.command("reproduce")(reproduce_command)
 app.command("report")(report_command)
+app.command("evaluate-agent")(evaluate_agent_command)
+app.command("baselines")(baselines_command)
 
 
 def _warning_line(

@@ -13,6 +13,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..analysis import (
     fit_cumulative_gaussian,
@@ -22,7 +23,7 @@ from ..analysis import (
 )
 from ..learning import TrainingResult
 
-__all__ = ["PAPER_ROBOT", "PSE_TOLERANCE_S", "RMSE_MAX", "psychometric_summary"]
+__all__ = ["PAPER_ROBOT", "PSE_TOLERANCE_S", "RMSE_MAX", "choice_summary", "psychometric_summary"]
 
 #: the paper's robot curve (figure fig:MS_8b): interval s -> P(Long)
 PAPER_ROBOT: dict[float, float] = {
@@ -64,8 +65,25 @@ def psychometric_summary(result: TrainingResult, first_episode: int) -> dict[str
     """
     ep = result.episodes
     late = (np.asarray(ep["episode"]) >= first_episode) & (np.asarray(ep["choice"]) != "")
-    x = np.asarray(ep["interval_s"], dtype=np.float64)[late]
-    chose_long = np.asarray(ep["choice"])[late] == "long"
+    return choice_summary(
+        np.asarray(ep["interval_s"], dtype=np.float64)[late],
+        np.asarray(ep["choice"])[late] == "long",
+        np.asarray(ep["agent"])[late],
+        first_episode=first_episode,
+    )
+
+
+def choice_summary(
+    intervals_s: NDArray[np.float64],
+    chose_long: NDArray[np.bool_],
+    agents: NDArray[np.int64],
+    first_episode: int | None = None,
+) -> dict[str, Any]:
+    """:func:`psychometric_summary` of trial-level choices (one entry per trial that ended
+    in a choice; ``agents`` says whose); ``first_episode`` is recorded if given."""
+    x = np.asarray(intervals_s, dtype=np.float64)
+    chose_long = np.asarray(chose_long, dtype=bool)
+    agents = np.asarray(agents)
     curve = psychometric_curve(x, chose_long)
     assert curve.n_trials is not None
     fit = fit_cumulative_gaussian(curve.intervals_s, curve.p_long, curve.n_trials)
@@ -76,7 +94,6 @@ def psychometric_summary(result: TrainingResult, first_episode: int) -> dict[str
     paper = _reference_summary(list(PAPER_ROBOT), list(PAPER_ROBOT.values()))
     paper["rmse_vs_mouse"] = rmse_at_reference(paper["intervals_s"], paper["p_long"], mice)
     rmse = rmse_at_reference(curve.intervals_s, curve.p_long, mice)
-    agents = np.asarray(ep["agent"])[late]
     per_agent = []
     for k in np.unique(agents):
         c = psychometric_curve(x[agents == k], chose_long[agents == k])
@@ -92,7 +109,7 @@ def psychometric_summary(result: TrainingResult, first_episode: int) -> dict[str
             "rmse_vs_mouse": rmse,
             "pse_minus_mouse_s": fit.pse_s - mouse["pse_s"],
             "pse_per_agent_s": [float(v) for v in per_agent],
-            "first_episode": first_episode,
+            **({} if first_episode is None else {"first_episode": first_episode}),
             "mouse": mouse,
             "paper_robot": paper,
             "criteria": {

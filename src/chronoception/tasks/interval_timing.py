@@ -26,7 +26,13 @@ Choices the paper leaves open (reasons in ``docs/time-to-action.md``):
   both categories and either answer is rewarded (``boundary_interval="both"``).
 
 The transition function is pure and vectorised: the same code steps one agent (scalars),
-K agents (arrays) and the Gymnasium environment.
+K agents (arrays) and the Gymnasium environments.
+
+The *hidden-clock* variant (:class:`HiddenClockConfig`) keeps the table but presents the
+whole interval as one task step of its own duration (tone 1 -Wait-> tone 2, the table's
+"1) or 2)" with k = 1), so the number of steps never tells the interval; intervals are
+given in seconds (the mice's eight by default, or a continuous range) and categorised by
+:func:`interval_categories`.
 """
 
 from __future__ import annotations
@@ -42,15 +48,20 @@ from numpy.typing import ArrayLike, NDArray
 __all__ = [
     "ACTION_NAMES",
     "CUE_NAMES",
+    "MOUSE_INTERVALS_S",
     "PHASE_NAMES",
     "POINTS_DESCRIPTION",
     "Action",
     "Cue",
+    "HiddenClockConfig",
     "Phase",
     "TaskConfig",
     "Transition",
     "cue_of_phase",
+    "frames_in_interval",
+    "interval_categories",
     "sample_interval",
+    "sample_interval_s",
     "transition",
 ]
 
@@ -199,6 +210,156 @@ class TaskConfig:
             idle + 1 + max(self.interval_steps) + self.response_window_steps, self.max_episode_steps
         )
         return int(bound)
+
+
+#: The eight intervals of Soares, Atallah & Paton (2016), in seconds (the mice's
+#: psychometric points, ``data/soares2016_mouse_psychometric.csv``): the hidden-clock
+#: variant's default intervals and the probe intervals of ``evaluate-agent``.
+MOUSE_INTERVALS_S: tuple[float, ...] = (0.6, 1.0, 1.2, 1.35, 1.65, 1.8, 2.0, 2.4)
+
+_TOLERANCE_S = 1e-9  # intervals this close to the boundary are *at* it
+
+
+def _mouse_intervals() -> tuple[float, ...]:
+    return MOUSE_INTERVALS_S
+
+
+def interval_categories(
+    interval_s: ArrayLike,
+    boundary_s: float,
+    boundary_interval: Literal["both", "long", "short"] = "both",
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Which answers are rewarded for intervals in seconds: (long correct, short correct).
+
+    Shorter than ``boundary_s`` is short, longer is long; an interval within 1e-9 s of the
+    boundary is in the category (or both) ``boundary_interval`` says (as
+    :class:`TaskConfig`).
+    """
+    x = np.asarray(interval_s, dtype=np.float64)
+    at = np.abs(x - boundary_s) < _TOLERANCE_S
+    long_ok = (x > boundary_s) & ~at | (at & (boundary_interval in ("both", "long")))
+    short_ok = (x < boundary_s) & ~at | (at & (boundary_interval in ("both", "short")))
+    return long_ok, short_ok
+
+
+@dataclass(frozen=True)
+class HiddenClockConfig:
+    """The hidden-clock variant: the interval is one step of its own duration, in seconds.
+
+    After Start (tone 1, a ``TaskConfig.step_s`` step like any other) a Wait lasts the whole
+    interval and ends at the second tone, whose observation carries ``n_frames`` real
+    frames of the interval, nearest an even grid from the frame at tone 1 to the frame at
+    tone 2 (:func:`~chronoception.perception.nearest_frames`, as the GP timer picks them).
+    Every trial thus has the same number of steps and shows the same number of frames,
+    whatever its duration: only how much the frames changed tells the interval.
+    """
+
+    intervals_s: tuple[float, ...] = field(default_factory=_mouse_intervals)
+    """Intervals presented (seconds): short or long with probability 1/2, then uniform
+    within the category (paper appendix). Default: the mice's eight (Soares et al. 2016)."""
+    interval_range_s: tuple[float, float] | None = None
+    """A continuous range (low, high) instead of ``intervals_s``: short intervals uniform on
+    [low, boundary), long ones on (boundary, high]; None: use ``intervals_s``."""
+    n_frames: int | None = None
+    """N: frames shown at the second tone. None: every real frame of the shortest interval
+    (``floor(shortest * rate_hz) + 1``, 13 for 0.6 s at 20 Hz), the most that no trial has
+    to repeat; larger values are refused."""
+
+    def __post_init__(self) -> None:
+        if self.interval_range_s is not None:
+            low, high = (float(v) for v in self.interval_range_s)
+            if not (math.isfinite(low) and math.isfinite(high) and 0.0 < low < high):
+                raise ValueError(
+                    f"interval_range_s must be (low, high) seconds with 0 < low < high, got "
+                    f"{self.interval_range_s}"
+                )
+            object.__setattr__(self, "interval_range_s", (low, high))
+        else:
+            values = tuple(float(v) for v in self.intervals_s)
+            if (
+                not values
+                or not all(math.isfinite(v) and v > 0.0 for v in values)
+                or len(set(values)) != len(values)
+            ):
+                raise ValueError(
+                    "intervals_s must be distinct positive seconds, e.g. (0.6, 1.0, 2.4); got "
+                    f"{self.intervals_s}"
+                )
+            object.__setattr__(self, "intervals_s", tuple(sorted(values)))
+        if self.n_frames is not None and (
+            isinstance(self.n_frames, bool)
+            or not isinstance(self.n_frames, int)
+            or self.n_frames < 3
+        ):
+            raise ValueError(
+                f"n_frames must be an integer >= 3 (estimation needs 3 frames), got {self.n_frames!r}"
+            )
+
+    @property
+    def shortest_s(self) -> float:
+        """The shortest interval presented (s)."""
+        if self.interval_range_s is not None:
+            return self.interval_range_s[0]
+        return self.intervals_s[0]
+
+    def frames_shown(self, rate_hz: float) -> int:
+        """N for a world scanning at ``rate_hz``: ``n_frames``, or every real frame of the
+        shortest interval; a one-line ``ValueError`` when a trial would have fewer."""
+        available = frames_in_interval(self.shortest_s, rate_hz)
+        n = available if self.n_frames is None else self.n_frames
+        if n < 3 or n > available:
+            raise ValueError(
+                f"the shortest interval ({self.shortest_s:g} s) holds {available} real frames at "
+                f"{rate_hz:g} Hz; n_frames must be in [3, {available}], got {n} (fewer real "
+                "frames than shown would repeat frames and so reveal the duration)"
+            )
+        return n
+
+    def check(self, task: TaskConfig) -> None:
+        """Both categories must be presented under ``task``'s boundary (one-line error)."""
+        if self.interval_range_s is not None:
+            low, high = self.interval_range_s
+            if not low < task.boundary_s < high:
+                raise ValueError(
+                    f"interval_range_s {self.interval_range_s} must contain the boundary "
+                    f"boundary_s = {task.boundary_s} s"
+                )
+            return
+        long_ok, short_ok = interval_categories(
+            self.intervals_s, task.boundary_s, task.boundary_interval
+        )
+        if not long_ok.any() or not short_ok.any():
+            raise ValueError(
+                f"intervals_s {self.intervals_s} must contain intervals on both sides of "
+                f"boundary_s = {task.boundary_s} s"
+            )
+
+
+def frames_in_interval(interval_s: float, rate_hz: float) -> int:
+    """The fewest real frames any interval of ``interval_s`` holds in a ``rate_hz`` stream,
+    counting the frame at its start: ``floor(interval_s * rate_hz) + 1``."""
+    return math.floor(interval_s * rate_hz + _TOLERANCE_S) + 1
+
+
+def sample_interval_s(
+    u_category: float, u_within: float, config: HiddenClockConfig, task: TaskConfig
+) -> tuple[float, bool, bool]:
+    """The hidden-clock interval (s) of an episode from two uniforms in [0, 1), and which
+    answers are rewarded (as :func:`sample_interval`: short or long with probability 1/2,
+    then uniform within the category)."""
+    is_long_draw = u_category >= 0.5
+    if config.interval_range_s is not None:
+        low, high = config.interval_range_s
+        b = task.boundary_s
+        # [low, boundary) and (boundary, high]: u in [0, 1) never reaches the boundary
+        interval = high - u_within * (high - b) if is_long_draw else low + u_within * (b - low)
+    else:
+        x = np.asarray(config.intervals_s)
+        long_ok, short_ok = interval_categories(x, task.boundary_s, task.boundary_interval)
+        pool = x[long_ok] if is_long_draw else x[short_ok]
+        interval = float(pool[min(int(u_within * pool.size), pool.size - 1)])
+    long_c, short_c = interval_categories(interval, task.boundary_s, task.boundary_interval)
+    return float(interval), bool(long_c), bool(short_c)
 
 
 def cue_of_phase(phase: ArrayLike) -> IntArray:

@@ -1,0 +1,189 @@
+"""``chronoception evaluate-agent`` and ``chronoception baselines``: thin typer layers.
+
+Registered by ``chronoception.cli`` (``_register_optional_commands``). Everything heavy is
+imported inside the commands, so ``chronoception --help`` stays quick.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+__all__ = ["baselines_command", "evaluate_agent_command", "load_policy"]
+
+_HIDDEN = "chronoception/IntervalTimingHiddenClock-v0"  # = environments.HIDDEN_CLOCK_ENV_ID
+
+
+def load_policy(spec: str) -> Any:
+    """``MODULE:NAME``: a policy (``policy(observation) -> action``), or a class (called with
+    no arguments to make one, e.g. a policy with memory)."""
+    module_name, sep, name = spec.partition(":")
+    if not sep or not module_name or not name:
+        raise ValueError(f"--policy: expected MODULE:NAME, got {spec!r}")
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        raise ValueError(f"--policy: cannot import {module_name!r} ({exc})") from None
+    try:
+        target = getattr(module, name)
+    except AttributeError:
+        raise ValueError(f"--policy: {module_name!r} has no {name!r}") from None
+    policy = target() if inspect.isclass(target) else target
+    if not callable(policy):
+        raise ValueError(f"--policy: {spec} is not callable (observation -> action)")
+    return policy
+
+
+def _floats(text: str, flag: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise ValueError(f"{flag}: expected comma-separated seconds, got {text!r}") from None
+    if not values:
+        raise ValueError(f"{flag}: give at least one interval")
+    return values
+
+
+def evaluate_agent_command(
+    out: Annotated[Path, typer.Option("--out", help="Directory for evaluation.json.")],
+    policy: Annotated[
+        str | None,
+        typer.Option(
+            "--policy",
+            metavar="MODULE:NAME",
+            help="A policy callable (observation -> action, optional reset()) or a class "
+            "making one, importable as MODULE:NAME.",
+        ),
+    ] = None,
+    sb3: Annotated[
+        Path | None,
+        typer.Option("--sb3", help="A saved Stable-Baselines3 model (.zip; needs the sb3 extra)."),
+    ] = None,
+    algo: Annotated[
+        str,
+        typer.Option("--algo", help="Its algorithm: auto, dqn, qrdqn, ppo, a2c or recurrent-ppo."),
+    ] = "auto",
+    env: Annotated[str, typer.Option("--env", help="A registered variant's id.")] = _HIDDEN,
+    observation: Annotated[
+        str,
+        typer.Option(
+            "--observation",
+            help="The observation the policy takes: dict (the env's own), cue, "
+            "cue-stack:K or flat (as it was trained with).",
+        ),
+    ] = "dict",
+    world: Annotated[
+        str | None, typer.Option("--world", help="World name (default: the variant's own).")
+    ] = None,
+    world_option: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--world-option",
+            "-w",
+            metavar="KEY=VALUE",
+            help="A field of the world's config (repeatable; needs --world).",
+        ),
+    ] = None,
+    intervals: Annotated[
+        str | None,
+        typer.Option(
+            "--intervals", help="Probe intervals, comma-separated seconds (default: the mice's)."
+        ),
+    ] = None,
+    trials: Annotated[int, typer.Option("--trials", help="Probe trials per interval.")] = 250,
+    seed: Annotated[int, typer.Option("--seed", help="The environment's seed.")] = 0,
+) -> None:
+    """Evaluate any agent by probe trials at the mice's intervals: DIR/evaluation.json with
+    the psychometric curve, its fit and the RMSE against the mice (reproduce's fields)."""
+    import math
+
+    from ..registry import parse_assignments
+    from ..tasks.interval_timing import MOUSE_INTERVALS_S
+    from ..worlds import make_world_config
+    from .evaluation import evaluate_agent, write_evaluation
+    from .policies import SB3Policy, load_sb3_model
+
+    if (policy is None) == (sb3 is None):
+        raise typer.BadParameter("give exactly one of --policy and --sb3", param_hint="--policy")
+    if trials < 1:
+        raise typer.BadParameter(f"must be >= 1, got {trials}", param_hint="--trials")
+    if seed < 0:
+        raise typer.BadParameter(f"must be a non-negative integer, got {seed}", param_hint="--seed")
+    if world_option and world is None:
+        raise typer.BadParameter("--world-option needs --world", param_hint="--world-option")
+    kwargs: dict[str, Any] = {}
+    if world is not None:
+        options = parse_assignments(world_option or [], "--world-option")
+        kwargs["world"] = make_world_config(world, options, text=True)
+    probes = MOUSE_INTERVALS_S if intervals is None else _floats(intervals, "--intervals")
+    agent = load_policy(policy) if policy is not None else SB3Policy(load_sb3_model(sb3, algo))  # type: ignore[arg-type]
+    result = evaluate_agent(
+        agent,
+        env,
+        env_kwargs=kwargs,
+        observation=observation,
+        intervals_s=probes,
+        n_trials=trials,
+        seed=seed,
+    )
+    path = write_evaluation(result, out)
+    ps, ev = result["psychometric"], result["evaluation"]
+    pse = ps["pse_s"]
+    pse_text = f"{pse:.3f} s" if math.isfinite(pse) else "none"
+    typer.echo(
+        f"{env}: accuracy {ev['accuracy']:.3f} (SE {ev['accuracy_se']:.3f}, "
+        f"{ev['n_episodes']} episodes), PSE {pse_text}, Weber {ps['weber_fraction']:.3f}, "
+        f"RMSE vs mice {ps['rmse_vs_mouse']:.3f}"
+    )
+    typer.echo(f"wrote {path}")
+
+
+def baselines_command(
+    out: Annotated[
+        Path, typer.Option("--out", help="Directory for baselines.json and baselines.md.")
+    ] = Path("results/baselines"),
+    quick: Annotated[
+        bool, typer.Option("--quick", help="Tiny budgets (a smoke run of seconds).")
+    ] = False,
+    variants: Annotated[
+        str, typer.Option("--variants", help="Comma-separated: paper, hidden, hidden-robot.")
+    ] = "paper,hidden",
+    agents: Annotated[
+        str,
+        typer.Option(
+            "--agents",
+            help="Comma-separated: gp, ideal, step-counter, dqn-cue-stack, recurrent-ppo-cue, "
+            "dqn-flat (the last three need the sb3 extra).",
+        ),
+    ] = "gp,ideal,step-counter,dqn-cue-stack,recurrent-ppo-cue",
+    seed: Annotated[int, typer.Option("--seed", help="Run seed.")] = 0,
+) -> None:
+    """Train and evaluate the baseline agents on the paper's task and the hidden clock:
+    DIR/baselines.json (every evaluation) and DIR/baselines.md (the README's table)."""
+    from .baselines import AGENTS, VARIANTS, BaselineSizes, format_table, run_baselines
+
+    chosen_variants = [v.strip() for v in variants.split(",") if v.strip()]
+    chosen_agents = [a.strip() for a in agents.split(",") if a.strip()]
+    for name in chosen_variants:
+        if name not in VARIANTS:
+            raise typer.BadParameter(f"unknown variant {name!r}", param_hint="--variants")
+    for name in chosen_agents:
+        if name not in AGENTS:
+            raise typer.BadParameter(f"unknown agent {name!r}", param_hint="--agents")
+    if seed < 0:
+        raise typer.BadParameter(f"must be a non-negative integer, got {seed}", param_hint="--seed")
+    sizes = BaselineSizes.quick() if quick else BaselineSizes()
+    rows = run_baselines(
+        out,
+        variants=chosen_variants,
+        agents=chosen_agents,
+        sizes=sizes,
+        seed=seed,
+        progress=lambda what: typer.echo(f"training and evaluating: {what}", err=True),
+    )
+    typer.echo(format_table(rows))
+    typer.echo(f"wrote {out / 'baselines.json'} and {out / 'baselines.md'}")
