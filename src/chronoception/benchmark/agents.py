@@ -34,7 +34,9 @@ from ..learning.timers import GPTimer
 from ..perception import Calibration
 from ..representation import MicrostimuliConfig, RepresentationConfig
 from ..tasks.interval_timing import Action, Cue, Phase
-from ..worlds import WorldConfig
+from ..experiments.config import ReproduceConfig
+from ..experiments.time_estimation import calibrate_robot
+from ..worlds import RobotWorldConfig, SensorSubsetConfig, WorldConfig
 
 __all__ = [
     "GPPerception",
@@ -89,10 +91,23 @@ class OraclePerception:
 def gp_perception(
     world: WorldConfig, seed: int, timer: GPTimerConfig | None = None
 ) -> GPPerception:
-    """GP perception calibrated as ``train`` calibrates its agents: on a recording of a
-    world built from ``world`` (its own copy, reset with ``seed``; the benchmark's world
-    is never touched), with ``timer``'s recipe (default ``GPTimerConfig()``)."""
+    """GP perception calibrated on a recording of a world built from ``world`` (its own
+    copy, reset with ``seed``; the benchmark's world is never touched).
+
+    The package's best recipe for each world: a robot's LIDAR (a ``RobotWorldConfig``, or
+    a sensor subset of one) is calibrated as ``reproduce --world robot`` calibrates its
+    agents (:func:`~chronoception.experiments.time_estimation.calibrate_robot`: two OU
+    terms per beam, two warmed-up runs of 300 s); any other world as ``train`` calibrates
+    its agents (``timer``'s recipe, default ``GPTimerConfig()``: 30 s, one OU kernel).
+    """
     config = timer if timer is not None else GPTimerConfig()
+    robot = world.world if isinstance(world, SensorSubsetConfig) else world
+    if timer is None and isinstance(robot, RobotWorldConfig):
+        subset = world if isinstance(world, SensorSubsetConfig) else SensorSubsetConfig(world)
+        cal, _ = calibrate_robot(
+            ReproduceConfig.make(seed=0, world="robot"), np.random.default_rng(seed), subset
+        )
+        return GPPerception(cal, config.n_frames)
     built = world.build()
     built.reset(seed=seed)
     gp = config.build(built, np.random.default_rng(seed))

@@ -38,16 +38,6 @@ def load_policy(spec: str) -> Any:
     return policy
 
 
-def _floats(text: str, flag: str) -> tuple[float, ...]:
-    try:
-        values = tuple(float(v) for v in text.split(",") if v.strip())
-    except ValueError:
-        raise ValueError(f"{flag}: expected comma-separated seconds, got {text!r}") from None
-    if not values:
-        raise ValueError(f"{flag}: give at least one interval")
-    return values
-
-
 def evaluate_agent_command(
     out: Annotated[Path, typer.Option("--out", help="Directory for evaluation.json.")],
     policy: Annotated[
@@ -101,6 +91,7 @@ def evaluate_agent_command(
     the psychometric curve, its fit and the RMSE against the mice (reproduce's fields)."""
     import math
 
+    from ..engines.cli import _floats  # comma-separated numbers, one-line errors
     from ..registry import parse_assignments
     from ..tasks.interval_timing import MOUSE_INTERVALS_S
     from ..worlds import make_world_config
