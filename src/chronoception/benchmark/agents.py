@@ -28,14 +28,14 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
+from ..experiments.config import ReproduceConfig
+from ..experiments.time_estimation import calibrate_robot
 from ..learning import AgentConfig, GPTimerConfig, StatePresentation
 from ..learning.kernels import linear_q
 from ..learning.timers import GPTimer
 from ..perception import Calibration
 from ..representation import MicrostimuliConfig, RepresentationConfig
 from ..tasks.interval_timing import Action, Cue, Phase
-from ..experiments.config import ReproduceConfig
-from ..experiments.time_estimation import calibrate_robot
 from ..worlds import RobotWorldConfig, SensorSubsetConfig, WorldConfig
 
 __all__ = [

@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from ..analysis import fit_cumulative_gaussian
 from ..environments import HIDDEN_CLOCK_ENV_ID, HIDDEN_CLOCK_ROBOT_ENV_ID, PAPER_ENV_ID
 from ..io import atomic_write_text
 from ..tasks.interval_timing import MOUSE_INTERVALS_S, TaskConfig
@@ -43,7 +44,14 @@ from ..tasks.wrappers import OracleIntervalObservation
 from .agents import OraclePerception, StepCounterAgent, TDAgent, gp_perception
 from .evaluation import _nan_to_none, evaluate_agent, make_env
 
-__all__ = ["AGENTS", "VARIANTS", "BaselineSizes", "format_table", "run_baselines"]
+__all__ = [
+    "AGENTS",
+    "VARIANTS",
+    "BaselineSizes",
+    "format_table",
+    "refresh_headlines",
+    "run_baselines",
+]
 
 #: variant name -> (env id, probe intervals)
 VARIANTS: dict[str, tuple[str, tuple[float, ...]]] = {
@@ -220,20 +228,51 @@ def _row(variant: str, agent: str, sizes: BaselineSizes, seed: int) -> dict[str,
 
 
 def _headline(result: dict[str, Any]) -> dict[str, Any]:
-    """The table's numbers; a PSE outside the tested intervals is no PSE (None)."""
+    """The table's numbers. A curve that does not constrain its fit has no PSE or Weber
+    fraction (None): a step (complete separation), a flat curve (all answers equal), or a
+    PSE outside the tested intervals (the analysis fit's flags)."""
     ps, ev = result["psychometric"], result["evaluation"]
-    pse = float(ps["pse_s"])
-    tested = ev["intervals_s"]
-    inside = math.isfinite(pse) and min(tested) <= pse <= max(tested)
+    flags: list[str] = []
+    if len(ps["intervals_s"]) >= 2:
+        fit = fit_cumulative_gaussian(
+            ps["intervals_s"], ps["p_long"], ps["n_trials"], ci=None, on_unconstrained="ignore"
+        )
+        flags = [f for f in fit.flags if f in _UNDETERMINED]
+    shape = (
+        "flat"
+        if "all_equal_responses" in flags
+        else "step"
+        if "complete_separation" in flags
+        else "no PSE"
+        if flags
+        else ""
+    )
+    pse = None if flags or not ps["intervals_s"] else float(ps["pse_s"])
     return {
         "accuracy": ev["accuracy"],
         "accuracy_se": ev["accuracy_se"],
         "n_episodes": ev["n_episodes"],
-        "pse_s": pse if inside else None,
-        "weber_fraction": float(ps["weber_fraction"]) if inside else None,
+        "pse_s": pse,
+        "weber_fraction": None if pse is None else float(ps["weber_fraction"]),
         "rmse_vs_mouse": ps["rmse_vs_mouse"],
         "monotone": ev["monotone"],
+        "curve": shape,
     }
+
+
+#: fit flags under which the table gives no PSE or Weber fraction
+_UNDETERMINED = ("all_equal_responses", "complete_separation", "pse_outside_range")
+
+
+def refresh_headlines(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The rows with their table numbers recomputed from their stored results."""
+    out = []
+    for row in rows:
+        new = {**row, **_headline(row["result"])}
+        if "final_only" in row:
+            new["final_only"] = {**row["final_only"], **_headline(row["final_only"]["result"])}
+        out.append(new)
+    return out
 
 
 def _cell(value: Any, digits: int) -> str:
@@ -242,10 +281,17 @@ def _cell(value: Any, digits: int) -> str:
     return f"{value:.{digits}f}"
 
 
+def _curve(row: dict[str, Any]) -> str:
+    shape = row.get("curve", "")
+    if shape:
+        return str(shape)
+    return "monotone" if row["monotone"] else "not monotone"
+
+
 def format_table(rows: Sequence[dict[str, Any]]) -> str:
     """The rows as a Markdown table."""
     lines = [
-        "| variant | agent | training | accuracy (SE) | PSE s | Weber | RMSE vs mice | monotone | eval episodes |",
+        "| variant | agent | training | accuracy (SE) | PSE s | Weber | RMSE vs mice | curve | eval episodes |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
@@ -253,7 +299,7 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
             f"| {r['variant']} | {r['agent']} | {r['budget']} | {_cell(r['accuracy'], 3)} "
             f"({_cell(r['accuracy_se'], 3)}) | {_cell(r['pse_s'], 2)} | "
             f"{_cell(r['weber_fraction'], 2)} | {_cell(r['rmse_vs_mouse'], 3)} | "
-            f"{'yes' if r['monotone'] else 'no'} | {r['n_episodes']} |"
+            f"{_curve(r)} | {r['n_episodes']} |"
         )
     return "\n".join(lines)
 
@@ -284,7 +330,7 @@ def run_baselines(
     path = directory / "baselines.json"
     rows: list[dict[str, Any]] = []
     if path.exists():
-        rows = list(json.loads(path.read_text()).get("rows", []))
+        rows = refresh_headlines(json.loads(path.read_text()).get("rows", []))
     size = sizes if sizes is not None else BaselineSizes()
     order = {(v, a): i for i, (v, a) in enumerate((v, a) for v in VARIANTS for a in AGENTS)}
     for variant in variants:

@@ -23,6 +23,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from ..analysis import fit_cumulative_gaussian, fit_psychometric
 from ..environments import HIDDEN_CLOCK_ENV_ID
 from ..experiments.psychometric import choice_summary
 from ..io import atomic_write_text
@@ -116,10 +117,12 @@ def evaluate_agent(
     Returns
     -------
     dict
-        ``"psychometric"`` (reproduce's fields, with ``env_id`` and ``n_agents``) and
-        ``"evaluation"`` (``accuracy``, ``accuracy_se``, ``n_episodes``, ``choice_rate``,
-        ``mean_points``, ``accuracy_per_interval``, ``monotone``, ``rmse_max``,
-        ``rmse_ok``, settings).
+        ``"psychometric"`` (reproduce's fields, with ``env_id`` and ``n_agents``),
+        ``"evaluation"`` (``accuracy``, ``accuracy_se``, ``chance_se``, ``n_episodes``,
+        ``choice_rate``, ``mean_points``, ``accuracy_per_interval``, ``monotone``,
+        ``rmse_max``, ``rmse_ok``, settings) and ``"fits"`` (``no_lapse`` and
+        ``with_lapses``: :meth:`~chronoception.analysis.PsychometricFit.to_dict`, with
+        95 % intervals and flags; None without choices).
     """
     policies = list(policy) if isinstance(policy, Sequence) else [policy]
     if not policies or not all(callable(p) for p in policies):
@@ -152,8 +155,10 @@ def evaluate_agent(
     points = np.array(points_all)
     agents = np.array(agent_all, dtype=np.int64)
     chose = choices != ""
+    fits: dict[str, Any] = {"no_lapse": None, "with_lapses": None}
     if chose.any():
         psychometric = choice_summary(x_arr[chose], choices[chose] == "long", agents[chose])
+        fits = _fits(psychometric)
     else:
         psychometric = _empty_psychometric()
     psychometric["env_id"] = env_id
@@ -185,7 +190,22 @@ def evaluate_agent(
         "rmse_max": BENCHMARK_RMSE_MAX,
         "rmse_ok": bool(rmse <= BENCHMARK_RMSE_MAX),
     }
-    return {"psychometric": psychometric, "evaluation": evaluation}
+    return {"psychometric": psychometric, "evaluation": evaluation, "fits": fits}
+
+
+def _fits(psychometric: Mapping[str, Any]) -> dict[str, Any]:
+    """The curve's fits with 95 % profile-likelihood intervals and flags (``analysis``):
+    without lapses (the package's PSE) and with coin-flip lapses (guess = lapse rate)."""
+    x, p, n = (
+        np.asarray(psychometric[k], dtype=np.float64) for k in ("intervals_s", "p_long", "n_trials")
+    )
+    if x.size < 2:
+        return {"no_lapse": None, "with_lapses": None}
+    plain = fit_cumulative_gaussian(x, p, n, on_unconstrained="ignore")
+    lapses = fit_psychometric(
+        x, p, n, guess_rate="equal", lapse_rate="free", on_unconstrained="ignore"
+    )
+    return {"no_lapse": plain.to_dict(), "with_lapses": lapses.to_dict()}
 
 
 def _jsonable(value: Any) -> Any:

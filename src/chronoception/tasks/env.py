@@ -53,6 +53,7 @@ episode to episode, as a robot's would.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from fractions import Fraction
@@ -97,6 +98,10 @@ FloatArray = NDArray[np.float64]
 HIDDEN_CLOCK_WORLD = OUWorldConfig(n_sensors=5)
 
 _OPTIONS = ("interval_s",)
+
+# transition() is pure and its inputs here are a few small integers and flags, so one
+# env's steps reuse the same few dozen results (numpy on 0-d arrays costs ~0.1 ms a call)
+_transition = functools.lru_cache(maxsize=4096)(transition)
 
 
 def world_config_of(
@@ -284,7 +289,7 @@ class _IntervalTimingBase(gym.Env[Observation, np.int64]):
         if not self.action_space.contains(np.int64(action)):
             raise ValueError(f"action must be 0..3 (Start, Wait, Short, Long), got {action!r}")
         frames, interval_steps = self._step_world(int(action))
-        out = transition(
+        out = _transition(
             self._phase,
             self._counter,
             interval_steps,
