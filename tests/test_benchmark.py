@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from chronoception.analysis import PsychometricFitWarning
 from chronoception.benchmark import (
     OraclePerception,
     SB3Policy,
@@ -70,8 +71,10 @@ def test_step_counter_is_near_perfect_on_the_paper_task_and_at_chance_on_the_hid
     se = math.sqrt(0.25 / n)
     assert abs(correct.mean() - 0.5) <= 3 * se
     # and its psychometric curve is flat: the history of cues is the same at every interval
-    result = evaluate_agent(counter.policy(), HIDDEN_CLOCK_ENV_ID, env_kwargs=TINY, n_trials=20)
+    with pytest.warns(PsychometricFitWarning, match="flat"):
+        result = evaluate_agent(counter.policy(), HIDDEN_CLOCK_ENV_ID, env_kwargs=TINY, n_trials=20)
     assert len(set(result["psychometric"]["p_long"])) == 1
+    assert "all_equal_responses" in result["fits"]["no_lapse"]["flags"]
     assert not result["evaluation"]["monotone"]
 
 
@@ -110,6 +113,9 @@ def test_evaluate_agent_with_a_policy_of_our_own(tmp_path: Path) -> None:
     assert np.corrcoef(MOUSE_INTERVALS_S, ps["p_long"])[0, 1] > 0.9
     assert ps["p_long"][0] < 0.2 and ps["p_long"][-1] > 0.8
     assert 1.0 < ps["pse_s"] < 2.0 and 0.05 < ps["weber_fraction"] < 1.0
+    assert result["fits"]["no_lapse"]["flags"] == []
+    low, high = result["fits"]["no_lapse"]["ci"]["pse_s"]
+    assert low < ps["pse_s"] < high
     # reproduce's psychometric fields, and more
     reproduce_fields = {
         "intervals_s", "p_long", "n_trials", "ci95", "pse_s", "sigma_s", "weber_fraction",
@@ -123,7 +129,8 @@ def test_evaluate_agent_with_a_policy_of_our_own(tmp_path: Path) -> None:
 
 def test_evaluate_agent_pools_agents_and_checks_its_input() -> None:
     always_long = [lambda obs: LO if obs["n_frames"] else (S if obs["cue"] == 0 else W)] * 2
-    result = evaluate_agent(always_long, HIDDEN_CLOCK_ENV_ID, env_kwargs=TINY, n_trials=2)
+    with pytest.warns(PsychometricFitWarning, match="flat"):
+        result = evaluate_agent(always_long, HIDDEN_CLOCK_ENV_ID, env_kwargs=TINY, n_trials=2)
     assert result["evaluation"]["n_agents"] == 2 and result["evaluation"]["n_episodes"] == 32
     assert result["psychometric"]["p_long"] == [1.0] * 8
     never_choose = evaluate_agent(lambda obs: W, PAPER_ENV_ID, env_kwargs=TINY, n_trials=1,

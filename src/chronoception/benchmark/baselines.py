@@ -42,7 +42,7 @@ from ..io import atomic_write_text
 from ..tasks.interval_timing import MOUSE_INTERVALS_S, TaskConfig
 from ..tasks.wrappers import OracleIntervalObservation
 from .agents import OraclePerception, StepCounterAgent, TDAgent, gp_perception
-from .evaluation import _nan_to_none, evaluate_agent, make_env
+from .evaluation import _nan_to_none, evaluate_agent, make_env, undetermined
 
 __all__ = [
     "AGENTS",
@@ -228,26 +228,17 @@ def _row(variant: str, agent: str, sizes: BaselineSizes, seed: int) -> dict[str,
 
 
 def _headline(result: dict[str, Any]) -> dict[str, Any]:
-    """The table's numbers. A curve that does not constrain its fit has no PSE or Weber
-    fraction (None): a step (complete separation), a flat curve (all answers equal), or a
-    PSE outside the tested intervals (the analysis fit's flags)."""
+    """The table's numbers. A curve that does not constrain its fit (flat, a step, or a
+    PSE outside the tested intervals: the analysis fit's flags) has no PSE or Weber
+    fraction (None)."""
     ps, ev = result["psychometric"], result["evaluation"]
-    flags: list[str] = []
+    fit = None
     if len(ps["intervals_s"]) >= 2:
         fit = fit_cumulative_gaussian(
             ps["intervals_s"], ps["p_long"], ps["n_trials"], ci=None, on_unconstrained="ignore"
-        )
-        flags = [f for f in fit.flags if f in _UNDETERMINED]
-    shape = (
-        "flat"
-        if "all_equal_responses" in flags
-        else "step"
-        if "complete_separation" in flags
-        else "no PSE"
-        if flags
-        else ""
-    )
-    pse = None if flags or not ps["intervals_s"] else float(ps["pse_s"])
+        ).to_dict()
+    reason = undetermined(fit)
+    pse = None if reason else float(ps["pse_s"])
     return {
         "accuracy": ev["accuracy"],
         "accuracy_se": ev["accuracy_se"],
@@ -256,12 +247,10 @@ def _headline(result: dict[str, Any]) -> dict[str, Any]:
         "weber_fraction": None if pse is None else float(ps["weber_fraction"]),
         "rmse_vs_mouse": ps["rmse_vs_mouse"],
         "monotone": ev["monotone"],
-        "curve": shape,
+        "curve": {"a step": "step", "without a midpoint in the tested range": "no PSE"}.get(
+            reason, reason
+        ),
     }
-
-
-#: fit flags under which the table gives no PSE or Weber fraction
-_UNDETERMINED = ("all_equal_responses", "complete_separation", "pse_outside_range")
 
 
 def refresh_headlines(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:

@@ -95,7 +95,7 @@ def evaluate_agent_command(
     from ..registry import parse_assignments
     from ..tasks.interval_timing import MOUSE_INTERVALS_S
     from ..worlds import make_world_config
-    from .evaluation import evaluate_agent, write_evaluation
+    from .evaluation import evaluate_agent, undetermined, write_evaluation
     from .policies import SB3Policy, load_sb3_model
 
     if (policy is None) == (sb3 is None):
@@ -123,12 +123,17 @@ def evaluate_agent_command(
     )
     path = write_evaluation(result, out)
     ps, ev = result["psychometric"], result["evaluation"]
-    pse = ps["pse_s"]
-    pse_text = f"{pse:.3f} s" if math.isfinite(pse) else "none"
+    reason = undetermined(result["fits"]["no_lapse"])
+    timing = (
+        f"PSE {ps['pse_s']:.3f} s, Weber {ps['weber_fraction']:.3f}"
+        if not reason
+        else f"no PSE (the curve is {reason})"
+    )
+    rmse = ps["rmse_vs_mouse"]
+    rmse_text = f"{rmse:.3f}" if math.isfinite(rmse) else "none"
     typer.echo(
         f"{env}: accuracy {ev['accuracy']:.3f} (SE {ev['accuracy_se']:.3f}, "
-        f"{ev['n_episodes']} episodes), PSE {pse_text}, Weber {ps['weber_fraction']:.3f}, "
-        f"RMSE vs mice {ps['rmse_vs_mouse']:.3f}"
+        f"{ev['n_episodes']} episodes), {timing}, RMSE vs mice {rmse_text}"
     )
     typer.echo(f"wrote {path}")
 

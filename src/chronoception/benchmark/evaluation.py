@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -23,7 +24,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from ..analysis import fit_cumulative_gaussian, fit_psychometric
+from ..analysis import PsychometricFitWarning, fit_cumulative_gaussian, fit_psychometric
 from ..environments import HIDDEN_CLOCK_ENV_ID
 from ..experiments.psychometric import choice_summary
 from ..io import atomic_write_text
@@ -31,7 +32,14 @@ from ..tasks.interval_timing import MOUSE_INTERVALS_S
 from ..tasks.wrappers import observation_wrapper
 from .policies import reset_policy
 
-__all__ = ["BENCHMARK_RMSE_MAX", "evaluate_agent", "make_env", "write_evaluation"]
+__all__ = [
+    "BENCHMARK_RMSE_MAX",
+    "UNDETERMINED_FLAGS",
+    "evaluate_agent",
+    "make_env",
+    "undetermined",
+    "write_evaluation",
+]
 
 #: issue 12's criterion for the GP agent on the hidden clock: RMSE against the mice
 BENCHMARK_RMSE_MAX = 0.08
@@ -157,8 +165,18 @@ def evaluate_agent(
     chose = choices != ""
     fits: dict[str, Any] = {"no_lapse": None, "with_lapses": None}
     if chose.any():
-        psychometric = choice_summary(x_arr[chose], choices[chose] == "long", agents[chose])
+        with warnings.catch_warnings():  # said once below, with the pooled fit's flags
+            warnings.simplefilter("ignore", PsychometricFitWarning)
+            psychometric = choice_summary(x_arr[chose], choices[chose] == "long", agents[chose])
         fits = _fits(psychometric)
+        reason = undetermined(fits["no_lapse"])
+        if reason:
+            warnings.warn(
+                f"the psychometric curve is {reason}: its PSE and Weber fraction are "
+                "undetermined (see fits.no_lapse.flags)",
+                PsychometricFitWarning,
+                stacklevel=2,
+            )
     else:
         psychometric = _empty_psychometric()
     psychometric["env_id"] = env_id
@@ -191,6 +209,25 @@ def evaluate_agent(
         "rmse_ok": bool(rmse <= BENCHMARK_RMSE_MAX),
     }
     return {"psychometric": psychometric, "evaluation": evaluation, "fits": fits}
+
+
+#: fit flags under which a curve has no PSE or Weber fraction
+UNDETERMINED_FLAGS = ("all_equal_responses", "complete_separation", "pse_outside_range")
+
+
+def undetermined(fit: Mapping[str, Any] | None) -> str:
+    """Why a fit (``PsychometricFit.to_dict()``) gives no PSE: "flat", "a step", "without
+    a midpoint in the tested range", or "" when it does."""
+    if fit is None:
+        return "empty"
+    flags = set(fit.get("flags", [])) & set(UNDETERMINED_FLAGS)
+    if "all_equal_responses" in flags:
+        return "flat"
+    if "complete_separation" in flags:
+        return "a step"
+    if flags:
+        return "without a midpoint in the tested range"
+    return ""
 
 
 def _fits(psychometric: Mapping[str, Any]) -> dict[str, Any]:
