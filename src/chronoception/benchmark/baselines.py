@@ -95,10 +95,10 @@ class BaselineSizes:
     """Training episodes of the step counter."""
     trials: int = 250
     """Probe trials per interval of single agents (8 x 250 = 2000 episodes)."""
-    sb3_timesteps: int = 150_000
-    """Training steps of each Stable-Baselines3 agent (issue 12 measured DQN at 150 k)."""
-    recurrent_timesteps: int = 30_000
-    """Training steps of RecurrentPPO (an LSTM on one CPU core: ~5x slower per step)."""
+    sb3_timesteps: int = 50_000
+    """Training steps of each Stable-Baselines3 DQN (about 15 CPU-minutes on one core)."""
+    recurrent_timesteps: int = 8192
+    """Training steps of RecurrentPPO (an LSTM: ~20x slower per step than DQN on a CPU)."""
 
     @classmethod
     def quick(cls) -> BaselineSizes:
@@ -297,7 +297,7 @@ def run_baselines(
     out_dir: str | Path,
     *,
     variants: Sequence[str] = ("paper", "hidden"),
-    agents: Sequence[str] = ("gp", "ideal", "step-counter", "dqn-cue-stack", "recurrent-ppo-cue"),
+    agents: Sequence[str] = ("gp", "ideal", "step-counter", "dqn-cue-stack"),
     sizes: BaselineSizes | None = None,
     seed: int = 0,
     progress: Callable[[str], None] | None = None,

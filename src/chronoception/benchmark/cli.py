@@ -155,11 +155,17 @@ def baselines_command(
             help="Comma-separated: gp, ideal, step-counter, dqn-cue-stack, recurrent-ppo-cue, "
             "dqn-flat (the last three need the sb3 extra).",
         ),
-    ] = "gp,ideal,step-counter,dqn-cue-stack,recurrent-ppo-cue",
+    ] = "gp,ideal,step-counter,dqn-cue-stack",
+    td_agents: Annotated[
+        int | None,
+        typer.Option("--td-agents", help="Independent TD agents (gp, ideal). [default: 6]"),
+    ] = None,
     seed: Annotated[int, typer.Option("--seed", help="Run seed.")] = 0,
 ) -> None:
     """Train and evaluate the baseline agents on the paper's task and the hidden clock:
     DIR/baselines.json (every evaluation) and DIR/baselines.md (the README's table)."""
+    import dataclasses
+
     from .baselines import AGENTS, VARIANTS, BaselineSizes, format_table, run_baselines
 
     chosen_variants = [v.strip() for v in variants.split(",") if v.strip()]
@@ -173,6 +179,10 @@ def baselines_command(
     if seed < 0:
         raise typer.BadParameter(f"must be a non-negative integer, got {seed}", param_hint="--seed")
     sizes = BaselineSizes.quick() if quick else BaselineSizes()
+    if td_agents is not None:
+        if td_agents < 1:
+            raise typer.BadParameter(f"must be >= 1, got {td_agents}", param_hint="--td-agents")
+        sizes = dataclasses.replace(sizes, td_agents=td_agents)
     rows = run_baselines(
         out,
         variants=chosen_variants,
