@@ -21,6 +21,7 @@ from chronoception.perception import nearest_frames
 from chronoception.tasks import (
     HIDDEN_CLOCK_ENV_ID,
     HIDDEN_CLOCK_ROBOT_ENV_ID,
+    HIDDEN_CLOCK_ROBOT_WORLD,
     HIDDEN_CLOCK_WORLD,
     MOUSE_INTERVALS_S,
     PAPER_ENV_ID,
@@ -39,7 +40,7 @@ from chronoception.tasks.wrappers import (
     OracleIntervalObservation,
     observation_wrapper,
 )
-from chronoception.worlds import WORLDS, OUWorldConfig, make_world_config
+from chronoception.worlds import WORLDS, OUWorldConfig, RobotWorldConfig, make_world_config
 
 ALL_IDS = [spec.id for spec in ENV_SPECS]
 S, W, SH, LO = (int(a) for a in (Action.START, Action.WAIT, Action.SHORT, Action.LONG))
@@ -85,7 +86,7 @@ def test_variants_register_through_import_chronoception_in_a_fresh_interpreter()
     assert result["made"] == [
         "IntervalTimingEnv",
         "HiddenClockIntervalTimingEnv",
-        "HiddenClockIntervalTimingEnv",
+        "HiddenClockRobotIntervalTimingEnv",
     ]
 
 
@@ -110,7 +111,11 @@ def test_hidden_clock_worlds_are_reproduces() -> None:
         ReproduceConfig()
     )
     robot = gym.make(HIDDEN_CLOCK_ROBOT_ENV_ID).unwrapped
-    assert robot.world_config == task_robot_world(ReproduceConfig())
+    assert robot.world_config == task_robot_world(ReproduceConfig()) == HIDDEN_CLOCK_ROBOT_WORLD
+    # any world replaces the robot variant's own (its spec carries no world arguments)
+    assert gym.make(HIDDEN_CLOCK_ROBOT_ENV_ID, world="ou").unwrapped.world_config == OUWorldConfig()
+    with pytest.raises(ValueError, match="world_options go with a world name"):
+        gym.make(HIDDEN_CLOCK_ROBOT_ENV_ID, world_options={"n_beams": 6})
 
 
 def test_mouse_intervals_are_the_data_files() -> None:
@@ -271,14 +276,31 @@ def test_every_step_carries_the_scans_of_its_own_time_even_after_an_hour() -> No
 
 
 # ------------------------------------------------------------------ worlds and vector envs
-VECTOR_CASES = [
-    (PAPER_ENV_ID, {}),
-    (PAPER_ENV_ID, {"world": "robot", "world_options": {"n_beams": 6, "sensor_step": 2}}),
-    (HIDDEN_CLOCK_ENV_ID, {}),
-    (HIDDEN_CLOCK_ENV_ID, {"world": OUWorldConfig(n_sensors=2, noise=0.3)}),
-    (HIDDEN_CLOCK_ENV_ID, {"world": "ou", "world_options": {"n_sensors": 3}}),
-    (HIDDEN_CLOCK_ROBOT_ENV_ID, {}),
+#: every way to give every registered world: by name with options (``sensor_step`` too),
+#: and as a config -- on every variant, beside each variant's own world
+WORLD_ARGUMENTS = [
+    {},
+    {"world": "ou", "world_options": {"n_sensors": 3, "noise": 0.3}},
+    {"world": OUWorldConfig(n_sensors=2, noise=0.3)},
+    {"world": "robot", "world_options": {"n_beams": 6, "sensor_step": 2}},
+    {"world": RobotWorldConfig(n_beams=5, n_moving_obstacles=1, robot_turn_rate_rad_s=0.8)},
 ]
+VECTOR_CASES = [(env_id, kwargs) for env_id in ALL_IDS for kwargs in WORLD_ARGUMENTS] + [
+    (
+        HIDDEN_CLOCK_ENV_ID,
+        {"hidden_clock": HiddenClockConfig(interval_range_s=(0.6, 2.4)), "reveal_state": True},
+    ),
+    (PAPER_ENV_ID, {"task": TaskConfig(interval_steps=(2, 3, 6, 7)), "reveal_state": False}),
+]
+
+
+def test_vector_cases_cover_every_registered_world() -> None:
+    named = {kw["world"] for kw in WORLD_ARGUMENTS if isinstance(kw.get("world"), str)}
+    configs = {
+        type(kw["world"]) for kw in WORLD_ARGUMENTS if not isinstance(kw.get("world"), str | None)
+    }
+    assert named == set(WORLDS.names())
+    assert configs == {type(make_world_config(name)) for name in WORLDS.names()}
 
 
 @pytest.mark.parametrize(("env_id", "kwargs"), VECTOR_CASES)

@@ -84,10 +84,9 @@ ENV_SPECS: tuple[EnvVariant, ...] = (
     ),
     EnvVariant(
         HIDDEN_CLOCK_ROBOT_ENV_ID,
-        "chronoception.tasks.env:HiddenClockIntervalTimingEnv",
-        "chronoception.tasks.vector:make_hidden_clock_vector_env",
+        "chronoception.tasks.env:HiddenClockRobotIntervalTimingEnv",
+        "chronoception.tasks.vector:make_hidden_clock_robot_vector_env",
         "the hidden clock on the simulated robot (reproduce's: turning in place, 9 beams)",
-        {"world": "robot", "world_options": REPRODUCE_ROBOT_OPTIONS},
     ),
 )
 

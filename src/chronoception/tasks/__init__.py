@@ -28,8 +28,10 @@ if TYPE_CHECKING:
     )
     from chronoception.environments import PAPER_ENV_ID as ENV_ID
     from chronoception.tasks.env import (
+        HIDDEN_CLOCK_ROBOT_WORLD,
         HIDDEN_CLOCK_WORLD,
         HiddenClockIntervalTimingEnv,
+        HiddenClockRobotIntervalTimingEnv,
         IntervalTimingEnv,
         world_config_of,
     )
@@ -54,6 +56,7 @@ if TYPE_CHECKING:
     )
 else:
     __getattr__, __dir__ = lazy_exports(__name__, __file__)
+
 __all__ = [
     "ACTION_NAMES",
     "CUE_NAMES",
@@ -61,6 +64,7 @@ __all__ = [
     "ENV_SPECS",
     "HIDDEN_CLOCK_ENV_ID",
     "HIDDEN_CLOCK_ROBOT_ENV_ID",
+    "HIDDEN_CLOCK_ROBOT_WORLD",
     "HIDDEN_CLOCK_WORLD",
     "MOUSE_INTERVALS_S",
     "PAPER_ENV_ID",
@@ -70,6 +74,7 @@ __all__ = [
     "Cue",
     "HiddenClockConfig",
     "HiddenClockIntervalTimingEnv",
+    "HiddenClockRobotIntervalTimingEnv",
     "IntervalTimingEnv",
     "Phase",
     "TaskConfig",

@@ -64,6 +64,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from chronoception.environments import REPRODUCE_ROBOT_OPTIONS
 from chronoception.perception import nearest_frames
 from chronoception.tasks.interval_timing import (
     ACTION_NAMES,
@@ -84,8 +85,10 @@ from chronoception.tasks.render import render_rgb
 from chronoception.worlds import OUWorldConfig, World, WorldConfig, make_world_config
 
 __all__ = [
+    "HIDDEN_CLOCK_ROBOT_WORLD",
     "HIDDEN_CLOCK_WORLD",
     "HiddenClockIntervalTimingEnv",
+    "HiddenClockRobotIntervalTimingEnv",
     "IntervalTimingEnv",
     "world_config_of",
 ]
@@ -95,7 +98,11 @@ FloatArray = NDArray[np.float64]
 
 #: the hidden-clock variant's world: the OU world of ``chronoception reproduce`` (the
 #: paper's kernel, M = 5 independent sensors; ``ReproduceConfig.ou_sensors``)
-HIDDEN_CLOCK_WORLD = OUWorldConfig(n_sensors=5)
+HIDDEN_CLOCK_WORLD: WorldConfig = OUWorldConfig(n_sensors=5)
+
+#: the robot variant's world: the learning agents' robot of ``reproduce --world robot``
+#: (:data:`~chronoception.environments.REPRODUCE_ROBOT_OPTIONS`)
+HIDDEN_CLOCK_ROBOT_WORLD = make_world_config("robot", REPRODUCE_ROBOT_OPTIONS)
 
 _OPTIONS = ("interval_s",)
 
@@ -466,6 +473,13 @@ class HiddenClockIntervalTimingEnv(_IntervalTimingBase):
         if len(frames):
             self._last_frame = frames[-1:]
         return shown, 1
+
+
+class HiddenClockRobotIntervalTimingEnv(HiddenClockIntervalTimingEnv):
+    """:class:`HiddenClockIntervalTimingEnv` whose default world is the robot
+    (:data:`HIDDEN_CLOCK_ROBOT_WORLD`); any ``world`` (name or config) replaces it."""
+
+    _default_world = HIDDEN_CLOCK_ROBOT_WORLD
 
 
 def _positive_seconds(value: Any) -> float:

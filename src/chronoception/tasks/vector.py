@@ -19,13 +19,17 @@ from gymnasium.vector import SyncVectorEnv
 from gymnasium.wrappers import TimeLimit
 
 from chronoception.tasks.env import (
-    HIDDEN_CLOCK_WORLD,
     HiddenClockIntervalTimingEnv,
+    HiddenClockRobotIntervalTimingEnv,
     IntervalTimingEnv,
     world_config_of,
 )
 
-__all__ = ["make_hidden_clock_vector_env", "make_interval_timing_vector_env"]
+__all__ = [
+    "make_hidden_clock_robot_vector_env",
+    "make_hidden_clock_vector_env",
+    "make_interval_timing_vector_env",
+]
 
 
 def _vector_env(
@@ -37,8 +41,7 @@ def _vector_env(
     if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
         raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
     # a bad world (a built World object, an unknown name) fails here, before any copy
-    default = HIDDEN_CLOCK_WORLD if env_class is HiddenClockIntervalTimingEnv else None
-    world_config_of(kwargs.get("world"), kwargs.get("world_options"), default)
+    world_config_of(kwargs.get("world"), kwargs.get("world_options"), env_class._default_world)
 
     def make_one() -> gym.Env[Any, Any]:
         env: gym.Env[Any, Any] = env_class(**copy.deepcopy(kwargs))
@@ -62,3 +65,10 @@ def make_hidden_clock_vector_env(
 ) -> SyncVectorEnv:
     """``num_envs`` copies of :class:`~chronoception.tasks.env.HiddenClockIntervalTimingEnv`."""
     return _vector_env(HiddenClockIntervalTimingEnv, num_envs, max_episode_steps, kwargs)
+
+
+def make_hidden_clock_robot_vector_env(
+    num_envs: int = 1, max_episode_steps: int | None = None, **kwargs: Any
+) -> SyncVectorEnv:
+    """``num_envs`` copies of :class:`~chronoception.tasks.env.HiddenClockRobotIntervalTimingEnv`."""
+    return _vector_env(HiddenClockRobotIntervalTimingEnv, num_envs, max_episode_steps, kwargs)
