@@ -286,3 +286,18 @@ def test_baselines_command_quick(tmp_path: Path) -> None:
     assert "| hidden | step-counter |" in (out / "baselines.md").read_text()
     bad = runner.invoke(app, ["baselines", "--agents", "alphazero", "--out", str(out)])
     assert bad.exit_code == 2
+
+
+def test_baselines_rows_do_not_depend_on_the_worker_count(tmp_path: Path) -> None:
+    from chronoception.benchmark.baselines import BaselineSizes, run_baselines
+
+    sizes = BaselineSizes(step_counter_episodes=300, trials=5, td_agents=1, td_episodes=200,
+                          checkpoint_every=100, td_trials=2)  # fmt: skip
+    runs = [
+        run_baselines(tmp_path / str(w), agents=("ideal", "step-counter"), sizes=sizes, workers=w)
+        for w in (1, 2)
+    ]
+    strip = [[{k: v for k, v in r.items() if k != "run_time_s"} for r in rows] for rows in runs]
+    assert len(strip[0]) == 4 and json.dumps(strip[0]) == json.dumps(strip[1])
+    with pytest.raises(ValueError, match="workers"):
+        run_baselines(tmp_path / "x", agents=("step-counter",), workers=0)

@@ -83,7 +83,7 @@ _SB3 = {
 class BaselineSizes:
     """Training and evaluation budgets (``quick()``: a smoke run of a few seconds)."""
 
-    td_agents: int = 6
+    td_agents: int = 3
     """Independent TD agents (GP and ideal clock)."""
     td_episodes: int = 7000
     """Episodes per TD agent (paper: 7000)."""
@@ -293,6 +293,11 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def _row_task(task: tuple[str, str, BaselineSizes, int]) -> dict[str, Any]:
+    """One (variant, agent) row, in a worker process (a picklable module-level function)."""
+    return _row(*task)
+
+
 def run_baselines(
     out_dir: str | Path,
     *,
@@ -300,11 +305,15 @@ def run_baselines(
     agents: Sequence[str] = ("gp", "ideal", "step-counter", "dqn-cue-stack"),
     sizes: BaselineSizes | None = None,
     seed: int = 0,
+    workers: int = 1,
     progress: Callable[[str], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Train and evaluate every agent on every variant; write and return the rows.
 
     Rows already in ``out_dir/baselines.json`` for other (variant, agent) pairs are kept.
+    ``workers`` > 1 runs rows in that many processes (joblib/loky, through
+    :func:`~chronoception.engines.executor.map_unordered`); every row has its own seeds,
+    so the rows are the same whatever the number of workers (apart from ``run_time_s``).
     """
     for name in variants:
         if name not in VARIANTS:
@@ -314,6 +323,8 @@ def run_baselines(
             raise ValueError(f"unknown agent {name!r}; known: {', '.join(AGENTS)}")
     if seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed}")
+    if not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
     directory = Path(out_dir)
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / "baselines.json"
@@ -322,14 +333,29 @@ def run_baselines(
         rows = refresh_headlines(json.loads(path.read_text()).get("rows", []))
     size = sizes if sizes is not None else BaselineSizes()
     order = {(v, a): i for i, (v, a) in enumerate((v, a) for v in VARIANTS for a in AGENTS)}
-    for variant in variants:
-        for agent in agents:
+    tasks = [(variant, agent, size, seed) for variant in variants for agent in agents]
+
+    def commit(row: dict[str, Any]) -> None:
+        nonlocal rows
+        key = (row["variant"], row["agent"])
+        rows = [r for r in rows if (r["variant"], r["agent"]) != key] + [row]
+        rows.sort(key=lambda r: order.get((r["variant"], r["agent"]), len(order)))
+        data = {"sizes": asdict(size), "rows": rows}
+        atomic_write_text(path, json.dumps(_nan_to_none(data), indent=2, allow_nan=False))
+        atomic_write_text(directory / "baselines.md", format_table(rows) + "\n")
+
+    if workers == 1:
+        for task in tasks:
             if progress is not None:
-                progress(f"{variant} / {agent}")
-            row = _row(variant, agent, size, seed)
-            rows = [r for r in rows if (r["variant"], r["agent"]) != (variant, agent)] + [row]
-            rows.sort(key=lambda r: order.get((r["variant"], r["agent"]), len(order)))
-            data = {"sizes": asdict(size), "rows": rows}
-            atomic_write_text(path, json.dumps(_nan_to_none(data), indent=2, allow_nan=False))
-            atomic_write_text(directory / "baselines.md", format_table(rows) + "\n")
+                progress(f"{task[0]} / {task[1]}")
+            commit(_row(*task))
+        return rows
+    from ..engines.executor import map_unordered
+
+    if progress is not None:
+        progress(f"{len(tasks)} rows on {workers} worker processes")
+    for index, row in map_unordered(_row_task, tasks, workers=workers):
+        if progress is not None:
+            progress(f"done: {tasks[index][0]} / {tasks[index][1]} ({row['run_time_s']:.0f} s)")
+        commit(row)
     return rows

@@ -158,9 +158,15 @@ def baselines_command(
     ] = "gp,ideal,step-counter,dqn-cue-stack",
     td_agents: Annotated[
         int | None,
-        typer.Option("--td-agents", help="Independent TD agents (gp, ideal). [default: 6]"),
+        typer.Option("--td-agents", help="Independent TD agents (gp, ideal). [default: 3]"),
     ] = None,
     seed: Annotated[int, typer.Option("--seed", help="Run seed.")] = 0,
+    workers: Annotated[
+        int,
+        typer.Option(
+            "--workers", help="Rows run in this many processes (the same rows whatever it is)."
+        ),
+    ] = 1,
 ) -> None:
     """Train and evaluate the baseline agents on the paper's task and the hidden clock:
     DIR/baselines.json (every evaluation) and DIR/baselines.md (the README's table)."""
@@ -183,12 +189,15 @@ def baselines_command(
         if td_agents < 1:
             raise typer.BadParameter(f"must be >= 1, got {td_agents}", param_hint="--td-agents")
         sizes = dataclasses.replace(sizes, td_agents=td_agents)
+    if workers < 1:
+        raise typer.BadParameter(f"must be >= 1, got {workers}", param_hint="--workers")
     rows = run_baselines(
         out,
         variants=chosen_variants,
         agents=chosen_agents,
         sizes=sizes,
         seed=seed,
+        workers=workers,
         progress=lambda what: typer.echo(f"training and evaluating: {what}", err=True),
     )
     typer.echo(format_table(rows))
