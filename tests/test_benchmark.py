@@ -251,11 +251,16 @@ def test_evaluate_agent_command(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
         (["--policy", "nowhere:thing"], "cannot import"),
         (["--policy", "json:nothing"], "has no"),
         (["--policy", "json"], "MODULE:NAME"),
-        (["--policy", "json:loads", "--sb3", "m.zip"], "exactly one"),
+        (["--policy", "json:loads", "--sb3", __file__], "exactly one"),
+        ([], "exactly one"),
         (["--policy", "json:loads", "--trials", "0"], "--trials"),
         (["--policy", "json:loads", "-w", "n_sensors=2"], "needs --world"),
         (["--policy", "json:loads", "--world", "mars"], "mars"),
-        (["--sb3", "missing.zip"], "no such model"),
+        (["--sb3", "missing.zip"], "does not exist"),
+        (["--policy", "json:loads", "--env", "CartPole-v1"], "unknown variant"),
+        (["--policy", "json:loads", "--observation", "pixels"], "unknown observation"),
+        (["--sb3", __file__, "--algo", "sac"], "unknown algorithm"),
+        (["--policy", "json:loads", "--intervals", "1,-2"], "positive seconds"),
     ],
 )
 def test_evaluate_agent_command_bad_input(

@@ -155,6 +155,7 @@ REQUIRED = {
     ("fit", "behaviour"): "behaviour",
     # any existing file passes the parse-time checks (its content is read after them)
     ("report", "results_json"): "file",
+    ("evaluate-agent", "out"): "evaluation",
 }
 
 

@@ -7,12 +7,31 @@
 * :mod:`.baselines` -- the baseline table (``chronoception baselines``).
 
 Depends on ``tasks``, ``learning``, ``analysis`` and ``experiments`` (the psychometric
-summary of ``reproduce``).
+summary of ``reproduce``). The names below are imported from their modules on first use
+(:mod:`chronoception.lazy`), so the commands' help costs no Gymnasium import.
 """
 
-from .agents import GPPerception, OraclePerception, StepCounterAgent, TDAgent, gp_perception
-from .evaluation import BENCHMARK_RMSE_MAX, evaluate_agent, make_env, write_evaluation
-from .policies import SB3Policy, load_sb3_model
+from typing import TYPE_CHECKING
+
+from chronoception.lazy import lazy_exports
+
+if TYPE_CHECKING:
+    from chronoception.benchmark.agents import (
+        GPPerception,
+        OraclePerception,
+        StepCounterAgent,
+        TDAgent,
+        gp_perception,
+    )
+    from chronoception.benchmark.evaluation import (
+        BENCHMARK_RMSE_MAX,
+        evaluate_agent,
+        make_env,
+        write_evaluation,
+    )
+    from chronoception.benchmark.policies import SB3Policy, load_sb3_model
+else:
+    __getattr__, __dir__ = lazy_exports(__name__, __file__)
 
 __all__ = [
     "BENCHMARK_RMSE_MAX",

@@ -312,7 +312,7 @@ def run_baselines(
 
     Rows already in ``out_dir/baselines.json`` for other (variant, agent) pairs are kept.
     ``workers`` > 1 runs rows in that many processes (joblib/loky, through
-    :func:`~chronoception.engines.executor.map_unordered`); every row has its own seeds,
+    :func:`~chronoception.executor.map_unordered`); every row has its own seeds,
     so the rows are the same whatever the number of workers (apart from ``run_time_s``).
     """
     for name in variants:
@@ -350,7 +350,7 @@ def run_baselines(
                 progress(f"{task[0]} / {task[1]}")
             commit(_row(*task))
         return rows
-    from ..engines.executor import map_unordered
+    from ..executor import map_unordered
 
     if progress is not None:
         progress(f"{len(tasks)} rows on {workers} worker processes")

@@ -1,7 +1,8 @@
 """``chronoception evaluate-agent`` and ``chronoception baselines``: thin typer layers.
 
-Registered by ``chronoception.cli`` (``_register_optional_commands``). Everything heavy is
-imported inside the commands, so ``chronoception --help`` stays quick.
+Registered by ``chronoception.cli``. Everything heavy is imported inside the commands, so
+``chronoception --help`` stays quick; every value is checked before any work starts (by
+the option's type and range, or first thing in the command), one line and exit code 2.
 """
 
 from __future__ import annotations
@@ -13,9 +14,12 @@ from typing import Annotated, Any
 
 import typer
 
+from chronoception.cli_options import output_dir, seed_option
+from chronoception.environments import ENV_SPECS, HIDDEN_CLOCK_ENV_ID
+
 __all__ = ["baselines_command", "evaluate_agent_command", "load_policy"]
 
-_HIDDEN = "chronoception/IntervalTimingHiddenClock-v0"  # = environments.HIDDEN_CLOCK_ENV_ID
+_ENV_IDS = tuple(spec.id for spec in ENV_SPECS)
 
 
 def load_policy(spec: str) -> Any:
@@ -39,7 +43,7 @@ def load_policy(spec: str) -> Any:
 
 
 def evaluate_agent_command(
-    out: Annotated[Path, typer.Option("--out", help="Directory for evaluation.json.")],
+    out: Annotated[Path, output_dir("Directory for evaluation.json.")],
     policy: Annotated[
         str | None,
         typer.Option(
@@ -51,13 +55,20 @@ def evaluate_agent_command(
     ] = None,
     sb3: Annotated[
         Path | None,
-        typer.Option("--sb3", help="A saved Stable-Baselines3 model (.zip; needs the sb3 extra)."),
+        typer.Option(
+            "--sb3",
+            exists=True,
+            dir_okay=False,
+            help="A saved Stable-Baselines3 model (.zip; needs the sb3 extra).",
+        ),
     ] = None,
     algo: Annotated[
         str,
         typer.Option("--algo", help="Its algorithm: auto, dqn, qrdqn, ppo, a2c or recurrent-ppo."),
     ] = "auto",
-    env: Annotated[str, typer.Option("--env", help="A registered variant's id.")] = _HIDDEN,
+    env: Annotated[
+        str, typer.Option("--env", help=f"A registered variant: {', '.join(_ENV_IDS)}.")
+    ] = HIDDEN_CLOCK_ENV_ID,
     observation: Annotated[
         str,
         typer.Option(
@@ -84,8 +95,10 @@ def evaluate_agent_command(
             "--intervals", help="Probe intervals, comma-separated seconds (default: the mice's)."
         ),
     ] = None,
-    trials: Annotated[int, typer.Option("--trials", help="Probe trials per interval.")] = 250,
-    seed: Annotated[int, typer.Option("--seed", help="The environment's seed.")] = 0,
+    trials: Annotated[
+        int, typer.Option("--trials", min=1, help="Probe trials per interval.")
+    ] = 250,
+    seed: Annotated[int, seed_option("The environment's seed.")] = 0,
 ) -> None:
     """Evaluate any agent by probe trials at the mice's intervals: DIR/evaluation.json with
     the psychometric curve, its fit and the RMSE against the mice (reproduce's fields)."""
@@ -94,16 +107,25 @@ def evaluate_agent_command(
     from ..engines.cli import _floats  # comma-separated numbers, one-line errors
     from ..registry import parse_assignments
     from ..tasks.interval_timing import MOUSE_INTERVALS_S
+    from ..tasks.wrappers import observation_wrapper
     from ..worlds import make_world_config
     from .evaluation import evaluate_agent, undetermined, write_evaluation
-    from .policies import SB3Policy, load_sb3_model
+    from .policies import SB3_ALGORITHMS, SB3Policy, load_sb3_model
 
-    if (policy is None) == (sb3 is None):
-        raise typer.BadParameter("give exactly one of --policy and --sb3", param_hint="--policy")
-    if trials < 1:
-        raise typer.BadParameter(f"must be >= 1, got {trials}", param_hint="--trials")
-    if seed < 0:
-        raise typer.BadParameter(f"must be a non-negative integer, got {seed}", param_hint="--seed")
+    # every value first (each error names its option), then how they combine
+    if env not in _ENV_IDS:
+        raise typer.BadParameter(
+            f"unknown variant {env!r}; registered: {', '.join(_ENV_IDS)}", param_hint="--env"
+        )
+    try:
+        observation_wrapper(observation)
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--observation") from None
+    if algo != "auto" and algo not in SB3_ALGORITHMS:
+        raise typer.BadParameter(
+            f"unknown algorithm {algo!r}; known: auto, {', '.join(SB3_ALGORITHMS)}",
+            param_hint="--algo",
+        )
     if world_option and world is None:
         raise typer.BadParameter("--world-option needs --world", param_hint="--world-option")
     kwargs: dict[str, Any] = {}
@@ -111,6 +133,12 @@ def evaluate_agent_command(
         options = parse_assignments(world_option or [], "--world-option")
         kwargs["world"] = make_world_config(world, options, text=True)
     probes = MOUSE_INTERVALS_S if intervals is None else _floats(intervals, "--intervals")
+    if not all(math.isfinite(x) and x > 0 for x in probes):
+        raise typer.BadParameter(
+            f"must be positive seconds, got {intervals}", param_hint="--intervals"
+        )
+    if (policy is None) == (sb3 is None):
+        raise typer.BadParameter("give exactly one of --policy and --sb3", param_hint="--policy")
     agent = load_policy(policy) if policy is not None else SB3Policy(load_sb3_model(sb3, algo))  # type: ignore[arg-type]
     result = evaluate_agent(
         agent,
@@ -139,9 +167,9 @@ def evaluate_agent_command(
 
 
 def baselines_command(
-    out: Annotated[
-        Path, typer.Option("--out", help="Directory for baselines.json and baselines.md.")
-    ] = Path("results/baselines"),
+    out: Annotated[Path, output_dir("Directory for baselines.json and baselines.md.")] = Path(
+        "results/baselines"
+    ),
     quick: Annotated[
         bool, typer.Option("--quick", help="Tiny budgets (a smoke run of seconds).")
     ] = False,
@@ -158,13 +186,15 @@ def baselines_command(
     ] = "gp,ideal,step-counter,dqn-cue-stack",
     td_agents: Annotated[
         int | None,
-        typer.Option("--td-agents", help="Independent TD agents (gp, ideal). [default: 3]"),
+        typer.Option("--td-agents", min=1, help="Independent TD agents (gp, ideal). [default: 3]"),
     ] = None,
-    seed: Annotated[int, typer.Option("--seed", help="Run seed.")] = 0,
+    seed: Annotated[int, seed_option()] = 0,
     workers: Annotated[
         int,
         typer.Option(
-            "--workers", help="Rows run in this many processes (the same rows whatever it is)."
+            "--workers",
+            min=1,
+            help="Rows run in this many processes (the same rows whatever it is).",
         ),
     ] = 1,
 ) -> None:
@@ -178,19 +208,19 @@ def baselines_command(
     chosen_agents = [a.strip() for a in agents.split(",") if a.strip()]
     for name in chosen_variants:
         if name not in VARIANTS:
-            raise typer.BadParameter(f"unknown variant {name!r}", param_hint="--variants")
+            raise typer.BadParameter(
+                f"unknown variant {name!r}; known: {', '.join(VARIANTS)}", param_hint="--variants"
+            )
     for name in chosen_agents:
         if name not in AGENTS:
-            raise typer.BadParameter(f"unknown agent {name!r}", param_hint="--agents")
-    if seed < 0:
-        raise typer.BadParameter(f"must be a non-negative integer, got {seed}", param_hint="--seed")
+            raise typer.BadParameter(
+                f"unknown agent {name!r}; known: {', '.join(AGENTS)}", param_hint="--agents"
+            )
+    if not chosen_variants or not chosen_agents:
+        raise typer.BadParameter("give at least one variant and one agent", param_hint="--agents")
     sizes = BaselineSizes.quick() if quick else BaselineSizes()
     if td_agents is not None:
-        if td_agents < 1:
-            raise typer.BadParameter(f"must be >= 1, got {td_agents}", param_hint="--td-agents")
         sizes = dataclasses.replace(sizes, td_agents=td_agents)
-    if workers < 1:
-        raise typer.BadParameter(f"must be >= 1, got {workers}", param_hint="--workers")
     rows = run_baselines(
         out,
         variants=chosen_variants,
