@@ -1,0 +1,107 @@
+"""Batched MAP perception (perception.batch) against the one-at-a-time estimator."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from chronoception.perception import (
+    Calibration,
+    OUKernel,
+    calibrate,
+    estimate_elapsed_time,
+    nearest_frames,
+)
+from chronoception.perception.batch import BatchedMapEstimator, estimate_elapsed_time_maps
+from chronoception.worlds import OUWorldConfig
+
+
+@pytest.fixture(scope="module")
+def calibrations() -> list[Calibration]:
+    """Fitted calibrations (score windows: the sandwich path) of worlds with different
+    rates, a known kernel (no windows), one with two sensors excluded, and two that take
+    the general path (per-sensor kernel; no noise)."""
+    cals = []
+    for seed, rate in ((0, 0.65), (1, 0.3), (2, 1.5)):
+        world = OUWorldConfig(rate=rate).build()
+        world.reset(seed)
+        t, f = world.advance(30.0)
+        cals.append(calibrate(f, t, shared=True))
+    known = Calibration.from_kernel(OUKernel(rate=0.65, noise=0.2), mean=0.1, n_sensors=15)
+    cals.append(known)
+    cals.append(dataclasses.replace(cals[0], included=np.arange(2, 15)))
+    cals.append(
+        Calibration.from_kernel(
+            OUKernel(rate=np.linspace(0.4, 0.9, 15), noise=0.2), mean=0.0, n_sensors=15
+        )
+    )
+    cals.append(Calibration.from_kernel(OUKernel(rate=0.65, noise=0.0), n_sensors=15))
+    return cals
+
+
+def _recordings(n: int, count: int, seed: int) -> np.ndarray:
+    """``count`` recordings of n frames (N nearest an even grid over 0.2-8 s of 20 Hz)."""
+    rng = np.random.default_rng(seed)
+    world = OUWorldConfig().build()
+    out = []
+    for _ in range(count):
+        world.reset(int(rng.integers(2**31)))
+        _, f = world.advance(max(float(rng.uniform(0.2, 8.0)), n / 20.0))
+        out.append(f[nearest_frames(len(f), n)][:n])
+    return np.stack(out)
+
+
+@pytest.mark.parametrize("n", [3, 4, 7, 19, 37, 49, 60])
+def test_batched_maps_equal_the_reference(calibrations: list[Calibration], n: int) -> None:
+    y = _recordings(n, 60, seed=n)
+    # edge cases: frames that barely change (MAP at the range's lower edge), frames that jump far
+    # more than the kernel allows from one to the next (upper edge), a missing frame (the general path)
+    y[0] = 0.1 + 1e-9 * np.arange(n)[:, None]
+    y[1] = 30.0 * (-1.0) ** np.arange(n)[:, None] + np.random.default_rng(n).normal(size=(n, 15))
+    y[2, n // 2, 3] = np.nan
+    sources = np.arange(y.shape[0]) % len(calibrations)
+    sources[:3] = 0
+    got = BatchedMapEstimator(calibrations).map(y, sources)
+    ref = np.array(
+        [estimate_elapsed_time(y[b], calibrations[s]).map for b, s in enumerate(sources)]
+    )
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=0.0)
+    edges = [estimate_elapsed_time(y[b], calibrations[0]).at_boundary for b in (0, 1)]
+    assert edges == [True, True]  # the edge cases did reach the range's ends
+
+
+def test_many_seeds_and_both_posterior_paths(calibrations: list[Calibration]) -> None:
+    fitted = calibrations[:3]
+    y = _recordings(25, 300, seed=99)
+    sources = np.arange(300) % 3
+    got = estimate_elapsed_time_maps(y, [fitted[s] for s in sources])
+    estimates = [estimate_elapsed_time(y[b], fitted[s]) for b, s in enumerate(sources)]
+    np.testing.assert_allclose(got, [e.map for e in estimates], rtol=1e-12, atol=0.0)
+    kappas = np.array([e.inflation for e in estimates])
+    # both the plain and the sandwich-corrected posterior were exercised
+    assert (kappas == 1.0).any() and (kappas > 1.0).any()
+
+
+def test_one_calibration_for_all(calibrations: list[Calibration]) -> None:
+    y = _recordings(13, 20, seed=5)
+    got = estimate_elapsed_time_maps(y, calibrations[3])
+    ref = [estimate_elapsed_time(f, calibrations[3]).map for f in y]
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=0.0)
+
+
+def test_bad_input_is_one_clear_error(calibrations: list[Calibration]) -> None:
+    est = BatchedMapEstimator(calibrations[:1])
+    with pytest.raises(ValueError, match=r"\[B, N, M\]"):
+        est.map(np.zeros((4, 15)), np.zeros(4, dtype=int))
+    with pytest.raises(ValueError, match=r"indices in 0\.\.0"):
+        est.map(np.zeros((1, 5, 15)), np.array([1]))
+    with pytest.raises(ValueError, match="one Calibration per recording"):
+        estimate_elapsed_time_maps(np.zeros((2, 5, 15)), calibrations[:1])
+    with pytest.raises(TypeError, match="must be a Calibration"):
+        BatchedMapEstimator(["nope"])  # type: ignore[list-item]
+    with pytest.raises(ValueError, match="at least one"):
+        BatchedMapEstimator([])
+    with pytest.raises(ValueError, match="is for 15"):
+        est.map(np.zeros((1, 5, 14)), np.array([0]))
