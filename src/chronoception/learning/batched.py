@@ -20,9 +20,10 @@ from chronoception.learning.features import StatePresentation
 from chronoception.learning.kernels import linear_q, td_update
 from chronoception.learning.result import TrainingResult, choice_names, phase_names
 from chronoception.learning.rng import agent_streams
-from chronoception.learning.timers import Timer
+from chronoception.learning.timers import Timer, batch_gp_timers
 from chronoception.tasks.interval_timing import Phase, sample_interval, transition
 from chronoception.worlds import World
+from chronoception.worlds.batch import batch_worlds
 
 __all__ = ["train_batched"]
 
@@ -100,6 +101,10 @@ def train_batched(
         shared_timer = None
     else:
         shared_timer = config.timer.build(None, streams[0].timer)
+    # every agent's world stepped in one call, and (GP timers) every agent's interval
+    # perceived in one call: the same frames and perceived intervals as one by one
+    world_batch = batch_worlds(worlds) if worlds else None
+    gp_timers = batch_gp_timers(timers)
 
     weights = np.stack(
         [
@@ -147,8 +152,14 @@ def train_batched(
     epsilon_at_start = np.zeros(n_agents)
     choice = np.full(n_agents, -1, dtype=np.int64)
     active = np.ones(n_agents, dtype=bool)
-    recorded: list[list[FloatArray]] = [[] for _ in range(n_agents)]
-    last_frame: list[FloatArray | None] = [None] * n_agents
+    # the frames each agent recorded from its first tone on: row k's first
+    # ``frame_count[k]`` frames (with the last frame before the first tone in front)
+    n_sensors = world_batch.n_sensors if world_batch is not None else 0
+    frame_buffer = np.zeros((n_agents, 64, n_sensors))
+    frame_count = np.zeros(n_agents, dtype=np.int64)
+    started = np.zeros(n_agents, dtype=bool)  # recorded at least one tick this episode
+    last_frame = np.zeros((n_agents, n_sensors))
+    has_last = np.zeros(n_agents, dtype=bool)
 
     def start_episodes(agents: IntArray) -> None:
         u = task_uniforms.take(agents)
@@ -159,8 +170,8 @@ def train_batched(
         traces[agents] = 0.0
         features[agents] = constant_features[Phase.INIT]
         epsilon_at_start[agents] = epsilon
-        for k in agents:
-            recorded[k] = []
+        frame_count[agents] = 0
+        started[agents] = False
 
     episode_parts: list[tuple[NDArray[np.generic], ...]] = []
     td_parts: list[tuple[NDArray[np.generic], ...]] = []
@@ -171,17 +182,28 @@ def train_batched(
         greedy = np.argmax(q_values, axis=1)
         action = np.where(u[:, 0] < epsilon, (u[:, 1] * N_ACTIONS).astype(np.int64), greedy)
 
-        if worlds:
-            collecting = (phase == Phase.TONE1) | (phase == Phase.INTERVAL)
-            for k in np.flatnonzero(active):
-                _, frames = worlds[k].advance(task.step_s)
-                if collecting[k]:
-                    previous = last_frame[k]
-                    if not recorded[k] and previous is not None:
-                        recorded[k].append(previous)
-                    recorded[k].append(frames)
-                if len(frames):
-                    last_frame[k] = frames[-1:]
+        if world_batch is not None:
+            acting = np.flatnonzero(active)
+            frames = world_batch.advance(acting, task.step_s)  # [A, n, M]
+            n_new = frames.shape[1]
+            collecting = (phase[acting] == Phase.TONE1) | (phase[acting] == Phase.INTERVAL)
+            recording = acting[collecting]
+            if recording.size:
+                first = recording[~started[recording] & has_last[recording]]
+                frame_buffer[first, 0] = last_frame[first]
+                frame_count[first] = 1
+                needed = int(frame_count[recording].max()) + n_new
+                if needed > frame_buffer.shape[1]:
+                    grown = np.zeros((n_agents, 2 * needed, n_sensors))
+                    grown[:, : frame_buffer.shape[1]] = frame_buffer
+                    frame_buffer = grown
+                at = frame_count[recording][:, None] + np.arange(n_new)
+                frame_buffer[recording[:, None], at] = frames[collecting]
+                frame_count[recording] += n_new
+                started[recording] = True
+            if n_new:
+                last_frame[acting] = frames[:, -1]
+                has_last[acting] = True
 
         out = transition(phase, counter, interval, long_ok, short_ok, action, task)
         arrived = np.flatnonzero(out.reached_tone2 & active)
@@ -189,10 +211,14 @@ def train_batched(
             interval_s = (interval[arrived] * task.step_s).astype(np.float64)
             if shared_timer is not None:
                 perceived_s = shared_timer.perceive(interval_s, None)
+            elif gp_timers is not None:
+                perceived_s = gp_timers.perceive(arrived, frame_buffer, frame_count)
             else:
                 perceived_s = np.array(
                     [
-                        timers[k].perceive(interval_s[i : i + 1], [np.concatenate(recorded[k])])[0]
+                        timers[k].perceive(
+                            interval_s[i : i + 1], [frame_buffer[k, : frame_count[k]].copy()]
+                        )[0]
                         for i, k in enumerate(arrived)
                     ]
                 )

@@ -26,10 +26,12 @@ from chronoception.perception import (
     estimate_elapsed_time,
     nearest_frames,
 )
+from chronoception.perception.batch import BatchedMapEstimator
 from chronoception.worlds.base import World
 
 __all__ = [
     "TIMERS",
+    "BatchedGPTimer",
     "CountingTimer",
     "CountingTimerConfig",
     "GPTimer",
@@ -38,9 +40,11 @@ __all__ = [
     "IdealTimerConfig",
     "Timer",
     "TimerConfig",
+    "batch_gp_timers",
 ]
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
 
 class IdealTimer:
@@ -123,6 +127,44 @@ class GPTimer:
             chosen = recorded[nearest_frames(len(recorded), self.n_frames)]
             out[i] = estimate_elapsed_time(chosen, self.calibration).map
         return out
+
+
+class BatchedGPTimer:
+    """The :class:`GPTimer` of every agent, perceiving together: one call for all the
+    agents that heard their second tone at a tick (:class:`~chronoception.perception.
+    batch.BatchedMapEstimator`), the same perceived intervals as each agent's own timer.
+    """
+
+    def __init__(self, timers: Sequence[GPTimer]) -> None:
+        if not timers or len({t.n_frames for t in timers}) != 1:
+            raise ValueError("batched GP timers need at least one timer, all with one n_frames")
+        self.n_frames = timers[0].n_frames
+        self.estimator = BatchedMapEstimator([t.calibration for t in timers])
+
+    def perceive(self, agents: IntArray, frames: FloatArray, counts: IntArray) -> FloatArray:
+        """Perceived intervals (s) of ``agents`` [A], timer k being agent k's.
+
+        ``frames`` [K, capacity, M] holds each agent's recorded frames, the first
+        ``counts[k]`` of row k being those of its interval; agents with the same count
+        are estimated together.
+        """
+        out = np.empty(agents.size)
+        recorded = counts[agents]
+        for count in np.unique(recorded):
+            rows = np.flatnonzero(recorded == count)
+            chosen = nearest_frames(int(count), self.n_frames)
+            out[rows] = self.estimator.map(frames[agents[rows][:, None], chosen], agents[rows])
+        return out
+
+
+def batch_gp_timers(timers: Sequence[Timer]) -> BatchedGPTimer | None:
+    """A :class:`BatchedGPTimer` when every timer is a :class:`GPTimer` with one
+    ``n_frames``; else None (the trainer then asks each timer in turn)."""
+    if timers and all(type(t) is GPTimer for t in timers):
+        gp = [t for t in timers if isinstance(t, GPTimer)]
+        if len({t.n_frames for t in gp}) == 1:
+            return BatchedGPTimer(gp)
+    return None
 
 
 @dataclass(frozen=True)
