@@ -14,7 +14,11 @@ from chronoception.perception import (
     estimate_elapsed_time,
     nearest_frames,
 )
-from chronoception.perception.batch import BatchedMapEstimator, estimate_elapsed_time_maps
+from chronoception.perception.batch import (
+    BatchedMapEstimator,
+    _pairwise_sum,
+    estimate_elapsed_time_maps,
+)
 from chronoception.worlds import OUWorldConfig
 
 
@@ -105,3 +109,24 @@ def test_bad_input_is_one_clear_error(calibrations: list[Calibration]) -> None:
         BatchedMapEstimator([])
     with pytest.raises(ValueError, match="is for 15"):
         est.map(np.zeros((1, 5, 14)), np.array([0]))
+
+
+def test_recordings_of_different_lengths_in_one_call(calibrations: list[Calibration]) -> None:
+    lengths = np.array([3, 60, 7, 25, 49, 4, 13, 60, 8, 37])
+    padded = np.full((lengths.size, 60, 15), np.inf)  # frames past a length are never read
+    for b, n in enumerate(lengths):
+        padded[b, :n] = _recordings(int(n), 1, seed=int(100 + b))[0]
+    sources = np.arange(lengths.size) % 4
+    got = BatchedMapEstimator(calibrations).map(padded, sources, lengths)
+    ref = [
+        estimate_elapsed_time(padded[b, :n], calibrations[s]).map
+        for b, (n, s) in enumerate(zip(lengths, sources, strict=True))
+    ]
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=0.0)
+
+
+@pytest.mark.parametrize("m", [1, 3, 7, 8, 9, 15, 16, 17, 129, 200, 365, 600, 1024])
+def test_compiled_sum_is_numpys_pairwise_sum(m: int) -> None:
+    rows = np.random.default_rng(m).normal(size=(300, m)) * np.logspace(0, 4, 300)[:, None]
+    got = np.array([_pairwise_sum(r, 0, m) for r in rows])
+    np.testing.assert_array_equal(got, rows.sum(axis=1))  # bit for bit

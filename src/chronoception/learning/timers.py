@@ -145,16 +145,17 @@ class BatchedGPTimer:
         """Perceived intervals (s) of ``agents`` [A], timer k being agent k's.
 
         ``frames`` [K, capacity, M] holds each agent's recorded frames, the first
-        ``counts[k]`` of row k being those of its interval; agents with the same count
-        are estimated together.
+        ``counts[k]`` of row k being those of its interval; all are estimated in one call.
         """
-        out = np.empty(agents.size)
         recorded = counts[agents]
+        lengths = np.minimum(recorded, self.n_frames)
+        # each agent's N frames nearest an even grid over its recording (GPTimer.perceive)
+        chosen = np.zeros((agents.size, int(lengths.max())), dtype=np.intp)
         for count in np.unique(recorded):
             rows = np.flatnonzero(recorded == count)
-            chosen = nearest_frames(int(count), self.n_frames)
-            out[rows] = self.estimator.map(frames[agents[rows][:, None], chosen], agents[rows])
-        return out
+            picked = nearest_frames(int(count), self.n_frames)
+            chosen[rows, : picked.size] = picked
+        return self.estimator.map(frames[agents[:, None], chosen], agents, lengths)
 
 
 def batch_gp_timers(timers: Sequence[Timer]) -> BatchedGPTimer | None:

@@ -41,29 +41,155 @@ from .spacing import warn_if_uneven
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
-__all__ = ["BatchedMapEstimator", "estimate_elapsed_time_maps"]
+__all__ = ["MAX_SENSORS", "BatchedMapEstimator", "estimate_elapsed_time_maps"]
+
+#: calibrations of more sensors take the general path (the compiled sum covers 1024)
+MAX_SENSORS = 1024
 
 
 @numba.njit(cache=True, nogil=True)
-def _shared_ou_logliks(
+def _block_sum(a: FloatArray, lo: int, n: int) -> float:
+    """numpy's pairwise summation of a[lo:lo + n] for n <= 128: a plain sum below 8
+    terms, else eight accumulators and the tail."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - (n % 8):
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@numba.njit(cache=True, nogil=True)
+def _half(n: int) -> int:
+    """Where numpy's pairwise summation splits n > 128 terms (a multiple of 8)."""
+    half = n // 2
+    return half - half % 8
+
+
+@numba.njit(cache=True, nogil=True)
+def _sum_256(a: FloatArray, lo: int, n: int) -> float:
+    if n <= 128:
+        return _block_sum(a, lo, n)
+    h = _half(n)
+    return _block_sum(a, lo, h) + _block_sum(a, lo + h, n - h)
+
+
+@numba.njit(cache=True, nogil=True)
+def _sum_512(a: FloatArray, lo: int, n: int) -> float:
+    if n <= 256:
+        return _sum_256(a, lo, n)
+    h = _half(n)
+    return _sum_256(a, lo, h) + _sum_256(a, lo + h, n - h)
+
+
+@numba.njit(cache=True, nogil=True)
+def _pairwise_sum(a: FloatArray, lo: int, n: int) -> float:
+    """numpy's pairwise summation of a[lo:lo + n], n <= MAX_SENSORS (what
+    ``np.add.reduce`` does for float64): the reference sums over sensors with
+    ``.sum(axis=1)``, and this gives the same bits (tested). Unrolled by levels, not
+    recursive: numba's on-disk cache of a recursive function crashed when loaded."""
+    if n <= 512:
+        return _sum_512(a, lo, n)
+    h = _half(n)
+    return _sum_512(a, lo, h) + _sum_512(a, lo + h, n - h)
+
+
+@numba.njit(cache=True, nogil=True)
+def _summed_logliks(
     y: FloatArray,
+    lengths: IntArray,
     rate: FloatArray,
     scale2: FloatArray,
     noise2: FloatArray,
-    spacings: FloatArray,
+    taus: FloatArray,
     out: FloatArray,
 ) -> None:
-    """Per-sensor log-likelihoods of B recordings, each with its own shared OU kernel.
+    """Log-likelihoods of B recordings at candidate durations, each under its own shared
+    OU kernel: y [B, N_max, M] (row b's first ``lengths[b]`` frames, centred), taus
+    [B, T] -> out [B, T], the sum over sensors.
 
-    y [B, N, M] centred frames, rate/scale2/noise2 [B], spacings [B, T] -> out [B, T, M]:
-    the compiled recursion :func:`.likelihood.loglik_matrix` runs for a shared OU kernel
-    (:func:`.kalman._ou_loglik_shared`), one recording after another. (Running the
-    candidates' mean recursions side by side was no faster here and changes the last
-    bits through a different fused multiply-add pattern, so the reference's own loop
-    is called.)
+    The reference's arithmetic: the compiled recursion :func:`.likelihood.loglik_matrix`
+    runs for a shared OU kernel (:func:`.kalman._ou_loglik_shared`) at spacings tau /
+    (N - 1), summed over sensors as numpy sums. (Running the candidates' mean
+    recursions side by side was no faster here and changed the last bits through a
+    different fused multiply-add pattern, so the reference's own loop is called.)
     """
+    n_t = taus.shape[1]
+    m = y.shape[2]
+    per_sensor = np.empty((n_t, m))
+    spacings = np.empty(n_t)
     for b in range(y.shape[0]):
-        kalman._ou_loglik_shared(y[b], rate[b], scale2[b], noise2[b], spacings[b], out[b])
+        n = lengths[b]
+        for t in range(n_t):
+            spacings[t] = taus[b, t] / (n - 1)
+        kalman._ou_loglik_shared(y[b, :n], rate[b], scale2[b], noise2[b], spacings, per_sensor)
+        for t in range(n_t):
+            out[b, t] = 0.0 + _pairwise_sum(per_sensor[t], 0, m)
+
+
+@numba.njit(cache=True, nogil=True)
+def _refinement(
+    ll: FloatArray,
+    coarse: FloatArray,
+    log_windows: FloatArray,
+    kappa_table: FloatArray,
+    refine_nats: float,
+) -> tuple[FloatArray, IntArray, IntArray, NDArray[np.bool_]]:
+    """What the coarse pass decides (estimation._estimate): kappa at the window length
+    nearest the coarse maximum, the fine pass's span [i0, i1] of coarse indices, and
+    whether any candidate is finite (else the reference raises)."""
+    n_b, n_t = ll.shape
+    kappa = np.ones(n_b)
+    i0 = np.zeros(n_b, dtype=np.intp)
+    i1 = np.zeros(n_b, dtype=np.intp)
+    ok = np.zeros(n_b, dtype=np.bool_)
+    for b in range(n_b):
+        # np.argmax(ll): the first maximum, or the first NaN
+        best = 0
+        for t in range(1, n_t):
+            if ll[b, best] == ll[b, best] and (ll[b, t] > ll[b, best] or ll[b, t] != ll[b, t]):
+                best = t
+        if log_windows.shape[1] > 0 and np.isfinite(log_windows[b, 0]):
+            log_tau = math.log(max(coarse[b, best], 1e-12))
+            level = 0
+            for w in range(1, log_windows.shape[1]):
+                if abs(log_windows[b, w] - log_tau) < abs(log_windows[b, level] - log_tau):
+                    level = w
+            kappa[b] = kappa_table[b, level]
+        # the maximum over finite values, then the candidates within refine_nats of it
+        top = -1
+        for t in range(n_t):
+            if np.isfinite(ll[b, t]) and (top < 0 or ll[b, t] > ll[b, top]):
+                top = t
+        if top < 0:
+            continue
+        ok[b] = True
+        floor = ll[b, top] - refine_nats
+        first, last = n_t, -1
+        for t in range(n_t):
+            if ll[b, t] >= floor:
+                first = min(first, t)
+                last = t
+        i0[b] = max(first - 1, 0)
+        i1[b] = min(last + 1, n_t - 1)
+    return kappa, i0, i1, ok
 
 
 @numba.njit(cache=True, nogil=True)
@@ -157,6 +283,8 @@ def _compile(calibration: Calibration) -> _Compiled | None:
     if not noise[0] > 0:  # sigma = 0 takes the sufficient-statistics path
         return None
     sensors = np.asarray(calibration.included, dtype=np.intp)
+    if sensors.size > MAX_SENSORS:
+        return None
     windows = calibration.score_windows
     if windows is None:
         log_windows, kappa = np.zeros(0), np.zeros(0)
@@ -218,7 +346,6 @@ class BatchedMapEstimator:
         # padded per-source tables: an absent level is infinitely far from any duration
         self._log_windows = np.full((len(cals), max(n_levels, 1)), np.inf)
         self._kappa = np.ones((len(cals), max(n_levels, 1)))
-        self._has_windows = np.zeros(len(cals), dtype=bool)
         self._n_sensors = np.array([c.n_sensors for c in cals], dtype=np.intp)
         self._mean = np.zeros((len(cals), int(self._n_sensors.max())))
         self._kernel = np.zeros((len(cals), 4))  # rate, scale2, noise2, reference rate
@@ -227,7 +354,6 @@ class BatchedMapEstimator:
                 continue
             self._log_windows[k, : c.kappa.size] = c.log_windows
             self._kappa[k, : c.kappa.size] = c.kappa
-            self._has_windows[k] = c.kappa.size > 0
             self._mean[k, c.sensors] = c.mean
             self._kernel[k] = (c.rate, c.scale2, c.noise2, c.reference_rate)
         self._uneven = next(
@@ -239,21 +365,25 @@ class BatchedMapEstimator:
             None,
         )
 
-    def map(self, frames: ArrayLike, sources: ArrayLike) -> FloatArray:
+    def map(
+        self, frames: ArrayLike, sources: ArrayLike, lengths: ArrayLike | None = None
+    ) -> FloatArray:
         """MAP elapsed times (s) of ``frames`` [B, N, M], recording b by ``sources[b]``.
 
         Parameters
         ----------
         frames : array [B, N, M]
-            B recordings of N >= 3 frames each (the frames an estimate uses, e.g.
-            :func:`.nearest_frames` of each recording), NaN = missing.
+            B recordings (the frames an estimate uses, e.g. :func:`.nearest_frames` of
+            each recording), NaN = missing.
         sources : array of int [B]
             Index into ``calibrations`` of each recording.
+        lengths : array of int [B], optional
+            Frames of each recording: row b's first ``lengths[b]`` (>= 3); default N.
 
         Returns
         -------
         ndarray [B]
-            ``estimate_elapsed_time(frames[b], calibrations[sources[b]]).map``.
+            ``estimate_elapsed_time(frames[b, :lengths[b]], calibrations[sources[b]]).map``.
 
         Warns
         -----
@@ -268,8 +398,13 @@ class BatchedMapEstimator:
             )
         if src.size and (src.min() < 0 or src.max() >= len(self.calibrations)):
             raise ValueError(f"'sources' must be indices in 0..{len(self.calibrations) - 1}")
-        if y.shape[1] < 3:
-            raise ValueError(f"'frames' needs at least 3 frames, got {y.shape[1]}")
+        n = np.full(y.shape[0], y.shape[1], dtype=np.intp)
+        if lengths is not None:
+            n = np.asarray(lengths, dtype=np.intp)
+            if n.shape != src.shape or (n.size and n.max() > y.shape[1]):
+                raise ValueError(f"'lengths' must be [B] with values <= {y.shape[1]}")
+        if n.size and n.min() < 3:
+            raise ValueError(f"'frames' needs at least 3 frames, got {int(n.min())}")
         wrong = self._n_sensors[src] != y.shape[2]
         if wrong.any():
             raise ValueError(
@@ -284,54 +419,43 @@ class BatchedMapEstimator:
             if rows.size == 0:
                 continue
             yc = y[rows][:, :, sensors] - self._mean[src[rows]][:, None, sensors]
-            complete = np.isfinite(yc).all(axis=(1, 2))  # else the reference says why
+            # frames past a row's length are not read; any non-finite one it reads sends
+            # the row to the reference (which says why, or handles missing frames)
+            filled = np.arange(y.shape[1]) < n[rows][:, None]
+            complete = (np.isfinite(yc).all(axis=2) | ~filled).all(axis=1)
             general[rows[~complete]] = True
             rows, yc = rows[complete], yc[complete]
             if rows.size:
-                maps = self._shared_ou(yc, src[rows])
+                maps = self._shared_ou(np.ascontiguousarray(yc), n[rows], src[rows])
                 general[rows[np.isnan(maps)]] = True
                 out[rows] = maps
         for b in np.flatnonzero(general):
-            out[b] = _estimate(y[b], self.calibrations[src[b]], "uniform", None, None, "auto").map
+            cal = self.calibrations[src[b]]
+            out[b] = _estimate(y[b, : n[b]], cal, "uniform", None, None, "auto").map
         warn_if_uneven(self._uneven, "the calibration log's frames")
         return out
 
-    def _shared_ou(self, yc: FloatArray, src: IntArray) -> FloatArray:
-        """MAPs of complete centred frames yc [B, N, m] under shared OU kernels (NaN: a
-        recording the general path must take)."""
-        b_count, n, m = yc.shape
-        rows = np.arange(b_count)
+    def _shared_ou(self, yc: FloatArray, n: IntArray, src: IntArray) -> FloatArray:
+        """MAPs of complete centred frames yc [B, N, m] (row b's first n[b]) under shared
+        OU kernels (NaN: a recording the general path must take)."""
+        rows = np.arange(yc.shape[0])
         rate, scale2, noise2, ref = (np.ascontiguousarray(c) for c in self._kernel[src].T)
         lo, hi = (n - 1) * _U_MIN / ref, (n - 1) * _U_MAX / ref
-        yc = np.ascontiguousarray(yc)
 
         def logliks(taus: FloatArray) -> FloatArray:
-            per_sensor = np.empty((b_count, taus.shape[1], m))
-            _shared_ou_logliks(yc, rate, scale2, noise2, taus / (n - 1), per_sensor)
-            summed: FloatArray = per_sensor.sum(axis=2)
+            summed = np.empty(taus.shape)
+            _summed_logliks(yc, n, rate, scale2, noise2, np.ascontiguousarray(taus), summed)
             return summed
 
         coarse = np.geomspace(lo, hi, _COARSE, axis=1)
-        ll = logliks(coarse)
-        usable = np.isfinite(ll).any(axis=1)
-        # kappa at the window length nearest (in log tau) to the coarse maximum
-        kappa = np.ones(b_count)
-        windowed = self._has_windows[src]
-        if windowed.any():
-            w = np.flatnonzero(windowed)
-            tau = coarse[w, np.argmax(ll[w], axis=1)]
-            dist = np.abs(self._log_windows[src[w]] - np.log(np.maximum(tau, 1e-12))[:, None])
-            kappa[w] = self._kappa[src[w], np.argmin(dist, axis=1)]
-        lp = np.where(np.isfinite(ll), ll, -np.inf)
-        top = np.argmax(lp, axis=1)
-        inside = ll >= ll[rows, top][:, None] - _REFINE_NATS
-        i0 = np.maximum(np.argmax(inside, axis=1) - 1, 0)
-        i1 = np.minimum(_COARSE - 1 - np.argmax(inside[:, ::-1], axis=1) + 1, _COARSE - 1)
+        kappa, i0, i1, usable = _refinement(
+            logliks(coarse), coarse, self._log_windows[src], self._kappa[src], _REFINE_NATS
+        )
         fine = np.geomspace(coarse[rows, i0], coarse[rows, i1], _FINE, axis=1)
         llf = logliks(fine)
-        maps = np.full(b_count, np.nan)
-        plain = usable & (kappa == 1.0) & np.isfinite(llf).any(axis=1)
-        if plain.any():
+        maps = np.full(yc.shape[0], np.nan)
+        plain = np.flatnonzero(usable & (kappa == 1.0) & np.isfinite(llf).any(axis=1))
+        if plain.size:
             maps[plain] = _modes(fine[plain], llf[plain])
         robust = np.flatnonzero(usable & (kappa != 1.0))
         if robust.size:
@@ -351,8 +475,8 @@ class BatchedMapEstimator:
         n = grid.shape[1]
         inner = (top > 0) & (top < n - 1)
         at = np.clip(top, 1, n - 2)[:, None] + np.arange(-1, 2)
-        x = np.log(grid)
-        curvature, vertex = _parabola_peaks(x[rows[:, None], at], loglik[rows[:, None], at])
+        x = np.log(grid[rows[:, None], at])  # the reference's log(grid) at these points
+        curvature, vertex = _parabola_peaks(x, loglik[rows[:, None], at])
         curvature = np.where(inner, curvature, 0.0)
         ok = curvature > 0
         out = np.full(grid.shape[0], np.nan)
