@@ -73,7 +73,7 @@ def _block_sum(a: FloatArray, lo: int, n: int) -> float:
     while i < n:
         res += a[lo + i]
         i += 1
-    return res
+    return float(res)
 
 
 @numba.njit(cache=True, nogil=True)
