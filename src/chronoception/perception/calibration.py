@@ -19,9 +19,11 @@ search box and starting points come from the kernel itself.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+import os
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -46,6 +48,7 @@ from .spacing import BREAK_FACTOR, as_timestamps, frame_spacing, warn_if_uneven
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
+_T = TypeVar("_T")
 
 __all__ = [
     "CALIBRATION_FORMAT",
@@ -192,6 +195,29 @@ def _standardise(y: FloatArray, shared: bool) -> tuple[FloatArray, FloatArray, d
     return center, spread, excluded
 
 
+def _n_threads(n_jobs: int | None) -> int:
+    """Threads for the per-sensor fits: ``n_jobs``, or every core this process may use."""
+    if n_jobs is None:
+        return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
+    if not isinstance(n_jobs, int) or isinstance(n_jobs, bool) or n_jobs < 1:
+        raise ValueError(f"'n_jobs' must be a positive integer or None, got {n_jobs!r}")
+    return n_jobs
+
+
+def _map_sensors(fn: Callable[[int], _T], sensors: Iterable[int], n_threads: int) -> list[_T]:
+    """``[fn(i) for i in sensors]``, on ``n_threads`` threads.
+
+    The sensors' fits are independent and their Kalman recursions run compiled
+    without the GIL, so threads use every core; results come back in order, so the
+    calibration is the same whatever the number of threads.
+    """
+    items = [int(i) for i in sensors]
+    if n_threads <= 1 or len(items) < 2:
+        return [fn(i) for i in items]
+    with ThreadPoolExecutor(max_workers=min(n_threads, len(items))) as pool:
+        return list(pool.map(fn, items))
+
+
 def _usable(m: int, excluded: dict[int, str]) -> IntArray:
     return np.array([i for i in range(m) if i not in excluded], dtype=np.intp)
 
@@ -221,6 +247,9 @@ class Calibrator:
     kernel : str or KernelFamily, optional
         Kernel family (``"ou"``, ``"ou2"``, ``"matern32"``, any name of
         :data:`.kernel_families.KERNEL_FAMILIES`); overrides ``n_terms``.
+    n_jobs : int, optional
+        Threads for the per-sensor fits (None: every core available); the result
+        does not depend on it.
 
     Attributes
     ----------
@@ -237,6 +266,7 @@ class Calibrator:
         exclude_nonstationary: bool = True,
         measure_dependence: bool = True,
         kernel: str | KernelFamily | None = None,
+        n_jobs: int | None = None,
     ) -> None:
         self.n_terms = n_terms
         self.shared = shared
@@ -244,6 +274,7 @@ class Calibrator:
         self.exclude_nonstationary = exclude_nonstationary
         self.measure_dependence = measure_dependence
         self.kernel = kernel
+        self.n_jobs = n_jobs
 
     # -- scikit-learn style accessors ------------------------------------------
     @property
@@ -301,6 +332,7 @@ class Calibrator:
         template = self.family().template()
         if not isinstance(self.n_starts, int) or self.n_starts < 1:
             raise ValueError(f"'n_starts' must be a positive integer, got {self.n_starts!r}")
+        self._threads = _n_threads(self.n_jobs)
         rec, excluded = self._record(frames, timestamps, template)  # 1
         usable = _usable(rec.y.shape[1], excluded)
         fits = self._own_fits(rec, usable)  # 2
@@ -366,11 +398,14 @@ class Calibrator:
             own_params=np.full((m, npar), np.nan),
             own_ll=np.zeros(m),
         )
-        for i in usable:
+
+        def fit_one(i: int) -> tuple[FloatArray, float, FloatArray]:
             # shared mode uses the own fits only to screen: no covariance needed
-            theta, ll, c = self._fit_rows(
-                rec, np.array([i], dtype=np.intp), with_cov=not self.shared
-            )
+            return self._fit_rows(rec, np.array([i], dtype=np.intp), with_cov=not self.shared)
+
+        for i, (theta, ll, c) in zip(
+            usable, _map_sensors(fit_one, usable, self._threads), strict=True
+        ):
             fits.own_params[i], fits.own_ll[i] = theta, ll
             if not self.shared:
                 fits.log_params[i], fits.cov[i] = theta, c
@@ -455,11 +490,14 @@ class Calibrator:
         self, rec: _Record, fits: _Fits, usable: IntArray, excluded: dict[int, str]
     ) -> None:
         """Step 3 (per-sensor mode): a mean shift, else an unidentified slow rate."""
-        for i in usable:
+
+        def screen(i: int) -> str | None:
             theta = fits.own_params[i]
-            reason = self._mean_shift(rec, int(i), theta) or self._identifiability(
-                rec, int(i), theta, fits.cov[i], float(fits.own_ll[i])
+            return self._mean_shift(rec, i, theta) or self._identifiability(
+                rec, i, theta, fits.cov[i], float(fits.own_ll[i])
             )
+
+        for i, reason in zip(usable, _map_sensors(screen, usable, self._threads), strict=True):
             self._flag(excluded, int(i), reason)
 
     def _unlike_shared(
@@ -676,16 +714,28 @@ def calibrate(
 def _calibrate_by_bic(
     frames: ArrayLike, timestamps: ArrayLike, options: dict[str, Any]
 ) -> Calibration:
-    """Fit every family of ``AUTO_KERNELS``; keep the lowest BIC (-2 REML + P log n)."""
+    """Fit every family of ``AUTO_KERNELS``; keep the lowest BIC (-2 REML + P log n).
+
+    The window scores (:mod:`.dependence`) are measured for the chosen kernel only
+    (the candidates' are never used).
+    """
     fits = {}
+    candidate_options = {**options, "measure_dependence": False}
     for name in AUTO_KERNELS:
-        est = Calibrator(kernel=name, **options).fit(frames, timestamps)
+        est = Calibrator(kernel=name, **candidate_options).fit(frames, timestamps)
         bic = -2.0 * est.calibration_.log_likelihood + est.n_parameters_ * math.log(
             est.n_observations_
         )
         fits[name] = (bic, est.calibration_)
     best = min(fits, key=lambda name: fits[name][0])
     chosen = fits[best][1]
+    if options["measure_dependence"]:
+        y = as_frames(frames, min_frames=MIN_OBSERVED)
+        t = _validate_timestamps(timestamps, y.shape[0])
+        with threadpool_limits(limits=1, user_api="blas"):
+            chosen.score_windows = measure_score_windows(
+                y, t, chosen.kernel, chosen.mean, chosen.included
+            )
     chosen.selection = {
         "criterion": "BIC",
         "candidates": {

@@ -277,6 +277,7 @@ def _sum_ou_loglik(
             logdet = 0.0
             prod = 1.0
             nobs = 0
+            last_step = -1.0  # the transition is recomputed only when the gap changes
             for k in range(n):
                 yk = yT[i, k]
                 if yk == yk:
@@ -312,11 +313,14 @@ def _sum_ou_loglik(
                             cov[a, b] = tmp[a, b] - acc * gain[b] + gain[a] * r * gain[b]
                 if k == n - 1:
                     break
-                d = spacing[t] * steps[k]
+                if steps[k] != last_step:
+                    last_step = steps[k]
+                    d = spacing[t] * last_step
+                    for a in range(nj):
+                        lam_d = rates[a, i] * d
+                        phi[a] = math.exp(-lam_d)
+                        q[a] = -scale2[a, i] * math.expm1(-2.0 * lam_d)
                 for a in range(nj):
-                    lam_d = rates[a, i] * d
-                    phi[a] = math.exp(-lam_d)
-                    q[a] = -scale2[a, i] * math.expm1(-2.0 * lam_d)
                     mean[a] *= phi[a]
                 for a in range(nj):
                     for b in range(nj):
@@ -454,10 +458,21 @@ def _sum_reml_observe(
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _sum_reml_transition(d: float, rates: FloatArray, a2: FloatArray, work: FloatArray) -> None:
+    """Transition of :func:`_sum_reml_predict` over a gap d into ``work`` [5, J]:
+    phi, d phi / d log lambda, Q, dQ / d log lambda, dQ / d log a (paper eq. (1))."""
+    for a in range(rates.shape[0]):
+        lam_d = rates[a] * d
+        work[0, a] = math.exp(-lam_d)
+        work[1, a] = -lam_d * work[0, a]
+        om = -math.expm1(-2.0 * lam_d)  # 1 - phi^2
+        work[2, a] = a2[a] * om
+        work[3, a] = 2.0 * a2[a] * lam_d * work[0, a] * work[0, a]
+        work[4, a] = 2.0 * a2[a] * om
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _sum_reml_predict(
-    d: float,
-    rates: FloatArray,
-    a2: FloatArray,
     cov: FloatArray,
     dcov: FloatArray,
     my: FloatArray,
@@ -466,23 +481,16 @@ def _sum_reml_predict(
     dm1: FloatArray,
     work: FloatArray,
 ) -> None:
-    """Prediction step of :func:`reml_value_grad` over a gap d (diagonal Phi), sensitivities
-    first (they need the pre-prediction m and P).  ``work`` [5, J] is scratch."""
-    nj = rates.shape[0]
+    """Prediction step of :func:`reml_value_grad` (diagonal Phi), sensitivities first (they
+    need the pre-prediction m and P); ``work`` [5, J] holds :func:`_sum_reml_transition`
+    of the gap (recomputed only when the gap changes: regular logs compute few)."""
+    nj = my.shape[0]
     npar = dmy.shape[0]
     phi = work[0]
     dphi = work[1]  # d phi_a / d log lambda_a
     q = work[2]
     dq_l = work[3]
     dq_a = work[4]
-    for a in range(nj):
-        lam_d = rates[a] * d
-        phi[a] = math.exp(-lam_d)
-        dphi[a] = -lam_d * phi[a]
-        om = -math.expm1(-2.0 * lam_d)  # 1 - phi^2
-        q[a] = a2[a] * om
-        dq_l[a] = 2.0 * a2[a] * lam_d * phi[a] * phi[a]
-        dq_a[a] = 2.0 * a2[a] * om
     for p in range(npar):
         for a in range(nj):
             extra_y = 0.0
@@ -557,6 +565,8 @@ def reml_value_grad(
     dacc = np.zeros((4, npar))
     work = np.empty((5, nj))
     dwork = np.empty((2, npar, nj))
+    trans = np.empty((5, nj))
+    last_dt = -1.0
     nobs = 0
     for k in range(n):
         yk = y[k]
@@ -565,7 +575,10 @@ def reml_value_grad(
             nobs += 1
         if k == n - 1:
             break
-        _sum_reml_predict(dts[k], rates, a2, cov, dcov, my, m1, dmy, dm1, work)
+        if dts[k] != last_dt:
+            _sum_reml_transition(dts[k], rates, a2, trans)
+            last_dt = dts[k]
+        _sum_reml_predict(cov, dcov, my, m1, dmy, dm1, trans)
     sum_logs, aa, bb, cc = acc4[0], acc4[1], acc4[2], acc4[3]
     value = -0.5 * (sum_logs + aa - bb * bb / cc + math.log(cc) + (nobs - 1) * LOG_2PI)
     for p in range(npar):
