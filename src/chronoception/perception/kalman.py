@@ -382,6 +382,8 @@ def _sum_reml_observe(
     dacc: FloatArray,
     work: FloatArray,
     dwork: FloatArray,
+    nj: int,
+    npar: int,
 ) -> None:
     """Update step of :func:`reml_value_grad` at an observed frame (h = 1, J states).
 
@@ -389,10 +391,9 @@ def _sum_reml_observe(
 
     Accumulates sum log S, A, B, C into ``acc4`` [4] and their derivatives into
     ``dacc`` [4, P]; updates the two filters' means and the shared covariance with
-    their sensitivities.  ``work`` [2, J] and ``dwork`` [2, P, J] are scratch.
+    their sensitivities.  ``work`` [2, J] and ``dwork`` [2, P, J] are scratch; ``nj`` and
+    ``npar`` are J and P (constants in :func:`_reml_ou2`, so the loops unroll).
     """
-    nj = my.shape[0]
-    npar = dr.shape[0]
     ph = work[0]
     gain = work[1]
     dph = dwork[0]
@@ -458,10 +459,12 @@ def _sum_reml_observe(
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _sum_reml_transition(d: float, rates: FloatArray, a2: FloatArray, work: FloatArray) -> None:
+def _sum_reml_transition(
+    d: float, rates: FloatArray, a2: FloatArray, work: FloatArray, nj: int
+) -> None:
     """Transition of :func:`_sum_reml_predict` over a gap d into ``work`` [5, J]:
     phi, d phi / d log lambda, Q, dQ / d log lambda, dQ / d log a (paper eq. (1))."""
-    for a in range(rates.shape[0]):
+    for a in range(nj):
         lam_d = rates[a] * d
         work[0, a] = math.exp(-lam_d)
         work[1, a] = -lam_d * work[0, a]
@@ -480,12 +483,12 @@ def _sum_reml_predict(
     dmy: FloatArray,
     dm1: FloatArray,
     work: FloatArray,
+    nj: int,
+    npar: int,
 ) -> None:
     """Prediction step of :func:`reml_value_grad` (diagonal Phi), sensitivities first (they
     need the pre-prediction m and P); ``work`` [5, J] holds :func:`_sum_reml_transition`
     of the gap (recomputed only when the gap changes: regular logs compute few)."""
-    nj = my.shape[0]
-    npar = dmy.shape[0]
     phi = work[0]
     dphi = work[1]  # d phi_a / d log lambda_a
     q = work[2]
@@ -544,9 +547,37 @@ def reml_value_grad(
     d l_R / d(log lambda_1, log a_1, ..., log lambda_J, log a_J, log sigma) by
     forward sensitivities.  Returns (l_R, mu_hat, C, n_observed).
     """
-    n = y.shape[0]
     nj = rates.shape[0]
-    npar = 2 * nj + 1
+    return _reml_sum(y, dts, rates, scales, noise, grad, nj, 2 * nj + 1)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _reml_ou2(
+    y: FloatArray,
+    dts: FloatArray,
+    rates: FloatArray,
+    scales: FloatArray,
+    noise: float,
+    grad: FloatArray,
+) -> tuple[float, float, float, int]:
+    """:func:`reml_value_grad` for two OU terms: the same operations in the same order
+    (the same bits), with J = 2 and P = 5 known when compiled, so the loops unroll."""
+    return _reml_sum(y, dts, rates, scales, noise, grad, 2, 5)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _reml_sum(
+    y: FloatArray,
+    dts: FloatArray,
+    rates: FloatArray,
+    scales: FloatArray,
+    noise: float,
+    grad: FloatArray,
+    nj: int,
+    npar: int,
+) -> tuple[float, float, float, int]:
+    """The recursion of :func:`reml_value_grad` for J = ``nj`` terms, P = ``npar``."""
+    n = y.shape[0]
     r = noise * noise
     dr = np.zeros(npar)
     dr[npar - 1] = 2.0 * r
@@ -571,14 +602,16 @@ def reml_value_grad(
     for k in range(n):
         yk = y[k]
         if yk == yk:
-            _sum_reml_observe(yk, r, dr, cov, dcov, my, m1, dmy, dm1, acc4, dacc, work, dwork)
+            _sum_reml_observe(
+                yk, r, dr, cov, dcov, my, m1, dmy, dm1, acc4, dacc, work, dwork, nj, npar
+            )
             nobs += 1
         if k == n - 1:
             break
         if dts[k] != last_dt:
-            _sum_reml_transition(dts[k], rates, a2, trans)
+            _sum_reml_transition(dts[k], rates, a2, trans, nj)
             last_dt = dts[k]
-        _sum_reml_predict(cov, dcov, my, m1, dmy, dm1, trans)
+        _sum_reml_predict(cov, dcov, my, m1, dmy, dm1, trans, nj, npar)
     sum_logs, aa, bb, cc = acc4[0], acc4[1], acc4[2], acc4[3]
     value = -0.5 * (sum_logs + aa - bb * bb / cc + math.log(cc) + (nobs - 1) * LOG_2PI)
     for p in range(npar):
@@ -852,6 +885,8 @@ def reml_batch(
         noise = math.exp(log_params[i, npar - 1])
         if nj == 1:
             val, mu, _, _ = reml_ou_value_grad(yT[i], dts, rates[0], scales[0], noise, g)
+        elif nj == 2:
+            val, mu, _, _ = _reml_ou2(yT[i], dts, rates, scales, noise, g)
         else:
             val, mu, _, _ = reml_value_grad(yT[i], dts, rates, scales, noise, g)
         values[i] = val
