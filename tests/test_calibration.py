@@ -144,7 +144,7 @@ def test_matches_sklearn_reml(seed: int) -> None:
     """
     t = np.arange(SK_N) * SK_DT
     y = sample_ou_frames(SK_TRUE, t, 1, seed=seed)[:, 0]
-    cal = calibrate(y[:, None], t)
+    cal = calibrate(y[:, None], t, n_terms=1)
     ours = (scalar(cal.kernel.rate), scalar(cal.kernel.noise), scalar(cal.kernel.scale))
     gp = sklearn_fit(t, y, reml=True, seed=seed)
     theirs = sk_params(gp.kernel_.theta)
@@ -193,7 +193,7 @@ def test_known_mean_ml_matches_sklearn(seed: int) -> None:
     ours = ml_fit_known_mean(y, SK_DT)
     gp = sklearn_fit(t, y, reml=False, seed=seed)
     theirs = sk_params(gp.kernel_.theta)
-    cal = calibrate(y[:, None], t)  # only for the scale of the standard errors
+    cal = calibrate(y[:, None], t, n_terms=1)  # only for the scale of the standard errors
     se_log_rate = scalar(cal.stderr["rate"]) / scalar(cal.kernel.rate)
     se_log_noise = scalar(cal.stderr["noise"]) / scalar(cal.kernel.noise)
     assert abs(math.log(ours[0] / theirs[0])) <= 0.01 * se_log_rate
@@ -218,7 +218,7 @@ def test_shared_recovers_paper_settings(rate: float, noise: float) -> None:
     standard errors of the truth, which is the statistically meaningful check.
     """
     y = paper_data(rate, noise, seed=0)
-    cal = calibrate(y, PAPER_T, shared=True)
+    cal = calibrate(y, PAPER_T, shared=True, n_terms=1)
     assert cal.kernel.is_shared
     assert not cal.excluded
     lam, sig = scalar(cal.kernel.rate), scalar(cal.kernel.noise)
@@ -264,7 +264,7 @@ def test_sample_mean_centring_biases_rate_upward(rate: float, noise: float) -> N
     0.295).  Required: ML exceeds the truth and the REML estimate by > 4 REML se.
     """
     y = paper_data(rate, noise, seed=0)
-    cal = calibrate(y, PAPER_T, shared=True)
+    cal = calibrate(y, PAPER_T, shared=True, n_terms=1)
     reml_rate, se = scalar(cal.kernel.rate), scalar(cal.stderr["rate"])
     ml_rate, ml_noise, _ = ml_fit_sample_mean_centred(y, 0.1)
     assert ml_rate - rate > 4 * se
@@ -302,7 +302,7 @@ def test_interval95_coverage(n_sensors: int, shared: bool, n_seeds: int) -> None
     truth = {"rate": rate, "noise": noise}
     for seed in range(n_seeds):
         y = sample_ou_frames(k, t, n_sensors, mean=2.0, seed=1000 + seed)
-        cal = calibrate(y, t, shared=shared)
+        cal = calibrate(y, t, shared=shared, n_terms=1)
         for name in hits:
             lo, hi = cal.interval95[name]
             hits[name] += bool(scalar(lo) <= truth[name] <= scalar(hi))
@@ -364,7 +364,7 @@ def test_exclusion_degenerate_sensors_per_sensor() -> None:
     y, index = _bad_sensor_frames(12, seed=5)
     keep = ["constant", "all_missing", "too_few"]
     cols = list(range(12)) + [index[k] for k in keep]
-    cal = calibrate(y[:, cols], PAPER_T, shared=False)
+    cal = calibrate(y[:, cols], PAPER_T, shared=False, n_terms=1)
     _check_exclusions(cal, {k: 12 + j for j, k in enumerate(keep)}, 12)
 
 
@@ -373,14 +373,14 @@ def test_exclusion_degenerate_sensors_shared() -> None:
     y, index = _bad_sensor_frames(12, seed=5)
     keep = ["constant", "all_missing", "too_few"]
     cols = list(range(12)) + [index[k] for k in keep]
-    cal = calibrate(y[:, cols], PAPER_T, shared=True)
+    cal = calibrate(y[:, cols], PAPER_T, shared=True, n_terms=1)
     _check_exclusions(cal, {k: 12 + j for j, k in enumerate(keep)}, 12)
 
 
 def test_exclusion_nonstationary_shared() -> None:
     """Shared fit over 50 stationary sensors + a random walk, an 8-sd step and a trend."""
     y, index = _bad_sensor_frames(50, seed=5)
-    cal = calibrate(y, PAPER_T, shared=True)
+    cal = calibrate(y, PAPER_T, shared=True, n_terms=1)
     _check_exclusions(cal, index, 50)
     assert abs(scalar(cal.kernel.rate) / 0.65 - 1) < 0.15
 
@@ -435,7 +435,7 @@ def test_nonstationary_detection_rate(kind: str) -> None:
     y = np.column_stack(
         [_nonstationary(kind, 100, rng), good]
     )  # calibrate raises if none is usable
-    cal = calibrate(y, PAPER_T, shared=False)
+    cal = calibrate(y, PAPER_T, shared=False, n_terms=1)
     flagged = [i for i, why in cal.excluded.items() if "non-stationary" in why and i < 100]
     assert len(flagged) / 100 >= MIN_POWER, len(flagged)
 
@@ -468,7 +468,7 @@ def test_stationary_false_positive_rate(rate: float, noise: float, shared: bool)
     y = sample_ou_frames(
         OUKernel(rate=rate, noise=noise), PAPER_T, 300, mean=rng.normal(0, 5, 300), seed=rng
     )
-    cal = calibrate(y, PAPER_T, shared=shared)
+    cal = calibrate(y, PAPER_T, shared=shared, n_terms=1)
     assert len(cal.excluded) / 300 <= MAX_FALSE_POSITIVE, sorted(set(cal.excluded.values()))
 
 
@@ -508,7 +508,7 @@ def test_json_round_trip(shared: bool, n_terms: int) -> None:
 def test_json_round_trip_keeps_intervals() -> None:
     """interval95 survives to_json -> from_json."""
     y = sample_ou_frames(OUKernel(rate=0.65, noise=0.45), PAPER_T, 3, seed=1)
-    cal = calibrate(y, PAPER_T)
+    cal = calibrate(y, PAPER_T, n_terms=1)
     back = Calibration.from_json(cal.to_json())
     assert back.interval95.keys() == cal.interval95.keys()
     for key, (lo, hi) in cal.interval95.items():
@@ -522,7 +522,7 @@ def test_from_json_rejects_garbage() -> None:
     with pytest.raises(ValueError, match="format"):
         Calibration.from_json('{"format": "something else"}')
     good = calibrate(
-        sample_ou_frames(OUKernel(rate=1.0, noise=0.3), PAPER_T, 2, seed=0), PAPER_T
+        sample_ou_frames(OUKernel(rate=1.0, noise=0.3), PAPER_T, 2, seed=0), PAPER_T, n_terms=1
     ).to_dict()
     del good["kernel"]
     with pytest.raises(ValueError, match="kernel"):
@@ -561,4 +561,23 @@ def test_calibrate_rejects_bad_options() -> None:
     with pytest.raises(ValueError, match="n_terms"):
         calibrate(_GOOD, PAPER_T, n_terms=0)
     with pytest.raises(ValueError, match="n_starts"):
-        calibrate(_GOOD, PAPER_T, n_starts=0)
+        calibrate(_GOOD, PAPER_T, n_starts=0, n_terms=1)
+
+
+def test_default_is_the_cli_recipe_and_threads_do_not_change_it() -> None:
+    """calibrate's default is chronoception calibrate's (kernel chosen by BIC among one and
+    two OU terms), and the per-sensor fits give the same bits on one thread or several."""
+    from chronoception.perception.kernels import OUSumKernel
+
+    k = OUSumKernel(rates=[0.3, 4.0], scales=[1.0, 0.7], noise=0.1)
+    t = np.arange(1200) / 10.0
+    y = sample_ou_frames(k, t, 6, seed=3)
+    cal = calibrate(y, t, measure_dependence=False)
+    assert cal.selection["criterion"] == "BIC"
+    assert set(cal.selection["candidates"]) == {"ou", "ou2"}
+    assert cal.kernel_family == "ou2"  # two time scales a decade apart: BIC sees both
+    one = calibrate(y, t, measure_dependence=False, n_jobs=1).to_dict()
+    two = calibrate(y, t, measure_dependence=False, n_jobs=3).to_dict()
+    assert one == two == cal.to_dict()
+    with pytest.raises(ValueError, match="n_jobs"):
+        calibrate(y, t, n_jobs=0)

@@ -31,7 +31,7 @@ def factor_world(
 @pytest.fixture(scope="module")
 def dependent_cal() -> Calibration:
     t, y = factor_world(300.0, 0)
-    return calibrate(y, t)
+    return calibrate(y, t, n_terms=1)
 
 
 def coverage(
@@ -69,7 +69,7 @@ def test_independent_sensors_have_kappa_near_one() -> None:
     t = np.arange(6001) / RATE_HZ
     k = OUKernel(rate=0.65, noise=0.2)
     y = sample_ou_frames(k, t, 20, seed=5)
-    cal = calibrate(y, t)
+    cal = calibrate(y, t, n_terms=1)
     assert cal.score_windows is not None
     yy = sample_ou_frames(k, np.linspace(0, 5.0, 60), 20, seed=6)
     est = estimate_elapsed_time(yy, cal)
@@ -90,7 +90,7 @@ def test_redundancy_aware_choice_avoids_duplicates() -> None:
         others = sample_ou_frames(OUKernel(rate=0.65, noise=0.1), tt, 8, seed=g)
         return np.hstack([copies, others])
 
-    cal = calibrate(make(t, rng), t)
+    cal = calibrate(make(t, rng), t, n_terms=1)
     yy = make(np.arange(101) / RATE_HZ, rng)
     greedy = estimate_elapsed_time(yy, cal, sensors=4)
     fisher = estimate_elapsed_time(yy, cal, sensors=4, dependence="independent")
@@ -121,7 +121,7 @@ def test_score_windows_survive_json(dependent_cal: Calibration) -> None:
 def test_short_log_measures_nothing() -> None:
     t = np.arange(200) / RATE_HZ
     y = sample_ou_frames(OUKernel(rate=0.65, noise=0.2), t, 4, seed=1)
-    assert calibrate(y, t).score_windows is None
+    assert calibrate(y, t, n_terms=1).score_windows is None
     assert (
         calibrate(
             np.arange(6001)[:, None] * 0.0
@@ -129,6 +129,7 @@ def test_short_log_measures_nothing() -> None:
                 OUKernel(rate=0.65, noise=0.2), np.arange(6001) / RATE_HZ, 1, seed=2
             ),
             np.arange(6001) / RATE_HZ,
+            n_terms=1,
         ).score_windows
         is None
     )  # one sensor: nothing to correlate
@@ -143,7 +144,7 @@ def test_calibration_on_several_recordings() -> None:
     t = np.arange(1201) / RATE_HZ
     recs = [(sample_ou_frames(k, t, 6, seed=s), t) for s in range(4)]
     y, tt = concatenate_recordings(recs)
-    cal = calibrate(y, tt)
+    cal = calibrate(y, tt, n_terms=1)
     assert cal.duration_s == pytest.approx(4 * 60.0)
     assert cal.score_windows is not None
     assert abs(np.median(np.asarray(cal.kernel.term_rates[0])) / 0.65 - 1) < 0.15
@@ -180,3 +181,96 @@ def test_wide_sandwich_posterior_stays_in_the_search_range(dependent_cal: Calibr
     assert est.inflation > 1.0
     assert np.all(np.isfinite(est.grid)) and np.isfinite(est.sd) and np.isfinite(est.mean)
     assert est.interval95[0] <= est.map <= est.interval95[1]
+
+
+def _window_scores(seed: int, w: int = 120, m: int = 30) -> tuple[np.ndarray, np.ndarray]:
+    """Scores with a few common factors plus each sensor's own part, and informations."""
+    rng = np.random.default_rng(seed)
+    common = rng.normal(size=(w, 3)) @ rng.normal(size=(3, m))
+    return common + rng.normal(size=(w, m)), rng.gamma(2.0, 1.0, size=(w, m))
+
+
+def _exact_inflation(u: np.ndarray, info: np.ndarray, s: np.ndarray) -> float:
+    """kappa(S) from every window: Var_w(sum_S u) / mean_w(sum_S I) (the definition)."""
+    return max(
+        1.0, float(np.var(u[:, s].sum(axis=1), ddof=1)) / float(info[:, s].sum(axis=1).mean())
+    )
+
+
+def _exact_select(u: np.ndarray, info: np.ndarray, k: int) -> np.ndarray:
+    """The greedy choice computed from every window (the layout before the summary)."""
+    uc = u - u.mean(axis=0)
+    mean_i = info.mean(axis=0)
+    chosen: list[int] = []
+    total = np.zeros(u.shape[0])
+    total_i = 0.0
+    for _ in range(k):
+        var = ((total[:, None] + uc) ** 2).sum(axis=0) / (u.shape[0] - 1)
+        crit = var / (total_i + mean_i) ** 2
+        crit[chosen] = np.inf
+        j = int(np.argmin(crit))
+        chosen.append(j)
+        total += uc[:, j]
+        total_i += mean_i[j]
+    return np.sort(np.array(chosen))
+
+
+def test_full_rank_summary_is_exact() -> None:
+    """With every component kept, the summary gives the windows' kappa and greedy choice."""
+    from chronoception.perception.dependence import ScoreWindows
+
+    u, info = _window_scores(0)
+    sw = ScoreWindows.from_windows([5.0], 60, [u], [info], rank_tolerance=0.0, max_rank=10**6)
+    rng = np.random.default_rng(1)
+    for size in (1, 4, 30):
+        s = rng.choice(30, size, replace=False)
+        assert sw.inflation(s, 5.0) == pytest.approx(_exact_inflation(u, info, s), rel=1e-10)
+    np.testing.assert_array_equal(sw.select(np.arange(30), 6, 5.0), _exact_select(u, info, 6))
+
+
+def test_low_rank_summary_keeps_kappa_and_the_diagonal() -> None:
+    """Rank 3 of 29 (three common factors): every single sensor's kappa is exact (the
+    diagonal is kept) and kappa of any set within 5 % (its sampling error over 120
+    windows is ~13 %); the factor holds M x 3 numbers, not the 120 windows."""
+    from chronoception.perception.dependence import ScoreWindows
+
+    u, info = _window_scores(2)
+    sw = ScoreWindows.from_windows([5.0], 60, [u], [info], rank_tolerance=0.3, max_rank=3)
+    assert sw.score_factor[0].shape == (30, 3)
+    for i in range(30):
+        assert sw.inflation([i], 5.0) == pytest.approx(_exact_inflation(u, info, np.array([i])))
+    rng = np.random.default_rng(3)
+    for size in (2, 8, 30):
+        s = rng.choice(30, size, replace=False)
+        assert sw.inflation(s, 5.0) == pytest.approx(_exact_inflation(u, info, s), rel=0.05)
+
+
+def test_file_before_the_summary_still_loads(dependent_cal: Calibration) -> None:
+    """A calibration file that stored every window (the layout before the summary) loads,
+    and its kappa and greedy choice are those of its windows."""
+    assert dependent_cal.score_windows is not None
+    u, info = _window_scores(4, w=80, m=dependent_cal.n_sensors)
+    data = dependent_cal.to_dict()
+    data["score_windows"] = {
+        "window_s": [5.0],
+        "n_frames": 60,
+        "scores": [u.tolist()],
+        "info": [info.tolist()],
+    }
+    old = Calibration.from_dict(data)
+    assert old.score_windows is not None
+    s = np.arange(dependent_cal.n_sensors)
+    assert old.score_windows.inflation(s, 5.0) == pytest.approx(
+        _exact_inflation(u, info, s), rel=1e-3
+    )
+    np.testing.assert_array_equal(old.score_windows.select(s, 5, 5.0), _exact_select(u, info, 5))
+    # written again, it is the summary
+    again = Calibration.from_json(old.to_json())
+    assert again.to_dict()["score_windows"]["layout"] == "summary"
+
+
+def test_malformed_summary_is_one_clear_error(dependent_cal: Calibration) -> None:
+    data = dependent_cal.to_dict()
+    data["score_windows"]["score_factor"][0]["float32_base64"] = "not base64!"
+    with pytest.raises(ValueError, match="score_windows"):
+        Calibration.from_dict(data)

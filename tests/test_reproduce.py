@@ -263,7 +263,7 @@ def test_robot_sensor_subset_reads_every_kth_beam_and_trains_with_a_shared_calib
     full.reset(7)
     _, all_beams = full.advance(20.0)
     assert np.array_equal(frames, all_beams[:, world.sensors])
-    cal = calibrate(frames, t, shared=True)
+    cal = calibrate(frames, t, shared=True, n_terms=1)
     config = TrainingConfig(
         n_episodes=150, n_agents=1, seed=0, world=spec, timer=GPTimerConfig(calibration=cal)
     )
@@ -274,7 +274,7 @@ def test_robot_sensor_subset_reads_every_kth_beam_and_trains_with_a_shared_calib
         SensorSubsetConfig(RobotWorldConfig(), sensor_step=0)
     with pytest.raises(ValueError, match="sensor_step must be in"):
         SensorSubsetConfig(RobotWorldConfig(n_beams=10), sensor_step=11).build()
-    other = calibrate(frames[:, :5], t, shared=True)
+    other = calibrate(frames[:, :5], t, shared=True, n_terms=1)
     with pytest.raises(ValueError, match="sensors"):
         train(TrainingConfig(n_episodes=2, world=spec, timer=GPTimerConfig(calibration=other)))
 

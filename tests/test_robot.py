@@ -277,7 +277,7 @@ def test_elapsed_time_from_robot_scans() -> None:
     world = RobotWorld()
     world.reset(0)
     t, y = world.advance(90.0)
-    cal = calibrate(y[:, ::24], t)
+    cal = calibrate(y[:, ::24], t, n_terms=1)
     world.reset(1)
     _, test = world.advance(60.0)
     n_rec = 201  # 10 s at 20 Hz

@@ -49,7 +49,7 @@ def keyframe_log(
 def keyframes() -> tuple[Calibration, np.ndarray, np.ndarray]:
     t, y = keyframe_log(1000.0, 30, 0)
     with pytest.warns(UnevenSpacingWarning):
-        cal = calibrate(y, t)
+        cal = calibrate(y, t, n_terms=1)
     tt, yy = keyframe_log(400.0, 30, 1)
     return cal, tt, yy
 
@@ -186,9 +186,9 @@ def sparse_sensor_cal() -> Calibration:
     sparse = np.ones(t.size, dtype=bool)
     sparse[::45] = False
     y[sparse, :2] = np.nan
-    cal = calibrate(y, t)
+    cal = calibrate(y, t, n_terms=1)
     assert cal.score_windows is not None and 0 in cal.included
-    assert np.all(np.abs(cal.score_windows.info[0][:, :2]) < 1e-9)  # zero but for rounding
+    assert np.all(np.abs(cal.score_windows.info_mean[0][:2]) < 1e-9)  # zero but for rounding
     return cal
 
 
@@ -261,7 +261,7 @@ def test_even_calibration_log_does_not_warn() -> None:
     y, t = concatenate_recordings(recs)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        cal = calibrate(y, t)
+        cal = calibrate(y, t, n_terms=1)
         assert cal.frame_spacing is not None and cal.frame_spacing.even
         assert cal.frame_spacing.n_breaks == 1
         estimate_elapsed_time(y[nearest_frames(200, 60)], cal)

@@ -252,7 +252,7 @@ def bench_calibration(quick: bool) -> dict[str, Any]:
         lambda: _kalman.reml_batch(yT, dts, theta, vals, grads, means), 3
     )
     start = time.perf_counter()
-    cal = calibrate(y, t)
+    cal = calibrate(y, t, n_terms=1)  # the OU kernel scikit-learn fits too
     res["ours_fit_s"] = time.perf_counter() - start
     res["ours_median_rate"] = float(np.median(np.asarray(cal.kernel.term_rates[0])))
     try:

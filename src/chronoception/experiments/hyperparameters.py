@@ -46,7 +46,7 @@ def run_hyperparameter_recovery(cfg: ReproduceConfig, rng: np.random.Generator) 
             t = np.arange(round(dur * cfg.hyper_rate_hz)) / cfg.hyper_rate_hz
             means = rng.normal(0.0, 5.0, cfg.hyper_sensors)
             y = sample_ou_frames(OUKernel(rate=lam, noise=sig), t, cfg.hyper_sensors, means, rng)
-            cal = calibrate(y, t, shared=True, measure_dependence=False)
+            cal = calibrate(y, t, shared=True, n_terms=1, measure_dependence=False)
             k = cal.kernel
             if not isinstance(k, OUKernel):  # pragma: no cover - calibrate(n_terms=1) is OU
                 raise TypeError("expected an OU kernel")

@@ -127,7 +127,7 @@ def _ou_setup(
     """Calibrate on one recording, estimate on fresh recordings (new seeds) of M sensors."""
     spec = ou_world(cfg)
     ou = spec.build()
-    cal = calibrate_on_runs(ou, [rng], cfg.time_calibration_s, shared=True)
+    cal = calibrate_on_runs(ou, [rng], cfg.time_calibration_s, shared=True, n_terms=1)
     info = {
         "duration_s": cfg.time_calibration_s,
         "kernel": cal.kernel.to_dict(),

@@ -227,5 +227,5 @@ class GPTimerConfig:
         else:
             timestamps, frames = world.advance(self.calibration_s)
             keep = max(1, round(world.rate_hz / self.calibration_rate_hz))
-            cal = calibrate(frames[::keep], timestamps[::keep], shared=True)
+            cal = calibrate(frames[::keep], timestamps[::keep], shared=True, n_terms=1)
         return GPTimer(cal, self.n_frames)

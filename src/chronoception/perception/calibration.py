@@ -646,11 +646,12 @@ def calibrate(
     timestamps: ArrayLike,
     shared: bool = False,
     *,
-    n_terms: int | str = 1,
+    n_terms: int | str = "auto",
     kernel: str | KernelFamily | None = None,
     n_starts: int = 3,
     exclude_nonstationary: bool = True,
     measure_dependence: bool = True,
+    n_jobs: int | None = None,
 ) -> Calibration:
     """Fit the kernel (lambda, sigma, a) and mean of every sensor by REML (paper eq. (3)).
 
@@ -664,7 +665,8 @@ def calibrate(
         Fit one (lambda, sigma, a) for all sensors (means stay per sensor).
     n_terms : int or "auto"
         Number of OU terms of the kernel (1: the paper's OU kernel), when
-        ``kernel`` is not given.  ``"auto"`` is ``kernel="auto"``.
+        ``kernel`` is not given.  ``"auto"`` (the default, as in ``chronoception
+        calibrate``) is ``kernel="auto"``: one or two OU terms, chosen by BIC.
     kernel : str or KernelFamily, optional
         Kernel family: a name of :data:`.kernel_families.KERNEL_FAMILIES` (``"ou"``,
         ``"ou2"``, ``"matern32"``), ``"ouJ"``, a sum of term kinds
@@ -679,6 +681,9 @@ def calibrate(
     measure_dependence : bool
         Measure how dependent the sensors are (window scores, :mod:`.dependence`)
         for the sandwich-corrected uncertainty and redundancy-aware sensor choice.
+    n_jobs : int, optional
+        Threads for the per-sensor fits (None: every core available); the result
+        does not depend on it.
 
     Returns
     -------
@@ -702,6 +707,7 @@ def calibrate(
         "n_starts": n_starts,
         "exclude_nonstationary": exclude_nonstationary,
         "measure_dependence": measure_dependence,
+        "n_jobs": n_jobs,
     }
     if isinstance(kernel, str) and kernel.strip().lower() == "auto":
         return _calibrate_by_bic(frames, timestamps, options)

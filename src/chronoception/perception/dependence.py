@@ -23,6 +23,8 @@ The same window scores drive a greedy, redundancy-aware choice of K sensors.
 
 from __future__ import annotations
 
+import base64
+import binascii
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -49,11 +51,30 @@ WINDOW_OVERLAP = 4
 BREAK_FACTOR = 100.0
 #: relative step for the numerical derivatives in log tau
 _H = 0.02
+#: share of the total score variance the low-rank summary may leave off the diagonal
+RANK_TOLERANCE = 1e-3
+#: largest rank of the summary (the file stays under 1 MB for 365 beams)
+MAX_RANK = 40
 
 
 @dataclass(frozen=True)
 class ScoreWindows:
-    """Per-window scores and informations of every sensor, by window length.
+    """What estimation needs of the window scores, by window length (a compact summary).
+
+    Estimation uses the scores only through their covariance across windows
+    (kappa(S) needs Var_w(sum_S u) = 1_S' C 1_S, the greedy choice the same for
+    growing sets) and the informations only through their mean over windows.  So
+    the calibration keeps, per window length, the mean information of every
+    sensor and the score covariance as a low-rank factor plus a diagonal,
+
+        C ~= F F' + diag(d),   F [M, k],  d = diag(C) - rowsum(F^2) >= 0
+
+    (principal components of the centred scores; the diagonal, and so every
+    single sensor's kappa, is exact).  The rank k is the fewest components that
+    leave at most ``RANK_TOLERANCE`` of the total score variance off the diagonal
+    unexplained, capped at ``MAX_RANK``; a log with fewer windows than that is
+    kept whole (k = windows - 1: exact).  ``from_windows`` builds it; a file
+    written before the summary (every window stored) loads into it.
 
     Attributes
     ----------
@@ -61,49 +82,94 @@ class ScoreWindows:
         Window lengths (s), increasing.
     n_frames : int
         Frames per window (as an estimate would use).
-    scores, info : list of ndarray [W_l, M]
-        Score d l_i / d log tau and observed information per window and sensor
-        (0 for sensors not measured).
+    n_windows : ndarray of int [L]
+        Windows scored at each length.
+    info_mean : list of ndarray [M]
+        Mean observed information of every sensor over the windows (0 for sensors
+        not measured).
+    score_factor : list of ndarray [M, k_l]
+        F of each length.
+    score_residual : list of ndarray [M]
+        d of each length.
     """
 
     window_s: FloatArray
     n_frames: int
-    scores: list[FloatArray]
-    info: list[FloatArray]
+    n_windows: IntArray
+    info_mean: list[FloatArray]
+    score_factor: list[FloatArray]
+    score_residual: list[FloatArray]
+
+    @classmethod
+    def from_windows(
+        cls,
+        window_s: ArrayLike,
+        n_frames: int,
+        scores: list[FloatArray],
+        info: list[FloatArray],
+        *,
+        rank_tolerance: float | None = None,
+        max_rank: int | None = None,
+    ) -> ScoreWindows:
+        """The summary of per-window scores and informations (lists of [W_l, M])."""
+        tol = RANK_TOLERANCE if rank_tolerance is None else rank_tolerance
+        cap = MAX_RANK if max_rank is None else max_rank
+        factors, residuals, counts = [], [], []
+        for u in scores:
+            f, d = _low_rank_covariance(np.asarray(u, dtype=np.float64), tol, cap)
+            factors.append(f)
+            residuals.append(d)
+            counts.append(u.shape[0])
+        return cls(
+            window_s=np.asarray(window_s, dtype=np.float64),
+            n_frames=int(n_frames),
+            n_windows=np.asarray(counts, dtype=np.intp),
+            info_mean=[np.asarray(i, dtype=np.float64).mean(axis=0) for i in info],
+            score_factor=factors,
+            score_residual=residuals,
+        )
 
     def _level(self, tau: float) -> int:
         """Index of the window length nearest to tau in log scale."""
         return int(np.argmin(np.abs(np.log(self.window_s) - math.log(max(tau, 1e-12)))))
 
+    def score_variance(self, sensors: ArrayLike, tau: float) -> float:
+        """Var_w(sum_S u) at the window length nearest to ``tau``: 1_S' C 1_S."""
+        idx = np.asarray(sensors, dtype=np.intp)
+        lev = self._level(tau)
+        g = self.score_factor[lev][idx].sum(axis=0)
+        return float(g @ g + self.score_residual[lev][idx].sum())
+
     def inflation(self, sensors: ArrayLike, tau: float) -> float:
         """kappa(S) at the window length nearest to ``tau`` (never below 1)."""
         idx = np.asarray(sensors, dtype=np.intp)
         lev = self._level(tau)
-        u = self.scores[lev][:, idx].sum(axis=1)
-        info = float(self.info[lev][:, idx].sum(axis=1).mean())
-        if info <= 0 or u.size < 3:
+        info = float(self.info_mean[lev][idx].sum())
+        if info <= 0 or self.n_windows[lev] < 3:
             return 1.0
-        return max(1.0, float(np.var(u, ddof=1)) / info)
+        return max(1.0, self.score_variance(idx, tau) / info)
 
     def select(self, candidates: ArrayLike, k: int, tau: float) -> IntArray:
         """Greedy choice of k sensors minimising the sandwich variance of the estimate.
 
         Var(log tau_hat) ~ Var(sum_S u) / (sum_S I)^2: each step adds the sensor that
         lowers it most, so a sensor that repeats what the chosen ones already say
-        (its score moves with theirs) adds little.
+        (its score moves with theirs) adds little.  With the summary,
+        Var(sum_{S+j} u) = |g_S + F_j|^2 + d_S + d_j, g_S = sum_S F_i.
         """
         cand = np.asarray(candidates, dtype=np.intp)
         lev = self._level(tau)
-        u = self.scores[lev][:, cand]
-        u = u - u.mean(axis=0)
-        info = self.info[lev][:, cand].mean(axis=0)
+        f = self.score_factor[lev][cand]  # [C, k]
+        d = self.score_residual[lev][cand]
+        info = self.info_mean[lev][cand]
+        own = (f * f).sum(axis=1) + d  # Var(u_j)
         chosen: list[int] = []
-        total_u = np.zeros(u.shape[0])
+        g = np.zeros(f.shape[1])
+        total_d = 0.0
         total_i = 0.0
         remaining = np.ones(cand.size, dtype=bool)
         for _ in range(min(k, cand.size)):
-            trial_u = total_u[:, None] + u  # [W, C]
-            var = (trial_u**2).sum(axis=0) / max(u.shape[0] - 1, 1)
+            var = g @ g + total_d + 2.0 * (f @ g) + own
             # a sensor with no information at this window length (e.g. one that no window
             # saw twice) cannot lower the variance: it is never chosen, and never divided by
             crit = np.full(cand.size, np.inf)
@@ -114,32 +180,90 @@ class ScoreWindows:
                 break
             chosen.append(j)
             remaining[j] = False
-            total_u += u[:, j]
+            g = g + f[j]
+            total_d += float(d[j])
             total_i += float(info[j])
         return np.sort(cand[chosen])
 
     def to_dict(self) -> dict[str, Any]:
-        def enc(a: FloatArray) -> list[list[float]]:
-            return [[float(f"{v:.6g}") for v in row] for row in a]
+        def enc(a: FloatArray) -> list[Any]:
+            return [enc(r) if np.ndim(r) else float(f"{r:.6g}") for r in a]
 
         return {
+            "layout": "summary",
             "window_s": [float(v) for v in self.window_s],
             "n_frames": self.n_frames,
-            "scores": [enc(a) for a in self.scores],
-            "info": [enc(a) for a in self.info],
+            "n_windows": [int(v) for v in self.n_windows],
+            "info_mean": [enc(a) for a in self.info_mean],
+            # the bulk of the file (M x rank per length): float32, little-endian, base64
+            "score_factor": [
+                {
+                    "shape": [int(v) for v in a.shape],
+                    "float32_base64": base64.b64encode(a.astype("<f4").tobytes()).decode("ascii"),
+                }
+                for a in self.score_factor
+            ],
+            "score_residual": [enc(a) for a in self.score_residual],
         }
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ScoreWindows:
+        """Read :meth:`to_dict` output, or the older layout that stored every window."""
         try:
+            if data.get("layout") != "summary":  # before the summary: every window stored
+                return cls.from_windows(
+                    data["window_s"],
+                    int(data["n_frames"]),
+                    [np.asarray(a, dtype=np.float64) for a in data["scores"]],
+                    [np.asarray(a, dtype=np.float64) for a in data["info"]],
+                )
+            m = len(data["info_mean"][0]) if data["info_mean"] else 0
             return cls(
                 window_s=np.asarray(data["window_s"], dtype=np.float64),
                 n_frames=int(data["n_frames"]),
-                scores=[np.asarray(a, dtype=np.float64) for a in data["scores"]],
-                info=[np.asarray(a, dtype=np.float64) for a in data["info"]],
+                n_windows=np.asarray(data["n_windows"], dtype=np.intp),
+                info_mean=[np.asarray(a, dtype=np.float64) for a in data["info_mean"]],
+                score_factor=[_decode_factor(a, m) for a in data["score_factor"]],
+                score_residual=[np.asarray(a, dtype=np.float64) for a in data["score_residual"]],
             )
-        except (KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError, binascii.Error) as exc:
             raise ValueError(f"calibration has a malformed 'score_windows' field: {exc}") from None
+
+
+def _decode_factor(block: dict[str, Any], m: int) -> FloatArray:
+    """One ``score_factor`` entry of the file: float32 little-endian bytes in base64, [M, k]."""
+    shape = [int(v) for v in block["shape"]]
+    if len(shape) != 2 or shape[0] != m:
+        raise ValueError(f"score factor of shape {shape} for {m} sensors")
+    raw = base64.b64decode(block["float32_base64"], validate=True)
+    return np.frombuffer(raw, dtype="<f4").astype(np.float64).reshape(shape)
+
+
+def _low_rank_covariance(
+    scores: FloatArray, tolerance: float, max_rank: int
+) -> tuple[FloatArray, FloatArray]:
+    """F [M, k] and d [M] with F F' + diag(d) ~= the covariance (ddof 1) of ``scores`` [W, M].
+
+    F holds the leading principal components (SVD of the centred scores); d
+    restores the diagonal exactly.  k: the fewest components whose discarded
+    eigenvalues sum to at most ``tolerance`` x the trace, at most ``max_rank``.
+    """
+    w, m = scores.shape
+    centred = (scores - scores.mean(axis=0)) / math.sqrt(max(w - 1, 1))
+    diag = (centred**2).sum(axis=0)
+    if w < 2:
+        return np.zeros((m, 0)), diag
+    _, sv, vt = np.linalg.svd(centred, full_matrices=False)
+    ev = sv**2
+    total = float(ev.sum())
+    # tail[k] = variance left out by keeping k components
+    tail = total - np.concatenate([[0.0], np.cumsum(ev)])
+    enough = np.flatnonzero(tail <= tolerance * total)
+    k = int(enough[0]) if enough.size else ev.size
+    k = min(k, max_rank)
+    factor = vt[:k].T * sv[:k]
+    resid = np.maximum(diag - (factor**2).sum(axis=1), 0.0)
+    return np.ascontiguousarray(factor), resid
 
 
 def measure_score_windows(
@@ -204,4 +328,4 @@ def measure_score_windows(
             used.append(w)
     if not used:
         return None
-    return ScoreWindows(window_s=np.array(used), n_frames=n_frames, scores=scores, info=infos)
+    return ScoreWindows.from_windows(np.array(used), n_frames, scores, infos)
