@@ -220,7 +220,7 @@ def test_full_rank_summary_is_exact() -> None:
     from chronoception.perception.dependence import ScoreWindows
 
     u, info = _window_scores(0)
-    sw = ScoreWindows.from_windows([5.0], 60, [u], [info], rank_tolerance=0.0, max_rank=10**6)
+    sw = ScoreWindows.from_windows([5.0], 60, [u], [info])  # 30 sensors: every component
     rng = np.random.default_rng(1)
     for size in (1, 4, 30):
         s = rng.choice(30, size, replace=False)
@@ -235,7 +235,7 @@ def test_low_rank_summary_keeps_kappa_and_the_diagonal() -> None:
     from chronoception.perception.dependence import ScoreWindows
 
     u, info = _window_scores(2)
-    sw = ScoreWindows.from_windows([5.0], 60, [u], [info], rank_tolerance=0.3, max_rank=3)
+    sw = ScoreWindows.from_windows([5.0], 60, [u], [info], max_rank=3)
     assert sw.score_factor[0].shape == (30, 3)
     for i in range(30):
         assert sw.inflation([i], 5.0) == pytest.approx(_exact_inflation(u, info, np.array([i])))
