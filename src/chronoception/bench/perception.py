@@ -1,4 +1,5 @@
-"""Benchmark section ``perception``: likelihood, estimate, long series and calibration.
+"""Benchmark section ``perception``: likelihood, estimate, long series and calibration
+(a synthetic case beside scikit-learn, and a robot log at the scale of issue 11).
 
 Peers: celerite2 (the fastest 1-D GP library; matrix right-hand side and looped
 over sensors), dense scipy Cholesky and scikit-learn's GaussianProcessRegressor.
@@ -8,9 +9,15 @@ comparison also checks that the peer computes the same numbers.
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import subprocess
+import sys
+import tempfile
 import time
 import tracemalloc
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -24,7 +31,15 @@ from .timing import best_time as _best_time
 __all__ = ["KEYS", "format_lines", "run"]
 
 #: the section's keys in ``bench.json``
-KEYS: tuple[str, ...] = ("likelihood_paper_case", "estimate", "long_series", "calibration")
+KEYS: tuple[str, ...] = (
+    "likelihood_paper_case",
+    "estimate",
+    "long_series",
+    "calibration",
+    "robot_calibration",
+)
+#: issue 11 item 5: ``calibrate`` on 300 s of 365 beams at 30 Hz, kernel chosen by BIC
+ROBOT_CALIBRATION_TARGETS = {"wall_s": 30.0, "peak_rss_mb": 1024.0, "file_mb": 1.0}
 
 
 def _celerite2_matrix(y: np.ndarray, k: OUKernel, spacings: np.ndarray) -> np.ndarray:
@@ -282,6 +297,51 @@ def bench_calibration(quick: bool) -> dict[str, Any]:
     return res
 
 
+def bench_robot_calibration(quick: bool) -> dict[str, Any]:
+    """``chronoception calibrate`` on a robot log, in a fresh process as a user runs it.
+
+    300 s of the default robot's 365 beams at 30 Hz (9001 frames; ``quick``: 60 s of
+    every 5th beam), kernel ``auto`` (one or two OU terms by BIC) on every core: wall
+    and CPU time, peak resident memory of the process and the calibration file's size,
+    beside the targets of issue 11 (:data:`ROBOT_CALIBRATION_TARGETS`).  The log is
+    simulated first (not timed).
+    """
+    from ..io import write_log
+    from ..worlds import make_world_config
+
+    duration_s, step = (60.0, 5) if quick else (300.0, 1)
+    world = make_world_config("robot", {"rate_hz": 30.0, "sensor_step": step}).build()
+    world.reset(seed=0)
+    t, frames = world.advance(duration_s)
+    with tempfile.TemporaryDirectory() as tmp:
+        log, out = Path(tmp) / "robot.npz", Path(tmp) / "cal.json"
+        write_log(log, frames, t)
+        cmd = [sys.executable, "-m", "chronoception.cli", "calibrate", str(log), "--out", str(out)]
+        start = time.perf_counter()
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        _, status, usage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - start
+        stderr = proc.stderr.read().decode() if proc.stderr is not None else ""
+        if os.waitstatus_to_exitcode(status) != 0:
+            raise RuntimeError(f"calibrate failed: {' '.join(stderr.strip().splitlines()[-1:])}")
+        cal = json.loads(out.read_text())
+        file_bytes = out.stat().st_size
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return {
+        "case": f"calibrate --kernel auto, {frames.shape[1]} beams x {frames.shape[0]} frames at 30 Hz",
+        "n_beams": int(frames.shape[1]),
+        "n_frames": int(frames.shape[0]),
+        "duration_s": duration_s,
+        "kernel_chosen": cal["kernel"]["family"],
+        "cores": cores,
+        "wall_s": wall,
+        "cpu_s": usage.ru_utime + usage.ru_stime,
+        "peak_rss_mb": usage.ru_maxrss / 1024.0,  # Linux: kilobytes
+        "file_mb": file_bytes / 1e6,
+        "targets": dict(ROBOT_CALIBRATION_TARGETS),
+    }
+
+
 def run(quick: bool) -> dict[str, Any]:
     """The section's results, by their keys in ``bench.json``."""
     return {
@@ -289,6 +349,7 @@ def run(quick: bool) -> dict[str, Any]:
         "estimate": bench_estimate(quick),
         "long_series": bench_long_series(quick),
         "calibration": bench_calibration(quick),
+        "robot_calibration": bench_robot_calibration(quick),
     }
 
 
@@ -342,4 +403,12 @@ def format_lines(results: dict[str, Any]) -> list[str]:
             f"  sklearn fit {ca['sklearn_fit_s']:.1f} s (x{ca['speedup_fit']:.0f}), "
             f"value+grad {ca['sklearn_value_grad_s'] * ms:.1f} ms (x{ca['speedup_value_grad']:.0f})"
         )
+    rc = results["robot_calibration"]
+    tg = rc["targets"]
+    lines.append(
+        f"calibrate robot log {rc['n_beams']} beams x {rc['n_frames']} frames ({rc['kernel_chosen']}, "
+        f"{rc['cores']} cores): {rc['wall_s']:.1f} s wall, {rc['cpu_s']:.1f} s CPU, "
+        f"{rc['peak_rss_mb']:.0f} MB peak, file {rc['file_mb']:.2f} MB "
+        f"(targets {tg['wall_s']:.0f} s, {tg['peak_rss_mb']:.0f} MB, {tg['file_mb']:.0f} MB)"
+    )
     return lines
