@@ -112,7 +112,7 @@ def test_fresh_windows_and_the_study_end_to_end() -> None:
     the frame count."""
     world = OUWorldConfig(n_sensors=4).build()
     rng = np.random.default_rng(3)
-    cal = calibrate_on_runs(world, [rng], 120.0, shared=True)
+    cal = calibrate_on_runs(world, [rng], 120.0, shared=True, n_terms=1)
     windows = fresh_windows(world, itertools.repeat(rng), 5.0, 3, 30)
     assert [w.run for w in windows] == [0, 1, 2] and windows[0].frames.shape == (30, 4)
 
