@@ -32,7 +32,7 @@ def calibrations() -> list[Calibration]:
         world = OUWorldConfig(rate=rate).build()
         world.reset(seed)
         t, f = world.advance(30.0)
-        cals.append(calibrate(f, t, shared=True))
+        cals.append(calibrate(f, t, shared=True, n_terms=1))
     known = Calibration.from_kernel(OUKernel(rate=0.65, noise=0.2), mean=0.1, n_sensors=15)
     cals.append(known)
     cals.append(dataclasses.replace(cals[0], included=np.arange(2, 15)))

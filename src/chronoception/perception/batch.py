@@ -12,7 +12,7 @@ relative; in practice bit for bit).
 
 The compiled path covers what the GP timer uses: the uniform prior, every calibrated
 sensor, the default search range, ``dependence="auto"``, and a shared single-OU kernel
-with noise and no missing frame (what ``calibrate(shared=True)`` fits). Any other
+with noise and no missing frame (what ``calibrate(shared=True, n_terms=1)`` fits). Any other
 calibration or recording takes :func:`.estimate_elapsed_time` itself, one at a time.
 """
 
