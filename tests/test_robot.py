@@ -251,6 +251,12 @@ def test_beams_are_temporally_correlated(
         ({"robot_turn_rate_rad_s": 3.0}, "robot_turn_rate_rad_s"),
         ({"robot_turn_rate_rad_s": float("nan")}, "robot_turn_rate_rad_s"),
         ({"layout_seed": -3}, "layout_seed"),
+        ({"robot_behaviour": "dance"}, "robot_behaviour"),
+        ({"stop_and_go_mean_s": (4.0, 0.0)}, "stop_and_go_mean_s"),
+        ({"wall_distance_m": 0.0}, "wall_distance_m"),
+        ({"actuation_scale": -1.0}, "actuation_scale"),
+        ({"dropout_prob": 1.0}, "dropout_prob"),
+        ({"dropout_prob": -0.1}, "dropout_prob"),
     ],
 )
 def test_bad_config_raises(changes: dict[str, object], match: str) -> None:
@@ -325,7 +331,8 @@ def test_compiled_motion_equals_the_numpy_reference(config: RobotWorldConfig, se
     contacts = _motion_steps(
         pos, heading, omega_ou, omega, noise, world._static_xy, world._circle_r,
         world._radius, world._speed, world._turn_bias, world._avoid_m, *world._half, world._dt,
-        world._ou_phi, world._ou_innov, clear, normal,
+        world._ou_phi, world._ou_innov, clear, normal, 0, np.ones(2, dtype=np.int64),
+        np.zeros(0), np.zeros(2), 0.4, 1.0, np.zeros(2),
     )  # fmt: skip
     np.testing.assert_allclose(pos, ref.pos, rtol=0, atol=1e-9)
     np.testing.assert_allclose(np.angle(np.exp(1j * (heading - ref.heading))), 0.0, atol=1e-9)
@@ -359,3 +366,94 @@ def test_record_runs_is_reset_warm_up_record_per_seed() -> None:
         np.testing.assert_array_equal(t, t_ref)
         np.testing.assert_array_equal(frames, frames_ref)
         assert t[0] > 0.5  # the warm-up's scans are dropped
+
+
+# ----------------------------------------------------------------------------- behaviours, commands
+def _poses_and_commands(
+    config: RobotWorldConfig, seed: int, seconds: float, warmup_s: float = 2.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """The robot's pose and the recorded commands at every scan (one scan per advance)."""
+    world = RobotWorld(config)
+    world.reset(seed)
+    world.advance(warmup_s)
+    poses, commands = [], []
+    for _ in range(round(seconds * config.rate_hz)):
+        _, _, c = world.advance_with_commands(1.0 / config.rate_hz)
+        poses.append(world.robot_pose)
+        commands.append(c[-1])
+    return np.array(poses), np.array(commands)
+
+
+def test_advance_with_commands_records_the_same_scans_as_advance() -> None:
+    a, b = RobotWorld(SMALL), RobotWorld(SMALL)
+    a.reset(4)
+    b.reset(4)
+    t, y = a.advance(3.0)
+    t2, y2, commands = b.advance_with_commands(3.0)
+    np.testing.assert_array_equal(t, t2)
+    np.testing.assert_array_equal(y, y2)
+    assert commands.shape == (t.size, 2)
+    np.testing.assert_array_equal(commands[0], 0.0)  # before the first control step
+    assert np.all(commands[1:, 0] > 0)  # the wandering robot drives...
+    assert np.all(np.abs(commands[:, 1]) <= MAX_TURN_RATE_RAD_S)  # ...and steers
+
+
+@pytest.mark.parametrize("scale", [1.0, 0.8])
+def test_commands_are_the_set_points_the_base_executes(scale: float) -> None:
+    # one control step per scan: each scan-to-scan move is exactly the command's
+    # (times the actuation scale), an arc of the unicycle
+    cfg = replace(SMALL, control_rate_hz=20.0, actuation_scale=scale, n_moving_obstacles=0)
+    poses, commands = _poses_and_commands(cfg, 2, 20.0)
+    dt = 1.0 / cfg.rate_hz
+    turned = np.angle(np.exp(1j * np.diff(poses[:, 2])))
+    moved = np.hypot(*np.diff(poses[:, :2], axis=0).T)
+    np.testing.assert_allclose(turned, scale * commands[1:, 1] * dt, atol=1e-9)
+    np.testing.assert_allclose(moved, scale * commands[1:, 0] * dt, atol=1e-9)
+
+
+def test_turning_robot_stays_put_and_its_turn_rate_varies() -> None:
+    cfg = replace(SMALL, robot_behaviour="turn", robot_turn_rate_rad_s=0.6)
+    poses, commands = _poses_and_commands(cfg, 3, 60.0)
+    np.testing.assert_array_equal(poses[:, :2], np.broadcast_to(poses[0, :2], (len(poses), 2)))
+    np.testing.assert_array_equal(commands[:, 0], 0.0)
+    # turn rate 0.6 rad/s plus the random steering (sd 0.5 rad/s, 0.5 s correlation time):
+    # the mean over 60 s is within ~4 standard errors of 0.6
+    assert commands[:, 1].mean() == pytest.approx(0.6, abs=0.15)
+    assert 0.3 < commands[:, 1].std() < 0.7
+
+
+def test_stop_and_go_robot_stands_still_for_stretches() -> None:
+    cfg = replace(SMALL, robot_behaviour="stop-and-go", stop_and_go_mean_s=(3.0, 2.0))
+    poses, commands = _poses_and_commands(cfg, 5, 300.0)
+    standing = (commands[:, 0] == 0.0) & (commands[:, 1] == 0.0)
+    # stationary share of standing 2 / (3 + 2); ~60 stretches of each: sd of the share ~0.04
+    assert standing.mean() == pytest.approx(0.4, abs=0.12)
+    stretches = np.count_nonzero(np.diff(standing.astype(int)) == 1)
+    assert 30 < stretches < 100
+    still = standing[1:] & standing[:-1]  # standing through a whole scan interval
+    np.testing.assert_array_equal(np.diff(poses, axis=0)[still], 0.0)
+    assert np.all(commands[~standing, 0] > 0)
+
+
+def test_wall_follower_keeps_close_to_the_walls() -> None:
+    def wall_clearance(behaviour: str) -> np.ndarray:
+        cfg = replace(SMALL, robot_behaviour=behaviour, room_size_m=(12.0, 9.0), layout_seed=3)
+        poses, _ = _poses_and_commands(cfg, 1, 120.0, warmup_s=20.0)
+        half_w, half_d = 6.0, 4.5
+        x, y = poses[:, 0], poses[:, 1]
+        return np.min([half_w - x, half_w + x, half_d - y, half_d + y], axis=0) - 0.2
+
+    follow, wander = wall_clearance("wall-follow"), wall_clearance("wander")
+    assert np.median(follow) < 0.8  # 0.4 m from its edge, give or take the steering
+    assert np.median(wander) > 2 * np.median(follow)
+
+
+def test_dropouts_are_missing_beams_at_the_configured_rate() -> None:
+    world = RobotWorld(replace(SMALL, dropout_prob=0.1))
+    world.reset(0)
+    _, y = world.advance(10.0)
+    share = np.isnan(y).mean()  # 201 x 60 beams: sd of the share ~0.002
+    assert share == pytest.approx(0.1, abs=0.01)
+    world = RobotWorld(SMALL)
+    world.reset(0)
+    assert not np.isnan(world.advance(10.0)[1]).any()

@@ -21,6 +21,13 @@ touch something, it is pushed out and its heading reflected (rare; counted in
 (``robot_turn_rate_rad_s``); a robot that does not drive (speed 0) turns in place at
 exactly that rate, scanning its room.
 
+The robot has behaviours (``RobotWorldConfig.robot_behaviour``): it wanders by the
+motion law above (the default), turns in place, stops and goes, or follows the walls.
+Its velocity commands - the linear speed and turn rate its motion law sets, which
+the base executes (times ``actuation_scale``) - are recorded at every scan by
+:meth:`RobotWorld.advance_with_commands`: the robot's efference copy.  Beams may drop
+out at random (``dropout_prob``, reported as NaN).
+
 The LIDAR casts its M beams in one batched ``mujoco.mj_multiRay`` call per scan,
 from the robot's centre at ``LIDAR_HEIGHT_M``, with the robot's own body
 excluded; scans are instantaneous and taken at t = k / rate_hz since
@@ -45,7 +52,21 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["RobotWorld", "RobotWorldConfig", "StaticObstacle", "benchmark_robot"]
+__all__ = [
+    "BEHAVIOURS",
+    "COMMAND_NAMES",
+    "Behaviour",
+    "RobotWorld",
+    "RobotWorldConfig",
+    "StaticObstacle",
+    "benchmark_robot",
+]
+
+Behaviour = Literal["wander", "turn", "stop-and-go", "wall-follow"]
+#: the robot's behaviours (``RobotWorldConfig.robot_behaviour``), in the order of their codes
+BEHAVIOURS: tuple[Behaviour, ...] = ("wander", "turn", "stop-and-go", "wall-follow")
+#: columns of the commands recorded at every scan (:meth:`RobotWorld.advance_with_commands`)
+COMMAND_NAMES = ("linear_m_s", "angular_rad_s")
 
 #: height of the LIDAR's scan plane above the floor (m); every obstacle is taller
 LIDAR_HEIGHT_M = 0.3
@@ -68,6 +89,15 @@ AVOID_GAIN_PER_S = 4.0
 SLOWDOWN_MIN = 0.3
 #: largest turn rate of any agent (rad/s)
 MAX_TURN_RATE_RAD_S = 2.5
+#: wall-follow: the wanted direction turns this many radians towards the wall per metre
+#: too far from it (away from it when too close), at most WALL_MAX_ANGLE_RAD
+WALL_GAIN_PER_M = 2.0
+WALL_MAX_ANGLE_RAD = math.pi / 3.0
+#: wall-follow: the side of the followed wall flips when the heading is this far (cosine)
+#: along the wall the other way (it turned round)
+WALL_SIDE_SWITCH = 0.5
+#: codes of the behaviours in the compiled motion law (indices of BEHAVIOURS)
+BEHAVIOUR_WANDER, BEHAVIOUR_TURN, BEHAVIOUR_STOP_AND_GO, BEHAVIOUR_WALL_FOLLOW = 0, 1, 2, 3
 #: least clearance (m) between agents, obstacles and walls when an episode starts
 START_CLEARANCE_M = 0.3
 #: rejection-sampling attempts per placed object
@@ -154,6 +184,30 @@ class RobotWorldConfig:
     layout_seed: int | None = 0
     """Seed of the room's furniture (static obstacles): one room for every episode.
     None: a new layout, drawn from the seed of each :meth:`RobotWorld.reset`."""
+    robot_behaviour: Behaviour = "wander"
+    """How the robot moves (the moving obstacles always wander):
+
+    * ``"wander"`` - the motion law of the module docstring (noisy steering, steering
+      away from what it heads for, slowing down near it);
+    * ``"turn"`` - it stands and turns in place at ``robot_turn_rate_rad_s`` plus the
+      random part of the steering (it looks around);
+    * ``"stop-and-go"`` - it wanders, but stands still (no driving, no turning) for
+      stretches of random length: driving and standing last exponential times with
+      means ``stop_and_go_mean_s``;
+    * ``"wall-follow"`` - it drives along the room's walls, the nearest wall on its
+      right at ``wall_distance_m``, steering away from what it heads for as it wanders.
+    """
+    stop_and_go_mean_s: tuple[float, float] = (4.0, 2.0)
+    """Mean durations (driving, standing) of the ``"stop-and-go"`` robot, in seconds."""
+    wall_distance_m: float = 0.4
+    """Distance from the robot's edge to the wall it follows (``"wall-follow"``), in metres."""
+    actuation_scale: float = 1.0
+    """Executed / commanded speed of the robot's base (linear and angular): 1 is a base
+    that does what it is told; 0.9 one whose worn wheels make it 10 % slower than its
+    commands (:meth:`RobotWorld.advance_with_commands` records the commands)."""
+    dropout_prob: float = 0.0
+    """Probability that a beam returns nothing on a scan (independently per beam and
+    scan; reported as NaN, a missing value), e.g. dark or glossy surfaces."""
 
     def __post_init__(self) -> None:
         size = self.room_size_m
@@ -224,6 +278,28 @@ class RobotWorldConfig:
             raise ValueError(
                 f"'layout_seed' must be None or an integer >= 0, got {self.layout_seed!r}"
             )
+        if self.robot_behaviour not in BEHAVIOURS:
+            raise ValueError(
+                f"'robot_behaviour' must be one of {', '.join(BEHAVIOURS)}, "
+                f"got {self.robot_behaviour!r}"
+            )
+        means = self.stop_and_go_mean_s
+        if not (
+            isinstance(means, tuple | list)
+            and len(means) == 2
+            and all(_is_number(v) and math.isfinite(v) and v > 0 for v in means)
+        ):
+            raise ValueError(
+                "'stop_and_go_mean_s' must be two positive numbers (driving, standing), "
+                f"got {means!r}"
+            )
+        for name in ("wall_distance_m", "actuation_scale"):
+            value = getattr(self, name)
+            if not (_is_number(value) and math.isfinite(value) and value > 0):
+                raise ValueError(f"'{name}' must be a positive number, got {value!r}")
+        p = self.dropout_prob
+        if not (_is_number(p) and 0.0 <= p < 1.0):
+            raise ValueError(f"'dropout_prob' must be a number in [0, 1), got {p!r}")
         self._check_room_fits()
 
     def build(self) -> RobotWorld:
@@ -508,6 +584,13 @@ def _motion_steps(
     ou_innov: float,
     clear: FloatArray,
     normal: FloatArray,
+    behaviour: int,
+    state: NDArray[np.int64],
+    switch_u: FloatArray,
+    p_switch: FloatArray,
+    wall_distance: float,
+    actuation: float,
+    command: FloatArray,
 ) -> int:
     """``noise.shape[0]`` control steps of the motion law (module docstring), in place.
 
@@ -516,10 +599,19 @@ def _motion_steps(
 
     ``clear``/``normal`` hold the geometry of ``pos`` on entry and on return; ``noise``
     [steps, A] are the standard normals of the random turn rates.  Returns the contacts.
+
+    The robot (agent 0) follows ``behaviour`` (the index of ``BEHAVIOURS``; 0, wander,
+    is the law above).  Stop-and-go: ``state[0]`` is 1 while it drives and flips when
+    ``switch_u[s] < p_switch[state[0]]`` (``switch_u`` [steps] uniforms, ``p_switch``
+    the per-step probabilities to start and to stop).  Wall-follow keeps the nearest
+    wall ``wall_distance`` from its edge, on its right if ``state[1]`` is 1, else on
+    its left (the side flips where it turns round).  ``command`` [2] receives the
+    robot's last set-points (linear speed, turn rate); it moves at ``actuation`` times them.
     """
     n_agents = pos.shape[0]
     n_static = static_xy.shape[0]
     n_circles = clear.shape[1]
+    wall0 = n_circles - 4
     contacts = 0
     for s in range(noise.shape[0]):
         for a in range(n_agents):
@@ -537,23 +629,72 @@ def _motion_steps(
                 px += weight * normal[a, c, 0]
                 py += weight * normal[a, c, 1]
                 most = max(most, weight)
-            cross = hx * py - hy * px
-            along = 1.0 + AVOID_WEIGHT * (hx * px + hy * py)
-            turn = math.atan2(AVOID_WEIGHT * cross, along)
-            if along < 0.0:
-                # wanted heading behind: keep turning the way it turns now, so that a
-                # head-on approach does not chatter between left and right
-                turn = abs(turn) if omega[a] >= 0.0 else -abs(turn)
+            robot = a == 0 and behaviour != BEHAVIOUR_WANDER
+            if robot and behaviour == BEHAVIOUR_WALL_FOLLOW:
+                # wanted direction: along the nearest wall (on the right), turned towards
+                # it when too far and away when too close, plus the repulsion
+                k = wall0
+                for c in range(wall0 + 1, n_circles):
+                    if clear[a, c] < clear[a, k]:
+                        k = c
+                # along the wall on the side it follows (1: wall on its right); it turns
+                # round where the way along the wall is blocked, and then follows the
+                # wall on its other side
+                tx, ty = normal[a, k, 1], -normal[a, k, 0]
+                if hx * tx + hy * ty < -WALL_SIDE_SWITCH:
+                    state[1] = 0
+                elif hx * tx + hy * ty > WALL_SIDE_SWITCH:
+                    state[1] = 1
+                side = 1.0 if state[1] == 1 else -1.0
+                tx, ty = side * tx, side * ty
+                off = WALL_GAIN_PER_M * (clear[a, k] - wall_distance)
+                off = -side * min(max(off, -WALL_MAX_ANGLE_RAD), WALL_MAX_ANGLE_RAD)
+                fx = tx * math.cos(off) - ty * math.sin(off) + AVOID_WEIGHT * px
+                fy = tx * math.sin(off) + ty * math.cos(off) + AVOID_WEIGHT * py
+                cross = hx * fy - hy * fx
+                along = hx * fx + hy * fy
+            else:
+                cross = hx * py - hy * px
+                along = 1.0 + AVOID_WEIGHT * (hx * px + hy * py)
+            if robot and behaviour == BEHAVIOUR_WALL_FOLLOW:
+                turn = math.atan2(cross, along)
+                if along < 0.0:
+                    # blocked ahead: turn away from the followed wall (left if on the right)
+                    turn = abs(turn) if state[1] == 1 else -abs(turn)
+            else:
+                turn = math.atan2(AVOID_WEIGHT * cross, along)
+                if along < 0.0:
+                    # wanted heading behind: keep turning the way it turns now, so that a
+                    # head-on approach does not chatter between left and right
+                    turn = abs(turn) if omega[a] >= 0.0 else -abs(turn)
             w = omega_ou[a] + AVOID_GAIN_PER_S * turn + turn_bias[a]
             if speed[a] <= 0.0:
                 w = turn_bias[a]
+            if robot and behaviour == BEHAVIOUR_TURN:
+                w = omega_ou[a] + turn_bias[a]
             w = min(max(w, -MAX_TURN_RATE_RAD_S), MAX_TURN_RATE_RAD_S)
-            omega[a] = w
             # slow down when heading for something close (SLOWDOWN_MIN at contact)
             slow = 1.0 - (1.0 - SLOWDOWN_MIN) * most
+            v = speed[a] * slow
+            if robot:
+                if behaviour == BEHAVIOUR_STOP_AND_GO:
+                    if switch_u[s] < p_switch[state[0]]:
+                        state[0] = 1 - state[0]
+                    if state[0] == 0:
+                        w = 0.0
+                        v = 0.0
+                elif behaviour == BEHAVIOUR_TURN:
+                    v = 0.0
+            omega[a] = w
+            if a == 0:
+                command[0] = v
+                command[1] = w
+                if actuation != 1.0:
+                    v *= actuation
+                    w *= actuation
             # unicycle, midpoint rule for the arc
             mid = th + 0.5 * dt * w
-            step = speed[a] * slow * dt
+            step = v * dt
             pos[a, 0] += step * math.cos(mid)
             pos[a, 1] += step * math.sin(mid)
             heading[a] = (th + dt * w + math.pi) % (2.0 * math.pi) - math.pi
@@ -618,6 +759,12 @@ class RobotWorld:
         self._turn_bias = np.zeros(n_agents)
         self._turn_bias[0] = cfg.robot_turn_rate_rad_s
         self._avoid_m = AVOID_MIN_M + self._speed * AVOID_TIME_S
+        self._behaviour = BEHAVIOURS.index(cfg.robot_behaviour)
+        go_s, stop_s = (float(v) for v in cfg.stop_and_go_mean_s)
+        # per control step: P(start | standing), P(stop | driving) (exponential durations)
+        self._p_switch = -np.expm1(-self._dt / np.array([stop_s, go_s]))
+        self._robot_state = np.ones(2, dtype=np.int64)  # driving; wall on the right
+        self._command = np.zeros(2)
         phi = math.exp(-self._dt / cfg.steering_time_s)
         self._ou_phi = phi
         self._ou_innov = cfg.steering_sd_rad_s * math.sqrt(
@@ -657,6 +804,11 @@ class RobotWorld:
         self._place_agents(motion_rng)
         self._omega_ou = self.config.steering_sd_rad_s * motion_rng.standard_normal(self._n_agents)
         self._omega = self._omega_ou.copy()  # last turn rate
+        self._command[:] = 0.0  # no control step taken yet
+        self._robot_state[:] = 1
+        if self._behaviour == BEHAVIOUR_STOP_AND_GO:
+            go_s, stop_s = (float(v) for v in self.config.stop_and_go_mean_s)
+            self._robot_state[0] = int(motion_rng.random() < go_s / (go_s + stop_s))
         self.n_contacts = 0
         n_circles = self._circle_r.size + 4  # furniture, agents, walls
         self._clear = np.empty((self._n_agents, n_circles))
@@ -672,6 +824,23 @@ class RobotWorld:
 
     def advance(self, duration_s: float) -> tuple[FloatArray, FloatArray]:
         """Move forward ``duration_s`` seconds; return (timestamps [n], frames [n, M]) of the scans taken."""
+        t, frames, _ = self.advance_with_commands(duration_s)
+        return t, frames
+
+    def advance_with_commands(self, duration_s: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """:meth:`advance`, plus the robot's velocity commands (its efference copy) at every scan.
+
+        Returns
+        -------
+        timestamps : ndarray [n]
+        frames : ndarray [n, M]
+        commands : ndarray [n, 2]
+            Columns ``COMMAND_NAMES``: the commanded linear speed (m/s, forward) and turn
+            rate (rad/s, counter-clockwise) of the last control step before each scan -
+            the set-points of the motion law, which the base executes times
+            ``actuation_scale`` (zeros before the first step after a reset).  Set-points,
+            not durations: nothing in them counts time.
+        """
         if not (_is_number(duration_s) and math.isfinite(duration_s) and duration_s >= 0):
             raise ValueError(f"'duration_s' must be a finite number >= 0, got {duration_s!r}")
         end = self._state_time + float(duration_s)
@@ -679,12 +848,14 @@ class RobotWorld:
         last = math.floor(end * self._rate_hz + 1e-9)
         idx = np.arange(self._next_index, last + 1)
         frames = np.empty((idx.size, self._n_sensors))
+        commands = np.empty((idx.size, 2))
         for row, k in enumerate(idx):
             self._motion_until(int(k) * self._substeps)
             frames[row] = self._scan()
+            commands[row] = self._command
         self._state_time = end
         self._next_index = last + 1
-        return idx / self._rate_hz, frames
+        return idx / self._rate_hz, frames, commands
 
     # ------------------------------------------------------------------ inspection
     @property
@@ -776,13 +947,17 @@ class RobotWorld:
         if n <= 0:
             return
         half_w, half_d = self._half
+        noise = self._motion_rng.standard_normal((n, self._n_agents))
+        switch_u = (
+            self._motion_rng.random(n) if self._behaviour == BEHAVIOUR_STOP_AND_GO else np.zeros(0)
+        )
         self.n_contacts += int(
             _motion_steps(
                 self._pos,
                 self._heading,
                 self._omega_ou,
                 self._omega,
-                self._motion_rng.standard_normal((n, self._n_agents)),
+                noise,
                 self._static_xy,
                 self._circle_r,
                 self._radius,
@@ -796,6 +971,13 @@ class RobotWorld:
                 self._ou_innov,
                 self._clear,
                 self._normal,
+                self._behaviour,
+                self._robot_state,
+                switch_u,
+                self._p_switch,
+                float(self.config.wall_distance_m),
+                float(self.config.actuation_scale),
+                self._command,
             )
         )
         self._step_index = target_step
@@ -835,6 +1017,8 @@ class RobotWorld:
             ranges += self.config.noise_sd_m * self._noise_rng.standard_normal(self._n_sensors)
         np.clip(ranges, self.range_min, self.range_max, out=ranges)
         ranges[~hit] = self.range_max if self.config.miss == "max" else np.nan
+        if self.config.dropout_prob > 0:
+            ranges[self._noise_rng.random(self._n_sensors) < self.config.dropout_prob] = np.nan
         return ranges
 
 
