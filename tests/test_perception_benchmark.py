@@ -1,0 +1,156 @@
+"""The perception benchmark: windows, statistics with run-level bootstrap, determinism."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+from chronoception.experiments.perception_benchmark import (
+    DEFAULT_SUITE,
+    DEFAULT_TRANSFERS,
+    ROW_FIELDS,
+    BenchmarkConfig,
+    CountingEstimator,
+    OUWorldEstimator,
+    Recording,
+    Variant,
+    _seed,
+    benchmark_figure,
+    cut_windows,
+    run_perception_benchmark,
+    summarise,
+)
+from chronoception.worlds import RobotWorldConfig
+
+
+def _tiny(cache_dir: Path | None = None) -> BenchmarkConfig:
+    """A very small benchmark: one robot variant (24 beams) and a turning one."""
+    small = RobotWorldConfig(n_beams=24)
+    return replace(
+        BenchmarkConfig.quick(cache_dir=cache_dir),
+        variants=(
+            Variant("default", "24 beams", small),
+            Variant("turn", "turning", replace(small, robot_behaviour="turn")),
+        ),
+        transfers=(("default", "turn"),),
+        calibration_runs=1,
+        calibration_s=40.0,
+        test_runs=2,
+        test_run_s=12.0,
+        windows=4,
+        intervals_s=(2.0, 5.0),
+        bootstrap=20,
+    )
+
+
+ESTIMATORS = (OUWorldEstimator("ou", n_terms=1, beam_step=3), CountingEstimator())
+
+
+def test_suite_has_the_variants_users_differ_in() -> None:
+    names = [v.name for v in DEFAULT_SUITE]
+    assert len(names) >= 9 and len(set(names)) == len(names)
+    behaviours = {
+        v.world.robot_behaviour for v in DEFAULT_SUITE if isinstance(v.world, RobotWorldConfig)
+    }
+    assert behaviours == {"wander", "turn", "stop-and-go", "wall-follow"}
+    assert "ou" in names
+    speeds = {
+        v.name: v.world.robot_speed_m_s
+        for v in DEFAULT_SUITE
+        if isinstance(v.world, RobotWorldConfig)
+    }
+    assert speeds["slow"] == 0.5 * speeds["default"] and speeds["fast"] == 2 * speeds["default"]
+    # every robot variant but the default is a held-out test of the default calibration
+    assert {t for c, t in DEFAULT_TRANSFERS if c == "default"} == set(names) - {"default", "ou"}
+
+
+def test_seeds_differ_by_role_variant_and_index() -> None:
+    seeds = {_seed(0, n, role, i) for n in ("a", "b") for role in (0, 1) for i in range(5)}
+    assert len(seeds) == 20
+    assert _seed(0, "a", 1, 3) == _seed(0, "a", 1, 3)
+    assert _seed(1, "a", 1, 3) != _seed(0, "a", 1, 3)
+
+
+def test_windows_start_and_end_on_frames_and_spread_over_runs() -> None:
+    t = np.arange(0, 401) / 20.0  # 20 s at 20 Hz
+    frames = np.arange(401.0)[:, None] * np.ones((1, 3))
+    runs = [Recording(t, frames), Recording(t, frames + 1000.0)]
+    wins = cut_windows(runs, 5.0, 5, 60, "x")
+    assert len(wins) == 5
+    assert [w.run for w in wins] == [0, 0, 0, 1, 1]
+    for w in wins:
+        assert w.true_s == 5.0  # 100 gaps of 0.05 s, first and last frames kept
+        assert w.frames.shape == (60, 3) and w.n_recorded == 101
+        steps = np.diff(w.frames[:, 0])
+        assert set(np.unique(steps)) <= {1.0, 2.0}  # the real frames nearest an even grid
+    assert wins[0].frames[0, 0] == 0.0 and wins[2].frames[-1, 0] == 400.0  # spread to the ends
+    assert len({w.key for w in wins}) == 5
+    with pytest.raises(ValueError, match="too short"):
+        cut_windows(runs, 30.0, 2, 60)
+
+
+def test_summary_statistics_and_run_bootstrap() -> None:
+    rng = np.random.default_rng(0)
+    true = np.full(40, 10.0)
+    runs = np.repeat(np.arange(8), 5)
+    # every run biased by its own factor: windows of a run move together
+    factor = np.exp(rng.normal(0, 0.2, 8))[runs]
+    est = true * factor
+    lo, hi = est * 0.8, est * 1.25
+    out = summarise(est, lo, hi, true, runs, 500, np.random.default_rng(1))
+    assert out["n_windows"] == 40 and out["n_runs"] == 8 and out["n_failed"] == 0
+    assert out["mean_rel_error"] == pytest.approx(np.mean(factor) - 1.0)
+    assert out["median_rel_error"] == pytest.approx(np.median(factor) - 1.0)
+    assert out["cv"] == pytest.approx(np.std(est, ddof=1) / np.mean(est))
+    assert out["coverage95"] == pytest.approx(np.mean((lo <= 10) & (10 <= hi)))
+    # the bootstrap over runs sees 8 independent values of sd ~0.2: se ~0.2 / sqrt(8);
+    # over 40 windows as if independent it would be ~sqrt(5) times smaller
+    assert 0.04 < out["mean_rel_error_se"] < 0.12
+    # failed windows are dropped and counted
+    est2 = est.copy()
+    est2[:3] = np.nan
+    out2 = summarise(est2, lo, hi, true, runs, 50, np.random.default_rng(1))
+    assert out2["n_windows"] == 37 and out2["n_failed"] == 3
+
+
+def test_benchmark_rows_are_complete_deterministic_and_cached(tmp_path: Path) -> None:
+    first = run_perception_benchmark(_tiny(), ESTIMATORS)
+    rows = first.rows
+    # 2 matched variants + 1 transfer, 2 estimators, 2 intervals
+    assert len(rows) == 3 * 2 * 2
+    for row in rows:
+        assert list(row) == list(ROW_FIELDS)
+        assert row["n_windows"] + row["n_failed"] == 4 and row["n_runs"] == 2
+    held = [r for r in rows if not r["matched"]]
+    assert {(r["calibrated_on"], r["variant"]) for r in held} == {("default", "turn")}
+    counting = [r for r in rows if r["estimator"] == "counting"]
+    assert all(abs(r["mean_rel_error"]) < 1e-9 and r["coverage95"] == 1.0 for r in counting)
+    ou = [r for r in rows if r["estimator"] == "ou"]
+    assert all(math.isfinite(r["mean_rel_error"]) and r["mean_s"] > 0 for r in ou)
+    # the same windows for the matched and the held-out rows of a variant
+    est = [e for e in first.estimates if e["variant"] == "turn" and e["estimator"] == "ou"]
+    assert {e["calibrated_on"] for e in est} == {"turn", "default"}
+    # cached (written, then read) runs give the same rows as the uncached one
+    cached = _tiny(tmp_path)
+    second = run_perception_benchmark(cached, ESTIMATORS)
+    third = run_perception_benchmark(cached, ESTIMATORS)
+    assert second.rows == rows and third.rows == rows
+    assert any((tmp_path / "recordings").iterdir()) and any((tmp_path / "fits").iterdir())
+    png = benchmark_figure(rows)
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_bad_config_is_refused() -> None:
+    with pytest.raises(ValueError, match="not in the suite"):
+        BenchmarkConfig(transfers=(("default", "nowhere"),))
+    with pytest.raises(ValueError, match="shorter than the longest"):
+        BenchmarkConfig(test_run_s=10.0)
+    twice = (DEFAULT_SUITE[0], DEFAULT_SUITE[0])
+    with pytest.raises(ValueError, match="unique"):
+        BenchmarkConfig(variants=twice, transfers=())
