@@ -31,13 +31,22 @@ from .kernels import (
     kernel_from_dict,
 )
 from .likelihood import log_likelihood
+from .motion import command_arc
 from .sampling import nearest_frames, nearest_frames_in_time
+from .scan_change import (
+    ScanChangeCalibration,
+    ScanChangeCalibrator,
+    calibrate_scan_change,
+    estimate_elapsed_time_from_scans,
+)
+from .scan_matching import BeamGeometry, match_scans
 from .spacing import FrameSpacing, UnevenSpacingWarning, frame_spacing
 from .streaming import ElapsedTimeTracker
 from .terms import Matern32Term, OUTerm, Term
 
 __all__ = [
     "KERNEL_FAMILIES",
+    "BeamGeometry",
     "Calibration",
     "Calibrator",
     "CountingClock",
@@ -53,6 +62,8 @@ __all__ = [
     "OUKernel",
     "OUSumKernel",
     "OUTerm",
+    "ScanChangeCalibration",
+    "ScanChangeCalibrator",
     "StateSpaceKernel",
     "SumKernel",
     "TabulatedPrior",
@@ -60,14 +71,18 @@ __all__ = [
     "UnevenSpacingWarning",
     "UniformPrior",
     "calibrate",
+    "calibrate_scan_change",
+    "command_arc",
     "concatenate_recordings",
     "estimate_elapsed_time",
+    "estimate_elapsed_time_from_scans",
     "fisher_information",
     "frame_spacing",
     "get_kernel_family",
     "kernel_from_dict",
     "kernel_from_spec",
     "log_likelihood",
+    "match_scans",
     "nearest_frames",
     "nearest_frames_in_time",
     "parse_prior",

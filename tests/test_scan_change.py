@@ -1,0 +1,236 @@
+"""The scan-change model: exact latent-gap posterior, calibrated under its own model,
+parameters recovered, and elapsed time on the simulated robot."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.integrate import quad
+
+from chronoception.perception.motion import command_arc
+from chronoception.perception.scan_change import (
+    ChangeModel,
+    MotionNoise,
+    ScanChangeCalibration,
+    ScanChangeCalibrator,
+    ScanFeatures,
+    _fit_change,
+    _fit_motion_noise,
+    _latent_gap_posterior,
+    estimate_elapsed_time_from_scans,
+    estimate_from_features,
+    gap_log_likelihood,
+)
+from chronoception.perception.scan_matching import BeamGeometry
+
+NOISE = MotionNoise(
+    gain_v=0.97,
+    gain_w=1.02,
+    matcher_scale=1.0,
+    b_diag=(1e-5, 1e-5, 1e-4),
+    c_diag=(2e-4, 1e-3, 5e-2),
+    nu=5.0,
+)
+GEOMETRY = BeamGeometry.from_angles(2 * math.pi * np.arange(360) / 360)
+
+
+def synthetic(
+    rng: np.random.Generator,
+    gaps: np.ndarray,
+    noise: MotionNoise = NOISE,
+    change: ChangeModel | None = None,
+    standing: bool = False,
+) -> ScanFeatures:
+    """Features drawn from the model itself: motions from the commanded arcs plus
+    trivariate t noise with the model's covariance (the matcher's information 1e6 times
+    the identity), changed-point counts binomial."""
+    g = gaps.size
+    v = np.zeros(g) if standing else rng.uniform(0.2, 0.8, g)
+    w = np.zeros(g) if standing else rng.uniform(-1.0, 1.0, g)
+    mean = command_arc(noise.gain_v * v, noise.gain_w * w, gaps)
+    cov = (
+        noise.matcher_scale * 1e-6 * np.eye(3)[None]
+        + (gaps**2)[:, None, None] * np.diag(noise.b_diag)[None]
+        + (gaps**3)[:, None, None] * np.diag(noise.c_diag)[None]
+    )
+    z = np.einsum("gij,gj->gi", np.linalg.cholesky(cov), rng.standard_normal((g, 3)))
+    t = z / np.sqrt(rng.chisquare(noise.nu, g) / noise.nu)[:, None]
+    counts = np.zeros((g, 4), dtype=np.int64)
+    counts[:, :2] = 350
+    if change is not None:
+        pi = 1 - (1 - change.false_share) * np.exp(-change.rate_per_s * gaps)
+        counts[:, 2] = rng.binomial(350, pi)
+    info = np.broadcast_to(1e6 * np.eye(3), (g, 3, 3)).copy()  # a 1 mm / 1 mrad match
+    return ScanFeatures(mean + t, info, counts, v, w, np.full(g, standing))
+
+
+def calibration(
+    jitter: float, change: ChangeModel | None = None, noise: MotionNoise = NOISE
+) -> ScanChangeCalibration:
+    return ScanChangeCalibration(
+        geometry=GEOMETRY,
+        motion_noise=noise,
+        change=change,
+        jitter_sd=jitter,
+        kappa_window_s=[5.0],
+        kappa=[1.0],
+        gap_range_s=(0.02, 0.6),
+    )
+
+
+def test_latent_gap_marginal_is_the_integral() -> None:
+    # one gap whose likelihood is a Gaussian in Delta: p(data | Delta_bar) must be
+    # int N(Delta; 0.1, 0.01^2) LogNormal(Delta; log Delta_bar, s^2) dDelta
+    grid = np.geomspace(1e-3, 10.0, 800)
+    ll = (-0.5 * ((grid - 0.1) / 0.01) ** 2)[None, :]
+    s = 0.25
+    post = _latent_gap_posterior(ll, grid, s)
+    for dbar in (0.05, 0.1, 0.2):
+        i = int(np.argmin(np.abs(post.mean_gap - dbar)))
+        db = post.mean_gap[i]
+
+        def integrand(d: float, db: float = db) -> float:
+            return float(
+                np.exp(-0.5 * ((d - 0.1) / 0.01) ** 2)
+                * np.exp(-0.5 * (math.log(d / db) / s) ** 2)
+                / (d * s * math.sqrt(2 * math.pi))
+            )
+
+        want = quad(integrand, 1e-4, 1.0, points=[0.1], limit=200)[0]
+        got = math.exp(float(post.log_evidence[i]))
+        assert got == pytest.approx(want, rel=2e-3)
+        mean = quad(lambda d: d * integrand(d), 1e-4, 1.0, points=[0.1], limit=200)[0] / want
+        assert post.tau_mean[i] == pytest.approx(mean, rel=1e-3)
+
+
+@pytest.mark.parametrize("jitter", [0.0, 0.25])
+def test_intervals_cover_under_the_model_itself(jitter: float) -> None:
+    # 200 windows of 59 gaps drawn from the model: the 95 % intervals must cover ~95 %
+    # (binomial sd 1.5 %) and the estimate be unbiased (CV ~1 %: mean within ~0.3 %)
+    rng = np.random.default_rng(3)
+    cal = calibration(max(jitter, 0.05))
+    covered, ratios = 0, []
+    for _ in range(200):
+        gaps = 0.1 * np.exp(jitter * rng.standard_normal(59))
+        est = estimate_from_features(synthetic(rng, gaps), cal)
+        tau = float(gaps.sum())
+        covered += est.interval95[0] <= tau <= est.interval95[1]
+        ratios.append(est.map / tau)
+        assert est.interval95[0] <= est.map <= est.interval95[1]
+    assert 0.91 <= covered / 200 <= 0.985
+    assert abs(np.mean(ratios) - 1) < 0.01
+    assert 0.002 < np.std(ratios) < 0.05
+
+
+def test_a_standing_robot_reads_time_off_the_world_change() -> None:
+    rng = np.random.default_rng(4)
+    change = ChangeModel(rate_per_s=0.3, false_share=0.002)
+    cal = calibration(0.05, change)
+    ratios, covered = [], 0
+    for _ in range(100):
+        gaps = np.full(59, 0.1)
+        est = estimate_from_features(synthetic(rng, gaps, change=change, standing=True), cal)
+        ratios.append(est.map / 5.9)
+        covered += est.interval95[0] <= 5.9 <= est.interval95[1]
+    assert abs(np.mean(ratios) - 1) < 0.03
+    assert covered >= 88
+    # without the world-change term a standing robot has nothing but the prior
+    flat = estimate_from_features(
+        synthetic(rng, np.full(59, 0.1), change=change, standing=True), calibration(0.05)
+    )
+    assert flat.interval95[1] / flat.interval95[0] > 20 and flat.at_boundary
+    assert flat.interval95[0] <= flat.map <= flat.interval95[1]
+
+
+def test_motion_noise_and_change_rate_are_recovered() -> None:
+    rng = np.random.default_rng(5)
+    gaps = rng.choice([0.05, 0.1, 0.2, 0.5], 8000)
+    fit = _fit_motion_noise(synthetic(rng, gaps), gaps, MotionNoise())
+    assert fit.gain_v == pytest.approx(NOISE.gain_v, rel=0.01)
+    assert fit.gain_w == pytest.approx(NOISE.gain_w, rel=0.01)
+    assert fit.c_diag[2] == pytest.approx(NOISE.c_diag[2], rel=0.2)
+    assert 3.5 < fit.nu < 7.5
+    change = ChangeModel(rate_per_s=0.4, false_share=0.003)
+    f = synthetic(rng, gaps, change=change, standing=True)
+    got = _fit_change(f, gaps)
+    assert got is not None
+    assert got.rate_per_s == pytest.approx(0.4, rel=0.1)
+    assert _fit_change(synthetic(rng, gaps, change=change), gaps) is None  # it never stood
+
+
+def test_gap_likelihood_peaks_at_the_true_gap() -> None:
+    rng = np.random.default_rng(6)
+    noise = replace(NOISE, nu=50.0)
+    f = synthetic(rng, np.full(30, 0.2), noise)
+    grid = np.geomspace(0.01, 2.0, 400)
+    ll = gap_log_likelihood(f, noise, None, grid).sum(axis=0)
+    assert grid[int(np.argmax(ll))] == pytest.approx(0.2, rel=0.03)
+
+
+@pytest.fixture(scope="module")
+def robot_calibration() -> tuple[ScanChangeCalibration, list[tuple[np.ndarray, ...]]]:
+    pytest.importorskip("mujoco")
+    from chronoception.worlds import RobotWorld, RobotWorldConfig
+
+    world = RobotWorld(RobotWorldConfig(n_beams=120))
+    runs = []
+    for seed in (11, 12, 13):
+        world.reset(seed)
+        world.advance(10.0)
+        runs.append(world.advance_with_commands(40.0))
+    geometry = BeamGeometry.from_angles(world.beam_angles, range_max=world.range_max)
+    cal = (
+        ScanChangeCalibrator(window_lengths_s=(2.0, 5.0), max_windows=8)
+        .fit([(y, t, c) for t, y, c in runs[:2]], geometry)
+        .calibration_
+    )
+    return cal, runs
+
+
+def test_robot_elapsed_time_from_scans_and_commands(
+    robot_calibration: tuple[ScanChangeCalibration, list[tuple[np.ndarray, ...]]],
+) -> None:
+    from chronoception.perception import nearest_frames
+
+    cal, runs = robot_calibration
+    t, y, c = runs[2]  # a run the calibration did not see
+    assert cal.change is None  # the wandering robot never stood still
+    assert cal.motion_noise.gain_v == pytest.approx(1.0, abs=0.02)
+    assert cal.kappa and all(k >= 1.0 for k in cal.kappa)
+    ratios, covered = [], 0
+    for start in range(0, 600, 100):  # six 5 s windows
+        idx = start + nearest_frames(101, 60)
+        est = estimate_elapsed_time_from_scans(y[idx], c[idx], cal)
+        tau = t[idx[-1]] - t[idx[0]]
+        ratios.append(est.map / tau)
+        covered += est.interval95[0] <= tau <= est.interval95[1]
+        assert est.interval95[0] <= est.map <= est.interval95[1]
+    # the moving robot's motion is a far better clock than the world's change (the
+    # independent-beam model: CV ~0.4); a few per cent here
+    assert abs(np.mean(ratios) - 1) < 0.05 and np.std(ratios) < 0.08
+    assert covered >= 5
+    back = ScanChangeCalibration.from_json(cal.to_json())
+    idx = nearest_frames(101, 60)
+    a = estimate_elapsed_time_from_scans(y[idx], c[idx], cal)
+    b = estimate_elapsed_time_from_scans(y[idx], c[idx], back)
+    assert a.map == b.map and a.interval95 == b.interval95
+
+
+def test_bad_input_is_refused(
+    robot_calibration: tuple[ScanChangeCalibration, list[tuple[np.ndarray, ...]]],
+) -> None:
+    cal, runs = robot_calibration
+    t, y, c = runs[2]
+    with pytest.raises(ValueError, match="120"):
+        estimate_elapsed_time_from_scans(y[:10, :50], c[:10], cal)
+    with pytest.raises(ValueError, match="one"):
+        estimate_elapsed_time_from_scans(y[:10], c[:9], cal)
+    with pytest.raises(TypeError, match="ScanChangeCalibration"):
+        estimate_elapsed_time_from_scans(y[:10], c[:10], object())  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="format"):
+        ScanChangeCalibration.from_json('{"format": "other"}')
+    with pytest.raises(ValueError, match="timestamps"):
+        ScanChangeCalibrator().fit([(y, t[::-1], c)], cal.geometry)
