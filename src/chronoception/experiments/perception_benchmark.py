@@ -61,6 +61,13 @@ from ..perception import (
     estimate_elapsed_time,
     nearest_frames,
 )
+from ..perception.scan_change import (
+    ScanChangeCalibration,
+    ScanChangeCalibrator,
+    estimate_from_features,
+    scan_features,
+)
+from ..perception.scan_matching import BeamGeometry
 from ..worlds import RobotWorld, RobotWorldConfig, SyntheticOUWorld
 
 FloatArray = NDArray[np.float64]
@@ -78,6 +85,7 @@ __all__ = [
     "OUVariantWorld",
     "OUWorldEstimator",
     "Recording",
+    "ScanChangeEstimator",
     "Variant",
     "Window",
     "benchmark_figure",
@@ -416,6 +424,60 @@ class CountingEstimator:
     def estimate(self, fitted: float, window: Window) -> tuple[float, float, float]:
         tau = (window.n_recorded - 1) * fitted
         return tau, tau - 0.5 * fitted, tau + 0.5 * fitted
+
+
+@dataclass
+class ScanChangeEstimator:
+    """The scan-change model with efference copy (:mod:`chronoception.perception.scan_change`).
+
+    Worlds without commands or beam geometry (the OU world) fall back to ``fallback``.
+    The scan-matching features of a window do not depend on the calibration, so they are
+    computed once per window (``Window.key``) and kept.
+    """
+
+    name: str = "scan-change"
+    use_change: bool = True
+    fallback: OUWorldEstimator = field(
+        default_factory=lambda: OUWorldEstimator("sandwich-default", dependence="auto")
+    )
+    _features: dict[tuple[str, float, int], Any] = field(default_factory=dict, repr=False)
+
+    @property
+    def fit_key(self) -> str:
+        return f"scan-change-{int(self.use_change)}"
+
+    def fit(self, recordings: Sequence[Recording], cache: Path | None) -> Any:
+        first = recordings[0]
+        if first.commands is None or first.beam_angles is None:
+            return self.fallback.fit(recordings, cache)
+        if cache is not None and cache.exists():
+            return ScanChangeCalibration.from_json(cache.read_text())
+        geometry = BeamGeometry.from_angles(first.beam_angles, range_max=first.range_max)
+        runs = [(r.frames, r.timestamps, r.commands) for r in recordings]
+        cal = ScanChangeCalibrator(use_change=self.use_change).fit(runs, geometry).calibration_  # type: ignore[arg-type]
+        text = cal.to_json(indent=None)
+        if cache is not None:
+            atomic_write_text(cache, text)
+        return ScanChangeCalibration.from_json(text)
+
+    def estimate(self, fitted: Any, window: Window) -> tuple[float, float, float]:
+        if not isinstance(fitted, ScanChangeCalibration):
+            return self.fallback.estimate(fitted, window)
+        if window.commands is None:
+            raise ValueError("the scan-change model needs the robot's commands")
+        feats = self._features.get(window.key) if window.key[0] else None
+        if feats is None:
+            feats = scan_features(
+                window.frames,
+                window.commands,
+                fitted.geometry,
+                scale_m=fitted.scale_m,
+                change_threshold_m=fitted.change_threshold_m,
+            )
+            if window.key[0]:
+                self._features[window.key] = feats
+        est = estimate_from_features(feats, fitted)
+        return est.map, est.interval95[0], est.interval95[1]
 
 
 #: The estimators of the baseline run: the paper's model, today's default, the clock.
