@@ -55,7 +55,6 @@ from numpy.typing import NDArray
 from ..io import atomic_write_bytes, atomic_write_text
 from ..perception import (
     Calibration,
-    OUKernel,
     calibrate,
     concatenate_recordings,
     estimate_elapsed_time,
@@ -68,7 +67,7 @@ from ..perception.scan_change import (
     scan_features,
 )
 from ..perception.scan_matching import BeamGeometry
-from ..worlds import RobotWorld, RobotWorldConfig, SyntheticOUWorld
+from ..worlds import OUWorld, OUWorldConfig, RobotWorld, RobotWorldConfig
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -82,7 +81,6 @@ __all__ = [
     "BenchmarkResult",
     "CountingEstimator",
     "Estimator",
-    "OUVariantWorld",
     "OUWorldEstimator",
     "Recording",
     "ScanChangeEstimator",
@@ -98,29 +96,12 @@ __all__ = [
 
 # ----------------------------------------------------------------------------- worlds
 @dataclass(frozen=True)
-class OUVariantWorld:
-    """The synthetic OU world of a variant: M independent OU sensors (the paper's model)."""
-
-    rate: float = 0.65
-    noise: float = 0.2
-    n_sensors: int = 15
-    rate_hz: float = 20.0
-
-    def build(self) -> SyntheticOUWorld:
-        return SyntheticOUWorld(
-            OUKernel(rate=self.rate, noise=self.noise),
-            n_sensors=self.n_sensors,
-            rate_hz=self.rate_hz,
-        )
-
-
-@dataclass(frozen=True)
 class Variant:
     """One world of the suite: a name, what it stands for, and its configuration."""
 
     name: str
     description: str
-    world: RobotWorldConfig | OUVariantWorld
+    world: RobotWorldConfig | OUWorldConfig
 
 
 def _robot(**changes: Any) -> RobotWorldConfig:
@@ -186,7 +167,7 @@ DEFAULT_SUITE: tuple[Variant, ...] = (
     Variant(
         "ou",
         "the synthetic OU world: 15 independent OU sensors (the paper's model)",
-        OUVariantWorld(),
+        OUWorldConfig(),
     ),
 )
 
@@ -244,7 +225,7 @@ def _world_key(variant: Variant) -> str:
     return hashlib.sha256(repr(variant.world).encode()).hexdigest()[:12]
 
 
-def _range_max(world: RobotWorldConfig | OUVariantWorld) -> float:
+def _range_max(world: RobotWorldConfig | OUWorldConfig) -> float:
     return float(world.range_max_m) if isinstance(world, RobotWorldConfig) else math.inf
 
 
@@ -263,7 +244,7 @@ def record_variant(
     world_cfg = variant.world
     out: list[Recording] = []
     robot: RobotWorld | None = None
-    synthetic: SyntheticOUWorld | None = None
+    synthetic: OUWorld | None = None
     for seed in seeds:
         path = None
         if cache_dir is not None:
@@ -531,7 +512,7 @@ class BenchmarkConfig:
                 "turning in place, 48 beams",
                 replace(small, robot_behaviour="turn", robot_turn_rate_rad_s=0.6),
             ),
-            Variant("ou", "synthetic OU world, 6 sensors", OUVariantWorld(n_sensors=6)),
+            Variant("ou", "synthetic OU world, 6 sensors", OUWorldConfig(n_sensors=6)),
         )
         return cls(
             seed=seed,
