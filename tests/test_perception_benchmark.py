@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -15,17 +16,20 @@ from chronoception.experiments.perception_benchmark import (
     DEFAULT_SUITE,
     DEFAULT_TRANSFERS,
     ROW_FIELDS,
+    TABLE_FIELDS,
     BenchmarkConfig,
     CountingEstimator,
     OUWorldEstimator,
     Recording,
     Variant,
+    Window,
     _seed,
-    benchmark_figure,
     cut_windows,
     run_perception_benchmark,
     summarise,
+    write_benchmark,
 )
+from chronoception.experiments.time_study import ROW_FIELDS as TIME_ROW_FIELDS
 from chronoception.worlds import RobotWorldConfig
 
 
@@ -95,6 +99,13 @@ def test_windows_start_and_end_on_frames_and_spread_over_runs() -> None:
         cut_windows(runs, 30.0, 2, 60)
 
 
+def _windows(true: np.ndarray, runs: np.ndarray) -> list[Window]:
+    return [
+        Window(np.zeros((3, 1)), None, None, float(t), int(r), 11)
+        for t, r in zip(true, runs, strict=True)
+    ]
+
+
 def test_summary_statistics_and_run_bootstrap() -> None:
     rng = np.random.default_rng(0)
     true = np.full(40, 10.0)
@@ -103,20 +114,34 @@ def test_summary_statistics_and_run_bootstrap() -> None:
     factor = np.exp(rng.normal(0, 0.2, 8))[runs]
     est = true * factor
     lo, hi = est * 0.8, est * 1.25
-    out = summarise(est, lo, hi, true, runs, 500, np.random.default_rng(1))
-    assert out["n_windows"] == 40 and out["n_runs"] == 8 and out["n_failed"] == 0
-    assert out["mean_rel_error"] == pytest.approx(np.mean(factor) - 1.0)
+    nan = np.full(40, np.nan)
+    values = np.stack([est, lo, hi, 0.1 * est, nan, np.ones(40)], axis=1)
+    out = summarise(values, _windows(true, runs), 10.0, 2.0, 500, np.random.default_rng(1))
+    assert list(out) == list(TIME_ROW_FIELDS)
+    assert out["n_trials"] == 40 and out["n_runs"] == 8 and out["n_failed"] == 0
+    assert out["true_s"] == 10.0
+    assert out["rel_error"] == pytest.approx(np.mean(factor) - 1.0)
     assert out["median_rel_error"] == pytest.approx(np.median(factor) - 1.0)
     assert out["cv"] == pytest.approx(np.std(est, ddof=1) / np.mean(est))
     assert out["coverage95"] == pytest.approx(np.mean((lo <= 10) & (10 <= hi)))
+    assert out["counting_clock_mean_s"] == pytest.approx(5.0)  # (11 - 1) frames at 2 Hz
     # the bootstrap over runs sees 8 independent values of sd ~0.2: se ~0.2 / sqrt(8);
     # over 40 windows as if independent it would be ~sqrt(5) times smaller
-    assert 0.04 < out["mean_rel_error_se"] < 0.12
+    assert 0.04 < out["rel_error_boot_se"] < 0.12
+    assert out["rel_error_boot_se"] > 1.5 * out["rel_error_se"]
     # failed windows are dropped and counted
-    est2 = est.copy()
-    est2[:3] = np.nan
-    out2 = summarise(est2, lo, hi, true, runs, 50, np.random.default_rng(1))
-    assert out2["n_windows"] == 37 and out2["n_failed"] == 3
+    values[:3, 0] = np.nan
+    out2 = summarise(values, _windows(true, runs), 10.0, 2.0, 50, np.random.default_rng(1))
+    assert out2["n_trials"] == 37 and out2["n_failed"] == 3
+
+
+def test_a_window_longer_than_its_interval_counts_its_own_error() -> None:
+    # windows end on frames: one of 10.2 s judged 10.2 s is exact for a 10 s interval
+    true = np.array([10.2, 9.9, 10.0, 10.1])
+    values = np.stack([true, 0.9 * true, 1.1 * true, 0.1 * true, true, true], axis=1)
+    out = summarise(values, _windows(true, np.arange(4)), 10.0, 1.0, 20, np.random.default_rng(0))
+    assert out["rel_error"] == pytest.approx(0.0, abs=1e-12)
+    assert out["cv"] == pytest.approx(0.0, abs=1e-12) and out["coverage95"] == 1.0
 
 
 def test_benchmark_rows_are_complete_deterministic_and_cached(tmp_path: Path) -> None:
@@ -126,24 +151,35 @@ def test_benchmark_rows_are_complete_deterministic_and_cached(tmp_path: Path) ->
     assert len(rows) == 3 * 2 * 2
     for row in rows:
         assert list(row) == list(ROW_FIELDS)
-        assert row["n_windows"] + row["n_failed"] == 4 and row["n_runs"] == 2
+        assert row["n_trials"] + row["n_failed"] == 4 and row["n_runs"] == 2
     held = [r for r in rows if not r["matched"]]
     assert {(r["calibrated_on"], r["variant"]) for r in held} == {("default", "turn")}
     counting = [r for r in rows if r["estimator"] == "counting"]
-    assert all(abs(r["mean_rel_error"]) < 1e-9 and r["coverage95"] == 1.0 for r in counting)
+    assert all(abs(r["rel_error"]) < 1e-9 and r["coverage95"] == 1.0 for r in counting)
     ou = [r for r in rows if r["estimator"] == "ou"]
-    assert all(math.isfinite(r["mean_rel_error"]) and r["mean_s"] > 0 for r in ou)
+    assert all(math.isfinite(r["rel_error"]) and r["mean_s"] > 0 for r in ou)
     # the same windows for the matched and the held-out rows of a variant
     est = [e for e in first.estimates if e["variant"] == "turn" and e["estimator"] == "ou"]
     assert {e["calibrated_on"] for e in est} == {"turn", "default"}
-    # cached (written, then read) runs give the same rows as the uncached one
+    # cached (written, then read) runs, and two workers, give the same rows
     cached = _tiny(tmp_path)
-    second = run_perception_benchmark(cached, ESTIMATORS)
+    second = run_perception_benchmark(cached, ESTIMATORS, workers=2)
     third = run_perception_benchmark(cached, ESTIMATORS)
-    assert second.rows == rows and third.rows == rows
+    assert _same(second.rows, rows) and _same(third.rows, rows)
     assert any((tmp_path / "recordings").iterdir()) and any((tmp_path / "fits").iterdir())
-    png = benchmark_figure(rows)
+    # the files: strict JSON (NaN as null), the CSV table, the figure
+    write_benchmark(first, tmp_path / "out")
+    data = json.loads((tmp_path / "out" / "perception_benchmark.json").read_text())
+    assert data["row_fields"] == list(ROW_FIELDS) and len(data["rows"]) == len(rows)
+    table = (tmp_path / "out" / "perception_benchmark.csv").read_text().splitlines()
+    assert table[0].split(",") == list(TABLE_FIELDS) and len(table) == len(rows) + 1
+    png = (tmp_path / "out" / "perception_benchmark.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _same(a: list[dict[str, object]], b: list[dict[str, object]]) -> bool:
+    """Rows equal, NaN equal to NaN."""
+    return json.dumps(a, default=str) == json.dumps(b, default=str)
 
 
 def test_bad_config_is_refused() -> None:
@@ -154,3 +190,41 @@ def test_bad_config_is_refused() -> None:
     twice = (DEFAULT_SUITE[0], DEFAULT_SUITE[0])
     with pytest.raises(ValueError, match="unique"):
         BenchmarkConfig(variants=twice, transfers=())
+
+
+def test_cli_quick_run_writes_the_three_files(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from chronoception.cli import main
+
+    out = tmp_path / "pb"
+    with pytest.raises(SystemExit) as exc:
+        main(["perception-benchmark", "--quick", "--out", str(out), "--workers", "2"])
+    assert exc.value.code == 0
+    data = json.loads((out / "perception_benchmark.json").read_text())
+    names = {r["estimator"] for r in data["rows"]}
+    assert names == {"paper-independent", "gp-default", "scan-change", "counting"}
+    assert (out / "perception_benchmark.csv").exists()
+    assert (out / "perception_benchmark.png").exists()
+    # the efference-copy model on the robot it was calibrated on: within 10 % on 6 windows
+    cells = [
+        r
+        for r in data["rows"]
+        if r["estimator"] == "scan-change" and r["matched"] and r["variant"] != "ou"
+    ]
+    assert cells and all(abs(r["rel_error"]) < 0.10 for r in cells)
+    assert "scan-change" in capsys.readouterr().out
+
+
+def test_cli_refuses_bad_options(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from chronoception.cli import main
+
+    for args, needle in (
+        (["--workers", "0"], "--workers"),
+        (["--seed", "-1"], "--seed"),
+    ):
+        with pytest.raises(SystemExit) as exc:
+            main(["perception-benchmark", "--quick", "--out", str(tmp_path / "x"), *args])
+        assert exc.value.code == 2
+        assert needle in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()

@@ -24,7 +24,7 @@ import typer
 from .benchmark.cli import baselines_command, evaluate_agent_command
 from .cli_options import component_option, output_dir, output_file, seed_option
 from .engines.cli import fit_command, fit_recovery_command, sweep_command
-from .experiments.cli import reproduce_command
+from .experiments.cli import perception_benchmark_command, reproduce_command
 from .learning.cli import train_command
 from .report.cli import report_command
 
@@ -420,6 +420,7 @@ app.command("sweep")(sweep_command)
 app.command("fit")(fit_command)
 app.command("fit-recovery")(fit_recovery_command)
 app.command("reproduce")(reproduce_command)
+app.command("perception-benchmark")(perception_benchmark_command)
 app.command("report")(report_command)
 app.command("evaluate-agent")(evaluate_agent_command)
 app.command("baselines")(baselines_command)

@@ -1,4 +1,5 @@
-"""``chronoception reproduce``: a thin typer layer over :func:`.reproduce.reproduce`.
+"""``chronoception reproduce`` and ``chronoception perception-benchmark``: thin typer
+layers over :func:`.reproduce.reproduce` and :func:`.perception_benchmark.run_perception_benchmark`.
 
 Registered by ``chronoception.cli``; the experiments are imported when the command runs.
 """
@@ -10,10 +11,10 @@ from typing import Annotated
 
 import typer
 
-from ..cli_options import output_dir, seed_option
+from ..cli_options import check_output, output_dir, seed_option
 from .config import REPRODUCIBLE_WORLDS, ReproduceConfig, reproducible_world
 
-__all__ = ["reproduce_command"]
+__all__ = ["perception_benchmark_command", "reproduce_command"]
 
 
 def reproduce_command(
@@ -47,3 +48,68 @@ def reproduce_command(
         f"{ps['rmse_vs_mouse']:.3f}; run time {results['run_time_s']:.0f} s"
     )
     typer.echo(f"wrote {out / 'report.html'} and {out / 'results.json'}")
+
+
+def _checked_cache(value: Path | None) -> Path | None:
+    return None if value is None else check_output(value, directory=True)
+
+
+def perception_benchmark_command(
+    out: Annotated[
+        Path,
+        output_dir(
+            "Directory for perception_benchmark.json, perception_benchmark.csv and "
+            "perception_benchmark.png."
+        ),
+    ] = Path("results"),
+    quick: Annotated[
+        bool,
+        typer.Option("--quick", help="Two small robot variants and the OU world (tests): < 60 s."),
+    ] = False,
+    seed: Annotated[int, seed_option("Run seed (same seed, same rows).")] = 0,
+    workers: Annotated[
+        int, typer.Option("--workers", min=1, help="Worker processes (variants in parallel).")
+    ] = 2,
+    cache: Annotated[
+        Path | None,
+        typer.Option(
+            "--cache",
+            help="Directory that keeps recordings and fitted models between runs (the rows "
+            "are the same with or without it).",
+            callback=_checked_cache,
+        ),
+    ] = None,
+) -> None:
+    """Perceived time across worlds: every estimator, matched and held-out, 2-30 s."""
+    from rich.console import Console
+
+    from .perception_benchmark import (
+        DEFAULT_ESTIMATORS,
+        QUICK_ESTIMATORS,
+        BenchmarkConfig,
+        run_perception_benchmark,
+        write_benchmark,
+    )
+
+    cfg = (
+        BenchmarkConfig.quick(seed, cache) if quick else BenchmarkConfig(seed=seed, cache_dir=cache)
+    )
+    console = Console(stderr=True)
+    result = run_perception_benchmark(
+        cfg,
+        QUICK_ESTIMATORS if quick else DEFAULT_ESTIMATORS,
+        progress=lambda msg: console.print(msg, highlight=False),
+        workers=workers,
+    )
+    write_benchmark(result, out)
+    for row in result.rows:
+        if row["estimator"] == "counting":
+            continue
+        typer.echo(
+            f"{row['calibrated_on']:>12} -> {row['variant']:<12} {row['estimator']:<18} "
+            f"{row['true_s']:4g} s: error {100 * row['rel_error']:+6.1f} %, cv "
+            f"{row['cv']:.3f}, coverage {row['coverage95']:.2f}"
+        )
+    typer.echo(
+        f"wrote {out / 'perception_benchmark.json'}, .csv and .png in {result.run_time_s:.0f} s"
+    )

@@ -38,6 +38,7 @@ rows, the estimate of every window); :func:`benchmark_figure` draws it.
 
 from __future__ import annotations
 
+import csv
 import hashlib
 import io as _io
 import json
@@ -52,7 +53,8 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from ..io import atomic_write_bytes, atomic_write_text
+from ..executor import map_unordered
+from ..io import atomic_write_bytes, atomic_write_text, json_ready
 from ..perception import (
     Calibration,
     calibrate,
@@ -61,6 +63,7 @@ from ..perception import (
     nearest_frames,
 )
 from ..perception.scan_change import (
+    WINDOW_LENGTHS_S,
     ScanChangeCalibration,
     ScanChangeCalibrator,
     estimate_from_features,
@@ -68,15 +71,20 @@ from ..perception.scan_change import (
 )
 from ..perception.scan_matching import BeamGeometry
 from ..worlds import OUWorld, OUWorldConfig, RobotWorld, RobotWorldConfig
+from .time_study import ROW_FIELDS as TIME_ROW_FIELDS
+from .time_study import WindowEstimates, time_estimation_row
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 __all__ = [
+    "CELL_FIELDS",
     "DEFAULT_ESTIMATORS",
     "DEFAULT_SUITE",
     "DEFAULT_TRANSFERS",
+    "QUICK_ESTIMATORS",
     "ROW_FIELDS",
+    "TABLE_FIELDS",
     "BenchmarkConfig",
     "BenchmarkResult",
     "CountingEstimator",
@@ -87,10 +95,12 @@ __all__ = [
     "Variant",
     "Window",
     "benchmark_figure",
+    "benchmark_table",
     "cut_windows",
     "record_variant",
     "run_perception_benchmark",
     "summarise",
+    "write_benchmark",
 ]
 
 
@@ -328,8 +338,8 @@ class Estimator(Protocol):
     """An elapsed-time estimator under test.
 
     ``fit`` learns from calibration recordings (with timestamps and commands);
-    ``estimate`` returns (MAP or point estimate, 95 % low, 95 % high) in seconds for one
-    window.  Estimators with the same ``fit_key`` share one fit per calibration variant.
+    ``estimate`` returns (MAP or point estimate, 95 % low, 95 % high, posterior sd,
+    Cramer-Rao sd, inflation) for one window (seconds; NaN where a model has none).  Estimators with the same ``fit_key`` share one fit per calibration variant.
     """
 
     @property
@@ -340,7 +350,24 @@ class Estimator(Protocol):
 
     def fit(self, recordings: Sequence[Recording], cache: Path | None) -> Any: ...
 
-    def estimate(self, fitted: Any, window: Window) -> tuple[float, float, float]: ...
+    def estimate(self, fitted: Any, window: Window) -> EstimateValues: ...
+
+
+#: What an estimator returns for one window: (MAP, 95 % low, 95 % high, posterior sd,
+#: Cramer-Rao sd, inflation).
+EstimateValues = tuple[float, float, float, float, float, float]
+
+
+def _values(est: Any) -> EstimateValues:
+    """The :data:`EstimateValues` of an :class:`~chronoception.perception.ElapsedTimeEstimate`."""
+    return (
+        float(est.map),
+        float(est.interval95[0]),
+        float(est.interval95[1]),
+        float(est.sd),
+        float(est.crb_sd),
+        float(est.inflation),
+    )
 
 
 def _beams(n_sensors: int, beam_angles: FloatArray | None, beam_step: int) -> IntArray:
@@ -380,10 +407,10 @@ class OUWorldEstimator:
         # that a cached run gives the same rows
         return Calibration.from_json(text)
 
-    def estimate(self, fitted: Calibration, window: Window) -> tuple[float, float, float]:
+    def estimate(self, fitted: Calibration, window: Window) -> EstimateValues:
         beams = _beams(window.frames.shape[1], window.beam_angles, self.beam_step)
         est = estimate_elapsed_time(window.frames[:, beams], fitted, dependence=self.dependence)
-        return est.map, est.interval95[0], est.interval95[1]
+        return _values(est)
 
 
 @dataclass(frozen=True)
@@ -402,9 +429,9 @@ class CountingEstimator:
         gaps = np.concatenate([np.diff(r.timestamps) for r in recordings])
         return float(gaps.mean())
 
-    def estimate(self, fitted: float, window: Window) -> tuple[float, float, float]:
+    def estimate(self, fitted: float, window: Window) -> EstimateValues:
         tau = (window.n_recorded - 1) * fitted
-        return tau, tau - 0.5 * fitted, tau + 0.5 * fitted
+        return tau, tau - 0.5 * fitted, tau + 0.5 * fitted, math.nan, math.nan, math.nan
 
 
 @dataclass
@@ -418,14 +445,18 @@ class ScanChangeEstimator:
 
     name: str = "scan-change"
     use_change: bool = True
+    #: calibration windows (:class:`~chronoception.perception.ScanChangeCalibrator`)
+    window_lengths_s: tuple[float, ...] = WINDOW_LENGTHS_S
+    max_windows: int = 30
     fallback: OUWorldEstimator = field(
-        default_factory=lambda: OUWorldEstimator("sandwich-default", dependence="auto")
+        default_factory=lambda: OUWorldEstimator("gp-default", dependence="auto")
     )
     _features: dict[tuple[str, float, int], Any] = field(default_factory=dict, repr=False)
 
     @property
     def fit_key(self) -> str:
-        return f"scan-change-{int(self.use_change)}"
+        lengths = "-".join(f"{v:g}" for v in self.window_lengths_s)
+        return f"scan-change-{int(self.use_change)}-w{lengths}-n{self.max_windows}"
 
     def fit(self, recordings: Sequence[Recording], cache: Path | None) -> Any:
         first = recordings[0]
@@ -435,13 +466,18 @@ class ScanChangeEstimator:
             return ScanChangeCalibration.from_json(cache.read_text())
         geometry = BeamGeometry.from_angles(first.beam_angles, range_max=first.range_max)
         runs = [(r.frames, r.timestamps, r.commands) for r in recordings]
-        cal = ScanChangeCalibrator(use_change=self.use_change).fit(runs, geometry).calibration_  # type: ignore[arg-type]
+        calibrator = ScanChangeCalibrator(
+            use_change=self.use_change,
+            window_lengths_s=self.window_lengths_s,
+            max_windows=self.max_windows,
+        )
+        cal = calibrator.fit(runs, geometry).calibration_  # type: ignore[arg-type]
         text = cal.to_json(indent=None)
         if cache is not None:
             atomic_write_text(cache, text)
         return ScanChangeCalibration.from_json(text)
 
-    def estimate(self, fitted: Any, window: Window) -> tuple[float, float, float]:
+    def estimate(self, fitted: Any, window: Window) -> EstimateValues:
         if not isinstance(fitted, ScanChangeCalibration):
             return self.fallback.estimate(fitted, window)
         if window.commands is None:
@@ -458,13 +494,24 @@ class ScanChangeEstimator:
             if window.key[0]:
                 self._features[window.key] = feats
         est = estimate_from_features(feats, fitted)
-        return est.map, est.interval95[0], est.interval95[1]
+        return _values(est)
 
 
-#: The estimators of the baseline run: the paper's model, today's default, the clock.
+#: The estimators side by side: the paper's independent-beam model, the library's GP
+#: recipe (the sandwich-corrected posterior, the default without commands), the
+#: scan-change model with efference copy (the default with commands) and the clock.
 DEFAULT_ESTIMATORS: tuple[Estimator, ...] = (
     OUWorldEstimator("paper-independent", dependence="independent"),
-    OUWorldEstimator("sandwich-default", dependence="auto"),
+    OUWorldEstimator("gp-default", dependence="auto"),
+    ScanChangeEstimator("scan-change"),
+    CountingEstimator(),
+)
+
+#: The same estimators for :meth:`BenchmarkConfig.quick`: the scan-change model
+#: calibrated on fewer, shorter windows (the quick run's intervals).
+QUICK_ESTIMATORS: tuple[Estimator, ...] = (
+    *DEFAULT_ESTIMATORS[:2],
+    ScanChangeEstimator("scan-change", window_lengths_s=(2.0, 10.0), max_windows=8),
     CountingEstimator(),
 )
 
@@ -531,85 +578,66 @@ class BenchmarkConfig:
 
 
 # ----------------------------------------------------------------------------- statistics
-#: The fields of a summary row, in order (see :func:`summarise`).
-ROW_FIELDS = (
-    "variant",
-    "calibrated_on",
-    "matched",
-    "estimator",
-    "interval_s",
-    "n_windows",
-    "n_runs",
+#: The fields of a summary row, in order: the cell (test variant, calibration variant,
+#: estimator) and then the one time-estimation row schema of the package
+#: (:data:`.time_study.ROW_FIELDS`: ``true_s``, ``n_trials``, ``rel_error``, ``cv``,
+#: ``coverage95`` ... and their ``*_boot_se``, bootstrap over runs).
+CELL_FIELDS: tuple[str, ...] = ("variant", "calibrated_on", "matched", "estimator")
+ROW_FIELDS: tuple[str, ...] = CELL_FIELDS + TIME_ROW_FIELDS
+
+#: Columns of the CSV table (``perception_benchmark.csv``): the cell and the statistics
+#: a reader compares.
+TABLE_FIELDS: tuple[str, ...] = (
+    *CELL_FIELDS,
+    "true_s",
+    "n_trials",
     "n_failed",
+    "n_runs",
     "mean_s",
-    "median_s",
-    "sd_s",
-    "mean_rel_error",
-    "mean_rel_error_se",
+    "rel_error",
+    "rel_error_boot_se",
     "median_rel_error",
-    "median_rel_error_se",
+    "median_rel_error_boot_se",
     "cv",
-    "cv_se",
+    "cv_boot_se",
     "coverage95",
-    "coverage95_se",
+    "coverage95_boot_se",
     "rel_width95",
-    "rel_width95_se",
+    "rel_width95_boot_se",
 )
 
 
-def _stats(est: FloatArray, lo: FloatArray, hi: FloatArray, true: FloatArray) -> FloatArray:
-    """[mean rel error, median rel error, cv, coverage, mean relative width] of windows."""
-    ratio = est / true
-    mean = float(np.mean(est))
-    sd = float(np.std(est, ddof=1)) if est.size > 1 else math.nan
-    return np.array(
-        [
-            float(np.mean(ratio)) - 1.0,
-            float(np.median(ratio)) - 1.0,
-            sd / mean if mean != 0 else math.nan,
-            float(np.mean((lo <= true) & (true <= hi))),
-            float(np.mean((hi - lo) / true)),
-        ]
-    )
-
-
 def summarise(
-    est: FloatArray,
-    lo: FloatArray,
-    hi: FloatArray,
-    true: FloatArray,
-    runs: IntArray,
+    values: FloatArray,
+    windows: Sequence[Window],
+    tau_s: float,
+    rate_hz: float,
     n_boot: int,
     rng: np.random.Generator,
 ) -> dict[str, float]:
-    """Statistics of one cell and their bootstrap standard errors over runs.
+    """One :data:`.time_study.ROW_FIELDS` row of the windows of one interval.
 
-    Windows whose estimate failed (NaN) are dropped (counted in ``n_failed``).  The
-    bootstrap resamples whole runs with replacement (their windows go together), so the
-    standard errors carry the run-to-run variation that windows of one run share.
+    ``values`` [n, 6]: (MAP, 95 % low, 95 % high, posterior sd, Cramer-Rao sd,
+    inflation) per window, NaN where the estimate failed (dropped, counted in
+    ``n_failed``).  A window spans ``true_s`` between its first and last frame, which
+    is ``tau_s`` up to rounding; every estimate is scaled by ``tau_s / true_s`` so that
+    its relative error is the window's own.  The bootstrap resamples whole runs.
     """
-    ok = np.isfinite(est) & np.isfinite(lo) & np.isfinite(hi)
-    est, lo, hi, true, runs = est[ok], lo[ok], hi[ok], true[ok], runs[ok]
-    out: dict[str, float] = {"n_windows": int(est.size), "n_failed": int((~ok).sum())}
-    unique = np.unique(runs)
-    out["n_runs"] = int(unique.size)
-    names = ["mean_rel_error", "median_rel_error", "cv", "coverage95", "rel_width95"]
-    if est.size == 0:
-        return out | {k: math.nan for k in names} | {f"{k}_se": math.nan for k in names}
-    point = _stats(est, lo, hi, true)
-    members = [np.flatnonzero(runs == u) for u in unique]
-    boots = np.empty((n_boot, point.size))
-    for b in range(n_boot):
-        pick = np.concatenate([members[i] for i in rng.integers(0, unique.size, unique.size)])
-        boots[b] = _stats(est[pick], lo[pick], hi[pick], true[pick])
-    se = np.nanstd(boots, axis=0, ddof=1) if n_boot > 1 else np.full(point.size, math.nan)
-    out["mean_s"] = float(np.mean(est))
-    out["median_s"] = float(np.median(est))
-    out["sd_s"] = float(np.std(est, ddof=1)) if est.size > 1 else math.nan
-    for k, v, s in zip(names, point, se, strict=True):
-        out[k] = float(v)
-        out[f"{k}_se"] = float(s)
-    return out
+    true = np.array([w.true_s for w in windows], dtype=np.float64)
+    scale = tau_s / true
+    est = WindowEstimates(
+        map_s=values[:, 0] * scale,
+        low95_s=values[:, 1] * scale,
+        high95_s=values[:, 2] * scale,
+        crb_sd_s=values[:, 4] * scale,
+        posterior_sd_s=values[:, 3] * scale,
+        inflation=values[:, 5].copy(),
+        counting_clock_s=np.array([(w.n_recorded - 1) / rate_hz for w in windows]) * scale,
+        run=np.array([w.run for w in windows], dtype=np.intp),
+    )
+    ok = np.isfinite(est.map_s) & np.isfinite(est.low95_s) & np.isfinite(est.high95_s)
+    est = replace(est, map_s=np.where(ok, est.map_s, np.nan))
+    return time_estimation_row(float(tau_s), est, n_boot, rng)
 
 
 # ----------------------------------------------------------------------------- run
@@ -618,14 +646,14 @@ class BenchmarkResult:
     """What :func:`run_perception_benchmark` measured.
 
     ``rows``: one dict per (test variant, calibration variant, estimator, interval) with
-    the fields ``ROW_FIELDS``: ``mean_rel_error`` = mean(tau_hat / tau) - 1,
-    ``median_rel_error`` = median(tau_hat / tau) - 1, ``cv`` = sd / mean of tau_hat,
-    ``coverage95`` = share of windows whose 95 % interval holds tau, ``rel_width95`` =
-    mean (high - low) / tau, each with ``*_se`` (bootstrap over runs); ``matched`` is
-    True when the test variant is the calibration variant.  ``estimates``: one dict per
-    window (``variant``, ``calibrated_on``, ``estimator``, ``interval_s``, ``run``,
-    ``true_s``, ``estimate_s``, ``low_s``, ``high_s``, ``wall_s``).  ``fit_s``: wall time
-    of each fit, by ``calibration variant / fit_key``.
+    the fields :data:`ROW_FIELDS` (``matched`` True when the test variant is the
+    calibration variant; the statistics as :func:`.time_study.time_estimation_row`:
+    ``rel_error`` = mean / true - 1, ``median_rel_error``, ``cv`` = sd / mean,
+    ``coverage95``, ``rel_width95``, each with ``*_boot_se``, a bootstrap over runs).
+    ``estimates``: one dict per window (``variant``, ``calibrated_on``, ``estimator``,
+    ``interval_s``, ``run``, ``true_s``, ``estimate_s``, ``low_s``, ``high_s``,
+    ``wall_s``).  ``fit_s``: wall time of each fit, by ``calibration variant /
+    fit_key``; ``task_s``: wall time of each task (``fit/<variant>``, ``test/<variant>``).
     """
 
     rows: list[dict[str, Any]]
@@ -633,104 +661,163 @@ class BenchmarkResult:
     fit_s: dict[str, float] = field(default_factory=dict)
     config: dict[str, Any] = field(default_factory=dict)
     run_time_s: float = 0.0
+    task_s: dict[str, float] = field(default_factory=dict)
+
+
+def _fit_path(cfg: BenchmarkConfig, variant: Variant, fit_key: str) -> Path | None:
+    if cfg.cache_dir is None:
+        return None
+    path = (
+        Path(cfg.cache_dir)
+        / "fits"
+        / f"{variant.name}-{_world_key(variant)}-{_cal_key(cfg)}-{fit_key}.json"
+    )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def _fit_task(
+    item: tuple[BenchmarkConfig, str, Sequence[Estimator]],
+) -> tuple[dict[str, Any], dict[str, float]]:
+    """Record one variant's calibration runs once and fit every estimator on them."""
+    cfg, name, estimators = item
+    variant = next(v for v in cfg.variants if v.name == name)
+    cache = None if cfg.cache_dir is None else Path(cfg.cache_dir)
+    seeds = [_seed(cfg.seed, name, 0, r) for r in range(cfg.calibration_runs)]
+    recordings = record_variant(variant, seeds, cfg.calibration_s, cfg.warmup_s, cache)
+    models: dict[str, Any] = {}
+    times: dict[str, float] = {}
+    for est in estimators:
+        if est.fit_key in models:
+            continue
+        fallback = getattr(est, "fallback", None)
+        if recordings[0].commands is None and getattr(fallback, "fit_key", None) in models:
+            # a model that falls back where the world has no commands: the fallback's fit
+            models[est.fit_key] = models[fallback.fit_key]  # type: ignore[union-attr]
+            continue
+        t0 = time.perf_counter()
+        models[est.fit_key] = est.fit(recordings, _fit_path(cfg, variant, est.fit_key))
+        times[f"{name}/{est.fit_key}"] = time.perf_counter() - t0
+    return models, times
+
+
+def _test_task(
+    item: tuple[BenchmarkConfig, str, list[tuple[str, dict[str, Any]]], Sequence[Estimator]],
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Record one variant's test runs once and estimate every window with every
+    estimator, for each calibration that is tested on it (matched first)."""
+    cfg, test_name, targets, estimators = item
+    variant = next(v for v in cfg.variants if v.name == test_name)
+    cache = None if cfg.cache_dir is None else Path(cfg.cache_dir)
+    seeds = [_seed(cfg.seed, test_name, 1, r) for r in range(cfg.test_runs)]
+    runs = record_variant(variant, seeds, cfg.test_run_s, cfg.warmup_s, cache)
+    rate_hz = 1.0 / float(np.median(np.diff(runs[0].timestamps)))
+    rows: list[dict[str, Any]] = []
+    estimates: list[dict[str, Any]] = []
+    for tau in cfg.intervals_s:
+        windows = cut_windows(runs, tau, cfg.windows, cfg.n_frames, test_name)
+        for cal_name, models in targets:
+            for est in estimators:
+                model = models[est.fit_key]
+                vals = np.full((len(windows), 6), np.nan)
+                for w, win in enumerate(windows):
+                    t0 = time.perf_counter()
+                    try:
+                        vals[w] = est.estimate(model, win)
+                    except ValueError:
+                        pass  # counted as failed
+                    estimates.append(
+                        {
+                            "variant": test_name,
+                            "calibrated_on": cal_name,
+                            "estimator": est.name,
+                            "interval_s": tau,
+                            "run": win.run,
+                            "true_s": win.true_s,
+                            "estimate_s": float(vals[w, 0]),
+                            "low_s": float(vals[w, 1]),
+                            "high_s": float(vals[w, 2]),
+                            "wall_s": time.perf_counter() - t0,
+                        }
+                    )
+                rng = np.random.default_rng(
+                    _seed(cfg.seed, f"{test_name}|{cal_name}|{est.name}", 2, int(tau * 1000))
+                )
+                stats = summarise(vals, windows, tau, rate_hz, cfg.bootstrap, rng)
+                cell = {
+                    "variant": test_name,
+                    "calibrated_on": cal_name,
+                    "matched": cal_name == test_name,
+                    "estimator": est.name,
+                }
+                rows.append({k: (cell | stats)[k] for k in ROW_FIELDS})
+    return rows, estimates
 
 
 def run_perception_benchmark(
     cfg: BenchmarkConfig,
     estimators: Sequence[Estimator] = DEFAULT_ESTIMATORS,
     progress: Callable[[str], None] | None = None,
+    *,
+    workers: int = 1,
+    engine: str = "local",
 ) -> BenchmarkResult:
-    """Run every estimator on every variant (matched) and every transfer (held-out)."""
+    """Run every estimator on every variant (matched) and every transfer (held-out).
+
+    Two stages, each parallel over variants (:func:`chronoception.executor.map_unordered`,
+    ``workers`` processes): every calibration variant's runs are recorded once and every
+    estimator fitted on them; then every test variant's runs are recorded once and all
+    its windows estimated by every calibration tested on it.  The rows do not depend on
+    ``workers`` or the engine (each task is seeded by its variant alone; rows are put in
+    suite order).
+    """
     start = time.perf_counter()
     say = progress or (lambda _msg: None)
-    by_name = {v.name: v for v in cfg.variants}
-    cache = None if cfg.cache_dir is None else Path(cfg.cache_dir)
-    pairs = [(v.name, v.name) for v in cfg.variants] + [(c, t) for c, t in cfg.transfers if c != t]
-    cal_variants = sorted({c for c, _ in pairs}, key=[v.name for v in cfg.variants].index)
+    order = [v.name for v in cfg.variants]
+    pairs = [(n, n) for n in order] + [(c, t) for c, t in cfg.transfers if c != t]
+    cal_variants = sorted({c for c, _ in pairs}, key=order.index)
 
-    fitted: dict[tuple[str, str], Any] = {}
+    models: dict[str, dict[str, Any]] = {}
     fit_s: dict[str, float] = {}
-    for name in cal_variants:
-        variant = by_name[name]
-        seeds = [_seed(cfg.seed, name, 0, r) for r in range(cfg.calibration_runs)]
-        recordings = record_variant(variant, seeds, cfg.calibration_s, cfg.warmup_s, cache)
-        for est in estimators:
-            key = (name, est.fit_key)
-            if key in fitted:
-                continue
-            path = None
-            if cache is not None:
-                path = (
-                    cache
-                    / "fits"
-                    / f"{name}-{_world_key(variant)}-{_cal_key(cfg)}-{est.fit_key}.json"
-                )
-                path.parent.mkdir(parents=True, exist_ok=True)
-            say(f"fit {est.fit_key} on {name}")
-            t0 = time.perf_counter()
-            fitted[key] = est.fit(recordings, path)
-            fit_s[f"{name}/{est.fit_key}"] = time.perf_counter() - t0
+    task_s: dict[str, float] = {}
+    fit_items = [(cfg, name, tuple(estimators)) for name in cal_variants]
+    t0 = time.perf_counter()
+    for i, ((fitted, times), seconds) in map_unordered(_Timed(_fit_task), fit_items, engine=engine, workers=workers):  # fmt: skip
+        name = cal_variants[i]
+        models[name] = fitted
+        fit_s.update(times)
+        task_s[f"fit/{name}"] = seconds
+        say(f"fitted {name} ({seconds:.0f} s; {time.perf_counter() - t0:.0f} s so far)")
 
-    rows: list[dict[str, Any]] = []
-    estimates: list[dict[str, Any]] = []
-    for test_name in [v.name for v in cfg.variants]:
-        targets = [c for c, t in pairs if t == test_name]
-        if not targets:
-            continue
-        variant = by_name[test_name]
-        seeds = [_seed(cfg.seed, test_name, 1, r) for r in range(cfg.test_runs)]
-        runs = record_variant(variant, seeds, cfg.test_run_s, cfg.warmup_s, cache)
-        for tau in cfg.intervals_s:
-            windows = cut_windows(runs, tau, cfg.windows, cfg.n_frames, test_name)
-            for cal_name in targets:
-                for est in estimators:
-                    say(f"{est.name}: {cal_name} -> {test_name}, {tau:g} s")
-                    model = fitted[(cal_name, est.fit_key)]
-                    vals = np.full((len(windows), 3), np.nan)
-                    for w, win in enumerate(windows):
-                        t0 = time.perf_counter()
-                        try:
-                            vals[w] = est.estimate(model, win)
-                        except ValueError:
-                            pass  # counted as failed
-                        estimates.append(
-                            {
-                                "variant": test_name,
-                                "calibrated_on": cal_name,
-                                "estimator": est.name,
-                                "interval_s": tau,
-                                "run": win.run,
-                                "true_s": win.true_s,
-                                "estimate_s": float(vals[w, 0]),
-                                "low_s": float(vals[w, 1]),
-                                "high_s": float(vals[w, 2]),
-                                "wall_s": time.perf_counter() - t0,
-                            }
-                        )
-                    rng = np.random.default_rng(
-                        _seed(cfg.seed, f"{test_name}|{cal_name}|{est.name}", 2, int(tau * 1000))
-                    )
-                    stats = summarise(
-                        vals[:, 0],
-                        vals[:, 1],
-                        vals[:, 2],
-                        np.array([w.true_s for w in windows]),
-                        np.array([w.run for w in windows], dtype=np.intp),
-                        cfg.bootstrap,
-                        rng,
-                    )
-                    row = {
-                        "variant": test_name,
-                        "calibrated_on": cal_name,
-                        "matched": cal_name == test_name,
-                        "estimator": est.name,
-                        "interval_s": tau,
-                    } | stats
-                    rows.append({k: row.get(k, math.nan) for k in ROW_FIELDS})
+    test_names = [n for n in order if any(t == n for _, t in pairs)]
+    test_items = [
+        (cfg, n, [(c, models[c]) for c, t in pairs if t == n], tuple(estimators))
+        for n in test_names
+    ]
+    by_test: dict[str, tuple[list[dict[str, Any]], list[dict[str, Any]]]] = {}
+    for i, (result, seconds) in map_unordered(_Timed(_test_task), test_items, engine=engine, workers=workers):  # fmt: skip
+        by_test[test_names[i]] = result
+        task_s[f"test/{test_names[i]}"] = seconds
+        say(f"tested {test_names[i]} ({seconds:.0f} s; {time.perf_counter() - t0:.0f} s so far)")
+    rows = [r for n in test_names for r in by_test[n][0]]
+    estimates = [e for n in test_names for e in by_test[n][1]]
     config = asdict(cfg)
     config["cache_dir"] = None if cfg.cache_dir is None else str(cfg.cache_dir)
     config["estimators"] = [repr(e) for e in estimators]
-    return BenchmarkResult(rows, estimates, fit_s, config, time.perf_counter() - start)
+    config["workers"] = workers
+    return BenchmarkResult(rows, estimates, fit_s, config, time.perf_counter() - start, task_s)
+
+
+class _Timed:
+    """``fn`` whose result comes with its wall time (picklable for the process pool)."""
+
+    def __init__(self, fn: Callable[[Any], Any]) -> None:
+        self.fn = fn
+
+    def __call__(self, item: Any) -> tuple[Any, float]:
+        t0 = time.perf_counter()
+        out = self.fn(item)
+        return out, time.perf_counter() - t0
 
 
 def _cal_key(cfg: BenchmarkConfig) -> str:
@@ -741,7 +828,7 @@ def _cal_key(cfg: BenchmarkConfig) -> str:
 # ----------------------------------------------------------------------------- figure
 def benchmark_figure(rows: Sequence[dict[str, Any]]) -> bytes:
     """PNG: per estimator, mean relative error and 95 % coverage against the interval for
-    every variant (matched: solid; held-out: dashed), with their standard errors."""
+    every variant (matched: solid; held-out: dashed), with their bootstrap standard errors."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -755,7 +842,7 @@ def benchmark_figure(rows: Sequence[dict[str, Any]]) -> bytes:
     )
     for col, name in enumerate(names):
         for key, row_ax, label in (
-            ("mean_rel_error", axes[0, col], "mean relative error"),
+            ("rel_error", axes[0, col], "mean relative error"),
             ("coverage95", axes[1, col], "95 % coverage"),
         ):
             for v, colour in zip(variants, colours, strict=False):
@@ -767,13 +854,13 @@ def benchmark_figure(rows: Sequence[dict[str, Any]]) -> bytes:
                     ]
                     if not cell:
                         continue
-                    x = np.array([r["interval_s"] for r in cell])
-                    y = np.array([r[key] for r in cell])
-                    e = np.array([r[f"{key}_se"] for r in cell])
+                    x = np.array([r["true_s"] for r in cell], dtype=np.float64)
+                    y = np.array([r[key] for r in cell], dtype=np.float64)
+                    e = np.array([r[f"{key}_boot_se"] for r in cell], dtype=np.float64)
                     row_ax.errorbar(
                         x * (1.0 + 0.02 * variants.index(v)),
                         y,
-                        yerr=e,
+                        yerr=np.where(np.isfinite(e), e, 0.0),
                         fmt="o" + style,
                         ms=3,
                         lw=1,
@@ -783,7 +870,7 @@ def benchmark_figure(rows: Sequence[dict[str, Any]]) -> bytes:
             row_ax.set_xscale("log")
             row_ax.set_xlabel("interval [s]")
             row_ax.set_ylabel(label)
-            if key == "mean_rel_error":
+            if key == "rel_error":
                 row_ax.axhspan(-0.1, 0.1, color="0.9", zorder=0)
                 row_ax.axhline(0, color="0.5", lw=0.8)
                 row_ax.set_title(name)
@@ -791,9 +878,7 @@ def benchmark_figure(rows: Sequence[dict[str, Any]]) -> bytes:
                 row_ax.axhspan(0.90, 0.97, color="0.9", zorder=0)
                 row_ax.set_ylim(0, 1.02)
     axes[0, 0].legend(fontsize=6, ncol=2)
-    fig.suptitle(
-        "Perception benchmark: matched (solid) and held-out (dashed, calibrated on 'default')"
-    )
+    fig.suptitle("Perception benchmark: matched (solid) and held-out (dashed) calibrations")
     fig.tight_layout()
     buf = _io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
@@ -801,40 +886,39 @@ def benchmark_figure(rows: Sequence[dict[str, Any]]) -> bytes:
     return buf.getvalue()
 
 
+def benchmark_table(rows: Sequence[dict[str, Any]]) -> str:
+    """CSV text of the rows, columns :data:`TABLE_FIELDS` (NaN as an empty cell)."""
+    buf = _io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(TABLE_FIELDS)
+    for row in rows:
+        cells = []
+        for k in TABLE_FIELDS:
+            v = row[k]
+            if isinstance(v, float):
+                cells.append("" if not math.isfinite(v) else f"{v:.6g}")
+            else:
+                cells.append(str(v))
+        writer.writerow(cells)
+    return buf.getvalue()
+
+
 def write_benchmark(result: BenchmarkResult, out_dir: Path) -> None:
-    """``perception_benchmark.json`` (rows, estimates, fit times, config) and the figure."""
+    """``perception_benchmark.json`` (rows, estimates, fit times, config; strict JSON, NaN
+    as null), ``perception_benchmark.csv`` (the table) and ``perception_benchmark.png``,
+    each written atomically."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(out_dir / "perception_benchmark.png", benchmark_figure(result.rows))
+    atomic_write_text(out_dir / "perception_benchmark.csv", benchmark_table(result.rows))
     payload = {
+        "row_fields": list(ROW_FIELDS),
         "rows": result.rows,
         "estimates": result.estimates,
         "fit_s": result.fit_s,
+        "task_s": result.task_s,
         "config": result.config,
         "run_time_s": result.run_time_s,
     }
-    text = json.dumps(payload, indent=1, default=str, allow_nan=True)
+    text = json.dumps(json_ready(payload), indent=1, default=str, allow_nan=False)
     atomic_write_text(out_dir / "perception_benchmark.json", text)
-
-
-def _main() -> None:  # pragma: no cover - a developer's entry point
-    import argparse
-
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--cache", type=Path, default=None)
-    parser.add_argument("--quick", action="store_true")
-    parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args()
-    cfg = (
-        BenchmarkConfig.quick(args.seed, args.cache)
-        if args.quick
-        else BenchmarkConfig(seed=args.seed, cache_dir=args.cache)
-    )
-    result = run_perception_benchmark(cfg, progress=lambda m: print(m, flush=True))
-    write_benchmark(result, args.out)
-    print(f"wrote {args.out} in {result.run_time_s:.0f} s")
-
-
-if __name__ == "__main__":  # pragma: no cover
-    _main()
