@@ -90,22 +90,62 @@ OutOfRangeOption = Annotated[
 ]
 
 
-def _read(log: Path, topic: str | None, out_of_range: str | None = None) -> Any:
-    """Read any supported log; ``topic`` and ``out_of_range`` apply to a ROS 2 bag."""
+CommandTopicOption = Annotated[
+    str | None,
+    typer.Option(
+        "--command-topic",
+        help="ROS 2 bags: the geometry_msgs/msg/Twist topic of the robot's velocity "
+        "commands (default: the only one, if any).",
+    ),
+]
+
+
+def _read(
+    log: Path,
+    topic: str | None,
+    out_of_range: str | None = None,
+    command_topic: str | None = None,
+) -> Any:
+    """Read any supported log; ``topic``, ``out_of_range`` and ``command_topic`` apply
+    to a ROS 2 bag."""
     from .io import read_log, read_rosbag
 
     if out_of_range is not None and out_of_range not in ("nan", "max"):
         raise CLIError(f"--out-of-range must be 'nan' or 'max', got {out_of_range!r}")
-    if topic is not None or out_of_range is not None:
+    if topic is not None or out_of_range is not None or command_topic is not None:
         if not (log.is_dir() or log.suffix.lower() in (".mcap", ".db3")):
             given = " and ".join(
                 flag
-                for flag, value in (("--topic", topic), ("--out-of-range", out_of_range))
+                for flag, value in (
+                    ("--topic", topic),
+                    ("--out-of-range", out_of_range),
+                    ("--command-topic", command_topic),
+                )
                 if value
             )
             raise CLIError(f"{given}: for ROS 2 bags only, and {log} is not one")
-        return read_rosbag(log, topic=topic, out_of_range="max" if out_of_range == "max" else "nan")
+        return read_rosbag(
+            log,
+            topic=topic,
+            out_of_range="max" if out_of_range == "max" else "nan",
+            command_topic=command_topic,
+        )
     return read_log(log)
+
+
+def _parse_lidar(text: str | None) -> tuple[float, float, float] | None:
+    """``--lidar ANGLE_MIN,ANGLE_MAX,RANGE_MAX`` (rad, rad, m)."""
+    if text is None:
+        return None
+    try:
+        a_min, a_max, r_max = (float(v) for v in text.split(","))
+    except ValueError:
+        raise CLIError(
+            f"--lidar must be ANGLE_MIN,ANGLE_MAX,RANGE_MAX (radians, metres), got {text!r}"
+        ) from None
+    if not (np.isfinite([a_min, a_max, r_max]).all() and a_max > a_min and r_max > 0):
+        raise CLIError("--lidar needs finite angles, ANGLE_MAX > ANGLE_MIN and RANGE_MAX > 0")
+    return a_min, a_max, r_max
 
 
 def _world_names() -> tuple[str, str]:
@@ -154,13 +194,13 @@ def simulate(
     w = make_world_config(name, values, text=True).build()
     suffix = out.suffix.lower()
     w.reset(seed)
-    t, frames = w.advance(duration)
+    t, frames, commands = _record(w, duration)
     if t.size < 2:
         raise CLIError("the recording has fewer than two scans; increase --duration or rate_hz")
     out.parent.mkdir(parents=True, exist_ok=True)
+    scan = _laser_scan(w)
     if suffix in (".mcap", ".db3"):
         target = out.with_suffix("")
-        scan = _laser_scan(w)
         write_rosbag(
             target,
             frames,
@@ -170,15 +210,38 @@ def simulate(
             range_min=scan[2] if scan else float(np.nanmin(frames)),
             range_max=scan[3] if scan else float(np.nanmax(frames)),
             storage="mcap" if suffix == ".mcap" else "sqlite3",
+            commands=commands,
         )
         where = f"ROS 2 bag {target}/ ({target / (target.name + suffix)})"
     else:
-        write_log(out, frames, t, [f"s{i}" for i in range(w.n_sensors)])
+        lidar = (scan[0], scan[1], scan[3]) if scan and suffix == ".npz" else None
+        names = [f"s{i}" for i in range(w.n_sensors)]
+        write_log(out, frames, t, names, commands=commands, lidar=lidar)
         where = str(out)
+    extra = " and the robot's velocity commands" if commands is not None else ""
     typer.echo(
-        f"wrote {where}: {t.size} frames x {w.n_sensors} sensors over {t[-1]:.3g} s "
+        f"wrote {where}: {t.size} frames x {w.n_sensors} sensors over {t[-1]:.3g} s{extra} "
         f"({name} world, seed {seed})"
     )
+    if commands is not None and scan is not None and suffix in (".csv", ".parquet"):
+        typer.echo(
+            f"  the LIDAR's beams (for calibrate --lidar): "
+            f"{scan[0]:.17g},{scan[1]:.17g},{scan[3]:.17g}"
+        )
+
+
+def _record(world: Any, duration: float) -> tuple[Any, Any, Any]:
+    """(timestamps, frames, commands or None): a robot's commands come with its scans."""
+    from .worlds import RobotWorld, SensorSubsetWorld
+
+    inner, kept = (
+        (world.world, world.sensors) if isinstance(world, SensorSubsetWorld) else (world, None)
+    )
+    if not isinstance(inner, RobotWorld):
+        t, frames = world.advance(duration)
+        return t, frames, None
+    t, frames, commands = inner.advance_with_commands(duration)
+    return t, (frames if kept is None else frames[:, list(kept)]), commands
 
 
 def _laser_scan(world: Any) -> tuple[float, float, float, float] | None:
@@ -219,9 +282,19 @@ def calibrate_command(
     ] = False,
     topic: TopicOption = None,
     out_of_range: OutOfRangeOption = None,
+    command_topic: CommandTopicOption = None,
+    lidar: Annotated[
+        str | None,
+        typer.Option(
+            "--lidar",
+            help="ANGLE_MIN,ANGLE_MAX,RANGE_MAX of the LIDAR's beams (the log's columns), "
+            "for .csv/.parquet logs with velocity commands (bags and .npz carry them).",
+        ),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the calibration as JSON.")] = False,
 ) -> None:
-    """Fit the kernel (lambda, sigma, a) and mean of every sensor by restricted maximum likelihood."""
+    """Fit the kernel (lambda, sigma, a) and mean of every sensor by restricted maximum
+    likelihood; with velocity commands and a LIDAR, the scan-change (efference-copy) model too."""
     from .io import atomic_write_text
     from .perception import calibrate
     from .perception.kernel_families import get_kernel_family
@@ -232,11 +305,27 @@ def calibrate_command(
             family = get_kernel_family(family).name
         except ValueError as exc:
             raise CLIError(f"--kernel: {exc}") from None
-    data = _read(log, topic, out_of_range)
+    beams = _parse_lidar(lidar)
+    data = _read(log, topic, out_of_range, command_topic)
     if data.timestamps is None:
         raise CLIError(f"{log}: calibration needs timestamps (a 't' column or array)")
+    beams = beams or data.lidar
+    with_commands = data.commands is not None and beams is not None
+    if data.commands is not None and beams is None:
+        typer.echo(
+            f"  {log} has velocity commands but no LIDAR beams: give --lidar "
+            "ANGLE_MIN,ANGLE_MAX,RANGE_MAX for the efference-copy model",
+            err=True,
+        )
     try:
-        cal = calibrate(data.frames, data.timestamps, shared=shared, kernel=family)
+        cal = calibrate(
+            data.frames,
+            data.timestamps,
+            shared=shared,
+            kernel=family,
+            commands=data.commands if with_commands else None,
+            lidar=beams if with_commands else None,
+        )
     except ValueError as exc:
         raise CLIError(f"{log}: {exc}") from None
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -265,6 +354,14 @@ def calibrate_command(
         )
     for i, reason in sorted(cal.excluded.items()):
         typer.echo(f"  excluded sensor {i} ({data.sensor_names[i]}): {reason}")
+    if cal.scan_change is not None:
+        sc = cal.scan_change
+        typer.echo(
+            f"  efference-copy model: {sc.geometry.n_beams} beams, command gains "
+            f"{sc.motion_noise.gain_v:.3f} (linear) {sc.motion_noise.gain_w:.3f} (angular), "
+            f"world change {'on' if sc.change is not None else 'off (the robot never stood)'}; "
+            "the default estimate of logs with commands"
+        )
     typer.echo(f"wrote {out}")
 
 
@@ -300,9 +397,19 @@ def estimate_command(
     ] = None,
     topic: TopicOption = None,
     out_of_range: OutOfRangeOption = None,
+    command_topic: CommandTopicOption = None,
+    model: Annotated[
+        str,
+        typer.Option(
+            "--model",
+            help="'auto': the scan-change (efference-copy) model when the log has velocity "
+            "commands and the calibration that model, else 'gp' (the kernel model).",
+        ),
+    ] = "auto",
     as_json: Annotated[bool, typer.Option("--json", help="Print the estimate as JSON.")] = False,
 ) -> None:
-    """Estimate how long the interval spanned by the log lasted, from the frames alone."""
+    """Estimate how long the interval spanned by the log lasted, from the frames (and the
+    robot's velocity commands, when the log has them) alone."""
     from .perception import Calibration, estimate_elapsed_time, frame_spacing, nearest_frames
     from .perception.spacing import warn_if_uneven
 
@@ -316,27 +423,46 @@ def estimate_command(
         cal = Calibration.from_json(text)
     except ValueError as exc:
         raise CLIError(f"{calibration}: {exc}") from None
-    data = _read(log, topic, out_of_range)
+    if model not in ("auto", "gp", "scan-change"):
+        raise CLIError(f"--model must be auto, gp or scan-change, got {model!r}")
+    data = _read(log, topic, out_of_range, command_topic)
+    if model == "scan-change" and data.commands is None:
+        raise CLIError(f"{log}: --model scan-change needs the log's velocity commands")
+    if model == "scan-change" and cal.scan_change is None:
+        raise CLIError(f"{calibration}: --model scan-change needs a calibration with commands")
+    use_commands = model != "gp" and data.commands is not None and cal.scan_change is not None
     if data.timestamps is not None and data.timestamps.size >= 2:
         warn_if_uneven(
             frame_spacing(data.timestamps),
             f"the frames of {log} (by its timestamps, which the estimate does not use)",
         )
     y = data.frames
+    commands = data.commands
     if frames is not None:
-        y = y[nearest_frames(y.shape[0], frames)]
+        keep = nearest_frames(y.shape[0], frames)
+        y = y[keep]
+        commands = None if commands is None else commands[keep]
+    if use_commands and sensors is not None:
+        raise CLIError("--sensors applies to the gp model only (add --model gp)")
     try:
-        est = estimate_elapsed_time(y, cal, prior=prior, sensors=sensors)
+        if use_commands:
+            est = estimate_elapsed_time(y, cal, prior=prior, commands=commands)
+        else:
+            est = estimate_elapsed_time(y, cal, prior=prior, sensors=sensors)
     except ValueError as exc:
         raise CLIError(f"{log}: {exc}") from None
     if as_json:
         _print_json(est.to_dict())
         return
     lo, hi = est.interval95
+    how = (
+        "scan-change model with the robot's commands"
+        if use_commands
+        else f"Cramer-Rao sd {est.crb_sd:.3g} s; {est.sensors.size} sensors"
+    )
     typer.echo(
         f"elapsed time: {est.map:.4g} s (MAP); posterior mean {est.mean:.4g} s, sd {est.sd:.3g} s, "
-        f"95% interval [{lo:.4g}, {hi:.4g}] s; Cramer-Rao sd {est.crb_sd:.3g} s; "
-        f"{est.sensors.size} sensors, {est.n_frames} frames, {est.prior} prior"
+        f"95% interval [{lo:.4g}, {hi:.4g}] s; {how}, {est.n_frames} frames, {est.prior} prior"
     )
     if est.at_boundary:
         typer.echo(

@@ -26,6 +26,7 @@ from chronoception.io.atomic import (
 )
 from chronoception.io.json_ready import json_ready
 from chronoception.io.logs import (
+    COMMAND_COLUMNS,
     TIME_COLUMN,
     LogError,
     LogReader,
@@ -39,6 +40,7 @@ from chronoception.io.logs import (
 from chronoception.io.rosbag import TruncatedBagWarning, read_rosbag, write_rosbag
 
 __all__ = [
+    "COMMAND_COLUMNS",
     "TIME_COLUMN",
     "LogError",
     "LogReader",

@@ -54,6 +54,22 @@ Formats
     * Written as: float64 columns, ``t`` first when there are timestamps, then the
       sensors in order; a missing value is stored as a float ``NaN``, not a null.
 
+Velocity commands and the LIDAR's beams
+---------------------------------------
+A robot's log may carry its velocity commands (its efference copy: the set-point in
+effect at each frame, linear m/s forward and angular rad/s counter-clockwise, as
+``geometry_msgs/msg/Twist`` carries them), read into ``SensorLog.commands`` [N, 2], and
+the LIDAR's beams (``SensorLog.lidar`` = (angle_min, angle_max, range_max)): the
+scan-change model of :mod:`chronoception.perception.scan_change` needs both.
+
+* ``.csv`` and ``.parquet``: the two columns ``cmd_linear_m_s`` and ``cmd_angular_rad_s``
+  (:data:`COMMAND_COLUMNS`; both or neither, finite in every frame) are the commands,
+  not sensors. These formats do not keep the beams (give them on the command line).
+* ``.npz``: an array ``commands`` [N, 2] and an array ``lidar`` [3].
+* ROS 2 bags (:mod:`chronoception.io.rosbag`): ``geometry_msgs/msg/Twist`` on a command
+  topic (``linear.x``, ``angular.z``; the last command received at or before each scan),
+  and the beams from the LaserScan messages.
+
 Rules for every format
 ----------------------
 Checked by :func:`read_log` (a failure raises :class:`LogError`) and by :func:`write_log`
@@ -111,6 +127,7 @@ from numpy.typing import ArrayLike, NDArray
 from chronoception.io.atomic import atomic_path
 
 __all__ = [
+    "COMMAND_COLUMNS",
     "TIME_COLUMN",
     "LogError",
     "LogReader",
@@ -128,10 +145,14 @@ FloatArray = NDArray[np.float64]
 
 #: Name of the timestamp column (CSV, Parquet) or array (NPZ).
 TIME_COLUMN = "t"
+#: Columns of the velocity commands (CSV, Parquet): linear m/s, angular rad/s.
+COMMAND_COLUMNS = ("cmd_linear_m_s", "cmd_angular_rad_s")
 
 _NPZ_FRAMES = "frames"
 _NPZ_NAMES = "sensor_names"
-_NPZ_KEYS = (_NPZ_FRAMES, TIME_COLUMN, _NPZ_NAMES)
+_NPZ_COMMANDS = "commands"
+_NPZ_LIDAR = "lidar"
+_NPZ_KEYS = (_NPZ_FRAMES, TIME_COLUMN, _NPZ_NAMES, _NPZ_COMMANDS, _NPZ_LIDAR)
 _UTF8_BOM = b"\xef\xbb\xbf"
 _MISSING_HINT = "write an empty cell or nan for a missing value"
 
@@ -274,12 +295,20 @@ class SensorLog:
         One name per sensor column.
     source : str, default ""
         Where the log came from (a path), for messages.
+    commands : numpy.ndarray of float64, shape (N, 2), or None
+        The robot's velocity command in effect at each frame (linear m/s, angular
+        rad/s), or ``None`` when the log has none.
+    lidar : (float, float, float) or None
+        (angle_min, angle_max, range_max) of a LIDAR's beams (rad, rad, m), evenly
+        spaced from angle_min to angle_max, or ``None`` when the log does not say.
     """
 
     frames: FloatArray
     timestamps: FloatArray | None
     sensor_names: tuple[str, ...]
     source: str = field(default="")
+    commands: FloatArray | None = None
+    lidar: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         frames = np.asarray(self.frames, dtype=np.float64)
@@ -291,6 +320,31 @@ class SensorLog:
         object.__setattr__(self, "timestamps", timestamps)
         object.__setattr__(self, "sensor_names", names)
         _check_log(frames, timestamps, names)
+        if self.commands is not None:
+            commands = np.asarray(self.commands, dtype=np.float64)
+            if commands.shape != (frames.shape[0], 2):
+                raise _InvalidLog(
+                    f"commands have shape {commands.shape} for {frames.shape[0]} frames; "
+                    f"expected one (linear, angular) command per frame, shape ({frames.shape[0]}, 2)"
+                )
+            bad = np.argwhere(~np.isfinite(commands))
+            if bad.size:
+                raise _InvalidLog(
+                    f"the command at frame {int(bad[0][0])} is not finite; expected a finite "
+                    "(linear m/s, angular rad/s) set-point in every frame"
+                )
+            object.__setattr__(self, "commands", commands)
+        if self.lidar is not None:
+            lidar = tuple(float(v) for v in self.lidar)
+            if len(lidar) != 3 or not all(math.isfinite(v) for v in lidar):
+                raise _InvalidLog(
+                    f"lidar is {self.lidar!r}; expected finite (angle_min, angle_max, range_max)"
+                )
+            if not (lidar[1] > lidar[0] and lidar[2] > 0):
+                raise _InvalidLog(
+                    f"lidar is {lidar!r}; expected angle_max > angle_min and range_max > 0"
+                )
+            object.__setattr__(self, "lidar", lidar)
 
     @property
     def n_frames(self) -> int:
@@ -308,11 +362,41 @@ def _make_log(
     frames: FloatArray,
     timestamps: FloatArray | None,
     names: tuple[str, ...],
+    commands: FloatArray | None = None,
+    lidar: tuple[float, float, float] | None = None,
 ) -> SensorLog:
     try:
-        return SensorLog(frames, timestamps, names, source=os.fspath(path))
+        return SensorLog(frames, timestamps, names, os.fspath(path), commands, lidar)
     except _InvalidLog as exc:
         raise LogError(path, str(exc)) from None
+
+
+def _commands_from_columns(path: Path, log: SensorLog) -> SensorLog:
+    """The :data:`COMMAND_COLUMNS` of a log read as sensors, moved to ``commands``."""
+    present = [c for c in COMMAND_COLUMNS if c in log.sensor_names]
+    if not present:
+        return log
+    if len(present) == 1:
+        missing = next(c for c in COMMAND_COLUMNS if c not in present)
+        raise LogError(
+            path,
+            f"column {present[0]!r} without {missing!r}; expected both velocity-command "
+            f"columns ({', '.join(COMMAND_COLUMNS)}) or neither",
+        )
+    if log.commands is not None:
+        raise LogError(path, "commands given twice (columns and a 'commands' array)")
+    cols = [log.sensor_names.index(c) for c in COMMAND_COLUMNS]
+    keep = [j for j in range(log.n_sensors) if j not in cols]
+    if not keep:
+        raise LogError(path, "the log has only velocity commands; expected sensor columns too")
+    return _make_log(
+        path,
+        np.ascontiguousarray(log.frames[:, keep]),
+        log.timestamps,
+        tuple(log.sensor_names[j] for j in keep),
+        np.ascontiguousarray(log.frames[:, cols]),
+        log.lidar,
+    )
 
 
 def _default_names(n_sensors: int) -> tuple[str, ...]:
@@ -479,7 +563,7 @@ def read_log(path: StrPath) -> SensorLog:
     if p.is_dir() and directory_reader is None:
         raise LogError(p, "is a directory; expected a log file")
     try:
-        return reader(p)
+        return _commands_from_columns(p, reader(p))
     except OSError as exc:  # e.g. permission denied, I/O error
         raise LogError(p, f"cannot read the file ({exc.strerror or exc})") from exc
 
@@ -489,6 +573,9 @@ def write_log(
     frames: ArrayLike,
     timestamps: ArrayLike | None = None,
     sensor_names: Sequence[str] | None = None,
+    *,
+    commands: ArrayLike | None = None,
+    lidar: tuple[float, float, float] | None = None,
 ) -> None:
     """Write a sensor log atomically; the format follows the extension.
 
@@ -503,7 +590,15 @@ def write_log(
         Seconds, finite and strictly increasing. Omitted from the file when ``None``.
     sensor_names : sequence of str, length M, optional
         Defaults to ``sensor_0``, ``sensor_1``, ... Names must be non-empty, unique,
-        printable, without leading or trailing whitespace, and not ``t``.
+        printable, without leading or trailing whitespace, and not ``t`` or a
+        command column.
+    commands : array_like, shape (N, 2), optional
+        The robot's velocity command at each frame (linear m/s, angular rad/s): the
+        :data:`COMMAND_COLUMNS` of a ``.csv``/``.parquet`` file, array ``commands`` of an
+        ``.npz``.
+    lidar : (float, float, float), optional
+        (angle_min, angle_max, range_max) of the LIDAR's beams; kept by ``.npz`` only
+        (a ValueError for the other formats).
 
     Raises
     ------
@@ -529,6 +624,29 @@ def write_log(
     if writer is None:
         raise ValueError(f"cannot write {os.fspath(p)}: {_unsupported(p, writable=True)}")
     log = _log_to_write(p, frames, timestamps, sensor_names)
+    clash = [n for n in log.sensor_names if n in COMMAND_COLUMNS]
+    if clash:
+        raise ValueError(
+            f"cannot write {os.fspath(p)}: sensor name {clash[0]!r} is reserved for the "
+            "velocity commands; pass them as commands= and rename the sensor"
+        )
+    try:
+        log = SensorLog(log.frames, log.timestamps, log.sensor_names, log.source, commands, lidar)  # type: ignore[arg-type]
+    except (_InvalidLog, TypeError, ValueError) as exc:
+        raise ValueError(f"cannot write {os.fspath(p)}: {exc}") from None
+    if ext != ".npz":
+        if log.lidar is not None:
+            raise ValueError(
+                f"cannot write {os.fspath(p)}: {ext} logs do not keep the LIDAR's beams "
+                "(lidar=); write .npz or a ROS 2 bag"
+            )
+        if log.commands is not None:  # the command columns after the sensors
+            log = SensorLog(
+                np.hstack([log.frames, log.commands]),
+                log.timestamps,
+                (*log.sensor_names, *COMMAND_COLUMNS),
+                log.source,
+            )
     check = _WRITE_CHECKS.get(ext)
     if check is not None:
         check(log)
@@ -877,7 +995,8 @@ def _read_npz_stream(path: Path, stream: BinaryIO) -> SensorLog:
             raise LogError(
                 path,
                 f"unexpected array {unknown[0]!r} in the archive; expected only "
-                f"'frames', '{TIME_COLUMN}' (timestamps) and 'sensor_names'",
+                f"'frames', '{TIME_COLUMN}' (timestamps), 'sensor_names', 'commands' and "
+                "'lidar'",
             )
         if _NPZ_FRAMES not in keys:
             found = ", ".join(repr(k) for k in keys) or "no arrays"
@@ -887,6 +1006,19 @@ def _read_npz_stream(path: Path, stream: BinaryIO) -> SensorLog:
         if TIME_COLUMN in keys:
             timestamps = _npz_numeric(path, TIME_COLUMN, _npz_array(path, archive, TIME_COLUMN))
         raw_names = _npz_array(path, archive, _NPZ_NAMES) if _NPZ_NAMES in keys else None
+        commands = None
+        if _NPZ_COMMANDS in keys:
+            commands = _npz_numeric(path, _NPZ_COMMANDS, _npz_array(path, archive, _NPZ_COMMANDS))
+        lidar = None
+        if _NPZ_LIDAR in keys:
+            raw = _npz_numeric(path, _NPZ_LIDAR, _npz_array(path, archive, _NPZ_LIDAR))
+            if raw.shape != (3,):
+                raise LogError(
+                    path,
+                    f"array 'lidar' has shape {raw.shape}; expected [3] (angle_min, "
+                    "angle_max, range_max)",
+                )
+            lidar = (float(raw[0]), float(raw[1]), float(raw[2]))
     if frames.ndim == 1:
         frames = frames.reshape(-1, 1)
     if frames.ndim != 2:
@@ -909,7 +1041,7 @@ def _read_npz_stream(path: Path, stream: BinaryIO) -> SensorLog:
                 f"{raw_names.shape}; expected a 1-D string array, np.array(names, dtype=str)",
             )
         names = tuple(str(name) for name in raw_names)
-    return _make_log(path, frames, timestamps, names)
+    return _make_log(path, frames, timestamps, names, commands, lidar)
 
 
 def _write_npz(path: Path, log: SensorLog) -> None:
@@ -919,6 +1051,10 @@ def _write_npz(path: Path, log: SensorLog) -> None:
     }
     if log.timestamps is not None:
         arrays[TIME_COLUMN] = log.timestamps
+    if log.commands is not None:
+        arrays[_NPZ_COMMANDS] = log.commands
+    if log.lidar is not None:
+        arrays[_NPZ_LIDAR] = np.array(log.lidar, dtype=np.float64)
     with path.open("wb") as f:
         np.savez(f, allow_pickle=False, **arrays)
 

@@ -136,8 +136,10 @@ if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
 
 __all__ = [
+    "COMMAND_TOPIC",
     "LASER_SCAN",
     "ROSBAG_EXTENSIONS",
+    "TWIST",
     "TruncatedBagWarning",
     "is_rosbag_directory",
     "read_rosbag",
@@ -147,10 +149,16 @@ __all__ = [
 StrPath = str | os.PathLike[str]
 FloatArray = NDArray[np.float64]
 OutOfRange = Literal["nan", "max"]
+#: stamps (ns), ranges, range_min, range_max of every scan; (angle_min, angle_max)
+_Scans = tuple[list[int], list[NDArray[np.float32]], list[float], list[float], tuple[float, float]]
 Storage = Literal["mcap", "sqlite3"]
 
 #: The ROS 2 message type read and written.
 LASER_SCAN = "sensor_msgs/msg/LaserScan"
+#: The velocity commands (``linear.x`` m/s, ``angular.z`` rad/s) read and written.
+TWIST = "geometry_msgs/msg/Twist"
+#: The command topic :func:`write_rosbag` writes by default.
+COMMAND_TOPIC = "/cmd_vel"
 #: Storage file extensions, registered with :func:`chronoception.io.logs.read_log`.
 ROSBAG_EXTENSIONS = (".mcap", ".db3")
 
@@ -355,10 +363,9 @@ def _select_topic(path: Path, types: dict[str, list[str]], topic: str | None) ->
     raise LogError(path, f"the bag has no {LASER_SCAN} topic ({held}); expected one")
 
 
-def _read_scans(
-    path: Path, storage: Any, topic: str
-) -> tuple[list[int], list[NDArray[np.float32]], list[float], list[float]]:
-    """Stamps (ns), ranges, range_min and range_max of every message of ``topic``."""
+def _read_scans(path: Path, storage: Any, topic: str) -> _Scans:
+    """Stamps (ns), ranges, range_min, range_max of every message of ``topic`` and the
+    (angle_min, angle_max) of its first."""
     connections = [c for c in storage.connections if c.topic == topic]
     formats = {getattr(c.ext, "serialization_format", "cdr") for c in connections}
     if formats != {"cdr"}:
@@ -369,10 +376,9 @@ def _read_scans(
     return _decode_scans(path, topic, (raw for _, _, raw in storage.messages(connections)))
 
 
-def _decode_scans(
-    path: Path, topic: str, messages: Iterator[bytes]
-) -> tuple[list[int], list[NDArray[np.float32]], list[float], list[float]]:
-    """Stamps (ns), ranges, range_min and range_max of the CDR-serialised LaserScans ``messages``."""
+def _decode_scans(path: Path, topic: str, messages: Iterator[bytes]) -> _Scans:
+    """Stamps (ns), ranges, range_min and range_max of the CDR-serialised LaserScans
+    ``messages``, and the (angle_min, angle_max) of the first."""
     typestore = _typestore()
     from rosbags.typesys.stores.ros2_humble import sensor_msgs__msg__LaserScan
 
@@ -380,6 +386,7 @@ def _decode_scans(
     ranges: list[NDArray[np.float32]] = []
     range_min: list[float] = []
     range_max: list[float] = []
+    angles = (math.nan, math.nan)
     k = 0
     while True:
         try:
@@ -412,10 +419,12 @@ def _decode_scans(
         ranges.append(beams)
         range_min.append(float(msg.range_min))
         range_max.append(float(msg.range_max))
+        if k == 0:
+            angles = (float(msg.angle_min), float(msg.angle_max))
         k += 1
     if not ranges:
         raise LogError(path, f"topic {topic!r} has no messages; expected at least one {LASER_SCAN}")
-    return stamps, ranges, range_min, range_max
+    return stamps, ranges, range_min, range_max, angles
 
 
 def _apply_limits(
@@ -483,7 +492,11 @@ def _beam_names(n_beams: int) -> tuple[str, ...]:
 
 
 def read_rosbag(
-    path: StrPath, topic: str | None = None, *, out_of_range: OutOfRange = "nan"
+    path: StrPath,
+    topic: str | None = None,
+    *,
+    out_of_range: OutOfRange = "nan",
+    command_topic: str | None = None,
 ) -> SensorLog:
     """Read the LaserScan messages of a ROS 2 bag as a sensor log (see the module docstring).
 
@@ -499,12 +512,19 @@ def read_rosbag(
         What ``+inf`` and readings above ``range_max`` become: ``NaN`` (missing), or
         ``range_max``. ``NaN``, ``-inf`` and readings below ``range_min`` are always
         ``NaN``.
+    command_topic : str, optional
+        The ``geometry_msgs/msg/Twist`` topic of the robot's velocity commands. By
+        default the bag's only Twist topic, if it has one.
 
     Returns
     -------
     SensorLog
         Frames float64 ``[N scans, M beams]`` sorted by stamp, timestamps in absolute
-        seconds (``header.stamp``), names ``beam_000``, ..., ``source`` set to ``path``.
+        seconds (``header.stamp``), names ``beam_000``, ..., ``source`` set to ``path``;
+        ``lidar`` (angle_min, angle_max, range_max) of the first scan; ``commands``
+        [N, 2] (``linear.x``, ``angular.z`` of the last command whose receive time is
+        at or before each scan's stamp; zero before the first), or None without a
+        command topic (or when a truncated ``.mcap`` is salvaged).
 
     Raises
     ------
@@ -532,12 +552,19 @@ def read_rosbag(
     location = _bag_location(p)
     _require_rosbags(p)
     files = _storage_files(location)
+    commands: tuple[list[int], FloatArray] | None = None
     if any(_cut_off(f) for f in files):
-        name, (stamps, ranges, range_min, range_max) = _salvage_mcap(p, location, files, topic)
+        name, (stamps, ranges, range_min, range_max, angles) = _salvage_mcap(
+            p, location, files, topic
+        )
     else:
         with _open_storage(p, location) as storage:
-            name = _select_topic(p, _topic_types(storage.connections), topic)
-            stamps, ranges, range_min, range_max = _read_scans(p, storage, name)
+            types = _topic_types(storage.connections)
+            name = _select_topic(p, types, topic)
+            stamps, ranges, range_min, range_max, angles = _read_scans(p, storage, name)
+            twist = _select_command_topic(p, types, command_topic)
+            if twist is not None:
+                commands = _read_commands(p, storage, twist)
 
     ns = np.array(stamps, dtype=np.int64)
     order = np.argsort(ns, kind="stable")
@@ -557,7 +584,70 @@ def read_rosbag(
     if frames.size and np.isnan(frames).all():
         raise LogError(p, _why_all_missing(name, raw_ranges, low, high, out_of_range))
     timestamps = np.array([stamps[i] / _NS for i in order.tolist()], dtype=np.float64)
-    return logs._make_log(p, frames, timestamps, _beam_names(frames.shape[1]))
+    per_scan = None
+    if commands is not None:
+        per_scan = _commands_at(ns[order], *commands)
+    lidar = None
+    if np.isfinite(angles).all() and angles[1] > angles[0] and float(high[0]) > 0:
+        lidar = (angles[0], angles[1], float(high[0]))
+    return logs._make_log(p, frames, timestamps, _beam_names(frames.shape[1]), per_scan, lidar)
+
+
+def _select_command_topic(path: Path, types: dict[str, list[str]], topic: str | None) -> str | None:
+    """The Twist topic of the velocity commands: ``topic``, or the bag's only one, or None."""
+    twists = [name for name, ts in types.items() if ts == [TWIST]]
+    if topic is not None:
+        if types.get(topic) != [TWIST]:
+            listing = f"its Twist topics: {_quoted(twists)}" if twists else "it has none"
+            raise LogError(
+                path, f"the bag has no {TWIST} topic {topic!r}; expected one ({listing})"
+            )
+        return topic
+    if len(twists) > 1:
+        raise LogError(
+            path,
+            f"the bag has {len(twists)} {TWIST} topics ({_quoted(twists)}); expected the "
+            f"command topic chosen: --command-topic {twists[0]} on the command line, "
+            f"read_rosbag(path, command_topic={twists[0]!r}) in Python",
+        )
+    return twists[0] if twists else None
+
+
+def _read_commands(path: Path, storage: Any, topic: str) -> tuple[list[int], FloatArray]:
+    """Receive times (ns) and (linear.x, angular.z) of every Twist on ``topic``."""
+    typestore = _typestore()
+    connections = [c for c in storage.connections if c.topic == topic]
+    times: list[int] = []
+    values: list[tuple[float, float]] = []
+    for k, (_, ns, raw) in enumerate(storage.messages(connections)):
+        try:
+            msg = typestore.deserialize_cdr(raw, TWIST)
+        except Exception as exc:
+            raise LogError(
+                path,
+                f"message {k} of topic {topic!r} is not a valid {TWIST} ({_one_line(exc)}); "
+                f"expected CDR-serialised {TWIST} messages",
+            ) from None
+        times.append(int(ns))
+        values.append((float(msg.linear.x), float(msg.angular.z)))  # type: ignore[attr-defined]
+    arr = np.array(values, dtype=np.float64).reshape(-1, 2)
+    if not np.all(np.isfinite(arr)):
+        raise LogError(
+            path, f"topic {topic!r} has a command that is not finite; expected finite commands"
+        )
+    return times, arr
+
+
+def _commands_at(scan_ns: NDArray[np.int64], times: list[int], values: FloatArray) -> FloatArray:
+    """The last command received at or before each scan (zero before the first)."""
+    t = np.array(times, dtype=np.int64)
+    order = np.argsort(t, kind="stable")
+    t, v = t[order], values[order]
+    idx = np.searchsorted(t, scan_ns, side="right") - 1
+    out = np.zeros((scan_ns.size, 2))
+    have = idx >= 0
+    out[have] = v[idx[have]]
+    return out
 
 
 def _cut_off(storage_file: Path) -> bool:
@@ -585,7 +675,7 @@ def _storage_files(location: Path) -> list[Path]:
 
 def _salvage_mcap(
     path: Path, location: Path, files: list[Path], topic: str | None
-) -> tuple[str, tuple[list[int], list[NDArray[np.float32]], list[float], list[float]]]:
+) -> tuple[str, _Scans]:
     """Read the complete chunks of .mcap files of which some were cut off; warn what was lost.
 
     A recorder that stops abruptly leaves an .mcap file without its summary and footer,
@@ -725,6 +815,8 @@ def write_rosbag(
     range_min: float = 0.0,
     range_max: float | None = None,
     storage: Storage = "mcap",
+    commands: ArrayLike | None = None,
+    command_topic: str = COMMAND_TOPIC,
 ) -> None:
     """Write frames as a new ROS 2 bag of ``sensor_msgs/msg/LaserScan`` (see the module docstring).
 
@@ -753,6 +845,11 @@ def write_rosbag(
         largest value of ``frames``.
     storage : {"mcap", "sqlite3"}, default "mcap"
         Storage plugin: an ``.mcap`` or a ``.db3`` file.
+    commands : array_like, shape (N, 2), optional
+        The robot's velocity command at each scan (linear m/s, angular rad/s): one
+        ``geometry_msgs/msg/Twist`` (``linear.x``, ``angular.z``) on ``command_topic``
+        per scan, received at the scan's stamp.
+    command_topic : str, default "/cmd_vel"
 
     Raises
     ------
@@ -792,6 +889,16 @@ def write_rosbag(
         raise fail("timestamps are required (header.stamp of each scan, in seconds)")
     log = logs._log_to_write(target, frames, timestamps, None)
     assert log.timestamps is not None
+    cmd = None
+    if commands is not None:
+        if not isinstance(command_topic, str) or not _TOPIC_NAME.fullmatch(command_topic):
+            raise fail(f"command_topic {command_topic!r} is not an absolute ROS topic name")
+        if command_topic == topic:
+            raise fail("command_topic and topic must differ")
+        try:
+            cmd = logs.SensorLog(log.frames, None, log.sensor_names, commands=commands).commands  # type: ignore[arg-type]
+        except ValueError as exc:
+            raise fail(str(exc)) from None
     values = log.frames
     a_min = _check_f32(fail, "angle_min", _finite(fail, "angle_min", angle_min))
     a_max = _check_f32(fail, "angle_max", _finite(fail, "angle_max", angle_max))
@@ -857,7 +964,7 @@ def write_rosbag(
             "(delete it first)"
         )
     with atomic_directory(target) as bag:
-        _write_bag(bag, singles, stamps, topic, storage, fields)
+        _write_bag(bag, singles, stamps, topic, storage, fields, cmd, command_topic)
 
 
 def _write_bag(
@@ -867,6 +974,8 @@ def _write_bag(
     topic: str,
     storage: Storage,
     fields: dict[str, Any],
+    commands: FloatArray | None = None,
+    command_topic: str = COMMAND_TOPIC,
 ) -> None:
     from rosbags.interfaces import (
         Qos,
@@ -879,6 +988,8 @@ def _write_bag(
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys.stores.ros2_humble import (
         builtin_interfaces__msg__Time,
+        geometry_msgs__msg__Twist,
+        geometry_msgs__msg__Vector3,
         sensor_msgs__msg__LaserScan,
         std_msgs__msg__Header,
     )
@@ -902,7 +1013,19 @@ def _write_bag(
         connection = writer.add_connection(
             topic, LASER_SCAN, typestore=typestore, offered_qos_profiles=[qos]
         )
-        for row, ns in zip(ranges, stamps, strict=True):
+        twist = None
+        if commands is not None:
+            twist = writer.add_connection(
+                command_topic, TWIST, typestore=typestore, offered_qos_profiles=[qos]
+            )
+        for i, (row, ns) in enumerate(zip(ranges, stamps, strict=True)):
+            if twist is not None and commands is not None:
+                # the command in effect at the scan, received at its stamp
+                command = geometry_msgs__msg__Twist(
+                    linear=geometry_msgs__msg__Vector3(x=float(commands[i, 0]), y=0.0, z=0.0),
+                    angular=geometry_msgs__msg__Vector3(x=0.0, y=0.0, z=float(commands[i, 1])),
+                )
+                writer.write(twist, ns, typestore.serialize_cdr(command, TWIST))
             sec, nanosec = divmod(ns, _NS)
             message = sensor_msgs__msg__LaserScan(
                 header=std_msgs__msg__Header(

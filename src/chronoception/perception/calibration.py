@@ -652,6 +652,8 @@ def calibrate(
     exclude_nonstationary: bool = True,
     measure_dependence: bool = True,
     n_jobs: int | None = None,
+    commands: ArrayLike | None = None,
+    lidar: tuple[float, float, float] | None = None,
 ) -> Calibration:
     """Fit the kernel (lambda, sigma, a) and mean of every sensor by REML (paper eq. (3)).
 
@@ -684,6 +686,13 @@ def calibrate(
     n_jobs : int, optional
         Threads for the per-sensor fits (None: every core available); the result
         does not depend on it.
+    commands : array [N, 2], optional
+        The robot's velocity command at each frame (linear m/s, angular rad/s; its
+        efference copy).  With ``lidar``, the scan-change model is fitted too
+        (:func:`.scan_change.fit_efference_copy`, kept in ``calibration.scan_change``):
+        the default estimate of frames that come with their commands.
+    lidar : (float, float, float), optional
+        (angle_min, angle_max, range_max) of the LIDAR's beams, the frames' columns.
 
     Returns
     -------
@@ -698,6 +707,27 @@ def calibrate(
         uses the timestamps and is exact, but the elapsed-time estimate assumes
         evenly spaced frames (see ``calibration.frame_spacing``).
     """
+    if commands is not None or lidar is not None:
+        if commands is None or lidar is None:
+            raise ValueError(
+                "the efference-copy model needs both 'commands' [N, 2] and 'lidar' "
+                "(angle_min, angle_max, range_max)"
+            )
+        from .scan_change import fit_efference_copy
+
+        cal = calibrate(
+            frames,
+            timestamps,
+            shared,
+            n_terms=n_terms,
+            kernel=kernel,
+            n_starts=n_starts,
+            exclude_nonstationary=exclude_nonstationary,
+            measure_dependence=measure_dependence,
+            n_jobs=n_jobs,
+        )
+        cal.scan_change = fit_efference_copy(frames, timestamps, commands, lidar)
+        return cal
     if isinstance(n_terms, str):
         if n_terms != "auto":
             raise ValueError(f"'n_terms' must be a positive integer or 'auto', got {n_terms!r}")

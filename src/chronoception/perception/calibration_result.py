@@ -60,6 +60,10 @@ class Calibration:
         calibration not fitted to a log.  ``frame_spacing.even`` False: the log's
         recorder does not keep a fixed rate (keyframes?), and frames from it break
         the estimate's assumption of evenly spaced frames.
+    scan_change : ScanChangeCalibration or None
+        The efference-copy model of a LIDAR log with velocity commands
+        (:mod:`.scan_change`), used by ``estimate_elapsed_time(..., commands=...)``;
+        None when the log had no commands.
     """
 
     kernel: StateSpaceKernel
@@ -78,6 +82,7 @@ class Calibration:
     selection: dict[str, Any] = field(default_factory=dict)
     score_windows: ScoreWindows | None = None
     frame_spacing: FrameSpacing | None = None
+    scan_change: Any = None
 
     def __post_init__(self) -> None:
         self.mean = np.broadcast_to(
@@ -144,6 +149,8 @@ class Calibration:
             "selection": self.selection,
             "score_windows": None if self.score_windows is None else self.score_windows.to_dict(),
             "frame_spacing": None if self.frame_spacing is None else self.frame_spacing.to_dict(),
+            # only with an efference-copy model: files without one are as they were
+            **({} if self.scan_change is None else {"scan_change": self.scan_change.to_dict()}),
         }
 
     def to_json(self, indent: int | None = 2) -> str:
@@ -200,6 +207,7 @@ class Calibration:
                     if data.get("frame_spacing") is None
                     else FrameSpacing.from_dict(data["frame_spacing"])
                 ),
+                scan_change=_scan_change_from_dict(data.get("scan_change")),
             )
         except (KeyError, TypeError) as exc:
             raise ValueError(f"calibration is missing or has a malformed field: {exc}") from None
@@ -217,3 +225,12 @@ class Calibration:
                 f"calibration is not valid JSON: {exc.msg} (line {exc.lineno})"
             ) from None
         return cls.from_dict(data)
+
+
+def _scan_change_from_dict(data: Any) -> Any:
+    """The efference-copy model of a calibration file (None when it has none)."""
+    if data is None:
+        return None
+    from .scan_change import ScanChangeCalibration
+
+    return ScanChangeCalibration.from_dict(data)

@@ -251,7 +251,7 @@ class ElapsedTimeEstimate:
             "sd": self.sd,
             "interval95": list(self.interval95),
             "sensors": [int(i) for i in self.sensors],
-            "crb_sd": self.crb_sd,
+            "crb_sd": self.crb_sd if math.isfinite(self.crb_sd) else None,
             "n_frames": self.n_frames,
             "prior": self.prior,
             "at_boundary": self.at_boundary,
@@ -406,6 +406,7 @@ def estimate_elapsed_time(
     *,
     tau_range: tuple[float, float] | None = None,
     dependence: str = "auto",
+    commands: ArrayLike | None = None,
 ) -> ElapsedTimeEstimate:
     """Posterior over the elapsed time spanned by ``frames`` (no timestamps used).
 
@@ -434,6 +435,13 @@ def estimate_elapsed_time(
         (:mod:`.dependence`), temper the likelihood by the sandwich factor kappa
         and choose ``sensors=K`` greedily with redundancy in mind.
         ``"independent"``: the paper's independent-sensor model throughout.
+    commands : array [N, 2], optional
+        The robot's velocity command at each of the frames (linear m/s, angular
+        rad/s): the estimate is then the scan-change model's with efference copy
+        (:func:`.scan_change.estimate_elapsed_time_from_scans`, the calibration's
+        ``scan_change``), the best recipe when a robot knows its commands.  Set-points
+        carry no duration: still no clock.  ``sensors``, ``tau_range`` and
+        ``dependence`` do not apply to it.
 
     Returns
     -------
@@ -446,6 +454,24 @@ def estimate_elapsed_time(
         (``calibration.frame_spacing``): frames from the same recorder break the
         assumption of evenly spaced frames.
     """
+    if commands is not None:
+        if not isinstance(calibration, Calibration):
+            raise TypeError(
+                f"'calibration' must be a Calibration, got {type(calibration).__name__}"
+            )
+        if calibration.scan_change is None:
+            raise ValueError(
+                "the calibration has no efference-copy model: calibrate on a log with "
+                "commands and the LIDAR's beams (calibrate(..., commands=, lidar=)), or "
+                "leave out commands"
+            )
+        if sensors is not None or tau_range is not None:
+            raise ValueError("'sensors' and 'tau_range' do not apply with 'commands'")
+        from .scan_change import estimate_elapsed_time_from_scans
+
+        return estimate_elapsed_time_from_scans(
+            frames, commands, calibration.scan_change, prior=prior
+        )
     est = _estimate(frames, calibration, prior, sensors, tau_range, dependence)
     warn_if_uneven(calibration.frame_spacing, "the calibration log's frames")
     return est

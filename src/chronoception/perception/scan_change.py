@@ -73,6 +73,7 @@ recordings with timestamps and commands; estimate with
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from collections.abc import Sequence
@@ -103,6 +104,7 @@ __all__ = [
     "calibrate_scan_change",
     "estimate_elapsed_time_from_scans",
     "estimate_from_features",
+    "fit_efference_copy",
     "gap_log_likelihood",
     "scan_features",
 ]
@@ -1002,6 +1004,58 @@ def calibrate_scan_change(
 ) -> ScanChangeCalibration:
     """:class:`ScanChangeCalibrator` ``(**params).fit(recordings, geometry).calibration_``."""
     return ScanChangeCalibrator(**params).fit(recordings, geometry).calibration_
+
+
+#: a single calibration log is cut into at most this many parts of at least
+#: MIN_PART_S, so that the spread is measured on held-out parts (leave one part out)
+MAX_PARTS = 4
+MIN_PART_S = 60.0
+
+
+def fit_efference_copy(
+    frames: ArrayLike,
+    timestamps: ArrayLike,
+    commands: ArrayLike,
+    lidar: tuple[float, float, float],
+    **params: Any,
+) -> ScanChangeCalibration:
+    """The scan-change model of one LIDAR log with its velocity commands.
+
+    The log is cut into up to ``MAX_PARTS`` consecutive parts of at least
+    ``MIN_PART_S`` seconds, taken as the runs of :class:`ScanChangeCalibrator`, so that
+    its spread (kappa) and bias are measured on parts no fit saw; a log shorter than
+    two parts is measured in-sample (too narrow in new runs: calibrate on longer logs).
+
+    Parameters
+    ----------
+    frames : array [N, M]
+        Ranges (m) of the M beams, NaN = missing.
+    timestamps : array [N]
+    commands : array [N, 2]
+        Linear (m/s) and angular (rad/s) command at each frame.
+    lidar : (float, float, float)
+        (angle_min, angle_max, range_max) of the beams.
+    **params
+        Passed to :class:`ScanChangeCalibrator`.
+    """
+    y = np.asarray(frames, dtype=np.float64)
+    t = np.asarray(timestamps, dtype=np.float64)
+    if y.ndim != 2 or t.shape != (y.shape[0],):
+        raise ValueError("frames must be [N, M] with one timestamp per frame")
+    c = as_commands(commands, y.shape[0])
+    try:
+        a_min, a_max, r_max = (float(v) for v in lidar)
+    except (TypeError, ValueError):
+        raise ValueError("'lidar' must be (angle_min, angle_max, range_max)") from None
+    if y.shape[1] < 3 or not a_max > a_min:
+        raise ValueError("the efference-copy model needs >= 3 beams and angle_max > angle_min")
+    geometry = BeamGeometry(a_min, (a_max - a_min) / (y.shape[1] - 1), y.shape[1], r_max)
+    duration = float(t[-1] - t[0])
+    parts = int(max(1, min(MAX_PARTS, duration // MIN_PART_S)))
+    edges = np.searchsorted(t, t[0] + duration * np.arange(parts + 1) / parts)
+    edges[-1] = t.size
+    runs = [(y[a:b], t[a:b], c[a:b]) for a, b in itertools.pairwise(edges.tolist())]
+    return ScanChangeCalibrator(**params).fit(runs, geometry).calibration_
 
 
 def _density_log_sd(taus: FloatArray, dens: FloatArray) -> float:
