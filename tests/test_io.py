@@ -409,7 +409,10 @@ def test_npz_holding_a_single_npy_array(tmp_path: Path) -> None:
         ({"t": np.arange(3.0)}, ["no array 'frames' (found 't')", "numpy.savez"]),
         (
             {"frames": np.ones((3, 2)), "timestamps": np.arange(3.0)},
-            ["unexpected array 'timestamps'", "'frames', 't' (timestamps), 'sensor_names', 'commands' and 'lidar'"],
+            [
+                "unexpected array 'timestamps'",
+                "'frames', 't' (timestamps), 'sensor_names', 'commands' and 'lidar'",
+            ],
         ),
         ({"frames": np.ones((2, 2, 2))}, ["'frames' has shape (2, 2, 2)", "[N frames, M"]),
         ({"frames": np.float64(3.0)}, ["'frames' has shape ()"]),
