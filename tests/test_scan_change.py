@@ -234,3 +234,29 @@ def test_bad_input_is_refused(
         ScanChangeCalibration.from_json('{"format": "other"}')
     with pytest.raises(ValueError, match="timestamps"):
         ScanChangeCalibrator().fit([(y, t[::-1], c)], cal.geometry)
+
+
+def test_a_robot_that_stood_throughout_knows_nothing_and_says_so() -> None:
+    # no world-change term (the calibration never stood) and every gap standing: the
+    # frames carry no information; the interval is the whole search range, flagged
+    rng = np.random.default_rng(3)
+    gaps = np.full(59, 2.0 / 59)
+    feats = synthetic(rng, gaps, standing=True)
+    cal = ScanChangeCalibration(
+        geometry=GEOMETRY,
+        motion_noise=NOISE,
+        change=None,
+        jitter_sd=0.25,
+        kappa_window_s=[2.0],
+        kappa=[1.0],
+        gap_range_s=(0.03, 0.5),
+    )
+    est = estimate_from_features(feats, cal)
+    assert est.at_boundary
+    assert est.interval95[0] <= est.map <= est.interval95[1]
+    # the search range: mean gaps 0.03 / 30 .. 0.5 * 30 s, less the jitter kernel's edges
+    assert est.interval95[0] < 0.5 and est.interval95[1] > 100.0
+    assert est.interval95[0] <= 2.0 <= est.interval95[1]
+    # the same calibration on a moving robot's window: informative, not flagged
+    moving = estimate_from_features(synthetic(rng, gaps), cal)
+    assert not moving.at_boundary

@@ -124,6 +124,9 @@ VARIANCE_PASSES = 2
 TRIM = 0.025
 #: kappa is never below this (a model that looks better than its own posterior: noise)
 MIN_KAPPA = 1.0
+#: a log evidence over the mean gap that varies by less than this is flat: the frames
+#: carry no information about time
+UNINFORMATIVE_LOG_EVIDENCE = 1e-6
 
 
 # ----------------------------------------------------------------------------- features
@@ -1114,6 +1117,13 @@ def _estimate(
     w = post.log_evidence
     top = int(np.argmax(w))
     at_boundary = top in (0, w.size - 1) or not (ci[0] > n_gaps * lo and ci[1] < n_gaps * hi)
+    if float(np.max(w) - np.min(w)) < UNINFORMATIVE_LOG_EVIDENCE:
+        # the frames say nothing about time (the robot stood still throughout, and the
+        # calibration never saw it stand: no world-change term): the posterior is the
+        # prior, and the interval the whole search range, flagged as at its edge
+        first, last = float(n_gaps * post.mean_gap[0]), float(n_gaps * post.mean_gap[-1])
+        ci = (min(first, ci[0]), max(last, ci[1]))
+        at_boundary = True
     return ElapsedTimeEstimate(
         map=mode,
         mean=mean,
