@@ -11,7 +11,7 @@ from typing import Annotated
 
 import typer
 
-from ..cli_options import check_output, output_dir, seed_option
+from ..cli_options import output_dir, seed_option
 from .config import REPRODUCIBLE_WORLDS, ReproduceConfig, reproducible_world
 
 __all__ = ["perception_benchmark_command", "reproduce_command"]
@@ -50,10 +50,6 @@ def reproduce_command(
     typer.echo(f"wrote {out / 'report.html'} and {out / 'results.json'}")
 
 
-def _checked_cache(value: Path | None) -> Path | None:
-    return None if value is None else check_output(value, directory=True)
-
-
 def perception_benchmark_command(
     out: Annotated[
         Path,
@@ -74,9 +70,12 @@ def perception_benchmark_command(
         Path | None,
         typer.Option(
             "--cache",
-            help="Directory that keeps recordings and fitted models between runs (the rows "
-            "are the same with or without it).",
-            callback=_checked_cache,
+            help="An existing directory that keeps recordings and fitted models between "
+            "runs (the rows are the same with or without it).",
+            exists=True,
+            file_okay=False,
+            dir_okay=True,
+            writable=True,
         ),
     ] = None,
 ) -> None:
