@@ -30,10 +30,8 @@ from numpy.typing import NDArray
 from scipy.special import gammaln, xlogy
 from scipy.stats import chi2
 
+from ..arrays import BoolArray, FloatArray
 from .sigmoids import Sigmoid, sigmoid_cdf, sigmoid_pdf
-
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 
 __all__ = [
     "ModelSpec",

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.stats import norm
 
-FloatArray = NDArray[np.float64]
+from ..arrays import FloatArray
 
 __all__ = [
     "PsychometricCurve",

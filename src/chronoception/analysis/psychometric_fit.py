@@ -57,14 +57,13 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from scipy.optimize import minimize
 from scipy.stats import chi2
 
+from ..arrays import FloatArray
 from . import binomial_fit as bf
 from .sigmoids import Sigmoid, check_sigmoid, psychometric_function, sigmoid_cdf, width_factor
-
-FloatArray = NDArray[np.float64]
 
 __all__ = [
     "FLAGS",

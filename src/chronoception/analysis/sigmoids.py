@@ -35,10 +35,10 @@ import math
 from typing import Literal, get_args
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from scipy.special import expit, logit, ndtr, ndtri
 
-FloatArray = NDArray[np.float64]
+from ..arrays import FloatArray
 
 Sigmoid = Literal["cumulative_gaussian", "logistic"]
 SIGMOIDS: tuple[str, ...] = get_args(Sigmoid)

@@ -26,8 +26,8 @@ from typing import Any, Protocol
 
 import gymnasium as gym
 import numpy as np
-from numpy.typing import NDArray
 
+from ..arrays import FloatArray
 from ..experiments.config import ReproduceConfig
 from ..experiments.time_estimation import calibrate_robot
 from ..learning import AgentConfig, GPTimerConfig, StatePresentation
@@ -47,7 +47,6 @@ __all__ = [
     "gp_perception",
 ]
 
-FloatArray = NDArray[np.float64]
 N_ACTIONS = len(Action)
 _START, _WAIT = int(Action.START), int(Action.WAIT)
 

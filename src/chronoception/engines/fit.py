@@ -78,6 +78,8 @@ from chronoception.executor import map_unordered
 from chronoception.registry import config_fields
 from chronoception.tasks.interval_timing import Action, TaskConfig
 
+from ..arrays import FloatArray, Int64Array
+
 # The trainer and the probes (numba, the perception stack) are imported by the functions
 # that run them, so that ``FitSettings`` - the defaults of ``chronoception fit`` - is light.
 
@@ -90,8 +92,6 @@ __all__ = [
     "simulate_behaviour",
 ]
 
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
 
 PARAMETERS: tuple[str, ...] = ("sensors", "frames", "beta", "boundary", "lapse")
 """The fitted parameters, in grid order: one category (boundary), the rest numbers."""
@@ -122,7 +122,7 @@ class Behaviour:
 
     interval_s: FloatArray
     p_long: FloatArray
-    n_trials: IntArray
+    n_trials: Int64Array
     counts_given: bool = True
 
     @property
@@ -300,7 +300,7 @@ def simulate_counts(
     workers: int = 2,
     scheduler: str | None = None,
     progress: Callable[[int, int], None] | None = None,
-) -> tuple[IntArray, IntArray]:
+) -> tuple[Int64Array, Int64Array]:
     """Long choices and choices per cell, agent and interval: two arrays [cells, K, I]."""
     from chronoception.learning.probe import probe_choices
 
@@ -383,7 +383,7 @@ class FitResult:
     set95: dict[str, tuple[str, ...]]
     """95 % sets of the categorical parameters (boundary): see :func:`_support_set`."""
     fitted_p_long: FloatArray
-    fitted_n_choices: IntArray
+    fitted_n_choices: Int64Array
     n_simulated_trials: int
     log_likelihood: float
     rmse: float
@@ -458,7 +458,7 @@ class FitResult:
 
 
 def fit_counts(
-    behaviour: Behaviour, settings: FitSettings, n_long: IntArray, n_choice: IntArray
+    behaviour: Behaviour, settings: FitSettings, n_long: Int64Array, n_choice: Int64Array
 ) -> FitResult:
     """The fit from simulated counts ``[cells, K, I]`` (:func:`simulate_counts`)."""
     start = time.perf_counter()

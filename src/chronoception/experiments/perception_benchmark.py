@@ -51,8 +51,8 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..arrays import FloatArray, IntArray
 from ..executor import map_unordered
 from ..io import atomic_write_bytes, atomic_write_text, json_ready
 from ..perception import (
@@ -73,9 +73,6 @@ from ..perception.scan_matching import BeamGeometry
 from ..worlds import OUWorld, OUWorldConfig, RobotWorld, RobotWorldConfig
 from .time_study import ROW_FIELDS as TIME_ROW_FIELDS
 from .time_study import WindowEstimates, time_estimation_row
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
 
 __all__ = [
     "CELL_FIELDS",

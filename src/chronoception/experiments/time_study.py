@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..arrays import FloatArray
 from ..perception import (
     Calibration,
     CountingClock,
@@ -57,7 +58,6 @@ __all__ = [
     "time_estimation_row",
 ]
 
-FloatArray = NDArray[np.float64]
 Seed = int | np.random.Generator
 
 #: The paper's own table of time estimates (commented out in its source, beside the

@@ -27,15 +27,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..arrays import FloatArray
 from ..io import atomic_write_bytes, atomic_write_text, json_ready
 from ..perception import Calibration, estimate_elapsed_time
 from ..report.robot_study import robot_study_figure
 from ..worlds import RobotWorldConfig, SensorSubsetConfig, SensorSubsetWorld, record_runs
 from .time_study import Window, calibrate_on_runs, run_time_study, spread_windows
-
-FloatArray = NDArray[np.float64]
 
 __all__ = [
     "RobotStudyConfig",

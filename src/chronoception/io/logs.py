@@ -126,6 +126,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from chronoception.io.atomic import atomic_path
 
+from ..arrays import FloatArray
+
 __all__ = [
     "COMMAND_COLUMNS",
     "TIME_COLUMN",
@@ -141,7 +143,6 @@ __all__ = [
 ]
 
 StrPath = str | os.PathLike[str]
-FloatArray = NDArray[np.float64]
 
 #: Name of the timestamp column (CSV, Parquet) or array (NPZ).
 TIME_COLUMN = "t"

@@ -131,6 +131,8 @@ from chronoception.io import logs
 from chronoception.io.atomic import atomic_directory
 from chronoception.io.logs import LogError, SensorLog, register_format
 
+from ..arrays import FloatArray
+
 if TYPE_CHECKING:
     from rosbags.interfaces import Connection
     from rosbags.typesys.store import Typestore
@@ -147,7 +149,6 @@ __all__ = [
 ]
 
 StrPath = str | os.PathLike[str]
-FloatArray = NDArray[np.float64]
 OutOfRange = Literal["nan", "max"]
 #: stamps (ns), ranges, range_min, range_max of every scan; (angle_min, angle_max)
 _Scans = tuple[list[int], list[NDArray[np.float32]], list[float], list[float], tuple[float, float]]

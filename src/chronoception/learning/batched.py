@@ -25,10 +25,10 @@ from chronoception.tasks.interval_timing import Phase, sample_interval, transiti
 from chronoception.worlds import World
 from chronoception.worlds.batch import batch_worlds
 
+from ..arrays import FloatArray, Int64Array
+
 __all__ = ["train_batched"]
 
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
 
 _BLOCK = 512  # numbers drawn per refill of an agent's buffer
 
@@ -42,7 +42,7 @@ class _Uniforms:
         self.buffer = np.empty((len(generators), _BLOCK, per_draw))
         self.position = np.full(len(generators), _BLOCK, dtype=np.int64)
 
-    def take(self, agents: IntArray) -> FloatArray:
+    def take(self, agents: Int64Array) -> FloatArray:
         """The next ``per_draw`` uniforms of each of ``agents`` [n] -> [n, per_draw]."""
         for k in agents[self.position[agents] == _BLOCK]:
             self.buffer[k] = self.generators[k].random((_BLOCK, self.per_draw))
@@ -129,7 +129,7 @@ def train_batched(
     )
 
     def features_of(
-        phase: IntArray, counter: IntArray, perceived: FloatArray, needed: NDArray[np.bool_]
+        phase: Int64Array, counter: Int64Array, perceived: FloatArray, needed: NDArray[np.bool_]
     ) -> FloatArray:
         # Rows not ``needed`` (after a terminal transition, x(s') is never used) are left
         # at a constant; needed Tone-2 rows are computed exactly as the reference does.
@@ -161,7 +161,7 @@ def train_batched(
     last_frame = np.zeros((n_agents, n_sensors))
     has_last = np.zeros(n_agents, dtype=bool)
 
-    def start_episodes(agents: IntArray) -> None:
+    def start_episodes(agents: Int64Array) -> None:
         u = task_uniforms.take(agents)
         iv, lo, so = sample_interval(u[:, 0], u[:, 1], task)
         interval[agents], long_ok[agents], short_ok[agents] = iv, lo, so

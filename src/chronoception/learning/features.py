@@ -22,14 +22,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from chronoception.representation import StimulusRepresentation, event_features
 from chronoception.tasks.interval_timing import CUE_NAMES, Phase, cue_of_phase
 
+from ..arrays import FloatArray
+
 __all__ = ["N_EVENTS", "StatePresentation"]
 
-FloatArray = NDArray[np.float64]
 
 N_EVENTS = 3  # tone 1, tone 2, reward (paper appendix: zeta = 3)
 

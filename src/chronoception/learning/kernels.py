@@ -13,9 +13,9 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["linear_q", "td_update"]
+from ..arrays import FloatArray
 
-FloatArray = NDArray[np.float64]
+__all__ = ["linear_q", "td_update"]
 
 
 @numba.njit(cache=True)

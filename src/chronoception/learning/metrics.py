@@ -19,8 +19,6 @@ __all__ = [
     "training_psychometric_curve",
 ]
 
-FloatArray = NDArray[np.float64]
-
 
 def fraction_correct_far_from_boundary(
     result: TrainingResult,

@@ -32,10 +32,10 @@ from chronoception.learning.kernels import linear_q
 from chronoception.learning.rng import agent_streams
 from chronoception.tasks.interval_timing import Action, Phase
 
+from ..arrays import FloatArray, Int64Array
+
 __all__ = ["probe_choices", "probe_perceived_intervals", "reaches_second_tone"]
 
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
 
 #: World time between two probe trials of one agent (three task steps of Init and Tone 1).
 PROBE_GAP_S = 0.9
@@ -121,7 +121,7 @@ def reaches_second_tone(config: TrainingConfig, weights: ArrayLike) -> NDArray[n
     return ok
 
 
-def probe_choices(config: TrainingConfig, weights: ArrayLike, perceived_s: ArrayLike) -> IntArray:
+def probe_choices(config: TrainingConfig, weights: ArrayLike, perceived_s: ArrayLike) -> Int64Array:
     """Greedy actions at the second tone for perceived intervals (frozen weights, epsilon 0).
 
     Parameters
@@ -156,7 +156,7 @@ def probe_choices(config: TrainingConfig, weights: ArrayLike, perceived_s: Array
     n_per_agent = int(np.prod(tau.shape[1:], dtype=np.int64))
     flat_x = np.ascontiguousarray(x.reshape(w.shape[0] * n_per_agent, x.shape[-1]))
     q = linear_q(np.repeat(w, n_per_agent, axis=0), flat_x)
-    choice: IntArray = np.argmax(q, axis=-1).astype(np.int64).reshape(tau.shape)
+    choice: Int64Array = np.argmax(q, axis=-1).astype(np.int64).reshape(tau.shape)
     never = ~reaches_second_tone(config, w)
     choice[never] = Action.WAIT
     return choice

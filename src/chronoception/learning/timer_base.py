@@ -14,14 +14,13 @@ from collections.abc import Sequence
 from typing import Protocol
 
 import numpy as np
-from numpy.typing import NDArray
 
 from chronoception.registry import Registry
 from chronoception.worlds.base import World
 
-__all__ = ["TIMERS", "Timer", "TimerConfig"]
+from ..arrays import FloatArray
 
-FloatArray = NDArray[np.float64]
+__all__ = ["TIMERS", "Timer", "TimerConfig"]
 
 
 class Timer(Protocol):

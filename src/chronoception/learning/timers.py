@@ -16,7 +16,6 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from numpy.typing import NDArray
 
 from chronoception.learning.timer_base import TIMERS, Timer, TimerConfig
 from chronoception.perception import (
@@ -28,6 +27,8 @@ from chronoception.perception import (
 )
 from chronoception.perception.batch import BatchedMapEstimator
 from chronoception.worlds.base import World
+
+from ..arrays import FloatArray, Int64Array
 
 __all__ = [
     "TIMERS",
@@ -42,9 +43,6 @@ __all__ = [
     "TimerConfig",
     "batch_gp_timers",
 ]
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
 
 
 class IdealTimer:
@@ -141,7 +139,7 @@ class BatchedGPTimer:
         self.n_frames = timers[0].n_frames
         self.estimator = BatchedMapEstimator([t.calibration for t in timers])
 
-    def perceive(self, agents: IntArray, frames: FloatArray, counts: IntArray) -> FloatArray:
+    def perceive(self, agents: Int64Array, frames: FloatArray, counts: Int64Array) -> FloatArray:
         """Perceived intervals (s) of ``agents`` [A], timer k being agent k's.
 
         ``frames`` [K, capacity, M] holds each agent's recorded frames, the first

@@ -26,6 +26,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..arrays import FloatArray, IntArray
 from . import kalman
 from .calibration import Calibration
 from .estimation import (
@@ -37,9 +38,6 @@ from .estimation import (
     _estimate,
 )
 from .spacing import warn_if_uneven
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
 
 __all__ = ["MAX_SENSORS", "BatchedMapEstimator", "estimate_elapsed_time_maps"]
 

@@ -26,10 +26,11 @@ from dataclasses import dataclass
 from typing import Any, TypeVar
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from scipy.stats import chi2
 from threadpoolctl import threadpool_limits
 
+from ..arrays import FloatArray, IntArray
 from .calibration_result import CALIBRATION_FORMAT, Calibration
 from .dependence import measure_score_windows
 from .diagnostics import autocorrelation_check
@@ -46,8 +47,6 @@ from .reml import (
 )
 from .spacing import BREAK_FACTOR, as_timestamps, frame_spacing, warn_if_uneven
 
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
 _T = TypeVar("_T")
 
 __all__ = [

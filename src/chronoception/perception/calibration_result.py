@@ -15,14 +15,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from ..arrays import FloatArray, IntArray
 from .dependence import ScoreWindows
 from .kernels import StateSpaceKernel, kernel_from_dict
 from .spacing import FrameSpacing
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
 
 __all__ = ["CALIBRATION_FORMAT", "Calibration"]
 

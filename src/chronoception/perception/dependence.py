@@ -30,14 +30,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from ..arrays import FloatArray, IntArray
 from .kernels import StateSpaceKernel
 from .likelihood import loglik_matrix
 from .sampling import nearest_frames
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
 
 __all__ = ["ScoreWindows", "measure_score_windows"]
 

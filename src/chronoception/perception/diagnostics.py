@@ -13,11 +13,9 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from .kernels import StateSpaceKernel
-
-FloatArray = NDArray[np.float64]
 
 __all__ = ["ACF_TOLERANCE", "autocorrelation_check"]
 

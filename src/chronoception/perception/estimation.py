@@ -30,13 +30,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..arrays import FloatArray, IntArray
 from .calibration import Calibration
 from .kernels import StateSpaceKernel
 from .likelihood import as_frames, loglik_matrix, spacing_information
 from .spacing import warn_if_uneven
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
 
 __all__ = [
     "ElapsedTimeEstimate",

@@ -34,6 +34,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..arrays import FloatArray
 from .terms import (
     Matern32Term,
     OUTerm,
@@ -46,8 +47,6 @@ from .terms import (
     state_space_form,
     term_from_dict,
 )
-
-FloatArray = NDArray[np.float64]
 
 __all__ = [
     "Matern32Kernel",

@@ -11,10 +11,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..arrays import FloatArray
 from . import kalman, statespace
 from .kernels import StateSpaceKernel
-
-FloatArray = NDArray[np.float64]
 
 __all__ = ["as_frames", "as_spacings", "log_likelihood", "loglik_matrix", "spacing_information"]
 

@@ -25,9 +25,9 @@ in the frame of frame k (chord = v Delta as omega -> 0).
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-FloatArray = NDArray[np.float64]
+from ..arrays import FloatArray
 
 __all__ = ["as_commands", "command_arc", "gap_commands"]
 

@@ -19,14 +19,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy.optimize import minimize
 
+from ..arrays import FloatArray, IntArray
 from . import kalman, statespace
 from .kernels import StateSpaceKernel
 
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
 Bounds = list[tuple[float, float]]
 #: (h, P_inf, dP_inf, Phi, Q, dPhi, dQ, r, dr): the model arguments of the general REML
 ModelArrays = tuple[

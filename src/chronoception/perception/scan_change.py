@@ -87,13 +87,11 @@ from scipy.optimize import minimize
 from scipy.signal import fftconvolve
 from scipy.special import gammaln
 
+from ..arrays import FloatArray, IntArray
 from .estimation import ElapsedTimeEstimate, PriorLike, parse_prior
 from .motion import as_commands, gap_commands
 from .sampling import nearest_frames
 from .scan_matching import BeamGeometry, match_scan_sequence
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
 
 __all__ = [
     "ChangeModel",

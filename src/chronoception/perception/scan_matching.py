@@ -42,8 +42,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
+from ..arrays import FloatArray
 
 __all__ = ["BeamGeometry", "ScanMatch", "match_scan_sequence", "match_scans"]
 

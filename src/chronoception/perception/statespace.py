@@ -34,10 +34,8 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from ..arrays import FloatArray, IntArray
 from .kalman import LOG_2PI
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
 
 __all__ = [
     "fisher_spacing",

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..arrays import FloatArray
 from .calibration import Calibration
 from .estimation import (
     ElapsedTimeEstimate,
@@ -30,8 +31,6 @@ from .estimation import (
 )
 from .kalman import LOG_2PI
 from .spacing import warn_if_uneven
-
-FloatArray = NDArray[np.float64]
 
 __all__ = ["ElapsedTimeTracker", "TrackerUpdate"]
 

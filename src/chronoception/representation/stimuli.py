@@ -34,6 +34,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from chronoception.registry import Registry
 
+from ..arrays import FloatArray
+
 __all__ = [
     "REPRESENTATIONS",
     "CSCConfig",
@@ -48,7 +50,6 @@ __all__ = [
     "trace_height",
 ]
 
-FloatArray = NDArray[np.float64]
 
 _INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
 

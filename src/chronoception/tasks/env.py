@@ -84,6 +84,8 @@ from chronoception.tasks.interval_timing import (
 from chronoception.tasks.render import render_rgb
 from chronoception.worlds import OUWorldConfig, World, WorldConfig, make_world_config
 
+from ..arrays import FloatArray
+
 __all__ = [
     "HIDDEN_CLOCK_ROBOT_WORLD",
     "HIDDEN_CLOCK_WORLD",
@@ -94,7 +96,6 @@ __all__ = [
 ]
 
 Observation = dict[str, Any]
-FloatArray = NDArray[np.float64]
 
 #: the hidden-clock variant's world: the OU world of ``chronoception reproduce`` (the
 #: paper's kernel, M = 5 independent sensors; ``ReproduceConfig.ou_sensors``)

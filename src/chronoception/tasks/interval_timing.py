@@ -45,6 +45,8 @@ from typing import Literal, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..arrays import Int64Array
+
 __all__ = [
     "ACTION_NAMES",
     "CUE_NAMES",
@@ -64,8 +66,6 @@ __all__ = [
     "sample_interval_s",
     "transition",
 ]
-
-IntArray = NDArray[np.int64]
 
 
 class Phase(IntEnum):
@@ -362,14 +362,14 @@ def sample_interval_s(
     return float(interval), bool(long_c), bool(short_c)
 
 
-def cue_of_phase(phase: ArrayLike) -> IntArray:
+def cue_of_phase(phase: ArrayLike) -> Int64Array:
     """Observed :class:`Cue` of each :class:`Phase` (tone 1 and tone 2 are both ``TONE``)."""
     return _CUE_OF_PHASE[np.asarray(phase, dtype=np.int64)]
 
 
 def sample_interval(
     u_category: ArrayLike, u_within: ArrayLike, config: TaskConfig
-) -> tuple[IntArray, NDArray[np.bool_], NDArray[np.bool_]]:
+) -> tuple[Int64Array, NDArray[np.bool_], NDArray[np.bool_]]:
     """Interval of an episode from two uniforms in [0, 1).
 
     Paper appendix: short or long with probability 1/2 each, then uniform within the
@@ -401,17 +401,17 @@ def sample_interval(
 class Transition(NamedTuple):
     """Result of one task step (arrays of the broadcast shape of the inputs)."""
 
-    phase: IntArray
+    phase: Int64Array
     """Next phase (unchanged when terminated)."""
-    counter: IntArray
+    counter: Int64Array
     """Next phase counter: Init waits so far, steps since tone 1, or steps since tone 2."""
     reward: NDArray[np.float64]
     """r_t: reward_correct (Y), reward_failure (N) or 0."""
     terminated: NDArray[np.bool_]
     """Episode ended by Y or N."""
-    points: IntArray
+    points: Int64Array
     """Score reached so far (paper tab:points); the final score when terminated."""
-    choice: IntArray
+    choice: Int64Array
     """Action.SHORT / Action.LONG when pressed in the response window, else -1."""
     reached_tone2: NDArray[np.bool_]
     """This step's Wait made the second tone sound (the agent now perceives the interval)."""

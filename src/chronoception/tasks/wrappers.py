@@ -23,9 +23,10 @@ from typing import Any, cast
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from numpy.typing import NDArray
 
 from chronoception.tasks.interval_timing import CUE_NAMES, Phase
+
+from ..arrays import Float32Array
 
 __all__ = [
     "OBSERVATIONS",
@@ -36,24 +37,23 @@ __all__ = [
     "observation_wrapper",
 ]
 
-FloatArray = NDArray[np.float32]
 _N_CUES = len(CUE_NAMES)
 
 
-def _one_hot(cue: Any) -> FloatArray:
+def _one_hot(cue: Any) -> Float32Array:
     out = np.zeros(_N_CUES, dtype=np.float32)
     out[int(cue)] = 1.0
     return out
 
 
-class CueObservation(gym.ObservationWrapper[FloatArray, Any, dict[str, Any]]):
+class CueObservation(gym.ObservationWrapper[Float32Array, Any, dict[str, Any]]):
     """The cue alone, one-hot: ``Box(0, 1, (3,), float32)``."""
 
     def __init__(self, env: gym.Env[dict[str, Any], Any]) -> None:
         super().__init__(env)
         self.observation_space = spaces.Box(0.0, 1.0, shape=(_N_CUES,), dtype=np.float32)
 
-    def observation(self, observation: dict[str, Any]) -> FloatArray:
+    def observation(self, observation: dict[str, Any]) -> Float32Array:
         return _one_hot(observation["cue"])
 
 
@@ -65,28 +65,28 @@ class CueStackObservation(gym.Wrapper[Any, Any, Any, Any]):
             raise ValueError(f"the cue stack's k must be a positive integer, got {k!r}")
         super().__init__(env)
         self.k = k
-        self._stack: deque[FloatArray] = deque(maxlen=k)
+        self._stack: deque[Float32Array] = deque(maxlen=k)
         self.observation_space = spaces.Box(0.0, 1.0, shape=(_N_CUES * k,), dtype=np.float32)
 
-    def _stacked(self) -> FloatArray:
+    def _stacked(self) -> Float32Array:
         pad = [np.zeros(_N_CUES, dtype=np.float32)] * (self.k - len(self._stack))
         return np.concatenate([*pad, *self._stack]).astype(np.float32)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[FloatArray, dict[str, Any]]:
+    ) -> tuple[Float32Array, dict[str, Any]]:
         observation, info = self.env.reset(seed=seed, options=options)
         self._stack.clear()
         self._stack.append(_one_hot(observation["cue"]))
         return self._stacked(), info
 
-    def step(self, action: Any) -> tuple[FloatArray, float, bool, bool, dict[str, Any]]:
+    def step(self, action: Any) -> tuple[Float32Array, float, bool, bool, dict[str, Any]]:
         observation, reward, terminated, truncated, info = self.env.step(action)
         self._stack.append(_one_hot(observation["cue"]))
         return self._stacked(), float(reward), terminated, truncated, info
 
 
-class FlatObservation(gym.ObservationWrapper[FloatArray, Any, dict[str, Any]]):
+class FlatObservation(gym.ObservationWrapper[Float32Array, Any, dict[str, Any]]):
     """Cue one-hot, ``n_frames / max_frames`` and the frame slots flattened (float32)."""
 
     def __init__(self, env: gym.Env[dict[str, Any], Any]) -> None:
@@ -96,7 +96,7 @@ class FlatObservation(gym.ObservationWrapper[FloatArray, Any, dict[str, Any]]):
         size = _N_CUES + 1 + int(np.prod(frames.shape))
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float32)
 
-    def observation(self, observation: dict[str, Any]) -> FloatArray:
+    def observation(self, observation: dict[str, Any]) -> Float32Array:
         frames = np.nan_to_num(np.asarray(observation["frames"], dtype=np.float32).ravel())
         fill = np.float32(int(observation["n_frames"]) / self._max_frames)
         return np.concatenate([_one_hot(observation["cue"]), [fill], frames]).astype(np.float32)

@@ -9,11 +9,9 @@ from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ..arrays import FloatArray
 from ..registry import ConfigField, Registry, config_fields
-
-FloatArray = NDArray[np.float64]
 
 __all__ = [
     "WORLDS",

@@ -23,13 +23,10 @@ from typing import Protocol
 
 import numba
 import numpy as np
-from numpy.typing import NDArray
 
+from ..arrays import FloatArray, IntArray
 from .base import World
 from .synthetic import OUWorld, _ou_paths
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
 
 __all__ = ["OUWorldBatch", "PerAgentWorlds", "WorldBatch", "batch_worlds"]
 

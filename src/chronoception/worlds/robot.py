@@ -50,7 +50,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
+from ..arrays import FloatArray
 
 __all__ = [
     "BEHAVIOURS",

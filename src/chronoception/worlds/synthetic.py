@@ -17,13 +17,12 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from ..arrays import FloatArray
 from ..perception import statespace
 from ..perception.kernel_families import kernel_from_spec
 from ..perception.kernels import OUKernel, StateSpaceKernel
-
-FloatArray = NDArray[np.float64]
 
 __all__ = ["OUWorld", "OUWorldConfig", "sample_ou_frames"]
 
