@@ -55,6 +55,13 @@ def play_episodes(env: Any, policy: Any, n: int) -> np.ndarray:
 
 
 # ------------------------------------------------------------------ the step counter
+# a quick budget gives step or flat curves: their warning is expected here (it is asserted
+# with pytest.warns in the tests above)
+_QUICK_CURVES = pytest.mark.filterwarnings(
+    "ignore::chronoception.analysis.psychometric_fit.PsychometricFitWarning"
+)
+
+
 def test_step_counter_is_near_perfect_on_the_paper_task_and_at_chance_on_the_hidden_clock() -> None:
     n = 2400  # evaluation episodes per variant
     paper = make_env(PAPER_ENV_ID, TINY)
@@ -148,6 +155,7 @@ def test_evaluate_agent_pools_agents_and_checks_its_input() -> None:
 
 
 # ------------------------------------------------------------------ the TD agents
+@_QUICK_CURVES
 def test_td_agent_with_an_ideal_clock_learns_the_hidden_clock() -> None:
     env = OracleIntervalObservation(make_env(HIDDEN_CLOCK_ENV_ID, TINY))
     env.reset(seed=0)
@@ -221,6 +229,7 @@ def test_load_sb3_model_reports_bad_files(tmp_path: Path) -> None:
 
 
 # ------------------------------------------------------------------ command line
+@_QUICK_CURVES
 def test_evaluate_agent_command(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     (tmp_path / "my_policies.py").write_text(
         "class StartWaitLong:\n"
@@ -276,6 +285,7 @@ def test_evaluate_agent_command_bad_input(
     assert not (tmp_path / "x" / "evaluation.json").exists()
 
 
+@_QUICK_CURVES
 def test_baselines_command_quick(tmp_path: Path) -> None:
     runner = CliRunner()
     out = tmp_path / "b"
@@ -293,6 +303,7 @@ def test_baselines_command_quick(tmp_path: Path) -> None:
     assert bad.exit_code == 2
 
 
+@_QUICK_CURVES
 def test_baselines_rows_do_not_depend_on_the_worker_count(tmp_path: Path) -> None:
     from chronoception.benchmark.baselines import BaselineSizes, run_baselines
 
