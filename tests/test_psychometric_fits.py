@@ -359,6 +359,9 @@ def test_fit_is_equivariant_under_shifts_and_rescaling(
     base = fit_psychometric(x, p, n, ci=None, on_unconstrained="ignore")
     moved = fit_psychometric(x + shift, p, n, ci=None, on_unconstrained="ignore")
     scaled = fit_psychometric(x * scale, p, n, ci=None, on_unconstrained="ignore")
+    # a fit flagged not_converged (e.g. a near-step curve, k = [0, 0, 0, 26, 40, 40]: the
+    # likelihood is flat in sigma) claims no estimate, so equivariance is asked of the rest
+    assume(all("not_converged" not in f.flags for f in (base, moved, scaled)))
     assert moved.pse_s == pytest.approx(base.pse_s + shift, abs=1e-5)
     assert moved.sigma_s == pytest.approx(base.sigma_s, rel=1e-5)
     assert scaled.pse_s == pytest.approx(base.pse_s * scale, rel=1e-5)
