@@ -13,7 +13,12 @@ import numpy as np
 from chronoception.learning.config import TrainingConfig
 from chronoception.learning.features import StatePresentation
 from chronoception.learning.kernels import linear_q
-from chronoception.learning.result import TrainingResult, choice_names, phase_names
+from chronoception.learning.result import (
+    TrainingResult,
+    empty_td_table,
+    episode_table,
+    td_table,
+)
 from chronoception.learning.rng import agent_streams
 from chronoception.tasks.interval_timing import Action, Phase, sample_interval, transition
 
@@ -127,35 +132,13 @@ def _result_of_one_agent(
     interval_s, perceived_s, choice, points, epsilon, n_steps = (
         np.array(col) for col in zip(*episode_rows, strict=True)
     )
-    episodes = {
-        "agent": np.full(n, agent_index, dtype=np.int64),
-        "episode": np.arange(n, dtype=np.int64),
-        "interval_s": interval_s.astype(np.float64),
-        "perceived_interval_s": perceived_s.astype(np.float64),
-        "choice": choice_names(choice.astype(np.int64)),
-        "points": points.astype(np.int64),
-        "epsilon": epsilon.astype(np.float64),
-        "n_steps": n_steps.astype(np.int64),
-    }
+    agent = np.full(n, agent_index, dtype=np.int64)
+    episodes = episode_table(
+        agent, np.arange(n), interval_s, perceived_s, choice, points, epsilon, n_steps
+    )
     if config.record_td_errors:
         ep, st, td, ph = (np.array(col) for col in zip(*td_rows, strict=True))
-        td_errors = {
-            "agent": np.full(ep.size, agent_index, dtype=np.int64),
-            "episode": ep.astype(np.int64),
-            "step": st.astype(np.int64),
-            "td_error": td.astype(np.float64),
-            "state": phase_names(ph.astype(np.int64)),
-        }
+        td_errors = td_table(np.full(ep.size, agent_index), ep, st, td, ph)
     else:
-        td_errors = _empty_td()
+        td_errors = empty_td_table()
     return TrainingResult(episodes=episodes, td_errors=td_errors, weights=weights[None].copy())
-
-
-def _empty_td() -> dict[str, np.ndarray]:
-    return {
-        "agent": np.zeros(0, dtype=np.int64),
-        "episode": np.zeros(0, dtype=np.int64),
-        "step": np.zeros(0, dtype=np.int64),
-        "td_error": np.zeros(0, dtype=np.float64),
-        "state": np.zeros(0, dtype="<U8"),
-    }

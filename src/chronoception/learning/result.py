@@ -20,7 +20,10 @@ __all__ = [
     "TD_COLUMNS",
     "TrainingResult",
     "choice_names",
+    "empty_td_table",
+    "episode_table",
     "phase_names",
+    "td_table",
     "write_parquet",
 ]
 
@@ -50,6 +53,52 @@ def choice_names(codes: NDArray[np.int64]) -> NDArray[np.str_]:
 def phase_names(codes: NDArray[np.int64]) -> NDArray[np.str_]:
     """Phase codes as "init", "tone1", "interval", "tone2"."""
     return np.array(PHASE_NAMES)[codes]
+
+
+def episode_table(
+    agent: NDArray[np.generic],
+    episode: NDArray[np.generic],
+    interval_s: NDArray[np.generic],
+    perceived_s: NDArray[np.generic],
+    choice: NDArray[np.generic],
+    points: NDArray[np.generic],
+    epsilon: NDArray[np.generic],
+    n_steps: NDArray[np.generic],
+) -> dict[str, NDArray[np.generic]]:
+    """The episode columns (``EPISODE_COLUMNS``) in their dtypes, choices as names."""
+    return {
+        "agent": agent.astype(np.int64),
+        "episode": episode.astype(np.int64),
+        "interval_s": interval_s.astype(np.float64),
+        "perceived_interval_s": perceived_s.astype(np.float64),
+        "choice": choice_names(choice.astype(np.int64)),
+        "points": points.astype(np.int64),
+        "epsilon": epsilon.astype(np.float64),
+        "n_steps": n_steps.astype(np.int64),
+    }
+
+
+def td_table(
+    agent: NDArray[np.generic],
+    episode: NDArray[np.generic],
+    step: NDArray[np.generic],
+    td_error: NDArray[np.generic],
+    phase: NDArray[np.generic],
+) -> dict[str, NDArray[np.generic]]:
+    """The TD-error columns (``TD_COLUMNS``) in their dtypes, phases as state names."""
+    return {
+        "agent": agent.astype(np.int64),
+        "episode": episode.astype(np.int64),
+        "step": step.astype(np.int64),
+        "td_error": td_error.astype(np.float64),
+        "state": phase_names(phase.astype(np.int64)),
+    }
+
+
+def empty_td_table() -> dict[str, NDArray[np.generic]]:
+    """A TD-error table with no rows (TD errors not recorded)."""
+    empty = np.zeros(0, dtype=np.int64)
+    return td_table(empty, empty, empty, np.zeros(0, dtype=np.float64), empty)
 
 
 @dataclass
