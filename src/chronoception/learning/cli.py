@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 import json
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 import typer
@@ -20,6 +20,9 @@ from chronoception.learning.timer_base import TIMERS
 from chronoception.registry import Registry, config_fields
 from chronoception.representation import REPRESENTATIONS
 from chronoception.worlds.base import WORLDS
+
+if TYPE_CHECKING:
+    from chronoception.learning.result import TrainingResult
 
 __all__ = ["train_command"]
 
@@ -75,6 +78,62 @@ def train_command(
 ) -> None:
     """Train agents on the interval-discrimination task; write DIR/episodes.parquet and
     DIR/td_errors.parquet and print a summary."""
+    from chronoception.learning.result import write_parquet
+
+    # bad names, options and values: one-line ValueErrors (chronoception.cli.main: exit 2)
+    names = {
+        "representation": REPRESENTATIONS.canonical(representation),
+        "timer": TIMERS.canonical(timer),
+        "world": WORLDS.canonical(world),
+    }
+    config = _training_config(
+        episodes,
+        agents,
+        seed,
+        names,
+        {"representation": representation_option, "timer": timer_option, "world": world_option},
+        td_errors,
+    )
+    result = _train_with_progress(config, quiet=json_output)
+    paths = write_parquet(result, out)
+    summary = _summary(config, names, result, paths)
+    if json_output:
+        typer.echo(json.dumps(summary, indent=2))
+    else:
+        _print_summary(summary)
+
+
+def _training_config(
+    episodes: int,
+    agents: int,
+    seed: int,
+    names: dict[str, str],
+    options: dict[str, list[str] | None],
+    td_errors: bool,
+) -> TrainingConfig:
+    """The run the options ask for: each component by its (canonical) name and its
+    ``KEY=VALUE`` options (``--representation-option`` and so on)."""
+    from chronoception.registry import parse_assignments
+    from chronoception.worlds import make_world_config
+
+    def assignments(kind: str) -> dict[str, str]:
+        return parse_assignments(options[kind] or [], f"--{kind}-option")
+
+    return TrainingConfig(
+        n_episodes=episodes,
+        n_agents=agents,
+        seed=seed,
+        representation=REPRESENTATIONS.make(
+            names["representation"], assignments("representation"), text=True
+        ),
+        timer=TIMERS.make(names["timer"], assignments("timer"), text=True),
+        world=make_world_config(names["world"], assignments("world"), text=True),
+        record_td_errors=td_errors,
+    )
+
+
+def _train_with_progress(config: TrainingConfig, quiet: bool) -> TrainingResult:
+    """Train, with a progress bar on stderr unless ``quiet``."""
     from rich.console import Console
     from rich.progress import (
         BarColumn,
@@ -83,64 +142,46 @@ def train_command(
         TextColumn,
         TimeRemainingColumn,
     )
-    from rich.table import Table
 
+    from chronoception.learning.training import train
+
+    with Progress(
+        TextColumn("training"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        console=Console(stderr=True),
+        disable=quiet,
+    ) as bar:
+        task_id = bar.add_task("episodes", total=config.n_episodes * config.n_agents)
+        return train(config, progress=lambda n: bar.advance(task_id, n))
+
+
+def _summary(
+    config: TrainingConfig,
+    names: dict[str, str],
+    result: TrainingResult,
+    paths: dict[str, Path],
+) -> dict[str, object]:
+    """The run's summary (the ``--json`` output): the psychometric curve, PSE, scores."""
     from chronoception.analysis.psychometric_fit import point_of_subjective_equality
     from chronoception.learning.metrics import (
         fraction_correct_far_from_boundary,
         td_error_ratio,
         training_psychometric_curve,
     )
-    from chronoception.learning.result import write_parquet
-    from chronoception.learning.training import train
-    from chronoception.registry import parse_assignments
-    from chronoception.worlds import make_world_config
 
-    # bad names, options and values: one-line ValueErrors (chronoception.cli.main: exit 2)
-    rep_name = REPRESENTATIONS.canonical(representation)
-    timer_name = TIMERS.canonical(timer)
-    world_name = WORLDS.canonical(world)
-    config = TrainingConfig(
-        n_episodes=episodes,
-        n_agents=agents,
-        seed=seed,
-        representation=REPRESENTATIONS.make(
-            rep_name,
-            parse_assignments(representation_option or [], "--representation-option"),
-            text=True,
-        ),
-        timer=TIMERS.make(
-            timer_name, parse_assignments(timer_option or [], "--timer-option"), text=True
-        ),
-        world=make_world_config(
-            world_name, parse_assignments(world_option or [], "--world-option"), text=True
-        ),
-        record_td_errors=td_errors,
-    )
-
-    console = Console(stderr=True)
-    with Progress(
-        TextColumn("training"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-        console=console,
-        disable=json_output,
-    ) as bar:
-        task_id = bar.add_task("episodes", total=episodes * agents)
-        result = train(config, progress=lambda n: bar.advance(task_id, n))
-    paths = write_parquet(result, out)
-
+    episodes = config.n_episodes
     first = min(1000, episodes - 1)
     points = np.asarray(result.episodes["points"], dtype=np.float64)
     curve = training_psychometric_curve(result, first)
     summary: dict[str, object] = {
-        "agents": agents,
+        "agents": config.n_agents,
         "episodes": episodes,
-        "representation": rep_name,
-        "timer": timer_name,
-        "world": world_name,
-        "seed": seed,
+        "representation": names["representation"],
+        "timer": names["timer"],
+        "world": names["world"],
+        "seed": config.seed,
         "mean_points_after_episode": {
             "episode": first,
             "points": float(np.mean(points[np.asarray(result.episodes["episode"]) >= first])),
@@ -153,18 +194,28 @@ def train_command(
         "pse_s": point_of_subjective_equality(curve.intervals_s, curve.p_long, curve.n_trials),
         "files": {name: str(path) for name, path in paths.items()},
     }
-    if td_errors and episodes >= 1000:
+    if config.record_td_errors and episodes >= 1000:
         summary["td_error_ratio_last500_first500"] = td_error_ratio(result)
-    if json_output:
-        typer.echo(json.dumps(summary, indent=2))
-        return
-    table = Table(title=f"{agents} agent(s), {episodes} episodes, {rep_name}, {timer_name} timer")
+    return summary
+
+
+def _print_summary(summary: dict[str, Any]) -> None:
+    """The summary for a reader: the P(Long) table and the scores."""
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(
+        title=f"{summary['agents']} agent(s), {summary['episodes']} episodes, "
+        f"{summary['representation']}, {summary['timer']} timer"
+    )
     table.add_column("interval [s]")
     table.add_column("P(Long)")
-    for x, p in zip(curve.intervals_s, curve.p_long, strict=True):
+    psychometric = summary["psychometric"]
+    for x, p in zip(psychometric["interval_s"], psychometric["p_long"], strict=True):
         table.add_row(f"{x:.2f}", f"{p:.3f}")
     out_console = Console()
     out_console.print(table)
+    first = summary["mean_points_after_episode"]["episode"]
     out_console.print(
         f"4-point episodes >= 0.45 s from the boundary (from episode {first}): "
         f"{summary['correct_far_from_boundary']:.3f}; PSE {summary['pse_s']:.3f} s"
@@ -174,4 +225,5 @@ def train_command(
             "reward-time |TD error|, last 500 / first 500 episodes: "
             f"{summary['td_error_ratio_last500_first500']:.3f}"
         )
-    out_console.print(f"wrote {paths['episodes']} and {paths['td_errors']}")
+    files = summary["files"]
+    out_console.print(f"wrote {files['episodes']} and {files['td_errors']}")
