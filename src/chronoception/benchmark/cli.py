@@ -102,6 +102,40 @@ def evaluate_agent_command(
 ) -> None:
     """Evaluate any agent by probe trials at the mice's intervals: DIR/evaluation.json with
     the psychometric curve, its fit and the RMSE against the mice (reproduce's fields)."""
+    from .evaluation import evaluate_agent, write_evaluation
+    from .policies import SB3Policy, load_sb3_model
+
+    # every value first (each error names its option), then how they combine
+    env_kwargs, probes = _checked_evaluation_inputs(
+        env, observation, algo, world, world_option, intervals
+    )
+    if (policy is None) == (sb3 is None):
+        raise typer.BadParameter("give exactly one of --policy and --sb3", param_hint="--policy")
+    agent = load_policy(policy) if policy is not None else SB3Policy(load_sb3_model(sb3, algo))  # type: ignore[arg-type]
+    result = evaluate_agent(
+        agent,
+        env,
+        env_kwargs=env_kwargs,
+        observation=observation,
+        intervals_s=probes,
+        n_trials=trials,
+        seed=seed,
+    )
+    path = write_evaluation(result, out)
+    typer.echo(_evaluation_line(env, result))
+    typer.echo(f"wrote {path}")
+
+
+def _checked_evaluation_inputs(
+    env: str,
+    observation: str,
+    algo: str,
+    world: str | None,
+    world_option: list[str] | None,
+    intervals: str | None,
+) -> tuple[dict[str, Any], tuple[float, ...]]:
+    """evaluate-agent's values checked, each error naming its option: the env's keyword
+    arguments (its world) and the probe intervals [s]."""
     import math
 
     from ..engines.cli import _floats  # comma-separated numbers, one-line errors
@@ -109,10 +143,8 @@ def evaluate_agent_command(
     from ..tasks.interval_timing import MOUSE_INTERVALS_S
     from ..tasks.wrappers import observation_wrapper
     from ..worlds import make_world_config
-    from .evaluation import evaluate_agent, undetermined, write_evaluation
-    from .policies import SB3_ALGORITHMS, SB3Policy, load_sb3_model
+    from .policies import SB3_ALGORITHMS
 
-    # every value first (each error names its option), then how they combine
     if env not in _ENV_IDS:
         raise typer.BadParameter(
             f"unknown variant {env!r}; registered: {', '.join(_ENV_IDS)}", param_hint="--env"
@@ -137,19 +169,15 @@ def evaluate_agent_command(
         raise typer.BadParameter(
             f"must be positive seconds, got {intervals}", param_hint="--intervals"
         )
-    if (policy is None) == (sb3 is None):
-        raise typer.BadParameter("give exactly one of --policy and --sb3", param_hint="--policy")
-    agent = load_policy(policy) if policy is not None else SB3Policy(load_sb3_model(sb3, algo))  # type: ignore[arg-type]
-    result = evaluate_agent(
-        agent,
-        env,
-        env_kwargs=kwargs,
-        observation=observation,
-        intervals_s=probes,
-        n_trials=trials,
-        seed=seed,
-    )
-    path = write_evaluation(result, out)
+    return kwargs, tuple(probes)
+
+
+def _evaluation_line(env: str, result: dict[str, Any]) -> str:
+    """One line: accuracy (SE), PSE and Weber fraction (or why there is none), RMSE."""
+    import math
+
+    from .evaluation import undetermined
+
     ps, ev = result["psychometric"], result["evaluation"]
     reason = undetermined(result["fits"]["no_lapse"])
     timing = (
@@ -159,11 +187,10 @@ def evaluate_agent_command(
     )
     rmse = ps["rmse_vs_mouse"]
     rmse_text = f"{rmse:.3f}" if math.isfinite(rmse) else "none"
-    typer.echo(
+    return (
         f"{env}: accuracy {ev['accuracy']:.3f} (SE {ev['accuracy_se']:.3f}, "
         f"{ev['n_episodes']} episodes), {timing}, RMSE vs mice {rmse_text}"
     )
-    typer.echo(f"wrote {path}")
 
 
 def baselines_command(
