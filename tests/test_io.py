@@ -30,7 +30,7 @@ from chronoception.io import (
     supported_formats,
     write_log,
 )
-from chronoception.io import logs as logs_module
+from chronoception.io.logs import csv_format, formats
 
 FORMATS = [".csv", ".npz", ".parquet"]
 EXPECTED = "(expected .csv, .npz, .parquet, .mcap or .db3)"
@@ -132,7 +132,7 @@ def test_round_trip_is_exact(
 ) -> None:
     frames, timestamps, names = log
     if ext == ".csv" and timestamps is None:
-        assume(not all(logs_module._is_number(name) for name in names))
+        assume(not all(csv_format._is_number(name) for name in names))
     path = tmp_path / f"log{ext}"
     write_log(path, frames, timestamps, names)
     back = read_log(path)
@@ -317,9 +317,9 @@ def csv_texts(draw: st.DrawFn) -> str:
 def test_csv_fast_path_agrees_with_exact_parser(tmp_path: Path, text: str) -> None:
     """pyarrow only accelerates: its results must equal those of the exact parser."""
     path = write_csv_text(tmp_path, text)
-    names = logs_module._csv_header(path, text.encode().split(b"\n")[0] + b"\n")
+    names = csv_format._csv_header(path, text.encode().split(b"\n")[0] + b"\n")
     try:
-        exact: SensorLog | str = logs_module._csv_slow(path, names)
+        exact: SensorLog | str = csv_format._csv_slow(path, names)
     except LogError as exc:
         exact = str(exc)
     try:
@@ -346,7 +346,7 @@ def test_csv_larger_file_fast_and_exact_parsers_agree(tmp_path: Path) -> None:
     log = read_log(path)
     assert same_floats(log.frames, frames)
     assert log.timestamps is not None and same_floats(log.timestamps, timestamps)
-    exact = logs_module._csv_slow(path, ["t", *log.sensor_names])
+    exact = csv_format._csv_slow(path, ["t", *log.sensor_names])
     assert same_floats(exact.frames, frames)
 
 
@@ -621,8 +621,8 @@ def test_sensor_log_checks_and_coerces() -> None:
 
 
 def test_register_format_hook(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(logs_module, "_READERS", dict(logs_module._READERS))
-    monkeypatch.setattr(logs_module, "_WRITERS", dict(logs_module._WRITERS))
+    monkeypatch.setattr(formats, "_READERS", dict(formats._READERS))
+    monkeypatch.setattr(formats, "_WRITERS", dict(formats._WRITERS))
 
     def read_fake(path: Path) -> SensorLog:
         return SensorLog(np.array([[float(len(path.read_bytes()))]]), None, ("n",), str(path))
@@ -683,12 +683,12 @@ def test_write_rejects_bad_input_before_writing(
 
 
 def test_register_directory_format_hook(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(logs_module, "_DIRECTORY_READERS", list(logs_module._DIRECTORY_READERS))
+    monkeypatch.setattr(formats, "_DIRECTORY_READERS", list(formats._DIRECTORY_READERS))
 
     def read_fake(path: Path) -> SensorLog:
         return SensorLog(np.array([[float(len(list(path.iterdir())))]]), None, ("n",), str(path))
 
-    logs_module.register_directory_format(lambda p: (p / "marker").exists(), read_fake)
+    formats.register_directory_format(lambda p: (p / "marker").exists(), read_fake)
     claimed = tmp_path / "claimed"
     claimed.mkdir()
     (claimed / "marker").write_text("")
@@ -897,8 +897,8 @@ def test_write_log_failure_mid_write_leaves_no_trace(
     if existing:
         write_log(path, old)
         before = path.read_bytes()
-    real = logs_module._WRITERS[ext]
-    monkeypatch.setitem(logs_module._WRITERS, ext, _failing_after_writing(real))
+    real = formats._WRITERS[ext]
+    monkeypatch.setitem(formats._WRITERS, ext, _failing_after_writing(real))
     with pytest.raises(OSError, match="Input/output error"):
         write_log(path, np.ones((10, 3)), np.arange(10.0))
     assert files_in(tmp_path) == ([path.name] if existing else [])

@@ -127,9 +127,15 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from chronoception.io import logs
 from chronoception.io.atomic import atomic_directory
-from chronoception.io.logs import LogError, SensorLog, register_format
+from chronoception.io.logs import (
+    LogError,
+    SensorLog,
+    register_directory_format,
+    register_format,
+    supported_formats,
+)
+from chronoception.io.logs.log import _log_to_write, _make_log
 
 from ..arrays import FloatArray
 
@@ -591,7 +597,7 @@ def read_rosbag(
     lidar = None
     if np.isfinite(angles).all() and angles[1] > angles[0] and float(high[0]) > 0:
         lidar = (angles[0], angles[1], float(high[0]))
-    return logs._make_log(p, frames, timestamps, _beam_names(frames.shape[1]), per_scan, lidar)
+    return _make_log(p, frames, timestamps, _beam_names(frames.shape[1]), per_scan, lidar)
 
 
 def _select_command_topic(path: Path, types: dict[str, list[str]], topic: str | None) -> str | None:
@@ -888,7 +894,7 @@ def write_rosbag(
         raise fail(f"frame_id {frame_id!r} must be a string without NUL characters")
     if timestamps is None:
         raise fail("timestamps are required (header.stamp of each scan, in seconds)")
-    log = logs._log_to_write(target, frames, timestamps, None)
+    log = _log_to_write(target, frames, timestamps, None)
     assert log.timestamps is not None
     cmd = None
     if commands is not None:
@@ -897,7 +903,7 @@ def write_rosbag(
         if command_topic == topic:
             raise fail("command_topic and topic must differ")
         try:
-            cmd = logs.SensorLog(log.frames, None, log.sensor_names, commands=commands).commands  # type: ignore[arg-type]
+            cmd = SensorLog(log.frames, None, log.sensor_names, commands=commands).commands  # type: ignore[arg-type]
         except ValueError as exc:
             raise fail(str(exc)) from None
     values = log.frames
@@ -1054,11 +1060,9 @@ def _write_bag(
 def _register() -> None:
     """Register ``.mcap`` and ``.db3`` (read only) with :func:`read_log`; idempotent."""
     for ext in ROSBAG_EXTENSIONS:
-        if ext not in logs.supported_formats():
+        if ext not in supported_formats():
             register_format(ext, _read_registered)
-    hook = getattr(logs, "register_directory_format", None)
-    if hook is not None:  # bag directories too, once logs.py has the directory hook
-        hook(is_rosbag_directory, _read_registered)
+    register_directory_format(is_rosbag_directory, _read_registered)
 
 
 _register()
