@@ -880,6 +880,38 @@ def write_rosbag(
     def fail(reason: str) -> ValueError:
         return ValueError(f"cannot write {os.fspath(target)}: {reason}")
 
+    # every check before anything is written, in this order (the first problem is named)
+    _check_bag_names(fail, target, storage, topic, frame_id)
+    if timestamps is None:
+        raise fail("timestamps are required (header.stamp of each scan, in seconds)")
+    log = _log_to_write(target, frames, timestamps, None)
+    assert log.timestamps is not None
+    cmd = None
+    if commands is not None:
+        cmd = _checked_commands(fail, log, commands, command_topic, topic)
+    singles, fields = _scan_fields(
+        fail, log.frames, frame_id, (angle_min, angle_max), (range_min, range_max)
+    )
+    stamps = _stamps_ns(fail, log.timestamps)
+    parent = target.parent
+    if not parent.is_dir():
+        raise FileNotFoundError(
+            f"cannot write '{target}': directory '{parent}' does not exist (create it first)"
+        )
+    if target.exists() or target.is_symlink():
+        raise FileExistsError(
+            f"cannot write '{target}': it exists already; a bag is never overwritten "
+            "(delete it first)"
+        )
+    with atomic_directory(target) as bag:
+        _write_bag(bag, singles, stamps, topic, storage, fields, cmd, command_topic)
+
+
+def _check_bag_names(
+    fail: Callable[[str], ValueError], target: Path, storage: str, topic: str, frame_id: str
+) -> None:
+    """The storage plugin, the bag's path (a directory, no storage suffix), the topic and
+    the frame id."""
     if storage not in _STORAGE_SUFFIX:
         raise fail(f"storage is {storage!r}; expected 'mcap' or 'sqlite3'")
     if target.suffix.lower() in ROSBAG_EXTENSIONS:
@@ -892,21 +924,36 @@ def write_rosbag(
         raise fail(f"topic {topic!r} is not an absolute ROS topic name; expected e.g. '/scan'")
     if not isinstance(frame_id, str) or "\x00" in frame_id:
         raise fail(f"frame_id {frame_id!r} must be a string without NUL characters")
-    if timestamps is None:
-        raise fail("timestamps are required (header.stamp of each scan, in seconds)")
-    log = _log_to_write(target, frames, timestamps, None)
-    assert log.timestamps is not None
-    cmd = None
-    if commands is not None:
-        if not isinstance(command_topic, str) or not _TOPIC_NAME.fullmatch(command_topic):
-            raise fail(f"command_topic {command_topic!r} is not an absolute ROS topic name")
-        if command_topic == topic:
-            raise fail("command_topic and topic must differ")
-        try:
-            cmd = SensorLog(log.frames, None, log.sensor_names, commands=commands).commands  # type: ignore[arg-type]
-        except ValueError as exc:
-            raise fail(str(exc)) from None
-    values = log.frames
+
+
+def _checked_commands(
+    fail: Callable[[str], ValueError],
+    log: SensorLog,
+    commands: ArrayLike,
+    command_topic: str,
+    topic: str,
+) -> FloatArray | None:
+    """The velocity commands [N, 2] as float64, checked with their topic."""
+    if not isinstance(command_topic, str) or not _TOPIC_NAME.fullmatch(command_topic):
+        raise fail(f"command_topic {command_topic!r} is not an absolute ROS topic name")
+    if command_topic == topic:
+        raise fail("command_topic and topic must differ")
+    try:
+        return SensorLog(log.frames, None, log.sensor_names, commands=commands).commands  # type: ignore[arg-type]
+    except ValueError as exc:
+        raise fail(str(exc)) from None
+
+
+def _scan_fields(
+    fail: Callable[[str], ValueError],
+    values: FloatArray,
+    frame_id: str,
+    angles: tuple[float, float],
+    limits: tuple[float, float | None],
+) -> tuple[NDArray[np.float32], dict[str, Any]]:
+    """The ranges as float32 and the LaserScan fields (angles and range limits as float32,
+    every range within the limits); ``limits`` is (range_min, range_max or None)."""
+    (angle_min, angle_max), (range_min, range_max) = angles, limits
     a_min = _check_f32(fail, "angle_min", _finite(fail, "angle_min", angle_min))
     a_max = _check_f32(fail, "angle_max", _finite(fail, "angle_max", angle_max))
     with np.errstate(over="ignore"):
@@ -934,7 +981,21 @@ def write_rosbag(
             f"range_max] = [{float(r_min)!r}, {float(r_max)!r}]; expected every range "
             "within the limits (a reader would drop it; pass range_min/range_max)"
         )
-    t = log.timestamps
+    n_beams = values.shape[1]
+    increment = (float(a_max) - float(a_min)) / (n_beams - 1) if n_beams > 1 else 0.0
+    fields = {
+        "frame_id": frame_id,
+        "angle_min": float(a_min),
+        "angle_max": float(a_max),
+        "angle_increment": increment,
+        "range_min": float(r_min),
+        "range_max": float(r_max),
+    }
+    return singles, fields
+
+
+def _stamps_ns(fail: Callable[[str], ValueError], t: FloatArray) -> list[int]:
+    """``header.stamp`` of every scan in nanoseconds: in [0, 2**31) s, 1 ns apart at least."""
     if t[0] < 0 or t[-1] >= _MAX_SECONDS:
         bad = 0 if t[0] < 0 else len(t) - 1
         raise fail(
@@ -949,29 +1010,7 @@ def write_rosbag(
                 "round to "
                 "the same nanosecond; expected stamps at least 1 ns apart"
             )
-
-    n_beams = values.shape[1]
-    increment = (float(a_max) - float(a_min)) / (n_beams - 1) if n_beams > 1 else 0.0
-    fields = {
-        "frame_id": frame_id,
-        "angle_min": float(a_min),
-        "angle_max": float(a_max),
-        "angle_increment": increment,
-        "range_min": float(r_min),
-        "range_max": float(r_max),
-    }
-    parent = target.parent
-    if not parent.is_dir():
-        raise FileNotFoundError(
-            f"cannot write '{target}': directory '{parent}' does not exist (create it first)"
-        )
-    if target.exists() or target.is_symlink():
-        raise FileExistsError(
-            f"cannot write '{target}': it exists already; a bag is never overwritten "
-            "(delete it first)"
-        )
-    with atomic_directory(target) as bag:
-        _write_bag(bag, singles, stamps, topic, storage, fields, cmd, command_topic)
+    return stamps
 
 
 def _write_bag(
