@@ -91,7 +91,7 @@ def test_commands_round_trip_in_a_ros2_bag(tmp_path: Path) -> None:
 
 
 def test_commands_at_scans_are_the_last_received() -> None:
-    from chronoception.io.rosbag import _commands_at
+    from chronoception.io.rosbag.reading import _commands_at
 
     scans = np.array([5, 10, 15, 20, 30], dtype=np.int64)
     times = [10, 18, 25]
