@@ -55,44 +55,45 @@ def phase_names(codes: NDArray[np.int64]) -> NDArray[np.str_]:
     return np.array(PHASE_NAMES)[codes]
 
 
-def episode_table(
-    agent: NDArray[np.generic],
-    episode: NDArray[np.generic],
-    interval_s: NDArray[np.generic],
-    perceived_s: NDArray[np.generic],
-    choice: NDArray[np.generic],
-    points: NDArray[np.generic],
-    epsilon: NDArray[np.generic],
-    n_steps: NDArray[np.generic],
-) -> dict[str, NDArray[np.generic]]:
-    """The episode columns (``EPISODE_COLUMNS``) in their dtypes, choices as names."""
-    return {
-        "agent": agent.astype(np.int64),
-        "episode": episode.astype(np.int64),
-        "interval_s": interval_s.astype(np.float64),
-        "perceived_interval_s": perceived_s.astype(np.float64),
-        "choice": choice_names(choice.astype(np.int64)),
-        "points": points.astype(np.int64),
-        "epsilon": epsilon.astype(np.float64),
-        "n_steps": n_steps.astype(np.int64),
-    }
+#: dtype of every numeric column (``choice`` and ``state`` are stored as names)
+_DTYPES: dict[str, type[np.generic]] = {
+    "agent": np.int64,
+    "episode": np.int64,
+    "interval_s": np.float64,
+    "perceived_interval_s": np.float64,
+    "points": np.int64,
+    "epsilon": np.float64,
+    "n_steps": np.int64,
+    "step": np.int64,
+    "td_error": np.float64,
+}
 
 
-def td_table(
-    agent: NDArray[np.generic],
-    episode: NDArray[np.generic],
-    step: NDArray[np.generic],
-    td_error: NDArray[np.generic],
-    phase: NDArray[np.generic],
+def _table(
+    names: tuple[str, ...], columns: tuple[NDArray[np.generic], ...]
 ) -> dict[str, NDArray[np.generic]]:
-    """The TD-error columns (``TD_COLUMNS``) in their dtypes, phases as state names."""
-    return {
-        "agent": agent.astype(np.int64),
-        "episode": episode.astype(np.int64),
-        "step": step.astype(np.int64),
-        "td_error": td_error.astype(np.float64),
-        "state": phase_names(phase.astype(np.int64)),
-    }
+    """Columns under their names, each in its dtype; choice and phase codes as names."""
+    table: dict[str, NDArray[np.generic]] = {}
+    for name, column in zip(names, columns, strict=True):
+        if name == "choice":
+            table[name] = choice_names(column.astype(np.int64))
+        elif name == "state":
+            table[name] = phase_names(column.astype(np.int64))
+        else:
+            table[name] = column.astype(_DTYPES[name])
+    return table
+
+
+def episode_table(*columns: NDArray[np.generic]) -> dict[str, NDArray[np.generic]]:
+    """The episode table from its columns in the order of ``EPISODE_COLUMNS`` (``choice``
+    as codes)."""
+    return _table(EPISODE_COLUMNS, columns)
+
+
+def td_table(*columns: NDArray[np.generic]) -> dict[str, NDArray[np.generic]]:
+    """The TD-error table from its columns in the order of ``TD_COLUMNS`` (``state`` as
+    phase codes)."""
+    return _table(TD_COLUMNS, columns)
 
 
 def empty_td_table() -> dict[str, NDArray[np.generic]]:

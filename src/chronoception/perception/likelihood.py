@@ -96,18 +96,14 @@ def loglik_matrix(y: FloatArray, kernel: StateSpaceKernel, spacings: FloatArray)
                 spacings,
                 out,
             )
-        elif not np.isnan(y).any():
-            kalman._ou_loglik_per_sensor_complete(
-                np.ascontiguousarray(y),
-                np.ascontiguousarray(rates[0]),
-                np.ascontiguousarray(scales[0] ** 2),
-                noise**2,
-                spacings,
-                out,
-            )
         else:
-            kalman._ou_loglik_per_sensor(
-                np.ascontiguousarray(y.T),
+            # complete frames: the recursion frame-major; with gaps: sensor-major
+            complete = not np.isnan(y).any()
+            per_sensor = (
+                kalman._ou_loglik_per_sensor_complete if complete else kalman._ou_loglik_per_sensor
+            )
+            per_sensor(
+                np.ascontiguousarray(y if complete else y.T),
                 np.ascontiguousarray(rates[0]),
                 np.ascontiguousarray(scales[0] ** 2),
                 noise**2,

@@ -27,12 +27,6 @@ from ..perception.kernels import OUKernel, StateSpaceKernel
 __all__ = ["OUWorld", "OUWorldConfig", "sample_ou_frames"]
 
 
-def _rng(seed: int | np.random.Generator | None) -> np.random.Generator:
-    if isinstance(seed, np.random.Generator):
-        return seed
-    return np.random.default_rng(seed)
-
-
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _ou_paths(
     state: FloatArray,
@@ -124,7 +118,7 @@ def sample_ou_frames(
         raise ValueError("'timestamps' must be a non-empty, finite, non-decreasing 1-D array")
     if not isinstance(n_sensors, int | np.integer) or n_sensors < 1:
         raise ValueError(f"'n_sensors' must be a positive integer, got {n_sensors!r}")
-    rng = _rng(seed)
+    rng = np.random.default_rng(seed)  # a Generator is returned as it is
     mu = np.broadcast_to(np.asarray(mean, dtype=np.float64), (n_sensors,))
     n = t.size
     out = np.empty((n, n_sensors))
@@ -193,7 +187,7 @@ class OUWorld:
 
     def reset(self, seed: int | np.random.Generator | None = None) -> None:
         """Start a new stationary path; the clock restarts at 0."""
-        self._rng = _rng(seed)
+        self._rng = np.random.default_rng(seed)  # a Generator is returned as it is
         if self._paths is None:
             self._state = self._scales * self._rng.standard_normal(self._scales.shape)
         else:

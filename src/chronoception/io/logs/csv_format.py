@@ -17,6 +17,7 @@ from .log import (
     LogError,
     SensorLog,
     _check_log,
+    _check_unique_columns,
     _InvalidLog,
     _make_log,
     _split_columns,
@@ -66,15 +67,7 @@ def _csv_header(path: Path, first_line: bytes) -> list[str]:
             "line 1 holds numbers, not column names; the header row is required, "
             "e.g. t,sensor_a,sensor_b",
         )
-    first: dict[str, int] = {}
-    for k, name in enumerate(names, start=1):
-        if name in first:
-            raise LogError(
-                path,
-                f"line 1 (header): duplicate column name {name!r} (columns {first[name]} "
-                f"and {k}); expected unique column names",
-            )
-        first[name] = k
+    _check_unique_columns(path, names, "line 1 (header): ")
     return names
 
 

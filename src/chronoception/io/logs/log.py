@@ -265,6 +265,20 @@ def _default_names(n_sensors: int) -> tuple[str, ...]:
     return tuple(f"sensor_{j}" for j in range(n_sensors))
 
 
+def _check_unique_columns(path: Path, names: Sequence[str], where: str = "") -> None:
+    """A :class:`LogError` at the first repeated column name (numbered from 1); ``where``
+    starts the message (e.g. the CSV header's line)."""
+    first: dict[str, int] = {}
+    for k, name in enumerate(names, start=1):
+        if name in first:
+            raise LogError(
+                path,
+                f"{where}duplicate column name {name!r} (columns {first[name]} and {k}); "
+                "expected unique column names",
+            )
+        first[name] = k
+
+
 def _split_columns(
     names: list[str], table: FloatArray
 ) -> tuple[FloatArray, FloatArray | None, tuple[str, ...]]:

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from .log import TIME_COLUMN, LogError, SensorLog, _make_log, _split_columns
+from .log import TIME_COLUMN, LogError, SensorLog, _check_unique_columns, _make_log, _split_columns
 
 __all__ = ["read_parquet", "write_parquet"]
 
@@ -29,15 +29,7 @@ def read_parquet(path: Path) -> SensorLog:
                 "truncated or corrupt",
             ) from None
     names = [str(name) for name in table.column_names]
-    first: dict[str, int] = {}
-    for k, name in enumerate(names, start=1):
-        if name in first:
-            raise LogError(
-                path,
-                f"duplicate column name {name!r} (columns {first[name]} and {k}); expected "
-                "unique column names",
-            )
-        first[name] = k
+    _check_unique_columns(path, names)
     out = np.empty((table.num_rows, len(names)), dtype=np.float64)
     for j, (name, column) in enumerate(zip(names, table.columns, strict=True)):
         kind = column.type

@@ -27,6 +27,15 @@ def _is_number(x: object) -> bool:
     return isinstance(x, int | float | np.integer | np.floating) and not isinstance(x, bool)
 
 
+def _is_finite_pair(x: object) -> bool:
+    """Two finite numbers, as a tuple or a list."""
+    return (
+        isinstance(x, tuple | list)
+        and len(x) == 2
+        and all(_is_number(v) and math.isfinite(v) for v in x)
+    )
+
+
 def _is_int(x: object) -> bool:
     return isinstance(x, int | np.integer) and not isinstance(x, bool)
 
@@ -107,11 +116,7 @@ class RobotWorldConfig:
 
     def __post_init__(self) -> None:
         size = self.room_size_m
-        if not (
-            isinstance(size, tuple | list)
-            and len(size) == 2
-            and all(_is_number(v) and math.isfinite(v) and v > 0 for v in size)
-        ):
+        if not (_is_finite_pair(size) and min(size) > 0):
             raise ValueError(
                 f"'room_size_m' must be two positive numbers (width, depth), got {size!r}"
             )
@@ -122,12 +127,7 @@ class RobotWorldConfig:
         if not _is_int(self.n_beams) or self.n_beams < 1:
             raise ValueError(f"'n_beams' must be a positive integer, got {self.n_beams!r}")
         lo_hi = self.static_obstacle_size_m
-        if not (
-            isinstance(lo_hi, tuple | list)
-            and len(lo_hi) == 2
-            and all(_is_number(v) and math.isfinite(v) for v in lo_hi)
-            and 0 < lo_hi[0] <= lo_hi[1]
-        ):
+        if not (_is_finite_pair(lo_hi) and 0 < lo_hi[0] <= lo_hi[1]):
             raise ValueError(
                 f"'static_obstacle_size_m' must be two numbers 0 < low <= high, got {lo_hi!r}"
             )
@@ -180,11 +180,7 @@ class RobotWorldConfig:
                 f"got {self.robot_behaviour!r}"
             )
         means = self.stop_and_go_mean_s
-        if not (
-            isinstance(means, tuple | list)
-            and len(means) == 2
-            and all(_is_number(v) and math.isfinite(v) and v > 0 for v in means)
-        ):
+        if not (_is_finite_pair(means) and min(means) > 0):
             raise ValueError(
                 "'stop_and_go_mean_s' must be two positive numbers (driving, standing), "
                 f"got {means!r}"

@@ -145,6 +145,12 @@ def _repulsion(
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _turning_left(turn: float, left: bool) -> float:
+    """``turn`` (rad) made counter-clockwise if ``left``, else clockwise (same size)."""
+    return abs(turn) if left else -abs(turn)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _avoidance_turn(hx: float, hy: float, px: float, py: float, omega: float) -> float:
     """The turn (rad) from heading (hx, hy) to the wanted heading: ahead, pushed by the
     repulsion (px, py); ``omega`` is the agent's current turn rate."""
@@ -154,7 +160,7 @@ def _avoidance_turn(hx: float, hy: float, px: float, py: float, omega: float) ->
     if along < 0.0:
         # wanted heading behind: keep turning the way it turns now, so that a
         # head-on approach does not chatter between left and right
-        turn = abs(turn) if omega >= 0.0 else -abs(turn)
+        turn = _turning_left(turn, omega >= 0.0)
     return turn
 
 
@@ -198,7 +204,7 @@ def _wall_follow_turn(
     turn = math.atan2(cross, along)
     if along < 0.0:
         # blocked ahead: turn away from the followed wall (left if on the right)
-        turn = abs(turn) if state[1] == 1 else -abs(turn)
+        turn = _turning_left(turn, state[1] == 1)
     return turn
 
 

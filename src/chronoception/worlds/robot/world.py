@@ -31,12 +31,6 @@ from .motion import (
 __all__ = ["RobotWorld", "benchmark_robot"]
 
 
-def _rng(seed: int | np.random.Generator | None) -> np.random.Generator:
-    if isinstance(seed, np.random.Generator):
-        return seed
-    return np.random.default_rng(seed)
-
-
 def _require_mujoco() -> Any:
     try:
         import mujoco
@@ -136,7 +130,7 @@ class RobotWorld:
 
     def reset(self, seed: int | np.random.Generator | None = None) -> None:
         """Start a new episode: new start poses (and layout if ``layout_seed`` is None); t = 0."""
-        rng = _rng(seed)
+        rng = np.random.default_rng(seed)  # a Generator is returned as it is
         motion_rng, noise_rng, layout_rng = rng.spawn(3)
         if self.config.layout_seed is None:
             self._build_scene(place_static(self.config, layout_rng))
