@@ -30,6 +30,10 @@ from chronoception.learning.config import TrainingConfig
 from chronoception.learning.features import StatePresentation
 from chronoception.learning.kernels import linear_q
 from chronoception.learning.rng import agent_streams
+from chronoception.learning.timer_base import Timer
+from chronoception.learning.timers import GPTimer
+from chronoception.perception import nearest_frames
+from chronoception.perception.batch import BatchedMapEstimator
 from chronoception.tasks.interval_timing import Action, Phase
 
 from ..arrays import FloatArray, Int64Array
@@ -87,12 +91,33 @@ def probe_perceived_intervals(
         world = config.world.build()
         world.reset(seed=streams.world)
         timer = config.timer.build(world, streams.timer)  # the training calibration
-        for t in range(n_trials):
-            for i, duration in enumerate(x):
+        recordings: list[FloatArray] = []
+        for _ in range(n_trials):
+            for duration in x:
                 _, before = world.advance(gap_s)
                 _, during = world.advance(float(duration))
-                recorded: Sequence[FloatArray] = [np.concatenate([before[-1:], during])]
-                out[k, i, t] = timer.perceive(x[i : i + 1], recorded)[0]
+                recordings.append(np.concatenate([before[-1:], during]))
+        perceived = _perceive(timer, np.tile(x, n_trials), recordings)
+        out[k] = perceived.reshape(n_trials, x.size).T
+    return out
+
+
+def _perceive(timer: Timer, interval_s: FloatArray, recordings: Sequence[FloatArray]) -> FloatArray:
+    """``timer``'s perception of each recording: a GP timer's in one batched call per
+    recording length (:class:`~chronoception.perception.batch.BatchedMapEstimator`, the
+    same MAPs as :meth:`GPTimer.perceive`), any other timer's one recording at a time."""
+    if type(timer) is not GPTimer:
+        return np.array(
+            [timer.perceive(interval_s[j : j + 1], [r])[0] for j, r in enumerate(recordings)]
+        )
+    estimator = BatchedMapEstimator([timer.calibration])
+    lengths = np.array([len(r) for r in recordings])
+    out = np.empty(len(recordings))
+    for length in np.unique(lengths):
+        rows = np.flatnonzero(lengths == length)
+        picked = nearest_frames(int(length), timer.n_frames)
+        frames = np.stack([recordings[j][picked] for j in rows])
+        out[rows] = estimator.map(frames, np.zeros(rows.size, dtype=np.intp))
     return out
 
 
