@@ -298,8 +298,22 @@ def test_fit_cli_writes_json_and_plot(tmp_path: Path, capsys: pytest.CaptureFixt
     assert all(0.0 <= p <= 1.0 for p in out["fitted_p_long"])
     assert out["simulated_trials_per_interval"] == 40
     assert out["n_trials_given"] is False
+    # what the data identify: the combinations with intervals, M and N's confounding
+    assert set(out["identifiable"]) == {"effective_evidence", "perceptual_weber", "lapse"}
+    e = out["identifiable"]["effective_evidence"]
+    m, n = out["parameters"]["sensors"], out["parameters"]["frames"]
+    assert e["estimate"] == (n - 1) * m and e["grid_range"] == [27.0, 72.0]
+    assert e["interval95"][0] <= e["estimate"] <= e["interval95"][1]
+    w = out["identifiable"]["perceptual_weber"]
+    assert 0.0 < w["grid_range"][0] <= w["estimate"] <= w["grid_range"][1] < 1.0
+    assert "not identified separately" in out["confounding"]
     assert (tmp_path / "fit" / "fit.png").stat().st_size > 1000
     assert json.loads((tmp_path / "fit" / "fit.json").read_text())["rmse"] == out["rmse"]
+    from chronoception.engines.cli import format_fit
+
+    printed = "\n".join(format_fit(out))
+    assert "effective_evidence" in printed and "perceptual_weber" in printed
+    assert "(confounded, see below)" in printed and out["confounding"] in printed
 
 
 @pytest.mark.parametrize(
@@ -343,8 +357,18 @@ def test_recovery_module_reports_coverage_per_parameter() -> None:
     assert row["covered"]["sensors"] and row["covered"]["frames"]  # one-value grid
     assert row["all_covered"] == all(row["covered"].values())
     assert 0.0 <= result["mice"]["rmse"] < 1.0
+    assert set(row["identifiable"]) == {"effective_evidence", "perceptual_weber", "lapse"}
+    e = row["identifiable"]["effective_evidence"]
+    assert e["truth"] == 27.0 and e["covered"]  # one (M, N) in the grid
+    assert e["width_fraction"] is None and not e["recovered"]  # no range: nothing to pin
+    lapse = row["identifiable"]["lapse"]
+    assert lapse["truth"] == 0.1 and lapse["width_fraction"] in (0.0, 1.0)
+    assert lapse["recovered"] == (lapse["covered"] and lapse["width_fraction"] <= 1 / 3)
+    assert row["all_recovered"] == all(c["recovered"] for c in row["identifiable"].values())
+    assert "confounding" in result and "criterion" in result
     table = format_recovery(result)
     assert "truth M=3 N=10 beta=0.2 short lapse=0.1" in table and "mice -> fit" in table
+    assert "effective_evidence" in table and "of the grid's range" in table
     with pytest.raises(ValueError, match="not a point of the grid"):
         recover([(5, 10, 0.2, "both", 0.0)], settings)
     with pytest.raises(ValueError, match="seed must differ"):
@@ -365,3 +389,22 @@ def test_cli_grid_defaults_are_the_fit_settings_defaults() -> None:
     assert _floats(default["lapse"], "--lapse") == s.lapse
     for name in ("episodes", "agents", "probe_trials", "bootstrap", "seed"):
         assert default[name] == getattr(s, name), name
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["fit-recovery", "--seed", "0"], "seed must differ"),
+        (["fit-recovery", "--n-trials", "0"], "--n-trials"),
+        (["fit-recovery", "--workers", "0"], "--workers"),
+        (["bench", "--section", "fitt"], "unknown section 'fitt'"),
+    ],
+)
+def test_recovery_and_bench_bad_values_are_one_line_and_exit_2(
+    capsys: pytest.CaptureFixture[str], argv: list[str], message: str
+) -> None:
+    with pytest.raises(SystemExit) as stop:
+        main(argv)
+    assert stop.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err, err

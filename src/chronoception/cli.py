@@ -514,8 +514,9 @@ def bench(
         list[str] | None,
         typer.Option(
             "--section",
-            help="Run only this section (repeatable): perception, learning, worlds, engines "
-            "or cli. [default: all]",
+            help="Run only this section (repeatable): perception, learning, worlds, engines, "
+            "cli, or the slow ones run only when named: fit (fit on the mice), reproduce "
+            "(full reproduce runs). [default: all but fit and reproduce]",
         ),
     ] = None,
     quick: Annotated[
@@ -523,14 +524,14 @@ def bench(
     ] = False,
 ) -> None:
     """Speed benchmarks, one section per stage, each case beside its peer in the same run."""
-    from .bench import SECTIONS, format_table, run_benchmarks
+    from .bench import ALL_SECTIONS, SECTIONS, format_table, run_benchmarks
     from .io import atomic_write_text
 
     chosen = tuple(dict.fromkeys(s.strip().lower() for s in section or SECTIONS))
     for name in chosen:
-        if name not in SECTIONS:
+        if name not in ALL_SECTIONS:
             raise typer.BadParameter(
-                f"unknown section {name!r}; choose from {', '.join(SECTIONS)}",
+                f"unknown section {name!r}; choose from {', '.join(ALL_SECTIONS)}",
                 param_hint="--section",
             )
     results = run_benchmarks(quick=quick, sections=chosen)

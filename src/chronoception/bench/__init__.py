@@ -6,10 +6,18 @@ One section per stage, each a module here with ``run(quick) -> dict`` (its keys 
 * ``perception`` - likelihood of the paper's case, the whole estimate, long series and
   calibration, beside celerite2, dense scipy Cholesky and scikit-learn
   (``likelihood_paper_case``, ``estimate``, ``long_series``, ``calibration``);
-* ``learning`` - training throughput, batched vs the one-agent loop (``training``);
+* ``learning`` - training throughput, batched vs the one-agent loop (``training``), and
+  GP-timer beside ideal-timer training, K = 100 and 1000, OU and robot world
+  (``gp_training``);
 * ``worlds`` - 60 s of the simulated robot (``robot_simulation``);
-* ``engines`` - sweep throughput, local vs Dask, and the fit on the mice (``sweep``);
-* ``cli`` - ``--help`` in fresh processes beside ``python -c pass`` (``cli``).
+* ``engines`` - sweep throughput, local vs Dask (``sweep``);
+* ``cli`` - ``--help`` in fresh processes beside ``python -c pass`` (``cli``);
+
+and two that take minutes, run only when named (``--section fit``, ``--section
+reproduce``, :data:`OPT_IN`):
+
+* ``fit`` - ``fit`` on the mice with the default grid (``fit_mice``);
+* ``reproduce`` - the full ``reproduce`` runs, OU and robot world (``reproduce_runs``).
 
 The benchmarks sit in one package, beside the stages rather than in them: they depend on
 every stage and on peers (celerite2, scikit-learn) that no stage does, and one package
@@ -26,15 +34,19 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SECTIONS", "format_table", "run_benchmarks"]
+__all__ = ["ALL_SECTIONS", "OPT_IN", "SECTIONS", "format_table", "run_benchmarks"]
 
-#: the sections, in the order they run and print
+#: the sections a plain ``bench`` runs, in the order they run and print
 SECTIONS: tuple[str, ...] = ("perception", "learning", "worlds", "engines", "cli")
+#: sections that take minutes: run only when named
+OPT_IN: tuple[str, ...] = ("fit", "reproduce")
+#: every section
+ALL_SECTIONS: tuple[str, ...] = SECTIONS + OPT_IN
 
 
 def _section(name: str) -> Any:
-    if name not in SECTIONS:
-        raise ValueError(f"unknown bench section {name!r}; choose from {', '.join(SECTIONS)}")
+    if name not in ALL_SECTIONS:
+        raise ValueError(f"unknown bench section {name!r}; choose from {', '.join(ALL_SECTIONS)}")
     return importlib.import_module(f"{__name__}.{name}")
 
 

@@ -3,8 +3,8 @@
 The same cells (GP timer, synthetic OU world) run on 2 local joblib workers and on a Dask
 ``LocalCluster`` of 2 worker processes, in the same run; each figure is the wall time of
 the whole sweep (pool or cluster start included), as a user would see it. The rows of
-both engines are checked to be identical. The full benchmark also times ``fit`` on the
-mice (``chronoception.analysis.load_mouse_reference``) with its default settings.
+both engines are checked to be identical. (``fit`` on the mice is the opt-in section
+``fit``.)
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pyarrow.parquet as pq
 
 from ..engines.sweep import parse_sweep_config, run_sweep
@@ -35,12 +34,11 @@ def _rows(path: Path) -> list[dict[str, Any]]:
 
 
 def benchmark_sweep(quick: bool = False, workers: int = 2) -> dict[str, Any]:
-    """Cells per minute on ``workers`` local vs Dask workers (and the mice fit unless quick).
+    """Cells per minute on ``workers`` local vs Dask workers.
 
     Returns ``cells``, ``local_s``, ``dask_s``, ``local_cells_per_min``,
     ``dask_cells_per_min``, ``dask_over_local`` (time ratio; target <= 1.3),
-    ``identical_rows`` and, without ``quick``, ``fit_mice`` (``run_time_s``, ``rmse``,
-    ``parameters``).
+    ``identical_rows``.
     """
     n_seeds = 4 if quick else 8
     config = {
@@ -74,35 +72,17 @@ def benchmark_sweep(quick: bool = False, workers: int = 2) -> dict[str, Any]:
         "dask_over_local": timings["dask"] / timings["local"],
         "identical_rows": rows["local"] == rows["dask"],
     }
-    if not quick:
-        from ..analysis import load_mouse_reference
-        from ..engines.fit import Behaviour, FitSettings, fit_behaviour
-
-        ref = load_mouse_reference()
-        animal = Behaviour(ref.intervals_s, ref.p_long, np.full(ref.intervals_s.size, 100), False)
-        result = fit_behaviour(animal, FitSettings(), workers=workers)
-        out["fit_mice"] = {
-            "run_time_s": result.run_time_s,
-            "rmse": result.rmse,
-            "parameters": result.to_dict()["parameters"],
-        }
     return out
 
 
 def format_sweep(result: dict[str, Any]) -> str:
-    """One line (two with the fit) for the bench table."""
+    """One line for the bench table."""
     line = (
         f"sweep throughput ({result['cells']} cells, {result['workers']} workers): local "
         f"{result['local_cells_per_min']:.1f} cells/min, Dask LocalCluster "
         f"{result['dask_cells_per_min']:.1f} cells/min (Dask/local time "
         f"{result['dask_over_local']:.2f}x; identical rows: {result['identical_rows']})"
     )
-    if "fit_mice" in result:
-        fit = result["fit_mice"]
-        line += (
-            f"\nfit on the mice: {fit['run_time_s'] / 60:.1f} min, RMSE {fit['rmse']:.3f}, "
-            f"{fit['parameters']}"
-        )
     return line
 
 

@@ -1,20 +1,44 @@
 """Benchmark section ``learning``: training throughput, batched vs the one-agent
-reference loop, and the paper's experiment (7000 episodes, GP timer)."""
+reference loop, the paper's experiment (7000 episodes, GP timer), and GP-timer training
+beside ideal-timer training.
+
+``gp_training`` (:func:`benchmark_gp_training`): batched training of K = 100 and
+K = 1000 agents that perceive time with the GP timer, on the synthetic OU world (each
+agent calibrated on its own world, as ``chronoception train --timer gp`` does) and on
+the learning agents' robot of ``chronoception reproduce --world robot`` (turning in place,
+every 45th beam, one calibration shared by every agent, reproduce's kernel recipe),
+each beside ideal-timer agents (no world) of the same K and episodes in the same run.
+Every run is a fresh process, so its peak RSS is its own (target for K = 1000 GP: under
+2 GB); the throughput is agent-steps per second of wall time, the agents' own
+calibrations included (their share is given too), the shared robot calibration not (it
+is made once, before the timing, and timed separately).
+"""
 
 from __future__ import annotations
 
+import dataclasses
+import json
+import resource
+import subprocess
+import sys
 import time
+from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
 
 from ..learning.agent import train_one_agent
 from ..learning.batched import train_batched
 from ..learning.config import TrainingConfig
 from ..learning.timers import GPTimerConfig, IdealTimerConfig
 
-__all__ = ["KEYS", "benchmark_training", "format_lines", "run"]
+__all__ = ["KEYS", "benchmark_gp_training", "benchmark_training", "format_lines", "run"]
 
 #: the section's keys in ``bench.json``
-KEYS: tuple[str, ...] = ("training",)
+KEYS: tuple[str, ...] = ("training", "gp_training")
+
+#: peak RSS the K = 1000 GP-timer training must stay under (bytes)
+TARGET_RSS_BYTES = 2 * 1024**3
 
 
 def _timed(run: Any) -> tuple[float, int]:
@@ -102,9 +126,153 @@ def benchmark_training(
     return out
 
 
+@dataclass
+class _TimedTimerConfig:
+    """A timer config that times its own ``build`` (each agent's calibration)."""
+
+    inner: Any
+    seconds: float = 0.0
+
+    @property
+    def needs_frames(self) -> bool:
+        """The wrapped timer's."""
+        return bool(self.inner.needs_frames)
+
+    def build(self, world: Any, rng: Any) -> Any:
+        """The wrapped timer's ``build``, timed."""
+        start = time.perf_counter()
+        try:
+            return self.inner.build(world, rng)
+        finally:
+            self.seconds += time.perf_counter() - start
+
+
+def _training_case(world: str, timer: str, agents: int, episodes: int, seed: int) -> dict[str, Any]:
+    """One timed training run (call it in a fresh process: the peak RSS is the process's)."""
+    from ..experiments.config import ReproduceConfig
+    from ..experiments.time_estimation import calibrate_robot, task_robot_world
+
+    out: dict[str, Any] = {}
+    chosen: Any = IdealTimerConfig()
+    warm: Any = chosen
+    if world == "ou":
+        world_cfg: Any = TrainingConfig().world
+        if timer == "gp":
+            chosen, warm = GPTimerConfig(), GPTimerConfig(calibration="known")
+    else:
+        cfg = ReproduceConfig()
+        world_cfg = task_robot_world(cfg)  # the ideal timer reads no world
+        if timer == "gp":
+            start = time.perf_counter()
+            short = dataclasses.replace(cfg, robot_calibration_s=60.0, robot_calibration_runs=1)
+            calibration, _ = calibrate_robot(short, np.random.default_rng(seed), world_cfg)
+            out["shared_calibration_s"] = time.perf_counter() - start
+            chosen = warm = GPTimerConfig(calibration=calibration)
+    # compile the numba kernels (and load their cache) outside the timing
+    train_batched(
+        TrainingConfig(
+            n_episodes=2,
+            n_agents=2,
+            seed=seed,
+            timer=warm,
+            world=world_cfg,
+            record_td_errors=False,
+        )
+    )
+    timed = _TimedTimerConfig(chosen)
+    config = TrainingConfig(
+        n_episodes=episodes,
+        n_agents=agents,
+        seed=seed,
+        timer=timed,
+        world=world_cfg,
+        record_td_errors=False,
+    )
+    seconds, steps = _timed(lambda: train_batched(config))
+    out.update(
+        {
+            "world": world,
+            "timer": timer,
+            "agents": agents,
+            "episodes": episodes,
+            "s": seconds,
+            "agent_steps": steps,
+            "agent_steps_per_s": steps / seconds,
+            "agent_timer_builds_s": timed.seconds,
+            "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
+        }
+    )
+    return out
+
+
+def _in_fresh_process(
+    world: str, timer: str, agents: int, episodes: int, seed: int
+) -> dict[str, Any]:
+    code = (
+        "import json, sys; from chronoception.bench.learning import _training_case; "
+        f"print(json.dumps(_training_case({world!r}, {timer!r}, {agents}, {episodes}, {seed})))"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        tail = done.stderr.strip().splitlines()[-1:] or ["no output"]
+        raise RuntimeError(f"bench training case {world}/{timer}/K={agents} failed: {tail[0]}")
+    result: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
+    return result
+
+
+def benchmark_gp_training(
+    agents: tuple[int, ...] = (100, 1000),
+    ou_episodes: int = 300,
+    robot_episodes: int = 30,
+    seed: int = 0,
+    quick: bool = False,
+) -> dict[str, Any]:
+    """GP-timer vs ideal-timer batched training, OU and robot worlds (module docstring).
+
+    Parameters
+    ----------
+    agents
+        The K of each pair of runs.
+    ou_episodes, robot_episodes
+        Episodes per agent on each world (the robot steps a MuJoCo room per agent: fewer).
+    seed
+        Run seed.
+    quick
+        K = 100 only, 60 OU and 10 robot episodes.
+
+    Returns
+    -------
+    dict
+        ``rows``: one per world and K with ``gp`` and ``ideal`` (each ``agent_steps_per_s``,
+        ``s``, ``agent_steps``, ``agent_timer_builds_s``, ``peak_rss_bytes``) and
+        ``gp_over_ideal`` (throughput ratio); ``target_rss_bytes``.
+    """
+    if quick:
+        agents, ou_episodes, robot_episodes = (100,), 60, 10
+    rows = []
+    for world, episodes in (("ou", ou_episodes), ("robot", robot_episodes)):
+        for k in agents:
+            gp = _in_fresh_process(world, "gp", k, episodes, seed)
+            ideal = _in_fresh_process(world, "ideal", k, episodes, seed)
+            rows.append(
+                {
+                    "world": world,
+                    "agents": k,
+                    "episodes": episodes,
+                    "gp": gp,
+                    "ideal": ideal,
+                    "gp_over_ideal": gp["agent_steps_per_s"] / ideal["agent_steps_per_s"],
+                }
+            )
+    return {"rows": rows, "target_rss_bytes": TARGET_RSS_BYTES}
+
+
 def run(quick: bool) -> dict[str, Any]:
     """The section's results, by their keys in ``bench.json``."""
-    return {"training": benchmark_training(quick=quick)}
+    return {
+        "training": benchmark_training(quick=quick),
+        "gp_training": benchmark_gp_training(quick=quick),
+    }
 
 
 def format_lines(results: dict[str, Any]) -> list[str]:
@@ -118,4 +286,21 @@ def format_lines(results: dict[str, Any]) -> list[str]:
             f"; paper experiment ({tr['paper_experiment_episodes']} episodes, GP timer) "
             f"{tr['paper_experiment_s']:.1f} s"
         )
-    return [line]
+    lines = [line]
+    for row in results["gp_training"]["rows"]:
+        gp, ideal = row["gp"], row["ideal"]
+        builds = gp["agent_timer_builds_s"] / gp["s"]
+        shared = (
+            f", shared calibration {gp['shared_calibration_s']:.1f} s (untimed)"
+            if "shared_calibration_s" in gp
+            else f", agents' calibrations {100 * builds:.0f} % of it"
+        )
+        rss = gp["peak_rss_bytes"] / 1024**3
+        target = results["gp_training"]["target_rss_bytes"] / 1024**3
+        lines.append(
+            f"training, GP timer ({row['world']} world), K = {row['agents']} x "
+            f"{row['episodes']} episodes: {gp['agent_steps_per_s']:.3g} agent-steps/s "
+            f"({gp['s']:.1f} s{shared}) vs ideal timer {ideal['agent_steps_per_s']:.3g} "
+            f"({row['gp_over_ideal']:.1%} of it); peak RSS {rss:.2f} GB (target < {target:g} GB)"
+        )
+    return lines

@@ -22,7 +22,7 @@ from chronoception.executor import ENGINES
 if TYPE_CHECKING:
     from rich.progress import Progress
 
-__all__ = ["fit_command", "fit_recovery_command", "sweep_command"]
+__all__ = ["fit_command", "fit_recovery_command", "format_fit", "sweep_command"]
 
 
 def _engine(engine: str, scheduler: str | None, workers: int) -> str:
@@ -200,16 +200,12 @@ def fit_command(
 ) -> None:
     """Fit the model's perception (M beams, N frames), microstimulus width and the reward
     of the boundary interval to an animal's psychometric data by binomial likelihood over
-    simulated agents, with bootstrap 95 % intervals; writes fit.json and fit.png (plot of
-    data vs fitted model)."""
+    simulated agents, with bootstrap 95 % intervals; reports what the data identify (the
+    effective evidence (N - 1) M, the Weber fraction of perception, the lapse rate: M and
+    N alone are confounded); writes fit.json and fit.png (plot of data vs fitted model)."""
     from rich.console import Console
 
-    from chronoception.engines.fit import (
-        PARAMETERS,
-        fit_behaviour,
-        plot_fit,
-        read_behaviour,
-    )
+    from chronoception.engines.fit import fit_behaviour, plot_fit, read_behaviour
     from chronoception.io import atomic_write_text
 
     key = _engine(engine, scheduler, workers)
@@ -244,14 +240,40 @@ def fit_command(
     if json_output:
         typer.echo(json.dumps(summary, indent=2))
         return
-    console = Console()
+    console = Console(highlight=False)
+    for line in format_fit(summary):
+        console.print(line, markup=False)
+    console.print(f"RMSE {summary['rmse']:.4f}; wrote {directory / 'fit.json'} and {plot}")
+
+
+def format_fit(summary: dict[str, Any]) -> list[str]:
+    """The printed summary of a fit's JSON: the identifiable combinations with their 95 %
+    intervals first, then the grid values (M and N with their confounding)."""
+    from chronoception.engines.fit import PARAMETERS
+
+    lines = ["identified (95 % bootstrap interval; width as a share of the grid's range):"]
+    for name, c in summary["identifiable"].items():
+        lo, hi = c["interval95"]
+        share = c["width_fraction"]
+        width = "n/a" if share is None else f"{share:.2f}"
+        line = f"  {name:18s} {c['estimate']:.4g}   95 % [{lo:.4g}, {hi:.4g}]   width {width}"
+        if "perceptual_cv_theory" in c:
+            cv = c["perceptual_cv_theory"]
+            line += (
+                f"   (CV sqrt(2/((N-1)M)) {cv['estimate']:.3f}, "
+                f"[{cv['interval95'][0]:.3f}, {cv['interval95'][1]:.3f}])"
+            )
+        lines.append(line)
+    lines.append("grid values of the best point:")
     p, ci = summary["parameters"], summary["interval95"]
     for name in PARAMETERS:
         if isinstance(p[name], str):
-            console.print(f"{name:8s} {p[name]}   95 % set {{{', '.join(ci[name])}}}")
+            lines.append(f"  {name:8s} {p[name]}   95 % set {{{', '.join(ci[name])}}}")
         else:
-            console.print(f"{name:8s} {p[name]:g}   95 % [{ci[name][0]:g}, {ci[name][1]:g}]")
-    console.print(f"RMSE {summary['rmse']:.4f}; wrote {directory / 'fit.json'} and {plot}")
+            note = "   (confounded, see below)" if name in ("sensors", "frames") else ""
+            lines.append(f"  {name:8s} {p[name]:g}   95 % [{ci[name][0]:g}, {ci[name][1]:g}]{note}")
+    lines.append(f"note: {summary['confounding']}")
+    return lines
 
 
 #: ``fit-recovery``'s defaults are :func:`~chronoception.engines.recovery.recover`'s own
@@ -275,8 +297,10 @@ def fit_recovery_command(
     json_output: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
     """Parameter recovery of fit: synthetic animals of known parameters (points of the
-    default grid) are simulated at the mice's intervals and fitted back; each true value
-    must lie in its 95 % interval. Also fits the mice (the grid is simulated once)."""
+    default grid) are simulated at the mice's intervals and fitted back; per identifiable
+    combination, truth, estimate, 95 % interval, whether it covers the truth and its width
+    as a share of the grid's range (recovered: covers, at most a third). Also fits the
+    mice (the grid is simulated once)."""
     from chronoception.engines.recovery import format_recovery
 
     key = _engine(engine, scheduler, workers)

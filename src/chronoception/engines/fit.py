@@ -45,6 +45,36 @@ Method
    neighbouring cells' likelihoods are jagged; resampling the agents puts that noise into
    the intervals.
 
+What the data identify
+----------------------
+A psychometric curve constrains the *precision* of perception, not M and N apart: for
+independent sensors the perceived duration's CV is about ``sqrt(2 / ((N - 1) M))``
+(:mod:`chronoception.analysis.identifiable`), so cells with similar effective evidence
+``(N - 1) M`` predict the same curve and the refits trade M against N. ``fit`` therefore
+reports, beside the grid values, the identifiable combinations (:data:`IDENTIFIABLE`)
+with 95 % intervals: the effective evidence ``(N - 1) M`` (and the CV it implies), the
+Weber fraction of perception *measured* on the simulated agents (SD / mean of their
+probe perceptions at the cell's (M, N), which also carries sensors that are not
+independent and calibration error) and the lapse rate. M and N alone are reported with
+a statement of their confounding (``confounding`` in the JSON).
+
+The intervals of the combinations are the bootstrap's (step 4): each replicate's refit
+gives the combination's value at the refitted point, and the interval is the 2.5-97.5
+percentiles of those values, widened to the estimate when the refits left the best
+point's value out (``widened_to_estimate``), so that an estimate is never outside its
+own interval. A profile-likelihood set (the values whose best grid point
+is within chi2_1(0.95) / 2 = 1.92 of the best, Wilks) is reported beside it
+(``profile95``) but is not the interval: it treats each cell's simulated curve as
+exact, while with 8 agents per cell whose own PSEs differ by about 0.2 s the simulated
+curve's error is comparable to the animal's binomial error (the likelihoods of
+neighbouring cells are jagged), so the set ignores half of the uncertainty and is too
+narrow; the bootstrap resamples both the animal and the agents. (A likelihood-weighted
+spread over the cells would share that flaw and would also depend on how densely the
+grid samples each combination.) Each interval's width is given as a share of the range
+the grid spans (``width_fraction``): on a log scale for the effective evidence and the
+Weber fraction (so the share is the same for ``(N - 1) M`` and for the CV it implies, a
+power of it), on a linear one for the lapse rate.
+
 The default grid
 ----------------
 Chosen from a measured exploration on the mice (seed 0, the default budget): M 2, 3, 5,
@@ -73,6 +103,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from chronoception.analysis.identifiable import (
+    effective_evidence,
+    percentile_interval,
+    perceptual_cv,
+    profile_set,
+    weber_fraction,
+    width_fraction,
+)
 from chronoception.engines.options import resolve, training_config
 from chronoception.executor import map_unordered
 from chronoception.registry import config_fields
@@ -84,12 +122,17 @@ from ..arrays import FloatArray, Int64Array
 # that run them, so that ``FitSettings`` - the defaults of ``chronoception fit`` - is light.
 
 __all__ = [
+    "CONFOUNDING",
+    "IDENTIFIABLE",
     "Behaviour",
     "FitResult",
     "FitSettings",
+    "SimulatedGrid",
+    "combination_values",
     "fit_behaviour",
     "read_behaviour",
     "simulate_behaviour",
+    "simulate_grid",
 ]
 
 
@@ -109,6 +152,24 @@ BOUNDARIES: tuple[str, ...] = next(
 )
 """How the interval at the category boundary (1.5 s) may be rewarded in training
 (``TaskConfig.boundary_interval``)."""
+
+IDENTIFIABLE: dict[str, str] = {
+    "effective_evidence": "(N - 1) M: what the curve constrains of perception's M and N "
+    "(for independent sensors the perceptual CV is sqrt(2 / ((N - 1) M)))",
+    "perceptual_weber": "Weber fraction of perception: SD / mean of the simulated agents' "
+    "perceived durations at the cell's (M, N), averaged over the intervals",
+    "lapse": "share of choices made at random",
+}
+"""The identifiable combinations ``fit`` reports, and what each is."""
+LOG_SCALE: frozenset[str] = frozenset({"effective_evidence", "perceptual_weber"})
+"""Combinations whose interval width is measured on a log scale (see the module docstring)."""
+CONFOUNDING = (
+    "sensors (M) and frames (N) are not identified separately: the curve constrains the "
+    "precision of perception, which depends on (N - 1) M (perceptual CV ~ sqrt(2 / "
+    "((N - 1) M)) for independent sensors), so the refits trade M against N; read "
+    "effective_evidence and perceptual_weber, not M or N alone"
+)
+"""The statement that goes with every report of M and N."""
 
 Cell = tuple[int, int, float, str]
 """One trained cell: (sensors M, frames N, beta, boundary)."""
@@ -292,6 +353,20 @@ def _run_task(task: _Task) -> NDArray[np.float64]:
     return probe_perceived_intervals(config, np.array(task.intervals_s), task.probe_trials)
 
 
+@dataclass(frozen=True)
+class SimulatedGrid:
+    """What :func:`simulate_grid` simulated: the counts of every cell and the measured
+    precision of perception of every (M, N)."""
+
+    n_long: Int64Array
+    """Long choices per cell, agent and interval [cells, K, I]."""
+    n_choice: Int64Array
+    """Choices (Short or Long) per cell, agent and interval [cells, K, I]."""
+    perceptual_weber: dict[tuple[int, int], float]
+    """(M, N) -> Weber fraction of the agents' probe perceptions
+    (:func:`~chronoception.analysis.identifiable.weber_fraction`)."""
+
+
 def simulate_counts(
     settings: FitSettings,
     intervals_s: Sequence[float],
@@ -301,7 +376,30 @@ def simulate_counts(
     scheduler: str | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[Int64Array, Int64Array]:
-    """Long choices and choices per cell, agent and interval: two arrays [cells, K, I]."""
+    """Long choices and choices per cell, agent and interval: two arrays [cells, K, I]
+    (the counts of :func:`simulate_grid`)."""
+    grid = simulate_grid(
+        settings,
+        intervals_s,
+        engine=engine,
+        workers=workers,
+        scheduler=scheduler,
+        progress=progress,
+    )
+    return grid.n_long, grid.n_choice
+
+
+def simulate_grid(
+    settings: FitSettings,
+    intervals_s: Sequence[float],
+    *,
+    engine: str = "local",
+    workers: int = 2,
+    scheduler: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> SimulatedGrid:
+    """Train every cell and probe every (M, N) at ``intervals_s`` (module docstring,
+    step 1); results do not depend on ``engine`` or ``workers``."""
     from chronoception.learning.probe import probe_choices
 
     cells = settings.cells
@@ -334,7 +432,8 @@ def simulate_counts(
         choice = probe_choices(config, results[len(pairs) + c], perceived[cell[:2]])
         n_long[c] = np.sum(choice == Action.LONG, axis=-1)
         n_choice[c] = np.sum((choice == Action.LONG) | (choice == Action.SHORT), axis=-1)
-    return n_long, n_choice
+    weber = {pair: weber_fraction(tau, x) for pair, tau in perceived.items()}
+    return SimulatedGrid(n_long, n_choice, weber)
 
 
 def _with_lapses(n_long: FloatArray, n_choice: FloatArray, lapse: Sequence[float]) -> FloatArray:
@@ -391,11 +490,20 @@ class FitResult:
     grid_log_likelihood: FloatArray
     """Log-likelihood of every point of ``settings.grid``."""
     run_time_s: float
+    identifiable: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """The identifiable combinations (:data:`IDENTIFIABLE`; ``perceptual_weber`` only
+    when the fit was given the simulated perceptions): each ``estimate``,
+    ``interval95`` (bootstrap), ``profile95`` (profile-likelihood set's hull),
+    ``grid_range``, ``scale`` and ``width_fraction`` (interval width / grid range)."""
 
     def covers(self, name: str, value: float | str) -> bool:
-        """Whether ``value`` of parameter ``name`` is inside its 95 % interval (or set)."""
+        """Whether ``value`` of parameter ``name`` is inside its 95 % interval (or set);
+        ``name`` may also be an identifiable combination."""
         if name in self.set95:
             return value in self.set95[name]
+        if name in self.identifiable:
+            lo, hi = self.identifiable[name]["interval95"]
+            return bool(lo <= float(value) <= hi)
         lo, hi = self.interval95[name]
         return lo <= float(value) <= hi
 
@@ -419,7 +527,7 @@ class FitResult:
         }
         interval95.update({k: list(v) for k, v in self.set95.items()})
         return {
-            "format": "chronoception.fit/1",
+            "format": "chronoception.fit/2",
             "parameters": {
                 "sensors": int(self.parameters["sensors"]),
                 "frames": int(self.parameters["frames"]),
@@ -431,6 +539,11 @@ class FitResult:
             "uncertainty": "bootstrap (animal and simulated agents resampled), "
             f"{len(self.bootstrap_fits)} replicates: percentiles 2.5-97.5 of each number; "
             "for boundary the fewest values picked by >= 95 % of the replicates",
+            "identifiable": {
+                name: {"meaning": IDENTIFIABLE[name], **values}
+                for name, values in self.identifiable.items()
+            },
+            "confounding": CONFOUNDING,
             "bootstrap_support": self.support(),
             "interval_s": [float(v) for v in b.interval_s],
             "p_long": [float(v) for v in b.p_long],
@@ -457,10 +570,62 @@ class FitResult:
         }
 
 
+def combination_values(
+    settings: FitSettings, perceptual_weber: dict[tuple[int, int], float] | None = None
+) -> dict[str, FloatArray]:
+    """Each identifiable combination's value at every point of ``settings.grid``
+    (``perceptual_weber`` only when the measured Weber fractions are given)."""
+    grid = settings.grid
+    m = np.array([p[0] for p in grid], dtype=np.float64)
+    n = np.array([p[1] for p in grid], dtype=np.float64)
+    out = {"effective_evidence": effective_evidence(m, n)}
+    if perceptual_weber is not None:
+        out["perceptual_weber"] = np.array([perceptual_weber[(p[0], p[1])] for p in grid])
+    out["lapse"] = np.array([p[4] for p in grid], dtype=np.float64)
+    return out
+
+
+def _identifiable(
+    values: dict[str, FloatArray], best: int, picks: Sequence[int], ll: FloatArray
+) -> dict[str, dict[str, Any]]:
+    """Estimate, bootstrap interval, profile set and width share of each combination."""
+    out: dict[str, dict[str, Any]] = {}
+    for name, v in values.items():
+        estimate = float(v[best])
+        lo, hi = percentile_interval(v[list(picks)]) if picks else (estimate, estimate)
+        # the estimate stays inside its interval (a refit percentile may leave it out)
+        interval = (min(lo, estimate), max(hi, estimate))
+        log = name in LOG_SCALE
+        share = width_fraction(interval, v, log=log)
+        entry: dict[str, Any] = {
+            "estimate": estimate,
+            "interval95": [interval[0], interval[1]],
+            "profile95": list(profile_set(v, ll)),
+            "grid_range": [float(v.min()), float(v.max())],
+            "scale": "log" if log else "linear",
+            "width_fraction": None if math.isnan(share) else share,
+            "widened_to_estimate": bool(interval != (lo, hi)),
+        }
+        if name == "effective_evidence":
+            cv = perceptual_cv(np.array([estimate, *interval]))
+            entry["perceptual_cv_theory"] = {
+                "estimate": float(cv[0]),
+                "interval95": [float(cv[2]), float(cv[1])],
+            }
+        out[name] = entry
+    return out
+
+
 def fit_counts(
-    behaviour: Behaviour, settings: FitSettings, n_long: Int64Array, n_choice: Int64Array
+    behaviour: Behaviour,
+    settings: FitSettings,
+    n_long: Int64Array,
+    n_choice: Int64Array,
+    perceptual_weber: dict[tuple[int, int], float] | None = None,
 ) -> FitResult:
-    """The fit from simulated counts ``[cells, K, I]`` (:func:`simulate_counts`)."""
+    """The fit from simulated counts ``[cells, K, I]`` (:func:`simulate_grid`), with the
+    identifiable combinations (the measured Weber fraction of perception when
+    ``perceptual_weber`` is given)."""
     start = time.perf_counter()
     s = settings
     k = behaviour.n_long.astype(np.float64)
@@ -472,6 +637,7 @@ def fit_counts(
     grid = s.grid
     rng = np.random.default_rng(np.random.SeedSequence([s.seed, 20160101]))
     boot: list[Point] = []
+    picks: list[int] = []
     p_data = np.clip(k / n, 0.0, 1.0)
     for _ in range(s.bootstrap):
         k_star = rng.binomial(behaviour.n_trials, p_data).astype(np.float64)
@@ -483,7 +649,8 @@ def fit_counts(
             n_choice[:, agents].sum(axis=1).astype(np.float64),
             s.lapse,
         )
-        boot.append(grid[int(np.argmax(ll_star))])
+        picks.append(int(np.argmax(ll_star)))
+        boot.append(grid[picks[-1]])
     interval95: dict[str, tuple[float, float]] = {}
     for name in NUMERIC:
         j = PARAMETERS.index(name)
@@ -510,6 +677,7 @@ def fit_counts(
         bootstrap_fits=boot,
         grid_log_likelihood=ll,
         run_time_s=time.perf_counter() - start,
+        identifiable=_identifiable(combination_values(s, perceptual_weber), best, picks, ll),
     )
 
 
@@ -525,7 +693,7 @@ def fit_behaviour(
     """Fit (sensors, frames, beta, boundary, lapse) to ``behaviour`` (module docstring)."""
     start = time.perf_counter()
     s = settings or FitSettings()
-    n_long, n_choice = simulate_counts(
+    simulated = simulate_grid(
         s,
         behaviour.interval_s.tolist(),
         engine=engine,
@@ -533,7 +701,9 @@ def fit_behaviour(
         scheduler=scheduler,
         progress=progress,
     )
-    result = fit_counts(behaviour, s, n_long, n_choice)
+    result = fit_counts(
+        behaviour, s, simulated.n_long, simulated.n_choice, simulated.perceptual_weber
+    )
     result.run_time_s = time.perf_counter() - start
     return result
 

@@ -10,6 +10,13 @@ boundary: inside the 95 % set). The simulation of the grid - the expensive part 
 only on the intervals, so it runs once and serves every animal, and the mice too (their
 fit is the one ``chronoception fit`` gives with the same settings).
 
+M and N are confounded (:data:`~chronoception.engines.fit.CONFOUNDING`), so the test
+that matters is the one of the identifiable combinations
+(:data:`~chronoception.engines.fit.IDENTIFIABLE`): for each, every row gives the truth
+(the combination at the true grid point), the estimate, the 95 % interval, whether it
+covers the truth, the interval's width as a share of the grid's range and ``recovered``:
+covered, and at most :data:`MAX_WIDTH_FRACTION` of the range wide.
+
 Run ``chronoception fit-recovery [--n-trials 500] [--workers 2] [--json]``.
 """
 
@@ -28,13 +35,18 @@ from chronoception.engines.fit import (
     FitResult,
     FitSettings,
     Point,
+    combination_values,
     fit_counts,
     simulate_behaviour,
-    simulate_counts,
+    simulate_grid,
 )
 from chronoception.executor import map_unordered
 
-__all__ = ["TRUTHS", "format_recovery", "recover"]
+__all__ = ["MAX_WIDTH_FRACTION", "TRUTHS", "format_recovery", "recover"]
+
+#: A combination is recovered when its 95 % interval covers the truth and is at most
+#: this share of the grid's range wide.
+MAX_WIDTH_FRACTION = 1.0 / 3.0
 
 #: Known parameters (M, N, beta, boundary, lapse) of the synthetic animals: points of the
 #: default grid - near the mice's fit, and two elsewhere (other boundary, M and lapse).
@@ -115,13 +127,18 @@ def recover(
     behaviours: dict[int, Behaviour] = dict(
         map_unordered(_simulate, animals, engine=engine, workers=workers, scheduler=scheduler)
     )
-    n_long, n_choice = simulate_counts(
-        s, list(x), engine=engine, workers=workers, scheduler=scheduler
-    )
+    simulated = simulate_grid(s, list(x), engine=engine, workers=workers, scheduler=scheduler)
+    values = combination_values(s, simulated.perceptual_weber)
+    points = s.grid
     rows = []
     for i, truth in enumerate(truths):
-        fit = fit_counts(behaviours[i], s, n_long, n_choice)
+        fit = fit_counts(
+            behaviours[i], s, simulated.n_long, simulated.n_choice, simulated.perceptual_weber
+        )
         covered = {name: fit.covers(name, truth[j]) for j, name in enumerate(PARAMETERS)}
+        combinations = _combinations(
+            fit, {k: float(v[points.index(truth)]) for k, v in values.items()}
+        )
         rows.append(
             {
                 "truth": dict(zip(PARAMETERS, truth, strict=True)),
@@ -130,21 +147,48 @@ def recover(
                 "interval95": fit.to_dict()["interval95"],
                 "covered": covered,
                 "all_covered": all(covered.values()),
+                "identifiable": combinations,
+                "all_recovered": all(c["recovered"] for c in combinations.values()),
                 "rmse": fit.rmse,
             }
         )
-    mice_fit: FitResult = fit_counts(mice, s, n_long, n_choice)
+    mice_fit: FitResult = fit_counts(
+        mice, s, simulated.n_long, simulated.n_choice, simulated.perceptual_weber
+    )
+    mice_dict = mice_fit.to_dict()
     return {
         "n_trials": n_trials,
         "intervals_s": list(x),
+        "criterion": "an identifiable combination is recovered when its 95 % interval covers "
+        f"the truth and is at most {MAX_WIDTH_FRACTION:.3g} of the grid's range wide",
+        "confounding": mice_dict["confounding"],
         "rows": rows,
         "mice": {
-            "parameters": mice_fit.to_dict()["parameters"],
-            "interval95": mice_fit.to_dict()["interval95"],
+            "parameters": mice_dict["parameters"],
+            "interval95": mice_dict["interval95"],
+            "identifiable": mice_dict["identifiable"],
             "rmse": mice_fit.rmse,
         },
         "run_time_s": time.perf_counter() - start,
     }
+
+
+def _combinations(fit: FitResult, truth: dict[str, float]) -> dict[str, dict[str, Any]]:
+    """Per identifiable combination: truth, estimate, interval, covered, width share,
+    recovered (covered and at most ``MAX_WIDTH_FRACTION`` of the grid's range wide)."""
+    out: dict[str, dict[str, Any]] = {}
+    for name, c in fit.identifiable.items():
+        covered = fit.covers(name, truth[name])
+        share = c["width_fraction"]
+        out[name] = {
+            "truth": truth[name],
+            "estimate": c["estimate"],
+            "interval95": c["interval95"],
+            "covered": covered,
+            "width_fraction": share,
+            "recovered": bool(covered and share is not None and share <= MAX_WIDTH_FRACTION),
+        }
+    return out
 
 
 def _cell(values: dict[str, Any]) -> str:
@@ -173,7 +217,23 @@ def format_recovery(result: dict[str, Any]) -> str:
             f"truth {_cell(row['truth'])} -> fit {_cell(row['fitted'])} "
             f"(RMSE {row['rmse']:.3f}); 95 %: {spans}; {verdict}"
         )
+        for name, c in row["identifiable"].items():
+            share = c["width_fraction"]
+            lines.append(
+                f"  {name:18s} truth {c['truth']:.4g} fit {c['estimate']:.4g} 95 % "
+                f"[{c['interval95'][0]:.4g}, {c['interval95'][1]:.4g}] "
+                f"{'covers' if c['covered'] else 'MISSES'}, width "
+                f"{'n/a' if share is None else f'{share:.2f}'} of the grid's range: "
+                f"{'recovered' if c['recovered'] else 'NOT recovered'}"
+            )
     mice = result["mice"]
     lines.append(f"mice -> fit {_cell(mice['parameters'])} (RMSE {mice['rmse']:.4f})")
+    for name, c in mice["identifiable"].items():
+        lines.append(
+            f"  {name:18s} {c['estimate']:.4g} 95 % [{c['interval95'][0]:.4g}, "
+            f"{c['interval95'][1]:.4g}]"
+        )
+    lines.append(f"criterion: {result['criterion']}")
+    lines.append(f"note: {result['confounding']}")
     lines.append(f"run time {result['run_time_s']:.0f} s")
     return "\n".join(lines)

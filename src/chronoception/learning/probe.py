@@ -116,7 +116,7 @@ def _perceive(timer: Timer, interval_s: FloatArray, recordings: Sequence[FloatAr
     for length in np.unique(lengths):
         rows = np.flatnonzero(lengths == length)
         picked = nearest_frames(int(length), timer.n_frames)
-        frames = np.stack([recordings[j][picked] for j in rows])
+        frames = np.stack([recordings[int(j)][picked] for j in rows])
         out[rows] = estimator.map(frames, np.zeros(rows.size, dtype=np.intp))
     return out
 
