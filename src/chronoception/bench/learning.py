@@ -8,10 +8,14 @@ agent calibrated on its own world, as ``chronoception train --timer gp`` does) a
 the learning agents' robot of ``chronoception reproduce --world robot`` (turning in place,
 every 45th beam, one calibration shared by every agent, reproduce's kernel recipe),
 each beside ideal-timer agents (no world) of the same K and episodes in the same run.
-Every run is a fresh process, so its peak RSS is its own (target for K = 1000 GP: under
-2 GB); the throughput is agent-steps per second of wall time, the agents' own
-calibrations included (their share is given too), the shared robot calibration not (it
-is made once, before the timing, and timed separately).
+Every GP run shares one calibration among its agents, fitted once before the timing
+(timed apart): on the OU world by the recipe of ``GPTimerConfig()`` (REML on 30 s of
+agent 0's world), on the robot by reproduce's (``calibrate_robot``, on 60 s). So the
+throughput is that of training - perception, learning, the worlds - in agent-steps per
+second of wall time; what ``train``'s default, each agent calibrating on its own world,
+adds per agent is measured beside it on 10 agents (``own_calibration_s_per_agent``;
+K = 1000 such calibrations would take minutes). Every run is a fresh process, so its
+peak RSS is its own (target for K = 1000 GP: under 2 GB).
 """
 
 from __future__ import annotations
@@ -22,7 +26,6 @@ import resource
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -126,25 +129,14 @@ def benchmark_training(
     return out
 
 
-@dataclass
-class _TimedTimerConfig:
-    """A timer config that times its own ``build`` (each agent's calibration)."""
+def _own_calibration(world_cfg: Any, seed: int, agent: int) -> Any:
+    """Agent ``agent``'s calibration as ``GPTimerConfig()`` fits it on its own world."""
+    from ..learning.rng import agent_streams
 
-    inner: Any
-    seconds: float = 0.0
-
-    @property
-    def needs_frames(self) -> bool:
-        """The wrapped timer's."""
-        return bool(self.inner.needs_frames)
-
-    def build(self, world: Any, rng: Any) -> Any:
-        """The wrapped timer's ``build``, timed."""
-        start = time.perf_counter()
-        try:
-            return self.inner.build(world, rng)
-        finally:
-            self.seconds += time.perf_counter() - start
+    streams = agent_streams(seed, agent)
+    world = world_cfg.build()
+    world.reset(seed=streams.world)
+    return GPTimerConfig().build(world, streams.timer).calibration  # type: ignore[attr-defined]
 
 
 def _training_case(world: str, timer: str, agents: int, episodes: int, seed: int) -> dict[str, Any]:
@@ -158,7 +150,16 @@ def _training_case(world: str, timer: str, agents: int, episodes: int, seed: int
     if world == "ou":
         world_cfg: Any = TrainingConfig().world
         if timer == "gp":
-            chosen, warm = GPTimerConfig(), GPTimerConfig(calibration="known")
+            # train's own recipe (GPTimerConfig "fit") on one world, shared by every agent
+            start = time.perf_counter()
+            calibration = _own_calibration(world_cfg, seed, 0)
+            out["shared_calibration_s"] = time.perf_counter() - start
+            chosen = warm = GPTimerConfig(calibration=calibration)
+            # what each agent's own calibration (train's default) would add, on 10 agents
+            start = time.perf_counter()
+            for k in range(1, 11):
+                _own_calibration(world_cfg, seed, k)
+            out["own_calibration_s_per_agent"] = (time.perf_counter() - start) / 10
     else:
         cfg = ReproduceConfig()
         world_cfg = task_robot_world(cfg)  # the ideal timer reads no world
@@ -179,12 +180,11 @@ def _training_case(world: str, timer: str, agents: int, episodes: int, seed: int
             record_td_errors=False,
         )
     )
-    timed = _TimedTimerConfig(chosen)
     config = TrainingConfig(
         n_episodes=episodes,
         n_agents=agents,
         seed=seed,
-        timer=timed,
+        timer=chosen,
         world=world_cfg,
         record_td_errors=False,
     )
@@ -198,7 +198,6 @@ def _training_case(world: str, timer: str, agents: int, episodes: int, seed: int
             "s": seconds,
             "agent_steps": steps,
             "agent_steps_per_s": steps / seconds,
-            "agent_timer_builds_s": timed.seconds,
             "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
         }
     )
@@ -244,7 +243,8 @@ def benchmark_gp_training(
     -------
     dict
         ``rows``: one per world and K with ``gp`` and ``ideal`` (each ``agent_steps_per_s``,
-        ``s``, ``agent_steps``, ``agent_timer_builds_s``, ``peak_rss_bytes``) and
+        ``s``, ``agent_steps``, ``peak_rss_bytes``; GP also ``shared_calibration_s`` and,
+        OU, ``own_calibration_s_per_agent``) and
         ``gp_over_ideal`` (throughput ratio); ``target_rss_bytes``.
     """
     if quick:
@@ -289,12 +289,11 @@ def format_lines(results: dict[str, Any]) -> list[str]:
     lines = [line]
     for row in results["gp_training"]["rows"]:
         gp, ideal = row["gp"], row["ideal"]
-        builds = gp["agent_timer_builds_s"] / gp["s"]
-        shared = (
-            f", shared calibration {gp['shared_calibration_s']:.1f} s (untimed)"
-            if "shared_calibration_s" in gp
-            else f", agents' calibrations {100 * builds:.0f} % of it"
-        )
+        shared = f", shared calibration {gp['shared_calibration_s']:.1f} s apart"
+        if "own_calibration_s_per_agent" in gp:
+            shared += (
+                f"; own calibrations would add {gp['own_calibration_s_per_agent']:.2f} s/agent"
+            )
         rss = gp["peak_rss_bytes"] / 1024**3
         target = results["gp_training"]["target_rss_bytes"] / 1024**3
         lines.append(
