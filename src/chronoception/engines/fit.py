@@ -103,14 +103,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from chronoception.analysis.identifiable import (
-    effective_evidence,
-    percentile_interval,
-    perceptual_cv,
-    profile_set,
-    weber_fraction,
-    width_fraction,
-)
 from chronoception.engines.options import resolve, training_config
 from chronoception.executor import map_unordered
 from chronoception.registry import config_fields
@@ -118,8 +110,9 @@ from chronoception.tasks.interval_timing import Action, TaskConfig
 
 from ..arrays import FloatArray, Int64Array
 
-# The trainer and the probes (numba, the perception stack) are imported by the functions
-# that run them, so that ``FitSettings`` - the defaults of ``chronoception fit`` - is light.
+# The trainer and the probes (numba, the perception stack) and the statistics (SciPy) are
+# imported by the functions that run them, so that ``FitSettings`` - the defaults of
+# ``chronoception fit`` - is light.
 
 __all__ = [
     "CONFOUNDING",
@@ -400,6 +393,7 @@ def simulate_grid(
 ) -> SimulatedGrid:
     """Train every cell and probe every (M, N) at ``intervals_s`` (module docstring,
     step 1); results do not depend on ``engine`` or ``workers``."""
+    from chronoception.analysis.identifiable import weber_fraction
     from chronoception.learning.probe import probe_choices
 
     cells = settings.cells
@@ -575,6 +569,8 @@ def combination_values(
 ) -> dict[str, FloatArray]:
     """Each identifiable combination's value at every point of ``settings.grid``
     (``perceptual_weber`` only when the measured Weber fractions are given)."""
+    from chronoception.analysis.identifiable import effective_evidence
+
     grid = settings.grid
     m = np.array([p[0] for p in grid], dtype=np.float64)
     n = np.array([p[1] for p in grid], dtype=np.float64)
@@ -589,6 +585,13 @@ def _identifiable(
     values: dict[str, FloatArray], best: int, picks: Sequence[int], ll: FloatArray
 ) -> dict[str, dict[str, Any]]:
     """Estimate, bootstrap interval, profile set and width share of each combination."""
+    from chronoception.analysis.identifiable import (
+        percentile_interval,
+        perceptual_cv,
+        profile_set,
+        width_fraction,
+    )
+
     out: dict[str, dict[str, Any]] = {}
     for name, v in values.items():
         estimate = float(v[best])
