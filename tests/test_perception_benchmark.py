@@ -15,6 +15,8 @@ pytest.importorskip("mujoco")
 from chronoception.experiments.perception_benchmark import (
     DEFAULT_SUITE,
     DEFAULT_TRANSFERS,
+    HELDOUT_SUITE,
+    HELDOUT_TRANSFERS,
     ROW_FIELDS,
     TABLE_FIELDS,
     BenchmarkConfig,
@@ -72,6 +74,36 @@ def test_suite_has_the_variants_users_differ_in() -> None:
     assert speeds["slow"] == 0.5 * speeds["default"] and speeds["fast"] == 2 * speeds["default"]
     # every robot variant but the default is a held-out test of the default calibration
     assert {t for c, t in DEFAULT_TRANSFERS if c == "default"} == set(names) - {"default", "ou"}
+
+
+def test_heldout_worlds_are_new_and_only_tested_from_the_default() -> None:
+    suite = {v.name: v.world for v in DEFAULT_SUITE}
+    names = [v.name for v in HELDOUT_SUITE]
+    assert len(names) >= 8 and len(set(names)) == len(names) and not set(names) & set(suite)
+    # each is a robot world unlike every world of the suite
+    assert all(v.world not in suite.values() for v in HELDOUT_SUITE)
+    assert all(isinstance(v.world, RobotWorldConfig) for v in HELDOUT_SUITE)
+    assert {c for c, _ in HELDOUT_TRANSFERS} == {"default"}
+    assert [t for _, t in HELDOUT_TRANSFERS] == names
+    cfg = BenchmarkConfig()
+    assert cfg.heldout == HELDOUT_SUITE and set(HELDOUT_TRANSFERS) <= set(cfg.transfers)
+
+
+def test_a_heldout_world_gets_held_out_rows_only() -> None:
+    base = _tiny()
+    small = replace(base.variants[0].world, room_size_m=(5.0, 4.0), n_static_obstacles=3)  # type: ignore[type-var]
+    cfg = replace(
+        base,
+        heldout=(Variant("small-room", "5 x 4 m", small),),
+        transfers=(("default", "turn"), ("default", "small-room")),
+    )
+    result = run_perception_benchmark(cfg, ESTIMATORS)
+    rows = [r for r in result.rows if r["variant"] == "small-room"]
+    assert len(rows) == 2 * 2  # 2 estimators x 2 intervals, from the default only
+    assert all(r["calibrated_on"] == "default" and not r["matched"] for r in rows)
+    assert not any(k.startswith("small-room/") for k in result.fit_s)
+    with pytest.raises(ValueError, match="not in the suite"):
+        replace(cfg, transfers=(("small-room", "default"),))
 
 
 def test_seeds_differ_by_role_variant_and_index() -> None:

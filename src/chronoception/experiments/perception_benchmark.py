@@ -79,6 +79,8 @@ __all__ = [
     "DEFAULT_ESTIMATORS",
     "DEFAULT_SUITE",
     "DEFAULT_TRANSFERS",
+    "HELDOUT_SUITE",
+    "HELDOUT_TRANSFERS",
     "QUICK_ESTIMATORS",
     "ROW_FIELDS",
     "TABLE_FIELDS",
@@ -184,6 +186,63 @@ DEFAULT_SUITE: tuple[Variant, ...] = (
 DEFAULT_TRANSFERS: tuple[tuple[str, str], ...] = tuple(
     ("default", v.name) for v in DEFAULT_SUITE if v.name not in ("default", "ou")
 )
+
+
+#: Held-out worlds, tested only from the default calibration and never calibrated on.
+#: Defined (2026-12-15, 15:30 UTC) after the scan-change model's settings were chosen and
+#: before it or any other estimator was run on them: none of these worlds informed a
+#: setting.  Each differs from the default in one or two things users' robots differ
+#: in that the suite above does not vary.
+HELDOUT_SUITE: tuple[Variant, ...] = (
+    Variant(
+        "small-room",
+        "a 5 x 4 m room with 3 pieces of furniture and 2 moving obstacles, new layouts",
+        _robot(
+            room_size_m=(5.0, 4.0), n_static_obstacles=3, n_moving_obstacles=2, layout_seed=None
+        ),
+    ),
+    Variant("scan-10hz", "the LIDAR scans at 10 Hz (the default: 20 Hz)", _robot(rate_hz=10.0)),
+    Variant(
+        "worn-wheels",
+        "the base executes 90 % of its commanded speeds (worn wheels; commands unchanged)",
+        _robot(actuation_scale=0.9),
+    ),
+    Variant(
+        "busy-wall-follow",
+        "wall-following among 6 moving obstacles at 1.2 m/s",
+        _robot(robot_behaviour="wall-follow", n_moving_obstacles=6, obstacle_speed_m_s=1.2),
+    ),
+    Variant(
+        "circling",
+        "the robot wanders with a steady 0.4 rad/s turn added (it drives in loops)",
+        _robot(robot_turn_rate_rad_s=0.4),
+    ),
+    Variant(
+        "jerky-steering",
+        "steering noise 1.0 rad/s with a 0.2 s correlation time (default 0.5 rad/s, 0.5 s)",
+        _robot(steering_sd_rad_s=1.0, steering_time_s=0.2),
+    ),
+    Variant(
+        "large-stop-and-go",
+        "stop-and-go (drives 6 s, stands 3 s) at 0.4 m/s in a 14 x 10 m room, new layouts",
+        _robot(
+            robot_behaviour="stop-and-go",
+            stop_and_go_mean_s=(6.0, 3.0),
+            robot_speed_m_s=0.4,
+            room_size_m=(14.0, 10.0),
+            n_static_obstacles=16,
+            layout_seed=None,
+        ),
+    ),
+    Variant(
+        "dusty-lidar",
+        "range noise 3 cm and 30 % of the beams drop out on each scan",
+        _robot(noise_sd_m=0.03, dropout_prob=0.3),
+    ),
+)
+
+#: Every held-out world is tested from the default calibration.
+HELDOUT_TRANSFERS: tuple[tuple[str, str], ...] = tuple(("default", v.name) for v in HELDOUT_SUITE)
 
 
 # ----------------------------------------------------------------------------- data
@@ -528,17 +587,20 @@ class BenchmarkConfig:
     windows: int = 60
     intervals_s: tuple[float, ...] = (2.0, 5.0, 10.0, 20.0, 30.0)
     variants: tuple[Variant, ...] = DEFAULT_SUITE
-    transfers: tuple[tuple[str, str], ...] = DEFAULT_TRANSFERS
+    #: worlds that are only tested (never calibrated on, no matched row)
+    heldout: tuple[Variant, ...] = HELDOUT_SUITE
+    transfers: tuple[tuple[str, str], ...] = DEFAULT_TRANSFERS + HELDOUT_TRANSFERS
     bootstrap: int = 1000
     #: fits of estimators (calibrations) and recordings are kept here when given
     cache_dir: Path | None = None
 
     def __post_init__(self) -> None:
         names = [v.name for v in self.variants]
-        if len(set(names)) != len(names):
+        tested = names + [v.name for v in self.heldout]
+        if len(set(tested)) != len(tested):
             raise ValueError("variant names must be unique")
         for cal, test in self.transfers:
-            if cal not in names or test not in names:
+            if cal not in names or test not in tested:
                 raise ValueError(f"transfer {cal!r} -> {test!r} names a variant not in the suite")
         if self.test_runs < 1 or self.calibration_runs < 1 or self.windows < 1:
             raise ValueError("'test_runs', 'calibration_runs' and 'windows' must be >= 1")
@@ -568,6 +630,7 @@ class BenchmarkConfig:
             windows=6,
             intervals_s=(2.0, 10.0),
             variants=suite,
+            heldout=(),
             transfers=(("default", "turn"),),
             bootstrap=100,
             cache_dir=cache_dir,
@@ -704,7 +767,7 @@ def _test_task(
     """Record one variant's test runs once and estimate every window with every
     estimator, for each calibration that is tested on it (matched first)."""
     cfg, test_name, targets, estimators = item
-    variant = next(v for v in cfg.variants if v.name == test_name)
+    variant = next(v for v in cfg.variants + cfg.heldout if v.name == test_name)
     cache = None if cfg.cache_dir is None else Path(cfg.cache_dir)
     seeds = [_seed(cfg.seed, test_name, 1, r) for r in range(cfg.test_runs)]
     runs = record_variant(variant, seeds, cfg.test_run_s, cfg.warmup_s, cache)
@@ -770,8 +833,9 @@ def run_perception_benchmark(
     """
     start = time.perf_counter()
     say = progress or (lambda _msg: None)
-    order = [v.name for v in cfg.variants]
-    pairs = [(n, n) for n in order] + [(c, t) for c, t in cfg.transfers if c != t]
+    order = [v.name for v in cfg.variants + cfg.heldout]
+    matched = [v.name for v in cfg.variants]
+    pairs = [(n, n) for n in matched] + [(c, t) for c, t in cfg.transfers if c != t]
     cal_variants = sorted({c for c, _ in pairs}, key=order.index)
 
     models: dict[str, dict[str, Any]] = {}
@@ -833,6 +897,8 @@ def benchmark_figure(rows: Sequence[dict[str, Any]]) -> bytes:
 
     names = list(dict.fromkeys(r["estimator"] for r in rows if r["estimator"] != "counting"))
     variants = list(dict.fromkeys(r["variant"] for r in rows))
+    # a held-out-only world (HELDOUT_SUITE) has no matched line to carry its label
+    labelled = {r["variant"] for r in rows if r["matched"]}
     colours = plt.get_cmap("tab20")(np.linspace(0, 1, max(len(variants), 2)))
     fig, axes = plt.subplots(
         2, max(len(names), 1), figsize=(4.2 * max(len(names), 1), 7.0), squeeze=False
@@ -862,7 +928,7 @@ def benchmark_figure(rows: Sequence[dict[str, Any]]) -> bytes:
                         ms=3,
                         lw=1,
                         color=colour,
-                        label=v if matched else None,
+                        label=v if matched or v not in labelled else None,
                     )
             row_ax.set_xscale("log")
             row_ax.set_xlabel("interval [s]")
