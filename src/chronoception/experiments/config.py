@@ -44,6 +44,8 @@ _STAGE_TAGS = {
     "task_robot_calibration": 105,
     "time_estimation_ou_bootstrap": 106,
     "time_estimation_robot_bootstrap": 107,
+    "time_estimation_robot_efference": 108,
+    "time_estimation_robot_efference_bootstrap": 109,
 }
 
 

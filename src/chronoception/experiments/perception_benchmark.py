@@ -410,8 +410,8 @@ class Estimator(Protocol):
 
 
 #: What an estimator returns for one window: (MAP, 95 % low, 95 % high, posterior sd,
-#: Cramer-Rao sd, inflation).
-EstimateValues = tuple[float, float, float, float, float, float]
+#: Cramer-Rao sd, inflation, outside calibration (1.0 / 0.0)).
+EstimateValues = tuple[float, float, float, float, float, float, float]
 
 
 def _values(est: Any) -> EstimateValues:
@@ -423,6 +423,7 @@ def _values(est: Any) -> EstimateValues:
         float(est.sd),
         float(est.crb_sd),
         float(est.inflation),
+        float(est.outside_calibration),
     )
 
 
@@ -487,7 +488,7 @@ class CountingEstimator:
 
     def estimate(self, fitted: float, window: Window) -> EstimateValues:
         tau = (window.n_recorded - 1) * fitted
-        return tau, tau - 0.5 * fitted, tau + 0.5 * fitted, math.nan, math.nan, math.nan
+        return tau, tau - 0.5 * fitted, tau + 0.5 * fitted, math.nan, math.nan, math.nan, 0.0
 
 
 @dataclass
@@ -512,7 +513,9 @@ class ScanChangeEstimator:
     @property
     def fit_key(self) -> str:
         lengths = "-".join(f"{v:g}" for v in self.window_lengths_s)
-        return f"scan-change-{int(self.use_change)}-w{lengths}-n{self.max_windows}"
+        # v3: overlapping calibration windows, kappa may narrow, the bias's standard
+        # error (not the bias) in the variance, movement ranges (outside_calibration)
+        return f"scan-change-v3-{int(self.use_change)}-w{lengths}-n{self.max_windows}"
 
     def fit(self, recordings: Sequence[Recording], cache: Path | None) -> Any:
         first = recordings[0]
@@ -643,7 +646,9 @@ class BenchmarkConfig:
 #: (:data:`.time_study.ROW_FIELDS`: ``true_s``, ``n_trials``, ``rel_error``, ``cv``,
 #: ``coverage95`` ... and their ``*_boot_se``, bootstrap over runs).
 CELL_FIELDS: tuple[str, ...] = ("variant", "calibrated_on", "matched", "estimator")
-ROW_FIELDS: tuple[str, ...] = CELL_FIELDS + TIME_ROW_FIELDS
+#: ``outside_calibration_share``: the share of the windows whose own movement lies outside
+#: what the calibration saw (``ElapsedTimeEstimate.outside_calibration``).
+ROW_FIELDS: tuple[str, ...] = CELL_FIELDS + TIME_ROW_FIELDS + ("outside_calibration_share",)
 
 #: Columns of the CSV table (``perception_benchmark.csv``): the cell and the statistics
 #: a reader compares.
@@ -664,6 +669,7 @@ TABLE_FIELDS: tuple[str, ...] = (
     "coverage95_boot_se",
     "rel_width95",
     "rel_width95_boot_se",
+    "outside_calibration_share",
 )
 
 
@@ -677,7 +683,7 @@ def summarise(
 ) -> dict[str, float]:
     """One :data:`.time_study.ROW_FIELDS` row of the windows of one interval.
 
-    ``values`` [n, 6]: (MAP, 95 % low, 95 % high, posterior sd, Cramer-Rao sd,
+    ``values`` [n, 6 or 7]: (MAP, 95 % low, 95 % high, posterior sd, Cramer-Rao sd,
     inflation) per window, NaN where the estimate failed (dropped, counted in
     ``n_failed``).  A window spans ``true_s`` between its first and last frame, which
     is ``tau_s`` up to rounding; every estimate is scaled by ``tau_s / true_s`` so that
@@ -779,7 +785,7 @@ def _test_task(
         for cal_name, models in targets:
             for est in estimators:
                 model = models[est.fit_key]
-                vals = np.full((len(windows), 6), np.nan)
+                vals = np.full((len(windows), 7), np.nan)
                 for w, win in enumerate(windows):
                     t0 = time.perf_counter()
                     try:
@@ -797,6 +803,7 @@ def _test_task(
                             "estimate_s": float(vals[w, 0]),
                             "low_s": float(vals[w, 1]),
                             "high_s": float(vals[w, 2]),
+                            "outside_calibration": bool(vals[w, 6] == 1.0),
                             "wall_s": time.perf_counter() - t0,
                         }
                     )
@@ -804,6 +811,10 @@ def _test_task(
                     _seed(cfg.seed, f"{test_name}|{cal_name}|{est.name}", 2, int(tau * 1000))
                 )
                 stats = summarise(vals, windows, tau, rate_hz, cfg.bootstrap, rng)
+                done = np.isfinite(vals[:, 6])
+                stats["outside_calibration_share"] = (
+                    float(np.mean(vals[done, 6])) if done.any() else math.nan
+                )
                 cell = {
                     "variant": test_name,
                     "calibrated_on": cal_name,

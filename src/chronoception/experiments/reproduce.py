@@ -140,7 +140,9 @@ def reproduce(
                     )
                 advance(1)
         n_int = len(cfg.time_intervals_s)
-        with stages.stage(f"2 time estimation ({cfg.world})", n_int) as advance:
+        with stages.stage(
+            f"2 time estimation ({cfg.world})", n_int * (1 + (cfg.world == "robot"))
+        ) as advance:
             te = run_time_estimation(
                 cfg,
                 cfg.world,
@@ -149,7 +151,9 @@ def reproduce(
                 advance,
             )
         if other_world is not None:
-            with stages.stage(f"2 time estimation ({other_world})", n_int) as advance:
+            with stages.stage(
+                f"2 time estimation ({other_world})", n_int * (1 + (other_world == "robot"))
+            ) as advance:
                 te["other_world"] = run_time_estimation(
                     cfg,
                     other_world,

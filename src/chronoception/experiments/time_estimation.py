@@ -11,6 +11,10 @@ held fixed and no timestamps used (rows: :data:`.time_study.ROW_FIELDS`).
   per beam, as ``chronoception robot-study``); the estimated windows are disjoint
   pieces of other runs (new start poses and obstacle paths), beams every
   ``robot_beam_step``-th, every run after a warm-up (:func:`.time_study.disjoint_windows`).
+  Beside the paper's model, the library's default on a robot that knows its velocity
+  commands (the scan-change model with efference copy,
+  :mod:`chronoception.perception.scan_change`) on the same protocol with all beams
+  (``efference_copy``: its own recordings and stream, so the paper's rows do not move).
 """
 
 from __future__ import annotations
@@ -18,11 +22,12 @@ from __future__ import annotations
 import itertools
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..perception import Calibration
+from ..arrays import FloatArray
+from ..perception import BeamGeometry, Calibration, ScanChangeCalibrator
 from ..worlds import (
     OUWorldConfig,
     RobotWorldConfig,
@@ -32,6 +37,9 @@ from ..worlds import (
     record_runs,
 )
 from .config import ReproduceConfig, stage_rng
+
+if TYPE_CHECKING:
+    from ..worlds import RobotWorld
 from .time_study import (
     PAPER_TIME_TABLE,
     Window,
@@ -50,6 +58,7 @@ __all__ = [
     "calibrate_robot",
     "ou_world",
     "robot_world",
+    "run_efference_time_estimation",
     "run_time_estimation",
     "task_robot_world",
 ]
@@ -189,7 +198,9 @@ def run_time_estimation(
     robot_calibration: tuple[Calibration, dict[str, Any]] | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
-    """Estimate every interval of ``cfg.time_intervals_s`` in ``world`` ("ou" or "robot").
+    """Estimate every interval of ``cfg.time_intervals_s`` in ``world`` ("ou" or "robot";
+    the robot also with efference copy, :func:`run_efference_time_estimation`: progress
+    then counts every interval twice).
 
     The standard errors' bootstrap draws from its own stage stream
     (``time_estimation_<world>_bootstrap``), so it changes no other number.
@@ -211,10 +222,87 @@ def run_time_estimation(
         stage_rng(cfg.seed, f"time_estimation_{world}_bootstrap"),
         progress=progress,
     )
-    return {
+    out = {
         "world": world,
         "rows": rows,
         "n_frames": cfg.time_n_frames,
         "n_sensors": setup.world.n_sensors,
         "calibration": setup.calibration_info,
+    }
+    if world == "robot":
+        out["efference_copy"] = run_efference_time_estimation(
+            cfg, stage_rng(cfg.seed, "time_estimation_robot_efference"), progress
+        )
+    return out
+
+
+def _commanded_runs(
+    world: RobotWorld, rng: np.random.Generator, n: int, duration_s: float, warmup_s: float
+) -> list[tuple[FloatArray, FloatArray, FloatArray]]:
+    """``n`` runs of (timestamps, frames, commands), each after a reset and a warm-up."""
+    runs = []
+    for _ in range(n):
+        world.reset(rng)
+        if warmup_s > 0:
+            world.advance(warmup_s)
+        runs.append(world.advance_with_commands(duration_s))
+    return runs
+
+
+def run_efference_time_estimation(
+    cfg: ReproduceConfig, rng: np.random.Generator, progress: Callable[[int], None] | None = None
+) -> dict[str, Any]:
+    """Result 2 on the wandering robot with the library's default for a robot whose
+    velocity commands are known: the scan-change model with efference copy, calibrated
+    on ``robot_calibration_runs`` runs (all beams), estimated on disjoint windows of
+    ``robot_runs`` other runs, as the paper's rows (:func:`run_time_estimation`).
+
+    Returns
+    -------
+    dict
+        ``model``, ``rows`` (:data:`.time_study.ROW_FIELDS`), ``n_frames``,
+        ``n_sensors`` and ``calibration`` (a summary).
+    """
+    from ..worlds import RobotWorld  # MuJoCo: only when the robot runs
+
+    world = RobotWorld(RobotWorldConfig())
+    cal_runs = _commanded_runs(
+        world, rng, cfg.robot_calibration_runs, cfg.robot_calibration_s, cfg.robot_warmup_s
+    )
+    geometry = BeamGeometry.from_angles(world.beam_angles, range_max=world.range_max)
+    calibrator = ScanChangeCalibrator(n_frames=cfg.time_n_frames)
+    cal = calibrator.fit([(y, t, c) for t, y, c in cal_runs], geometry).calibration_
+    test = _commanded_runs(world, rng, cfg.robot_runs, cfg.robot_run_s, cfg.robot_warmup_s)
+    frames, commands = [y for _, y, _ in test], [c for _, _, c in test]
+
+    def windows(tau: float) -> list[Window]:
+        return disjoint_windows(
+            frames, tau, cfg.time_trials, world.rate_hz, cfg.time_n_frames, commands
+        )
+
+    rows = run_time_study(
+        cal,
+        windows,
+        cfg.time_intervals_s,
+        world.rate_hz,
+        stage_rng(cfg.seed, "time_estimation_robot_efference_bootstrap"),
+        progress=progress,
+    )
+    return {
+        "model": "scan-change (efference copy)",
+        "rows": rows,
+        "n_frames": cfg.time_n_frames,
+        "n_sensors": world.n_sensors,
+        "calibration": {
+            "duration_s": cfg.robot_calibration_s * cfg.robot_calibration_runs,
+            "runs": cfg.robot_calibration_runs,
+            "warmup_s": cfg.robot_warmup_s,
+            "gain_v": cal.motion_noise.gain_v,
+            "gain_w": cal.motion_noise.gain_w,
+            "world_change": cal.change is not None,
+            "kappa": dict(zip((f"{v:g}" for v in cal.kappa_window_s), cal.kappa, strict=True)),
+            "log_bias": dict(
+                zip((f"{v:g}" for v in cal.kappa_window_s), cal.log_bias, strict=True)
+            ),
+        },
     }

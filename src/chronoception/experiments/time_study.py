@@ -35,9 +35,11 @@ from ..arrays import FloatArray
 from ..perception import (
     Calibration,
     CountingClock,
+    ScanChangeCalibration,
     calibrate,
     concatenate_recordings,
     estimate_elapsed_time,
+    estimate_elapsed_time_from_scans,
     nearest_frames,
 )
 from ..worlds import World, record_runs
@@ -126,6 +128,9 @@ class Window:
     run: int = 0
     """Index of the recording the window was cut from (windows of one run are dependent:
     the bootstrap resamples runs, not windows)."""
+    commands: FloatArray | None = None
+    """[N, 2]: the robot's velocity commands at those frames (the efference copy), if
+    the recording has them."""
 
 
 #: A windowing: interval (s) -> the windows of that interval.
@@ -164,18 +169,25 @@ def fresh_windows(
 
 
 def disjoint_windows(
-    runs: Sequence[FloatArray], tau: float, count: int, rate_hz: float, n_frames: int
+    runs: Sequence[FloatArray],
+    tau: float,
+    count: int,
+    rate_hz: float,
+    n_frames: int,
+    commands: Sequence[FloatArray] | None = None,
 ) -> list[Window]:
     """Up to ``count`` disjoint windows of ``round(tau * rate_hz) + 1`` frames, taken
-    round robin over the runs (frames [n, M] each): the first window of every run, then
-    the second, ..."""
+    round robin over the runs (frames [n, M] each; ``commands`` [n, 2] each, if given,
+    go with them): the first window of every run, then the second, ..."""
     n = round(tau * rate_hz) + 1
-    per_run = [[run[s : s + n] for s in range(0, len(run) - n + 1, n)] for run in runs]
+    starts = [range(0, len(run) - n + 1, n) for run in runs]
     out: list[Window] = []
-    for j in range(max(len(p) for p in per_run)):
-        for r, p in enumerate(per_run):
-            if j < len(p) and len(out) < count:
-                out.append(Window(_reduced(p[j], n_frames), len(p[j]), r))
+    for j in range(max(len(s) for s in starts)):
+        for r, s in enumerate(starts):
+            if j < len(s) and len(out) < count:
+                idx = s[j] + nearest_frames(n, n_frames)
+                cmd = None if commands is None else commands[r][idx]
+                out.append(Window(runs[r][idx], n, r, cmd))
     return out
 
 
@@ -219,14 +231,23 @@ class WindowEstimates:
 
 
 def estimate_windows(
-    windows: Sequence[Window], calibration: Calibration, rate_hz: float
+    windows: Sequence[Window],
+    calibration: Calibration | ScanChangeCalibration,
+    rate_hz: float,
 ) -> WindowEstimates:
-    """``estimate_elapsed_time`` (the library's defaults) on every window, and the
-    frame-counting clock of a ``rate_hz`` sensor on the window's recorded frames."""
+    """``estimate_elapsed_time`` (the library's defaults) on every window - with a
+    :class:`ScanChangeCalibration`, ``estimate_elapsed_time_from_scans`` on the frames
+    and the window's commands - and the frame-counting clock of a ``rate_hz`` sensor on
+    the window's recorded frames."""
     clock = CountingClock(rate_hz)
     values = np.empty((len(windows), 7))
     for i, window in enumerate(windows):
-        est = estimate_elapsed_time(window.frames, calibration)
+        if isinstance(calibration, ScanChangeCalibration):
+            if window.commands is None:
+                raise ValueError("the scan-change model needs windows with commands")
+            est = estimate_elapsed_time_from_scans(window.frames, window.commands, calibration)
+        else:
+            est = estimate_elapsed_time(window.frames, calibration)
         values[i] = (
             est.map,
             est.interval95[0],
@@ -348,7 +369,7 @@ def time_estimation_row(
 
 
 def run_time_study(
-    calibration: Calibration,
+    calibration: Calibration | ScanChangeCalibration,
     windows: Windowing,
     intervals_s: Sequence[float],
     rate_hz: float,

@@ -227,6 +227,13 @@ class ElapsedTimeEstimate:
         approximation: Gaussian in log tau around the maximum-likelihood duration,
         kappa times wider than the likelihood's curvature says.  ``crb_sd`` is the
         independent-sensor bound.
+    outside_calibration : bool
+        True when the window's own movement lies outside what the calibration saw
+        (the scan-change model: the robot's mean commanded speed and turn rate, and the
+        share of the time it stood): the calibration's bias correction and spread are
+        not validated there, so the interval is not narrowed below the posterior and
+        is widened by the calibration's own bias; it may still not cover.  Always
+        False for the GP model.
     """
 
     map: float
@@ -241,6 +248,7 @@ class ElapsedTimeEstimate:
     prior: str
     at_boundary: bool
     inflation: float = 1.0
+    outside_calibration: bool = False
 
     def to_dict(self, include_posterior: bool = True) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -254,6 +262,7 @@ class ElapsedTimeEstimate:
             "prior": self.prior,
             "at_boundary": self.at_boundary,
             "inflation": self.inflation,
+            "outside_calibration": self.outside_calibration,
         }
         if include_posterior:
             out["grid"] = [float(v) for v in self.grid]

@@ -42,19 +42,30 @@ separates the two, scan pair by scan pair (a first-order Markov model over scans
    counts with its own length; a gap where the robot stood still falls back on the
    world's change and on Delta_bar.
 4. **Honest spread.**  Gaps of one window are not independent (commands err alike for
-   a while; how busy the world is varies slowly), so the posterior is too narrow.  At
-   calibration, windows of known length (2-30 s) of the calibration runs are estimated
-   with models fitted *without* their run (leave one run out: the run-to-run variation
-   of the world enters).  At each window length, the trimmed mean b of their errors
-   log(tau_hat / tau) is the model's bias there (about -1 % at 30 s: over half a second
-   a robot's speed dips between the commands it was sampled at, and never rises above
-   them), z = (log tau_hat - log tau - b) / sd(log tau | data), and
-   kappa = (q_95(|z|) / 1.96)^2 the factor by which the posterior variance of log tau
-   falls short (the sandwich idea of :mod:`.dependence`, measured on held-out runs; a
-   quantile rather than mean z^2, which a few failed scan matches would dominate).
-   Estimation takes b out of log tau and stretches the posterior about its mode to the
-   variance kappa sd^2 + b^2: the bias, known in the calibration world, is what the
-   model may be off by in another.
+   a while; how busy the world is varies slowly), so the posterior can be too narrow;
+   where the latent gaps' jitter is wider than the frames' real spacing it is too wide.
+   At calibration, windows of known length (2-30 s, overlapping by half) of the
+   calibration runs are estimated with models fitted *without* their run (leave one
+   run out: the run-to-run variation of the world enters).  At each window length, the
+   trimmed mean b of their errors log(tau_hat / tau) is the model's bias there (about
+   -1 % at 30 s: over half a second a robot's speed dips between the commands it was
+   sampled at, and never rises above them), se(b) its standard error from the runs'
+   own means (the run is what varies), z = (log tau_hat - log tau - b) / sd(log tau |
+   data), and kappa = (q_95(|z|) / 1.96)^2 the factor by which the posterior variance
+   of log tau is off (the sandwich idea of :mod:`.dependence`, measured on held-out
+   runs; a quantile rather than mean z^2, which a few failed scan matches would
+   dominate).  kappa < 1 narrows the posterior, trusted only from
+   ``MIN_WINDOWS_TO_NARROW`` windows or more.  Estimation interpolates b, se(b) and
+   log kappa in log tau between the window lengths, takes b out of log tau and
+   stretches the posterior about its mode to the variance kappa sd^2 + se(b)^2.  The
+   run-to-run part of the bias is inside kappa (each run's errors come from models
+   that did not see it).  What a world unlike the calibration's adds is not known:
+   a window whose own movement (mean commanded speed and turn rate, share of the
+   time standing) lies outside the range the calibration windows of its length
+   covered is flagged ``outside_calibration``; its posterior is then not narrowed
+   (kappa >= 1) and the bias is added to its variance as well, b^2 + se(b)^2 (the
+   correction the model needed at home is what it may be off by elsewhere).  How
+   well that covers is measured on held-out worlds (``perception-benchmark``).
 
 5. **Only the arc carries time.**  The covariance of a gap's motion grows with Delta,
    so a likelihood that lets it vary with the candidate Delta also reads time off how
@@ -104,6 +115,7 @@ __all__ = [
     "estimate_from_features",
     "fit_efference_copy",
     "gap_log_likelihood",
+    "movement_regime",
     "scan_features",
 ]
 
@@ -120,8 +132,16 @@ MAX_FIT_GAPS = 10000
 VARIANCE_PASSES = 2
 #: share of the leave-one-run-out errors trimmed at each end for their mean
 TRIM = 0.025
-#: kappa is never below this (a model that looks better than its own posterior: noise)
-MIN_KAPPA = 1.0
+#: kappa is never below this
+MIN_KAPPA = 0.05
+#: a kappa below 1 (held-out errors narrower than the posterior) is trusted only from at
+#: least this many held-out windows of one length (fewer: kappa >= 1)
+MIN_WINDOWS_TO_NARROW = 20
+#: a window is inside the calibration's movement when its mean speed and turn rate lie
+#: within [(1 - m) lo, (1 + m) hi] of the calibration windows' range at its length, and
+#: its standing share at most hi + m_stand
+REGIME_MARGIN = 0.1
+REGIME_STAND_MARGIN = 0.05
 #: a log evidence over the mean gap that varies by less than this is flat: the frames
 #: carry no information about time
 UNINFORMATIVE_LOG_EVIDENCE = 1e-6
@@ -175,6 +195,18 @@ def scan_features(
     var = np.where(np.isfinite(match.residual_var), match.residual_var, 1.0)
     info = match.information / np.maximum(var, 1e-12)[:, None, None]
     return ScanFeatures(match.motions, info, match.counts, v, w, still[:-1] & still[1:])
+
+
+def movement_regime(features: ScanFeatures) -> FloatArray:
+    """What a window's own movement was: [mean |v| (m/s), mean |omega| (rad/s), share
+    of gaps standing], from the commands alone."""
+    return np.array(
+        [
+            float(np.mean(np.abs(features.v))),
+            float(np.mean(np.abs(features.omega))),
+            float(np.mean(features.standing)),
+        ]
+    )
 
 
 # ----------------------------------------------------------------------------- models
@@ -545,7 +577,7 @@ def _summary(
     taus: FloatArray, dens: FloatArray, kappa: float
 ) -> tuple[float, float, float, tuple[float, float], FloatArray, FloatArray]:
     """Mode, mean, sd, 95 % interval (highest density in log tau); the density in log tau
-    stretched by sqrt(kappa) about its mode (module doc, 4)."""
+    stretched by sqrt(kappa) about its mode (module doc, 4; kappa < 1 narrows it)."""
     x = np.log(taus)
     px = dens * taus  # density in log tau
     top = int(np.argmax(px))
@@ -560,7 +592,7 @@ def _summary(
         ) / denom
         if a < 0:
             mode_x = float(np.clip(-b / (2 * a), xs[0], xs[2]))
-    stretch = math.sqrt(max(kappa, 1.0))
+    stretch = math.sqrt(max(kappa, MIN_KAPPA))
     xs_new = mode_x + (x - mode_x) * stretch
     grid = np.exp(xs_new)
     p_new = px / stretch  # density in the new log tau
@@ -595,9 +627,12 @@ class ScanChangeCalibration:
         None: the world-change term is not used.
     jitter_sd : float
         s_j, the spread of log gap lengths about the mean gap.
-    kappa_window_s, kappa, log_bias : list of float
-        Window lengths, and the spread factor kappa and mean log error measured there
-        (leave one run out; module doc, 4).
+    kappa_window_s, kappa, log_bias, log_bias_se : list of float
+        Window lengths, and the spread factor kappa, the mean log error and its standard
+        error measured there (leave one run out; module doc, 4).
+    regime_min, regime_max : list of [float, float, float]
+        Per window length, the range of the calibration windows' movement (mean
+        commanded speed, mean |turn rate|, standing share; :func:`movement_regime`).
     gap_range_s : (float, float)
         Smallest and largest gap of the calibration windows.
     scale_m, change_threshold_m : float
@@ -616,26 +651,52 @@ class ScanChangeCalibration:
     kappa: list[float]
     gap_range_s: tuple[float, float]
     log_bias: list[float] = field(default_factory=list)
+    log_bias_se: list[float] = field(default_factory=list)
+    regime_min: list[list[float]] = field(default_factory=list)
+    regime_max: list[list[float]] = field(default_factory=list)
     scale_m: float = 0.05
     change_threshold_m: float = 0.2
     n_frames: int = 60
     diagnostics: dict[str, Any] = field(default_factory=dict)
 
     def kappa_at(self, tau_s: float) -> float:
-        """kappa at the calibration window length nearest ``tau_s`` in log scale."""
+        """kappa at ``tau_s``: log kappa interpolated linearly in log tau between the
+        calibration window lengths (constant beyond them)."""
         if not self.kappa:
             return 1.0
-        return float(self.kappa[self._nearest(tau_s)])
+        return math.exp(self._interpolate(np.log(np.asarray(self.kappa)), tau_s))
 
     def log_bias_at(self, tau_s: float) -> float:
-        """The mean log error of held-out calibration windows at the length nearest ``tau_s``."""
+        """The mean log error of held-out calibration windows at ``tau_s`` (interpolated
+        as :meth:`kappa_at`)."""
         if not self.log_bias:
             return 0.0
-        return float(self.log_bias[self._nearest(tau_s)])
+        return self._interpolate(np.asarray(self.log_bias), tau_s)
 
-    def _nearest(self, tau_s: float) -> int:
-        lengths = np.log(np.asarray(self.kappa_window_s))
-        return int(np.argmin(np.abs(lengths - math.log(max(tau_s, 1e-12)))))
+    def log_bias_se_at(self, tau_s: float) -> float:
+        """The standard error of :meth:`log_bias_at` (interpolated as :meth:`kappa_at`)."""
+        if not self.log_bias_se:
+            return 0.0
+        return self._interpolate(np.asarray(self.log_bias_se), tau_s)
+
+    def inside_regime(self, features: ScanFeatures, tau_s: float) -> bool:
+        """Whether a window's movement lies within the calibration windows' range at
+        the length nearest ``tau_s`` (always True for files without the ranges)."""
+        if not self.regime_min:
+            return True
+        lengths = np.log(np.asarray(self.kappa_window_s, dtype=np.float64))
+        j = int(np.argmin(np.abs(lengths - math.log(max(tau_s, 1e-12)))))
+        lo, hi = np.asarray(self.regime_min[j]), np.asarray(self.regime_max[j])
+        r = movement_regime(features)
+        moving = bool(
+            np.all(r[:2] >= (1.0 - REGIME_MARGIN) * lo[:2] - 1e-12)
+            and np.all(r[:2] <= (1.0 + REGIME_MARGIN) * hi[:2] + 1e-12)
+        )
+        return moving and bool(r[2] <= hi[2] + REGIME_STAND_MARGIN)
+
+    def _interpolate(self, values: FloatArray, tau_s: float) -> float:
+        lengths = np.log(np.asarray(self.kappa_window_s, dtype=np.float64))
+        return float(np.interp(math.log(max(tau_s, 1e-12)), lengths, values))
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -647,6 +708,9 @@ class ScanChangeCalibration:
             "kappa_window_s": list(self.kappa_window_s),
             "kappa": list(self.kappa),
             "log_bias": list(self.log_bias),
+            "log_bias_se": list(self.log_bias_se),
+            "regime_min": [list(v) for v in self.regime_min],
+            "regime_max": [list(v) for v in self.regime_max],
             "gap_range_s": list(self.gap_range_s),
             "scale_m": self.scale_m,
             "change_threshold_m": self.change_threshold_m,
@@ -694,6 +758,9 @@ class ScanChangeCalibration:
                 kappa=[float(v) for v in data["kappa"]],
                 gap_range_s=(float(data["gap_range_s"][0]), float(data["gap_range_s"][1])),
                 log_bias=[float(v) for v in data.get("log_bias", [])],
+                log_bias_se=[float(v) for v in data.get("log_bias_se", [])],
+                regime_min=[[float(x) for x in v] for v in data.get("regime_min", [])],
+                regime_max=[[float(x) for x in v] for v in data.get("regime_max", [])],
                 scale_m=float(data["scale_m"]),
                 change_threshold_m=float(data["change_threshold_m"]),
                 n_frames=int(data["n_frames"]),
@@ -753,11 +820,13 @@ def _fit_motion_noise(
     g = np.ascontiguousarray(gaps, dtype=np.float64)
 
     def nll(p: FloatArray) -> float:
-        noise = MotionNoise.from_vector(p)
-        out = np.empty((f.n_gaps, 1))
-        # one candidate per gap: its true length (loop over the gaps' own Delta)
-        _motion_loglik_diag(f, noise, g, out)
-        val = -(float(out.sum()) + f.n_gaps * _motion_constant(noise.nu))
+        # a line-search trial far out (exp overflows) is rejected by its value, silently
+        with np.errstate(over="ignore", invalid="ignore"):
+            noise = MotionNoise.from_vector(p)
+            out = np.empty((f.n_gaps, 1))
+            # one candidate per gap: its true length (loop over the gaps' own Delta)
+            _motion_loglik_diag(f, noise, g, out)
+            val = -(float(out.sum()) + f.n_gaps * _motion_constant(noise.nu))
         return val if math.isfinite(val) else 1e300
 
     # L-BFGS on log parameters from two starts (the default start and one with command
@@ -878,7 +947,8 @@ class ScanChangeCalibrator:
                 span = round(length / dt)
                 if span < 2 or span >= t.size:
                     continue
-                starts = list(range(0, t.size - span, span))
+                # overlapping by half: twice the windows of the long lengths for kappa
+                starts = list(range(0, t.size - span, max(1, span // 2)))
                 if len(starts) > self.max_windows:
                     # evenly over the run
                     grid = np.linspace(0, t.size - 1 - span, self.max_windows)
@@ -978,24 +1048,45 @@ class ScanChangeCalibrator:
             sel = (data.lengths == length) & np.isfinite(err) & (sds > 0)
             if sel.sum() < 3:
                 continue
-            e, sd = err[sel], sds[sel]
-            # the mean error (trimmed: a failed match should not set it) and the spread
-            # about it, in units of the posterior sd
-            lo, hi = np.quantile(e, [TRIM, 1.0 - TRIM])
-            bias = float(np.mean(e[(e >= lo) & (e <= hi)]))
+            e, sd, runs = err[sel], sds[sel], data.runs[sel]
+            # the mean error (trimmed: a failed match should not set it), its standard
+            # error from the runs' own means, and the spread about it in units of the
+            # posterior sd
+            bias = _trimmed_mean(e)
+            run_means = np.array([_trimmed_mean(e[runs == r]) for r in np.unique(runs)])
+            bias_se = (
+                float(np.std(run_means, ddof=1) / math.sqrt(run_means.size))
+                if run_means.size > 1
+                else abs(bias)
+            )
             z = (e - bias) / sd
+            floor = MIN_KAPPA if sel.sum() >= MIN_WINDOWS_TO_NARROW else 1.0
             cal.kappa_window_s.append(float(length))
-            cal.kappa.append(max(MIN_KAPPA, (float(np.quantile(np.abs(z), 0.95)) / 1.96) ** 2))
+            cal.kappa.append(max(floor, (float(np.quantile(np.abs(z), 0.95)) / 1.96) ** 2))
             cal.log_bias.append(bias)
+            cal.log_bias_se.append(bias_se)
+            regimes = np.array(
+                [movement_regime(data.features[i]) for i in np.flatnonzero(data.lengths == length)]
+            )
+            cal.regime_min.append([float(v) for v in regimes.min(axis=0)])
+            cal.regime_max.append([float(v) for v in regimes.max(axis=0)])
             diag[f"{length:g}"] = {
                 "n_windows": int(sel.sum()),
+                "n_runs": int(run_means.size),
                 "mean_log_error": float(np.mean(e)),
                 "trimmed_mean_log_error": bias,
+                "trimmed_mean_log_error_se": bias_se,
                 "mean_posterior_log_sd": float(np.mean(sd)),
                 "coverage95_unstretched": float(np.mean(np.abs(e / sd) < 1.96)),
             }
         cal.diagnostics = diag
         return cal
+
+
+def _trimmed_mean(e: FloatArray) -> float:
+    """Mean of ``e`` without the ``TRIM`` share at each end."""
+    lo, hi = np.quantile(e, [TRIM, 1.0 - TRIM])
+    return float(np.mean(e[(e >= lo) & (e <= hi)]))
 
 
 def calibrate_scan_change(
@@ -1102,15 +1193,23 @@ def _estimate(
     # the mode before stretching picks kappa's window length
     pilot = float(taus[int(np.argmax(dens * taus))])
     if kappa is None:
-        # the held-out windows' mean error at this length is taken out, and, as the
-        # model's own discrepancy, added to the variance (module doc, 4)
+        # the held-out windows' mean error at this length is taken out, and its standard
+        # error added to the variance (module doc, 4)
         bias = cal.log_bias_at(pilot)
         sd_log = _density_log_sd(taus, dens)
-        k = cal.kappa_at(pilot) + (bias / sd_log) ** 2 if sd_log > 0 else cal.kappa_at(pilot)
+        k = cal.kappa_at(pilot)
+        spread = cal.log_bias_se_at(pilot) ** 2
+        outside = not cal.inside_regime(features, pilot)
+        if outside:
+            # not validated here: no narrowing, and the bias counts as unknown too
+            k = max(k, 1.0)
+            spread += bias**2
+        if sd_log > 0:
+            k += spread / sd_log**2
         taus = taus * math.exp(-bias)
         dens = dens * math.exp(bias)
     else:
-        k = kappa
+        k, outside = kappa, False
     mode, mean, sd, ci, g, d = _summary(taus, dens, k)
     w = post.log_evidence
     top = int(np.argmax(w))
@@ -1135,6 +1234,7 @@ def _estimate(
         prior=getattr(prior, "name", "uniform"),
         at_boundary=bool(at_boundary),
         inflation=float(k),
+        outside_calibration=outside,
     )
 
 

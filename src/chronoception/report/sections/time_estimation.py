@@ -52,6 +52,11 @@ def draw(results: Results) -> bytes:
             ms=4,
             label=f"{world}: Cramer-Rao sd / tau",
         )
+        if "efference_copy" in b:
+            e = b["efference_copy"]["rows"]
+            ex, em, es = column(e, "true_s"), column(e, "mean_s"), column(e, "sd_s")
+            ax1.plot(ex, em, "^:", color=c, ms=4, label=f"{world}: efference copy, mean")
+            ax2.plot(ex, es / em, "^:", color=c, ms=4, label=f"{world}: efference copy, CV")
     paper = [(r["true_s"], r["paper_mean_s"], r["paper_sd_s"]) for r in te["rows"]]
     paper = [p for p in paper if p[1] is not None and np.isfinite(p[1])]
     if paper:
@@ -75,15 +80,35 @@ _SE_NOTE = (
 )
 
 
+#: the efference-copy table's columns (no Cramer-Rao bound for that model, no paper rows)
+EFFERENCE_COLUMNS = [c for c in COLUMNS if c[0] not in ("crb_sd_s", "paper_mean_s", "paper_sd_s")]
+
+
+def _efference(block: Results) -> str:
+    """The library's default on a robot that knows its commands, beside the paper's model."""
+    if "efference_copy" not in block:
+        return ""
+    e = block["efference_copy"]
+    out = (
+        f"<p>The same robot and protocol with the library's default for a robot whose "
+        f"velocity commands are known: the scan-change model with efference copy "
+        f"(all M = {e['n_sensors']} beams; calibrated on {e['calibration']['runs']} runs of "
+        f"{e['calibration']['duration_s'] / e['calibration']['runs']:g} s of their own). "
+        f"Time is read off how far the scans moved for the motion the commands ask "
+        f"for; no timestamps or frame counts enter.</p>"
+    )
+    return out + table_html(e["rows"], EFFERENCE_COLUMNS)
+
+
 def body(results: Results) -> str:
     te = results["time_estimation"]
     out = f"<p>World <code>{te['world']}</code>, M = {te['n_sensors']} sensors.</p>"
-    out += table_html(te["rows"], COLUMNS)
+    out += table_html(te["rows"], COLUMNS) + _efference(te)
     if "other_world" in te:
         o = te["other_world"]
         out += f"<p>World <code>{o['world']}</code>, M = {o['n_sensors']} beams read ("
         out += f"{o['calibration'].get('n_beams_used', '?')} kept by the calibration).</p>"
-        out += table_html(o["rows"], COLUMNS)
+        out += table_html(o["rows"], COLUMNS) + _efference(o)
     return out + _SE_NOTE
 
 
