@@ -302,6 +302,12 @@ def test_robot_time_estimation_calibrates_on_warmed_up_runs() -> None:
     te = run_time_estimation(cfg, "robot", stage_rng(0, "time_estimation_robot"), (cal, info))
     assert [r["n_trials"] for r in te["rows"]] == [6, 6]
     assert all(0.2 * r["true_s"] < r["mean_s"] < 5.0 * r["true_s"] for r in te["rows"])
+    # beside the paper's model, the default with commands (scan-change, efference copy):
+    # the same protocol on its own runs, all beams; within a few per cent here
+    eff = te["efference_copy"]
+    assert eff["n_sensors"] == 365 and eff["calibration"]["runs"] == 2
+    assert [r["n_trials"] for r in eff["rows"]] == [6, 6]
+    assert all(abs(r["rel_error"]) < 0.1 for r in eff["rows"])
 
 
 def test_quick_robot_run_is_all_on_the_robot(tmp_path: Path) -> None:
@@ -313,6 +319,9 @@ def test_quick_robot_run_is_all_on_the_robot(tmp_path: Path) -> None:
         assert key in r, key
     assert r["config"]["world"] == "robot" and r["psychometric"]["world"] == "robot"
     assert r["time_estimation"]["world"] == "robot"
+    eff = r["time_estimation"]["efference_copy"]["rows"]
+    assert [row["true_s"] for row in eff] == r["config"]["time_intervals_s"]
+    assert "efference copy" in (out / "report.html").read_text()
     task = r["task_robot_calibration"]
     assert task["robot_speed_m_s"] == 0.0 and task["robot_turn_rate_rad_s"] > 0.0
     assert task["n_beams_read"] == len(range(0, 365, r["config"]["task_robot_beam_step"]))

@@ -260,3 +260,68 @@ def test_a_robot_that_stood_throughout_knows_nothing_and_says_so() -> None:
     # the same calibration on a moving robot's window: informative, not flagged
     moving = estimate_from_features(synthetic(rng, gaps), cal)
     assert not moving.at_boundary
+
+
+def test_kappa_and_bias_are_interpolated_in_log_tau() -> None:
+    cal = replace(
+        calibration(0.05),
+        kappa_window_s=[2.0, 20.0],
+        kappa=[4.0, 1.0],
+        log_bias=[0.0, -0.01],
+        log_bias_se=[0.002, 0.001],
+    )
+    # halfway in log tau (sqrt(2 * 20)): log kappa and the bias halfway; constant beyond
+    mid = math.sqrt(40.0)
+    assert cal.kappa_at(mid) == pytest.approx(2.0)
+    assert cal.log_bias_at(mid) == pytest.approx(-0.005)
+    assert cal.log_bias_se_at(mid) == pytest.approx(0.0015)
+    assert cal.kappa_at(0.5) == 4.0 and cal.kappa_at(100.0) == 1.0
+    # a file without the new fields (older calibrations) loads and means: no correction
+    old = ScanChangeCalibration.from_dict(
+        {k: v for k, v in cal.to_dict().items() if k not in ("log_bias_se", "regime_min")}
+    )
+    assert old.log_bias_se_at(mid) == 0.0 and old.regime_min == []
+
+
+def test_a_window_that_moves_unlike_the_calibration_is_flagged_and_not_narrowed() -> None:
+    rng = np.random.default_rng(8)
+    gaps = np.full(59, 0.1)
+    # calibrated on a wandering robot (speed 0.2-0.8 m/s, |turn| < 1 rad/s, never
+    # standing), whose held-out windows were narrower than the posterior (kappa 0.25)
+    cal = replace(
+        calibration(0.05),
+        kappa=[0.25],
+        log_bias=[-0.01],
+        log_bias_se=[0.001],
+        regime_min=[[0.45, 0.45, 0.0]],
+        regime_max=[[0.55, 0.55, 0.0]],
+    )
+    inside = synthetic(rng, gaps)
+    est = estimate_from_features(inside, cal)
+    assert not est.outside_calibration and est.inflation < 1.0
+    # turning in place (no forward speed): outside; kappa >= 1 and the bias in the spread
+    turning = replace(inside, v=np.zeros(59), motion=inside.motion * np.array([0, 0, 1.0]))
+    flagged = estimate_from_features(turning, cal)
+    assert flagged.outside_calibration and flagged.inflation >= 1.0
+    assert flagged.interval95[0] <= flagged.map <= flagged.interval95[1]
+    width = (est.interval95[1] - est.interval95[0]) / est.map
+    assert (flagged.interval95[1] - flagged.interval95[0]) / flagged.map > width
+    assert "outside_calibration" in flagged.to_dict(include_posterior=False)
+
+
+def test_kappa_narrows_only_from_enough_held_out_windows(
+    robot_calibration: tuple[ScanChangeCalibration, list[tuple[np.ndarray, ...]]],
+) -> None:
+    from chronoception.perception.scan_change import MIN_WINDOWS_TO_NARROW
+
+    cal, _ = robot_calibration
+    for length, k in zip(cal.kappa_window_s, cal.kappa, strict=True):
+        n = cal.diagnostics[f"{length:g}"]["n_windows"]
+        assert k >= 1.0 or n >= MIN_WINDOWS_TO_NARROW
+        assert cal.diagnostics[f"{length:g}"]["trimmed_mean_log_error_se"] >= 0.0
+    assert len(cal.regime_min) == len(cal.kappa) == len(cal.log_bias_se)
+    assert all(
+        lo <= hi
+        for a, b in zip(cal.regime_min, cal.regime_max, strict=True)
+        for lo, hi in zip(a, b, strict=True)
+    )

@@ -96,6 +96,18 @@ def test_disjoint_windows_round_robin() -> None:
     assert windows[2].frames[0, 0] == 11.0  # the second window starts after the first
 
 
+def test_disjoint_windows_carry_the_commands_of_their_frames() -> None:
+    runs = [np.arange(50.0)[:, None] + 1000 * r for r in range(2)]
+    commands = [np.column_stack([np.arange(50.0), -np.arange(50.0)]) + r for r in range(2)]
+    plain = disjoint_windows(runs, 1.0, 5, 10.0, 4)
+    windows = disjoint_windows(runs, 1.0, 5, 10.0, 4, commands)
+    for a, b in zip(plain, windows, strict=True):
+        assert np.array_equal(a.frames, b.frames) and a.commands is None
+        assert b.commands is not None and b.commands.shape == (4, 2)
+        # the command at a frame is the one recorded with it
+        assert np.array_equal(b.commands[:, 0], b.frames[:, 0] - 1000 * b.run + b.run)
+
+
 def test_spread_windows_cover_each_run() -> None:
     t = np.arange(0.0, 20.01, 0.1)
     runs = [(t, np.stack([t, -t], axis=1)) for _ in range(3)]

@@ -270,7 +270,10 @@ def run_efference_time_estimation(
         world, rng, cfg.robot_calibration_runs, cfg.robot_calibration_s, cfg.robot_warmup_s
     )
     geometry = BeamGeometry.from_angles(world.beam_angles, range_max=world.range_max)
-    calibrator = ScanChangeCalibrator(n_frames=cfg.time_n_frames)
+    # --quick: fewer calibration windows per length (the spread is measured coarser)
+    calibrator = ScanChangeCalibrator(
+        n_frames=cfg.time_n_frames, max_windows=8 if cfg.quick else 30
+    )
     cal = calibrator.fit([(y, t, c) for t, y, c in cal_runs], geometry).calibration_
     test = _commanded_runs(world, rng, cfg.robot_runs, cfg.robot_run_s, cfg.robot_warmup_s)
     frames, commands = [y for _, y, _ in test], [c for _, _, c in test]

@@ -1084,9 +1084,11 @@ class ScanChangeCalibrator:
 
 
 def _trimmed_mean(e: FloatArray) -> float:
-    """Mean of ``e`` without the ``TRIM`` share at each end."""
+    """Mean of ``e`` without the ``TRIM`` share at each end (of two values, whose
+    quantiles exclude both: their mean)."""
     lo, hi = np.quantile(e, [TRIM, 1.0 - TRIM])
-    return float(np.mean(e[(e >= lo) & (e <= hi)]))
+    kept = e[(e >= lo) & (e <= hi)]
+    return float(np.mean(kept if kept.size else e))
 
 
 def calibrate_scan_change(
