@@ -204,6 +204,33 @@ def _surface_normals(
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _damped_step(hess: FloatArray, grad: FloatArray) -> tuple[bool, float, float, float]:
+    """The Levenberg-damped Gauss-Newton step -H^-1 g by the 3 x 3 adjugate (a tiny
+    multiple of the diagonal keeps H invertible); False when H is not positive."""
+    a00 = hess[0, 0] * (1.0 + 1e-9) + 1e-12
+    a11 = hess[1, 1] * (1.0 + 1e-9) + 1e-12
+    a22 = hess[2, 2] * (1.0 + 1e-9) + 1e-12
+    a01, a02, a12 = hess[0, 1], hess[0, 2], hess[1, 2]
+    det = (
+        a00 * (a11 * a22 - a12 * a12)
+        - a01 * (a01 * a22 - a12 * a02)
+        + a02 * (a01 * a12 - a11 * a02)
+    )
+    if not det > 0.0:
+        return False, 0.0, 0.0, 0.0
+    i00 = (a11 * a22 - a12 * a12) / det
+    i01 = (a02 * a12 - a01 * a22) / det
+    i02 = (a01 * a12 - a02 * a11) / det
+    i11 = (a00 * a22 - a02 * a02) / det
+    i12 = (a01 * a02 - a00 * a12) / det
+    i22 = (a00 * a11 - a01 * a01) / det
+    d0 = -(i00 * grad[0] + i01 * grad[1] + i02 * grad[2])
+    d1 = -(i01 * grad[0] + i11 * grad[1] + i12 * grad[2])
+    d2 = -(i02 * grad[0] + i12 * grad[1] + i22 * grad[2])
+    return True, d0, d1, d2
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _gauss_newton(
     r_ref: FloatArray,
     x_ref: FloatArray,
@@ -299,27 +326,9 @@ def _gauss_newton(
         hess[2, 1] = hess[1, 2]
         if it == iterations or n_assoc < 3:
             break
-        # Levenberg-damped step (a tiny multiple of the diagonal keeps H invertible)
-        a00 = hess[0, 0] * (1.0 + 1e-9) + 1e-12
-        a11 = hess[1, 1] * (1.0 + 1e-9) + 1e-12
-        a22 = hess[2, 2] * (1.0 + 1e-9) + 1e-12
-        a01, a02, a12 = hess[0, 1], hess[0, 2], hess[1, 2]
-        det = (
-            a00 * (a11 * a22 - a12 * a12)
-            - a01 * (a01 * a22 - a12 * a02)
-            + a02 * (a01 * a12 - a11 * a02)
-        )
-        if not det > 0.0:
+        ok, d0, d1, d2 = _damped_step(hess, grad)
+        if not ok:
             break
-        i00 = (a11 * a22 - a12 * a12) / det
-        i01 = (a02 * a12 - a01 * a22) / det
-        i02 = (a01 * a12 - a02 * a11) / det
-        i11 = (a00 * a22 - a02 * a02) / det
-        i12 = (a01 * a02 - a00 * a12) / det
-        i22 = (a00 * a11 - a01 * a01) / det
-        d0 = -(i00 * grad[0] + i01 * grad[1] + i02 * grad[2])
-        d1 = -(i01 * grad[0] + i11 * grad[1] + i12 * grad[2])
-        d2 = -(i02 * grad[0] + i12 * grad[1] + i22 * grad[2])
         pose[0] += d0
         pose[1] += d1
         pose[2] += d2
