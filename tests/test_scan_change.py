@@ -17,13 +17,12 @@ from chronoception.perception.scan_change import (
     ScanChangeCalibration,
     ScanChangeCalibrator,
     ScanFeatures,
-    _fit_change,
-    _fit_motion_noise,
-    _latent_gap_posterior,
     estimate_elapsed_time_from_scans,
     estimate_from_features,
     gap_log_likelihood,
 )
+from chronoception.perception.scan_change.fitting import _fit_change, _fit_motion_noise
+from chronoception.perception.scan_change.posterior import _latent_gap_posterior
 from chronoception.perception.scan_matching import BeamGeometry
 
 NOISE = MotionNoise(

@@ -1,0 +1,578 @@
+"""The scan-change model: features of a scan pair, the self-motion and world-change
+models, their likelihoods and the fitted model (:class:`ScanChangeCalibration`); see the
+package docstring."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numba
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.special import gammaln
+
+from ...arrays import FloatArray
+from ..motion import as_commands, gap_commands
+from ..scan_matching import BeamGeometry, match_scan_sequence
+
+__all__ = [
+    "ChangeModel",
+    "MotionNoise",
+    "ScanChangeCalibration",
+    "ScanFeatures",
+    "gap_log_likelihood",
+    "movement_regime",
+    "scan_features",
+]
+
+SCAN_CHANGE_FORMAT = "chronoception.scan-change/1"
+
+#: window lengths (s) of the calibration windows (leave-one-run-out spread, kappa)
+WINDOW_LENGTHS_S = (2.0, 5.0, 10.0, 20.0, 30.0)
+#: the grid of one gap's length (s): log-spaced, GRID_PER_DECADE points per decade
+GRID_PER_DECADE = 400
+#: most calibration gaps used in a maximum-likelihood fit (a seeded subsample beyond)
+MAX_FIT_GAPS = 10000
+#: passes with the command terms of the motion covariance held at the previous pass's
+#: mean gap (package doc, 5)
+VARIANCE_PASSES = 2
+#: share of the leave-one-run-out errors trimmed at each end for their mean
+TRIM = 0.025
+#: kappa is never below this
+MIN_KAPPA = 0.05
+#: a kappa below 1 (held-out errors narrower than the posterior) is trusted only from at
+#: least this many held-out windows of one length (fewer: kappa >= 1)
+MIN_WINDOWS_TO_NARROW = 20
+#: a window is inside the calibration's movement when its mean speed and turn rate lie
+#: within [(1 - m) lo, (1 + m) hi] of the calibration windows' range at its length, and
+#: its standing share at most hi + m_stand
+REGIME_MARGIN = 0.1
+REGIME_STAND_MARGIN = 0.05
+#: a log evidence over the mean gap that varies by less than this is flat: the frames
+#: carry no information about time
+UNINFORMATIVE_LOG_EVIDENCE = 1e-6
+
+
+# ----------------------------------------------------------------------------- features
+@dataclass(frozen=True)
+class ScanFeatures:
+    """What the model reads from N frames and their commands (per gap k = 0..N-2).
+
+    ``motion`` [G, 3] (t_x, t_y, dtheta) measured by scan matching, ``information``
+    [G, 3, 3] (the matcher's H over its residual variance: its inverse is the
+    covariance of the matched motion were the residuals independent), ``counts`` [G, 4] (associated, valid, changed, unassociated points of
+    scan k+1), ``v``, ``omega`` [G] the mean commands over the gap, ``standing`` [G]
+    True where the commands at both ends of the gap are zero (the robot stood still).
+    """
+
+    motion: FloatArray
+    information: FloatArray
+    counts: NDArray[np.int64]
+    v: FloatArray
+    omega: FloatArray
+    standing: NDArray[np.bool_]
+
+    @property
+    def n_gaps(self) -> int:
+        return int(self.v.shape[0])
+
+
+def scan_features(
+    frames: ArrayLike,
+    commands: ArrayLike,
+    geometry: BeamGeometry,
+    *,
+    scale_m: float = 0.05,
+    change_threshold_m: float = 0.2,
+) -> ScanFeatures:
+    """Match every frame to the one before it (:func:`.scan_matching.match_scan_sequence`),
+    starting on the commanded arcs; frames [N, M] (ranges, NaN = missing), commands [N, 2]."""
+    y = np.asarray(frames, dtype=np.float64)
+    if y.ndim != 2 or y.shape[0] < 3:
+        raise ValueError(f"'frames' must be an array [N >= 3, M], got shape {y.shape}")
+    c = as_commands(commands, y.shape[0])
+    v, w = gap_commands(c)
+    match = match_scan_sequence(
+        y, geometry, v, w, scale_m=scale_m, change_threshold_m=change_threshold_m
+    )
+    still = np.all(c == 0.0, axis=1)
+    # the matcher's covariance is residual_var * H^-1: scale the information by it, so
+    # that noisier scans (or a poorer match) make a less certain motion
+    var = np.where(np.isfinite(match.residual_var), match.residual_var, 1.0)
+    info = match.information / np.maximum(var, 1e-12)[:, None, None]
+    return ScanFeatures(match.motions, info, match.counts, v, w, still[:-1] & still[1:])
+
+
+def movement_regime(features: ScanFeatures) -> FloatArray:
+    """What a window's own movement was: [mean |v| (m/s), mean |omega| (rad/s), share
+    of gaps standing], from the commands alone."""
+    return np.array(
+        [
+            float(np.mean(np.abs(features.v))),
+            float(np.mean(np.abs(features.omega))),
+            float(np.mean(features.standing)),
+        ]
+    )
+
+
+# ----------------------------------------------------------------------------- models
+@dataclass(frozen=True)
+class MotionNoise:
+    """How the measured motion of a gap relates to the commanded arc (package doc, 1).
+
+    The mean: the arc of the commands times the gains, the gains changing slowly with
+    the gap as (Delta / GAIN_REFERENCE_S)^power (commands err more over longer gaps),
+    plus a constant offset along the motion (the scan matcher's own bias, a fraction of
+    a millimetre).  The scatter: ``matcher_scale`` H^-1 + Delta^2 diag(b) + Delta^3
+    diag(c), Student t with ``nu`` degrees of freedom.
+    """
+
+    gain_v: float = 1.0
+    gain_w: float = 1.0
+    matcher_scale: float = 1.0
+    b_diag: tuple[float, float, float] = (1e-4, 1e-4, 1e-3)
+    c_diag: tuple[float, float, float] = (1e-2, 1e-2, 1e-1)
+    nu: float = 4.0
+    power_v: float = 0.0
+    power_w: float = 0.0
+    offset_m: float = 0.0
+    offset_rad: float = 0.0
+
+    def to_vector(self) -> FloatArray:
+        return np.array(
+            [
+                math.log(self.gain_v),
+                math.log(self.gain_w),
+                math.log(self.matcher_scale),
+                *np.log(self.b_diag),
+                *np.log(self.c_diag),
+                math.log(self.nu - 2.0),
+                self.power_v,
+                self.power_w,
+                1e3 * self.offset_m,
+                1e3 * self.offset_rad,
+            ]
+        )
+
+    @classmethod
+    def from_vector(cls, p: FloatArray) -> MotionNoise:
+        q = np.asarray(p, dtype=np.float64)
+        e = np.exp(q[:10])
+        return cls(
+            float(e[0]),
+            float(e[1]),
+            float(e[2]),
+            (float(e[3]), float(e[4]), float(e[5])),
+            (float(e[6]), float(e[7]), float(e[8])),
+            2.0 + float(e[9]),
+            float(q[10]),
+            float(q[11]),
+            1e-3 * float(q[12]),
+            1e-3 * float(q[13]),
+        )
+
+    def arrays(self) -> FloatArray:
+        """The parameters of the compiled likelihood, in its order."""
+        return np.array(
+            [
+                self.gain_v,
+                self.gain_w,
+                self.matcher_scale,
+                *self.b_diag,
+                *self.c_diag,
+                self.nu,
+                self.power_v,
+                self.power_w,
+                self.offset_m,
+                self.offset_rad,
+            ]
+        )
+
+
+#: the gap at which the gains are ``gain_v`` and ``gain_w`` (s)
+GAIN_REFERENCE_S = 0.1
+#: the offsets along the motion fade in over this much motion (m, rad), so that a gap
+#: without motion has none
+OFFSET_SCALE = 0.005
+
+
+@dataclass(frozen=True)
+class ChangeModel:
+    """How much of a standing robot's scan changes in a gap (package doc, 2)."""
+
+    rate_per_s: float = 0.01
+    false_share: float = 1e-3
+
+    def to_vector(self) -> FloatArray:
+        return np.array([math.log(self.rate_per_s), math.log(self.false_share)])
+
+    @classmethod
+    def from_vector(cls, p: FloatArray) -> ChangeModel:
+        return cls(float(math.exp(p[0])), float(min(math.exp(p[1]), 0.5)))
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _inverse_information(h: FloatArray, matcher_scale: float) -> tuple[float, ...]:
+    """The six entries (00, 01, 02, 11, 12, 22) of matcher_scale * H^-1 by the adjugate.
+
+    A singular H (nothing to match) is a very uncertain match: 1e6 * identity."""
+    det = (
+        h[0, 0] * (h[1, 1] * h[2, 2] - h[1, 2] * h[2, 1])
+        - h[0, 1] * (h[1, 0] * h[2, 2] - h[1, 2] * h[2, 0])
+        + h[0, 2] * (h[1, 0] * h[2, 1] - h[1, 1] * h[2, 0])
+    )
+    if not det > 1e-300:
+        return 1e6, 0.0, 0.0, 1e6, 0.0, 1e6
+    c = matcher_scale / det
+    return (
+        c * (h[1, 1] * h[2, 2] - h[1, 2] * h[2, 1]),
+        c * (h[0, 2] * h[2, 1] - h[0, 1] * h[2, 2]),
+        c * (h[0, 1] * h[1, 2] - h[0, 2] * h[1, 1]),
+        c * (h[0, 0] * h[2, 2] - h[0, 2] * h[2, 0]),
+        c * (h[0, 2] * h[1, 0] - h[0, 0] * h[1, 2]),
+        c * (h[0, 0] * h[1, 1] - h[0, 1] * h[1, 0]),
+    )
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _gap_logpdf(
+    m0: float,
+    m1: float,
+    m2: float,
+    s00: float,
+    s01: float,
+    s02: float,
+    s11: float,
+    s12: float,
+    s22: float,
+    v: float,
+    w: float,
+    still: bool,
+    g: float,
+    gv: float,
+    prm: FloatArray,
+) -> float:
+    """log t_nu density of one gap's measured motion (m0, m1, m2) at gap g (no constant);
+    the command terms of the covariance are those of gap ``gv`` (``gv <= 0``: of g).
+    ``prm``: :meth:`MotionNoise.arrays`."""
+    ratio = g / GAIN_REFERENCE_S
+    vk = prm[0] * ratio ** prm[10] * v
+    wk = prm[1] * ratio ** prm[11] * w
+    theta = wk * g
+    half = 0.5 * theta
+    chord = vk * g * (math.sin(half) / half if abs(half) > 1e-12 else 1.0)
+    # the matcher's offsets along the motion, faded in over OFFSET_SCALE of motion
+    chord += prm[12] * chord / (abs(chord) + OFFSET_SCALE)
+    theta += prm[13] * theta / (abs(theta) + OFFSET_SCALE)
+    e0 = m0 - chord * math.cos(half)
+    e1 = m1 - chord * math.sin(half)
+    e2 = m2 - theta
+    h = g if gv <= 0.0 else gv
+    g2 = 0.0 if still else h * h
+    g3 = g2 * h
+    a00 = s00 + g2 * prm[3] + g3 * prm[6]
+    a11 = s11 + g2 * prm[4] + g3 * prm[7]
+    a22 = s22 + g2 * prm[5] + g3 * prm[8]
+    nu = prm[9]
+    # Cholesky of the 3 x 3 covariance; rounding that leaves it indefinite (a nearly
+    # degenerate match) makes the gap say nothing
+    if not a00 > 0.0:
+        return 0.0
+    l00 = math.sqrt(a00)
+    l10 = s01 / l00
+    l20 = s02 / l00
+    d1 = a11 - l10 * l10
+    if not d1 > 0.0:
+        return 0.0
+    l11 = math.sqrt(d1)
+    l21 = (s12 - l20 * l10) / l11
+    d2 = a22 - l20 * l20 - l21 * l21
+    if not d2 > 0.0:
+        return 0.0
+    l22 = math.sqrt(d2)
+    z0 = e0 / l00
+    z1 = (e1 - l10 * z0) / l11
+    z2 = (e2 - l20 * z0 - l21 * z1) / l22
+    q = z0 * z0 + z1 * z1 + z2 * z2
+    out: float = -math.log(l00 * l11 * l22) - 0.5 * (nu + 3.0) * math.log1p(q / nu)
+    return out
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _motion_loglik(
+    motion: FloatArray,
+    info: FloatArray,
+    v: FloatArray,
+    w: FloatArray,
+    standing: NDArray[np.bool_],
+    gaps: FloatArray,
+    prm: FloatArray,
+    own: bool,
+    var_gap: float,
+    out: FloatArray,
+) -> None:
+    """Student-t log density of each gap's measured motion at each candidate gap -> out [G, D]
+    (``own``: gap k at its own candidate ``gaps[k]`` only -> out [G, 1]).
+
+    Sigma = matcher_scale H^-1 + Delta^2 diag(B) + Delta^3 diag(C) (package doc, 1), the
+    command terms left out in a standing gap (the robot does not move at all: its motion
+    then says nothing about Delta); the constant log Gamma((nu + 3)/2) - log Gamma(nu/2)
+    - 3/2 log(nu pi) is left out.  ``prm``: :meth:`MotionNoise.arrays`.
+    """
+    for k in range(motion.shape[0]):
+        s00, s01, s02, s11, s12, s22 = _inverse_information(info[k], prm[2])
+        m0, m1, m2 = motion[k, 0], motion[k, 1], motion[k, 2]
+        if own:
+            out[k, 0] = _gap_logpdf(
+                m0, m1, m2, s00, s01, s02, s11, s12, s22, v[k], w[k], standing[k], gaps[k],
+                var_gap, prm,
+            )  # fmt: skip
+            continue
+        for d in range(gaps.shape[0]):
+            out[k, d] = _gap_logpdf(
+                m0, m1, m2, s00, s01, s02, s11, s12, s22, v[k], w[k], standing[k], gaps[d],
+                var_gap, prm,
+            )  # fmt: skip
+
+
+def _motion_constant(nu: float) -> float:
+    return float(gammaln(0.5 * (nu + 3.0)) - gammaln(0.5 * nu) - 1.5 * math.log(nu * math.pi))
+
+
+def motion_log_likelihood(
+    features: ScanFeatures, noise: MotionNoise, gaps: FloatArray, variance_gap: float = 0.0
+) -> FloatArray:
+    """log p(m_k | Delta) for every gap k and candidate gap Delta: [G, D].
+
+    ``variance_gap > 0``: the command terms of the covariance held at that gap for every
+    candidate (package doc, 5), so that only the commanded arc depends on Delta.
+    """
+    out = np.empty((features.n_gaps, gaps.shape[0]))
+    _motion_loglik(
+        np.ascontiguousarray(features.motion),
+        np.ascontiguousarray(features.information),
+        features.v,
+        features.omega,
+        features.standing,
+        np.ascontiguousarray(gaps, dtype=np.float64),
+        noise.arrays(),
+        False,
+        float(variance_gap),
+        out,
+    )
+    out += _motion_constant(noise.nu)
+    return out
+
+
+def _change_terms(features: ScanFeatures) -> tuple[FloatArray, FloatArray]:
+    """(changed among associated, associated) per gap; zero where the robot moved."""
+    still = features.standing
+    assoc = np.where(still, features.counts[:, 0], 0).astype(np.float64)
+    big = np.where(still, features.counts[:, 2] - features.counts[:, 3], 0).astype(np.float64)
+    return big, assoc
+
+
+def _change_loglik(
+    big: FloatArray, assoc: FloatArray, model: ChangeModel, gaps: FloatArray
+) -> FloatArray:
+    # 1 - pi = (1 - eps) exp(-rho Delta), broadcast over gaps [..., D]
+    keep = (1.0 - model.false_share) * np.exp(-model.rate_per_s * gaps)
+    keep = np.clip(keep, 1e-300, 1.0 - 1e-15)
+    out: FloatArray = big * np.log1p(-keep) + (assoc - big) * np.log(keep)
+    return out
+
+
+def change_log_likelihood(
+    features: ScanFeatures, model: ChangeModel, gaps: FloatArray
+) -> FloatArray:
+    """log p(n_k | Delta) of standing gaps (binomial, without the Delta-free binomial
+    coefficient; 0 for gaps in which the robot moved): [G, D]."""
+    big, assoc = _change_terms(features)
+    return _change_loglik(big[:, None], assoc[:, None], model, gaps[None, :])
+
+
+def gap_log_likelihood(
+    features: ScanFeatures,
+    noise: MotionNoise,
+    change: ChangeModel | None,
+    gaps: FloatArray,
+    variance_gap: float = 0.0,
+) -> FloatArray:
+    """log p(m_k, n_k | Delta_k = gaps[d]) of every gap: [G, D] (``variance_gap``: see
+    :func:`motion_log_likelihood`)."""
+    ll = motion_log_likelihood(features, noise, gaps, variance_gap)
+    if change is not None:
+        ll += change_log_likelihood(features, change, gaps)
+    return ll
+
+
+# ----------------------------------------------------------------------------- calibration
+@dataclass
+class ScanChangeCalibration:
+    """A fitted scan-change model (see the package docstring).
+
+    Attributes
+    ----------
+    geometry : BeamGeometry
+        The LIDAR's beams.
+    motion_noise : MotionNoise
+    change : ChangeModel or None
+        None: the world-change term is not used.
+    jitter_sd : float
+        s_j, the spread of log gap lengths about the mean gap.
+    kappa_window_s, kappa, log_bias, log_bias_se : list of float
+        Window lengths, and the spread factor kappa, the mean log error and its standard
+        error measured there (leave one run out; module doc, 4).
+    regime_min, regime_max : list of [float, float, float]
+        Per window length, the range of the calibration windows' movement (mean
+        commanded speed, mean |turn rate|, standing share; :func:`movement_regime`).
+    gap_range_s : (float, float)
+        Smallest and largest gap of the calibration windows.
+    scale_m, change_threshold_m : float
+        Scan-matching settings (features must be computed with these).
+    n_frames : int
+        Frames per calibration window (as estimation is meant to use).
+    diagnostics : dict
+        Per window length: z statistics of the leave-one-run-out estimates.
+    """
+
+    geometry: BeamGeometry
+    motion_noise: MotionNoise
+    change: ChangeModel | None
+    jitter_sd: float
+    kappa_window_s: list[float]
+    kappa: list[float]
+    gap_range_s: tuple[float, float]
+    log_bias: list[float] = field(default_factory=list)
+    log_bias_se: list[float] = field(default_factory=list)
+    regime_min: list[list[float]] = field(default_factory=list)
+    regime_max: list[list[float]] = field(default_factory=list)
+    scale_m: float = 0.05
+    change_threshold_m: float = 0.2
+    n_frames: int = 60
+    diagnostics: dict[str, Any] = field(default_factory=dict)
+
+    def kappa_at(self, tau_s: float) -> float:
+        """kappa at ``tau_s``: log kappa interpolated linearly in log tau between the
+        calibration window lengths (constant beyond them)."""
+        if not self.kappa:
+            return 1.0
+        return math.exp(self._interpolate(np.log(np.asarray(self.kappa)), tau_s))
+
+    def log_bias_at(self, tau_s: float) -> float:
+        """The mean log error of held-out calibration windows at ``tau_s`` (interpolated
+        as :meth:`kappa_at`)."""
+        if not self.log_bias:
+            return 0.0
+        return self._interpolate(np.asarray(self.log_bias), tau_s)
+
+    def log_bias_se_at(self, tau_s: float) -> float:
+        """The standard error of :meth:`log_bias_at` (interpolated as :meth:`kappa_at`)."""
+        if not self.log_bias_se:
+            return 0.0
+        return self._interpolate(np.asarray(self.log_bias_se), tau_s)
+
+    def inside_regime(self, features: ScanFeatures, tau_s: float) -> bool:
+        """Whether a window's movement lies within the calibration windows' range at
+        the length nearest ``tau_s`` (always True for files without the ranges)."""
+        if not self.regime_min:
+            return True
+        lengths = np.log(np.asarray(self.kappa_window_s, dtype=np.float64))
+        j = int(np.argmin(np.abs(lengths - math.log(max(tau_s, 1e-12)))))
+        lo, hi = np.asarray(self.regime_min[j]), np.asarray(self.regime_max[j])
+        r = movement_regime(features)
+        moving = bool(
+            np.all(r[:2] >= (1.0 - REGIME_MARGIN) * lo[:2] - 1e-12)
+            and np.all(r[:2] <= (1.0 + REGIME_MARGIN) * hi[:2] + 1e-12)
+        )
+        return moving and bool(r[2] <= hi[2] + REGIME_STAND_MARGIN)
+
+    def _interpolate(self, values: FloatArray, tau_s: float) -> float:
+        lengths = np.log(np.asarray(self.kappa_window_s, dtype=np.float64))
+        return float(np.interp(math.log(max(tau_s, 1e-12)), lengths, values))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "format": SCAN_CHANGE_FORMAT,
+            "geometry": asdict(self.geometry),
+            "motion_noise": asdict(self.motion_noise),
+            "change": None if self.change is None else asdict(self.change),
+            "jitter_sd": self.jitter_sd,
+            "kappa_window_s": list(self.kappa_window_s),
+            "kappa": list(self.kappa),
+            "log_bias": list(self.log_bias),
+            "log_bias_se": list(self.log_bias_se),
+            "regime_min": [list(v) for v in self.regime_min],
+            "regime_max": [list(v) for v in self.regime_max],
+            "gap_range_s": list(self.gap_range_s),
+            "scale_m": self.scale_m,
+            "change_threshold_m": self.change_threshold_m,
+            "n_frames": self.n_frames,
+            "diagnostics": self.diagnostics,
+        }
+
+    def to_json(self, indent: int | None = 2) -> str:
+        return json.dumps(self.to_dict(), indent=indent)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> ScanChangeCalibration:
+        if not isinstance(data, dict) or data.get("format") != SCAN_CHANGE_FORMAT:
+            raise ValueError(
+                f"not a scan-change calibration (expected format {SCAN_CHANGE_FORMAT!r})"
+            )
+        try:
+            geo = data["geometry"]
+            mn = data["motion_noise"]
+            ch = data["change"]
+            return cls(
+                geometry=BeamGeometry(
+                    float(geo["angle_min"]),
+                    float(geo["increment"]),
+                    int(geo["n_beams"]),
+                    float(geo["range_max"]),
+                ),
+                motion_noise=MotionNoise(
+                    float(mn["gain_v"]),
+                    float(mn["gain_w"]),
+                    float(mn["matcher_scale"]),
+                    tuple(float(v) for v in mn["b_diag"]),  # type: ignore[arg-type]
+                    tuple(float(v) for v in mn["c_diag"]),  # type: ignore[arg-type]
+                    float(mn["nu"]),
+                    float(mn.get("power_v", 0.0)),
+                    float(mn.get("power_w", 0.0)),
+                    float(mn.get("offset_m", 0.0)),
+                    float(mn.get("offset_rad", 0.0)),
+                ),
+                change=None
+                if ch is None
+                else ChangeModel(float(ch["rate_per_s"]), float(ch["false_share"])),
+                jitter_sd=float(data["jitter_sd"]),
+                kappa_window_s=[float(v) for v in data["kappa_window_s"]],
+                kappa=[float(v) for v in data["kappa"]],
+                gap_range_s=(float(data["gap_range_s"][0]), float(data["gap_range_s"][1])),
+                log_bias=[float(v) for v in data.get("log_bias", [])],
+                log_bias_se=[float(v) for v in data.get("log_bias_se", [])],
+                regime_min=[[float(x) for x in v] for v in data.get("regime_min", [])],
+                regime_max=[[float(x) for x in v] for v in data.get("regime_max", [])],
+                scale_m=float(data["scale_m"]),
+                change_threshold_m=float(data["change_threshold_m"]),
+                n_frames=int(data["n_frames"]),
+                diagnostics=dict(data.get("diagnostics") or {}),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(
+                f"scan-change calibration is missing or has a malformed field: {exc}"
+            ) from None
+
+    @classmethod
+    def from_json(cls, text: str) -> ScanChangeCalibration:
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ValueError(
+                f"calibration is not valid JSON: {exc.msg} (line {exc.lineno})"
+            ) from None
+        return cls.from_dict(data)
