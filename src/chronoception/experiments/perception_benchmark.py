@@ -902,6 +902,7 @@ def benchmark_figure(rows: Sequence[dict[str, Any]]) -> bytes:
     """PNG: per estimator, mean relative error and 95 % coverage against the interval for
     every variant (matched: solid; held-out: dashed), with their bootstrap standard errors."""
     import matplotlib
+    import matplotlib.ticker
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -942,12 +943,18 @@ def benchmark_figure(rows: Sequence[dict[str, Any]]) -> bytes:
                         label=v if matched or v not in labelled else None,
                     )
             row_ax.set_xscale("log")
+            ticks = sorted({float(r["true_s"]) for r in rows})
+            row_ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
+            row_ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
             row_ax.set_xlabel("interval [s]")
             row_ax.set_ylabel(label)
             if key == "rel_error":
                 row_ax.axhspan(-0.1, 0.1, color="0.9", zorder=0)
                 row_ax.axhline(0, color="0.5", lw=0.8)
-                row_ax.set_title(name)
+                # a robot that stood through a short window it was never calibrated to
+                # stand in is judged several times too long: keep the scale readable
+                row_ax.set_ylim(-0.5, 0.5)
+                row_ax.set_title(f"{name} (error axis clipped at +-50 %)")
             else:
                 row_ax.axhspan(0.90, 0.97, color="0.9", zorder=0)
                 row_ax.set_ylim(0, 1.02)
