@@ -70,3 +70,39 @@ def test_fisher_batch_equals_loop() -> None:
         for i in range(5)
     ]
     np.testing.assert_allclose(out, ref, rtol=1e-13)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    seed=st.integers(0, 10_000),
+    n=st.integers(70, 1500),
+    n_terms=st.sampled_from([1, 2, 3]),
+    missing=st.sampled_from([0.0, 0.003, 0.05]),
+    jitter=st.booleans(),
+)
+def test_steady_state_reml_equals_plain_recursion(
+    seed: int, n: int, n_terms: int, missing: float, jitter: bool
+) -> None:
+    """The steady-state shortcut (frozen gains on evenly spaced frames) == the plain
+    recursion: REML, gradient and GLS mean to 1e-11 relative; timestamps with rounding
+    jitter (t = k / 30), missing frames; and to the bit where no gap repeats."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / 30.0 if jitter else np.arange(n) * 0.05
+    dts = np.diff(t)
+    yT = rng.standard_normal((4, n)) + 0.5
+    yT[rng.random((4, n)) < missing] = np.nan
+    yT[:, 0] = 0.2
+    npar = 2 * n_terms + 1
+    log_params = np.log(rng.uniform(0.05, 20.0, (4, npar)))
+    out = [(np.empty(4), np.empty((4, npar)), np.empty(4)) for _ in range(2)]
+    kalman.reml_batch(yT, dts, log_params, *out[0], True)
+    kalman.reml_batch(yT, dts, log_params, *out[1], False)
+    (v1, g1, m1), (v2, g2, m2) = out
+    np.testing.assert_allclose(v1, v2, rtol=1e-11)
+    np.testing.assert_allclose(g1, g2, rtol=0, atol=1e-11 * (np.abs(g2).max() + np.abs(v2).max()))
+    np.testing.assert_allclose(m1, m2, rtol=1e-11, atol=1e-11)
+    irregular = rng.uniform(0.02, 0.2, n - 1)
+    kalman.reml_batch(yT, irregular, log_params, *out[0], True)
+    kalman.reml_batch(yT, irregular, log_params, *out[1], False)
+    for a, b in zip(out[0], out[1], strict=True):
+        assert np.array_equal(a, b)

@@ -54,6 +54,7 @@ from chronoception.perception import (
     estimate_elapsed_time,
     fisher_information,
     log_likelihood,
+    reml,
     statespace,
 )
 from chronoception.perception.kernel_families import (
@@ -842,12 +843,29 @@ def test_cli_calibrate_matern32(tmp_path: Path, capsys: pytest.CaptureFixture[st
 FIXTURE = Path(__file__).parent / "data" / "calibrations_main_9b60aef.json"
 
 
+def _flat_numbers(d: object, prefix: str = "") -> dict[str, object]:
+    """Every leaf of a nested dict/list, by its path."""
+    if isinstance(d, dict):
+        return {
+            k: v for key, val in d.items() for k, v in _flat_numbers(val, f"{prefix}/{key}").items()
+        }
+    if isinstance(d, list):
+        return {
+            k: v for i, val in enumerate(d) for k, v in _flat_numbers(val, f"{prefix}[{i}]").items()
+        }
+    return {prefix: d}
+
+
 @pytest.mark.parametrize("case", ["ou_shared", "ou2_per_sensor"])
-def test_old_calibration_files_give_identical_numbers(case: str) -> None:
+def test_old_calibration_files_give_identical_numbers(
+    case: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """Files and numbers written by the code of commit 9b60aef (before the kernel terms):
     the file loads and re-serialises unchanged, and the likelihood, the estimate, the
     Fisher information and the kernel values are equal to the last bit; recalibrating the
-    same log gives the same file."""
+    same log with the plain REML recursion gives the same file, and with the default
+    steady-state shortcut the same REML (to 1e-12) and the same fit to the optimiser's
+    resolution (1e-5 relative: the spread of the solutions from different starts)."""
     data = json.loads(FIXTURE.read_text())
     ref = data[case]
     probe = np.array([[np.nan if v is None else v for v in row] for row in data["probe"]])
@@ -867,8 +885,20 @@ def test_old_calibration_files_give_identical_numbers(case: str) -> None:
     y = sample_ou_frames(truth, t, 4, mean=np.array([1.0, -2.0, 0.5, 3.0]), seed=3)
     y[50:60, 2] = np.nan
     opts = {"ou_shared": dict(shared=True, n_terms=1), "ou2_per_sensor": dict(n_terms=2)}[case]
-    again = calibrate(y, t, measure_dependence=False, **opts)  # type: ignore[arg-type]
+    with monkeypatch.context() as patch:
+        patch.setattr(reml, "STEADY_STATE", False)
+        again = calibrate(y, t, measure_dependence=False, **opts)  # type: ignore[arg-type]
     assert {k: again.to_dict()[k] for k in ref["calibration"]} == ref["calibration"]
+    fast = calibrate(y, t, measure_dependence=False, **opts).to_dict()  # type: ignore[arg-type]
+    assert fast["log_likelihood"] == pytest.approx(ref["calibration"]["log_likelihood"], rel=1e-12)
+    got = _flat_numbers({k: fast[k] for k in ref["calibration"]})
+    want = _flat_numbers(ref["calibration"])
+    assert got.keys() == want.keys()
+    for key, value in want.items():
+        if isinstance(value, float):
+            assert got[key] == pytest.approx(value, rel=1e-5, abs=1e-12), key
+        else:
+            assert got[key] == value, key
 
 
 # ---------------------------------------------------------------------------

@@ -366,87 +366,82 @@ def kalman_loglik_numpy(
 # Restricted likelihood and its gradient (calibration)
 # --------------------------------------------------------------------------
 
+# Steady state of the REML recursions.  The filter's covariance P, its sensitivities
+# dP and so the gains do not depend on the data: with evenly spaced, complete frames
+# they converge to a fixed point (the Riccati recursion contracts by (phi (1 - K))^2
+# per frame), after which only the two filters' means and their sensitivities change.
+# The fixed point is found by iterating the same recursion without data at the log's
+# gap; the data recursion switches to it once its P and dP are within
+# _STEADY_TOL x S of it (the error this leaves in sum log S is at most
+# _STEADY_TOL / (1 - contraction), below 1e-10), and leaves it at the first
+# missing frame or other gap.  Frames whose gaps differ only by timestamp rounding
+# (rate x |gap difference| below _GAP_TOL: phi equal to 1e-12) count as evenly spaced.
+_STEADY_TOL = 1e-13
+_GAP_TOL = 1e-12
+#: the data-free iteration is abandoned (no steady state) after this fraction of the frames
+_STEADY_MAX_FRACTION = 0.5
+#: series shorter than this always take the full recursion
+_STEADY_MIN_FRAMES = 64
+
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _sum_reml_observe(
-    yk: float,
+def _sum_reml_gains(
     r: float,
     dr: FloatArray,
     cov: FloatArray,
     dcov: FloatArray,
-    my: FloatArray,
-    m1: FloatArray,
-    dmy: FloatArray,
-    dm1: FloatArray,
-    acc4: FloatArray,
-    dacc: FloatArray,
     work: FloatArray,
     dwork: FloatArray,
+    dsp: FloatArray,
     nj: int,
     npar: int,
-) -> None:
-    """Update step of :func:`reml_value_grad` at an observed frame (h = 1, J states).
-
-    Inlined into the caller (a call per frame would cost a third of the time).
-
-    Accumulates sum log S, A, B, C into ``acc4`` [4] and their derivatives into
-    ``dacc`` [4, P]; updates the two filters' means and the shared covariance with
-    their sensitivities.  ``work`` [2, J] and ``dwork`` [2, P, J] are scratch; ``nj`` and
-    ``npar`` are J and P (constants in :func:`_reml_ou2`, so the loops unroll).
-    """
+) -> float:
+    """Covariance part of the update step of :func:`reml_value_grad`: the innovation
+    variance S (returned), PH and the gain K into ``work`` [2, J], their
+    sensitivities dPH and dK into ``dwork`` [2, P, J] and dS / S into ``dsp`` [P]."""
     ph = work[0]
     gain = work[1]
     dph = dwork[0]
     dgain = dwork[1]
     s = r
-    py = 0.0
-    p1 = 0.0
     for a in range(nj):
         acc = 0.0
         for b in range(nj):
             acc += cov[a, b]
         ph[a] = acc
         s += acc
-        py += my[a]
-        p1 += m1[a]
-    vy_k = yk - py
-    v1_k = 1.0 - p1
     inv_s = 1.0 / s
-    acc4[0] += math.log(s)
-    acc4[1] += vy_k * vy_k * inv_s
-    acc4[2] += v1_k * vy_k * inv_s
-    acc4[3] += v1_k * v1_k * inv_s
+    for a in range(nj):
+        gain[a] = ph[a] * inv_s
     for p in range(npar):
         acc_s = dr[p]
-        dvy = 0.0
-        dv1 = 0.0
         for a in range(nj):
             acc = 0.0
             for b in range(nj):
                 acc += dcov[p, a, b]
             dph[p, a] = acc
             acc_s += acc
-            dvy -= dmy[p, a]
-            dv1 -= dm1[p, a]
-        dsp = acc_s * inv_s
-        dacc[0, p] += dsp
-        dacc[1, p] += (2.0 * vy_k * dvy - vy_k * vy_k * dsp) * inv_s
-        dacc[2, p] += (dv1 * vy_k + v1_k * dvy - v1_k * vy_k * dsp) * inv_s
-        dacc[3, p] += (2.0 * v1_k * dv1 - v1_k * v1_k * dsp) * inv_s
-        for a in range(nj):
-            gain[a] = ph[a] * inv_s
+        dsp[p] = acc_s * inv_s
         for a in range(nj):
             dgain[p, a] = (dph[p, a] - gain[a] * acc_s) * inv_s
-        # means' sensitivities: m = m- + K v
-        for a in range(nj):
-            dmy[p, a] += dgain[p, a] * vy_k + gain[a] * dvy
-            dm1[p, a] += dgain[p, a] * v1_k + gain[a] * dv1
-    for a in range(nj):
-        gain[a] = ph[a] * inv_s
-    for a in range(nj):
-        my[a] += gain[a] * vy_k
-        m1[a] += gain[a] * v1_k
-    # covariance: P = P- - PH PH^T / S ; dP = dP- - dK PH^T - K dPH^T
+    return s
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _sum_reml_update_cov(
+    cov: FloatArray,
+    dcov: FloatArray,
+    work: FloatArray,
+    dwork: FloatArray,
+    inv_s: float,
+    nj: int,
+    npar: int,
+) -> None:
+    """Covariance update: P = P- - PH PH^T / S ; dP = dP- - dK PH^T - K dPH^T."""
+    ph = work[0]
+    gain = work[1]
+    dph = dwork[0]
+    dgain = dwork[1]
     for p in range(npar):
         for a in range(nj):
             for b in range(nj):
@@ -459,10 +454,124 @@ def _sum_reml_observe(
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _sum_reml_update_means(
+    yk: float,
+    inv_s: float,
+    log_s: float,
+    gain: FloatArray,
+    dgain: FloatArray,
+    dsp: FloatArray,
+    my: FloatArray,
+    m1: FloatArray,
+    dmy: FloatArray,
+    dm1: FloatArray,
+    acc4: FloatArray,
+    dacc: FloatArray,
+    nj: int,
+    npar: int,
+) -> None:
+    """Data part of the update step of :func:`reml_value_grad` at an observed frame.
+
+    Accumulates sum log S, A, B, C into ``acc4`` [4] and their derivatives into
+    ``dacc`` [4, P]; updates the two filters' means (on y and on the regressor 1)
+    and their sensitivities, given the gains of :func:`_sum_reml_gains`.
+    """
+    py = 0.0
+    p1 = 0.0
+    for a in range(nj):
+        py += my[a]
+        p1 += m1[a]
+    vy_k = yk - py
+    v1_k = 1.0 - p1
+    acc4[0] += log_s
+    acc4[1] += vy_k * vy_k * inv_s
+    acc4[2] += v1_k * vy_k * inv_s
+    acc4[3] += v1_k * v1_k * inv_s
+    for p in range(npar):
+        dvy = 0.0
+        dv1 = 0.0
+        for a in range(nj):
+            dvy -= dmy[p, a]
+            dv1 -= dm1[p, a]
+        d = dsp[p]
+        dacc[0, p] += d
+        dacc[1, p] += (2.0 * vy_k * dvy - vy_k * vy_k * d) * inv_s
+        dacc[2, p] += (dv1 * vy_k + v1_k * dvy - v1_k * vy_k * d) * inv_s
+        dacc[3, p] += (2.0 * v1_k * dv1 - v1_k * v1_k * d) * inv_s
+        # means' sensitivities: m = m- + K v
+        for a in range(nj):
+            dmy[p, a] += dgain[p, a] * vy_k + gain[a] * dvy
+            dm1[p, a] += dgain[p, a] * v1_k + gain[a] * dv1
+    for a in range(nj):
+        my[a] += gain[a] * vy_k
+        m1[a] += gain[a] * v1_k
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _sum_reml_update_y(
+    yk: float,
+    inv_s: float,
+    log_s: float,
+    gain: FloatArray,
+    dgain: FloatArray,
+    dsp: FloatArray,
+    my: FloatArray,
+    dmy: FloatArray,
+    v1_k: float,
+    dv1: FloatArray,
+    acc4: FloatArray,
+    dacc: FloatArray,
+    nj: int,
+    npar: int,
+) -> None:
+    """:func:`_sum_reml_update_means` once the regressor's filter is at its fixed point
+    (its innovation ``v1_k`` and sensitivities ``dv1`` [P] constant): the same operations
+    on the data's filter, the regressor's skipped."""
+    py = 0.0
+    for a in range(nj):
+        py += my[a]
+    vy_k = yk - py
+    acc4[0] += log_s
+    acc4[1] += vy_k * vy_k * inv_s
+    acc4[2] += v1_k * vy_k * inv_s
+    acc4[3] += v1_k * v1_k * inv_s
+    for p in range(npar):
+        dvy = 0.0
+        for a in range(nj):
+            dvy -= dmy[p, a]
+        d = dsp[p]
+        dacc[0, p] += d
+        dacc[1, p] += (2.0 * vy_k * dvy - vy_k * vy_k * d) * inv_s
+        dacc[2, p] += (dv1[p] * vy_k + v1_k * dvy - v1_k * vy_k * d) * inv_s
+        dacc[3, p] += (2.0 * v1_k * dv1[p] - v1_k * v1_k * d) * inv_s
+        for a in range(nj):
+            dmy[p, a] += dgain[p, a] * vy_k + gain[a] * dvy
+    for a in range(nj):
+        my[a] += gain[a] * vy_k
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _sum_reml_predict_y(
+    my: FloatArray, dmy: FloatArray, work: FloatArray, nj: int, npar: int
+) -> None:
+    """:func:`_sum_reml_predict_means` for the data's filter only."""
+    phi = work[0]
+    dphi = work[1]
+    for p in range(npar):
+        for a in range(nj):
+            extra_y = 0.0
+            if p == 2 * a:
+                extra_y = dphi[a] * my[a]
+            dmy[p, a] = phi[a] * dmy[p, a] + extra_y
+    for a in range(nj):
+        my[a] *= phi[a]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _sum_reml_transition(
     d: float, rates: FloatArray, a2: FloatArray, work: FloatArray, nj: int
 ) -> None:
-    """Transition of :func:`_sum_reml_predict` over a gap d into ``work`` [5, J]:
+    """Transition of :func:`_sum_reml_predict_cov` over a gap d into ``work`` [5, J]:
     phi, d phi / d log lambda, Q, dQ / d log lambda, dQ / d log a (paper eq. (1))."""
     for a in range(nj):
         lam_d = rates[a] * d
@@ -475,9 +584,7 @@ def _sum_reml_transition(
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _sum_reml_predict(
-    cov: FloatArray,
-    dcov: FloatArray,
+def _sum_reml_predict_means(
     my: FloatArray,
     m1: FloatArray,
     dmy: FloatArray,
@@ -486,14 +593,10 @@ def _sum_reml_predict(
     nj: int,
     npar: int,
 ) -> None:
-    """Prediction step of :func:`reml_value_grad` (diagonal Phi), sensitivities first (they
-    need the pre-prediction m and P); ``work`` [5, J] holds :func:`_sum_reml_transition`
-    of the gap (recomputed only when the gap changes: regular logs compute few)."""
+    """Prediction of the two filters' means (diagonal Phi), sensitivities first (they
+    need the pre-prediction m); ``work`` [5, J] holds :func:`_sum_reml_transition`."""
     phi = work[0]
     dphi = work[1]  # d phi_a / d log lambda_a
-    q = work[2]
-    dq_l = work[3]
-    dq_a = work[4]
     for p in range(npar):
         for a in range(nj):
             extra_y = 0.0
@@ -503,6 +606,23 @@ def _sum_reml_predict(
                 extra_1 = dphi[a] * m1[a]
             dmy[p, a] = phi[a] * dmy[p, a] + extra_y
             dm1[p, a] = phi[a] * dm1[p, a] + extra_1
+    for a in range(nj):
+        my[a] *= phi[a]
+        m1[a] *= phi[a]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _sum_reml_predict_cov(
+    cov: FloatArray, dcov: FloatArray, work: FloatArray, nj: int, npar: int
+) -> None:
+    """Prediction of the covariance and its sensitivities over one gap (``work`` as above):
+    P- = Phi P Phi^T + Q, dP- = dPhi P Phi^T + Phi P dPhi^T + Phi dP Phi^T + dQ."""
+    phi = work[0]
+    dphi = work[1]
+    q = work[2]
+    dq_l = work[3]
+    dq_a = work[4]
+    for p in range(npar):
         for a in range(nj):
             for b in range(nj):
                 val = phi[a] * phi[b] * dcov[p, a, b]
@@ -517,11 +637,83 @@ def _sum_reml_predict(
             elif p == 2 * a + 1:
                 dcov[p, a, a] += dq_a[a]
     for a in range(nj):
-        my[a] *= phi[a]
-        m1[a] *= phi[a]
         for b in range(nj):
             cov[a, b] *= phi[a] * phi[b]
         cov[a, a] += q[a]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _steady_gap(dts: FloatArray, rate_max: float) -> float:
+    """The gap of an evenly spaced log (see ``_GAP_TOL``), or -1 where most gaps differ."""
+    n_gaps = dts.shape[0]
+    gap = dts[n_gaps // 2]
+    same = 0
+    for k in range(n_gaps):
+        if abs(dts[k] - gap) * rate_max <= _GAP_TOL:
+            same += 1
+    return gap if 2 * same > n_gaps else -1.0
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _sum_reml_fixed_point(
+    r: float,
+    dr: FloatArray,
+    cov: FloatArray,
+    dcov: FloatArray,
+    trans: FloatArray,
+    work: FloatArray,
+    dwork: FloatArray,
+    dsp: FloatArray,
+    max_iter: int,
+    nj: int,
+    npar: int,
+) -> bool:
+    """Iterate update + prediction of P and dP (no data) from ``cov``/``dcov`` at the gap of
+    ``trans`` until they stop changing (to rounding); True if they did within ``max_iter``.
+    ``cov``/``dcov`` then hold the predicted fixed point."""
+    prev = np.empty((npar + 1, nj, nj))
+    for _ in range(max_iter):
+        for a in range(nj):
+            for b in range(nj):
+                prev[0, a, b] = cov[a, b]
+                for p in range(npar):
+                    prev[p + 1, a, b] = dcov[p, a, b]
+        s = _sum_reml_gains(r, dr, cov, dcov, work, dwork, dsp, nj, npar)
+        _sum_reml_update_cov(cov, dcov, work, dwork, 1.0 / s, nj, npar)
+        _sum_reml_predict_cov(cov, dcov, trans, nj, npar)
+        change = 0.0
+        for a in range(nj):
+            for b in range(nj):
+                change = max(change, abs(cov[a, b] - prev[0, a, b]) / (abs(cov[a, b]) + s))
+                for p in range(npar):
+                    change = max(
+                        change, abs(dcov[p, a, b] - prev[p + 1, a, b]) / (abs(dcov[p, a, b]) + s)
+                    )
+        if change <= 2.5e-16:
+            return True
+    return False
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _near_fixed_point(
+    cov: FloatArray,
+    dcov: FloatArray,
+    cov_ss: FloatArray,
+    dcov_ss: FloatArray,
+    s_ss: float,
+    nj: int,
+    npar: int,
+) -> bool:
+    """True if P and dP are within ``_STEADY_TOL`` x S of the steady state."""
+    tol = _STEADY_TOL * s_ss
+    for a in range(nj):
+        for b in range(nj):
+            if abs(cov[a, b] - cov_ss[a, b]) > tol:
+                return False
+            for p in range(npar):
+                if abs(dcov[p, a, b] - dcov_ss[p, a, b]) > tol:
+                    return False
+    return True
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -532,6 +724,7 @@ def reml_value_grad(
     scales: FloatArray,
     noise: float,
     grad: FloatArray,
+    steady: bool = True,
 ) -> tuple[float, float, float, int]:
     """Restricted log-likelihood of one series with an unknown constant mean.
 
@@ -545,10 +738,11 @@ def reml_value_grad(
     (Harville 1977; REML for the mean removes the O(1/T) bias of plain ML in
     lambda), and mu_hat = B / C is the GLS mean.  ``grad`` [2J+1] receives
     d l_R / d(log lambda_1, log a_1, ..., log lambda_J, log a_J, log sigma) by
-    forward sensitivities.  Returns (l_R, mu_hat, C, n_observed).
+    forward sensitivities.  Returns (l_R, mu_hat, C, n_observed).  ``steady``: take the
+    steady-state shortcut (``_STEADY_TOL``); False gives the plain recursion.
     """
     nj = rates.shape[0]
-    return _reml_sum(y, dts, rates, scales, noise, grad, nj, 2 * nj + 1)
+    return _reml_sum(y, dts, rates, scales, noise, grad, nj, 2 * nj + 1, steady)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -559,10 +753,11 @@ def _reml_ou2(
     scales: FloatArray,
     noise: float,
     grad: FloatArray,
+    steady: bool,
 ) -> tuple[float, float, float, int]:
     """:func:`reml_value_grad` for two OU terms: the same operations in the same order
     (the same bits), with J = 2 and P = 5 known when compiled, so the loops unroll."""
-    return _reml_sum(y, dts, rates, scales, noise, grad, 2, 5)
+    return _reml_sum(y, dts, rates, scales, noise, grad, 2, 5, steady)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -575,6 +770,7 @@ def _reml_sum(
     grad: FloatArray,
     nj: int,
     npar: int,
+    steady_ok: bool,
 ) -> tuple[float, float, float, int]:
     """The recursion of :func:`reml_value_grad` for J = ``nj`` terms, P = ``npar``."""
     n = y.shape[0]
@@ -594,24 +790,116 @@ def _reml_sum(
         dcov[2 * a + 1, a, a] = 2.0 * a2[a]
     acc4 = np.zeros(4)  # sum log S, A, B, C
     dacc = np.zeros((4, npar))
-    work = np.empty((5, nj))
+    work = np.empty((2, nj))
     dwork = np.empty((2, npar, nj))
+    dsp = np.empty(npar)
     trans = np.empty((5, nj))
+    # steady state (see _STEADY_TOL): the fixed point of P, dP at the log's gap
+    rate_max = 0.0
+    for a in range(nj):
+        rate_max = max(rate_max, rates[a])
+    gap_ss = _steady_gap(dts, rate_max) if steady_ok and n >= _STEADY_MIN_FRAMES else -1.0
+    trans_ss = np.empty((5, nj))
+    cov_ss = cov.copy()
+    dcov_ss = dcov.copy()
+    work_ss = np.empty((2, nj))
+    dwork_ss = np.empty((2, npar, nj))
+    dsp_ss = np.empty(npar)
+    steady = False
+    s_ss = 1.0
+    if gap_ss > 0.0:
+        _sum_reml_transition(gap_ss, rates, a2, trans_ss, nj)
+        max_iter = int(n * _STEADY_MAX_FRACTION)
+        steady = _sum_reml_fixed_point(
+            r, dr, cov_ss, dcov_ss, trans_ss, work, dwork, dsp, max_iter, nj, npar
+        )
+        if steady:
+            s_ss = _sum_reml_gains(r, dr, cov_ss, dcov_ss, work_ss, dwork_ss, dsp_ss, nj, npar)
+    inv_s_ss = 1.0 / s_ss
+    log_s_ss = math.log(s_ss)
+    m1_prev = np.empty(nj)
+    dm1_prev = np.empty((npar, nj))
+    v1_fix = 0.0
+    dv1_fix = np.empty(npar)
     last_dt = -1.0
     nobs = 0
-    for k in range(n):
+    k = 0
+    while k < n:
         yk = y[k]
+        if (
+            steady
+            and yk == yk
+            and (k == n - 1 or abs(dts[k] - gap_ss) * rate_max <= _GAP_TOL)
+            and _near_fixed_point(cov, dcov, cov_ss, dcov_ss, s_ss, nj, npar)
+        ):
+            # frozen gains: only the means move, until a missing frame or another gap;
+            # the regressor's filter (data-free too) is skipped once it stops changing
+            # (exactly: then it would repeat the same values), tested every 16 frames
+            cov[:] = cov_ss
+            dcov[:] = dcov_ss
+            done = False
+            fixed_1 = False
+            since = 0
+            while True:
+                if fixed_1:
+                    _sum_reml_update_y(
+                        yk, inv_s_ss, log_s_ss, work_ss[1], dwork_ss[1], dsp_ss,
+                        my, dmy, v1_fix, dv1_fix, acc4, dacc, nj, npar,
+                    )  # fmt: skip
+                else:
+                    _sum_reml_update_means(
+                        yk, inv_s_ss, log_s_ss, work_ss[1], dwork_ss[1], dsp_ss,
+                        my, m1, dmy, dm1, acc4, dacc, nj, npar,
+                    )  # fmt: skip
+                nobs += 1
+                if k == n - 1:
+                    done = True
+                    break
+                if fixed_1:
+                    _sum_reml_predict_y(my, dmy, trans_ss, nj, npar)
+                else:
+                    _sum_reml_predict_means(my, m1, dmy, dm1, trans_ss, nj, npar)
+                    since += 1
+                    if since == 16:
+                        m1_prev[:] = m1
+                        dm1_prev[:] = dm1
+                    elif since == 17:
+                        since = 0
+                        if np.array_equal(m1, m1_prev) and np.array_equal(dm1, dm1_prev):
+                            fixed_1 = True
+                            p1 = 0.0
+                            for a in range(nj):
+                                p1 += m1[a]
+                            v1_fix = 1.0 - p1
+                            for p in range(npar):
+                                dv1 = 0.0
+                                for a in range(nj):
+                                    dv1 -= dm1[p, a]
+                                dv1_fix[p] = dv1
+                k += 1
+                yk = y[k]
+                if not (yk == yk and (k == n - 1 or abs(dts[k] - gap_ss) * rate_max <= _GAP_TOL)):
+                    break
+            if done:
+                break
+            continue
         if yk == yk:
-            _sum_reml_observe(
-                yk, r, dr, cov, dcov, my, m1, dmy, dm1, acc4, dacc, work, dwork, nj, npar
-            )
+            s = _sum_reml_gains(r, dr, cov, dcov, work, dwork, dsp, nj, npar)
+            inv_s = 1.0 / s
+            _sum_reml_update_means(
+                yk, inv_s, math.log(s), work[1], dwork[1], dsp,
+                my, m1, dmy, dm1, acc4, dacc, nj, npar,
+            )  # fmt: skip
+            _sum_reml_update_cov(cov, dcov, work, dwork, inv_s, nj, npar)
             nobs += 1
         if k == n - 1:
             break
         if dts[k] != last_dt:
             _sum_reml_transition(dts[k], rates, a2, trans, nj)
             last_dt = dts[k]
-        _sum_reml_predict(cov, dcov, my, m1, dmy, dm1, trans, nj, npar)
+        _sum_reml_predict_means(my, m1, dmy, dm1, trans, nj, npar)
+        _sum_reml_predict_cov(cov, dcov, trans, nj, npar)
+        k += 1
     sum_logs, aa, bb, cc = acc4[0], acc4[1], acc4[2], acc4[3]
     value = -0.5 * (sum_logs + aa - bb * bb / cc + math.log(cc) + (nobs - 1) * LOG_2PI)
     for p in range(npar):
@@ -751,11 +1039,18 @@ def fisher_spacing(
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def reml_ou_value_grad(
-    y: FloatArray, dts: FloatArray, rate: float, scale: float, noise: float, grad: FloatArray
+    y: FloatArray,
+    dts: FloatArray,
+    rate: float,
+    scale: float,
+    noise: float,
+    grad: FloatArray,
+    steady_ok: bool = True,
 ) -> tuple[float, float, float, int]:
     """:func:`reml_value_grad` for one OU term, with scalar state (the hot path of calibration).
 
-    Same recursion and outputs; ``grad`` [3] = d l_R / d(log lambda, log a, log sigma).
+    Same recursion and outputs, with the same steady state (``_STEADY_TOL``);
+    ``grad`` [3] = d l_R / d(log lambda, log a, log sigma).
     """
     n = y.shape[0]
     r = noise * noise
@@ -776,8 +1071,120 @@ def reml_ou_value_grad(
     nobs = 0
     last_dt = -1.0
     phi = dphi = q = dq0 = dq1 = 0.0
-    for k in range(n):
+    # steady state (see _STEADY_TOL): iterate P, dP without data at the log's gap
+    gap_ss = _steady_gap(dts, rate) if steady_ok and n >= _STEADY_MIN_FRAMES else -1.0
+    steady = False
+    p_ss, e0, e1, e2 = p, dp0, dp1, dp2
+    phi_ss = dphi_ss = 0.0
+    if gap_ss > 0.0:
+        lam_d = rate * gap_ss
+        phi_ss = math.exp(-lam_d)
+        dphi_ss = -lam_d * phi_ss
+        om = -math.expm1(-2.0 * lam_d)
+        q_ss = a2 * om
+        dq0_ss = 2.0 * a2 * lam_d * phi_ss * phi_ss
+        dq1_ss = 2.0 * a2 * om
+        phi2 = phi_ss * phi_ss
+        for _ in range(int(n * _STEADY_MAX_FRACTION)):
+            s = p_ss + r
+            inv_s = 1.0 / s
+            ds0 = e0 * inv_s
+            ds1 = e1 * inv_s
+            ds2 = (e2 + 2.0 * r) * inv_s
+            gain = p_ss * inv_s
+            g2 = gain * gain * s
+            f0 = e0 * (1.0 - 2.0 * gain) + g2 * ds0
+            f1 = e1 * (1.0 - 2.0 * gain) + g2 * ds1
+            f2 = e2 * (1.0 - 2.0 * gain) + g2 * ds2
+            pq = p_ss * r * inv_s
+            f0 = phi2 * f0 + 2.0 * phi_ss * dphi_ss * pq + dq0_ss
+            f1 = phi2 * f1 + dq1_ss
+            f2 = phi2 * f2
+            pq = phi2 * pq + q_ss
+            change = max(
+                abs(pq - p_ss) / (pq + s),
+                abs(f0 - e0) / (abs(f0) + s),
+                abs(f1 - e1) / (abs(f1) + s),
+                abs(f2 - e2) / (abs(f2) + s),
+            )
+            p_ss, e0, e1, e2 = pq, f0, f1, f2
+            if change <= 2.5e-16:
+                steady = True
+                break
+    # the update step's quantities at the fixed point (the same expressions as below)
+    s_ss = p_ss + r
+    inv_ss = 1.0 / s_ss
+    log_ss = math.log(s_ss)
+    ds0_ss = e0 * inv_ss
+    ds1_ss = e1 * inv_ss
+    ds2_ss = (e2 + 2.0 * r) * inv_ss
+    k_ss = p_ss * inv_ss
+    dk0_ss = e0 * inv_ss - k_ss * ds0_ss
+    dk1_ss = e1 * inv_ss - k_ss * ds1_ss
+    dk2_ss = e2 * inv_ss - k_ss * ds2_ss
+    omk_ss = 1.0 - k_ss
+    tol = _STEADY_TOL * s_ss
+    k = 0
+    while k < n:
         yk = y[k]
+        if (
+            steady
+            and yk == yk
+            and (k == n - 1 or abs(dts[k] - gap_ss) * rate <= _GAP_TOL)
+            and abs(p - p_ss) <= tol
+            and abs(dp0 - e0) <= tol
+            and abs(dp1 - e1) <= tol
+            and abs(dp2 - e2) <= tol
+        ):
+            # frozen gains: only the means move, until a missing frame or another gap
+            p, dp0, dp1, dp2 = p_ss, e0, e1, e2
+            done = False
+            while True:
+                vy = yk - my
+                v1 = 1.0 - m1
+                sum_logs += log_ss
+                aa += vy * vy * inv_ss
+                bb += v1 * vy * inv_ss
+                cc += v1 * v1 * inv_ss
+                dl0 += ds0_ss
+                dl1 += ds1_ss
+                dl2 += ds2_ss
+                da0 += (-2.0 * vy * dmy0 - vy * vy * ds0_ss) * inv_ss
+                da1 += (-2.0 * vy * dmy1 - vy * vy * ds1_ss) * inv_ss
+                da2 += (-2.0 * vy * dmy2 - vy * vy * ds2_ss) * inv_ss
+                db0 += (-dm10 * vy - v1 * dmy0 - v1 * vy * ds0_ss) * inv_ss
+                db1 += (-dm11 * vy - v1 * dmy1 - v1 * vy * ds1_ss) * inv_ss
+                db2 += (-dm12 * vy - v1 * dmy2 - v1 * vy * ds2_ss) * inv_ss
+                dc0 += (-2.0 * v1 * dm10 - v1 * v1 * ds0_ss) * inv_ss
+                dc1 += (-2.0 * v1 * dm11 - v1 * v1 * ds1_ss) * inv_ss
+                dc2 += (-2.0 * v1 * dm12 - v1 * v1 * ds2_ss) * inv_ss
+                nobs += 1
+                dmy0 = omk_ss * dmy0 + dk0_ss * vy
+                dmy1 = omk_ss * dmy1 + dk1_ss * vy
+                dmy2 = omk_ss * dmy2 + dk2_ss * vy
+                dm10 = omk_ss * dm10 + dk0_ss * v1
+                dm11 = omk_ss * dm11 + dk1_ss * v1
+                dm12 = omk_ss * dm12 + dk2_ss * v1
+                my += k_ss * vy
+                m1 += k_ss * v1
+                if k == n - 1:
+                    done = True
+                    break
+                dmy0 = phi_ss * dmy0 + dphi_ss * my
+                dmy1 = phi_ss * dmy1
+                dmy2 = phi_ss * dmy2
+                dm10 = phi_ss * dm10 + dphi_ss * m1
+                dm11 = phi_ss * dm11
+                dm12 = phi_ss * dm12
+                my *= phi_ss
+                m1 *= phi_ss
+                k += 1
+                yk = y[k]
+                if not (yk == yk and (k == n - 1 or abs(dts[k] - gap_ss) * rate <= _GAP_TOL)):
+                    break
+            if done:
+                break
+            continue
         if yk == yk:
             s = p + r
             inv_s = 1.0 / s
@@ -849,6 +1256,7 @@ def reml_ou_value_grad(
         dp1 = phi2 * dp1 + dq1
         dp2 = phi2 * dp2
         p = phi2 * p + q
+        k += 1
     value = -0.5 * (sum_logs + aa - bb * bb / cc + math.log(cc) + (nobs - 1) * LOG_2PI)
     b_c = bb / cc
     grad[0] = -0.5 * (dl0 + da0 - 2.0 * b_c * db0 + b_c * b_c * dc0 + dc0 / cc)
@@ -865,12 +1273,13 @@ def reml_batch(
     values: FloatArray,
     grads: FloatArray,
     means: FloatArray,
+    steady: bool = True,
 ) -> None:
     """:func:`reml_value_grad` for M series at once.
 
     yT [M, N]; dts [N-1]; log_params [M, 2J+1] laid out as
     (log lambda_1, log a_1, ..., log lambda_J, log a_J, log sigma) -> values [M],
-    grads [M, 2J+1], means [M] (GLS means).
+    grads [M, 2J+1], means [M] (GLS means).  ``steady``: as in :func:`reml_value_grad`.
     """
     m_sensors = yT.shape[0]
     npar = log_params.shape[1]
@@ -884,11 +1293,11 @@ def reml_batch(
             scales[a] = math.exp(log_params[i, 2 * a + 1])
         noise = math.exp(log_params[i, npar - 1])
         if nj == 1:
-            val, mu, _, _ = reml_ou_value_grad(yT[i], dts, rates[0], scales[0], noise, g)
+            val, mu, _, _ = reml_ou_value_grad(yT[i], dts, rates[0], scales[0], noise, g, steady)
         elif nj == 2:
-            val, mu, _, _ = _reml_ou2(yT[i], dts, rates, scales, noise, g)
+            val, mu, _, _ = _reml_ou2(yT[i], dts, rates, scales, noise, g, steady)
         else:
-            val, mu, _, _ = reml_value_grad(yT[i], dts, rates, scales, noise, g)
+            val, mu, _, _ = reml_value_grad(yT[i], dts, rates, scales, noise, g, steady)
         values[i] = val
         means[i] = mu
         for p in range(npar):
@@ -897,11 +1306,16 @@ def reml_batch(
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def gls_mean(
-    y: FloatArray, dts: FloatArray, rates: FloatArray, scales: FloatArray, noise: float
+    y: FloatArray,
+    dts: FloatArray,
+    rates: FloatArray,
+    scales: FloatArray,
+    noise: float,
+    steady: bool = True,
 ) -> tuple[float, float]:
     """GLS estimate of a constant mean and its variance 1 / (1' K^-1 1) under the kernel."""
     g = np.empty(2 * rates.shape[0] + 1)
-    _, mu, cc, _ = reml_value_grad(y, dts, rates, scales, noise, g)
+    _, mu, cc, _ = reml_value_grad(y, dts, rates, scales, noise, g, steady)
     return mu, 1.0 / cc
 
 
