@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import minimize
+from scipy.optimize import OptimizeResult, minimize
 
 from ..arrays import FloatArray, IntArray
 from . import kalman, statespace
@@ -39,7 +39,16 @@ ModelArrays = tuple[
     FloatArray,
 ]
 
+#: the REML recursions take the steady-state shortcut of :mod:`.kalman` (frozen gains
+#: once the covariance has converged: values within ~1e-13 relative, 2-3x faster on
+#: evenly spaced logs); False: the plain recursion, bit-identical to the code before it
+STEADY_STATE = True
+#: a later optimiser start within this distance (max |d log parameter|) of an optimum
+#: already found is abandoned (see :func:`maximise_reml`)
+SAME_OPTIMUM = 1e-2
+
 __all__ = [
+    "STEADY_STATE",
     "RemlObjective",
     "gls_mean",
     "lag1_rate",
@@ -83,6 +92,7 @@ class RemlObjective:
                 self.values,
                 self.grads,
                 self.means,
+                STEADY_STATE,
             )
         else:
             form = state_space_at(self.template, theta, self._gaps)
@@ -116,7 +126,10 @@ def maximise_reml(
     """Maximise the summed REML of the objective's rows over one shared ``theta``.
 
     L-BFGS-B from each start (clipped into ``bounds``); returns the best
-    ``(theta, summed REML)``.
+    ``(theta, summed REML)``.  A later start is abandoned once an iterate comes
+    within ``SAME_OPTIMUM`` (log scale) of an optimum already found without a
+    higher REML there: it is heading for that optimum (most starts of a one-term
+    fit end in the same one), and would end in a tie at the optimiser's resolution.
     """
     npar = len(bounds)
 
@@ -126,6 +139,14 @@ def maximise_reml(
         if not math.isfinite(val):
             return 1e300, np.zeros(npar)
         return val, -grads.sum(axis=0)
+
+    found: list[tuple[FloatArray, float]] = []
+
+    def known_optimum(intermediate_result: OptimizeResult) -> None:
+        x, fun = intermediate_result.x, float(intermediate_result.fun)
+        for theta, val in found:
+            if fun >= val and float(np.max(np.abs(x - theta))) <= SAME_OPTIMUM:
+                raise StopIteration
 
     best_theta = starts[0]
     best_val = math.inf
@@ -138,10 +159,12 @@ def maximise_reml(
             method="L-BFGS-B",
             bounds=bounds,
             options={"maxiter": 500, "ftol": 1e-13, "gtol": 1e-7},
+            callback=known_optimum if found and SAME_OPTIMUM > 0.0 else None,
         )
         if res.fun < best_val:
             best_val = float(res.fun)
             best_theta = np.asarray(res.x, dtype=np.float64)
+        found.append((np.asarray(res.x, dtype=np.float64), float(res.fun)))
     return best_theta, -best_val
 
 
@@ -215,7 +238,7 @@ def gls_mean(
     if template.is_ou:
         rates = np.exp(theta[list(template.rate_indices)])
         scales = np.exp(theta[[p + 1 for p in template.rate_indices]])
-        return kalman.gls_mean(y, dts, rates, scales, math.exp(theta[-1]))
+        return kalman.gls_mean(y, dts, rates, scales, math.exp(theta[-1]), STEADY_STATE)
     gaps, inverse = np.unique(dts, return_inverse=True)
     g = np.empty(theta.shape[0])
     _, mu, cc, _ = statespace.reml_value_grad(
