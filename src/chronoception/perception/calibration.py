@@ -344,7 +344,7 @@ class Calibrator:
             _no_sensor_left(excluded)
         if not self.shared:
             fits.loglik = float(fits.own_ll[kept].sum())
-        means, mean_var = self._gls_means(rec, fits, usable)  # 5
+        means, mean_var = self._gls_means(rec, fits, usable, self._threads)  # 5
         included = _usable(rec.y.shape[1], excluded)
         for i in excluded:
             means[i] = rec.center[i]
@@ -548,13 +548,18 @@ class Calibrator:
         fits.cov[usable] = cov
 
     @staticmethod
-    def _gls_means(rec: _Record, fits: _Fits, usable: IntArray) -> tuple[FloatArray, FloatArray]:
+    def _gls_means(
+        rec: _Record, fits: _Fits, usable: IntArray, n_threads: int = 1
+    ) -> tuple[FloatArray, FloatArray]:
         """Step 5: GLS means (data units) and their variances under each sensor's kernel."""
         m = rec.y.shape[1]
         means = np.zeros(m)
         mean_var = np.zeros(m)
-        for i in usable:
-            mu, var_mu = gls_mean(rec.template, *rec.series(int(i)), fits.log_params[i])
+
+        def one(i: int) -> tuple[float, float]:
+            return gls_mean(rec.template, *rec.series(i), fits.log_params[i])
+
+        for i, (mu, var_mu) in zip(usable, _map_sensors(one, usable, n_threads), strict=True):
             means[i] = rec.center[i] + rec.spread[i] * mu
             mean_var[i] = var_mu * rec.spread[i] ** 2
         return means, mean_var
