@@ -297,14 +297,45 @@ def bench_calibration(quick: bool) -> dict[str, Any]:
     return res
 
 
+#: the child process of :func:`bench_robot_calibration` for the REML fit as it was before
+#: the steady-state shortcut and the abandoning of repeated optimiser starts (same CLI)
+_PLAIN_REML_CHILD = (
+    "import sys; from chronoception.perception import reml; "
+    "reml.STEADY_STATE = False; reml.SAME_OPTIMUM = 0.0; "
+    "from chronoception.cli import main; main(sys.argv[1:])"
+)
+
+
+def _timed_calibrate(cmd: list[str], out: Path) -> dict[str, Any]:
+    """Run one ``calibrate`` child process: wall, CPU, peak RSS, the file and its kernel."""
+    start = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - start
+    stderr = proc.stderr.read().decode() if proc.stderr is not None else ""
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise RuntimeError(f"calibrate failed: {' '.join(stderr.strip().splitlines()[-1:])}")
+    cal = json.loads(out.read_text())
+    return {
+        "wall_s": wall,
+        "cpu_s": usage.ru_utime + usage.ru_stime,
+        "peak_rss_mb": usage.ru_maxrss / 1024.0,  # Linux: kilobytes
+        "file_mb": out.stat().st_size / 1e6,
+        "kernel_chosen": cal["kernel"]["family"],
+        "log_likelihood": float(cal["log_likelihood"]),
+    }
+
+
 def bench_robot_calibration(quick: bool) -> dict[str, Any]:
     """``chronoception calibrate`` on a robot log, in a fresh process as a user runs it.
 
     300 s of the default robot's 365 beams at 30 Hz (9001 frames; ``quick``: 60 s of
     every 5th beam), kernel ``auto`` (one or two OU terms by BIC) on every core: wall
     and CPU time, peak resident memory of the process and the calibration file's size,
-    beside the targets of issue 11 (:data:`ROBOT_CALIBRATION_TARGETS`).  The log is
-    simulated first (not timed).
+    beside the targets of issue 11 (:data:`ROBOT_CALIBRATION_TARGETS`) and beside the
+    same command with the REML fit as it was before the steady-state shortcut
+    (``plain_reml``: :data:`.reml.STEADY_STATE` off, every optimiser start run to the
+    end), whose REML it must match.  The log is simulated first (not timed).
     """
     from ..io import write_log
     from ..worlds import make_world_config
@@ -316,28 +347,21 @@ def bench_robot_calibration(quick: bool) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
         log, out = Path(tmp) / "robot.npz", Path(tmp) / "cal.json"
         write_log(log, frames, t)
-        cmd = [sys.executable, "-m", "chronoception.cli", "calibrate", str(log), "--out", str(out)]
-        start = time.perf_counter()
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        _, status, usage = os.wait4(proc.pid, 0)
-        wall = time.perf_counter() - start
-        stderr = proc.stderr.read().decode() if proc.stderr is not None else ""
-        if os.waitstatus_to_exitcode(status) != 0:
-            raise RuntimeError(f"calibrate failed: {' '.join(stderr.strip().splitlines()[-1:])}")
-        cal = json.loads(out.read_text())
-        file_bytes = out.stat().st_size
+        args = ["calibrate", str(log), "--out", str(out)]
+        ours = _timed_calibrate([sys.executable, "-m", "chronoception.cli", *args], out)
+        plain = _timed_calibrate([sys.executable, "-c", _PLAIN_REML_CHILD, *args], out)
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     return {
         "case": f"calibrate --kernel auto, {frames.shape[1]} beams x {frames.shape[0]} frames at 30 Hz",
         "n_beams": int(frames.shape[1]),
         "n_frames": int(frames.shape[0]),
         "duration_s": duration_s,
-        "kernel_chosen": cal["kernel"]["family"],
         "cores": cores,
-        "wall_s": wall,
-        "cpu_s": usage.ru_utime + usage.ru_stime,
-        "peak_rss_mb": usage.ru_maxrss / 1024.0,  # Linux: kilobytes
-        "file_mb": file_bytes / 1e6,
+        **ours,
+        "plain_reml": plain,
+        "speedup_cpu_vs_plain": plain["cpu_s"] / ours["cpu_s"],
+        "log_likelihood_rel_diff_vs_plain": abs(ours["log_likelihood"] - plain["log_likelihood"])
+        / abs(plain["log_likelihood"]),
         "targets": dict(ROBOT_CALIBRATION_TARGETS),
     }
 
@@ -411,4 +435,11 @@ def format_lines(results: dict[str, Any]) -> list[str]:
         f"{rc['peak_rss_mb']:.0f} MB peak, file {rc['file_mb']:.2f} MB "
         f"(targets {tg['wall_s']:.0f} s, {tg['peak_rss_mb']:.0f} MB, {tg['file_mb']:.0f} MB)"
     )
+    if "plain_reml" in rc:
+        pr = rc["plain_reml"]
+        lines.append(
+            f"  same, plain REML recursion (before the steady state): {pr['wall_s']:.1f} s wall, "
+            f"{pr['cpu_s']:.1f} s CPU, {pr['peak_rss_mb']:.0f} MB peak ({pr['kernel_chosen']}); "
+            f"CPU x{rc['speedup_cpu_vs_plain']:.1f}, REML rel. diff {rc['log_likelihood_rel_diff_vs_plain']:.1e}"
+        )
     return lines
