@@ -1136,9 +1136,13 @@ def reml_ou_value_grad(
             and abs(dp1 - e1) <= tol
             and abs(dp2 - e2) <= tol
         ):
-            # frozen gains: only the means move, until a missing frame or another gap
+            # frozen gains: only the means move, until a missing frame or another gap;
+            # the regressor's filter is skipped once it stops changing (as in _reml_sum)
             p, dp0, dp1, dp2 = p_ss, e0, e1, e2
             done = False
+            fixed_1 = False
+            since = 0
+            m1_prev = dm10_prev = dm11_prev = dm12_prev = 0.0
             while True:
                 vy = yk - my
                 v1 = 1.0 - m1
@@ -1162,22 +1166,35 @@ def reml_ou_value_grad(
                 dmy0 = omk_ss * dmy0 + dk0_ss * vy
                 dmy1 = omk_ss * dmy1 + dk1_ss * vy
                 dmy2 = omk_ss * dmy2 + dk2_ss * vy
-                dm10 = omk_ss * dm10 + dk0_ss * v1
-                dm11 = omk_ss * dm11 + dk1_ss * v1
-                dm12 = omk_ss * dm12 + dk2_ss * v1
                 my += k_ss * vy
-                m1 += k_ss * v1
+                if not fixed_1:
+                    dm10 = omk_ss * dm10 + dk0_ss * v1
+                    dm11 = omk_ss * dm11 + dk1_ss * v1
+                    dm12 = omk_ss * dm12 + dk2_ss * v1
+                    m1 += k_ss * v1
                 if k == n - 1:
                     done = True
                     break
                 dmy0 = phi_ss * dmy0 + dphi_ss * my
                 dmy1 = phi_ss * dmy1
                 dmy2 = phi_ss * dmy2
-                dm10 = phi_ss * dm10 + dphi_ss * m1
-                dm11 = phi_ss * dm11
-                dm12 = phi_ss * dm12
                 my *= phi_ss
-                m1 *= phi_ss
+                if not fixed_1:
+                    dm10 = phi_ss * dm10 + dphi_ss * m1
+                    dm11 = phi_ss * dm11
+                    dm12 = phi_ss * dm12
+                    m1 *= phi_ss
+                    since += 1
+                    if since == 16:
+                        m1_prev, dm10_prev, dm11_prev, dm12_prev = m1, dm10, dm11, dm12
+                    elif since == 17:
+                        since = 0
+                        fixed_1 = (
+                            m1 == m1_prev
+                            and dm10 == dm10_prev
+                            and dm11 == dm11_prev
+                            and dm12 == dm12_prev
+                        )
                 k += 1
                 yk = y[k]
                 if not (yk == yk and (k == n - 1 or abs(dts[k] - gap_ss) * rate <= _GAP_TOL)):
