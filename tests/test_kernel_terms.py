@@ -863,9 +863,10 @@ def test_old_calibration_files_give_identical_numbers(
     """Files and numbers written by the code of commit 9b60aef (before the kernel terms):
     the file loads and re-serialises unchanged, and the likelihood, the estimate, the
     Fisher information and the kernel values are equal to the last bit; recalibrating the
-    same log with the plain REML recursion gives the same file, and with the default
-    steady-state shortcut the same REML (to 1e-12) and the same fit to the optimiser's
-    resolution (1e-5 relative: the spread of the solutions from different starts)."""
+    same log with the plain REML recursion and every optimiser start run to its end
+    gives the same file, and with the defaults (steady-state shortcut, repeated starts
+    abandoned) the same REML (to 1e-12) and the same fit to the optimiser's resolution
+    (1e-5 relative: the spread of the solutions from different starts)."""
     data = json.loads(FIXTURE.read_text())
     ref = data[case]
     probe = np.array([[np.nan if v is None else v for v in row] for row in data["probe"]])
@@ -887,6 +888,7 @@ def test_old_calibration_files_give_identical_numbers(
     opts = {"ou_shared": dict(shared=True, n_terms=1), "ou2_per_sensor": dict(n_terms=2)}[case]
     with monkeypatch.context() as patch:
         patch.setattr(reml, "STEADY_STATE", False)
+        patch.setattr(reml, "SAME_OPTIMUM", 0.0)
         again = calibrate(y, t, measure_dependence=False, **opts)  # type: ignore[arg-type]
     assert {k: again.to_dict()[k] for k in ref["calibration"]} == ref["calibration"]
     fast = calibrate(y, t, measure_dependence=False, **opts).to_dict()  # type: ignore[arg-type]

@@ -44,8 +44,10 @@ ModelArrays = tuple[
 #: evenly spaced logs); False: the plain recursion, bit-identical to the code before it
 STEADY_STATE = True
 #: a later optimiser start within this distance (max |d log parameter|) of an optimum
-#: already found is abandoned (see :func:`maximise_reml`)
-SAME_OPTIMUM = 1e-2
+#: already found is abandoned (see :func:`maximise_reml`); 0: off, the default, as
+#: 1e-2 saves ~13 % of the evaluations of a robot log's fits but moves a poorly
+#: identified parameter's interval by ~4e-5 (the spread between starts)
+SAME_OPTIMUM = 0.0
 
 __all__ = [
     "STEADY_STATE",
