@@ -25,12 +25,12 @@ from chronoception.experiments.perception_benchmark import (
     Recording,
     Variant,
     Window,
-    _seed,
     cut_windows,
     run_perception_benchmark,
     summarise,
     write_benchmark,
 )
+from chronoception.experiments.perception_benchmark.suite import _seed
 from chronoception.experiments.time_study import ROW_FIELDS as TIME_ROW_FIELDS
 from chronoception.worlds import RobotWorldConfig
 

@@ -1,0 +1,320 @@
+"""The benchmark's worlds (the suite, the held-out worlds, the transfers) and its data:
+recordings of each world and the windows cut from them."""
+
+from __future__ import annotations
+
+import hashlib
+import io as _io
+import math
+import zlib
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ...arrays import FloatArray
+from ...io import atomic_write_bytes
+from ...perception import (
+    nearest_frames,
+)
+from ...worlds import OUWorld, OUWorldConfig, RobotWorld, RobotWorldConfig
+
+__all__ = [
+    "DEFAULT_SUITE",
+    "DEFAULT_TRANSFERS",
+    "HELDOUT_SUITE",
+    "HELDOUT_TRANSFERS",
+    "Recording",
+    "Variant",
+    "Window",
+    "cut_windows",
+    "record_variant",
+]
+
+
+# ----------------------------------------------------------------------------- worlds
+@dataclass(frozen=True)
+class Variant:
+    """One world of the suite: a name, what it stands for, and its configuration."""
+
+    name: str
+    description: str
+    world: RobotWorldConfig | OUWorldConfig
+
+
+def _robot(**changes: Any) -> RobotWorldConfig:
+    return replace(RobotWorldConfig(), **changes)
+
+
+#: The suite.  The default robot world and eleven variants of it that differ in one or
+#: two things users' robots differ in, and the OU world.  Fixed before any estimator was
+#: run on it (``docs``: never tune the world to the method).
+DEFAULT_SUITE: tuple[Variant, ...] = (
+    Variant("default", "the default robot world: one furnished 8 x 6 m room", _robot()),
+    Variant(
+        "layouts",
+        "the default room kind, a new furniture layout in every run",
+        _robot(layout_seed=None),
+    ),
+    Variant(
+        "large-room",
+        "a 14 x 10 m room, 16 pieces of furniture, 5 moving obstacles, new layouts",
+        _robot(
+            room_size_m=(14.0, 10.0), n_static_obstacles=16, n_moving_obstacles=5, layout_seed=None
+        ),
+    ),
+    Variant(
+        "cluttered",
+        "the 8 x 6 m room with 18 small pieces of furniture (0.1-0.3 m), new layouts",
+        _robot(n_static_obstacles=18, static_obstacle_size_m=(0.1, 0.3), layout_seed=None),
+    ),
+    Variant(
+        "crowd",
+        "6 moving obstacles at 1.2 m/s (the default: 3 at 0.8 m/s)",
+        _robot(n_moving_obstacles=6, obstacle_speed_m_s=1.2),
+    ),
+    Variant("static", "no moving obstacles: only the robot moves", _robot(n_moving_obstacles=0)),
+    Variant(
+        "turn",
+        "the robot turns in place (0.6 rad/s plus its random steering)",
+        _robot(robot_behaviour="turn", robot_turn_rate_rad_s=0.6),
+    ),
+    Variant(
+        "stop-and-go",
+        "the robot wanders and stands still (drives 4 s, stands 2 s on average)",
+        _robot(robot_behaviour="stop-and-go"),
+    ),
+    Variant(
+        "wall-follow",
+        "the robot follows the walls 0.4 m from them",
+        _robot(robot_behaviour="wall-follow"),
+    ),
+    Variant(
+        "slow",
+        "the robot at 0.5x speed (0.3 m/s), obstacles as default",
+        _robot(robot_speed_m_s=0.3),
+    ),
+    Variant(
+        "fast", "the robot at 2x speed (1.2 m/s), obstacles as default", _robot(robot_speed_m_s=1.2)
+    ),
+    Variant(
+        "noisy",
+        "range noise 5 cm (default 1 cm) and 10 % of the beams drop out on each scan",
+        _robot(noise_sd_m=0.05, dropout_prob=0.1),
+    ),
+    Variant(
+        "ou",
+        "the synthetic OU world: 15 independent OU sensors (the paper's model)",
+        OUWorldConfig(),
+    ),
+)
+
+#: Held-out pairs (calibration variant, test variant): a robot calibrated once in the
+#: default world, then used where the world or its behaviour differ.  default -> slow /
+#: fast is the robot's speed at 0.5x / 2x its calibration speed, obstacles unchanged.
+DEFAULT_TRANSFERS: tuple[tuple[str, str], ...] = tuple(
+    ("default", v.name) for v in DEFAULT_SUITE if v.name not in ("default", "ou")
+)
+
+
+#: Held-out worlds, tested only from the default calibration and never calibrated on.
+#: Defined (2026-12-15, 15:30 UTC) after the scan-change model's settings were chosen and
+#: before it or any other estimator was run on them: none of these worlds informed a
+#: setting.  Each differs from the default in one or two things users' robots differ
+#: in that the suite above does not vary.
+HELDOUT_SUITE: tuple[Variant, ...] = (
+    Variant(
+        "small-room",
+        "a 5 x 4 m room with 3 pieces of furniture and 2 moving obstacles, new layouts",
+        _robot(
+            room_size_m=(5.0, 4.0), n_static_obstacles=3, n_moving_obstacles=2, layout_seed=None
+        ),
+    ),
+    Variant("scan-10hz", "the LIDAR scans at 10 Hz (the default: 20 Hz)", _robot(rate_hz=10.0)),
+    Variant(
+        "worn-wheels",
+        "the base executes 90 % of its commanded speeds (worn wheels; commands unchanged)",
+        _robot(actuation_scale=0.9),
+    ),
+    Variant(
+        "busy-wall-follow",
+        "wall-following among 6 moving obstacles at 1.2 m/s",
+        _robot(robot_behaviour="wall-follow", n_moving_obstacles=6, obstacle_speed_m_s=1.2),
+    ),
+    Variant(
+        "circling",
+        "the robot wanders with a steady 0.4 rad/s turn added (it drives in loops)",
+        _robot(robot_turn_rate_rad_s=0.4),
+    ),
+    Variant(
+        "jerky-steering",
+        "steering noise 1.0 rad/s with a 0.2 s correlation time (default 0.5 rad/s, 0.5 s)",
+        _robot(steering_sd_rad_s=1.0, steering_time_s=0.2),
+    ),
+    Variant(
+        "large-stop-and-go",
+        "stop-and-go (drives 6 s, stands 3 s) at 0.4 m/s in a 14 x 10 m room, new layouts",
+        _robot(
+            robot_behaviour="stop-and-go",
+            stop_and_go_mean_s=(6.0, 3.0),
+            robot_speed_m_s=0.4,
+            room_size_m=(14.0, 10.0),
+            n_static_obstacles=16,
+            layout_seed=None,
+        ),
+    ),
+    Variant(
+        "dusty-lidar",
+        "range noise 3 cm and 30 % of the beams drop out on each scan",
+        _robot(noise_sd_m=0.03, dropout_prob=0.3),
+    ),
+)
+
+#: Every held-out world is tested from the default calibration.
+HELDOUT_TRANSFERS: tuple[tuple[str, str], ...] = tuple(("default", v.name) for v in HELDOUT_SUITE)
+
+
+# ----------------------------------------------------------------------------- data
+@dataclass(frozen=True)
+class Recording:
+    """One recorded run: timestamps [n] (s), frames [n, M], and for the robot its velocity
+    commands [n, 2] (``COMMAND_NAMES``), the beam angles [M] (rad, robot frame) and the
+    LIDAR's range limit (m; readings there are misses)."""
+
+    timestamps: FloatArray
+    frames: FloatArray
+    commands: FloatArray | None = None
+    beam_angles: FloatArray | None = None
+    range_max: float = math.inf
+
+
+@dataclass(frozen=True)
+class Window:
+    """What an estimator sees of one test interval.
+
+    ``frames`` [N, M] are the N real frames nearest an even grid of the window and
+    ``commands`` [N, 2] the robot's commands at those frames (None without commands).
+    ``true_s`` is the time between the first and the last of them.  ``n_recorded``,
+    the number of frames the window holds, is a clock: only the counting baseline reads it.
+    """
+
+    frames: FloatArray
+    commands: FloatArray | None
+    beam_angles: FloatArray | None
+    true_s: float
+    run: int
+    n_recorded: int
+    range_max: float = math.inf
+    key: tuple[str, float, int] = ("", 0.0, 0)
+    """(test variant, interval, index): the same window whatever the calibration, so that
+    estimators may keep what they compute from it once."""
+
+
+def _seed(seed: int, name: str, role: int, index: int) -> int:
+    """A 32-bit seed for recording ``index`` of ``role`` (0 calibration, 1 test) of a variant."""
+    ss = np.random.SeedSequence([seed, zlib.crc32(name.encode()), role, index])
+    return int(ss.generate_state(1)[0])
+
+
+def _world_key(variant: Variant) -> str:
+    return hashlib.sha256(repr(variant.world).encode()).hexdigest()[:12]
+
+
+def _range_max(world: RobotWorldConfig | OUWorldConfig) -> float:
+    return float(world.range_max_m) if isinstance(world, RobotWorldConfig) else math.inf
+
+
+def record_variant(
+    variant: Variant,
+    seeds: Sequence[int],
+    duration_s: float,
+    warmup_s: float,
+    cache_dir: Path | None = None,
+) -> list[Recording]:
+    """One recording per seed (reset, warm-up dropped, ``duration_s`` recorded).
+
+    With ``cache_dir`` the recordings are read from / written to
+    ``cache_dir/recordings`` (npz, float64: a cached recording is the same bits).
+    """
+    world_cfg = variant.world
+    out: list[Recording] = []
+    robot: RobotWorld | None = None
+    synthetic: OUWorld | None = None
+    for seed in seeds:
+        path = None
+        if cache_dir is not None:
+            key = f"{variant.name}-{_world_key(variant)}-{seed}-{duration_s:g}-{warmup_s:g}.npz"
+            path = Path(cache_dir) / "recordings" / key
+            if path.exists():
+                with np.load(path) as data:
+                    out.append(
+                        Recording(
+                            data["t"],
+                            data["frames"],
+                            data["commands"] if "commands" in data else None,
+                            data["beam_angles"] if "beam_angles" in data else None,
+                            _range_max(world_cfg),
+                        )
+                    )
+                continue
+        if isinstance(world_cfg, RobotWorldConfig):
+            robot = robot or RobotWorld(world_cfg)
+            robot.reset(seed)
+            if warmup_s > 0:
+                robot.advance(warmup_s)
+            t, frames, commands = robot.advance_with_commands(duration_s)
+            rec = Recording(t, frames, commands, robot.beam_angles.copy(), robot.range_max)
+        else:
+            synthetic = synthetic or world_cfg.build()
+            synthetic.reset(seed)
+            if warmup_s > 0:
+                synthetic.advance(warmup_s)
+            t, frames = synthetic.advance(duration_s)
+            rec = Recording(t, frames)
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            arrays: dict[str, FloatArray] = {"t": rec.timestamps, "frames": rec.frames}
+            if rec.commands is not None:
+                arrays["commands"] = rec.commands
+            if rec.beam_angles is not None:
+                arrays["beam_angles"] = rec.beam_angles
+            buf = _io.BytesIO()
+            np.savez(buf, **arrays)  # type: ignore[arg-type]
+            atomic_write_bytes(path, buf.getvalue())
+        out.append(rec)
+    return out
+
+
+def cut_windows(
+    runs: Sequence[Recording], tau_s: float, count: int, n_frames: int, name: str = ""
+) -> list[Window]:
+    """``count`` windows of ``tau_s`` seconds spread evenly over the runs (the same number
+    from each, up to one), starting and ending on recorded frames, each reduced to the
+    ``n_frames`` real frames nearest an even grid."""
+    per_run = [count // len(runs) + (i < count % len(runs)) for i in range(len(runs))]
+    out: list[Window] = []
+    for r, (rec, k) in enumerate(zip(runs, per_run, strict=True)):
+        t = rec.timestamps
+        dt = float(np.median(np.diff(t)))
+        span = round(tau_s / dt)  # frames gaps in the window
+        last_start = t.size - 1 - span
+        if last_start < 0:
+            raise ValueError(f"test recordings of {t[-1] - t[0]:g} s are too short for {tau_s:g} s")
+        for lo in (int(v) for v in np.rint(np.linspace(0, last_start, k))):
+            hi = lo + span + 1
+            idx = lo + nearest_frames(hi - lo, n_frames)
+            out.append(
+                Window(
+                    frames=rec.frames[idx],
+                    commands=None if rec.commands is None else rec.commands[idx],
+                    beam_angles=rec.beam_angles,
+                    true_s=float(t[idx[-1]] - t[idx[0]]),
+                    run=r,
+                    n_recorded=hi - lo,
+                    range_max=rec.range_max,
+                    key=(name, float(tau_s), len(out)),
+                )
+            )
+    return out
