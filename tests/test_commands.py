@@ -206,3 +206,25 @@ def test_cli_estimate_uses_the_commands_by_default(
     assert code == 2 and "--model must be" in err
     code, _, err = _run([*args, "--sensors", "3"], capsys)
     assert code == 2 and "--sensors applies to the gp model" in err
+
+
+def test_cli_estimate_says_when_the_robot_moved_unlike_its_calibration(
+    robot_log: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _, cal = robot_log  # a wandering robot (0.6 m/s)
+    turning = tmp_path / "turn.npz"
+    code, _, _ = _run(
+        [
+            *("simulate", "--world", "robot", "-w", "n_beams=120", "-w", "robot_behaviour=turn"),
+            *("-w", "robot_turn_rate_rad_s=0.6", "--duration", "10", "--seed", "12"),
+            *("--out", str(turning)),
+        ],
+        capsys,
+    )
+    assert code == 0
+    args = ["estimate", str(turning), "--calibration", str(cal), "--frames", "60"]
+    code, out, err = _run(args, capsys)
+    assert code == 0 and "elapsed time:" in out
+    assert err.count("\n") == 1 and "moved unlike anything in the calibration log" in err
+    code, out, _ = _run([*args, "--json"], capsys)
+    assert json.loads(out)["outside_calibration"] is True

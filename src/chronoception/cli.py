@@ -470,6 +470,13 @@ def estimate_command(
             "search range: the range, not the frames, bounds it (use more frames or sensors)",
             err=True,
         )
+    if est.outside_calibration:
+        typer.echo(
+            "chronoception: warning: the robot moved unlike anything in the calibration log "
+            "(speed, turn rate or standing); the interval is widened but not validated there "
+            "(calibrate on a log with this movement)",
+            err=True,
+        )
 
 
 @app.command("robot-study")
