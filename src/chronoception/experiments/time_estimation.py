@@ -26,7 +26,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..arrays import FloatArray
 from ..perception import BeamGeometry, Calibration, ScanChangeCalibrator
 from ..worlds import (
     OUWorldConfig,
@@ -39,7 +38,7 @@ from ..worlds import (
 from .config import ReproduceConfig, stage_rng
 
 if TYPE_CHECKING:
-    from ..worlds import RobotWorld
+    pass
 from .time_study import (
     PAPER_TIME_TABLE,
     Window,
@@ -236,19 +235,6 @@ def run_time_estimation(
     return out
 
 
-def _commanded_runs(
-    world: RobotWorld, rng: np.random.Generator, n: int, duration_s: float, warmup_s: float
-) -> list[tuple[FloatArray, FloatArray, FloatArray]]:
-    """``n`` runs of (timestamps, frames, commands), each after a reset and a warm-up."""
-    runs = []
-    for _ in range(n):
-        world.reset(rng)
-        if warmup_s > 0:
-            world.advance(warmup_s)
-        runs.append(world.advance_with_commands(duration_s))
-    return runs
-
-
 def run_efference_time_estimation(
     cfg: ReproduceConfig, rng: np.random.Generator, progress: Callable[[int], None] | None = None
 ) -> dict[str, Any]:
@@ -266,8 +252,8 @@ def run_efference_time_estimation(
     from ..worlds import RobotWorld  # MuJoCo: only when the robot runs
 
     world = RobotWorld(RobotWorldConfig())
-    cal_runs = _commanded_runs(
-        world, rng, cfg.robot_calibration_runs, cfg.robot_calibration_s, cfg.robot_warmup_s
+    cal_runs = world.record_with_commands(
+        [rng] * cfg.robot_calibration_runs, cfg.robot_calibration_s, cfg.robot_warmup_s
     )
     geometry = BeamGeometry.from_angles(world.beam_angles, range_max=world.range_max)
     # --quick: fewer calibration windows per length (the spread is measured coarser)
@@ -275,7 +261,7 @@ def run_efference_time_estimation(
         n_frames=cfg.time_n_frames, max_windows=8 if cfg.quick else 30
     )
     cal = calibrator.fit([(y, t, c) for t, y, c in cal_runs], geometry).calibration_
-    test = _commanded_runs(world, rng, cfg.robot_runs, cfg.robot_run_s, cfg.robot_warmup_s)
+    test = world.record_with_commands([rng] * cfg.robot_runs, cfg.robot_run_s, cfg.robot_warmup_s)
     frames, commands = [y for _, y, _ in test], [c for _, _, c in test]
 
     def windows(tau: float) -> list[Window]:

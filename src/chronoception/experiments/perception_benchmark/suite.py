@@ -261,10 +261,7 @@ def record_variant(
                 continue
         if isinstance(world_cfg, RobotWorldConfig):
             robot = robot or RobotWorld(world_cfg)
-            robot.reset(seed)
-            if warmup_s > 0:
-                robot.advance(warmup_s)
-            t, frames, commands = robot.advance_with_commands(duration_s)
+            ((t, frames, commands),) = robot.record_with_commands([seed], duration_s, warmup_s)
             rec = Recording(t, frames, commands, robot.beam_angles.copy(), robot.range_max)
         else:
             synthetic = synthetic or world_cfg.build()

@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize
 
 from ...arrays import FloatArray, IntArray
-from ..estimation import ElapsedTimeEstimate, parse_prior
+from ..estimation import parse_prior
 from ..motion import as_commands
 from ..sampling import nearest_frames
 from ..scan_matching import BeamGeometry
@@ -35,9 +35,7 @@ from .model import (
     movement_regime,
     scan_features,
 )
-from .posterior import (
-    _estimate,
-)
+from .posterior import _density_log_sd, _estimate
 
 __all__ = ["ScanChangeCalibrator", "calibrate_scan_change", "fit_efference_copy"]
 
@@ -303,7 +301,7 @@ class ScanChangeCalibrator:
         for i, feats in enumerate(data.features):
             est = _estimate(feats, held[int(data.runs[i])], parse_prior("uniform"), kappa=1.0)
             err[i] = math.log(est.map) - math.log(float(data.true_gaps[i].sum()))
-            sds[i] = _log_sd(est)
+            sds[i] = _density_log_sd(est.grid, est.posterior)
         diag: dict[str, Any] = {}
         for length in self.window_lengths_s:
             sel = (data.lengths == length) & np.isfinite(err) & (sds > 0)
@@ -411,15 +409,3 @@ def fit_efference_copy(
     edges[-1] = t.size
     runs = [(y[a:b], t[a:b], c[a:b]) for a, b in itertools.pairwise(edges.tolist())]
     return ScanChangeCalibrator(**params).fit(runs, geometry).calibration_
-
-
-def _log_sd(est: ElapsedTimeEstimate) -> float:
-    """sd of log tau under the estimate's posterior."""
-    x = np.log(est.grid)
-    p = est.posterior * est.grid
-    mass = np.trapezoid(p, x)
-    if not mass > 0:
-        return 0.0
-    p = p / mass
-    m = float(np.trapezoid(x * p, x))
-    return math.sqrt(max(float(np.trapezoid((x - m) ** 2 * p, x)), 0.0))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -161,6 +162,23 @@ class RobotWorld:
         """Move forward ``duration_s`` seconds; return (timestamps [n], frames [n, M]) of the scans taken."""
         t, frames, _ = self.advance_with_commands(duration_s)
         return t, frames
+
+    def record_with_commands(
+        self,
+        seeds: Iterable[int | np.random.Generator],
+        duration_s: float,
+        warmup_s: float = 0.0,
+    ) -> list[tuple[FloatArray, FloatArray, FloatArray]]:
+        """:func:`~chronoception.worlds.record_runs` with the velocity commands: one
+        (timestamps, frames, commands) of ``duration_s`` per seed, each after a reset with
+        that seed and ``warmup_s`` seconds dropped."""
+        runs = []
+        for seed in seeds:
+            self.reset(seed)
+            if warmup_s > 0:
+                self.advance(warmup_s)
+            runs.append(self.advance_with_commands(duration_s))
+        return runs
 
     def advance_with_commands(self, duration_s: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """:meth:`advance`, plus the robot's velocity commands (its efference copy) at every scan.
