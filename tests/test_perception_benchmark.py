@@ -260,3 +260,26 @@ def test_cli_refuses_bad_options(tmp_path: Path, capsys: pytest.CaptureFixture[s
         assert exc.value.code == 2
         assert needle in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+def test_between_world_bias_spread_is_the_sd_of_the_calibrations_biases() -> None:
+    from chronoception.experiments.perception_benchmark.run import between_world_bias_spread
+    from chronoception.perception.scan_change import MotionNoise, ScanChangeCalibration
+    from chronoception.perception.scan_matching import BeamGeometry
+
+    def cal(biases: list[float]) -> ScanChangeCalibration:
+        return ScanChangeCalibration(
+            geometry=BeamGeometry.from_angles(np.linspace(-1, 1, 5)),
+            motion_noise=MotionNoise(), change=None, jitter_sd=0.25,
+            kappa_window_s=[2.0, 10.0], kappa=[1.0, 1.0], gap_range_s=(0.05, 0.2),
+            log_bias=biases,
+        )  # fmt: skip
+
+    b = [[-0.01, 0.0], [0.02, -0.01], [0.0, 0.01]]
+    models = {f"w{i}": {"sc": cal(v), "ou": object()} for i, v in enumerate(b)}
+    out = between_world_bias_spread(models)
+    assert set(out) == {"sc"} and out["sc"]["window_s"] == [2.0, 10.0]
+    assert out["sc"]["sd"] == pytest.approx(np.std(np.array(b), axis=0, ddof=1).tolist())
+    assert out["sc"]["n_variants"] == 3
+    # fewer than three calibrations say nothing about how worlds differ
+    assert between_world_bias_spread({k: models[k] for k in ("w0", "w1")}) == {}

@@ -283,6 +283,8 @@ def test_kappa_and_bias_are_interpolated_in_log_tau() -> None:
 
 
 def test_a_window_that_moves_unlike_the_calibration_is_flagged_and_not_narrowed() -> None:
+    from chronoception.perception.scan_change import BETWEEN_WORLD_LOG_BIAS_SD, WINDOW_LENGTHS_S
+
     rng = np.random.default_rng(8)
     gaps = np.full(59, 0.1)
     # calibrated on a wandering robot (speed 0.2-0.8 m/s, |turn| < 1 rad/s, never
@@ -296,16 +298,28 @@ def test_a_window_that_moves_unlike_the_calibration_is_flagged_and_not_narrowed(
         regime_max=[[0.55, 0.55, 0.0]],
     )
     inside = synthetic(rng, gaps)
+    # by default kappa < 1 does not narrow: only the bias's standard error widens it
     est = estimate_from_features(inside, cal)
-    assert not est.outside_calibration and est.inflation < 1.0
-    # turning in place (no forward speed): outside; kappa >= 1 and the bias in the spread
+    assert not est.outside_calibration and est.inflation >= 1.0
+    narrowed = estimate_from_features(inside, cal, narrow=True)
+    assert narrowed.inflation < 1.0 and narrowed.map == pytest.approx(est.map, rel=1e-12)
+    assert narrowed.interval95[1] - narrowed.interval95[0] < est.interval95[1] - est.interval95[0]
+    # turning in place (no forward speed): outside; kappa >= 1, and the bias, its se and
+    # the between-world spread of the bias in the variance, even when narrowing is asked
     turning = replace(inside, v=np.zeros(59), motion=inside.motion * np.array([0, 0, 1.0]))
-    flagged = estimate_from_features(turning, cal)
+    flagged = estimate_from_features(turning, cal, narrow=True)
     assert flagged.outside_calibration and flagged.inflation >= 1.0
     assert flagged.interval95[0] <= flagged.map <= flagged.interval95[1]
     width = (est.interval95[1] - est.interval95[0]) / est.map
     assert (flagged.interval95[1] - flagged.interval95[0]) / flagged.map > width
     assert "outside_calibration" in flagged.to_dict(include_posterior=False)
+    # the spread at 6 s is interpolated in log tau between the lengths around it
+    s_w = cal.between_world_bias_sd_at(6.0)
+    lo, hi = sorted(BETWEEN_WORLD_LOG_BIAS_SD[1:3])
+    assert lo <= s_w <= hi
+    assert cal.between_world_bias_sd_at(0.1) == BETWEEN_WORLD_LOG_BIAS_SD[0]
+    assert cal.between_world_bias_sd_at(1e3) == BETWEEN_WORLD_LOG_BIAS_SD[-1]
+    assert len(BETWEEN_WORLD_LOG_BIAS_SD) == len(WINDOW_LENGTHS_S)
 
 
 def test_kappa_narrows_only_from_enough_held_out_windows(

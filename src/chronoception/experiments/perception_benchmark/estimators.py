@@ -166,8 +166,8 @@ class ScanChangeEstimator:
     @property
     def fit_key(self) -> str:
         lengths = "-".join(f"{v:g}" for v in self.window_lengths_s)
-        # v3: overlapping calibration windows, kappa may narrow, the bias's standard
-        # error (not the bias) in the variance, movement ranges (outside_calibration)
+        # v3: overlapping calibration windows, kappa (< 1 recorded, used only with
+        # narrow=True), the bias's standard error, movement ranges (outside_calibration)
         return f"scan-change-v3-{int(self.use_change)}-w{lengths}-n{self.max_windows}"
 
     def fit(self, recordings: Sequence[Recording], cache: Path | None) -> Any:

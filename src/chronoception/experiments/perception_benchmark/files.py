@@ -125,6 +125,7 @@ def write_benchmark(result: BenchmarkResult, out_dir: Path) -> None:
         "task_s": result.task_s,
         "config": result.config,
         "run_time_s": result.run_time_s,
+        "between_world_log_bias_sd": result.between_world_log_bias_sd,
     }
     text = json.dumps(json_ready(payload), indent=1, default=str, allow_nan=False)
     atomic_write_text(out_dir / "perception_benchmark.json", text)

@@ -15,6 +15,7 @@ import numpy as np
 
 from ...arrays import FloatArray
 from ...executor import map_unordered
+from ...perception.scan_change import ScanChangeCalibration
 from ...worlds import OUWorldConfig, RobotWorldConfig
 from ..time_study import ROW_FIELDS as TIME_ROW_FIELDS
 from ..time_study import WindowEstimates, time_estimation_row
@@ -191,6 +192,10 @@ class BenchmarkResult:
     ``interval_s``, ``run``, ``true_s``, ``estimate_s``, ``low_s``, ``high_s``,
     ``wall_s``).  ``fit_s``: wall time of each fit, by ``calibration variant /
     fit_key``; ``task_s``: wall time of each task (``fit/<variant>``, ``test/<variant>``).
+    ``between_world_log_bias_sd``: per scan-change estimator, the window lengths and the
+    standard deviation across the calibration variants (at least 3) of their calibrations'
+    held-out mean log errors there (what
+    :data:`~chronoception.perception.scan_change.BETWEEN_WORLD_LOG_BIAS_SD` was measured as).
     """
 
     rows: list[dict[str, Any]]
@@ -199,6 +204,7 @@ class BenchmarkResult:
     config: dict[str, Any] = field(default_factory=dict)
     run_time_s: float = 0.0
     task_s: dict[str, float] = field(default_factory=dict)
+    between_world_log_bias_sd: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
 def _fit_path(cfg: BenchmarkConfig, variant: Variant, fit_key: str) -> Path | None:
@@ -348,7 +354,39 @@ def run_perception_benchmark(
     config["cache_dir"] = None if cfg.cache_dir is None else str(cfg.cache_dir)
     config["estimators"] = [repr(e) for e in estimators]
     config["workers"] = workers
-    return BenchmarkResult(rows, estimates, fit_s, config, time.perf_counter() - start, task_s)
+    return BenchmarkResult(
+        rows,
+        estimates,
+        fit_s,
+        config,
+        time.perf_counter() - start,
+        task_s,
+        between_world_bias_spread(models),
+    )
+
+
+def between_world_bias_spread(
+    models: dict[str, dict[str, Any]],
+) -> dict[str, dict[str, Any]]:
+    """Per fit key of scan-change calibrations fitted on at least 3 variants with the same
+    window lengths: those lengths and the sd (ddof 1) of the calibrations' ``log_bias``."""
+    by_key: dict[str, list[ScanChangeCalibration]] = {}
+    for fitted in models.values():
+        for key, model in fitted.items():
+            if isinstance(model, ScanChangeCalibration) and model.log_bias:
+                by_key.setdefault(key, []).append(model)
+    out: dict[str, dict[str, Any]] = {}
+    for key, cals in by_key.items():
+        lengths = cals[0].kappa_window_s
+        same = [c for c in cals if c.kappa_window_s == lengths]
+        if len(same) >= 3:
+            biases = np.array([c.log_bias for c in same], dtype=np.float64)
+            out[key] = {
+                "window_s": [float(v) for v in lengths],
+                "sd": [float(v) for v in np.std(biases, axis=0, ddof=1)],
+                "n_variants": len(same),
+            }
+    return out
 
 
 class _Timed:

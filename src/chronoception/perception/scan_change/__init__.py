@@ -54,18 +54,22 @@ separates the two, scan pair by scan pair (a first-order Markov model over scans
    data), and kappa = (q_95(|z|) / 1.96)^2 the factor by which the posterior variance
    of log tau is off (the sandwich idea of :mod:`.dependence`, measured on held-out
    runs; a quantile rather than mean z^2, which a few failed scan matches would
-   dominate).  kappa < 1 narrows the posterior, trusted only from
-   ``MIN_WINDOWS_TO_NARROW`` windows or more.  Estimation interpolates b, se(b) and
-   log kappa in log tau between the window lengths, takes b out of log tau and
-   stretches the posterior about its mode to the variance kappa sd^2 + se(b)^2.  The
-   run-to-run part of the bias is inside kappa (each run's errors come from models
-   that did not see it).  What a world unlike the calibration's adds is not known:
-   a window whose own movement (mean commanded speed and turn rate, share of the
-   time standing) lies outside the range the calibration windows of its length
-   covered is flagged ``outside_calibration``; its posterior is then not narrowed
-   (kappa >= 1) and the bias is added to its variance as well, b^2 + se(b)^2 (the
-   correction the model needed at home is what it may be off by elsewhere).  How
-   well that covers is measured on held-out worlds (``perception-benchmark``).
+   dominate).  Estimation interpolates b, se(b) and log kappa in log tau between the
+   window lengths, takes b out of log tau and stretches the posterior about its mode
+   to the variance max(kappa, 1) sd^2 + se(b)^2.  The run-to-run part of the bias is
+   inside kappa (each run's errors come from models that did not see it).  A kappa
+   below 1 (recorded from ``MIN_WINDOWS_TO_NARROW`` windows or more) would narrow the
+   posterior; that is right in the calibration's own world and too narrow where the
+   world differs (measured on the perception benchmark: held-out coverage 0.68-0.83
+   at 20-30 s in five worlds), so it is used only when asked (``narrow=True``).  What
+   a world unlike the calibration's adds is not known: a window whose own movement
+   (mean commanded speed and turn rate, share of the time standing) lies outside the
+   range the calibration windows of its length covered is flagged
+   ``outside_calibration``, and the bias counts as unknown in its variance:
+   b^2 + se(b)^2 + s_w^2, the correction the model needed at home and
+   ``BETWEEN_WORLD_LOG_BIAS_SD`` (s_w, how much that correction varied across the
+   benchmark's development worlds).  How well that covers is measured on held-out
+   worlds (``perception-benchmark``).
 
 5. **Only the arc carries time.**  The covariance of a gap's motion grows with Delta,
    so a likelihood that lets it vary with the candidate Delta also reads time off how
@@ -90,6 +94,7 @@ from .fitting import (
     fit_efference_copy,
 )
 from .model import (
+    BETWEEN_WORLD_LOG_BIAS_SD,
     MIN_WINDOWS_TO_NARROW,
     SCAN_CHANGE_FORMAT,
     WINDOW_LENGTHS_S,
@@ -107,6 +112,7 @@ from .posterior import (
 )
 
 __all__ = [
+    "BETWEEN_WORLD_LOG_BIAS_SD",
     "MIN_WINDOWS_TO_NARROW",
     "SCAN_CHANGE_FORMAT",
     "WINDOW_LENGTHS_S",

@@ -43,9 +43,19 @@ VARIANCE_PASSES = 2
 TRIM = 0.025
 #: kappa is never below this
 MIN_KAPPA = 0.05
-#: a kappa below 1 (held-out errors narrower than the posterior) is trusted only from at
-#: least this many held-out windows of one length (fewer: kappa >= 1)
+#: a kappa below 1 (held-out errors narrower than the posterior) is recorded only from at
+#: least this many held-out windows of one length (fewer: kappa >= 1); estimation uses
+#: it only when asked to (``narrow=True``: measured on the perception benchmark, the
+#: narrowing that is right at home under-covers where the world differs)
 MIN_WINDOWS_TO_NARROW = 20
+#: How far the bias of the model differs from one world to another: the standard
+#: deviation, across the 12 robot worlds of the perception benchmark's development suite
+#: (``DEFAULT_SUITE``, each calibrated on 4 x 300 s, seed 0), of their calibrations'
+#: trimmed-mean held-out log errors at each window length of ``WINDOW_LENGTHS_S``
+#: (``perception-benchmark`` reports it again as ``between_world_log_bias_sd``).  A
+#: window outside its calibration's movement has this added to its variance: what the
+#: bias is elsewhere is not known, but it has varied this much across our worlds.
+BETWEEN_WORLD_LOG_BIAS_SD = (0.0345, 0.0135, 0.0069, 0.0118, 0.0171)
 #: a window is inside the calibration's movement when its mean speed and turn rate lie
 #: within [(1 - m) lo, (1 + m) hi] of the calibration windows' range at its length, and
 #: its standing share at most hi + m_stand
@@ -468,6 +478,17 @@ class ScanChangeCalibration:
         if not self.log_bias:
             return 0.0
         return self._interpolate(np.asarray(self.log_bias), tau_s)
+
+    def between_world_bias_sd_at(self, tau_s: float) -> float:
+        """:data:`BETWEEN_WORLD_LOG_BIAS_SD` at ``tau_s`` (interpolated in log tau between
+        ``WINDOW_LENGTHS_S``, constant beyond them)."""
+        return float(
+            np.interp(
+                math.log(max(tau_s, 1e-12)),
+                np.log(np.asarray(WINDOW_LENGTHS_S)),
+                np.asarray(BETWEEN_WORLD_LOG_BIAS_SD),
+            )
+        )
 
     def log_bias_se_at(self, tau_s: float) -> float:
         """The standard error of :meth:`log_bias_at` (interpolated as :meth:`kappa_at`)."""

@@ -154,7 +154,11 @@ def _density_log_sd(taus: FloatArray, dens: FloatArray) -> float:
 
 # ----------------------------------------------------------------------------- estimation
 def _estimate(
-    features: ScanFeatures, cal: ScanChangeCalibration, prior: Any, kappa: float | None
+    features: ScanFeatures,
+    cal: ScanChangeCalibration,
+    prior: Any,
+    kappa: float | None,
+    narrow: bool = False,
 ) -> ElapsedTimeEstimate:
     n_gaps = features.n_gaps
     lo = cal.gap_range_s[0] / 30.0
@@ -176,12 +180,16 @@ def _estimate(
         bias = cal.log_bias_at(pilot)
         sd_log = _density_log_sd(taus, dens)
         k = cal.kappa_at(pilot)
+        if not narrow:
+            # a posterior wider at home than its errors is not narrowed (package doc, 4)
+            k = max(k, 1.0)
         spread = cal.log_bias_se_at(pilot) ** 2
         outside = not cal.inside_regime(features, pilot)
         if outside:
-            # not validated here: no narrowing, and the bias counts as unknown too
+            # not validated here: no narrowing, and the bias counts as unknown: the
+            # correction made at home, and how much the bias varied across our worlds
             k = max(k, 1.0)
-            spread += bias**2
+            spread += bias**2 + cal.between_world_bias_sd_at(pilot) ** 2
         if sd_log > 0:
             k += spread / sd_log**2
         taus = taus * math.exp(-bias)
@@ -217,11 +225,15 @@ def _estimate(
 
 
 def estimate_from_features(
-    features: ScanFeatures, calibration: ScanChangeCalibration, prior: PriorLike = "uniform"
+    features: ScanFeatures,
+    calibration: ScanChangeCalibration,
+    prior: PriorLike = "uniform",
+    *,
+    narrow: bool = False,
 ) -> ElapsedTimeEstimate:
     """:func:`estimate_elapsed_time_from_scans` from features already computed with the
     calibration's scan-matching settings (:func:`scan_features`)."""
-    return _estimate(features, calibration, parse_prior(prior), kappa=None)
+    return _estimate(features, calibration, parse_prior(prior), kappa=None, narrow=narrow)
 
 
 def estimate_elapsed_time_from_scans(
@@ -229,6 +241,8 @@ def estimate_elapsed_time_from_scans(
     commands: ArrayLike,
     calibration: ScanChangeCalibration,
     prior: PriorLike = "uniform",
+    *,
+    narrow: bool = False,
 ) -> ElapsedTimeEstimate:
     """Posterior over the time spanned by LIDAR ``frames`` given the robot's ``commands``.
 
@@ -246,6 +260,10 @@ def estimate_elapsed_time_from_scans(
     calibration : ScanChangeCalibration
     prior : str or prior object
         As :func:`~chronoception.perception.estimate_elapsed_time`.
+    narrow : bool
+        Let the calibration's kappa below 1 narrow the posterior (default False).  It is
+        right in the calibration's own world, and too narrow where the world differs
+        (measured: ``perception-benchmark``, README).
 
     Returns
     -------
@@ -266,4 +284,4 @@ def estimate_elapsed_time_from_scans(
         y, commands, calibration.geometry,
         scale_m=calibration.scale_m, change_threshold_m=calibration.change_threshold_m,
     )  # fmt: skip
-    return _estimate(feats, calibration, parse_prior(prior), kappa=None)
+    return _estimate(feats, calibration, parse_prior(prior), kappa=None, narrow=narrow)
