@@ -16,7 +16,9 @@ from chronoception.experiments.perception_benchmark import (
     DEFAULT_SUITE,
     DEFAULT_TRANSFERS,
     HELDOUT_SUITE,
+    HELDOUT_SUITE_2,
     HELDOUT_TRANSFERS,
+    HELDOUT_TRANSFERS_2,
     ROW_FIELDS,
     TABLE_FIELDS,
     BenchmarkConfig,
@@ -78,15 +80,19 @@ def test_suite_has_the_variants_users_differ_in() -> None:
 
 def test_heldout_worlds_are_new_and_only_tested_from_the_default() -> None:
     suite = {v.name: v.world for v in DEFAULT_SUITE}
-    names = [v.name for v in HELDOUT_SUITE]
-    assert len(names) >= 8 and len(set(names)) == len(names) and not set(names) & set(suite)
-    # each is a robot world unlike every world of the suite
-    assert all(v.world not in suite.values() for v in HELDOUT_SUITE)
-    assert all(isinstance(v.world, RobotWorldConfig) for v in HELDOUT_SUITE)
-    assert {c for c, _ in HELDOUT_TRANSFERS} == {"default"}
-    assert [t for _, t in HELDOUT_TRANSFERS] == names
+    heldout = HELDOUT_SUITE + HELDOUT_SUITE_2
+    names = [v.name for v in heldout]
+    assert len(HELDOUT_SUITE) >= 8 and len(HELDOUT_SUITE_2) >= 6
+    assert len(set(names)) == len(names) and not set(names) & set(suite)
+    # each is a robot world unlike every world of the suite and of the other held-out set
+    worlds = [v.world for v in heldout]
+    assert all(w not in suite.values() and worlds.count(w) == 1 for w in worlds)
+    assert all(isinstance(w, RobotWorldConfig) for w in worlds)
+    transfers = HELDOUT_TRANSFERS + HELDOUT_TRANSFERS_2
+    assert {c for c, _ in transfers} == {"default"}
+    assert [t for _, t in transfers] == names
     cfg = BenchmarkConfig()
-    assert cfg.heldout == HELDOUT_SUITE and set(HELDOUT_TRANSFERS) <= set(cfg.transfers)
+    assert cfg.heldout == heldout and set(transfers) <= set(cfg.transfers)
 
 
 def test_a_heldout_world_gets_held_out_rows_only() -> None:

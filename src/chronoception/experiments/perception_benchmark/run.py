@@ -27,7 +27,9 @@ from .suite import (
     DEFAULT_SUITE,
     DEFAULT_TRANSFERS,
     HELDOUT_SUITE,
+    HELDOUT_SUITE_2,
     HELDOUT_TRANSFERS,
+    HELDOUT_TRANSFERS_2,
     Variant,
     Window,
     _seed,
@@ -63,8 +65,10 @@ class BenchmarkConfig:
     intervals_s: tuple[float, ...] = (2.0, 5.0, 10.0, 20.0, 30.0)
     variants: tuple[Variant, ...] = DEFAULT_SUITE
     #: worlds that are only tested (never calibrated on, no matched row)
-    heldout: tuple[Variant, ...] = HELDOUT_SUITE
-    transfers: tuple[tuple[str, str], ...] = DEFAULT_TRANSFERS + HELDOUT_TRANSFERS
+    heldout: tuple[Variant, ...] = HELDOUT_SUITE + HELDOUT_SUITE_2
+    transfers: tuple[tuple[str, str], ...] = (
+        DEFAULT_TRANSFERS + HELDOUT_TRANSFERS + HELDOUT_TRANSFERS_2
+    )
     bootstrap: int = 1000
     #: fits of estimators (calibrations) and recordings are kept here when given
     cache_dir: Path | None = None

@@ -25,7 +25,9 @@ __all__ = [
     "DEFAULT_SUITE",
     "DEFAULT_TRANSFERS",
     "HELDOUT_SUITE",
+    "HELDOUT_SUITE_2",
     "HELDOUT_TRANSFERS",
+    "HELDOUT_TRANSFERS_2",
     "Recording",
     "Variant",
     "Window",
@@ -172,8 +174,55 @@ HELDOUT_SUITE: tuple[Variant, ...] = (
     ),
 )
 
+#: A second set of held-out worlds, defined (2026-12-15, 17:45 UTC) after the interval
+#: rule v4 was chosen by looking at the first set's results and before any estimator was
+#: run on these: the first set informed a setting, this one has not.  Tested only from
+#: the default calibration.
+HELDOUT_SUITE_2: tuple[Variant, ...] = (
+    Variant(
+        "corridor",
+        "a 12 x 3 m corridor-like room with 4 pieces of furniture and 2 moving obstacles, new layouts",
+        _robot(
+            room_size_m=(12.0, 3.0), n_static_obstacles=4, n_moving_obstacles=2, layout_seed=None
+        ),
+    ),
+    Variant(
+        "big-furniture",
+        "4 large pieces of furniture (0.5-0.9 m), new layouts",
+        _robot(n_static_obstacles=4, static_obstacle_size_m=(0.5, 0.9), layout_seed=None),
+    ),
+    Variant(
+        "slow-obstacles",
+        "the 3 moving obstacles at 0.3 m/s (the default: 0.8 m/s)",
+        _robot(obstacle_speed_m_s=0.3),
+    ),
+    Variant(
+        "smooth-steering",
+        "steering noise 0.25 rad/s with a 1.0 s correlation time (default 0.5 rad/s, 0.5 s)",
+        _robot(steering_sd_rad_s=0.25, steering_time_s=1.0),
+    ),
+    Variant(
+        "brisk-circling",
+        "the robot at 0.9 m/s with a steady 0.2 rad/s turn added",
+        _robot(robot_speed_m_s=0.9, robot_turn_rate_rad_s=0.2),
+    ),
+    Variant(
+        "scan-15hz-noisy",
+        "the LIDAR scans at 15 Hz with 2 cm range noise",
+        _robot(rate_hz=15.0, noise_sd_m=0.02),
+    ),
+    Variant(
+        "wall-follow-far",
+        "the robot follows the walls 0.8 m from them",
+        _robot(robot_behaviour="wall-follow", wall_distance_m=0.8),
+    ),
+)
+
 #: Every held-out world is tested from the default calibration.
 HELDOUT_TRANSFERS: tuple[tuple[str, str], ...] = tuple(("default", v.name) for v in HELDOUT_SUITE)
+HELDOUT_TRANSFERS_2: tuple[tuple[str, str], ...] = tuple(
+    ("default", v.name) for v in HELDOUT_SUITE_2
+)
 
 
 # ----------------------------------------------------------------------------- data
