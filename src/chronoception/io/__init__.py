@@ -18,44 +18,11 @@
   chunk, with a :class:`TruncatedBagWarning` saying how many messages were lost.
 """
 
-from chronoception.io.atomic import (
-    atomic_directory,
-    atomic_path,
-    atomic_write_bytes,
-    atomic_write_text,
-)
-from chronoception.io.json_ready import json_ready
-from chronoception.io.logs import (
-    COMMAND_COLUMNS,
-    TIME_COLUMN,
-    LogError,
-    LogReader,
-    LogWriter,
-    SensorLog,
-    read_log,
-    register_format,
-    supported_formats,
-    write_log,
-)
-from chronoception.io.rosbag import TruncatedBagWarning, read_rosbag, write_rosbag
-
-__all__ = [
-    "COMMAND_COLUMNS",
-    "TIME_COLUMN",
-    "LogError",
-    "LogReader",
-    "LogWriter",
-    "SensorLog",
-    "TruncatedBagWarning",
-    "atomic_directory",
-    "atomic_path",
-    "atomic_write_bytes",
-    "atomic_write_text",
-    "json_ready",
-    "read_log",
-    "read_rosbag",
-    "register_format",
-    "supported_formats",
-    "write_log",
-    "write_rosbag",
-]
+# each module's ``__all__`` is the one list of its public names; the package re-exports
+# them whole, and three names of :mod:`chronoception.io.rosbag`
+from chronoception.io.atomic import *  # noqa: F403
+from chronoception.io.json_ready import *  # noqa: F403
+from chronoception.io.logs import *  # noqa: F403
+from chronoception.io.rosbag import TruncatedBagWarning as TruncatedBagWarning
+from chronoception.io.rosbag import read_rosbag as read_rosbag
+from chronoception.io.rosbag import write_rosbag as write_rosbag

@@ -6,30 +6,5 @@ Each is a config dataclass registered by name in :data:`REPRESENTATIONS` whose
 ``build()`` makes the :class:`StimulusRepresentation` the learner uses.
 """
 
-from chronoception.representation.stimuli import (
-    REPRESENTATIONS,
-    CSCConfig,
-    MicrostimuliConfig,
-    PresenceConfig,
-    RepresentationConfig,
-    StimulusRepresentation,
-    complete_serial_compound,
-    event_features,
-    microstimuli,
-    presence,
-    trace_height,
-)
-
-__all__ = [
-    "REPRESENTATIONS",
-    "CSCConfig",
-    "MicrostimuliConfig",
-    "PresenceConfig",
-    "RepresentationConfig",
-    "StimulusRepresentation",
-    "complete_serial_compound",
-    "event_features",
-    "microstimuli",
-    "presence",
-    "trace_height",
-]
+# the module's ``__all__`` is the package's: one list of the public names
+from chronoception.representation.stimuli import *  # noqa: F403

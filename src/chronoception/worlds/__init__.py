@@ -34,12 +34,14 @@ WORLDS.register(
 
 if TYPE_CHECKING:
     from .base import (
+        FixedRateWorld,
         SensorSubsetConfig,
         SensorSubsetWorld,
         World,
         WorldConfig,
         make_world_config,
         record_runs,
+        record_runs_with,
         world_fields,
     )
     from .robot import RobotWorld, RobotWorldConfig, benchmark_robot
@@ -49,6 +51,7 @@ else:
 
 __all__ = [
     "WORLDS",
+    "FixedRateWorld",
     "OUWorld",
     "OUWorldConfig",
     "RobotWorld",
@@ -60,6 +63,7 @@ __all__ = [
     "benchmark_robot",
     "make_world_config",
     "record_runs",
+    "record_runs_with",
     "sample_ou_frames",
     "world_fields",
 ]

@@ -4,23 +4,26 @@ and the generic sensor subset (read every k-th sensor of any world)."""
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+import math
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 
-from ..arrays import FloatArray
+from ..arrays import FloatArray, Int64Array
 from ..registry import ConfigField, Registry, config_fields
 
 __all__ = [
     "WORLDS",
+    "FixedRateWorld",
     "SensorSubsetConfig",
     "SensorSubsetWorld",
     "World",
     "WorldConfig",
     "make_world_config",
     "record_runs",
+    "record_runs_with",
     "world_fields",
 ]
 
@@ -52,6 +55,37 @@ class WorldConfig(Protocol):
     command, the sweep options and the trainer can use it by name."""
 
     def build(self) -> World: ...
+
+
+class FixedRateWorld:
+    """What the built-in worlds share: M sensors scanned at ``rate_hz``, scan k taken at
+    t = k / rate_hz since the last reset. A subclass sets ``_n_sensors`` and ``_rate_hz``,
+    calls :meth:`_restart_clock` in ``reset`` and :meth:`_scans_until` in ``advance``."""
+
+    _n_sensors: int
+    _rate_hz: float
+
+    @property
+    def n_sensors(self) -> int:
+        """M, the number of sensors (a robot's LIDAR beams)."""
+        return self._n_sensors
+
+    @property
+    def rate_hz(self) -> float:
+        """Scan rate (Hz)."""
+        return self._rate_hz
+
+    def _restart_clock(self) -> None:
+        self._state_time = 0.0  # the world's time since reset (s)
+        self._next_index = 0  # index of the next scan, taken at next_index / rate_hz
+
+    def _scans_until(self, end: float) -> Int64Array:
+        """Indices k of the scans from the next one to time ``end``, now taken: k / rate
+        <= end (small tolerance for rounding). The caller sets ``_state_time = end``."""
+        last = math.floor(end * self._rate_hz + 1e-9)
+        idx = np.arange(self._next_index, last + 1)
+        self._next_index = last + 1
+        return idx
 
 
 #: Every world the commands and sweeps know by name: ``WORLDS.names()``, ``WORLDS["ou"]``.
@@ -171,10 +205,25 @@ def record_runs(
     """One recording (timestamps, frames) of ``duration_s`` per seed, each after a reset
     with that seed and ``warmup_s`` seconds dropped (a world just reset, e.g. a robot and
     obstacles placed at random, need not yet look like one that has been running)."""
+    return record_runs_with(world.advance, world, seeds, duration_s, warmup_s)
+
+
+_Recording = TypeVar("_Recording")
+
+
+def record_runs_with(
+    record: Callable[[float], _Recording],
+    world: World,
+    seeds: Iterable[int | np.random.Generator],
+    duration_s: float,
+    warmup_s: float = 0.0,
+) -> list[_Recording]:
+    """:func:`record_runs` with ``record(duration_s)`` (a method of ``world``, e.g. one that
+    also returns the robot's commands) making each recording instead of ``world.advance``."""
     runs = []
     for seed in seeds:
         world.reset(seed)
         if warmup_s > 0:
             world.advance(warmup_s)
-        runs.append(world.advance(duration_s))
+        runs.append(record(duration_s))
     return runs

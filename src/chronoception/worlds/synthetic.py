@@ -23,6 +23,7 @@ from ..arrays import FloatArray
 from ..perception import statespace
 from ..perception.kernel_families import kernel_from_spec
 from ..perception.kernels import OUKernel, StateSpaceKernel
+from .base import FixedRateWorld
 
 __all__ = ["OUWorld", "OUWorldConfig", "sample_ou_frames"]
 
@@ -137,7 +138,7 @@ def sample_ou_frames(
     return out
 
 
-class OUWorld:
+class OUWorld(FixedRateWorld):
     """A world whose M sensors are independent GPs with a state-space kernel.
 
     Parameters
@@ -177,14 +178,6 @@ class OUWorld:
         self.mean = np.broadcast_to(np.asarray(mean, dtype=np.float64), (self._n_sensors,)).copy()
         self.reset(None)
 
-    @property
-    def n_sensors(self) -> int:
-        return self._n_sensors
-
-    @property
-    def rate_hz(self) -> float:
-        return self._rate_hz
-
     def reset(self, seed: int | np.random.Generator | None = None) -> None:
         """Start a new stationary path; the clock restarts at 0."""
         self._rng = np.random.default_rng(seed)  # a Generator is returned as it is
@@ -192,17 +185,14 @@ class OUWorld:
             self._state = self._scales * self._rng.standard_normal(self._scales.shape)
         else:
             self._state = self._paths.start(self._rng)
-        self._state_time = 0.0
-        self._next_index = 0  # index of the next scan, taken at next_index / rate_hz
+        self._restart_clock()
 
     def advance(self, duration_s: float) -> tuple[FloatArray, FloatArray]:
         """Move forward ``duration_s`` seconds; return (timestamps [n], frames [n, M]) of the scans taken."""
         if not (math.isfinite(duration_s) and duration_s >= 0):
             raise ValueError(f"'duration_s' must be a finite number >= 0, got {duration_s!r}")
         end = self._state_time + duration_s
-        # scans at k / rate for k = next_index .. while k / rate <= end (small tolerance for rounding)
-        last = math.floor(end * self._rate_hz + 1e-9)
-        idx = np.arange(self._next_index, last + 1)
+        idx = self._scans_until(end)
         times = idx / self._rate_hz
         # gaps: to each scan in turn, then on to the end of the requested span
         dts = np.diff(np.concatenate([[self._state_time], times, [end]]))
@@ -214,7 +204,6 @@ class OUWorld:
             self._paths.advance(self._state, dts, shocks, frames)
         frames += self.mean + self._noise * self._rng.standard_normal((idx.size, self._n_sensors))
         self._state_time = end
-        self._next_index = last + 1
         return times, frames
 
 

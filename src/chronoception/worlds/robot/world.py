@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from ...arrays import FloatArray
+from ..base import FixedRateWorld, record_runs_with
 from .config import BEHAVIOURS, RobotWorldConfig, _is_number
 from .layout import (
     _LIDAR_GEOMGROUP,
@@ -42,7 +43,7 @@ def _require_mujoco() -> Any:
     return mujoco
 
 
-class RobotWorld:
+class RobotWorld(FixedRateWorld):
     """A mobile base with a 2-D LIDAR wandering a room among static and moving obstacles.
 
     Parameters
@@ -119,16 +120,6 @@ class RobotWorld:
         self.reset(None)
 
     # ------------------------------------------------------------------ protocol
-    @property
-    def n_sensors(self) -> int:
-        """M, the number of LIDAR beams."""
-        return self._n_sensors
-
-    @property
-    def rate_hz(self) -> float:
-        """Scan rate (Hz)."""
-        return self._rate_hz
-
     def reset(self, seed: int | np.random.Generator | None = None) -> None:
         """Start a new episode: new start poses (and layout if ``layout_seed`` is None); t = 0."""
         rng = np.random.default_rng(seed)  # a Generator is returned as it is
@@ -154,9 +145,8 @@ class RobotWorld:
                 self._pos, self._heading, self._static_xy.shape[0], self._clear, self._normal
             )
             self._update_geometry()
-        self._state_time = 0.0
+        self._restart_clock()
         self._step_index = 0  # control steps taken since reset
-        self._next_index = 0  # index of the next scan, taken at next_index / rate_hz
 
     def advance(self, duration_s: float) -> tuple[FloatArray, FloatArray]:
         """Move forward ``duration_s`` seconds; return (timestamps [n], frames [n, M]) of the scans taken."""
@@ -172,13 +162,7 @@ class RobotWorld:
         """:func:`~chronoception.worlds.record_runs` with the velocity commands: one
         (timestamps, frames, commands) of ``duration_s`` per seed, each after a reset with
         that seed and ``warmup_s`` seconds dropped."""
-        runs = []
-        for seed in seeds:
-            self.reset(seed)
-            if warmup_s > 0:
-                self.advance(warmup_s)
-            runs.append(self.advance_with_commands(duration_s))
-        return runs
+        return record_runs_with(self.advance_with_commands, self, seeds, duration_s, warmup_s)
 
     def advance_with_commands(self, duration_s: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """:meth:`advance`, plus the robot's velocity commands (its efference copy) at every scan.
@@ -197,9 +181,7 @@ class RobotWorld:
         if not (_is_number(duration_s) and math.isfinite(duration_s) and duration_s >= 0):
             raise ValueError(f"'duration_s' must be a finite number >= 0, got {duration_s!r}")
         end = self._state_time + float(duration_s)
-        # scans at k / rate for k = next_index .. while k / rate <= end (small tolerance for rounding)
-        last = math.floor(end * self._rate_hz + 1e-9)
-        idx = np.arange(self._next_index, last + 1)
+        idx = self._scans_until(end)
         frames = np.empty((idx.size, self._n_sensors))
         commands = np.empty((idx.size, 2))
         for row, k in enumerate(idx):
@@ -207,7 +189,6 @@ class RobotWorld:
             frames[row] = self._scan()
             commands[row] = self._command
         self._state_time = end
-        self._next_index = last + 1
         return idx / self._rate_hz, frames, commands
 
     # ------------------------------------------------------------------ inspection
