@@ -22,7 +22,7 @@ import numpy as np
 import typer
 
 from .benchmark.cli import baselines_command, evaluate_agent_command
-from .cli_options import component_option, output_dir, output_file, seed_option
+from .cli_options import component_option, output_dir, output_file, quick_option, seed_option
 from .engines.cli import fit_command, fit_recovery_command, sweep_command
 from .experiments.cli import perception_benchmark_command, reproduce_command
 from .learning.cli import train_command
@@ -485,7 +485,7 @@ def robot_study(
         "results"
     ),
     seed: Annotated[int, seed_option("Random seed.")] = 0,
-    quick: Annotated[bool, typer.Option(help="A small run for a first look.")] = False,
+    quick: Annotated[bool, quick_option("A small run for a first look.")] = False,
 ) -> None:
     """Perception on the simulated robot: accuracy 2-30 s, a busier world, beam selection."""
     from .experiments.worlds_study import RobotStudyConfig, run_robot_study
@@ -527,7 +527,7 @@ def bench(
         ),
     ] = None,
     quick: Annotated[
-        bool, typer.Option(help="Fewer repeats and smaller peers (for a first look).")
+        bool, quick_option("Fewer repeats and smaller peers (for a first look).")
     ] = False,
 ) -> None:
     """Speed benchmarks, one section per stage, each case beside its peer in the same run."""

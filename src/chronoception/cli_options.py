@@ -17,7 +17,15 @@ from typing import Any
 
 import typer
 
-__all__ = ["check_output", "component_option", "output_dir", "output_file", "seed_option"]
+__all__ = [
+    "check_output",
+    "component_option",
+    "input_file",
+    "output_dir",
+    "output_file",
+    "quick_option",
+    "seed_option",
+]
 
 
 def check_output(path: Path, *, directory: bool) -> Path:
@@ -57,6 +65,16 @@ def output_file(help: str) -> Any:
 def output_dir(help: str) -> Any:
     """The ``--out`` option of a command that writes into a directory (checked at parse time)."""
     return typer.Option("--out", help=help, callback=_checked_dir)
+
+
+def input_file(help: str) -> Any:
+    """The argument naming an existing input file (a directory is refused at parse time)."""
+    return typer.Argument(help=help, exists=True, dir_okay=False)
+
+
+def quick_option(help: str) -> Any:
+    """The ``--quick`` flag of a command that can run everything small (``help``: how small)."""
+    return typer.Option("--quick", help=help)
 
 
 def seed_option(help: str = "Run seed (same seed, same results).") -> Any:

@@ -17,6 +17,7 @@ import sys
 import tempfile
 import time
 import tracemalloc
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -58,52 +59,56 @@ def _celerite2_matrix(y: np.ndarray, k: OUKernel, spacings: np.ndarray) -> np.nd
     return out
 
 
-def _celerite2_looped(
-    y: np.ndarray, rates: np.ndarray, noise: np.ndarray, spacings: np.ndarray
-) -> np.ndarray:
-    import celerite2
+def _dense_loglik(kmat: np.ndarray, y: np.ndarray) -> float:
+    """Gaussian log-likelihood of ``y`` [n] or [n, m] (independent columns) under the dense
+    covariance ``kmat`` [n, n], by Cholesky."""
+    from scipy.linalg import cho_factor, cho_solve
 
-    n, m = y.shape
-    out = np.zeros(spacings.size)
-    for i in range(m):
-        gp = celerite2.GaussianProcess(celerite2.terms.RealTerm(a=1.0, c=float(rates[i])))
-        for j, d in enumerate(spacings):
-            gp.compute(np.arange(n) * d, diag=np.full(n, float(noise[i]) ** 2), quiet=True)
-            out[j] += gp.log_likelihood(y[:, i])
-    return out
+    n = y.shape[0]
+    m = 1 if y.ndim == 1 else y.shape[1]
+    c, low = cho_factor(kmat, lower=True)
+    alpha = cho_solve((c, low), y)
+    logdet = 2.0 * float(np.sum(np.log(np.diag(c))))
+    loglik: float = -0.5 * (float(np.sum(y * alpha)) + m * (logdet + n * math.log(2 * math.pi)))
+    return loglik
 
 
 def _dense_matrix(y: np.ndarray, k: OUKernel, spacings: np.ndarray) -> np.ndarray:
-    from scipy.linalg import cho_factor, cho_solve
+    """Total log-likelihood per candidate, dense Cholesky, all sensors as one right-hand side."""
+    n = y.shape[0]
+    return np.array([_dense_loglik(k.to_dense(np.arange(n) * d), y) for d in spacings])
 
-    n, m = y.shape
+
+def _celerite2_one(y: np.ndarray, rate: float, noise: float, spacings: np.ndarray) -> np.ndarray:
+    """One sensor's log-likelihood per candidate with celerite2 (one GP, recomputed)."""
+    import celerite2
+
+    n = y.size
+    gp = celerite2.GaussianProcess(celerite2.terms.RealTerm(a=1.0, c=rate))
     out = np.empty(spacings.size)
     for j, d in enumerate(spacings):
-        kmat = k.to_dense(np.arange(n) * d)
-        c, low = cho_factor(kmat, lower=True)
-        alpha = cho_solve((c, low), y)
-        logdet = 2.0 * float(np.sum(np.log(np.diag(c))))
-        out[j] = -0.5 * (float(np.sum(y * alpha)) + m * (logdet + n * math.log(2 * math.pi)))
+        gp.compute(np.arange(n) * d, diag=np.full(n, noise**2), quiet=True)
+        out[j] = gp.log_likelihood(y)
     return out
 
 
-def _dense_looped(
-    y: np.ndarray, rates: np.ndarray, noise: np.ndarray, spacings: np.ndarray
-) -> np.ndarray:
-    from scipy.linalg import cho_factor, cho_solve
+def _dense_one(y: np.ndarray, rate: float, noise: float, spacings: np.ndarray) -> np.ndarray:
+    """One sensor's log-likelihood per candidate, dense Cholesky."""
+    kernel = OUKernel(rate=rate, noise=noise)
+    return np.array([_dense_loglik(kernel.to_dense(np.arange(y.size) * d), y) for d in spacings])
 
-    n, m = y.shape
+
+def _looped(
+    peer: Callable[[np.ndarray, float, float, np.ndarray], np.ndarray],
+    y: np.ndarray,
+    rates: np.ndarray,
+    noise: np.ndarray,
+    spacings: np.ndarray,
+) -> np.ndarray:
+    """Total log-likelihood per candidate, a one-sensor ``peer`` called sensor by sensor."""
     out = np.zeros(spacings.size)
-    for i in range(m):
-        ki = OUKernel(rate=float(rates[i]), noise=float(noise[i]))
-        for j, d in enumerate(spacings):
-            c, low = cho_factor(ki.to_dense(np.arange(n) * d), lower=True)
-            alpha = cho_solve((c, low), y[:, i])
-            out[j] += -0.5 * (
-                float(y[:, i] @ alpha)
-                + 2.0 * float(np.sum(np.log(np.diag(c))))
-                + n * math.log(2 * math.pi)
-            )
+    for i in range(y.shape[1]):
+        out += peer(np.ascontiguousarray(y[:, i]), float(rates[i]), float(noise[i]), spacings)
     return out
 
 
@@ -133,14 +138,16 @@ def bench_paper_case(quick: bool) -> dict[str, Any]:
         res["celerite2_matrix_s"] = _best_time(lambda: _celerite2_matrix(y, k, spacings), reps)
         res["speedup_vs_celerite2_matrix"] = res["celerite2_matrix_s"] / ours_shared
         sub = 12 if quick else 40  # looped peers are slow: time a subset, report per sensor
-        c2l = _celerite2_looped(y[:, :sub], rates[:sub], noise[:sub], spacings)
+        c2l = _looped(_celerite2_one, y[:, :sub], rates[:sub], noise[:sub], spacings)
         res["celerite2_looped_max_rel_diff"] = float(
             np.max(
                 np.abs(c2l / log_likelihood(y[:, :sub], kp.select(np.arange(sub)), spacings) - 1)
             )
         )
         per = (
-            _best_time(lambda: _celerite2_looped(y[:, :sub], rates[:sub], noise[:sub], spacings), 1)
+            _best_time(
+                lambda: _looped(_celerite2_one, y[:, :sub], rates[:sub], noise[:sub], spacings), 1
+            )
             / sub
         )
         res["celerite2_looped_s"] = per * m
@@ -152,11 +159,14 @@ def bench_paper_case(quick: bool) -> dict[str, Any]:
     res["dense_matrix_s"] = _best_time(lambda: _dense_matrix(y, k, spacings), reps)
     res["speedup_vs_dense_matrix"] = res["dense_matrix_s"] / ours_shared
     sub = 8 if quick else 24
-    dl = _dense_looped(y[:, :sub], rates[:sub], noise[:sub], spacings)
+    dl = _looped(_dense_one, y[:, :sub], rates[:sub], noise[:sub], spacings)
     res["dense_looped_max_rel_diff"] = float(
         np.max(np.abs(dl / log_likelihood(y[:, :sub], kp.select(np.arange(sub)), spacings) - 1))
     )
-    per = _best_time(lambda: _dense_looped(y[:, :sub], rates[:sub], noise[:sub], spacings), 1) / sub
+    per = (
+        _best_time(lambda: _looped(_dense_one, y[:, :sub], rates[:sub], noise[:sub], spacings), 1)
+        / sub
+    )
     res["dense_per_sensor_s"] = per
     res["speedup_vs_dense_per_sensor"] = per / (ours_per / m)
     res["ours_numpy_reference_s"] = _best_time(

@@ -14,7 +14,7 @@ from typing import Annotated, Any
 
 import typer
 
-from chronoception.cli_options import output_dir, seed_option
+from chronoception.cli_options import output_dir, quick_option, seed_option
 from chronoception.environments import ENV_SPECS, HIDDEN_CLOCK_ENV_ID
 
 __all__ = ["baselines_command", "evaluate_agent_command", "load_policy"]
@@ -197,9 +197,7 @@ def baselines_command(
     out: Annotated[Path, output_dir("Directory for baselines.json and baselines.md.")] = Path(
         "results/baselines"
     ),
-    quick: Annotated[
-        bool, typer.Option("--quick", help="Tiny budgets (a smoke run of seconds).")
-    ] = False,
+    quick: Annotated[bool, quick_option("Tiny budgets (a smoke run of seconds).")] = False,
     variants: Annotated[
         str, typer.Option("--variants", help="Comma-separated: paper, hidden, hidden-robot.")
     ] = "paper,hidden",

@@ -10,17 +10,15 @@ import dataclasses
 import inspect
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any
+from typing import Annotated, Any
 
 import typer
 
-from chronoception.cli_options import output_dir, seed_option
+from chronoception.cli_options import input_file, output_dir, seed_option
 from chronoception.engines.fit import BOUNDARIES, FitSettings
 from chronoception.engines.recovery import recover
 from chronoception.executor import ENGINES
-
-if TYPE_CHECKING:
-    from rich.progress import Progress
+from chronoception.progress import progress_bar
 
 __all__ = ["fit_command", "fit_recovery_command", "format_fit", "sweep_command"]
 
@@ -38,29 +36,6 @@ def _engine(engine: str, scheduler: str | None, workers: int) -> str:
     return key
 
 
-def _progress(label: str, quiet: bool) -> Progress:
-    from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-
-    return Progress(
-        TextColumn(label),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TextColumn("ETA"),
-        TimeRemainingColumn(),
-        console=Console(stderr=True),
-        disable=quiet,
-    )
-
-
 # the execution options both commands share
 EngineOption = Annotated[str, typer.Option("--engine", help="local (joblib) | dask")]
 SchedulerOption = Annotated[
@@ -70,12 +45,7 @@ WorkersOption = Annotated[int, typer.Option("--workers", min=1, help="Worker pro
 
 
 def sweep_command(
-    config: Annotated[
-        Path,
-        typer.Argument(
-            help="Sweep config (TOML): seeds, [fixed], [grid].", exists=True, dir_okay=False
-        ),
-    ],
+    config: Annotated[Path, input_file("Sweep config (TOML): seeds, [fixed], [grid].")],
     out: Annotated[Path, output_dir("Directory for results.parquet (resumable).")] = Path(
         "results/sweep"
     ),
@@ -92,7 +62,7 @@ def sweep_command(
 
     key = _engine(engine, scheduler, workers)
     plan = load_sweep_config(config)
-    with _progress("sweep", json_output) as bar:
+    with progress_bar("sweep", quiet=json_output) as bar:
         task = bar.add_task("cells", total=len(plan.cells))
 
         def report(done: int, total: int) -> None:
@@ -145,12 +115,7 @@ def _csv(values: tuple[Any, ...]) -> str:
 
 
 def fit_command(
-    behaviour: Annotated[
-        Path,
-        typer.Argument(
-            help="CSV with columns interval_s, p_long[, n_trials].", exists=True, dir_okay=False
-        ),
-    ],
+    behaviour: Annotated[Path, input_file("CSV with columns interval_s, p_long[, n_trials].")],
     out: Annotated[
         Path | None,
         output_dir("Directory for fit.json and fit.png [default: BEHAVIOUR's folder/STEM_fit]."),
@@ -222,7 +187,7 @@ def fit_command(
         seed=seed,
         bootstrap=bootstrap,
     )
-    with _progress("fit", json_output) as bar:
+    with progress_bar("fit", quiet=json_output) as bar:
         task = bar.add_task("simulations", total=None)
 
         def report(done: int, total: int) -> None:

@@ -11,7 +11,7 @@ from typing import Annotated
 
 import typer
 
-from ..cli_options import output_dir, seed_option
+from ..cli_options import output_dir, quick_option, seed_option
 from .config import REPRODUCIBLE_WORLDS, ReproduceConfig, reproducible_world
 
 __all__ = ["perception_benchmark_command", "reproduce_command"]
@@ -21,9 +21,7 @@ def reproduce_command(
     out: Annotated[Path, output_dir("Directory for report.html, results.json, *.png.")] = Path(
         "results"
     ),
-    quick: Annotated[
-        bool, typer.Option("--quick", help="Everything small (tests, a first look): < 60 s.")
-    ] = False,
+    quick: Annotated[bool, quick_option("Everything small (tests, a first look): < 60 s.")] = False,
     seed: Annotated[int, seed_option()] = 0,
     world: Annotated[
         str,
@@ -59,8 +57,7 @@ def perception_benchmark_command(
         ),
     ] = Path("results"),
     quick: Annotated[
-        bool,
-        typer.Option("--quick", help="Two small robot variants and the OU world (tests): < 60 s."),
+        bool, quick_option("Two small robot variants and the OU world (tests): < 60 s.")
     ] = False,
     seed: Annotated[int, seed_option("Run seed (same seed, same rows).")] = 0,
     workers: Annotated[

@@ -28,17 +28,11 @@ from pathlib import Path
 from typing import Any
 
 from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
+from rich.progress import Progress
 
 from .. import __version__
 from ..io import atomic_write_text, json_ready
+from ..progress import progress_bar
 from ..report import note_fields, write_report
 from .comparisons import run_comparisons
 from .config import ReproduceConfig, stage_rng
@@ -115,14 +109,7 @@ def reproduce(
     robot_needed = RECIPES[cfg.world].shared_calibration or cfg.robot_agents > 0
     other_world = None if cfg.quick else next(w for w in RECIPES if w != cfg.world)
     results: dict[str, Any] = {"config": cfg.to_dict()}
-    columns = (
-        TextColumn("{task.description:<28}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-    )
-    with Progress(*columns, console=console) as bar:
+    with progress_bar("{task.description:<28}", console=console) as bar:
         stages = _Stages(bar)
         with stages.stage("1 hyperparameters", 1) as advance:
             results["hyperparameters"] = run_hyperparameter_recovery(

@@ -134,25 +134,10 @@ def _training_config(
 
 def _train_with_progress(config: TrainingConfig, quiet: bool) -> TrainingResult:
     """Train, with a progress bar on stderr unless ``quiet``."""
-    from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeRemainingColumn,
-    )
-
     from chronoception.learning.training import train
+    from chronoception.progress import progress_bar
 
-    with Progress(
-        TextColumn("training"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-        console=Console(stderr=True),
-        disable=quiet,
-    ) as bar:
+    with progress_bar("training", quiet=quiet) as bar:
         task_id = bar.add_task("episodes", total=config.n_episodes * config.n_agents)
         return train(config, progress=lambda n: bar.advance(task_id, n))
 

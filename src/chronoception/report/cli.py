@@ -12,18 +12,13 @@ from typing import Annotated
 
 import typer
 
-from ..cli_options import output_dir
+from ..cli_options import input_file, output_dir
 
 __all__ = ["report_command"]
 
 
 def report_command(
-    results_json: Annotated[
-        Path,
-        typer.Argument(
-            help="A results.json written by chronoception reproduce.", exists=True, dir_okay=False
-        ),
-    ],
+    results_json: Annotated[Path, input_file("A results.json written by chronoception reproduce.")],
     out: Annotated[
         Path | None,
         output_dir("Directory for report.html and *.png (default: the file's directory)."),
