@@ -63,8 +63,11 @@ def label_number(value: float | None) -> str:
     return "-" if value is None or not np.isfinite(value) else f"{value:.2f}"
 
 
-def label_axes(ax: Any, xlabel: str, ylabel: str, title: str) -> None:
-    """An axes' x label, y label and title."""
+def label_axes(ax: Any, xlabel: str, ylabel: str, title: str, legend: str | None = None) -> None:
+    """An axes' x label, y label and title, and the report's small legend at ``legend``
+    (a matplotlib ``loc``: "best", "upper left", ...; None: no legend)."""
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title)
+    if legend is not None:
+        ax.legend(fontsize=7, loc=legend)

@@ -28,8 +28,13 @@ def draw(results: Results) -> bytes:
                 f"correct far {c['correct_far_from_boundary']:.2f}",
             )
     ax.set_ylim(-0.02, 1.02)
-    label_axes(ax, "interval duration [s]", "P(Long)", "Representations and clocks (same seeds)")
-    ax.legend(fontsize=7, loc="upper left")
+    label_axes(
+        ax,
+        "interval duration [s]",
+        "P(Long)",
+        "Representations and clocks (same seeds)",
+        legend="upper left",
+    )
     return png_bytes(fig)
 
 

@@ -41,8 +41,8 @@ def draw(results: Results) -> bytes:
         "interval [s]",
         "incorrectly classified",
         f"Incorrectly classified intervals ({inc['n_episodes']} episodes per agent)",
+        legend="best",
     )
-    ax.legend(fontsize=7)
     return png_bytes(fig)
 
 

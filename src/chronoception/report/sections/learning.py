@@ -35,8 +35,7 @@ def draw(results: Results) -> bytes:
     )
     ax.set_xlim(0, pts.size)
     ax.set_ylim(-0.3, 4.3)
-    label_axes(ax, "episode", "performance [points]", "Points per episode")
-    ax.legend(fontsize=7, loc="lower right")
+    label_axes(ax, "episode", "performance [points]", "Points per episode", legend="lower right")
     return png_bytes(fig)
 
 

@@ -83,8 +83,7 @@ def draw(results: Results) -> bytes:
     ax.axhline(0.5, color="0.7", ls=":", lw=1)
     ax.set_xlim(0.2, 2.6)
     ax.set_ylim(-0.02, 1.02)
-    label_axes(ax, "interval duration [s]", "P(Long)", "Psychometric curves")
-    ax.legend(fontsize=7, loc="upper left")
+    label_axes(ax, "interval duration [s]", "P(Long)", "Psychometric curves", legend="upper left")
     return png_bytes(fig)
 
 

@@ -64,12 +64,16 @@ def draw(results: Results) -> bytes:
         ax1.errorbar(px, pm, ps, fmt="x", color="tab:red", capsize=2, label="paper (mean +-1 sd)")
         ax2.plot(px, ps / pm, "x", color="tab:red", label="paper: CV")
     label_axes(
-        ax1, "simulated interval [s]", "estimated interval [s]", "Estimated vs simulated interval"
+        ax1,
+        "simulated interval [s]",
+        "estimated interval [s]",
+        "Estimated vs simulated interval",
+        legend="upper left",
     )
-    ax1.legend(fontsize=7, loc="upper left")
     ax2.set_ylim(bottom=0)
-    label_axes(ax2, "simulated interval [s]", "coefficient of variation", "Scalar property")
-    ax2.legend(fontsize=7)
+    label_axes(
+        ax2, "simulated interval [s]", "coefficient of variation", "Scalar property", legend="best"
+    )
     return png_bytes(fig)
 
 
