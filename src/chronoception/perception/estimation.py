@@ -40,6 +40,7 @@ __all__ = [
     "ElapsedTimeEstimate",
     "GaussianPrior",
     "LogUniformPrior",
+    "PosteriorSummary",
     "TabulatedPrior",
     "UniformPrior",
     "estimate_elapsed_time",
@@ -190,8 +191,9 @@ def parse_prior(prior: PriorLike) -> Prior | _CallablePrior:
 
 # ----------------------------------------------------------------------------- result
 @dataclass(frozen=True)
-class ElapsedTimeEstimate:
-    """Posterior over the elapsed time tau between the first and the last frame.
+class PosteriorSummary:
+    """A posterior over elapsed time on a grid and its summary (what
+    :class:`ElapsedTimeEstimate` and the tracker's :class:`~.streaming.TrackerUpdate` share).
 
     Attributes
     ----------
@@ -207,6 +209,24 @@ class ElapsedTimeEstimate:
         The tau values (s) the posterior was evaluated at (fine pass).
     posterior : ndarray
         Posterior density on ``grid`` (integrates to 1 by the trapezoid rule).
+    """
+
+    map: float
+    mean: float
+    sd: float
+    interval95: tuple[float, float]
+    grid: FloatArray
+    posterior: FloatArray
+
+
+@dataclass(frozen=True)
+class ElapsedTimeEstimate(PosteriorSummary):
+    """Posterior over the elapsed time tau between the first and the last frame.
+
+    Attributes
+    ----------
+    map, mean, sd, interval95, grid, posterior
+        The posterior and its summary (see :class:`PosteriorSummary`).
     sensors : ndarray of int
         Sensors used (indices into the calibration's sensors).
     crb_sd : float
@@ -236,12 +256,6 @@ class ElapsedTimeEstimate:
         False for the GP model.
     """
 
-    map: float
-    mean: float
-    sd: float
-    interval95: tuple[float, float]
-    grid: FloatArray
-    posterior: FloatArray
     sensors: IntArray
     crb_sd: float
     n_frames: int

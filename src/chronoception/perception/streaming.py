@@ -18,10 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..arrays import FloatArray
 from .calibration import Calibration
 from .estimation import (
     ElapsedTimeEstimate,
+    PosteriorSummary,
     PriorLike,
     _reference_rate,
     _summarise,
@@ -36,20 +36,14 @@ __all__ = ["ElapsedTimeTracker", "TrackerUpdate"]
 
 
 @dataclass(frozen=True)
-class TrackerUpdate:
-    """The posterior over elapsed time after ``n_frames`` frames (see :class:`ElapsedTimeEstimate`).
+class TrackerUpdate(PosteriorSummary):
+    """The posterior over elapsed time after ``n_frames`` frames (see :class:`PosteriorSummary`).
 
     ``at_boundary``: the candidate spacings, not the frames, bound the posterior
     (as for :class:`ElapsedTimeEstimate`, with the grid as the search range).
     """
 
     n_frames: int
-    map: float
-    mean: float
-    sd: float
-    interval95: tuple[float, float]
-    grid: FloatArray
-    posterior: FloatArray
     at_boundary: bool = False
 
 
@@ -170,7 +164,16 @@ class ElapsedTimeTracker:
         taus = (k - 1) * self.spacing_grid
         mode, mean, sd, ci, dens = _summarise(taus, self._ll + self.prior.log_density(taus))
         edge = _touches_range(taus, dens, mode, float(taus[0]), float(taus[-1]))
-        return TrackerUpdate(k, mode, mean, sd, ci, taus, dens, edge)
+        return TrackerUpdate(
+            map=mode,
+            mean=mean,
+            sd=sd,
+            interval95=ci,
+            grid=taus,
+            posterior=dens,
+            n_frames=k,
+            at_boundary=edge,
+        )
 
     def estimate(self) -> ElapsedTimeEstimate:
         """The full estimate, including the Cramer-Rao sd (O(N) in the frames so far)."""

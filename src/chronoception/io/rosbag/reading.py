@@ -211,6 +211,18 @@ def _read_scans(path: Path, storage: Any, topic: str) -> _Scans:
     return _decode_scans(path, topic, (raw for _, _, raw in storage.messages(connections)))
 
 
+def _decode(typestore: Any, raw: bytes, msgtype: str, path: Path, topic: str, k: int) -> Any:
+    """Message ``k`` of ``topic`` decoded as ``msgtype``; a ``LogError`` if it is not one."""
+    try:
+        return typestore.deserialize_cdr(raw, msgtype)
+    except Exception as exc:
+        raise LogError(
+            path,
+            f"message {k} of topic {topic!r} is not a valid {msgtype} ({_one_line(exc)}); "
+            f"expected CDR-serialised {msgtype} messages",
+        ) from None
+
+
 def _decode_scans(path: Path, topic: str, messages: Iterator[bytes]) -> _Scans:
     """Stamps (ns), ranges, range_min and range_max of the CDR-serialised LaserScans
     ``messages``, and the (angle_min, angle_max) of the first."""
@@ -234,14 +246,7 @@ def _decode_scans(path: Path, topic: str, messages: Iterator[bytes]) -> _Scans:
             ) from None
         if item is None:
             break
-        try:
-            msg = typestore.deserialize_cdr(item, LASER_SCAN)
-        except Exception as exc:
-            raise LogError(
-                path,
-                f"message {k} of topic {topic!r} is not a valid {LASER_SCAN} "
-                f"({_one_line(exc)}); expected CDR-serialised {LASER_SCAN} messages",
-            ) from None
+        msg = _decode(typestore, item, LASER_SCAN, path, topic, k)
         assert isinstance(msg, sensor_msgs__msg__LaserScan)
         beams = np.asarray(msg.ranges, dtype=np.float32)
         if ranges and beams.shape != ranges[0].shape:
@@ -263,12 +268,15 @@ def _decode_scans(path: Path, topic: str, messages: Iterator[bytes]) -> _Scans:
 
 
 def _apply_limits(
+    path: Path,
+    topic: str,
     ranges: NDArray[np.float32],
     range_min: NDArray[np.float32],
     range_max: NDArray[np.float32],
     out_of_range: OutOfRange,
 ) -> FloatArray:
-    """float64 frames with missing readings as NaN (see the module docstring)."""
+    """float64 frames with missing readings as NaN (see the module docstring); a
+    ``LogError`` saying what the readings were when none of them is usable."""
     low = range_min[:, None]
     high = range_max[:, None]
     with np.errstate(invalid="ignore"):
@@ -277,19 +285,20 @@ def _apply_limits(
         if out_of_range == "max":
             beyond = (ranges > high) & np.isfinite(high)  # includes +inf; never NaN
             frames = np.where(beyond, np.broadcast_to(high, ranges.shape), frames)
+    if frames.size and np.isnan(frames).all():
+        raise LogError(path, _why_all_missing(topic, ranges, low, high, out_of_range))
     return frames
 
 
 def _why_all_missing(
     topic: str,
     ranges: NDArray[np.float32],
-    range_min: NDArray[np.float32],
-    range_max: NDArray[np.float32],
+    low: NDArray[np.float32],
+    high: NDArray[np.float32],
     out_of_range: OutOfRange,
 ) -> str:
-    """What the readings were when none of them is usable (one line, with what to do)."""
-    low = range_min[:, None]
-    high = range_max[:, None]
+    """What the readings [n, M] were when none of them is usable (one line, with what to
+    do); ``low``, ``high``: each scan's range_min and range_max as columns [n, 1]."""
     finite = np.isfinite(ranges)
     with np.errstate(invalid="ignore"):
         kinds = [
@@ -306,7 +315,7 @@ def _why_all_missing(
     else:
         what = ", ".join(f"{count} of {total} {text}" for count, text in found)
     far = bool((np.isposinf(ranges) | (finite & (ranges > high))).any())
-    if far and out_of_range == "nan" and bool(np.isfinite(range_max).any()):
+    if far and out_of_range == "nan" and bool(np.isfinite(high).any()):
         hint = (
             "; or read no-return beams as range_max: out_of_range='max' in Python, "
             "--out-of-range max on the command line"
@@ -415,9 +424,7 @@ def read_rosbag(
     raw_ranges = np.stack(ranges)[order]
     low = np.array(range_min, dtype=np.float32)[order]
     high = np.array(range_max, dtype=np.float32)[order]
-    frames = _apply_limits(raw_ranges, low, high, out_of_range)
-    if frames.size and np.isnan(frames).all():
-        raise LogError(p, _why_all_missing(name, raw_ranges, low, high, out_of_range))
+    frames = _apply_limits(p, name, raw_ranges, low, high, out_of_range)
     timestamps = np.array([stamps[i] / _NS for i in order.tolist()], dtype=np.float64)
     per_scan = None
     if commands is not None:
@@ -455,16 +462,9 @@ def _read_commands(path: Path, storage: Any, topic: str) -> tuple[list[int], Flo
     times: list[int] = []
     values: list[tuple[float, float]] = []
     for k, (_, ns, raw) in enumerate(storage.messages(connections)):
-        try:
-            msg = typestore.deserialize_cdr(raw, TWIST)
-        except Exception as exc:
-            raise LogError(
-                path,
-                f"message {k} of topic {topic!r} is not a valid {TWIST} ({_one_line(exc)}); "
-                f"expected CDR-serialised {TWIST} messages",
-            ) from None
+        msg = _decode(typestore, raw, TWIST, path, topic, k)
         times.append(int(ns))
-        values.append((float(msg.linear.x), float(msg.angular.z)))  # type: ignore[attr-defined]
+        values.append((float(msg.linear.x), float(msg.angular.z)))
     arr = np.array(values, dtype=np.float64).reshape(-1, 2)
     if not np.all(np.isfinite(arr)):
         raise LogError(
