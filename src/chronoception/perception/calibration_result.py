@@ -9,7 +9,6 @@ terms), so files written before kernel terms existed load unchanged.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -18,6 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..arrays import FloatArray, IntArray
+from ..json_format import JsonFormat
 from .dependence import ScoreWindows
 from .kernels import StateSpaceKernel, kernel_from_dict
 from .spacing import FrameSpacing
@@ -28,7 +28,7 @@ CALIBRATION_FORMAT = "chronoception.calibration/1"
 
 
 @dataclass
-class Calibration:
+class Calibration(JsonFormat):
     """A fitted perception model: kernel and mean of every sensor.
 
     Attributes
@@ -63,6 +63,9 @@ class Calibration:
         (:mod:`.scan_change`), used by ``estimate_elapsed_time(..., commands=...)``;
         None when the log had no commands.
     """
+
+    FORMAT = CALIBRATION_FORMAT
+    FORMAT_NAME = "chronoception calibration"
 
     kernel: StateSpaceKernel
     mean: FloatArray
@@ -151,16 +154,9 @@ class Calibration:
             **({} if self.scan_change is None else {"scan_change": self.scan_change.to_dict()}),
         }
 
-    def to_json(self, indent: int | None = 2) -> str:
-        """Serialise to JSON (see :meth:`from_json`)."""
-        return json.dumps(self.to_dict(), indent=indent)
-
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Calibration:
-        if not isinstance(data, dict) or data.get("format") != CALIBRATION_FORMAT:
-            raise ValueError(
-                f"not a chronoception calibration (expected format {CALIBRATION_FORMAT!r})"
-            )
+        cls.check_format(data)
         try:
             kernel = kernel_from_dict(data["kernel"])
             stderr = {
@@ -212,17 +208,6 @@ class Calibration:
         if np.any(cal.included < 0) or np.any(cal.included >= cal.n_sensors):
             raise ValueError("calibration lists included sensors outside 0..n_sensors-1")
         return cal
-
-    @classmethod
-    def from_json(cls, text: str) -> Calibration:
-        """Parse :meth:`to_json` output; raises ``ValueError`` on anything else."""
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ValueError(
-                f"calibration is not valid JSON: {exc.msg} (line {exc.lineno})"
-            ) from None
-        return cls.from_dict(data)
 
 
 def _scan_change_from_dict(data: Any) -> Any:
