@@ -30,6 +30,7 @@ from types import ModuleType
 from typing import Any
 
 __all__ = [
+    "ENV_ID",
     "ENV_SPECS",
     "HIDDEN_CLOCK_ENV_ID",
     "HIDDEN_CLOCK_ROBOT_ENV_ID",
@@ -42,6 +43,8 @@ __all__ = [
 PAPER_ENV_ID = "chronoception/IntervalTiming-v0"
 HIDDEN_CLOCK_ENV_ID = "chronoception/IntervalTimingHiddenClock-v0"
 HIDDEN_CLOCK_ROBOT_ENV_ID = "chronoception/IntervalTimingHiddenClockRobot-v0"
+#: the paper's variant under its first name (``chronoception.tasks.ENV_ID``)
+ENV_ID = PAPER_ENV_ID
 
 #: the paper's safety truncation (``TaskConfig.max_episode_steps``), on every spec
 MAX_EPISODE_STEPS = 100

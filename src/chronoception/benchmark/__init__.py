@@ -16,33 +16,16 @@ from typing import TYPE_CHECKING
 from chronoception.lazy import lazy_exports
 
 if TYPE_CHECKING:
-    from chronoception.benchmark.agents import (
-        GPPerception,
-        OraclePerception,
-        StepCounterAgent,
-        TDAgent,
-        gp_perception,
-    )
-    from chronoception.benchmark.evaluation import (
-        BENCHMARK_RMSE_MAX,
-        evaluate_agent,
-        make_env,
-        write_evaluation,
-    )
-    from chronoception.benchmark.policies import SB3Policy, load_sb3_model
+    from chronoception.benchmark.agents import GPPerception as GPPerception
+    from chronoception.benchmark.agents import OraclePerception as OraclePerception
+    from chronoception.benchmark.agents import StepCounterAgent as StepCounterAgent
+    from chronoception.benchmark.agents import TDAgent as TDAgent
+    from chronoception.benchmark.agents import gp_perception as gp_perception
+    from chronoception.benchmark.evaluation import BENCHMARK_RMSE_MAX as BENCHMARK_RMSE_MAX
+    from chronoception.benchmark.evaluation import evaluate_agent as evaluate_agent
+    from chronoception.benchmark.evaluation import make_env as make_env
+    from chronoception.benchmark.evaluation import write_evaluation as write_evaluation
+    from chronoception.benchmark.policies import SB3Policy as SB3Policy
+    from chronoception.benchmark.policies import load_sb3_model as load_sb3_model
 else:
-    __getattr__, __dir__ = lazy_exports(__name__, __file__)
-
-__all__ = [
-    "BENCHMARK_RMSE_MAX",
-    "GPPerception",
-    "OraclePerception",
-    "SB3Policy",
-    "StepCounterAgent",
-    "TDAgent",
-    "evaluate_agent",
-    "gp_perception",
-    "load_sb3_model",
-    "make_env",
-    "write_evaluation",
-]
+    __getattr__, __dir__, __all__ = lazy_exports(__name__, __file__)

@@ -20,9 +20,9 @@
 
 # each module's ``__all__`` is the one list of its public names; the package re-exports
 # them whole, and three names of :mod:`chronoception.io.rosbag`
-from chronoception.io.atomic import *  # noqa: F403
-from chronoception.io.json_ready import *  # noqa: F403
-from chronoception.io.logs import *  # noqa: F403
+from chronoception.io.atomic import *
+from chronoception.io.json_ready import *
+from chronoception.io.logs import *
 from chronoception.io.rosbag import TruncatedBagWarning as TruncatedBagWarning
 from chronoception.io.rosbag import read_rosbag as read_rosbag
 from chronoception.io.rosbag import write_rosbag as write_rosbag

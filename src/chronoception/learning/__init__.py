@@ -14,44 +14,19 @@ from typing import TYPE_CHECKING
 from chronoception.lazy import lazy_exports
 
 if TYPE_CHECKING:
-    from chronoception.learning.agent import train_one_agent
-    from chronoception.learning.batched import train_batched
-    from chronoception.learning.config import AgentConfig, TrainingConfig
-    from chronoception.learning.features import StatePresentation
-    from chronoception.learning.metrics import (
-        fraction_correct_far_from_boundary,
-        reward_time_td_errors,
-        td_error_ratio,
-        training_psychometric_curve,
-    )
-    from chronoception.learning.result import TrainingResult, write_parquet
-    from chronoception.learning.rng import AgentStreams, agent_streams
-    from chronoception.learning.timer_base import TIMERS, Timer, TimerConfig
-    from chronoception.learning.timers import CountingTimerConfig, GPTimerConfig, IdealTimerConfig
-    from chronoception.learning.training import compare_representations, train
+    from chronoception.learning.agent import *
+    from chronoception.learning.batched import *
+    from chronoception.learning.config import *
+    from chronoception.learning.features import StatePresentation as StatePresentation
+    from chronoception.learning.metrics import *
+    from chronoception.learning.result import TrainingResult as TrainingResult
+    from chronoception.learning.result import write_parquet as write_parquet
+    from chronoception.learning.rng import AgentStreams as AgentStreams
+    from chronoception.learning.rng import agent_streams as agent_streams
+    from chronoception.learning.timer_base import *
+    from chronoception.learning.timers import CountingTimerConfig as CountingTimerConfig
+    from chronoception.learning.timers import GPTimerConfig as GPTimerConfig
+    from chronoception.learning.timers import IdealTimerConfig as IdealTimerConfig
+    from chronoception.learning.training import *
 else:
-    __getattr__, __dir__ = lazy_exports(__name__, __file__)
-
-__all__ = [
-    "TIMERS",
-    "AgentConfig",
-    "AgentStreams",
-    "CountingTimerConfig",
-    "GPTimerConfig",
-    "IdealTimerConfig",
-    "StatePresentation",
-    "Timer",
-    "TimerConfig",
-    "TrainingConfig",
-    "TrainingResult",
-    "agent_streams",
-    "compare_representations",
-    "fraction_correct_far_from_boundary",
-    "reward_time_td_errors",
-    "td_error_ratio",
-    "train",
-    "train_batched",
-    "train_one_agent",
-    "training_psychometric_curve",
-    "write_parquet",
-]
+    __getattr__, __dir__, __all__ = lazy_exports(__name__, __file__)

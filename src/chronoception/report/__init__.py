@@ -15,20 +15,8 @@ from typing import TYPE_CHECKING
 from chronoception.lazy import lazy_exports
 
 if TYPE_CHECKING:
-    from .build import RenderedReport, note_fields, read_results, render_report, write_report
-    from .section import Figure, Results, Section
-    from .sections import SECTIONS
+    from .build import *
+    from .section import *
+    from .sections import *
 else:
-    __getattr__, __dir__ = lazy_exports(__name__, __file__)
-
-__all__ = [
-    "SECTIONS",
-    "Figure",
-    "RenderedReport",
-    "Results",
-    "Section",
-    "note_fields",
-    "read_results",
-    "render_report",
-    "write_report",
-]
+    __getattr__, __dir__, __all__ = lazy_exports(__name__, __file__)

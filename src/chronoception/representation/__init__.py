@@ -7,4 +7,4 @@ Each is a config dataclass registered by name in :data:`REPRESENTATIONS` whose
 """
 
 # the module's ``__all__`` is the package's: one list of the public names
-from chronoception.representation.stimuli import *  # noqa: F403
+from chronoception.representation.stimuli import *

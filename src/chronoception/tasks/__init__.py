@@ -19,72 +19,13 @@ from typing import TYPE_CHECKING
 from chronoception.lazy import lazy_exports
 
 if TYPE_CHECKING:
-    from chronoception.environments import (
-        ENV_SPECS,
-        HIDDEN_CLOCK_ENV_ID,
-        HIDDEN_CLOCK_ROBOT_ENV_ID,
-        PAPER_ENV_ID,
-        register_envs,
-    )
-    from chronoception.environments import PAPER_ENV_ID as ENV_ID
-    from chronoception.tasks.env import (
-        HIDDEN_CLOCK_ROBOT_WORLD,
-        HIDDEN_CLOCK_WORLD,
-        HiddenClockIntervalTimingEnv,
-        HiddenClockRobotIntervalTimingEnv,
-        IntervalTimingEnv,
-        world_config_of,
-    )
-    from chronoception.tasks.interval_timing import (
-        ACTION_NAMES,
-        CUE_NAMES,
-        MOUSE_INTERVALS_S,
-        PHASE_NAMES,
-        POINTS_DESCRIPTION,
-        Action,
-        Cue,
-        HiddenClockConfig,
-        Phase,
-        TaskConfig,
-        Transition,
-        cue_of_phase,
-        frames_in_interval,
-        interval_categories,
-        sample_interval,
-        sample_interval_s,
-        transition,
-    )
+    from chronoception.environments import ENV_ID as ENV_ID
+    from chronoception.environments import ENV_SPECS as ENV_SPECS
+    from chronoception.environments import HIDDEN_CLOCK_ENV_ID as HIDDEN_CLOCK_ENV_ID
+    from chronoception.environments import HIDDEN_CLOCK_ROBOT_ENV_ID as HIDDEN_CLOCK_ROBOT_ENV_ID
+    from chronoception.environments import PAPER_ENV_ID as PAPER_ENV_ID
+    from chronoception.environments import register_envs as register_envs
+    from chronoception.tasks.env import *
+    from chronoception.tasks.interval_timing import *
 else:
-    __getattr__, __dir__ = lazy_exports(__name__, __file__)
-
-__all__ = [
-    "ACTION_NAMES",
-    "CUE_NAMES",
-    "ENV_ID",
-    "ENV_SPECS",
-    "HIDDEN_CLOCK_ENV_ID",
-    "HIDDEN_CLOCK_ROBOT_ENV_ID",
-    "HIDDEN_CLOCK_ROBOT_WORLD",
-    "HIDDEN_CLOCK_WORLD",
-    "MOUSE_INTERVALS_S",
-    "PAPER_ENV_ID",
-    "PHASE_NAMES",
-    "POINTS_DESCRIPTION",
-    "Action",
-    "Cue",
-    "HiddenClockConfig",
-    "HiddenClockIntervalTimingEnv",
-    "HiddenClockRobotIntervalTimingEnv",
-    "IntervalTimingEnv",
-    "Phase",
-    "TaskConfig",
-    "Transition",
-    "cue_of_phase",
-    "frames_in_interval",
-    "interval_categories",
-    "register_envs",
-    "sample_interval",
-    "sample_interval_s",
-    "transition",
-    "world_config_of",
-]
+    __getattr__, __dir__, __all__ = lazy_exports(__name__, __file__)

@@ -21,7 +21,7 @@ The names below are imported from their modules on first use (:mod:`chronoceptio
 from typing import TYPE_CHECKING
 
 from ..lazy import lazy_exports
-from .base import WORLDS
+from .base import WORLDS as WORLDS  # eager: the registrations below
 
 WORLDS.register(
     "ou",
@@ -33,37 +33,19 @@ WORLDS.register(
 )
 
 if TYPE_CHECKING:
-    from .base import (
-        FixedRateWorld,
-        SensorSubsetConfig,
-        SensorSubsetWorld,
-        World,
-        WorldConfig,
-        make_world_config,
-        record_runs,
-        record_runs_with,
-        world_fields,
-    )
-    from .robot import RobotWorld, RobotWorldConfig, benchmark_robot
-    from .synthetic import OUWorld, OUWorldConfig, sample_ou_frames
+    from .base import WORLDS as WORLDS
+    from .base import FixedRateWorld as FixedRateWorld
+    from .base import SensorSubsetConfig as SensorSubsetConfig
+    from .base import SensorSubsetWorld as SensorSubsetWorld
+    from .base import World as World
+    from .base import WorldConfig as WorldConfig
+    from .base import make_world_config as make_world_config
+    from .base import record_runs as record_runs
+    from .base import record_runs_with as record_runs_with
+    from .base import world_fields as world_fields
+    from .robot import RobotWorld as RobotWorld
+    from .robot import RobotWorldConfig as RobotWorldConfig
+    from .robot import benchmark_robot as benchmark_robot
+    from .synthetic import *
 else:
-    __getattr__, __dir__ = lazy_exports(__name__, __file__)
-
-__all__ = [
-    "WORLDS",
-    "FixedRateWorld",
-    "OUWorld",
-    "OUWorldConfig",
-    "RobotWorld",
-    "RobotWorldConfig",
-    "SensorSubsetConfig",
-    "SensorSubsetWorld",
-    "World",
-    "WorldConfig",
-    "benchmark_robot",
-    "make_world_config",
-    "record_runs",
-    "record_runs_with",
-    "sample_ou_frames",
-    "world_fields",
-]
+    __getattr__, __dir__, __all__ = lazy_exports(__name__, __file__)
