@@ -38,70 +38,9 @@ rows, the estimate of every window); :func:`benchmark_figure` draws it.
 
 from __future__ import annotations
 
-from .estimators import (
-    DEFAULT_ESTIMATORS,
-    QUICK_ESTIMATORS,
-    CountingEstimator,
-    EstimateValues,
-    Estimator,
-    OUWorldEstimator,
-    ScanChangeEstimator,
-)
-from .files import (
-    benchmark_figure,
-    benchmark_table,
-    write_benchmark,
-)
-from .run import (
-    CELL_FIELDS,
-    ROW_FIELDS,
-    TABLE_FIELDS,
-    BenchmarkConfig,
-    BenchmarkResult,
-    run_perception_benchmark,
-    summarise,
-)
-from .suite import (
-    DEFAULT_SUITE,
-    DEFAULT_TRANSFERS,
-    HELDOUT_SUITE,
-    HELDOUT_SUITE_2,
-    HELDOUT_TRANSFERS,
-    HELDOUT_TRANSFERS_2,
-    Recording,
-    Variant,
-    Window,
-    cut_windows,
-    record_variant,
-)
-
-__all__ = [
-    "CELL_FIELDS",
-    "DEFAULT_ESTIMATORS",
-    "DEFAULT_SUITE",
-    "DEFAULT_TRANSFERS",
-    "HELDOUT_SUITE",
-    "HELDOUT_SUITE_2",
-    "HELDOUT_TRANSFERS",
-    "HELDOUT_TRANSFERS_2",
-    "QUICK_ESTIMATORS",
-    "ROW_FIELDS",
-    "TABLE_FIELDS",
-    "BenchmarkConfig",
-    "BenchmarkResult",
-    "CountingEstimator",
-    "EstimateValues",
-    "Estimator",
-    "OUWorldEstimator",
-    "Recording",
-    "ScanChangeEstimator",
-    "Variant",
-    "Window",
-    "benchmark_figure",
-    "benchmark_table",
-    "cut_windows",
-    "record_variant",
-    "run_perception_benchmark",
-    "summarise",
-    "write_benchmark",
-]
+# each module's ``__all__`` is the one list of its public names; the package re-exports
+# them whole
+from .estimators import *
+from .files import *
+from .run import *
+from .suite import *

@@ -36,6 +36,7 @@ __all__ = [
     "DEFAULT_ESTIMATORS",
     "QUICK_ESTIMATORS",
     "CountingEstimator",
+    "EstimateValues",
     "Estimator",
     "OUWorldEstimator",
     "ScanChangeEstimator",

@@ -44,6 +44,7 @@ __all__ = [
     "TABLE_FIELDS",
     "BenchmarkConfig",
     "BenchmarkResult",
+    "between_world_bias_spread",
     "run_perception_benchmark",
     "summarise",
 ]
