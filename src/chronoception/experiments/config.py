@@ -89,6 +89,11 @@ class ReproduceConfig:
     robot_calibration_runs: int = 2
     """Robot world: calibration recordings (new start poses), joined with
     ``concatenate_recordings``: stretches of the world differ in how busy they are."""
+    robot_efference_calibration_runs: int = 4
+    """Robot world, the efference-copy rows: calibration recordings of the scan-change
+    model, which measures its interval's spread on each run held out in turn (the
+    perception benchmark's recipe: 4 x 300 s; with 2 runs each spread is measured on one
+    run, and seed 0's intervals covered 0.79-0.83 at 3-15 s)."""
     robot_kernel_terms: int = 2
     """Robot world: OU terms of each beam's kernel (REML per beam; 2 follows the slow tail
     of the range autocorrelation, see ``chronoception robot-study``)."""
@@ -159,8 +164,12 @@ class ReproduceConfig:
             raise ValueError(f"td_stages must be windows within 0..{self.n_episodes}")
         if self.n_jobs < 1:
             raise ValueError(f"n_jobs must be >= 1, got {self.n_jobs}")
-        if self.robot_calibration_runs < 1 or self.robot_kernel_terms < 1:
-            raise ValueError("robot_calibration_runs and robot_kernel_terms must be >= 1")
+        if min(self.robot_calibration_runs, self.robot_efference_calibration_runs) < 1:
+            raise ValueError(
+                "robot_calibration_runs and robot_efference_calibration_runs must be >= 1"
+            )
+        if self.robot_kernel_terms < 1:
+            raise ValueError("robot_kernel_terms must be >= 1")
         if not (self.robot_warmup_s >= 0 and self.robot_calibration_s > 0):
             raise ValueError("robot_warmup_s must be >= 0 and robot_calibration_s > 0")
 
@@ -184,6 +193,7 @@ class ReproduceConfig:
             time_calibration_s=120.0,
             robot_calibration_s=120.0,
             robot_calibration_runs=1,
+            robot_efference_calibration_runs=1,
             robot_kernel_terms=1,
             robot_warmup_s=10.0,
             robot_runs=1,

@@ -240,7 +240,7 @@ def run_efference_time_estimation(
 ) -> dict[str, Any]:
     """Result 2 on the wandering robot with the library's default for a robot whose
     velocity commands are known: the scan-change model with efference copy, calibrated
-    on ``robot_calibration_runs`` runs (all beams), estimated on disjoint windows of
+    on ``robot_efference_calibration_runs`` runs (all beams), estimated on disjoint windows of
     ``robot_runs`` other runs, as the paper's rows (:func:`run_time_estimation`).
 
     Returns
@@ -253,7 +253,7 @@ def run_efference_time_estimation(
 
     world = RobotWorld(RobotWorldConfig())
     cal_runs = world.record_with_commands(
-        [rng] * cfg.robot_calibration_runs, cfg.robot_calibration_s, cfg.robot_warmup_s
+        [rng] * cfg.robot_efference_calibration_runs, cfg.robot_calibration_s, cfg.robot_warmup_s
     )
     geometry = BeamGeometry.from_angles(world.beam_angles, range_max=world.range_max)
     # --quick: fewer calibration windows per length (the spread is measured coarser)
@@ -283,8 +283,8 @@ def run_efference_time_estimation(
         "n_frames": cfg.time_n_frames,
         "n_sensors": world.n_sensors,
         "calibration": {
-            "duration_s": cfg.robot_calibration_s * cfg.robot_calibration_runs,
-            "runs": cfg.robot_calibration_runs,
+            "duration_s": cfg.robot_calibration_s * cfg.robot_efference_calibration_runs,
+            "runs": cfg.robot_efference_calibration_runs,
             "warmup_s": cfg.robot_warmup_s,
             "gain_v": cal.motion_noise.gain_v,
             "gain_w": cal.motion_noise.gain_w,
