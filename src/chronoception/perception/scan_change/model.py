@@ -4,10 +4,9 @@ package docstring."""
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numba
 import numpy as np
@@ -15,6 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.special import gammaln
 
 from ...arrays import FloatArray
+from ...json_format import JsonFormat
 from ..motion import as_commands, gap_commands
 from ..scan_matching import BeamGeometry, match_scan_sequence
 
@@ -421,7 +421,7 @@ def gap_log_likelihood(
 
 # ----------------------------------------------------------------------------- calibration
 @dataclass
-class ScanChangeCalibration:
+class ScanChangeCalibration(JsonFormat):
     """A fitted scan-change model (see the package docstring).
 
     Attributes
@@ -448,6 +448,9 @@ class ScanChangeCalibration:
     diagnostics : dict
         Per window length: z statistics of the leave-one-run-out estimates.
     """
+
+    FORMAT: ClassVar[str] = SCAN_CHANGE_FORMAT
+    FORMAT_NAME: ClassVar[str] = "scan-change calibration"
 
     geometry: BeamGeometry
     motion_noise: MotionNoise
@@ -535,15 +538,9 @@ class ScanChangeCalibration:
             "diagnostics": self.diagnostics,
         }
 
-    def to_json(self, indent: int | None = 2) -> str:
-        return json.dumps(self.to_dict(), indent=indent)
-
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ScanChangeCalibration:
-        if not isinstance(data, dict) or data.get("format") != SCAN_CHANGE_FORMAT:
-            raise ValueError(
-                f"not a scan-change calibration (expected format {SCAN_CHANGE_FORMAT!r})"
-            )
+        cls.check_format(data)
         try:
             geo = data["geometry"]
             mn = data["motion_noise"]
@@ -587,13 +584,3 @@ class ScanChangeCalibration:
             raise ValueError(
                 f"scan-change calibration is missing or has a malformed field: {exc}"
             ) from None
-
-    @classmethod
-    def from_json(cls, text: str) -> ScanChangeCalibration:
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ValueError(
-                f"calibration is not valid JSON: {exc.msg} (line {exc.lineno})"
-            ) from None
-        return cls.from_dict(data)
