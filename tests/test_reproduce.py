@@ -288,11 +288,14 @@ def test_robot_time_estimation_calibrates_on_warmed_up_runs() -> None:
     cfg = replace(
         ReproduceConfig.make(world="robot", quick=True),
         robot_calibration_runs=2,
+        robot_efference_calibration_runs=3,
         robot_calibration_s=40.0,
         robot_run_s=40.0,
         time_intervals_s=(2.0, 5.0),
         time_trials=6,
     )
+    with pytest.raises(ValueError, match="robot_efference_calibration_runs"):
+        replace(cfg, robot_efference_calibration_runs=0)
     cal, info = calibrate_robot(cfg, stage_rng(0, "robot_calibration"))
     assert info["runs"] == 2 and info["duration_s"] == 80.0
     assert cal.n_sensors == info["n_beams_read"] == 25
@@ -305,7 +308,9 @@ def test_robot_time_estimation_calibrates_on_warmed_up_runs() -> None:
     # beside the paper's model, the default with commands (scan-change, efference copy):
     # the same protocol on its own runs, all beams; within a few per cent here
     eff = te["efference_copy"]
-    assert eff["n_sensors"] == 365 and eff["calibration"]["runs"] == 2
+    # its own number of calibration runs (the perception benchmark's recipe takes 4)
+    assert eff["n_sensors"] == 365 and eff["calibration"]["runs"] == 3
+    assert eff["calibration"]["duration_s"] == 120.0
     assert [r["n_trials"] for r in eff["rows"]] == [6, 6]
     assert all(abs(r["rel_error"]) < 0.1 for r in eff["rows"])
 
