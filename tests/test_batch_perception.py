@@ -12,11 +12,13 @@ from chronoception.perception import (
     OUKernel,
     calibrate,
     estimate_elapsed_time,
+    kalman,
     nearest_frames,
 )
 from chronoception.perception.batch import (
     BatchedMapEstimator,
     _pairwise_sum,
+    _summed_logliks,
     estimate_elapsed_time_maps,
 )
 from chronoception.worlds import OUWorldConfig
@@ -130,3 +132,27 @@ def test_compiled_sum_is_numpys_pairwise_sum(m: int) -> None:
     rows = np.random.default_rng(m).normal(size=(300, m)) * np.logspace(0, 4, 300)[:, None]
     got = np.array([_pairwise_sum(r, 0, m) for r in rows])
     np.testing.assert_array_equal(got, rows.sum(axis=1))  # bit for bit
+
+
+@pytest.mark.parametrize("m", [1, 3, 7, 8, 9, 15, 16, 17, 40])
+def test_summed_logliks_are_the_references_bit_for_bit(m: int) -> None:
+    """The candidates' recursions side by side give kalman._ou_loglik_shared's values
+    summed over sensors as numpy sums, bit for bit: short and long recordings (where
+    the running product of variances is flushed into the log-determinant), several
+    kernels, candidates from far below to far above the spacing."""
+    rng = np.random.default_rng(m)
+    n_b, n_t = 4, 40
+    rate = np.array([0.65, 0.3, 1.5, 3.0])
+    scale2 = np.array([1.0, 0.5, 2.0, 1e-3])
+    noise2 = np.array([0.04, 0.01, 0.1, 1e-4])
+    for n in (3, 40, 400):
+        y = rng.normal(size=(n_b, n, m)) * 0.3
+        taus = np.geomspace(0.01, 50.0, n_t)[None, :] * rng.uniform(0.5, 2.0, (n_b, 1))
+        got = np.empty((n_b, n_t))
+        _summed_logliks(y, np.full(n_b, n), rate, scale2, noise2, taus, got)
+        for b in range(n_b):
+            per_sensor = np.empty((n_t, m))
+            kalman._ou_loglik_shared(
+                y[b], rate[b], scale2[b], noise2[b], taus[b] / (n - 1), per_sensor
+            )
+            np.testing.assert_array_equal(got[b], per_sensor.sum(axis=1))

@@ -27,10 +27,13 @@ from chronoception.learning import (
     train,
 )
 from chronoception.learning.probe import (
+    PROBE_GAP_S,
     probe_choices,
     probe_perceived_intervals,
+    probe_perceived_intervals_many,
     reaches_second_tone,
 )
+from chronoception.learning.rng import agent_streams
 from chronoception.representation import CSCConfig
 from chronoception.tasks.interval_timing import Action
 from chronoception.worlds import OUWorldConfig
@@ -98,6 +101,46 @@ def test_probe_perception_is_the_agents_own_and_ignores_the_representation() -> 
     assert np.all(np.std(rel, axis=(0, 2)) < 0.3)
     with pytest.raises(ValueError, match="positive"):
         probe_perceived_intervals(gp, [0.0, 1.0], 2)
+
+
+def test_probes_of_runs_together_are_each_agents_own_timer() -> None:
+    """probe_perceived_intervals_many (worlds shared by runs that differ in N or the
+    representation, stepped in one batch, perceived in batched calls) equals each agent
+    stepping its own world and perceiving with its own GPTimer (the reference
+    estimator), recording by recording."""
+    x = np.array([0.6, 1.35, 2.4])
+    world = OUWorldConfig(n_sensors=4)
+    configs = [
+        TrainingConfig(
+            n_agents=2, seed=3, timer=GPTimerConfig(n_frames=n, calibration_s=10.0), world=world
+        )
+        for n in (5, 60)
+    ]
+    configs.append(
+        TrainingConfig(
+            n_agents=3,
+            seed=3,
+            timer=GPTimerConfig(calibration_s=10.0),
+            world=world,
+            representation=CSCConfig(),
+        )
+    )
+    got = probe_perceived_intervals_many(configs, x, 3)
+    for config, tau in zip(configs, got, strict=True):
+        assert tau.shape == (config.n_agents, x.size, 3)
+        for k in range(config.n_agents):
+            streams = agent_streams(config.seed, k)
+            own = config.world.build()
+            own.reset(seed=streams.world)
+            timer = config.timer.build(own, streams.timer)
+            for trial in range(3):
+                for i, duration in enumerate(x):
+                    _, before = own.advance(PROBE_GAP_S)
+                    _, during = own.advance(float(duration))
+                    recording = np.concatenate([before[-1:], during])
+                    expected = timer.perceive(np.array([duration]), [recording])[0]
+                    np.testing.assert_allclose(tau[k, i, trial], expected, rtol=1e-12, atol=0)
+    np.testing.assert_array_equal(got[0], probe_perceived_intervals(configs[0], x, 3))
 
 
 def _write_csv(path: Path, text: str) -> Path:
@@ -231,7 +274,7 @@ def test_parameter_recovery_small_grid() -> None:
 
 def test_simulations_are_identical_on_both_engines() -> None:
     settings = FitSettings(
-        sensors=(3,),
+        sensors=(2, 3),
         frames=(10,),
         beta=(0.1, 0.3),
         boundary=("both", "short"),
@@ -244,7 +287,7 @@ def test_simulations_are_identical_on_both_engines() -> None:
     local = simulate_counts(
         settings, [0.9, 2.1], engine="local", workers=2, progress=lambda d, t: totals.append(t)
     )
-    assert set(totals) == {1 + 4}  # one probe for the one (M, N), one training per cell
+    assert set(totals) == {2}  # one task per M: its cells trained together, its probes
     dask = simulate_counts(settings, [0.9, 2.1], engine="dask", workers=2)
     for a, b in zip(local, dask, strict=True):
         np.testing.assert_array_equal(a, b)

@@ -30,6 +30,7 @@ from chronoception.learning import (
     training_psychometric_curve,
     write_parquet,
 )
+from chronoception.learning.batched import train_batched_many
 from chronoception.learning.cli import train_command
 from chronoception.learning.kernels import linear_q, td_update
 from chronoception.representation import CSCConfig, MicrostimuliConfig, PresenceConfig
@@ -99,6 +100,44 @@ def test_batched_equals_one_agent_with_worlds(timer: object) -> None:
     assert_same_tables(batched, singles)
     reached = ~np.isnan(batched.episodes["perceived_interval_s"])
     assert reached.any()
+
+
+def test_runs_trained_together_equal_each_run_alone() -> None:
+    """train_batched_many: runs that differ in N, the representation, the boundary
+    treatment, the episode count and TD recording train in one batch (GP agents of equal
+    seed, agent and calibration recipe sharing one world and calibration), each run's
+    tables those of training it alone, bit for bit; likewise for a subset of agents."""
+    gp = GPTimerConfig(calibration="fit", calibration_s=10.0)
+    base = TrainingConfig(n_episodes=60, n_agents=3, seed=11, timer=gp, record_td_errors=False)
+    configs = [
+        base,
+        dataclasses.replace(base, timer=dataclasses.replace(gp, n_frames=12)),
+        dataclasses.replace(base, representation=MicrostimuliConfig(width=0.8)),
+        dataclasses.replace(base, task=TaskConfig(boundary_interval="long"), n_episodes=45),
+        dataclasses.replace(base, seed=12, record_td_errors=True),
+        dataclasses.replace(base, world=OUWorldConfig(noise=0.5)),
+    ]
+    together = train_batched_many(configs)
+    for config, result in zip(configs, together, strict=True):
+        assert_same_tables(result, [train(config)])
+    part = train_batched_many(configs[:2], agents=[2, 0])
+    for config, result in zip(configs[:2], part, strict=True):
+        alone = train(config)
+        np.testing.assert_array_equal(result.weights, alone.weights[[2, 0]])
+        for k in (0, 2):
+            mine = result.episodes["agent"] == k
+            theirs = alone.episodes["agent"] == k
+            np.testing.assert_array_equal(
+                result.episodes["perceived_interval_s"][mine],
+                alone.episodes["perceived_interval_s"][theirs],
+            )
+    ideal = [dataclasses.replace(c, timer=IdealTimerConfig()) for c in configs[2:4]]
+    for config, result in zip(ideal, train_batched_many(ideal), strict=True):
+        assert_same_tables(result, [train(config)])
+    with pytest.raises(ValueError, match="same learner"):
+        train_batched_many([base, dataclasses.replace(base, agent=AgentConfig(alpha=0.1))])
+    with pytest.raises(ValueError, match="read frames or none"):
+        train_batched_many([base, ideal[0]])
 
 
 def test_agent_streams_do_not_depend_on_number_of_agents() -> None:

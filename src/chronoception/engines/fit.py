@@ -329,21 +329,32 @@ def _fit_options(
 
 @dataclass(frozen=True)
 class _Task:
-    kind: str  # "train" or "probe"
-    options: dict[str, Any]
+    """One worker's share of the grid: every trained cell of one M (they train in one
+    batch, sharing the agents' worlds and calibrations) and the probes of every N."""
+
+    cells: tuple[Cell, ...]
+    options: tuple[dict[str, Any], ...]
+    """Resolved options of each cell."""
+    probes: tuple[dict[str, Any], ...]
+    """Resolved options of one cell per probed (M, N): the probes' runs."""
     seed: int
-    intervals_s: tuple[float, ...] = ()
-    probe_trials: int = 0
+    intervals_s: tuple[float, ...]
+    probe_trials: int
 
 
-def _run_task(task: _Task) -> NDArray[np.float64]:
-    from chronoception.learning.probe import probe_perceived_intervals
-    from chronoception.learning.training import train
+def _run_task(task: _Task) -> tuple[list[NDArray[np.float64]], list[NDArray[np.float64]]]:
+    """The final weights of every cell [K, A, D] and the probe perceptions of every probed
+    (M, N) [K, I, probe_trials] of ``task``."""
+    from chronoception.learning.batched import train_batched_many
+    from chronoception.learning.probe import probe_perceived_intervals_many
 
-    config = training_config(task.options, task.seed)
-    if task.kind == "train":
-        return train(config).weights
-    return probe_perceived_intervals(config, np.array(task.intervals_s), task.probe_trials)
+    configs = [training_config(o, task.seed) for o in task.options]
+    weights = [r.weights for r in train_batched_many(configs)]
+    probes = [training_config(o, task.seed) for o in task.probes]
+    perceived = probe_perceived_intervals_many(
+        probes, np.array(task.intervals_s), task.probe_trials
+    )
+    return weights, perceived
 
 
 @dataclass(frozen=True)
@@ -399,31 +410,47 @@ def simulate_grid(
     cells = settings.cells
     pairs = sorted({(c[0], c[1]) for c in cells})
     x = tuple(float(v) for v in intervals_s)
-    tasks = [
-        _Task(
-            "probe",  # perception depends on (M, N) only: one probe serves every beta, boundary
-            settings.options(m, n, settings.beta[0], settings.boundary[0]),
-            settings.seed,
-            x,
-            settings.probe_trials,
+    # One task per M, the largest first: its cells train in one batch, the agents of one
+    # index sharing one world and calibration in every cell (what each cell would build
+    # for itself: the same seed, world and recipe), and its probes serve every beta and
+    # boundary (perception depends on (M, N) only).
+    tasks = []
+    for m in sorted({c[0] for c in cells}, reverse=True):
+        mine = tuple(c for c in cells if c[0] == m)
+        probed = [p for p in pairs if p[0] == m]
+        tasks.append(
+            _Task(
+                cells=mine,
+                options=tuple(settings.options(*c) for c in mine),
+                probes=tuple(
+                    settings.options(mm, n, settings.beta[0], settings.boundary[0])
+                    for mm, n in probed
+                ),
+                seed=settings.seed,
+                intervals_s=x,
+                probe_trials=settings.probe_trials,
+            )
         )
-        for m, n in pairs
-    ] + [_Task("train", settings.options(*c), settings.seed) for c in cells]
-    results: dict[int, NDArray[np.float64]] = {}
+    trained: dict[Cell, NDArray[np.float64]] = {}
+    perceived: dict[tuple[int, int], NDArray[np.float64]] = {}
     if progress is not None:
         progress(0, len(tasks))
-    for index, value in map_unordered(
+    done = 0
+    for index, (weights, probes) in map_unordered(
         _run_task, tasks, engine=engine, workers=workers, scheduler=scheduler
     ):
-        results[index] = value
+        task = tasks[index]
+        trained.update(zip(task.cells, weights, strict=True))
+        m = task.cells[0][0]
+        perceived.update(zip([p for p in pairs if p[0] == m], probes, strict=True))
+        done += 1
         if progress is not None:
-            progress(len(results), len(tasks))
-    perceived = {pair: results[i] for i, pair in enumerate(pairs)}
+            progress(done, len(tasks))
     n_long = np.empty((len(cells), settings.agents, len(x)), dtype=np.int64)
     n_choice = np.empty_like(n_long)
     for c, cell in enumerate(cells):
         config = training_config(settings.options(*cell), settings.seed)
-        choice = probe_choices(config, results[len(pairs) + c], perceived[cell[:2]])
+        choice = probe_choices(config, trained[cell], perceived[cell[:2]])
         n_long[c] = np.sum(choice == Action.LONG, axis=-1)
         n_choice[c] = np.sum((choice == Action.LONG) | (choice == Action.SHORT), axis=-1)
     weber = {pair: weber_fraction(tau, x) for pair, tau in perceived.items()}

@@ -5,18 +5,25 @@ phases of their own episodes. The arithmetic is the reference's, element for ele
 in the same order, and each agent reads its own random streams (``learning.rng``) in the
 reference's order, so the tables equal K runs of
 :func:`~chronoception.learning.agent.train_one_agent` bit for bit (tested).
+
+:func:`train_batched_many` trains the agents of several runs in one batch (each run's
+tables as if trained alone, bit for bit): runs that differ only in what a grid varies
+(N, the representation, the boundary treatment) then share one loop, and GP-timer
+agents whose worlds and calibrations are the same share one world and one calibration.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import dataclasses
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from chronoception.learning.agent import N_ACTIONS
-from chronoception.learning.config import TrainingConfig
+from chronoception.learning.config import TrainingConfig, same_config
 from chronoception.learning.features import StatePresentation
 from chronoception.learning.kernels import linear_q, td_update
 from chronoception.learning.result import (
@@ -26,14 +33,19 @@ from chronoception.learning.result import (
     td_table,
 )
 from chronoception.learning.rng import AgentStreams, agent_streams
-from chronoception.learning.timers import BatchedGPTimer, Timer, batch_gp_timers
+from chronoception.learning.timers import (
+    BatchedGPTimer,
+    GPTimerConfig,
+    Timer,
+    batch_gp_timers,
+)
 from chronoception.tasks.interval_timing import Phase, sample_interval, transition
 from chronoception.worlds import World
 from chronoception.worlds.batch import WorldBatch, batch_worlds
 
-from ..arrays import FloatArray, Int64Array
+from ..arrays import FloatArray, Int64Array, IntArray
 
-__all__ = ["train_batched"]
+__all__ = ["train_batched", "train_batched_many"]
 
 
 _BLOCK = 512  # numbers drawn per refill of an agent's buffer
@@ -132,8 +144,11 @@ class _FrameRecorder:
         self.count[agents] = 0
         self.started[agents] = False
 
-    def record(self, acting: Int64Array, frames: FloatArray, phase: Int64Array) -> None:
-        """Append the new ``frames`` [A, n, M] of ``acting`` agents between their tones."""
+    def record(
+        self, acting: Int64Array, frames: FloatArray, rows: IntArray, phase: Int64Array
+    ) -> None:
+        """Append the new frames of ``acting`` agents between their tones: agent
+        ``acting[i]`` saw ``frames[rows[i]]`` ([n, M]; agents may share a world's rows)."""
         n_new = frames.shape[1]
         collecting = (phase[acting] == Phase.TONE1) | (phase[acting] == Phase.INTERVAL)
         recording = acting[collecting]
@@ -147,49 +162,141 @@ class _FrameRecorder:
                 grown[:, : self.buffer.shape[1]] = self.buffer
                 self.buffer = grown
             at = self.count[recording][:, None] + np.arange(n_new)
-            self.buffer[recording[:, None], at] = frames[collecting]
+            self.buffer[recording[:, None], at] = frames[rows[collecting]]
             self.count[recording] += n_new
             self.started[recording] = True
         if n_new:
-            self.last_frame[acting] = frames[:, -1]
+            self.last_frame[acting] = frames[rows, -1]
             self.has_last[acting] = True
+
+
+def _first_match(items: list[object], item: object) -> int:
+    """Index of the first of ``items`` equal to ``item`` (appended if none is)."""
+    for i, other in enumerate(items):
+        if same_config(other, item):
+            return i
+    items.append(item)
+    return len(items) - 1
+
+
+@dataclass(frozen=True)
+class _Columns:
+    """The agents trained side by side: column c is agent ``agent[c]`` of ``configs[config[c]]``
+    (config-major, agents in order within a config)."""
+
+    configs: list[TrainingConfig]
+    config: Int64Array
+    agent: Int64Array
+
+    @classmethod
+    def of(cls, configs: Sequence[TrainingConfig], agents: Sequence[int] | None) -> _Columns:
+        config, agent = [], []
+        for i, cfg in enumerate(configs):
+            ks = range(cfg.n_agents) if agents is None else agents
+            for k in ks:
+                if not 0 <= k < cfg.n_agents:
+                    raise ValueError(f"agent {k} is not one of the {cfg.n_agents} agents of a run")
+                config.append(i)
+                agent.append(int(k))
+        return cls(list(configs), np.array(config, dtype=np.int64), np.array(agent, dtype=np.int64))
+
+    def per_config(self, values: Sequence[Any]) -> NDArray[Any]:
+        """``values[i]`` (one per config) at every column."""
+        return np.asarray(values)[self.config]
 
 
 @dataclass
 class _Timing:
-    """How the agents perceive intervals: one shared frame-free timer, or one per agent."""
+    """How the agents perceive intervals: frame-free timers (one per config, shared by its
+    agents), or worlds and timers that read frames.
 
-    shared_timer: Timer | None
+    Agents that read frames get one world each, except GP-timer agents whose worlds and
+    calibrations are the same (one seed, agent index, world and calibration recipe, in
+    configs that differ in N, the representation or the task's boundary treatment): they
+    share one world and one calibration (a *source*), which is exactly what each would
+    have built, so perception and results are those of separate runs.
+    """
+
+    shared_timers: list[Timer] | None
+    source: IntArray
     timers: list[Timer]
     gp_timers: BatchedGPTimer | None
     world_batch: WorldBatch | None
 
     @classmethod
-    def build(cls, config: TrainingConfig, streams: list[AgentStreams]) -> _Timing:
+    def build(cls, columns: _Columns, streams: list[AgentStreams]) -> _Timing:
+        configs = columns.configs
+        if len({cfg.timer.needs_frames for cfg in configs}) != 1:
+            raise ValueError("runs trained together must all read frames or none")
+        no_source = np.zeros(0, dtype=np.intp)
+        if not configs[0].timer.needs_frames:
+            # one timer per run, built from its agent 0's timer stream (as for one run)
+            shared = [cfg.timer.build(None, agent_streams(cfg.seed, 0).timer) for cfg in configs]
+            return cls(shared, no_source, [], None, None)
+        share = all(isinstance(cfg.timer, GPTimerConfig) for cfg in configs)
+        # the calibration recipe: a GP timer config but for N
+        recipes = [
+            dataclasses.replace(cfg.timer, n_frames=3)
+            if isinstance(cfg.timer, GPTimerConfig)
+            else cfg.timer
+            for cfg in configs
+        ]
+        keys: list[object] = []
         worlds: list[World] = []
         timers: list[Timer] = []
-        if not config.timer.needs_frames:
-            return cls(config.timer.build(None, streams[0].timer), timers, None, None)
-        for s in streams:
-            world = config.world.build()
-            world.reset(seed=s.world)
+        source = np.empty(columns.config.size, dtype=np.intp)
+        for c, (i, k) in enumerate(zip(columns.config, columns.agent, strict=True)):
+            cfg = configs[int(i)]
+            key = (cfg.seed, int(k), cfg.world, recipes[int(i)]) if share else c
+            source[c] = _first_match(keys, key)
+            if source[c] < len(worlds):
+                continue
+            world = cfg.world.build()
+            world.reset(seed=streams[c].world)
             worlds.append(world)
-            timers.append(config.timer.build(world, s.timer))
-        # every agent's world stepped in one call, and (GP timers) every agent's interval
+            timers.append(cfg.timer.build(world, streams[c].timer))
+        if len({w.n_sensors for w in worlds}) != 1:
+            raise ValueError("runs trained together must sense worlds of one number of sensors")
+        # every world stepped in one call, and (GP timers) every agent's interval
         # perceived in one call: the same frames and perceived intervals as one by one
-        return cls(None, timers, batch_gp_timers(timers), batch_worlds(worlds))
+        n_frames = columns.per_config([getattr(cfg.timer, "n_frames", 0) for cfg in configs])
+        gp = batch_gp_timers(timers, source, n_frames) if share else None
+        return cls(None, source, timers, gp, batch_worlds(worlds))
+
+    def advance(self, acting: Int64Array, duration_s: float) -> tuple[FloatArray, IntArray]:
+        """Step the worlds that any of ``acting`` reads: their frames [W, n, M] and the
+        row of each acting agent's world."""
+        assert self.world_batch is not None
+        src = self.source[acting]
+        used = np.zeros(len(self.timers), dtype=bool)
+        used[src] = True
+        needed = np.flatnonzero(used)
+        row = np.empty(len(self.timers), dtype=np.intp)
+        row[needed] = np.arange(needed.size)
+        return self.world_batch.advance(needed, duration_s), row[src]
 
     def perceive(
-        self, agents: Int64Array, interval_s: FloatArray, recorder: _FrameRecorder
+        self,
+        agents: Int64Array,
+        interval_s: FloatArray,
+        recorder: _FrameRecorder,
+        columns: _Columns,
     ) -> FloatArray:
         """The perceived intervals [s] of ``agents``, who just heard their second tone."""
-        if self.shared_timer is not None:
-            return self.shared_timer.perceive(interval_s, None)
+        if self.shared_timers is not None:
+            if len(self.shared_timers) == 1:
+                return self.shared_timers[0].perceive(interval_s, None)
+            out = np.empty(agents.size)
+            of = columns.config[agents]
+            for i in np.unique(of):
+                rows = np.flatnonzero(of == i)
+                out[rows] = self.shared_timers[int(i)].perceive(interval_s[rows], None)
+            return out
         if self.gp_timers is not None:
             return self.gp_timers.perceive(agents, recorder.buffer, recorder.count)
         return np.array(
             [
-                self.timers[k].perceive(
+                self.timers[self.source[k]].perceive(
                     interval_s[i : i + 1], [recorder.buffer[k, : recorder.count[k]].copy()]
                 )[0]
                 for i, k in enumerate(agents)
@@ -201,16 +308,24 @@ class _StateFeatures:
     """x(s) of every agent's state (eq. (5)), computed only where it can differ.
 
     x(s) is the same in every Init, Tone-1 and Interval state (features.py); only Tone-2
-    states depend on the perceived interval.
+    states depend on the perceived interval. Agent k presents states with
+    ``presentations[group[k]]``.
     """
 
-    def __init__(self, presentation: StatePresentation) -> None:
-        self.presentation = presentation
-        self.constant = presentation.features(
+    def __init__(self, presentations: Sequence[StatePresentation], group: IntArray) -> None:
+        self.presentations = list(presentations)
+        self.group = group
+        states = (
             np.array([Phase.INIT, Phase.TONE1, Phase.INTERVAL, Phase.INTERVAL]),
             np.zeros(4, dtype=np.int64),
             np.full(4, np.nan),
         )
+        self.table = np.stack([p.features(*states) for p in self.presentations])  # [G, 4, D]
+
+    def constant(self, agents: Int64Array, phase: int) -> FloatArray:
+        """x(s) of ``agents`` in a phase before the second tone, [A, D]."""
+        out: FloatArray = self.table[self.group[agents], phase]
+        return out
 
     def __call__(
         self,
@@ -221,11 +336,35 @@ class _StateFeatures:
     ) -> FloatArray:
         # Rows not ``needed`` (after a terminal transition, x(s') is never used) are left
         # at a constant; needed Tone-2 rows are computed exactly as the reference does.
-        x = self.constant[np.minimum(phase, Phase.INTERVAL)]
+        x: FloatArray = self.table[self.group, np.minimum(phase, Phase.INTERVAL)]
         tone2 = np.flatnonzero((phase == Phase.TONE2) & needed)
         if tone2.size:
-            x[tone2] = self.presentation.features(phase[tone2], counter[tone2], perceived[tone2])
+            if len(self.presentations) == 1:
+                x[tone2] = self.presentations[0].features(
+                    phase[tone2], counter[tone2], perceived[tone2]
+                )
+                return x
+            of = self.group[tone2]
+            for g in np.unique(of):
+                rows = tone2[of == g]
+                x[rows] = self.presentations[int(g)].features(
+                    phase[rows], counter[rows], perceived[rows]
+                )
         return x
+
+
+def _check_together(configs: Sequence[TrainingConfig]) -> None:
+    """Runs trained side by side share one clock: one learner, one task but for the
+    boundary treatment (which only changes the interval draws), one feature count."""
+    first = configs[0]
+    plain = dataclasses.replace(first.task, boundary_interval="both")
+    for cfg in configs[1:]:
+        if not same_config(cfg.agent, first.agent):
+            raise ValueError("runs trained together must have the same learner (AgentConfig)")
+        if not same_config(dataclasses.replace(cfg.task, boundary_interval="both"), plain):
+            raise ValueError(
+                "runs trained together must have the same task but for boundary_interval"
+            )
 
 
 def train_batched(
@@ -240,13 +379,69 @@ def train_batched(
     progress
         Called with the number of episodes completed since the last call (all agents).
     """
-    task, hp = config.task, config.agent
-    n_agents, n_episodes = config.n_agents, config.n_episodes
-    presentation = StatePresentation(config.representation.build())
-    n_features = presentation.n_features
+    return train_batched_many([config], progress=progress)[0]
+
+
+def train_batched_many(
+    configs: Sequence[TrainingConfig],
+    agents: Sequence[int] | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> list[TrainingResult]:
+    """Train the agents of several runs side by side, in one batch.
+
+    Result i equals ``train_batched(configs[i])`` (restricted to ``agents``) bit for
+    bit: every agent keeps its own streams and arithmetic. Runs that differ in the
+    representation, the number of frames N, the world, the GP calibration recipe, the
+    task's ``boundary_interval``, the episode count or the seed can train together;
+    GP-timer agents of different runs whose worlds and calibrations are the same (same
+    seed, agent index, world and calibration recipe) share one world and one
+    calibration, which is what makes a grid of such runs cheap (``chronoception fit``).
+
+    Parameters
+    ----------
+    configs
+        The runs: one learner (``AgentConfig``), one task but for ``boundary_interval``,
+        equal feature counts, all timers reading frames (worlds of one sensor count) or
+        none.
+    agents
+        Which agents of every run to train (default: all of each run's).
+    progress
+        Called with the number of episodes completed since the last call (all agents).
+
+    Returns
+    -------
+    list of TrainingResult
+        One per run, its agents in the order of ``agents``.
+    """
+    if not configs:
+        raise ValueError("'configs' must hold at least one TrainingConfig")
+    _check_together(configs)
+    columns = _Columns.of(configs, agents)
+    task, hp = configs[0].task, configs[0].agent
+    n_agents = columns.config.size
+    tasks: list[object] = []
+    task_of = np.array([_first_match(tasks, cfg.task) for cfg in configs], dtype=np.intp)
+    task_of = task_of[columns.config]
+    distinct: list[object] = []
+    representation_of = [_first_match(distinct, cfg.representation) for cfg in configs]
+    presentations = [
+        StatePresentation(configs[representation_of.index(g)].representation.build())
+        for g in range(len(distinct))
+    ]
+    if len({p.n_features for p in presentations}) != 1:
+        raise ValueError("runs trained together must have representations of one feature count")
+    features_of = _StateFeatures(
+        presentations, np.asarray(representation_of, dtype=np.intp)[columns.config]
+    )
+    n_features = presentations[0].n_features
+    n_episodes = columns.per_config([cfg.n_episodes for cfg in configs])
+    record_td = columns.per_config([cfg.record_td_errors for cfg in configs]).astype(bool)
     all_agents = np.arange(n_agents)
-    streams = [agent_streams(config.seed, k) for k in range(n_agents)]
-    timing = _Timing.build(config, streams)
+    streams = [
+        agent_streams(configs[int(i)].seed, int(k))
+        for i, k in zip(columns.config, columns.agent, strict=True)
+    ]
+    timing = _Timing.build(columns, streams)
 
     weights = np.stack(
         [
@@ -262,21 +457,22 @@ def train_batched(
     policy_uniforms = _LockstepUniforms([s.policy for s in streams], 2)
     task_uniforms = _Uniforms([s.task for s in streams], 2)
 
-    features_of = _StateFeatures(presentation)
-
     ep = _Episodes.empty(n_agents, n_features)
     world_batch = timing.world_batch
     recorder = _FrameRecorder(n_agents, world_batch.n_sensors if world_batch is not None else 0)
 
     def start_episodes(agents: Int64Array) -> None:
         u = task_uniforms.take(agents)
-        iv, lo, so = sample_interval(u[:, 0], u[:, 1], task)
-        ep.interval[agents], ep.long_ok[agents], ep.short_ok[agents] = iv, lo, so
+        if len(tasks) == 1:
+            drawn = sample_interval(u[:, 0], u[:, 1], task)
+        else:
+            drawn = _sample_by_task(u, task_of[agents], tasks)
+        ep.interval[agents], ep.long_ok[agents], ep.short_ok[agents] = drawn
         ep.phase[agents], ep.counter[agents], ep.step[agents] = Phase.INIT, 0, 0
         ep.choice[agents] = -1
         ep.perceived_steps[agents] = np.nan
         traces[agents] = 0.0
-        ep.features[agents] = features_of.constant[Phase.INIT]
+        ep.features[agents] = features_of.constant(agents, Phase.INIT)
         ep.epsilon_at_start[agents] = epsilon
         recorder.restart(agents)
 
@@ -291,13 +487,14 @@ def train_batched(
 
         if world_batch is not None:
             acting = np.flatnonzero(ep.active)
-            recorder.record(acting, world_batch.advance(acting, task.step_s), ep.phase)
+            frames, rows = timing.advance(acting, task.step_s)
+            recorder.record(acting, frames, rows, ep.phase)
 
         out = transition(ep.phase, ep.counter, ep.interval, ep.long_ok, ep.short_ok, action, task)
         arrived = np.flatnonzero(out.reached_tone2 & ep.active)
         if arrived.size:
             interval_s = (ep.interval[arrived] * task.step_s).astype(np.float64)
-            perceived_s = timing.perceive(arrived, interval_s, recorder)
+            perceived_s = timing.perceive(arrived, interval_s, recorder, columns)
             ep.perceived_steps[arrived] = perceived_s / task.step_s
         ep.step += 1
         truncated = ~out.terminated & (ep.step == task.max_episode_steps)
@@ -311,8 +508,9 @@ def train_batched(
         td_update(weights, traces, ep.features, action, hp.alpha * td_error, trace_decay, cut)
         epsilon *= hp.epsilon_decay
 
-        if config.record_td_errors:
-            acting = all_agents if ep.active.all() else np.flatnonzero(ep.active)
+        if record_td.any():
+            keep = ep.active & record_td
+            acting = all_agents if keep.all() else np.flatnonzero(keep)
             td_parts.append(_td_rows(ep, acting, td_error))
         ep.choice = np.where(out.choice >= 0, out.choice, ep.choice)
         ended = np.flatnonzero((out.terminated | truncated) & ep.active)
@@ -321,7 +519,7 @@ def train_batched(
             if progress is not None:
                 progress(int(ended.size))
             ep.episode[ended] += 1
-            finished = ended[ep.episode[ended] == n_episodes]
+            finished = ended[ep.episode[ended] == n_episodes[ended]]
             final_weights[finished] = weights[finished]
             ep.active[finished] = False
         continuing = ~(out.terminated | truncated)
@@ -332,11 +530,58 @@ def train_batched(
         if restart.size:
             start_episodes(restart)
 
-    return TrainingResult(
-        episodes=_episode_table(episode_parts),
-        td_errors=_td_table(td_parts),
-        weights=final_weights,
-    )
+    return _split(columns, episode_parts, td_parts, final_weights)
+
+
+def _sample_by_task(
+    u: FloatArray, task_of: IntArray, tasks: Sequence[object]
+) -> tuple[Int64Array, NDArray[np.bool_], NDArray[np.bool_]]:
+    """:func:`sample_interval` of each agent under its own run's task."""
+    interval = np.empty(u.shape[0], dtype=np.int64)
+    long_ok = np.empty(u.shape[0], dtype=bool)
+    short_ok = np.empty(u.shape[0], dtype=bool)
+    for t in np.unique(task_of):
+        rows = np.flatnonzero(task_of == t)
+        drawn = sample_interval(u[rows, 0], u[rows, 1], tasks[int(t)])  # type: ignore[arg-type]
+        interval[rows], long_ok[rows], short_ok[rows] = drawn
+    return interval, long_ok, short_ok
+
+
+def _split(
+    columns: _Columns,
+    episode_parts: list[tuple[NDArray[np.generic], ...]],
+    td_parts: list[tuple[NDArray[np.generic], ...]],
+    final_weights: FloatArray,
+) -> list[TrainingResult]:
+    """One :class:`TrainingResult` per run from the rows of every column."""
+    cols = [np.concatenate(c) for c in zip(*episode_parts, strict=True)]
+    order = np.lexsort((cols[1], cols[0]))  # column-major (= run, then agent), then episode
+    cols = [c[order] for c in cols]
+    if td_parts:
+        td = [np.concatenate(c) for c in zip(*td_parts, strict=True)]
+        td_order = np.argsort(td[0], kind="stable")  # ticks are in time order per column
+        td = [c[td_order] for c in td]
+    n_runs = len(columns.configs)
+    run_start = np.searchsorted(columns.config, np.arange(n_runs + 1))
+    results = []
+    for i in range(n_runs):
+        lo, hi = int(run_start[i]), int(run_start[i + 1])
+        a, b = np.searchsorted(cols[0], [lo, hi])
+        rows = [c[a:b] for c in cols]
+        rows[0] = columns.agent[rows[0]]
+        tables = empty_td_table()
+        if td_parts:
+            ta, tb = np.searchsorted(td[0], [lo, hi])
+            if tb > ta:
+                part = [c[ta:tb] for c in td]
+                part[0] = columns.agent[part[0]].astype(np.int32)
+                tables = td_table(*part)
+        results.append(
+            TrainingResult(
+                episodes=episode_table(*rows), td_errors=tables, weights=final_weights[lo:hi]
+            )
+        )
+    return results
 
 
 def _td_rows(
@@ -366,17 +611,3 @@ def _ended_rows(
         ep.epsilon_at_start[ended],
         ep.step[ended],
     )
-
-
-def _episode_table(parts: list[tuple[NDArray[np.generic], ...]]) -> dict[str, NDArray[np.generic]]:
-    cols = [np.concatenate(c) for c in zip(*parts, strict=True)]
-    order = np.lexsort((cols[1], cols[0]))  # agent-major, then episode
-    return episode_table(*(c[order] for c in cols))
-
-
-def _td_table(parts: list[tuple[NDArray[np.generic], ...]]) -> dict[str, NDArray[np.generic]]:
-    if not parts:
-        return empty_td_table()
-    agent, episode, step, td_error, phase = (np.concatenate(c) for c in zip(*parts, strict=True))
-    order = np.argsort(agent, kind="stable")  # ticks are in time order within each agent
-    return td_table(agent[order], episode[order], step[order], td_error[order], phase[order])

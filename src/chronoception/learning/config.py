@@ -15,7 +15,18 @@ from chronoception.representation import REPRESENTATIONS, RepresentationConfig
 from chronoception.tasks.interval_timing import TaskConfig
 from chronoception.worlds.base import WORLDS, WorldConfig
 
-__all__ = ["AgentConfig", "TrainingConfig"]
+__all__ = ["AgentConfig", "TrainingConfig", "same_config"]
+
+
+def same_config(a: object, b: object) -> bool:
+    """``a == b`` for configs (or tuples of them) that may hold arrays: such configs are
+    the same only if they are one object (comparing their arrays would be ambiguous)."""
+    if a is b:
+        return True
+    try:
+        return bool(a == b)
+    except (TypeError, ValueError):
+        return False
 
 
 @dataclass(frozen=True)

@@ -21,24 +21,32 @@ Probe trials never change the weights and draw no policy randomness.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from chronoception.learning.config import TrainingConfig
+from chronoception.learning.config import TrainingConfig, same_config
 from chronoception.learning.features import StatePresentation
 from chronoception.learning.kernels import linear_q
 from chronoception.learning.rng import agent_streams
 from chronoception.learning.timer_base import Timer
-from chronoception.learning.timers import GPTimer
+from chronoception.learning.timers import GPTimer, GPTimerConfig
 from chronoception.perception import nearest_frames
 from chronoception.perception.batch import BatchedMapEstimator
 from chronoception.tasks.interval_timing import Action, Phase
+from chronoception.worlds.base import World
+from chronoception.worlds.batch import batch_worlds
 
-from ..arrays import FloatArray, Int64Array
+from ..arrays import FloatArray, Int64Array, IntArray
 
-__all__ = ["probe_choices", "probe_perceived_intervals", "reaches_second_tone"]
+__all__ = [
+    "probe_choices",
+    "probe_perceived_intervals",
+    "probe_perceived_intervals_many",
+    "reaches_second_tone",
+]
 
 
 #: World time between two probe trials of one agent (three task steps of Init and Tone 1).
@@ -79,27 +87,125 @@ def probe_perceived_intervals(
         raise ValueError(f"n_trials must be >= 1, got {n_trials}")
     if not gap_s >= 0.0:
         raise ValueError(f"gap_s must be >= 0, got {gap_s}")
-    n_agents = config.n_agents
-    out = np.empty((n_agents, x.size, n_trials))
-    if not config.timer.needs_frames:
-        timer = config.timer.build(None, agent_streams(config.seed, 0).timer)
-        flat = np.broadcast_to(x[None, :, None], out.shape).ravel()
-        out[...] = timer.perceive(np.array(flat), None).reshape(out.shape)
-        return out
-    for k in range(n_agents):
-        streams = agent_streams(config.seed, k)
-        world = config.world.build()
-        world.reset(seed=streams.world)
-        timer = config.timer.build(world, streams.timer)  # the training calibration
-        recordings: list[FloatArray] = []
-        for _ in range(n_trials):
-            for duration in x:
-                _, before = world.advance(gap_s)
-                _, during = world.advance(float(duration))
-                recordings.append(np.concatenate([before[-1:], during]))
-        perceived = _perceive(timer, np.tile(x, n_trials), recordings)
-        out[k] = perceived.reshape(n_trials, x.size).T
+    return probe_perceived_intervals_many([config], x, n_trials, gap_s)[0]
+
+
+def probe_perceived_intervals_many(
+    configs: Sequence[TrainingConfig],
+    intervals_s: ArrayLike,
+    n_trials: int,
+    gap_s: float = PROBE_GAP_S,
+) -> list[FloatArray]:
+    """:func:`probe_perceived_intervals` of several runs, sharing what is the same.
+
+    GP-timer agents of runs with the same seed, agent index, world and calibration recipe
+    (runs that differ only in N, the representation or the task) see the same world
+    stretches with the same calibration, so each such world is built, calibrated and
+    stepped once, every agent's world in one batch (``worlds.batch``), and every
+    recording of one length is perceived in one call for all runs and agents. Result i
+    equals ``probe_perceived_intervals(configs[i], ...)`` bit for bit.
+    """
+    x = np.asarray(intervals_s, dtype=np.float64)
+    if x.ndim != 1 or x.size == 0 or not np.all(np.isfinite(x) & (x > 0.0)):
+        raise ValueError("'intervals_s' must be a non-empty 1-D array of positive seconds")
+    if n_trials < 1:
+        raise ValueError(f"n_trials must be >= 1, got {n_trials}")
+    if not gap_s >= 0.0:
+        raise ValueError(f"gap_s must be >= 0, got {gap_s}")
+    outs = [np.empty((cfg.n_agents, x.size, n_trials)) for cfg in configs]
+    shared = [
+        i
+        for i, cfg in enumerate(configs)
+        if cfg.timer.needs_frames and isinstance(cfg.timer, GPTimerConfig)
+    ]
+    for cfg, out in zip(configs, outs, strict=True):
+        if not cfg.timer.needs_frames:
+            timer = cfg.timer.build(None, agent_streams(cfg.seed, 0).timer)
+            flat = np.broadcast_to(x[None, :, None], out.shape).ravel()
+            out[...] = timer.perceive(np.array(flat), None).reshape(out.shape)
+        elif not isinstance(cfg.timer, GPTimerConfig):
+            for k in range(cfg.n_agents):
+                streams = agent_streams(cfg.seed, k)
+                world = cfg.world.build()
+                world.reset(seed=streams.world)
+                timer = cfg.timer.build(world, streams.timer)
+                recordings = [r[0] for _, r in _probe_recordings([world], x, n_trials, gap_s)]
+                perceived = _perceive(timer, np.tile(x, n_trials), recordings)
+                out[k] = perceived.reshape(n_trials, x.size).T
+    if shared:
+        _probe_shared([configs[i] for i in shared], [outs[i] for i in shared], x, n_trials, gap_s)
+    return outs
+
+
+def _probe_recordings(
+    worlds: Sequence[World], x: FloatArray, n_trials: int, gap_s: float
+) -> list[tuple[int, FloatArray]]:
+    """Every probe recording of ``worlds`` stepped together: (interval index, frames
+    [W, n, M]) in presentation order (trial-major, round-robin over ``x``); each with
+    the last frame of its gap in front."""
+    batch = batch_worlds(worlds)
+    every = np.arange(len(worlds))
+    out = []
+    for _ in range(n_trials):
+        for i, duration in enumerate(x):
+            before = batch.advance(every, gap_s)
+            during = batch.advance(every, float(duration))
+            out.append((i, np.concatenate([before[:, -1:], during], axis=1)))
     return out
+
+
+def _probe_shared(
+    configs: Sequence[TrainingConfig],
+    outs: Sequence[FloatArray],
+    x: FloatArray,
+    n_trials: int,
+    gap_s: float,
+) -> None:
+    """:func:`probe_perceived_intervals_many` for GP-timer runs, into ``outs``."""
+    keys: list[tuple[object, ...]] = []
+    worlds: list[World] = []
+    timers: list[GPTimer] = []
+    sources: list[IntArray] = []
+    for cfg in configs:
+        assert isinstance(cfg.timer, GPTimerConfig)
+        recipe = dataclasses.replace(cfg.timer, n_frames=3)  # the calibration recipe
+        mine = []
+        for k in range(cfg.n_agents):
+            key = (cfg.seed, k, cfg.world, recipe)
+            found = next((j for j, other in enumerate(keys) if same_config(other, key)), None)
+            if found is None:
+                streams = agent_streams(cfg.seed, k)
+                world = cfg.world.build()
+                world.reset(seed=streams.world)
+                timer = cfg.timer.build(world, streams.timer)  # the training calibration
+                assert isinstance(timer, GPTimer)
+                found = len(keys)
+                keys.append(key)
+                worlds.append(world)
+                timers.append(timer)
+            mine.append(found)
+        sources.append(np.array(mine, dtype=np.intp))
+    estimator = BatchedMapEstimator([t.calibration for t in timers])
+    sensors = np.array([w.n_sensors for w in worlds])
+    for m in np.unique(sensors):  # worlds of one sensor count step in one batch
+        group = np.flatnonzero(sensors == m)
+        runs = [i for i, src in enumerate(sources) if sensors[src[0]] == m]
+        recordings = _probe_recordings([worlds[int(w)] for w in group], x, n_trials, gap_s)
+        row_of = np.full(len(worlds), -1, dtype=np.intp)
+        row_of[group] = np.arange(group.size)
+        lengths = np.array([r.shape[1] for _, r in recordings])
+        for length in np.unique(lengths):
+            at = np.flatnonzero(lengths == length)
+            stacked = np.stack([recordings[int(j)][1] for j in at])  # [R, W, length, M]
+            interval = np.array([recordings[int(j)][0] for j in at])
+            trial = at // x.size
+            for i in runs:
+                n_frames = configs[i].timer.n_frames  # type: ignore[attr-defined]
+                picked = nearest_frames(int(length), int(n_frames))
+                chosen = stacked[:, row_of[sources[i]]][:, :, picked]  # [R, K, n, M]
+                r, k = chosen.shape[:2]
+                maps = estimator.map(chosen.reshape(r * k, picked.size, -1), np.tile(sources[i], r))
+                outs[i][:, interval, trial] = maps.reshape(r, k).T
 
 
 def _perceive(timer: Timer, interval_s: FloatArray, recordings: Sequence[FloatArray]) -> FloatArray:

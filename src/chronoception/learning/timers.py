@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from chronoception.learning.timer_base import TIMERS, Timer, TimerConfig
 from chronoception.perception import (
@@ -28,7 +29,7 @@ from chronoception.perception import (
 from chronoception.perception.batch import BatchedMapEstimator
 from chronoception.worlds.base import World
 
-from ..arrays import FloatArray, Int64Array
+from ..arrays import FloatArray, Int64Array, IntArray
 
 __all__ = [
     "TIMERS",
@@ -131,38 +132,76 @@ class BatchedGPTimer:
     """The :class:`GPTimer` of every agent, perceiving together: one call for all the
     agents that heard their second tone at a tick (:class:`~chronoception.perception.
     batch.BatchedMapEstimator`), the same perceived intervals as each agent's own timer.
+
+    Parameters
+    ----------
+    timers : sequence of GPTimer
+        The distinct timers (calibrations).
+    sources : array of int [K], optional
+        Agent k perceives with ``timers[sources[k]]``'s calibration (several agents may
+        share one: agents whose worlds and calibrations are the same); default: agent k
+        with timer k.
+    n_frames : array of int [K], optional
+        Agent k's N (frames per estimate); default: its timer's own ``n_frames``.
     """
 
-    def __init__(self, timers: Sequence[GPTimer]) -> None:
-        if not timers or len({t.n_frames for t in timers}) != 1:
-            raise ValueError("batched GP timers need at least one timer, all with one n_frames")
-        self.n_frames = timers[0].n_frames
+    def __init__(
+        self,
+        timers: Sequence[GPTimer],
+        sources: ArrayLike | None = None,
+        n_frames: ArrayLike | None = None,
+    ) -> None:
+        if not timers:
+            raise ValueError("batched GP timers need at least one timer")
+        src = np.arange(len(timers)) if sources is None else np.asarray(sources, dtype=np.intp)
+        if src.ndim != 1 or src.size == 0 or src.min() < 0 or src.max() >= len(timers):
+            raise ValueError(f"'sources' must be indices in 0..{len(timers) - 1}, one per agent")
+        if n_frames is None:
+            frames_per = np.array([timers[int(i)].n_frames for i in src], dtype=np.intp)
+        else:
+            frames_per = np.asarray(n_frames, dtype=np.intp)
+        if frames_per.shape != src.shape or frames_per.min() < 3:
+            raise ValueError("'n_frames' must hold one N >= 3 per agent")
+        self.sources = src
+        self.n_frames = frames_per
         self.estimator = BatchedMapEstimator([t.calibration for t in timers])
+        self._picked: dict[tuple[int, int], IntArray] = {}
+
+    def _nearest(self, count: int, n_frames: int) -> IntArray:
+        """:func:`~chronoception.perception.nearest_frames`, remembered (few distinct)."""
+        key = (count, n_frames)
+        picked = self._picked.get(key)
+        if picked is None:
+            picked = self._picked[key] = nearest_frames(count, n_frames)
+        return picked
 
     def perceive(self, agents: Int64Array, frames: FloatArray, counts: Int64Array) -> FloatArray:
-        """Perceived intervals (s) of ``agents`` [A], timer k being agent k's.
+        """Perceived intervals (s) of ``agents`` [A].
 
         ``frames`` [K, capacity, M] holds each agent's recorded frames, the first
         ``counts[k]`` of row k being those of its interval; all are estimated in one call.
         """
         recorded = counts[agents]
-        lengths = np.minimum(recorded, self.n_frames)
+        wanted = self.n_frames[agents]
+        lengths = np.minimum(recorded, wanted)
         # each agent's N frames nearest an even grid over its recording (GPTimer.perceive)
         chosen = np.zeros((agents.size, int(lengths.max())), dtype=np.intp)
-        for count in np.unique(recorded):
-            rows = np.flatnonzero(recorded == count)
-            picked = nearest_frames(int(count), self.n_frames)
+        pair = recorded * (int(wanted.max()) + 1) + wanted
+        for value in np.unique(pair):
+            rows = np.flatnonzero(pair == value)
+            picked = self._nearest(int(recorded[rows[0]]), int(wanted[rows[0]]))
             chosen[rows, : picked.size] = picked
-        return self.estimator.map(frames[agents[:, None], chosen], agents, lengths)
+        return self.estimator.map(frames[agents[:, None], chosen], self.sources[agents], lengths)
 
 
-def batch_gp_timers(timers: Sequence[Timer]) -> BatchedGPTimer | None:
-    """A :class:`BatchedGPTimer` when every timer is a :class:`GPTimer` with one
-    ``n_frames``; else None (the trainer then asks each timer in turn)."""
+def batch_gp_timers(
+    timers: Sequence[Timer], sources: ArrayLike | None = None, n_frames: ArrayLike | None = None
+) -> BatchedGPTimer | None:
+    """A :class:`BatchedGPTimer` (arguments as there) when every timer is a
+    :class:`GPTimer`; else None (the trainer then asks each timer in turn)."""
     if timers and all(type(t) is GPTimer for t in timers):
         gp = [t for t in timers if isinstance(t, GPTimer)]
-        if len({t.n_frames for t in gp}) == 1:
-            return BatchedGPTimer(gp)
+        return BatchedGPTimer(gp, sources, n_frames)
     return None
 
 

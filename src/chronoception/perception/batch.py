@@ -109,6 +109,56 @@ def _pairwise_sum(a: FloatArray, lo: int, n: int) -> float:
     return _sum_512(a, lo, h) + _sum_512(a, lo + h, n - h)
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _variance_recursions(
+    rate: float,
+    scale2: float,
+    noise2: float,
+    spacings: FloatArray,
+    n: int,
+    inv_s: FloatArray,
+    gain: FloatArray,
+    phi: FloatArray,
+    const: FloatArray,
+) -> None:
+    """The data-free half of :func:`.kalman._ou_loglik_shared` for every candidate
+    spacing at once: inv_s, gain [n, T] (frame-major), phi and the constant
+    ``logdet + n log(2 pi)`` [T].
+
+    The same IEEE operations per candidate, in the same order, as the reference's
+    one-candidate-at-a-time loop (no fast-math, so no contraction): the candidates'
+    recursions are independent, and running them side by side lets the divisions of
+    many candidates overlap instead of waiting on one candidate's chain.
+    """
+    n_t = spacings.shape[0]
+    phi2 = np.empty(n_t)
+    q = np.empty(n_t)
+    p = np.empty(n_t)
+    prod = np.empty(n_t)
+    logdet = np.zeros(n_t)
+    for t in range(n_t):
+        lam_d = rate * spacings[t]
+        phi[t] = math.exp(-lam_d)
+        phi2[t] = phi[t] * phi[t]
+        q[t] = -scale2 * math.expm1(-2.0 * lam_d)
+        p[t] = scale2
+        prod[t] = 1.0
+    for k in range(n):
+        for t in range(n_t):
+            s = p[t] + noise2
+            inv_s[k, t] = 1.0 / s
+            gain[k, t] = phi[t] * p[t] / s
+            prod[t] *= s
+            p[t] = phi2[t] * (p[t] * noise2 / s) + q[t]
+        for t in range(n_t):  # the reference's flush, after prod *= s of frame k
+            if prod[t] > kalman._PROD_HI or prod[t] < kalman._PROD_LO:
+                logdet[t] += math.log(prod[t])
+                prod[t] = 1.0
+    for t in range(n_t):
+        logdet[t] += math.log(prod[t])
+        const[t] = logdet[t] + n * kalman.LOG_2PI
+
+
 @numba.njit(cache=True, nogil=True)
 def _summed_logliks(
     y: FloatArray,
@@ -123,23 +173,43 @@ def _summed_logliks(
     OU kernel: y [B, N_max, M] (row b's first ``lengths[b]`` frames, centred), taus
     [B, T] -> out [B, T], the sum over sensors.
 
-    The reference's arithmetic: the compiled recursion :func:`.likelihood.loglik_matrix`
-    runs for a shared OU kernel (:func:`.kalman._ou_loglik_shared`) at spacings tau /
-    (N - 1), summed over sensors as numpy sums. (Running the candidates' mean
-    recursions side by side was no faster here and changed the last bits through a
-    different fused multiply-add pattern, so the reference's own loop is called.)
+    The reference's arithmetic: the recursion :func:`.likelihood.loglik_matrix` runs for
+    a shared OU kernel (:func:`.kalman._ou_loglik_shared`) at spacings tau / (N - 1),
+    summed over sensors as numpy sums, every candidate's value the reference's bit for
+    bit (tested): the variance recursion runs for all candidates side by side
+    (:func:`_variance_recursions`, the same operations), and the mean recursion is the
+    reference's own compiled row function (:func:`.kalman._mean_recursion_row`), called
+    per frame and candidate. (A mean recursion vectorised over the candidates was 1.5x
+    faster but not the reference's bits: the reference's compiled loop fuses
+    ``phi m + phi K v`` one way in its vector body and the other way in its scalar
+    tail, which only a copy of that compiler behaviour could reproduce.)
     """
+    n_b, n_max, m = y.shape
     n_t = taus.shape[1]
-    m = y.shape[2]
-    per_sensor = np.empty((n_t, m))
+    per_sensor = np.empty(m)
     spacings = np.empty(n_t)
-    for b in range(y.shape[0]):
+    inv_s = np.empty((n_max, n_t))
+    gain = np.empty((n_max, n_t))
+    phi = np.empty(n_t)
+    const = np.empty(n_t)
+    mean = np.empty((n_t, m))
+    quad = np.empty((n_t, m))
+    for b in range(n_b):
         n = lengths[b]
         for t in range(n_t):
             spacings[t] = taus[b, t] / (n - 1)
-        kalman._ou_loglik_shared(y[b, :n], rate[b], scale2[b], noise2[b], spacings, per_sensor)
+        _variance_recursions(rate[b], scale2[b], noise2[b], spacings, n, inv_s, gain, phi, const)
+        mean[:] = 0.0
+        quad[:] = 0.0
+        # frame-major: consecutive calls are different candidates' (independent) steps
+        for k in range(n):
+            row = y[b, k]
+            for t in range(n_t):
+                kalman._mean_recursion_row(row, mean[t], quad[t], inv_s[k, t], gain[k, t], phi[t])
         for t in range(n_t):
-            out[b, t] = 0.0 + _pairwise_sum(per_sensor[t], 0, m)
+            for i in range(m):
+                per_sensor[i] = -0.5 * (quad[t, i] + const[t])
+            out[b, t] = 0.0 + _pairwise_sum(per_sensor, 0, m)
 
 
 @numba.njit(cache=True, nogil=True)
