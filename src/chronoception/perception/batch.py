@@ -160,6 +160,64 @@ def _variance_recursions(
 
 
 @numba.njit(cache=True, nogil=True)
+def _product(a: float, b: float) -> float:
+    """a * b rounded on its own: compiled without fast-math, so the multiplication
+    cannot be fused into a neighbouring addition where it is inlined."""
+    return a * b
+
+
+#: sensors per block of the reference's vectorised mean recursion (see _mean_recursions)
+_REFERENCE_BLOCK = 8
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
+def _mean_recursions(
+    y: FloatArray,
+    n: int,
+    inv_s: FloatArray,
+    gain: FloatArray,
+    phi: FloatArray,
+    mean: FloatArray,
+    quad: FloatArray,
+) -> None:
+    """The data half of :func:`.kalman._ou_loglik_shared` for every candidate at once:
+    y [N, M], inv_s / gain [N, T], phi [T] -> quad [M, T] (mean [M, T] is work space;
+    both start at 0).
+
+    Per frame, sensor and candidate: v = y - m; quad += v^2 / S; m <- phi m + phi K v,
+    the expressions of :func:`.kalman._mean_recursion_row`, with the roundings its
+    compiled form (fast-math) performs: ``quad = fma(v * v, 1 / S, quad)`` for every
+    sensor; ``m = fma(phi K, v, phi * m)`` for the sensors its vectorised loop takes
+    (blocks of eight from the first) and ``m = fma(phi, m, phi K * v)`` for the rest
+    (its scalar tail). Here the candidates are the vectorised dimension, and which
+    product is fused is fixed by rounding the other one apart (:func:`_product`); the
+    result is tested bit for bit against the reference for 1 to 40 sensors.
+    """
+    n_t = phi.shape[0]
+    n_sensors = y.shape[1]
+    blocked = n_sensors - n_sensors % _REFERENCE_BLOCK
+    for k in range(n):
+        inv_k = inv_s[k]
+        gain_k = gain[k]
+        for i in range(blocked):
+            y_ki = y[k, i]
+            m_i = mean[i]
+            q_i = quad[i]
+            for t in range(n_t):
+                v = y_ki - m_i[t]
+                q_i[t] += _product(v, v) * inv_k[t]
+                m_i[t] = gain_k[t] * v + _product(phi[t], m_i[t])
+        for i in range(blocked, n_sensors):
+            y_ki = y[k, i]
+            m_i = mean[i]
+            q_i = quad[i]
+            for t in range(n_t):
+                v = y_ki - m_i[t]
+                q_i[t] += _product(v, v) * inv_k[t]
+                m_i[t] = phi[t] * m_i[t] + _product(gain_k[t], v)
+
+
+@numba.njit(cache=True, nogil=True)
 def _summed_logliks(
     y: FloatArray,
     lengths: IntArray,
@@ -192,8 +250,8 @@ def _summed_logliks(
     gain = np.empty((n_max, n_t))
     phi = np.empty(n_t)
     const = np.empty(n_t)
-    mean = np.empty((n_t, m))
-    quad = np.empty((n_t, m))
+    mean = np.empty((m, n_t))
+    quad = np.empty((m, n_t))
     for b in range(n_b):
         n = lengths[b]
         for t in range(n_t):
@@ -201,14 +259,10 @@ def _summed_logliks(
         _variance_recursions(rate[b], scale2[b], noise2[b], spacings, n, inv_s, gain, phi, const)
         mean[:] = 0.0
         quad[:] = 0.0
-        # frame-major: consecutive calls are different candidates' (independent) steps
-        for k in range(n):
-            row = y[b, k]
-            for t in range(n_t):
-                kalman._mean_recursion_row(row, mean[t], quad[t], inv_s[k, t], gain[k, t], phi[t])
+        _mean_recursions(y[b], n, inv_s, gain, phi, mean, quad)
         for t in range(n_t):
             for i in range(m):
-                per_sensor[i] = -0.5 * (quad[t, i] + const[t])
+                per_sensor[i] = -0.5 * (quad[i, t] + const[t])
             out[b, t] = 0.0 + _pairwise_sum(per_sensor, 0, m)
 
 
