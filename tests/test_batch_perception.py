@@ -156,3 +156,27 @@ def test_summed_logliks_are_the_references_bit_for_bit(m: int) -> None:
                 y[b], rate[b], scale2[b], noise2[b], taus[b] / (n - 1), per_sensor
             )
             np.testing.assert_array_equal(got[b], per_sensor.sum(axis=1))
+
+
+def test_cached_variances_give_the_same_maps_when_the_cache_fills(
+    calibrations: list[Calibration], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The variance recursions are cached per (kernel, frames, candidates): repeated
+    calls, recordings of many lengths, and a cache so small that it empties itself
+    several times all give the reference's MAPs."""
+    from chronoception.perception import batch
+
+    fitted = calibrations[:3]
+    y = _recordings(25, 90, seed=7)
+    lengths = np.array([3, 25, 7, 19, 25, 12] * 15)
+    sources = np.arange(90) % 3
+    ref = [
+        estimate_elapsed_time(y[b, :n], fitted[s]).map
+        for b, (n, s) in enumerate(zip(lengths, sources, strict=True))
+    ]
+    for floats in (batch._CACHE_FLOATS, 5000):
+        monkeypatch.setattr(batch, "_CACHE_FLOATS", floats)
+        estimator = BatchedMapEstimator(fitted)
+        for part in (slice(0, 30), slice(30, 90), slice(0, 90)):
+            got = estimator.map(y[part], sources[part], lengths[part])
+            np.testing.assert_allclose(got, np.array(ref)[part], rtol=1e-12, atol=0.0)

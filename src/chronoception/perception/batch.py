@@ -19,7 +19,7 @@ calibration or recording takes :func:`.estimate_elapsed_time` itself, one at a t
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numba
@@ -234,13 +234,8 @@ def _summed_logliks(
     The reference's arithmetic: the recursion :func:`.likelihood.loglik_matrix` runs for
     a shared OU kernel (:func:`.kalman._ou_loglik_shared`) at spacings tau / (N - 1),
     summed over sensors as numpy sums, every candidate's value the reference's bit for
-    bit (tested): the variance recursion runs for all candidates side by side
-    (:func:`_variance_recursions`, the same operations), and the mean recursion is the
-    reference's own compiled row function (:func:`.kalman._mean_recursion_row`), called
-    per frame and candidate. (A mean recursion vectorised over the candidates was 1.5x
-    faster but not the reference's bits: the reference's compiled loop fuses
-    ``phi m + phi K v`` one way in its vector body and the other way in its scalar
-    tail, which only a copy of that compiler behaviour could reproduce.)
+    bit (tested): the variance and mean recursions run for all candidates side by side
+    (:func:`_variance_recursions`, :func:`_mean_recursions`).
     """
     n_b, n_max, m = y.shape
     n_t = taus.shape[1]
@@ -264,6 +259,190 @@ def _summed_logliks(
             for i in range(m):
                 per_sensor[i] = -0.5 * (quad[i, t] + const[t])
             out[b, t] = 0.0 + _pairwise_sum(per_sensor, 0, m)
+
+
+@numba.njit(cache=True, nogil=True)
+def _fill_variances(
+    slots: IntArray,
+    rate: FloatArray,
+    scale2: FloatArray,
+    noise2: FloatArray,
+    lengths: IntArray,
+    grids: FloatArray,
+    offsets: IntArray,
+    inv_s: FloatArray,
+    gain: FloatArray,
+    phi: FloatArray,
+    const: FloatArray,
+) -> None:
+    """The variance recursions of new cache slots (see :class:`_VarianceCache`): slot
+    ``slots[j]`` of kernel (rate, scale2, noise2)[j], ``lengths[j]`` frames and candidate
+    durations ``grids[j]`` [T], at ``offsets[slot]`` of the flat stores."""
+    n_t = grids.shape[1]
+    spacings = np.empty(n_t)
+    for j in range(slots.shape[0]):
+        n = lengths[j]
+        for t in range(n_t):
+            spacings[t] = grids[j, t] / (n - 1)  # what _summed_logliks divides
+        at = offsets[slots[j]]
+        _variance_recursions(
+            rate[j],
+            scale2[j],
+            noise2[j],
+            spacings,
+            n,
+            inv_s[at : at + n * n_t].reshape((n, n_t)),
+            gain[at : at + n * n_t].reshape((n, n_t)),
+            phi[slots[j] * n_t : (slots[j] + 1) * n_t],
+            const[slots[j] * n_t : (slots[j] + 1) * n_t],
+        )
+
+
+@numba.njit(cache=True, nogil=True)
+def _cached_logliks(
+    y: FloatArray,
+    lengths: IntArray,
+    slot: IntArray,
+    offsets: IntArray,
+    inv_s: FloatArray,
+    gain: FloatArray,
+    phi: FloatArray,
+    const: FloatArray,
+    out: FloatArray,
+) -> None:
+    """:func:`_summed_logliks` with the variance recursions read from cache slots: row b
+    uses slot ``slot[b]`` (its kernel, length and candidates) -> out [B, T]."""
+    n_b, _, m = y.shape
+    n_t = out.shape[1]
+    per_sensor = np.empty(m)
+    mean = np.empty((m, n_t))
+    quad = np.empty((m, n_t))
+    for b in range(n_b):
+        n = lengths[b]
+        at = offsets[slot[b]]
+        s = slot[b]
+        phi_b = phi[s * n_t : (s + 1) * n_t]
+        mean[:] = 0.0
+        quad[:] = 0.0
+        _mean_recursions(
+            y[b],
+            n,
+            inv_s[at : at + n * n_t].reshape((n, n_t)),
+            gain[at : at + n * n_t].reshape((n, n_t)),
+            phi_b,
+            mean,
+            quad,
+        )
+        for t in range(n_t):
+            c = const[s * n_t + t]
+            for i in range(m):
+                per_sensor[i] = -0.5 * (quad[i, t] + c)
+            out[b, t] = 0.0 + _pairwise_sum(per_sensor, 0, m)
+
+
+#: floats the variance cache of one estimator may hold in its two largest stores (about
+#: 2 x 64 MB); when full it starts again empty
+_CACHE_FLOATS = 8_000_000
+
+
+class _VarianceCache:
+    """The data-free half of the likelihood, kept per (kernel, frames, candidates).
+
+    The innovation variances and gains of the Kalman recursion depend on the kernel,
+    the number of frames and the candidate durations only, and the candidates of a pass
+    are fixed by the kernel and the frames (coarse pass) and by the coarse span the
+    data chose (fine pass: a few dozen spans in practice), so a trainer's recordings
+    share a few hundred such recursions per calibration. Each is computed once (the
+    same operations as :func:`_summed_logliks`) and every recording then runs only the
+    data half.
+    """
+
+    def __init__(self, n_t: int) -> None:
+        self.n_t = n_t
+        self._clear()
+
+    def _clear(self) -> None:
+        self.slots: dict[tuple[int, int, int, int], int] = {}
+        self.offsets = np.zeros(0, dtype=np.intp)
+        self.grids = np.zeros((0, self.n_t))
+        self.inv_s = np.zeros(0)
+        self.gain = np.zeros(0)
+        self.phi = np.zeros(0)
+        self.const = np.zeros(0)
+        self.used = 0
+
+    def _reserve(self, n_new: int, floats: int) -> None:
+        """Room for ``n_new`` more slots and ``floats`` more floats per large store."""
+        if self.slots and self.used + floats > _CACHE_FLOATS:  # full: start again empty
+            self._clear()
+        slots = len(self.slots) + n_new
+        if slots > self.offsets.size:
+            size = max(2 * self.offsets.size, slots, 64)
+            self.offsets = np.resize(self.offsets, size)
+            self.grids = np.resize(self.grids, (size, self.n_t))
+            self.phi = np.resize(self.phi, size * self.n_t)
+            self.const = np.resize(self.const, size * self.n_t)
+        if self.used + floats > self.inv_s.size:
+            size = max(2 * self.inv_s.size, self.used + floats, 1 << 16)
+            self.inv_s = np.resize(self.inv_s, size)
+            self.gain = np.resize(self.gain, size)
+
+    def slots_of(
+        self,
+        keys: list[tuple[int, int, int, int]],
+        kernels: FloatArray,
+        lengths: IntArray,
+        grids: Callable[[IntArray], FloatArray],
+    ) -> IntArray:
+        """The slot of each row's key (kernel id, frames, i0, i1), filled where new:
+        ``kernels`` [B, 3] (rate, scale2, noise2), ``grids(rows)`` the candidates of
+        those rows [R, T]."""
+        out = np.empty(len(keys), dtype=np.intp)
+        new: dict[tuple[int, int, int, int], list[int]] = {}
+        for b, key in enumerate(keys):
+            known = self.slots.get(key)
+            if known is None:
+                new.setdefault(key, []).append(b)
+            else:
+                out[b] = known
+        if new:
+            firsts = np.array([rows[0] for rows in new.values()], dtype=np.intp)
+            floats = int(lengths[firsts].sum()) * self.n_t
+            before = len(self.slots)
+            self._reserve(len(new), floats)
+            if len(self.slots) < before:  # the cache was emptied: every row is new
+                return self.slots_of(keys, kernels, lengths, grids)
+            fresh = np.arange(len(self.slots), len(self.slots) + len(new), dtype=np.intp)
+            at = self.used + np.concatenate([[0], np.cumsum(lengths[firsts])[:-1]]) * self.n_t
+            self.offsets[fresh] = at
+            candidates = grids(firsts)
+            self.grids[fresh] = candidates
+            _fill_variances(
+                fresh,
+                np.ascontiguousarray(kernels[firsts, 0]),
+                np.ascontiguousarray(kernels[firsts, 1]),
+                np.ascontiguousarray(kernels[firsts, 2]),
+                np.ascontiguousarray(lengths[firsts]),
+                np.ascontiguousarray(candidates),
+                self.offsets,
+                self.inv_s,
+                self.gain,
+                self.phi,
+                self.const,
+            )
+            self.used += floats
+            for slot, (key, rows) in zip(fresh, new.items(), strict=True):
+                self.slots[key] = int(slot)
+                out[rows] = slot
+        return out
+
+    def logliks(self, yc: FloatArray, lengths: IntArray, slot: IntArray) -> FloatArray:
+        """Summed log-likelihoods [B, T] of every row at its slot's candidates."""
+        out = np.empty((yc.shape[0], self.n_t))
+        _cached_logliks(
+            yc, lengths, slot, self.offsets, self.inv_s, self.gain, self.phi, self.const, out
+        )
+        return out
 
 
 @numba.njit(cache=True, nogil=True)
@@ -478,6 +657,10 @@ class BatchedMapEstimator:
             self._kappa[k, : c.kappa.size] = c.kappa
             self._mean[k, c.sensors] = c.mean
             self._kernel[k] = (c.rate, c.scale2, c.noise2, c.reference_rate)
+        # sources with one kernel share its cached variance recursions
+        self._kernel_id = np.unique(self._kernel, axis=0, return_inverse=True)[1].ravel()
+        self._coarse = _VarianceCache(_COARSE)
+        self._fine = _VarianceCache(_FINE)
         self._uneven = next(
             (
                 c.frame_spacing
@@ -560,21 +743,35 @@ class BatchedMapEstimator:
     def _shared_ou(self, yc: FloatArray, n: IntArray, src: IntArray) -> FloatArray:
         """MAPs of complete centred frames yc [B, N, m] (row b's first n[b]) under shared
         OU kernels (NaN: a recording the general path must take)."""
-        rows = np.arange(yc.shape[0])
-        rate, scale2, noise2, ref = (np.ascontiguousarray(c) for c in self._kernel[src].T)
+        kernels = self._kernel[src]
+        ref = kernels[:, 3]
         lo, hi = (n - 1) * _U_MIN / ref, (n - 1) * _U_MAX / ref
-
-        def logliks(taus: FloatArray) -> FloatArray:
-            summed = np.empty(taus.shape)
-            _summed_logliks(yc, n, rate, scale2, noise2, np.ascontiguousarray(taus), summed)
-            return summed
-
-        coarse = np.geomspace(lo, hi, _COARSE, axis=1)
-        kappa, i0, i1, usable = _refinement(
-            logliks(coarse), coarse, self._log_windows[src], self._kappa[src], _REFINE_NATS
+        kid = self._kernel_id[src].tolist()
+        frames = n.tolist()
+        # the coarse candidates depend on the kernel and the frames only
+        coarse_slot = self._coarse.slots_of(
+            [(k, f, -1, -1) for k, f in zip(kid, frames, strict=True)],
+            kernels,
+            n,
+            lambda r: np.geomspace(lo[r], hi[r], _COARSE, axis=1),
         )
-        fine = np.geomspace(coarse[rows, i0], coarse[rows, i1], _FINE, axis=1)
-        llf = logliks(fine)
+        coarse = self._coarse.grids[coarse_slot]
+        kappa, i0, i1, usable = _refinement(
+            self._coarse.logliks(yc, n, coarse_slot),
+            coarse,
+            self._log_windows[src],
+            self._kappa[src],
+            _REFINE_NATS,
+        )
+        # the fine ones on the kernel, the frames and the coarse span chosen
+        fine_slot = self._fine.slots_of(
+            list(zip(kid, frames, i0.tolist(), i1.tolist(), strict=True)),
+            kernels,
+            n,
+            lambda r: np.geomspace(coarse[r, i0[r]], coarse[r, i1[r]], _FINE, axis=1),
+        )
+        fine = self._fine.grids[fine_slot]
+        llf = self._fine.logliks(yc, n, fine_slot)
         maps = np.full(yc.shape[0], np.nan)
         plain = np.flatnonzero(usable & (kappa == 1.0) & np.isfinite(llf).any(axis=1))
         if plain.size:
