@@ -10,12 +10,20 @@ from chronoception.worlds.batch import OUWorldBatch, PerAgentWorlds, batch_world
 
 
 @pytest.mark.parametrize(
-    "spec", [None, "ou2:rates=0.5/3,scales=1/0.5,noise=0.3"], ids=["ou", "ou2"]
+    ("spec", "rates"),
+    [(None, (0.65,)), ("ou2:rates=0.5/3,scales=1/0.5,noise=0.3", (0.65,)), (None, (0.65, 1.3))],
+    ids=["ou", "ou2", "ou-rates-differ"],
 )
-def test_ou_batch_gives_each_worlds_own_frames_bit_for_bit(spec: str | None) -> None:
-    config = OUWorldConfig(kernel_spec=spec, mean=0.5)
-    alone = [config.build() for _ in range(6)]
-    together = [config.build() for _ in range(6)]
+def test_ou_batch_gives_each_worlds_own_frames_bit_for_bit(
+    spec: str | None, rates: tuple[float, ...]
+) -> None:
+    """Shared rates (step factors computed once for all worlds) and rates that differ
+    between worlds (each world's own steps) both give each world's own frames."""
+    configs = [
+        OUWorldConfig(kernel_spec=spec, mean=0.5, rate=rates[k % len(rates)]) for k in range(6)
+    ]
+    alone = [c.build() for c in configs]
+    together = [c.build() for c in configs]
     for k, (a, b) in enumerate(zip(alone, together, strict=True)):
         a.reset(k)
         b.reset(k)

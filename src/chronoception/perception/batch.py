@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any, TypeVar, cast
 
 import numba
 import numpy as np
@@ -345,6 +346,16 @@ def _cached_logliks(
 _CACHE_FLOATS = 8_000_000
 
 
+_Array = TypeVar("_Array", bound=NDArray[Any])
+
+
+def _grown(a: _Array, rows: int) -> _Array:
+    """``a`` with room for ``rows`` rows (the new ones uninitialised)."""
+    out = np.empty((rows, *a.shape[1:]), dtype=a.dtype)
+    out[: a.shape[0]] = a
+    return cast(_Array, out)
+
+
 class _VarianceCache:
     """The data-free half of the likelihood, kept per (kernel, frames, candidates).
 
@@ -378,14 +389,14 @@ class _VarianceCache:
         slots = len(self.slots) + n_new
         if slots > self.offsets.size:
             size = max(2 * self.offsets.size, slots, 64)
-            self.offsets = np.resize(self.offsets, size)
-            self.grids = np.resize(self.grids, (size, self.n_t))
-            self.phi = np.resize(self.phi, size * self.n_t)
-            self.const = np.resize(self.const, size * self.n_t)
+            self.offsets = _grown(self.offsets, size)
+            self.grids = _grown(self.grids, size)
+            self.phi = _grown(self.phi, size * self.n_t)
+            self.const = _grown(self.const, size * self.n_t)
         if self.used + floats > self.inv_s.size:
             size = max(2 * self.inv_s.size, self.used + floats, 1 << 16)
-            self.inv_s = np.resize(self.inv_s, size)
-            self.gain = np.resize(self.gain, size)
+            self.inv_s = _grown(self.inv_s, size)
+            self.gain = _grown(self.gain, size)
 
     def slots_of(
         self,

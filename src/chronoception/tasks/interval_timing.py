@@ -37,6 +37,7 @@ given in seconds (the mice's eight by default, or a continuous range) and catego
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from enum import IntEnum
@@ -384,18 +385,30 @@ def sample_interval(
     """
     u_cat = np.asarray(u_category, dtype=np.float64)
     u_in = np.asarray(u_within, dtype=np.float64)
-    short = np.asarray(config.short_steps, dtype=np.int64)
-    long = np.asarray(config.long_steps, dtype=np.int64)
+    short, long, short_table, long_table = _categories(config)
     is_long_draw = u_cat >= 0.5
     i_short = np.minimum((u_in * short.size).astype(np.int64), short.size - 1)
     i_long = np.minimum((u_in * long.size).astype(np.int64), long.size - 1)
     steps = np.where(is_long_draw, long[i_long], short[i_short])
-    # Lookup tables indexed by steps: is the answer "long" / "short" rewarded?
+    return steps, long_table[steps], short_table[steps]
+
+
+@functools.lru_cache(maxsize=64)
+def _categories(
+    config: TaskConfig,
+) -> tuple[Int64Array, Int64Array, NDArray[np.bool_], NDArray[np.bool_]]:
+    """The short and long intervals (steps) of ``config`` and lookup tables indexed by
+    steps (is "short" / "long" rewarded?), built once per config (trainers draw every
+    tick; never written to)."""
+    short = np.asarray(config.short_steps, dtype=np.int64)
+    long = np.asarray(config.long_steps, dtype=np.int64)
     long_table = np.zeros(max(config.interval_steps) + 1, dtype=bool)
     short_table = np.zeros_like(long_table)
     long_table[long] = True
     short_table[short] = True
-    return steps, long_table[steps], short_table[steps]
+    for table in (short, long, short_table, long_table):
+        table.flags.writeable = False
+    return short, long, short_table, long_table
 
 
 class Transition(NamedTuple):

@@ -82,6 +82,48 @@ def _advance_all(
         _ou_paths(state[a], dts, rates[a], scales[a], shocks[a], out[a])
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _advance_shared_rates(
+    state: FloatArray,
+    dts: FloatArray,
+    rates: FloatArray,
+    scales: FloatArray,
+    shocks: FloatArray,
+    out: FloatArray,
+) -> None:
+    """:func:`_advance_all` when every agent's world has the same rates [J, M]: the
+    step factors exp(-lambda d) and sqrt(-expm1(-2 lambda d)) of each gap are computed
+    once for all agents (the same libm calls on the same numbers as
+    :func:`.synthetic._ou_paths`), then each agent's AR(1) steps are that function's own
+    expression, ``phi x + (a sqrt(1 - phi^2)) z``, so the frames are the same bits."""
+    n_a, nj, m = state.shape
+    n_k = dts.shape[0]
+    n_out = out.shape[1]
+    phi = np.empty((n_k, nj, m))
+    root = np.empty((n_k, nj, m))
+    for k in range(n_k):
+        for j in range(nj):
+            for i in range(m):
+                lam_d = rates[j, i] * dts[k]
+                phi[k, j, i] = math.exp(-lam_d)
+                root[k, j, i] = math.sqrt(-math.expm1(-2.0 * lam_d))
+    for a in range(n_a):
+        for k in range(n_k):
+            if dts[k] > 0.0:
+                for j in range(nj):
+                    for i in range(m):
+                        state[a, j, i] = (
+                            phi[k, j, i] * state[a, j, i]
+                            + scales[a, j, i] * root[k, j, i] * shocks[a, k, j, i]
+                        )
+            if k < n_out:
+                for i in range(m):
+                    acc = 0.0
+                    for j in range(nj):
+                        acc += state[a, j, i]
+                    out[a, k, i] = acc
+
+
 class OUWorldBatch:
     """K :class:`~.synthetic.OUWorld` of OU terms on one clock, stepped together.
 
@@ -101,6 +143,7 @@ class OUWorldBatch:
         self._state = np.stack([w._state for w in worlds])  # [K, J, M]
         self._rates = np.stack([w._rates for w in worlds])
         self._scales = np.stack([w._scales for w in worlds])
+        self._shared_rates = bool((self._rates == self._rates[0]).all())
         self._noise = np.stack([w._noise for w in worlds])  # [K, M]
         self._mean = np.stack([w.mean for w in worlds])  # [K, M]
         self._generators = [w._rng for w in worlds]
@@ -121,6 +164,17 @@ class OUWorldBatch:
             grown[:, : self._buffer.shape[1]] = self._buffer
             self._buffer = grown
         size = self._buffer.shape[1]
+        everyone = agents.size == self._buffer.shape[0]  # then agents = 0..K-1, in order
+        if everyone and not (self._position != self._position[0]).any():
+            # in lockstep (every agent has read as many): one slice of the buffer, no gather
+            if (
+                not (self._filled != self._filled[0]).any()
+                and self._filled[0] - self._position[0] >= count
+            ):
+                at = int(self._position[0])
+                self._position += count
+                lockstep: FloatArray = self._buffer[:, at : at + count]
+                return lockstep
         for k in agents[self._filled[agents] - self._position[agents] < count]:
             # keep the unread normals, then draw on: the stream's order is unchanged
             left = self._filled[k] - self._position[k]
@@ -152,7 +206,10 @@ class OUWorldBatch:
         noise = draws[:, dts.size * nj * m :].reshape(-1, n, m)
         state = self._state[agents]
         frames = np.empty((agents.size, n, m))
-        _advance_all(state, dts, self._rates[agents], self._scales[agents], shocks, frames)
+        if self._shared_rates:
+            _advance_shared_rates(state, dts, self._rates[0], self._scales[agents], shocks, frames)
+        else:
+            _advance_all(state, dts, self._rates[agents], self._scales[agents], shocks, frames)
         self._state[agents] = state
         frames += self._mean[agents, None, :] + self._noise[agents, None, :] * noise
         self._time = end
