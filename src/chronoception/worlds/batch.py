@@ -163,26 +163,23 @@ class OUWorldBatch:
             grown = np.zeros((self._buffer.shape[0], _TICKS_PER_BLOCK * count))
             grown[:, : self._buffer.shape[1]] = self._buffer
             self._buffer = grown
-        size = self._buffer.shape[1]
-        everyone = agents.size == self._buffer.shape[0]  # then agents = 0..K-1, in order
-        if everyone and not (self._position != self._position[0]).any():
-            # in lockstep (every agent has read as many): one slice of the buffer, no gather
-            if (
-                not (self._filled != self._filled[0]).any()
-                and self._filled[0] - self._position[0] >= count
-            ):
-                at = int(self._position[0])
-                self._position += count
-                lockstep: FloatArray = self._buffer[:, at : at + count]
-                return lockstep
         for k in agents[self._filled[agents] - self._position[agents] < count]:
             # keep the unread normals, then draw on: the stream's order is unchanged
             left = self._filled[k] - self._position[k]
             self._buffer[k, :left] = self._buffer[k, self._position[k] : self._filled[k]]
-            self._buffer[k, left:] = self._generators[k].standard_normal(size - left)
-            self._position[k], self._filled[k] = 0, size
-        cols = self._position[agents][:, None] + np.arange(count)
-        rows: FloatArray = self._buffer[agents[:, None], cols]
+            self._generators[k].standard_normal(out=self._buffer[k, left:])
+            self._position[k], self._filled[k] = 0, self._buffer.shape[1]
+        start = self._position[agents]
+        rows: FloatArray
+        if agents.size and not (start != start[0]).any():
+            # in lockstep (every agent has read as many): a slice of the buffer's columns
+            at = int(start[0])
+            if agents.size == self._buffer.shape[0]:  # then agents = 0..K-1, in order
+                rows = self._buffer[:, at : at + count]
+            else:
+                rows = self._buffer[agents, at : at + count]
+        else:
+            rows = self._buffer[agents[:, None], start[:, None] + np.arange(count)]
         self._position[agents] += count
         return rows
 
