@@ -370,33 +370,32 @@ class _VarianceCache:
 
     def __init__(self, n_t: int) -> None:
         self.n_t = n_t
-        self._clear()
-
-    def _clear(self) -> None:
         self.slots: dict[tuple[int, int, int, int], int] = {}
-        self.offsets = np.zeros(0, dtype=np.intp)
-        self.grids = np.zeros((0, self.n_t))
-        self.inv_s = np.zeros(0)
-        self.gain = np.zeros(0)
-        self.phi = np.zeros(0)
-        self.const = np.zeros(0)
+        self.offsets = np.zeros(256, dtype=np.intp)
+        self.grids = np.zeros((256, n_t))
+        self.phi = np.zeros(256 * n_t)
+        self.const = np.zeros(256 * n_t)
+        self.inv_s = np.zeros(1 << 18)
+        self.gain = np.zeros(1 << 18)
         self.used = 0
 
     def _reserve(self, n_new: int, floats: int) -> None:
         """Room for ``n_new`` more slots and ``floats`` more floats per large store."""
-        if self.slots and self.used + floats > _CACHE_FLOATS:  # full: start again empty
-            self._clear()
+        if self.slots and self.used + floats > _CACHE_FLOATS:
+            # full: start again empty (keeping the memory)
+            self.slots = {}
+            self.used = 0
         slots = len(self.slots) + n_new
         if slots > self.offsets.size:
-            size = max(2 * self.offsets.size, slots, 64)
+            size = max(4 * self.offsets.size, slots)
             self.offsets = _grown(self.offsets, size)
             self.grids = _grown(self.grids, size)
             self.phi = _grown(self.phi, size * self.n_t)
             self.const = _grown(self.const, size * self.n_t)
         if self.used + floats > self.inv_s.size:
-            size = max(2 * self.inv_s.size, self.used + floats, 1 << 16)
-            self.inv_s = _grown(self.inv_s, size)
-            self.gain = _grown(self.gain, size)
+            size = max(4 * self.inv_s.size, self.used + floats)
+            self.inv_s = _grown(self.inv_s[: self.used], size)
+            self.gain = _grown(self.gain[: self.used], size)
 
     def slots_of(
         self,
