@@ -20,7 +20,13 @@ Method
    microstimulus time unit stays the task step (0.3 s). Perceived durations depend on
    (M, N) only, so each (M, N) is probed once and its probes serve every beta and
    boundary. Every cell gets ``K x probe_trials`` (default 8 x 250 = 2000) probe trials
-   per interval.
+   per interval. The work is one task per M: its cells train in one batch
+   (:func:`~chronoception.learning.batched.train_batched_many`), where agent k of every
+   cell senses the same world with the same calibration (one seed, world and
+   calibration recipe: what each cell would build for itself), so each is built,
+   calibrated and stepped once; its probes of every N share one stepping of those
+   worlds. The counts are those of training and probing every cell on its own, bit for
+   bit.
 2. *Lapses.* A lapse rate l makes a share l of the choices a fair coin flip: the cell's
    expected long choices become ``(1 - l) L + l C / 2`` (L long choices of C). This needs
    no simulation, so every cell is scored at every lapse rate of the grid. (Trained agents
