@@ -80,14 +80,7 @@ def probe_perceived_intervals(
         Depends only on the seed, the world and the timing - not on the representation or
         the learner - so one array serves every agent variant trained with them.
     """
-    x = np.asarray(intervals_s, dtype=np.float64)
-    if x.ndim != 1 or x.size == 0 or not np.all(np.isfinite(x) & (x > 0.0)):
-        raise ValueError("'intervals_s' must be a non-empty 1-D array of positive seconds")
-    if n_trials < 1:
-        raise ValueError(f"n_trials must be >= 1, got {n_trials}")
-    if not gap_s >= 0.0:
-        raise ValueError(f"gap_s must be >= 0, got {gap_s}")
-    return probe_perceived_intervals_many([config], x, n_trials, gap_s)[0]
+    return probe_perceived_intervals_many([config], intervals_s, n_trials, gap_s)[0]
 
 
 def probe_perceived_intervals_many(
