@@ -523,52 +523,77 @@ def _sandwich_range(
     return low, high, log_mode
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _parabolas(x: FloatArray, f: FloatArray, two: float) -> tuple[FloatArray, FloatArray]:
+    """:func:`.estimation._parabola_peak` for rows of three points x, f [B, 3]: the
+    curvature (0 where the parabola has no peak) and the vertex (clipped to [x0, x2];
+    the middle point where no peak). The reference's IEEE operations in its order; the
+    squares are libm ``pow`` as a numpy float64 scalar computes them (``two`` = 2.0 is an
+    argument so that the compiler cannot turn pow into a product)."""
+    n = x.shape[0]
+    curvature = np.empty(n)
+    vertex = np.empty(n)
+    for r in range(n):
+        x0, x1, x2 = x[r, 0], x[r, 1], x[r, 2]
+        f0, f1, f2 = f[r, 0], f[r, 1], f[r, 2]
+        denom = (x0 - x1) * (x0 - x2) * (x1 - x2)
+        a = (x2 * (f1 - f0) + x1 * (f0 - f2) + x0 * (f2 - f1)) / denom
+        sq0, sq1, sq2 = math.pow(x0, two), math.pow(x1, two), math.pow(x2, two)
+        b = (sq2 * (f0 - f1) + sq1 * (f2 - f0) + sq0 * (f1 - f2)) / denom
+        if a < 0:
+            v = -b / (2 * a)
+            if v < x0:  # np.clip(v, x0, x2); NaN stays NaN
+                v = x0
+            elif v > x2:
+                v = x2
+            curvature[r] = -2.0 * a
+            vertex[r] = v
+        else:
+            curvature[r] = 0.0
+            vertex[r] = x1
+    return curvature, vertex
+
+
 @numba.njit(cache=True, nogil=True)
-def _libm_power(x: FloatArray, exponent: float) -> FloatArray:
-    """x ** exponent elementwise by libm ``pow``: what a numpy float64 *scalar* computes
-    (an array's ``x**2`` is x * x, which differs from pow(x, 2) in the last bit at times).
-    The exponent is a run-time argument so the compiler cannot turn pow into a product."""
-    out = np.empty_like(x)
-    for i in range(x.shape[0]):
-        out[i] = math.pow(x[i], exponent)
-    return out
-
-
-def _parabola_peaks(x: FloatArray, f: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """:func:`.estimation._parabola_peak` for rows of three points x, f [B, 3]."""
-    x0, x1, x2 = (np.ascontiguousarray(x[:, j]) for j in range(3))
-    f0, f1, f2 = f[:, 0], f[:, 1], f[:, 2]
-    denom = (x0 - x1) * (x0 - x2) * (x1 - x2)
-    a = (x2 * (f1 - f0) + x1 * (f0 - f2) + x0 * (f2 - f1)) / denom
-    sq0, sq1, sq2 = (_libm_power(v, 2.0) for v in (x0, x1, x2))
-    b = (sq2 * (f0 - f1) + sq1 * (f2 - f0) + sq0 * (f1 - f2)) / denom
-    peaked = a < 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        vertex = np.clip(-b / (2 * a), x0, x2)
-    curvature = np.where(peaked, -2.0 * a, 0.0)
-    return curvature, np.where(peaked, vertex, x1)
+def _peak_points(grid: FloatArray, logpost: FloatArray) -> tuple[FloatArray, IntArray]:
+    """The grid maximum of each row of ``logpost`` over its finite values (the first
+    one; index 0 when none is finite) and, for rows whose maximum is inner with finite
+    neighbours, its index (else -1): the first steps of :func:`_modes`."""
+    n_b, n = logpost.shape
+    mode = np.empty(n_b)
+    inner = np.full(n_b, -1, dtype=np.intp)
+    for r in range(n_b):
+        top = 0
+        best = -np.inf
+        for t in range(n):
+            v = logpost[r, t]
+            if np.isfinite(v) and v > best:
+                best = v
+                top = t
+        mode[r] = grid[r, top]
+        if (
+            0 < top < n - 1
+            and np.isfinite(logpost[r, top])
+            and np.isfinite(logpost[r, top - 1])
+            and np.isfinite(logpost[r, top + 1])
+        ):
+            inner[r] = top
+    return mode, inner
 
 
 def _modes(grid: FloatArray, logpost: FloatArray) -> FloatArray:
     """The mode of :func:`.estimation._summarise` for rows of ``grid``, ``logpost`` [B, T]
     (every row with a finite value)."""
-    rows = np.arange(grid.shape[0])
-    finite = np.isfinite(logpost)
-    top = np.argmax(np.where(finite, logpost, -np.inf), axis=1)
-    mode = grid[rows, top]
-    n = grid.shape[1]
-    inner = (top > 0) & (top < n - 1)
-    at = np.clip(top, 1, n - 2)[:, None] + np.arange(-1, 2)
-    inner &= finite[rows[:, None], at].all(axis=1)
-    if inner.any():
-        sel = np.flatnonzero(inner)
-        curvature, vertex = _parabola_peaks(
-            np.log(grid[sel[:, None], at[sel]]), logpost[sel[:, None], at[sel]]
+    mode, top = _peak_points(grid, logpost)
+    sel = np.flatnonzero(top >= 0)
+    if sel.size:
+        at = top[sel, None] + np.arange(-1, 2)
+        curvature, vertex = _parabolas(
+            np.log(grid[sel[:, None], at]), logpost[sel[:, None], at], 2.0
         )
         ok = curvature > 0
         mode[sel[ok]] = np.exp(vertex[ok])
-    out: FloatArray = mode
-    return out
+    return mode
 
 
 @dataclass(frozen=True)
@@ -805,7 +830,7 @@ class BatchedMapEstimator:
         inner = (top > 0) & (top < n - 1)
         at = np.clip(top, 1, n - 2)[:, None] + np.arange(-1, 2)
         x = np.log(grid[rows[:, None], at])  # the reference's log(grid) at these points
-        curvature, vertex = _parabola_peaks(x, loglik[rows[:, None], at])
+        curvature, vertex = _parabolas(x, loglik[rows[:, None], at], 2.0)
         curvature = np.where(inner, curvature, 0.0)
         ok = curvature > 0
         out = np.full(grid.shape[0], np.nan)
