@@ -15,7 +15,7 @@ from chronoception.representation import REPRESENTATIONS, RepresentationConfig
 from chronoception.tasks.interval_timing import TaskConfig
 from chronoception.worlds.base import WORLDS, WorldConfig
 
-__all__ = ["AgentConfig", "TrainingConfig", "same_config"]
+__all__ = ["AgentConfig", "TrainingConfig"]
 
 
 def same_config(a: object, b: object) -> bool:
