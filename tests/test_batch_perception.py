@@ -12,11 +12,13 @@ from chronoception.perception import (
     OUKernel,
     calibrate,
     estimate_elapsed_time,
+    kalman,
     nearest_frames,
 )
 from chronoception.perception.batch import (
     BatchedMapEstimator,
     _pairwise_sum,
+    _summed_logliks,
     estimate_elapsed_time_maps,
 )
 from chronoception.worlds import OUWorldConfig
@@ -130,3 +132,51 @@ def test_compiled_sum_is_numpys_pairwise_sum(m: int) -> None:
     rows = np.random.default_rng(m).normal(size=(300, m)) * np.logspace(0, 4, 300)[:, None]
     got = np.array([_pairwise_sum(r, 0, m) for r in rows])
     np.testing.assert_array_equal(got, rows.sum(axis=1))  # bit for bit
+
+
+@pytest.mark.parametrize("m", [1, 3, 7, 8, 9, 15, 16, 17, 40])
+def test_summed_logliks_are_the_references_bit_for_bit(m: int) -> None:
+    """The candidates' recursions side by side give kalman._ou_loglik_shared's values
+    summed over sensors as numpy sums, bit for bit: short and long recordings (where
+    the running product of variances is flushed into the log-determinant), several
+    kernels, candidates from far below to far above the spacing."""
+    rng = np.random.default_rng(m)
+    n_b, n_t = 4, 40
+    rate = np.array([0.65, 0.3, 1.5, 3.0])
+    scale2 = np.array([1.0, 0.5, 2.0, 1e-3])
+    noise2 = np.array([0.04, 0.01, 0.1, 1e-4])
+    for n in (3, 40, 400):
+        y = rng.normal(size=(n_b, n, m)) * 0.3
+        taus = np.geomspace(0.01, 50.0, n_t)[None, :] * rng.uniform(0.5, 2.0, (n_b, 1))
+        got = np.empty((n_b, n_t))
+        _summed_logliks(y, np.full(n_b, n), rate, scale2, noise2, taus, got)
+        for b in range(n_b):
+            per_sensor = np.empty((n_t, m))
+            kalman._ou_loglik_shared(
+                y[b], rate[b], scale2[b], noise2[b], taus[b] / (n - 1), per_sensor
+            )
+            np.testing.assert_array_equal(got[b], per_sensor.sum(axis=1))
+
+
+def test_cached_variances_give_the_same_maps_when_the_cache_fills(
+    calibrations: list[Calibration], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The variance recursions are cached per (kernel, frames, candidates): repeated
+    calls, recordings of many lengths, and a cache so small that it empties itself
+    several times all give the reference's MAPs."""
+    from chronoception.perception import batch
+
+    fitted = calibrations[:3]
+    y = _recordings(25, 90, seed=7)
+    lengths = np.array([3, 25, 7, 19, 25, 12] * 15)
+    sources = np.arange(90) % 3
+    ref = [
+        estimate_elapsed_time(y[b, :n], fitted[s]).map
+        for b, (n, s) in enumerate(zip(lengths, sources, strict=True))
+    ]
+    for floats in (batch._CACHE_FLOATS, 5000):
+        monkeypatch.setattr(batch, "_CACHE_FLOATS", floats)
+        estimator = BatchedMapEstimator(fitted)
+        for part in (slice(0, 30), slice(30, 90), slice(0, 90)):
+            got = estimator.map(y[part], sources[part], lengths[part])
+            np.testing.assert_allclose(got, np.array(ref)[part], rtol=1e-12, atol=0.0)

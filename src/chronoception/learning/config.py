@@ -18,6 +18,17 @@ from chronoception.worlds.base import WORLDS, WorldConfig
 __all__ = ["AgentConfig", "TrainingConfig"]
 
 
+def same_config(a: object, b: object) -> bool:
+    """``a == b`` for configs (or tuples of them) that may hold arrays: such configs are
+    the same only if they are one object (comparing their arrays would be ambiguous)."""
+    if a is b:
+        return True
+    try:
+        return bool(a == b)
+    except (TypeError, ValueError):
+        return False
+
+
 @dataclass(frozen=True)
 class AgentConfig:
     """Linear Q-learning with eligibility traces (paper eq. (6), Algorithm 1, appendix)."""

@@ -19,8 +19,9 @@ calibration or recording takes :func:`.estimate_elapsed_time` itself, one at a t
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any, TypeVar, cast
 
 import numba
 import numpy as np
@@ -109,6 +110,114 @@ def _pairwise_sum(a: FloatArray, lo: int, n: int) -> float:
     return _sum_512(a, lo, h) + _sum_512(a, lo + h, n - h)
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _variance_recursions(
+    rate: float,
+    scale2: float,
+    noise2: float,
+    spacings: FloatArray,
+    n: int,
+    inv_s: FloatArray,
+    gain: FloatArray,
+    phi: FloatArray,
+    const: FloatArray,
+) -> None:
+    """The data-free half of :func:`.kalman._ou_loglik_shared` for every candidate
+    spacing at once: inv_s, gain [n, T] (frame-major), phi and the constant
+    ``logdet + n log(2 pi)`` [T].
+
+    The same IEEE operations per candidate, in the same order, as the reference's
+    one-candidate-at-a-time loop (no fast-math, so no contraction): the candidates'
+    recursions are independent, and running them side by side lets the divisions of
+    many candidates overlap instead of waiting on one candidate's chain.
+    """
+    n_t = spacings.shape[0]
+    phi2 = np.empty(n_t)
+    q = np.empty(n_t)
+    p = np.empty(n_t)
+    prod = np.empty(n_t)
+    logdet = np.zeros(n_t)
+    for t in range(n_t):
+        lam_d = rate * spacings[t]
+        phi[t] = math.exp(-lam_d)
+        phi2[t] = phi[t] * phi[t]
+        q[t] = -scale2 * math.expm1(-2.0 * lam_d)
+        p[t] = scale2
+        prod[t] = 1.0
+    for k in range(n):
+        for t in range(n_t):
+            s = p[t] + noise2
+            inv_s[k, t] = 1.0 / s
+            gain[k, t] = phi[t] * p[t] / s
+            prod[t] *= s
+            p[t] = phi2[t] * (p[t] * noise2 / s) + q[t]
+        for t in range(n_t):  # the reference's flush, after prod *= s of frame k
+            if prod[t] > kalman._PROD_HI or prod[t] < kalman._PROD_LO:
+                logdet[t] += math.log(prod[t])
+                prod[t] = 1.0
+    for t in range(n_t):
+        logdet[t] += math.log(prod[t])
+        const[t] = logdet[t] + n * kalman.LOG_2PI
+
+
+@numba.njit(cache=True, nogil=True)
+def _product(a: float, b: float) -> float:
+    """a * b rounded on its own: compiled without fast-math, so the multiplication
+    cannot be fused into a neighbouring addition where it is inlined."""
+    return a * b
+
+
+#: sensors per block of the reference's vectorised mean recursion (see _mean_recursions)
+_REFERENCE_BLOCK = 8
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
+def _mean_recursions(
+    y: FloatArray,
+    n: int,
+    inv_s: FloatArray,
+    gain: FloatArray,
+    phi: FloatArray,
+    mean: FloatArray,
+    quad: FloatArray,
+) -> None:
+    """The data half of :func:`.kalman._ou_loglik_shared` for every candidate at once:
+    y [N, M], inv_s / gain [N, T], phi [T] -> quad [M, T] (mean [M, T] is work space;
+    both start at 0).
+
+    Per frame, sensor and candidate: v = y - m; quad += v^2 / S; m <- phi m + phi K v,
+    the expressions of :func:`.kalman._mean_recursion_row`, with the roundings its
+    compiled form (fast-math) performs: ``quad = fma(v * v, 1 / S, quad)`` for every
+    sensor; ``m = fma(phi K, v, phi * m)`` for the sensors its vectorised loop takes
+    (blocks of eight from the first) and ``m = fma(phi, m, phi K * v)`` for the rest
+    (its scalar tail). Here the candidates are the vectorised dimension, and which
+    product is fused is fixed by rounding the other one apart (:func:`_product`); the
+    result is tested bit for bit against the reference for 1 to 40 sensors.
+    """
+    n_t = phi.shape[0]
+    n_sensors = y.shape[1]
+    blocked = n_sensors - n_sensors % _REFERENCE_BLOCK
+    for k in range(n):
+        inv_k = inv_s[k]
+        gain_k = gain[k]
+        for i in range(blocked):
+            y_ki = y[k, i]
+            m_i = mean[i]
+            q_i = quad[i]
+            for t in range(n_t):
+                v = y_ki - m_i[t]
+                q_i[t] += _product(v, v) * inv_k[t]
+                m_i[t] = gain_k[t] * v + _product(phi[t], m_i[t])
+        for i in range(blocked, n_sensors):
+            y_ki = y[k, i]
+            m_i = mean[i]
+            q_i = quad[i]
+            for t in range(n_t):
+                v = y_ki - m_i[t]
+                q_i[t] += _product(v, v) * inv_k[t]
+                m_i[t] = phi[t] * m_i[t] + _product(gain_k[t], v)
+
+
 @numba.njit(cache=True, nogil=True)
 def _summed_logliks(
     y: FloatArray,
@@ -123,23 +232,227 @@ def _summed_logliks(
     OU kernel: y [B, N_max, M] (row b's first ``lengths[b]`` frames, centred), taus
     [B, T] -> out [B, T], the sum over sensors.
 
-    The reference's arithmetic: the compiled recursion :func:`.likelihood.loglik_matrix`
-    runs for a shared OU kernel (:func:`.kalman._ou_loglik_shared`) at spacings tau /
-    (N - 1), summed over sensors as numpy sums. (Running the candidates' mean
-    recursions side by side was no faster here and changed the last bits through a
-    different fused multiply-add pattern, so the reference's own loop is called.)
+    The reference's arithmetic: the recursion :func:`.likelihood.loglik_matrix` runs for
+    a shared OU kernel (:func:`.kalman._ou_loglik_shared`) at spacings tau / (N - 1),
+    summed over sensors as numpy sums, every candidate's value the reference's bit for
+    bit (tested): the variance and mean recursions run for all candidates side by side
+    (:func:`_variance_recursions`, :func:`_mean_recursions`).
     """
+    n_b, n_max, m = y.shape
     n_t = taus.shape[1]
-    m = y.shape[2]
-    per_sensor = np.empty((n_t, m))
+    per_sensor = np.empty(m)
     spacings = np.empty(n_t)
-    for b in range(y.shape[0]):
+    inv_s = np.empty((n_max, n_t))
+    gain = np.empty((n_max, n_t))
+    phi = np.empty(n_t)
+    const = np.empty(n_t)
+    mean = np.empty((m, n_t))
+    quad = np.empty((m, n_t))
+    for b in range(n_b):
         n = lengths[b]
         for t in range(n_t):
             spacings[t] = taus[b, t] / (n - 1)
-        kalman._ou_loglik_shared(y[b, :n], rate[b], scale2[b], noise2[b], spacings, per_sensor)
+        _variance_recursions(rate[b], scale2[b], noise2[b], spacings, n, inv_s, gain, phi, const)
+        mean[:] = 0.0
+        quad[:] = 0.0
+        _mean_recursions(y[b], n, inv_s, gain, phi, mean, quad)
         for t in range(n_t):
-            out[b, t] = 0.0 + _pairwise_sum(per_sensor[t], 0, m)
+            for i in range(m):
+                per_sensor[i] = -0.5 * (quad[i, t] + const[t])
+            out[b, t] = 0.0 + _pairwise_sum(per_sensor, 0, m)
+
+
+@numba.njit(cache=True, nogil=True)
+def _fill_variances(
+    slots: IntArray,
+    rate: FloatArray,
+    scale2: FloatArray,
+    noise2: FloatArray,
+    lengths: IntArray,
+    grids: FloatArray,
+    offsets: IntArray,
+    inv_s: FloatArray,
+    gain: FloatArray,
+    phi: FloatArray,
+    const: FloatArray,
+) -> None:
+    """The variance recursions of new cache slots (see :class:`_VarianceCache`): slot
+    ``slots[j]`` of kernel (rate, scale2, noise2)[j], ``lengths[j]`` frames and candidate
+    durations ``grids[j]`` [T], at ``offsets[slot]`` of the flat stores."""
+    n_t = grids.shape[1]
+    spacings = np.empty(n_t)
+    for j in range(slots.shape[0]):
+        n = lengths[j]
+        for t in range(n_t):
+            spacings[t] = grids[j, t] / (n - 1)  # what _summed_logliks divides
+        at = offsets[slots[j]]
+        _variance_recursions(
+            rate[j],
+            scale2[j],
+            noise2[j],
+            spacings,
+            n,
+            inv_s[at : at + n * n_t].reshape((n, n_t)),
+            gain[at : at + n * n_t].reshape((n, n_t)),
+            phi[slots[j] * n_t : (slots[j] + 1) * n_t],
+            const[slots[j] * n_t : (slots[j] + 1) * n_t],
+        )
+
+
+@numba.njit(cache=True, nogil=True)
+def _cached_logliks(
+    y: FloatArray,
+    lengths: IntArray,
+    slot: IntArray,
+    offsets: IntArray,
+    inv_s: FloatArray,
+    gain: FloatArray,
+    phi: FloatArray,
+    const: FloatArray,
+    out: FloatArray,
+) -> None:
+    """:func:`_summed_logliks` with the variance recursions read from cache slots: row b
+    uses slot ``slot[b]`` (its kernel, length and candidates) -> out [B, T]."""
+    n_b, _, m = y.shape
+    n_t = out.shape[1]
+    per_sensor = np.empty(m)
+    mean = np.empty((m, n_t))
+    quad = np.empty((m, n_t))
+    for b in range(n_b):
+        n = lengths[b]
+        at = offsets[slot[b]]
+        s = slot[b]
+        phi_b = phi[s * n_t : (s + 1) * n_t]
+        mean[:] = 0.0
+        quad[:] = 0.0
+        _mean_recursions(
+            y[b],
+            n,
+            inv_s[at : at + n * n_t].reshape((n, n_t)),
+            gain[at : at + n * n_t].reshape((n, n_t)),
+            phi_b,
+            mean,
+            quad,
+        )
+        for t in range(n_t):
+            c = const[s * n_t + t]
+            for i in range(m):
+                per_sensor[i] = -0.5 * (quad[i, t] + c)
+            out[b, t] = 0.0 + _pairwise_sum(per_sensor, 0, m)
+
+
+#: floats the variance cache of one estimator may hold in its two largest stores (about
+#: 2 x 64 MB); when full it starts again empty
+_CACHE_FLOATS = 8_000_000
+
+
+_Array = TypeVar("_Array", bound=NDArray[Any])
+
+
+def _grown(a: _Array, rows: int) -> _Array:
+    """``a`` with room for ``rows`` rows (the new ones uninitialised)."""
+    out = np.empty((rows, *a.shape[1:]), dtype=a.dtype)
+    out[: a.shape[0]] = a
+    return cast(_Array, out)
+
+
+class _VarianceCache:
+    """The data-free half of the likelihood, kept per (kernel, frames, candidates).
+
+    The innovation variances and gains of the Kalman recursion depend on the kernel,
+    the number of frames and the candidate durations only, and the candidates of a pass
+    are fixed by the kernel and the frames (coarse pass) and by the coarse span the
+    data chose (fine pass: a few dozen spans in practice), so a trainer's recordings
+    share a few hundred such recursions per calibration. Each is computed once (the
+    same operations as :func:`_summed_logliks`) and every recording then runs only the
+    data half.
+    """
+
+    def __init__(self, n_t: int) -> None:
+        self.n_t = n_t
+        self.slots: dict[tuple[int, int, int, int], int] = {}
+        self.offsets = np.zeros(256, dtype=np.intp)
+        self.grids = np.zeros((256, n_t))
+        self.phi = np.zeros(256 * n_t)
+        self.const = np.zeros(256 * n_t)
+        self.inv_s = np.zeros(1 << 18)
+        self.gain = np.zeros(1 << 18)
+        self.used = 0
+
+    def _reserve(self, n_new: int, floats: int) -> None:
+        """Room for ``n_new`` more slots and ``floats`` more floats per large store."""
+        if self.slots and self.used + floats > _CACHE_FLOATS:
+            # full: start again empty (keeping the memory)
+            self.slots = {}
+            self.used = 0
+        slots = len(self.slots) + n_new
+        if slots > self.offsets.size:
+            size = max(4 * self.offsets.size, slots)
+            self.offsets = _grown(self.offsets, size)
+            self.grids = _grown(self.grids, size)
+            self.phi = _grown(self.phi, size * self.n_t)
+            self.const = _grown(self.const, size * self.n_t)
+        if self.used + floats > self.inv_s.size:
+            size = max(4 * self.inv_s.size, self.used + floats)
+            self.inv_s = _grown(self.inv_s[: self.used], size)
+            self.gain = _grown(self.gain[: self.used], size)
+
+    def slots_of(
+        self,
+        keys: list[tuple[int, int, int, int]],
+        kernels: FloatArray,
+        lengths: IntArray,
+        grids: Callable[[IntArray], FloatArray],
+    ) -> IntArray:
+        """The slot of each row's key (kernel id, frames, i0, i1), filled where new:
+        ``kernels`` [B, 3] (rate, scale2, noise2), ``grids(rows)`` the candidates of
+        those rows [R, T]."""
+        out = np.empty(len(keys), dtype=np.intp)
+        new: dict[tuple[int, int, int, int], list[int]] = {}
+        for b, key in enumerate(keys):
+            known = self.slots.get(key)
+            if known is None:
+                new.setdefault(key, []).append(b)
+            else:
+                out[b] = known
+        if new:
+            firsts = np.array([rows[0] for rows in new.values()], dtype=np.intp)
+            floats = int(lengths[firsts].sum()) * self.n_t
+            before = len(self.slots)
+            self._reserve(len(new), floats)
+            if len(self.slots) < before:  # the cache was emptied: every row is new
+                return self.slots_of(keys, kernels, lengths, grids)
+            fresh = np.arange(len(self.slots), len(self.slots) + len(new), dtype=np.intp)
+            at = self.used + np.concatenate([[0], np.cumsum(lengths[firsts])[:-1]]) * self.n_t
+            self.offsets[fresh] = at
+            candidates = grids(firsts)
+            self.grids[fresh] = candidates
+            _fill_variances(
+                fresh,
+                np.ascontiguousarray(kernels[firsts, 0]),
+                np.ascontiguousarray(kernels[firsts, 1]),
+                np.ascontiguousarray(kernels[firsts, 2]),
+                np.ascontiguousarray(lengths[firsts]),
+                np.ascontiguousarray(candidates),
+                self.offsets,
+                self.inv_s,
+                self.gain,
+                self.phi,
+                self.const,
+            )
+            self.used += floats
+            for slot, (key, rows) in zip(fresh, new.items(), strict=True):
+                self.slots[key] = int(slot)
+                out[rows] = slot
+        return out
+
+    def logliks(self, yc: FloatArray, lengths: IntArray, slot: IntArray) -> FloatArray:
+        """Summed log-likelihoods [B, T] of every row at its slot's candidates."""
+        out = np.empty((yc.shape[0], self.n_t))
+        _cached_logliks(
+            yc, lengths, slot, self.offsets, self.inv_s, self.gain, self.phi, self.const, out
+        )
+        return out
 
 
 @numba.njit(cache=True, nogil=True)
@@ -210,52 +523,77 @@ def _sandwich_range(
     return low, high, log_mode
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _parabolas(x: FloatArray, f: FloatArray, two: float) -> tuple[FloatArray, FloatArray]:
+    """:func:`.estimation._parabola_peak` for rows of three points x, f [B, 3]: the
+    curvature (0 where the parabola has no peak) and the vertex (clipped to [x0, x2];
+    the middle point where no peak). The reference's IEEE operations in its order; the
+    squares are libm ``pow`` as a numpy float64 scalar computes them (``two`` = 2.0 is an
+    argument so that the compiler cannot turn pow into a product)."""
+    n = x.shape[0]
+    curvature = np.empty(n)
+    vertex = np.empty(n)
+    for r in range(n):
+        x0, x1, x2 = x[r, 0], x[r, 1], x[r, 2]
+        f0, f1, f2 = f[r, 0], f[r, 1], f[r, 2]
+        denom = (x0 - x1) * (x0 - x2) * (x1 - x2)
+        a = (x2 * (f1 - f0) + x1 * (f0 - f2) + x0 * (f2 - f1)) / denom
+        sq0, sq1, sq2 = math.pow(x0, two), math.pow(x1, two), math.pow(x2, two)
+        b = (sq2 * (f0 - f1) + sq1 * (f2 - f0) + sq0 * (f1 - f2)) / denom
+        if a < 0:
+            v = -b / (2 * a)
+            if v < x0:  # np.clip(v, x0, x2); NaN stays NaN
+                v = x0
+            elif v > x2:
+                v = x2
+            curvature[r] = -2.0 * a
+            vertex[r] = v
+        else:
+            curvature[r] = 0.0
+            vertex[r] = x1
+    return curvature, vertex
+
+
 @numba.njit(cache=True, nogil=True)
-def _libm_power(x: FloatArray, exponent: float) -> FloatArray:
-    """x ** exponent elementwise by libm ``pow``: what a numpy float64 *scalar* computes
-    (an array's ``x**2`` is x * x, which differs from pow(x, 2) in the last bit at times).
-    The exponent is a run-time argument so the compiler cannot turn pow into a product."""
-    out = np.empty_like(x)
-    for i in range(x.shape[0]):
-        out[i] = math.pow(x[i], exponent)
-    return out
-
-
-def _parabola_peaks(x: FloatArray, f: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """:func:`.estimation._parabola_peak` for rows of three points x, f [B, 3]."""
-    x0, x1, x2 = (np.ascontiguousarray(x[:, j]) for j in range(3))
-    f0, f1, f2 = f[:, 0], f[:, 1], f[:, 2]
-    denom = (x0 - x1) * (x0 - x2) * (x1 - x2)
-    a = (x2 * (f1 - f0) + x1 * (f0 - f2) + x0 * (f2 - f1)) / denom
-    sq0, sq1, sq2 = (_libm_power(v, 2.0) for v in (x0, x1, x2))
-    b = (sq2 * (f0 - f1) + sq1 * (f2 - f0) + sq0 * (f1 - f2)) / denom
-    peaked = a < 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        vertex = np.clip(-b / (2 * a), x0, x2)
-    curvature = np.where(peaked, -2.0 * a, 0.0)
-    return curvature, np.where(peaked, vertex, x1)
+def _peak_points(grid: FloatArray, logpost: FloatArray) -> tuple[FloatArray, IntArray]:
+    """The grid maximum of each row of ``logpost`` over its finite values (the first
+    one; index 0 when none is finite) and, for rows whose maximum is inner with finite
+    neighbours, its index (else -1): the first steps of :func:`_modes`."""
+    n_b, n = logpost.shape
+    mode = np.empty(n_b)
+    inner = np.full(n_b, -1, dtype=np.intp)
+    for r in range(n_b):
+        top = 0
+        best = -np.inf
+        for t in range(n):
+            v = logpost[r, t]
+            if np.isfinite(v) and v > best:
+                best = v
+                top = t
+        mode[r] = grid[r, top]
+        if (
+            0 < top < n - 1
+            and np.isfinite(logpost[r, top])
+            and np.isfinite(logpost[r, top - 1])
+            and np.isfinite(logpost[r, top + 1])
+        ):
+            inner[r] = top
+    return mode, inner
 
 
 def _modes(grid: FloatArray, logpost: FloatArray) -> FloatArray:
     """The mode of :func:`.estimation._summarise` for rows of ``grid``, ``logpost`` [B, T]
     (every row with a finite value)."""
-    rows = np.arange(grid.shape[0])
-    finite = np.isfinite(logpost)
-    top = np.argmax(np.where(finite, logpost, -np.inf), axis=1)
-    mode = grid[rows, top]
-    n = grid.shape[1]
-    inner = (top > 0) & (top < n - 1)
-    at = np.clip(top, 1, n - 2)[:, None] + np.arange(-1, 2)
-    inner &= finite[rows[:, None], at].all(axis=1)
-    if inner.any():
-        sel = np.flatnonzero(inner)
-        curvature, vertex = _parabola_peaks(
-            np.log(grid[sel[:, None], at[sel]]), logpost[sel[:, None], at[sel]]
+    mode, top = _peak_points(grid, logpost)
+    sel = np.flatnonzero(top >= 0)
+    if sel.size:
+        at = top[sel, None] + np.arange(-1, 2)
+        curvature, vertex = _parabolas(
+            np.log(grid[sel[:, None], at]), logpost[sel[:, None], at], 2.0
         )
         ok = curvature > 0
         mode[sel[ok]] = np.exp(vertex[ok])
-    out: FloatArray = mode
-    return out
+    return mode
 
 
 @dataclass(frozen=True)
@@ -354,6 +692,10 @@ class BatchedMapEstimator:
             self._kappa[k, : c.kappa.size] = c.kappa
             self._mean[k, c.sensors] = c.mean
             self._kernel[k] = (c.rate, c.scale2, c.noise2, c.reference_rate)
+        # sources with one kernel share its cached variance recursions
+        self._kernel_id = np.unique(self._kernel, axis=0, return_inverse=True)[1].ravel()
+        self._coarse = _VarianceCache(_COARSE)
+        self._fine = _VarianceCache(_FINE)
         self._uneven = next(
             (
                 c.frame_spacing
@@ -436,21 +778,35 @@ class BatchedMapEstimator:
     def _shared_ou(self, yc: FloatArray, n: IntArray, src: IntArray) -> FloatArray:
         """MAPs of complete centred frames yc [B, N, m] (row b's first n[b]) under shared
         OU kernels (NaN: a recording the general path must take)."""
-        rows = np.arange(yc.shape[0])
-        rate, scale2, noise2, ref = (np.ascontiguousarray(c) for c in self._kernel[src].T)
+        kernels = self._kernel[src]
+        ref = kernels[:, 3]
         lo, hi = (n - 1) * _U_MIN / ref, (n - 1) * _U_MAX / ref
-
-        def logliks(taus: FloatArray) -> FloatArray:
-            summed = np.empty(taus.shape)
-            _summed_logliks(yc, n, rate, scale2, noise2, np.ascontiguousarray(taus), summed)
-            return summed
-
-        coarse = np.geomspace(lo, hi, _COARSE, axis=1)
-        kappa, i0, i1, usable = _refinement(
-            logliks(coarse), coarse, self._log_windows[src], self._kappa[src], _REFINE_NATS
+        kid = self._kernel_id[src].tolist()
+        frames = n.tolist()
+        # the coarse candidates depend on the kernel and the frames only
+        coarse_slot = self._coarse.slots_of(
+            [(k, f, -1, -1) for k, f in zip(kid, frames, strict=True)],
+            kernels,
+            n,
+            lambda r: np.geomspace(lo[r], hi[r], _COARSE, axis=1),
         )
-        fine = np.geomspace(coarse[rows, i0], coarse[rows, i1], _FINE, axis=1)
-        llf = logliks(fine)
+        coarse = self._coarse.grids[coarse_slot]
+        kappa, i0, i1, usable = _refinement(
+            self._coarse.logliks(yc, n, coarse_slot),
+            coarse,
+            self._log_windows[src],
+            self._kappa[src],
+            _REFINE_NATS,
+        )
+        # the fine ones on the kernel, the frames and the coarse span chosen
+        fine_slot = self._fine.slots_of(
+            list(zip(kid, frames, i0.tolist(), i1.tolist(), strict=True)),
+            kernels,
+            n,
+            lambda r: np.geomspace(coarse[r, i0[r]], coarse[r, i1[r]], _FINE, axis=1),
+        )
+        fine = self._fine.grids[fine_slot]
+        llf = self._fine.logliks(yc, n, fine_slot)
         maps = np.full(yc.shape[0], np.nan)
         plain = np.flatnonzero(usable & (kappa == 1.0) & np.isfinite(llf).any(axis=1))
         if plain.size:
@@ -474,7 +830,7 @@ class BatchedMapEstimator:
         inner = (top > 0) & (top < n - 1)
         at = np.clip(top, 1, n - 2)[:, None] + np.arange(-1, 2)
         x = np.log(grid[rows[:, None], at])  # the reference's log(grid) at these points
-        curvature, vertex = _parabola_peaks(x, loglik[rows[:, None], at])
+        curvature, vertex = _parabolas(x, loglik[rows[:, None], at], 2.0)
         curvature = np.where(inner, curvature, 0.0)
         ok = curvature > 0
         out = np.full(grid.shape[0], np.nan)
