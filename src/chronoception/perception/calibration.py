@@ -19,11 +19,9 @@ search box and starting points come from the kernel itself.
 from __future__ import annotations
 
 import math
-import os
-from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -46,8 +44,7 @@ from .reml import (
     maximise_reml_segments,
 )
 from .spacing import BREAK_FACTOR, as_timestamps, frame_spacing, warn_if_uneven
-
-_T = TypeVar("_T")
+from .threads import map_threads, n_threads
 
 __all__ = [
     "CALIBRATION_FORMAT",
@@ -194,29 +191,6 @@ def _standardise(y: FloatArray, shared: bool) -> tuple[FloatArray, FloatArray, d
     return center, spread, excluded
 
 
-def _n_threads(n_jobs: int | None) -> int:
-    """Threads for the per-sensor fits: ``n_jobs``, or every core this process may use."""
-    if n_jobs is None:
-        return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
-    if not isinstance(n_jobs, int) or isinstance(n_jobs, bool) or n_jobs < 1:
-        raise ValueError(f"'n_jobs' must be a positive integer or None, got {n_jobs!r}")
-    return n_jobs
-
-
-def _map_sensors(fn: Callable[[int], _T], sensors: Iterable[int], n_threads: int) -> list[_T]:
-    """``[fn(i) for i in sensors]``, on ``n_threads`` threads.
-
-    The sensors' fits are independent and their Kalman recursions run compiled
-    without the GIL, so threads use every core; results come back in order, so the
-    calibration is the same whatever the number of threads.
-    """
-    items = [int(i) for i in sensors]
-    if n_threads <= 1 or len(items) < 2:
-        return [fn(i) for i in items]
-    with ThreadPoolExecutor(max_workers=min(n_threads, len(items))) as pool:
-        return list(pool.map(fn, items))
-
-
 def _usable(m: int, excluded: dict[int, str]) -> IntArray:
     return np.array([i for i in range(m) if i not in excluded], dtype=np.intp)
 
@@ -331,7 +305,7 @@ class Calibrator:
         template = self.family().template()
         if not isinstance(self.n_starts, int) or self.n_starts < 1:
             raise ValueError(f"'n_starts' must be a positive integer, got {self.n_starts!r}")
-        self._threads = _n_threads(self.n_jobs)
+        self._threads = n_threads(self.n_jobs)
         rec, excluded = self._record(frames, timestamps, template)  # 1
         usable = _usable(rec.y.shape[1], excluded)
         fits = self._own_fits(rec, usable)  # 2
@@ -403,7 +377,7 @@ class Calibrator:
             return self._fit_rows(rec, np.array([i], dtype=np.intp), with_cov=not self.shared)
 
         for i, (theta, ll, c) in zip(
-            usable, _map_sensors(fit_one, usable, self._threads), strict=True
+            usable, map_threads(fit_one, usable, self._threads), strict=True
         ):
             fits.own_params[i], fits.own_ll[i] = theta, ll
             if not self.shared:
@@ -496,7 +470,7 @@ class Calibrator:
                 rec, i, theta, fits.cov[i], float(fits.own_ll[i])
             )
 
-        for i, reason in zip(usable, _map_sensors(screen, usable, self._threads), strict=True):
+        for i, reason in zip(usable, map_threads(screen, usable, self._threads), strict=True):
             self._flag(excluded, int(i), reason)
 
     def _unlike_shared(
@@ -549,7 +523,7 @@ class Calibrator:
 
     @staticmethod
     def _gls_means(
-        rec: _Record, fits: _Fits, usable: IntArray, n_threads: int = 1
+        rec: _Record, fits: _Fits, usable: IntArray, threads: int = 1
     ) -> tuple[FloatArray, FloatArray]:
         """Step 5: GLS means (data units) and their variances under each sensor's kernel."""
         m = rec.y.shape[1]
@@ -559,7 +533,7 @@ class Calibrator:
         def one(i: int) -> tuple[float, float]:
             return gls_mean(rec.template, *rec.series(i), fits.log_params[i])
 
-        for i, (mu, var_mu) in zip(usable, _map_sensors(one, usable, n_threads), strict=True):
+        for i, (mu, var_mu) in zip(usable, map_threads(one, usable, threads), strict=True):
             means[i] = rec.center[i] + rec.spread[i] * mu
             mean_var[i] = var_mu * rec.spread[i] ** 2
         return means, mean_var
@@ -730,7 +704,7 @@ def calibrate(
             measure_dependence=measure_dependence,
             n_jobs=n_jobs,
         )
-        cal.scan_change = fit_efference_copy(frames, timestamps, commands, lidar)
+        cal.scan_change = fit_efference_copy(frames, timestamps, commands, lidar, n_jobs=n_jobs)
         return cal
     if isinstance(n_terms, str):
         if n_terms != "auto":

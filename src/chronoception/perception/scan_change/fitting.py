@@ -12,12 +12,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize
+from threadpoolctl import threadpool_limits
 
 from ...arrays import FloatArray, IntArray
 from ..estimation import parse_prior
 from ..motion import as_commands
 from ..sampling import nearest_frames
 from ..scan_matching import BeamGeometry
+from ..threads import map_threads, n_threads
 from .model import (
     MAX_FIT_GAPS,
     MIN_KAPPA,
@@ -168,6 +170,9 @@ class ScanChangeCalibrator:
         Most calibration windows of each length per recording (spread evenly over it).
     seed : int
         Seed of the subsample of gaps the maximum-likelihood fits use.
+    n_jobs : int, optional
+        Threads for the scan matching and the held-out estimates of the windows (None:
+        every core available); the result does not depend on it.
 
     Attributes
     ----------
@@ -184,6 +189,7 @@ class ScanChangeCalibrator:
         change_threshold_m: float = 0.2,
         max_windows: int = 30,
         seed: int = 0,
+        n_jobs: int | None = None,
     ) -> None:
         self.use_change = use_change
         self.jitter_sd = jitter_sd
@@ -193,14 +199,15 @@ class ScanChangeCalibrator:
         self.change_threshold_m = change_threshold_m
         self.max_windows = max_windows
         self.seed = seed
+        self.n_jobs = n_jobs
 
     def _windows(
         self,
         recordings: Sequence[tuple[FloatArray, FloatArray, FloatArray]],
         geometry: BeamGeometry,
     ) -> _GapData:
-        feats, true_gaps, runs, lengths = [], [], [], []
-        for r, (frames, t, commands) in enumerate(recordings):
+        where, true_gaps, runs, lengths = [], [], [], []
+        for r, (_, t, _) in enumerate(recordings):
             dt = float(np.median(np.diff(t)))
             for length in self.window_lengths_s:
                 span = round(length / dt)
@@ -214,17 +221,22 @@ class ScanChangeCalibrator:
                     starts = [int(v) for v in np.rint(grid)]
                 for lo in starts:
                     idx = lo + nearest_frames(span + 1, self.n_frames)
-                    feats.append(
-                        scan_features(
-                            frames[idx], commands[idx], geometry,
-                            scale_m=self.scale_m, change_threshold_m=self.change_threshold_m,
-                        )
-                    )  # fmt: skip
+                    where.append((r, idx))
                     true_gaps.append(np.diff(t[idx]))
                     runs.append(r)
                     lengths.append(length)
-        if not feats:
+        if not where:
             raise ValueError("the recordings are too short for any calibration window")
+
+        def features(item: tuple[int, IntArray]) -> ScanFeatures:
+            frames, _, commands = recordings[item[0]]
+            return scan_features(
+                frames[item[1]], commands[item[1]], geometry,
+                scale_m=self.scale_m, change_threshold_m=self.change_threshold_m,
+            )  # fmt: skip
+
+        # the windows are matched independently (compiled, without the GIL): in threads
+        feats = map_threads(features, where, n_threads(self.n_jobs))
         return _GapData(feats, true_gaps, np.array(runs, dtype=np.intp), np.array(lengths))
 
     def _fit_models(
@@ -267,7 +279,10 @@ class ScanChangeCalibrator:
                     f"recordings[{r}]: timestamps must be finite and strictly increasing"
                 )
             recs.append((y, t, as_commands(commands, y.shape[0], f"recordings[{r}] commands")))
-        self.calibration_ = self._fit_windows(self._windows(recs, geometry), geometry)
+        # L-BFGS-B calls BLAS on vectors of 14 numbers: a multi-threaded BLAS spends
+        # milliseconds per call waking its threads (as in .calibration)
+        with threadpool_limits(limits=1, user_api="blas"):
+            self.calibration_ = self._fit_windows(self._windows(recs, geometry), geometry)
         return self
 
     def _fit_windows(self, data: _GapData, geometry: BeamGeometry) -> ScanChangeCalibration:
@@ -298,10 +313,18 @@ class ScanChangeCalibrator:
             held[int(r)] = replace(cal, motion_noise=n_r, change=c_r)
         err = np.full(data.runs.size, np.nan)  # log(tau_hat / tau)
         sds = np.full(data.runs.size, np.nan)  # sd of log tau under the posterior
-        for i, feats in enumerate(data.features):
-            est = _estimate(feats, held[int(data.runs[i])], parse_prior("uniform"), kappa=1.0)
-            err[i] = math.log(est.map) - math.log(float(data.true_gaps[i].sum()))
-            sds[i] = _density_log_sd(est.grid, est.posterior)
+
+        def held_out(i: int) -> tuple[float, float]:
+            est = _estimate(
+                data.features[i], held[int(data.runs[i])], parse_prior("uniform"), kappa=1.0
+            )
+            log_err = math.log(est.map) - math.log(float(data.true_gaps[i].sum()))
+            return log_err, _density_log_sd(est.grid, est.posterior)
+
+        # independent windows (their likelihoods compiled, without the GIL): in threads
+        pairs = map_threads(held_out, range(data.runs.size), n_threads(self.n_jobs))
+        for i, (log_err, sd_log) in enumerate(pairs):
+            err[i], sds[i] = log_err, sd_log
         diag: dict[str, Any] = {}
         for length in self.window_lengths_s:
             sel = (data.lengths == length) & np.isfinite(err) & (sds > 0)
