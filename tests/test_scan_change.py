@@ -338,3 +338,49 @@ def test_kappa_narrows_only_from_enough_held_out_windows(
         for a, b in zip(cal.regime_min, cal.regime_max, strict=True)
         for lo, hi in zip(a, b, strict=True)
     )
+
+
+def test_motion_noise_gradient_is_the_derivative_of_its_likelihood() -> None:
+    """The analytic gradient of the calibration's motion likelihood against central
+    differences, at a point with every parameter away from its default (gains, powers,
+    offsets, a standing gap, a singular information matrix)."""
+    from chronoception.perception.scan_change.model import (
+        _motion_constant,
+        _motion_constant_slope,
+        _motion_loglik,
+        _motion_loglik_grad,
+    )
+
+    rng = np.random.default_rng(11)
+    gaps = rng.choice([0.03, 0.1, 0.4], 200)
+    f = synthetic(rng, gaps)
+    standing = f.standing.copy()
+    standing[:10] = True
+    info = f.information.copy()
+    info[10] = 0.0  # nothing matched: 1e6 identity
+    info[11] = rng.normal(size=(3, 3)) @ rng.normal(size=(3, 3)).T * 1e5 + 1e4 * np.eye(3)
+    f = replace(f, standing=standing, information=info)
+    noise = replace(NOISE, power_v=0.1, power_w=-0.05, offset_m=2e-4, offset_rad=-1e-4)
+    x = noise.to_vector()
+
+    def total(p: np.ndarray) -> float:
+        n = MotionNoise.from_vector(p)
+        out = np.empty((f.n_gaps, 1))
+        _motion_loglik(
+            f.motion, f.information, f.v, f.omega, f.standing, gaps, n.arrays(), True, 0.0, out
+        )
+        return float(out.sum()) + f.n_gaps * _motion_constant(n.nu)
+
+    out = np.empty((f.n_gaps, 1))
+    grad = np.empty(14)
+    _motion_loglik_grad(
+        f.motion, f.information, f.v, f.omega, f.standing, gaps, noise.arrays(), out, grad
+    )
+    grad[9] += f.n_gaps * _motion_constant_slope(noise.nu)
+    assert float(out.sum()) + f.n_gaps * _motion_constant(noise.nu) == total(x)
+    for p in range(14):
+        h = 1e-5
+        e = np.zeros(14)
+        e[p] = h
+        numeric = (total(x + e) - total(x - e)) / (2 * h)
+        assert grad[p] == pytest.approx(numeric, rel=1e-6, abs=1e-6), p

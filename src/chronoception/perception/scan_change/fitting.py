@@ -33,7 +33,8 @@ from .model import (
     _change_loglik,
     _change_terms,
     _motion_constant,
-    _motion_loglik,
+    _motion_constant_slope,
+    _motion_loglik_grad,
     movement_regime,
     scan_features,
 )
@@ -79,16 +80,25 @@ def _fit_motion_noise(
 ) -> MotionNoise:
     """Maximum likelihood of :class:`MotionNoise` on gaps of known length."""
     g = np.ascontiguousarray(gaps, dtype=np.float64)
+    motion = np.ascontiguousarray(f.motion)
+    information = np.ascontiguousarray(f.information)
+    out = np.empty((f.n_gaps, 1))
+    grad = np.empty(14)
 
-    def nll(p: FloatArray) -> float:
+    def nll(p: FloatArray) -> tuple[float, FloatArray]:
         # a line-search trial far out (exp overflows) is rejected by its value, silently
         with np.errstate(over="ignore", invalid="ignore"):
             noise = MotionNoise.from_vector(p)
-            out = np.empty((f.n_gaps, 1))
-            # one candidate per gap: its true length (loop over the gaps' own Delta)
-            _motion_loglik_diag(f, noise, g, out)
+            # one candidate per gap: its true length, with the analytic gradient
+            _motion_loglik_grad(
+                motion, information, f.v, f.omega, f.standing, g, noise.arrays(), out, grad
+            )
             val = -(float(out.sum()) + f.n_gaps * _motion_constant(noise.nu))
-        return val if math.isfinite(val) else 1e300
+            slope = -grad
+            slope[9] -= f.n_gaps * _motion_constant_slope(noise.nu)
+        if not (math.isfinite(val) and np.all(np.isfinite(slope))):
+            return 1e300, np.zeros(14)
+        return val, slope
 
     # L-BFGS on log parameters from two starts (the default start and one with command
     # errors ten times larger), the better kept
@@ -98,29 +108,11 @@ def _fit_motion_noise(
         x0[3:9] += math.log(scale)
         if not keep_offsets:
             x0[10:] = 0.0
-        res = minimize(nll, x0, method="L-BFGS-B", options={"maxiter": 1000})
+        res = minimize(nll, x0, jac=True, method="L-BFGS-B", options={"maxiter": 1000})
         if best is None or res.fun < best.fun:
             best = res
     assert best is not None
     return MotionNoise.from_vector(best.x)
-
-
-def _motion_loglik_diag(
-    f: ScanFeatures, noise: MotionNoise, gaps: FloatArray, out: FloatArray
-) -> None:
-    """log p(m_k | Delta = gaps[k]) for each gap k (its own candidate) -> out [G, 1]."""
-    _motion_loglik(
-        np.ascontiguousarray(f.motion),
-        np.ascontiguousarray(f.information),
-        f.v,
-        f.omega,
-        f.standing,
-        np.ascontiguousarray(gaps),
-        noise.arrays(),
-        True,
-        0.0,
-        out,
-    )
 
 
 #: fewest standing gaps (and changed points in them) to fit the world-change rate
