@@ -761,6 +761,83 @@ def _reml_ou2(
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _sum_reml_steady_run(
+    y: FloatArray,
+    dts: FloatArray,
+    k: int,
+    gap_ss: float,
+    rate_max: float,
+    inv_s_ss: float,
+    log_s_ss: float,
+    work_ss: FloatArray,
+    dwork_ss: FloatArray,
+    dsp_ss: FloatArray,
+    trans_ss: FloatArray,
+    my: FloatArray,
+    m1: FloatArray,
+    dmy: FloatArray,
+    dm1: FloatArray,
+    acc4: FloatArray,
+    dacc: FloatArray,
+    m1_prev: FloatArray,
+    dm1_prev: FloatArray,
+    dv1_fix: FloatArray,
+    nj: int,
+    npar: int,
+) -> tuple[int, int, bool]:
+    """The frozen-gain frames of :func:`_reml_sum` from frame ``k`` on: only the means move,
+    until a missing frame or another gap; the regressor's filter (data-free too) is
+    skipped once it stops changing (exactly: then it would repeat the same values),
+    tested every 16 frames.  Returns (the frame that ends the run, frames used, True if
+    the run reached the last frame)."""
+    n = y.shape[0]
+    yk = y[k]
+    used = 0
+    fixed_1 = False
+    since = 0
+    v1_fix = 0.0
+    while True:
+        if fixed_1:
+            _sum_reml_update_y(
+                yk, inv_s_ss, log_s_ss, work_ss[1], dwork_ss[1], dsp_ss,
+                my, dmy, v1_fix, dv1_fix, acc4, dacc, nj, npar,
+            )  # fmt: skip
+        else:
+            _sum_reml_update_means(
+                yk, inv_s_ss, log_s_ss, work_ss[1], dwork_ss[1], dsp_ss,
+                my, m1, dmy, dm1, acc4, dacc, nj, npar,
+            )  # fmt: skip
+        used += 1
+        if k == n - 1:
+            return k, used, True
+        if fixed_1:
+            _sum_reml_predict_y(my, dmy, trans_ss, nj, npar)
+        else:
+            _sum_reml_predict_means(my, m1, dmy, dm1, trans_ss, nj, npar)
+            since += 1
+            if since == 16:
+                m1_prev[:] = m1
+                dm1_prev[:] = dm1
+            elif since == 17:
+                since = 0
+                if np.array_equal(m1, m1_prev) and np.array_equal(dm1, dm1_prev):
+                    fixed_1 = True
+                    p1 = 0.0
+                    for a in range(nj):
+                        p1 += m1[a]
+                    v1_fix = 1.0 - p1
+                    for p in range(npar):
+                        dv1 = 0.0
+                        for a in range(nj):
+                            dv1 -= dm1[p, a]
+                        dv1_fix[p] = dv1
+        k += 1
+        yk = y[k]
+        if not (yk == yk and (k == n - 1 or abs(dts[k] - gap_ss) * rate_max <= _GAP_TOL)):
+            return k, used, False
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _reml_sum(
     y: FloatArray,
     dts: FloatArray,
@@ -819,7 +896,6 @@ def _reml_sum(
     log_s_ss = math.log(s_ss)
     m1_prev = np.empty(nj)
     dm1_prev = np.empty((npar, nj))
-    v1_fix = 0.0
     dv1_fix = np.empty(npar)
     last_dt = -1.0
     nobs = 0
@@ -837,49 +913,11 @@ def _reml_sum(
             # (exactly: then it would repeat the same values), tested every 16 frames
             cov[:] = cov_ss
             dcov[:] = dcov_ss
-            done = False
-            fixed_1 = False
-            since = 0
-            while True:
-                if fixed_1:
-                    _sum_reml_update_y(
-                        yk, inv_s_ss, log_s_ss, work_ss[1], dwork_ss[1], dsp_ss,
-                        my, dmy, v1_fix, dv1_fix, acc4, dacc, nj, npar,
-                    )  # fmt: skip
-                else:
-                    _sum_reml_update_means(
-                        yk, inv_s_ss, log_s_ss, work_ss[1], dwork_ss[1], dsp_ss,
-                        my, m1, dmy, dm1, acc4, dacc, nj, npar,
-                    )  # fmt: skip
-                nobs += 1
-                if k == n - 1:
-                    done = True
-                    break
-                if fixed_1:
-                    _sum_reml_predict_y(my, dmy, trans_ss, nj, npar)
-                else:
-                    _sum_reml_predict_means(my, m1, dmy, dm1, trans_ss, nj, npar)
-                    since += 1
-                    if since == 16:
-                        m1_prev[:] = m1
-                        dm1_prev[:] = dm1
-                    elif since == 17:
-                        since = 0
-                        if np.array_equal(m1, m1_prev) and np.array_equal(dm1, dm1_prev):
-                            fixed_1 = True
-                            p1 = 0.0
-                            for a in range(nj):
-                                p1 += m1[a]
-                            v1_fix = 1.0 - p1
-                            for p in range(npar):
-                                dv1 = 0.0
-                                for a in range(nj):
-                                    dv1 -= dm1[p, a]
-                                dv1_fix[p] = dv1
-                k += 1
-                yk = y[k]
-                if not (yk == yk and (k == n - 1 or abs(dts[k] - gap_ss) * rate_max <= _GAP_TOL)):
-                    break
+            k, used, done = _sum_reml_steady_run(
+                y, dts, k, gap_ss, rate_max, inv_s_ss, log_s_ss, work_ss, dwork_ss, dsp_ss,
+                trans_ss, my, m1, dmy, dm1, acc4, dacc, m1_prev, dm1_prev, dv1_fix, nj, npar,
+            )  # fmt: skip
+            nobs += used
             if done:
                 break
             continue
@@ -1037,6 +1075,219 @@ def fisher_spacing(
     return info
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _ou_fixed_point(
+    rate: float, a2: float, r: float, gap_ss: float, max_iter: int
+) -> tuple[bool, float, float, float, float, float, float]:
+    """The steady state of :func:`reml_ou_value_grad`: P and dP (by log lambda, log a,
+    log sigma) iterated without data at the log's gap ``gap_ss`` (<= 0: none) until they
+    stop changing (to rounding) -> (converged, P, dP0, dP1, dP2, phi, d phi / d log lambda)."""
+    p = a2
+    dp0 = 0.0
+    dp1 = 2.0 * a2
+    dp2 = 0.0
+    steady = False
+    p_ss, e0, e1, e2 = p, dp0, dp1, dp2
+    phi_ss = dphi_ss = 0.0
+    if gap_ss > 0.0:
+        lam_d = rate * gap_ss
+        phi_ss = math.exp(-lam_d)
+        dphi_ss = -lam_d * phi_ss
+        om = -math.expm1(-2.0 * lam_d)
+        q_ss = a2 * om
+        dq0_ss = 2.0 * a2 * lam_d * phi_ss * phi_ss
+        dq1_ss = 2.0 * a2 * om
+        phi2 = phi_ss * phi_ss
+        for _ in range(max_iter):
+            s = p_ss + r
+            inv_s = 1.0 / s
+            ds0 = e0 * inv_s
+            ds1 = e1 * inv_s
+            ds2 = (e2 + 2.0 * r) * inv_s
+            gain = p_ss * inv_s
+            g2 = gain * gain * s
+            f0 = e0 * (1.0 - 2.0 * gain) + g2 * ds0
+            f1 = e1 * (1.0 - 2.0 * gain) + g2 * ds1
+            f2 = e2 * (1.0 - 2.0 * gain) + g2 * ds2
+            pq = p_ss * r * inv_s
+            f0 = phi2 * f0 + 2.0 * phi_ss * dphi_ss * pq + dq0_ss
+            f1 = phi2 * f1 + dq1_ss
+            f2 = phi2 * f2
+            pq = phi2 * pq + q_ss
+            change = max(
+                abs(pq - p_ss) / (pq + s),
+                abs(f0 - e0) / (abs(f0) + s),
+                abs(f1 - e1) / (abs(f1) + s),
+                abs(f2 - e2) / (abs(f2) + s),
+            )
+            p_ss, e0, e1, e2 = pq, f0, f1, f2
+            if change <= 2.5e-16:
+                steady = True
+                break
+    return steady, p_ss, e0, e1, e2, phi_ss, dphi_ss
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _ou_steady_run(
+    y: FloatArray,
+    dts: FloatArray,
+    k: int,
+    gap_ss: float,
+    rate: float,
+    phi_ss: float,
+    dphi_ss: float,
+    terms: tuple[float, float, float, float, float, float, float, float, float, float],
+    acc: tuple[float, ...],
+    means: tuple[float, float, float, float, float, float, float, float],
+) -> tuple[
+    int, int, bool, tuple[float, ...], tuple[float, float, float, float, float, float, float, float]
+]:
+    """The frozen-gain frames of :func:`reml_ou_value_grad` from frame ``k`` on (as in
+    :func:`_sum_reml_steady_run`): ``terms`` the update's quantities at the fixed point
+    (log S, 1/S, dS/S [3], K, dK [3], 1 - K), ``acc`` the sums (log S, A, B, C and their
+    derivatives [3] each), ``means`` (m_y, m_1, dm_y [3], dm_1 [3]).  Returns (the frame
+    that ends the run, frames used, True if the run reached the last frame, acc, means)."""
+    n = y.shape[0]
+    log_ss, inv_ss, ds0_ss, ds1_ss, ds2_ss, k_ss, dk0_ss, dk1_ss, dk2_ss, omk_ss = terms
+    sum_logs, aa, bb, cc, dl0, dl1, dl2, da0, da1, da2, db0, db1, db2, dc0, dc1, dc2 = acc
+    my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12 = means
+    yk = y[k]
+    nobs = 0
+    done = False
+    fixed_1 = False
+    since = 0
+    m1_prev = dm10_prev = dm11_prev = dm12_prev = 0.0
+    while True:
+        vy = yk - my
+        v1 = 1.0 - m1
+        sum_logs += log_ss
+        aa += vy * vy * inv_ss
+        bb += v1 * vy * inv_ss
+        cc += v1 * v1 * inv_ss
+        dl0 += ds0_ss
+        dl1 += ds1_ss
+        dl2 += ds2_ss
+        da0 += (-2.0 * vy * dmy0 - vy * vy * ds0_ss) * inv_ss
+        da1 += (-2.0 * vy * dmy1 - vy * vy * ds1_ss) * inv_ss
+        da2 += (-2.0 * vy * dmy2 - vy * vy * ds2_ss) * inv_ss
+        db0 += (-dm10 * vy - v1 * dmy0 - v1 * vy * ds0_ss) * inv_ss
+        db1 += (-dm11 * vy - v1 * dmy1 - v1 * vy * ds1_ss) * inv_ss
+        db2 += (-dm12 * vy - v1 * dmy2 - v1 * vy * ds2_ss) * inv_ss
+        dc0 += (-2.0 * v1 * dm10 - v1 * v1 * ds0_ss) * inv_ss
+        dc1 += (-2.0 * v1 * dm11 - v1 * v1 * ds1_ss) * inv_ss
+        dc2 += (-2.0 * v1 * dm12 - v1 * v1 * ds2_ss) * inv_ss
+        nobs += 1
+        dmy0 = omk_ss * dmy0 + dk0_ss * vy
+        dmy1 = omk_ss * dmy1 + dk1_ss * vy
+        dmy2 = omk_ss * dmy2 + dk2_ss * vy
+        my += k_ss * vy
+        if not fixed_1:
+            dm10 = omk_ss * dm10 + dk0_ss * v1
+            dm11 = omk_ss * dm11 + dk1_ss * v1
+            dm12 = omk_ss * dm12 + dk2_ss * v1
+            m1 += k_ss * v1
+        if k == n - 1:
+            done = True
+            break
+        dmy0 = phi_ss * dmy0 + dphi_ss * my
+        dmy1 = phi_ss * dmy1
+        dmy2 = phi_ss * dmy2
+        my *= phi_ss
+        if not fixed_1:
+            dm10 = phi_ss * dm10 + dphi_ss * m1
+            dm11 = phi_ss * dm11
+            dm12 = phi_ss * dm12
+            m1 *= phi_ss
+            since += 1
+            if since == 16:
+                m1_prev, dm10_prev, dm11_prev, dm12_prev = m1, dm10, dm11, dm12
+            elif since == 17:
+                since = 0
+                fixed_1 = (
+                    m1 == m1_prev and dm10 == dm10_prev and dm11 == dm11_prev and dm12 == dm12_prev
+                )
+        k += 1
+        yk = y[k]
+        if not (yk == yk and (k == n - 1 or abs(dts[k] - gap_ss) * rate <= _GAP_TOL)):
+            break
+    return (
+        k,
+        nobs,
+        done,
+        (sum_logs, aa, bb, cc, dl0, dl1, dl2, da0, da1, da2, db0, db1, db2, dc0, dc1, dc2),
+        (my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12),
+    )
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _ou_update(
+    yk: float,
+    r: float,
+    acc: tuple[float, ...],
+    means: tuple[float, float, float, float, float, float, float, float],
+    cov: tuple[float, float, float, float],
+) -> tuple[
+    tuple[float, ...],
+    tuple[float, float, float, float, float, float, float, float],
+    tuple[float, float, float, float],
+]:
+    """The update step of :func:`reml_ou_value_grad` at an observed frame ``yk``: the sums
+    ``acc`` and ``means`` as in :func:`_ou_steady_run`, ``cov`` (P, dP [3]) -> all three
+    updated."""
+    sum_logs, aa, bb, cc, dl0, dl1, dl2, da0, da1, da2, db0, db1, db2, dc0, dc1, dc2 = acc
+    my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12 = means
+    p, dp0, dp1, dp2 = cov
+    s = p + r
+    inv_s = 1.0 / s
+    ds0 = dp0 * inv_s
+    ds1 = dp1 * inv_s
+    ds2 = (dp2 + 2.0 * r) * inv_s  # dS / S
+    vy = yk - my
+    v1 = 1.0 - m1
+    sum_logs += math.log(s)
+    aa += vy * vy * inv_s
+    bb += v1 * vy * inv_s
+    cc += v1 * v1 * inv_s
+    dl0 += ds0
+    dl1 += ds1
+    dl2 += ds2
+    # d(v^2/S) = (2 v dv - v^2 dS/S) / S with dv = -dm
+    da0 += (-2.0 * vy * dmy0 - vy * vy * ds0) * inv_s
+    da1 += (-2.0 * vy * dmy1 - vy * vy * ds1) * inv_s
+    da2 += (-2.0 * vy * dmy2 - vy * vy * ds2) * inv_s
+    db0 += (-dm10 * vy - v1 * dmy0 - v1 * vy * ds0) * inv_s
+    db1 += (-dm11 * vy - v1 * dmy1 - v1 * vy * ds1) * inv_s
+    db2 += (-dm12 * vy - v1 * dmy2 - v1 * vy * ds2) * inv_s
+    dc0 += (-2.0 * v1 * dm10 - v1 * v1 * ds0) * inv_s
+    dc1 += (-2.0 * v1 * dm11 - v1 * v1 * ds1) * inv_s
+    dc2 += (-2.0 * v1 * dm12 - v1 * v1 * ds2) * inv_s
+    gain = p * inv_s
+    # dK = (dP - K dS) / S; here ds_ are dS / S, so dK = dP / S - K ds
+    dk0 = dp0 * inv_s - gain * ds0
+    dk1 = dp1 * inv_s - gain * ds1
+    dk2 = dp2 * inv_s - gain * ds2
+    omk = 1.0 - gain
+    dmy0 = omk * dmy0 + dk0 * vy
+    dmy1 = omk * dmy1 + dk1 * vy
+    dmy2 = omk * dmy2 + dk2 * vy
+    dm10 = omk * dm10 + dk0 * v1
+    dm11 = omk * dm11 + dk1 * v1
+    dm12 = omk * dm12 + dk2 * v1
+    my += gain * vy
+    m1 += gain * v1
+    # P+ = P r / S ; dP+ = dP (1 - 2K) + K^2 dS
+    g2 = gain * gain * s
+    dp0 = dp0 * (1.0 - 2.0 * gain) + g2 * ds0
+    dp1 = dp1 * (1.0 - 2.0 * gain) + g2 * ds1
+    dp2 = dp2 * (1.0 - 2.0 * gain) + g2 * ds2
+    p = p * r * inv_s
+    return (
+        (sum_logs, aa, bb, cc, dl0, dl1, dl2, da0, da1, da2, db0, db1, db2, dc0, dc1, dc2),
+        (my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12),
+        (p, dp0, dp1, dp2),
+    )
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def reml_ou_value_grad(
     y: FloatArray,
@@ -1073,44 +1324,9 @@ def reml_ou_value_grad(
     phi = dphi = q = dq0 = dq1 = 0.0
     # steady state (see _STEADY_TOL): iterate P, dP without data at the log's gap
     gap_ss = _steady_gap(dts, rate) if steady_ok and n >= _STEADY_MIN_FRAMES else -1.0
-    steady = False
-    p_ss, e0, e1, e2 = p, dp0, dp1, dp2
-    phi_ss = dphi_ss = 0.0
-    if gap_ss > 0.0:
-        lam_d = rate * gap_ss
-        phi_ss = math.exp(-lam_d)
-        dphi_ss = -lam_d * phi_ss
-        om = -math.expm1(-2.0 * lam_d)
-        q_ss = a2 * om
-        dq0_ss = 2.0 * a2 * lam_d * phi_ss * phi_ss
-        dq1_ss = 2.0 * a2 * om
-        phi2 = phi_ss * phi_ss
-        for _ in range(int(n * _STEADY_MAX_FRACTION)):
-            s = p_ss + r
-            inv_s = 1.0 / s
-            ds0 = e0 * inv_s
-            ds1 = e1 * inv_s
-            ds2 = (e2 + 2.0 * r) * inv_s
-            gain = p_ss * inv_s
-            g2 = gain * gain * s
-            f0 = e0 * (1.0 - 2.0 * gain) + g2 * ds0
-            f1 = e1 * (1.0 - 2.0 * gain) + g2 * ds1
-            f2 = e2 * (1.0 - 2.0 * gain) + g2 * ds2
-            pq = p_ss * r * inv_s
-            f0 = phi2 * f0 + 2.0 * phi_ss * dphi_ss * pq + dq0_ss
-            f1 = phi2 * f1 + dq1_ss
-            f2 = phi2 * f2
-            pq = phi2 * pq + q_ss
-            change = max(
-                abs(pq - p_ss) / (pq + s),
-                abs(f0 - e0) / (abs(f0) + s),
-                abs(f1 - e1) / (abs(f1) + s),
-                abs(f2 - e2) / (abs(f2) + s),
-            )
-            p_ss, e0, e1, e2 = pq, f0, f1, f2
-            if change <= 2.5e-16:
-                steady = True
-                break
+    steady, p_ss, e0, e1, e2, phi_ss, dphi_ss = _ou_fixed_point(
+        rate, a2, r, gap_ss, int(n * _STEADY_MAX_FRACTION)
+    )
     # the update step's quantities at the fixed point (the same expressions as below)
     s_ss = p_ss + r
     inv_ss = 1.0 / s_ss
@@ -1124,6 +1340,7 @@ def reml_ou_value_grad(
     dk2_ss = e2 * inv_ss - k_ss * ds2_ss
     omk_ss = 1.0 - k_ss
     tol = _STEADY_TOL * s_ss
+    steady_terms = (log_ss, inv_ss, ds0_ss, ds1_ss, ds2_ss, k_ss, dk0_ss, dk1_ss, dk2_ss, omk_ss)
     k = 0
     while k < n:
         yk = y[k]
@@ -1139,115 +1356,25 @@ def reml_ou_value_grad(
             # frozen gains: only the means move, until a missing frame or another gap;
             # the regressor's filter is skipped once it stops changing (as in _reml_sum)
             p, dp0, dp1, dp2 = p_ss, e0, e1, e2
-            done = False
-            fixed_1 = False
-            since = 0
-            m1_prev = dm10_prev = dm11_prev = dm12_prev = 0.0
-            while True:
-                vy = yk - my
-                v1 = 1.0 - m1
-                sum_logs += log_ss
-                aa += vy * vy * inv_ss
-                bb += v1 * vy * inv_ss
-                cc += v1 * v1 * inv_ss
-                dl0 += ds0_ss
-                dl1 += ds1_ss
-                dl2 += ds2_ss
-                da0 += (-2.0 * vy * dmy0 - vy * vy * ds0_ss) * inv_ss
-                da1 += (-2.0 * vy * dmy1 - vy * vy * ds1_ss) * inv_ss
-                da2 += (-2.0 * vy * dmy2 - vy * vy * ds2_ss) * inv_ss
-                db0 += (-dm10 * vy - v1 * dmy0 - v1 * vy * ds0_ss) * inv_ss
-                db1 += (-dm11 * vy - v1 * dmy1 - v1 * vy * ds1_ss) * inv_ss
-                db2 += (-dm12 * vy - v1 * dmy2 - v1 * vy * ds2_ss) * inv_ss
-                dc0 += (-2.0 * v1 * dm10 - v1 * v1 * ds0_ss) * inv_ss
-                dc1 += (-2.0 * v1 * dm11 - v1 * v1 * ds1_ss) * inv_ss
-                dc2 += (-2.0 * v1 * dm12 - v1 * v1 * ds2_ss) * inv_ss
-                nobs += 1
-                dmy0 = omk_ss * dmy0 + dk0_ss * vy
-                dmy1 = omk_ss * dmy1 + dk1_ss * vy
-                dmy2 = omk_ss * dmy2 + dk2_ss * vy
-                my += k_ss * vy
-                if not fixed_1:
-                    dm10 = omk_ss * dm10 + dk0_ss * v1
-                    dm11 = omk_ss * dm11 + dk1_ss * v1
-                    dm12 = omk_ss * dm12 + dk2_ss * v1
-                    m1 += k_ss * v1
-                if k == n - 1:
-                    done = True
-                    break
-                dmy0 = phi_ss * dmy0 + dphi_ss * my
-                dmy1 = phi_ss * dmy1
-                dmy2 = phi_ss * dmy2
-                my *= phi_ss
-                if not fixed_1:
-                    dm10 = phi_ss * dm10 + dphi_ss * m1
-                    dm11 = phi_ss * dm11
-                    dm12 = phi_ss * dm12
-                    m1 *= phi_ss
-                    since += 1
-                    if since == 16:
-                        m1_prev, dm10_prev, dm11_prev, dm12_prev = m1, dm10, dm11, dm12
-                    elif since == 17:
-                        since = 0
-                        fixed_1 = (
-                            m1 == m1_prev
-                            and dm10 == dm10_prev
-                            and dm11 == dm11_prev
-                            and dm12 == dm12_prev
-                        )
-                k += 1
-                yk = y[k]
-                if not (yk == yk and (k == n - 1 or abs(dts[k] - gap_ss) * rate <= _GAP_TOL)):
-                    break
+            acc = (sum_logs, aa, bb, cc, dl0, dl1, dl2, da0, da1, da2, db0, db1, db2, dc0, dc1, dc2)
+            means = (my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12)
+            k, used, done, acc, means = _ou_steady_run(
+                y, dts, k, gap_ss, rate, phi_ss, dphi_ss, steady_terms, acc, means
+            )
+            sum_logs, aa, bb, cc, dl0, dl1, dl2, da0, da1, da2, db0, db1, db2, dc0, dc1, dc2 = acc
+            my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12 = means
+            nobs += used
             if done:
                 break
             continue
         if yk == yk:
-            s = p + r
-            inv_s = 1.0 / s
-            ds0 = dp0 * inv_s
-            ds1 = dp1 * inv_s
-            ds2 = (dp2 + 2.0 * r) * inv_s  # dS / S
-            vy = yk - my
-            v1 = 1.0 - m1
-            sum_logs += math.log(s)
-            aa += vy * vy * inv_s
-            bb += v1 * vy * inv_s
-            cc += v1 * v1 * inv_s
-            dl0 += ds0
-            dl1 += ds1
-            dl2 += ds2
-            # d(v^2/S) = (2 v dv - v^2 dS/S) / S with dv = -dm
-            da0 += (-2.0 * vy * dmy0 - vy * vy * ds0) * inv_s
-            da1 += (-2.0 * vy * dmy1 - vy * vy * ds1) * inv_s
-            da2 += (-2.0 * vy * dmy2 - vy * vy * ds2) * inv_s
-            db0 += (-dm10 * vy - v1 * dmy0 - v1 * vy * ds0) * inv_s
-            db1 += (-dm11 * vy - v1 * dmy1 - v1 * vy * ds1) * inv_s
-            db2 += (-dm12 * vy - v1 * dmy2 - v1 * vy * ds2) * inv_s
-            dc0 += (-2.0 * v1 * dm10 - v1 * v1 * ds0) * inv_s
-            dc1 += (-2.0 * v1 * dm11 - v1 * v1 * ds1) * inv_s
-            dc2 += (-2.0 * v1 * dm12 - v1 * v1 * ds2) * inv_s
+            acc = (sum_logs, aa, bb, cc, dl0, dl1, dl2, da0, da1, da2, db0, db1, db2, dc0, dc1, dc2)
+            means = (my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12)
+            acc, means, cov = _ou_update(yk, r, acc, means, (p, dp0, dp1, dp2))
+            sum_logs, aa, bb, cc, dl0, dl1, dl2, da0, da1, da2, db0, db1, db2, dc0, dc1, dc2 = acc
+            my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12 = means
+            p, dp0, dp1, dp2 = cov
             nobs += 1
-            gain = p * inv_s
-            # dK = (dP - K dS) / S; here ds_ are dS / S, so dK = dP / S - K ds
-            dk0 = dp0 * inv_s - gain * ds0
-            dk1 = dp1 * inv_s - gain * ds1
-            dk2 = dp2 * inv_s - gain * ds2
-            omk = 1.0 - gain
-            dmy0 = omk * dmy0 + dk0 * vy
-            dmy1 = omk * dmy1 + dk1 * vy
-            dmy2 = omk * dmy2 + dk2 * vy
-            dm10 = omk * dm10 + dk0 * v1
-            dm11 = omk * dm11 + dk1 * v1
-            dm12 = omk * dm12 + dk2 * v1
-            my += gain * vy
-            m1 += gain * v1
-            # P+ = P r / S ; dP+ = dP (1 - 2K) + K^2 dS
-            g2 = gain * gain * s
-            dp0 = dp0 * (1.0 - 2.0 * gain) + g2 * ds0
-            dp1 = dp1 * (1.0 - 2.0 * gain) + g2 * ds1
-            dp2 = dp2 * (1.0 - 2.0 * gain) + g2 * ds2
-            p = p * r * inv_s
         if k == n - 1:
             break
         d = dts[k]
