@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -72,6 +73,12 @@ MAX_CORRELATION_FRACTION = 0.5
 WALD_MAX_LOG_SE = 3.0
 #: kernel families tried by ``kernel="auto"`` (one and two OU terms, chosen by BIC)
 AUTO_KERNELS = ("ou", "ou2")
+#: a log of at least twice this many frames runs its optimiser starts on every q-th frame
+#: first (q = frames // COARSE_FRAMES; the OU terms are exact at any spacing) and refines
+#: only the best of them on the whole log: a third of the evaluations of running every
+#: start on the whole log, for the same optimum unless two starts' optima swap order
+#: between the thinned and the whole log.  0: every start on the whole log
+COARSE_FRAMES = 2000
 
 
 def _validate_timestamps(timestamps: ArrayLike, n: int) -> FloatArray:
@@ -135,6 +142,8 @@ class _Record:
     med_dt: float
     template: StateSpaceKernel
     bounds: list[tuple[float, float]]
+    #: every q-th frame (z, gaps) for the starts of the fits (``COARSE_FRAMES``), or None
+    coarse: tuple[FloatArray, FloatArray] | None = None
 
     def series(self, i: int, lo: int = 0, hi: int | None = None) -> tuple[FloatArray, FloatArray]:
         """Standardised frames of sensor i on frames lo:hi and their gaps (contiguous)."""
@@ -144,6 +153,13 @@ class _Record:
     def objective(self, rows: IntArray) -> RemlObjective:
         """The summed REML of ``rows`` over the whole log."""
         return RemlObjective(self.template, np.ascontiguousarray(self.z[:, rows].T), self.dts)
+
+    def coarse_objective(self, rows: IntArray) -> RemlObjective | None:
+        """The summed REML of ``rows`` over every q-th frame, or None (a short log)."""
+        if self.coarse is None:
+            return None
+        z, dts = self.coarse
+        return RemlObjective(self.template, np.ascontiguousarray(z[:, rows].T), dts)
 
 
 #: (kernel, stderr, interval95) in data units
@@ -340,6 +356,9 @@ class Calibrator:
         center, spread, excluded = _standardise(y, self.shared)
         z = (y - center) / spread
         rec = _Record(y, t, dts, z, center, spread, duration, med_dt, template, bounds)
+        q = y.shape[0] // COARSE_FRAMES if COARSE_FRAMES > 0 else 0
+        if q >= 2:
+            rec.coarse = (z[::q], np.ascontiguousarray(np.diff(t[::q])))
         return rec, excluded
 
     def _starts(self, template: StateSpaceKernel, rate0: float) -> list[FloatArray]:
@@ -358,7 +377,12 @@ class Calibrator:
         rate0 = float(np.median([lag1_rate(rec.z[:, i], rec.med_dt) for i in rows]))
         lo, hi = rec.bounds[rec.template.rate_indices[0]]
         rate0 = min(max(rate0, math.exp(lo) * 2), math.exp(hi) / 2)
-        theta, ll = maximise_reml(objective, self._starts(rec.template, rate0), rec.bounds)
+        starts = self._starts(rec.template, rate0)
+        coarse = rec.coarse_objective(rows) if len(starts) > 1 else None
+        if coarse is not None:
+            # every start on the thinned log, the best refined on the whole log
+            starts = [maximise_reml(coarse, starts, rec.bounds)[0]]
+        theta, ll = maximise_reml(objective, starts, rec.bounds)
         cov = log_parameter_covariance(objective, theta, rec.bounds) if with_cov else np.empty(0)
         return theta, ll, cov
 
@@ -693,18 +717,25 @@ def calibrate(
             )
         from .scan_change import fit_efference_copy
 
-        cal = calibrate(
-            frames,
-            timestamps,
-            shared,
-            n_terms=n_terms,
-            kernel=kernel,
-            n_starts=n_starts,
-            exclude_nonstationary=exclude_nonstationary,
-            measure_dependence=measure_dependence,
-            n_jobs=n_jobs,
-        )
-        cal.scan_change = fit_efference_copy(frames, timestamps, commands, lidar, n_jobs=n_jobs)
+        # the two models are independent: the scan-change fit runs in a thread beside the
+        # kernel's (both compiled without the GIL; each keeps the other's idle core busy);
+        # BLAS held to one thread around both (threadpoolctl's limit is process-wide)
+        with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(1) as pool:
+            scan_change = pool.submit(
+                fit_efference_copy, frames, timestamps, commands, lidar, n_jobs=n_jobs
+            )
+            cal = calibrate(
+                frames,
+                timestamps,
+                shared,
+                n_terms=n_terms,
+                kernel=kernel,
+                n_starts=n_starts,
+                exclude_nonstationary=exclude_nonstationary,
+                measure_dependence=measure_dependence,
+                n_jobs=n_jobs,
+            )
+            cal.scan_change = scan_change.result()
         return cal
     if isinstance(n_terms, str):
         if n_terms != "auto":
