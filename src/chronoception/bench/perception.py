@@ -314,6 +314,15 @@ _PLAIN_REML_CHILD = (
     "reml.STEADY_STATE = False; reml.SAME_OPTIMUM = 0.0; "
     "from chronoception.cli import main; main(sys.argv[1:])"
 )
+#: the same for the fits as they were before the thinned-log starts
+#: (:data:`.calibration.COARSE_FRAMES`) and the analytic gradient of the scan-change
+#: motion model (:data:`.scan_change.fitting.ANALYTIC_GRADIENT`)
+_BEFORE_CHILD = (
+    "import sys; from chronoception.perception import calibration; "
+    "from chronoception.perception.scan_change import fitting; "
+    "calibration.COARSE_FRAMES = 0; fitting.ANALYTIC_GRADIENT = False; "
+    "from chronoception.cli import main; main(sys.argv[1:])"
+)
 
 
 def _timed_calibrate(cmd: list[str], out: Path) -> dict[str, Any]:
@@ -340,26 +349,38 @@ def bench_robot_calibration(quick: bool) -> dict[str, Any]:
     """``chronoception calibrate`` on a robot log, in a fresh process as a user runs it.
 
     300 s of the default robot's 365 beams at 30 Hz (9001 frames; ``quick``: 60 s of
-    every 5th beam), kernel ``auto`` (one or two OU terms by BIC) on every core: wall
-    and CPU time, peak resident memory of the process and the calibration file's size,
-    beside the targets of issue 11 (:data:`ROBOT_CALIBRATION_TARGETS`) and beside the
-    same command with the REML fit as it was before the steady-state shortcut
-    (``plain_reml``: :data:`.reml.STEADY_STATE` off, every optimiser start run to the
-    end), whose REML it must match.  The log is simulated first (not timed).
+    every 5th beam), recorded by ``chronoception simulate`` with the robot's velocity
+    commands, kernel ``auto`` (one or two OU terms by BIC) on every core: wall and CPU
+    time, peak resident memory of the process and the calibration file's size, beside
+    the targets of issue 11 (:data:`ROBOT_CALIBRATION_TARGETS`).  The log without its
+    commands (the REML fit alone) first, beside the same command with the REML fit as
+    it was before its steady-state shortcut (``plain_reml``, whose REML it must match)
+    and as it was before the thinned-log starts (``before``); then the log with its
+    commands (``with_commands``: the scan-change model too), beside the fits as they
+    were before the thinned-log starts and the motion model's analytic gradient
+    (``with_commands_before``).  The log is simulated first (not timed).
     """
-    from ..io import write_log
-    from ..worlds import make_world_config
+    from ..io import read_log, write_log
 
     duration_s, step = (60.0, 5) if quick else (300.0, 1)
-    world = make_world_config("robot", {"rate_hz": 30.0, "sensor_step": step}).build()
-    world.reset(seed=0)
-    t, frames = world.advance(duration_s)
+    cli = [sys.executable, "-m", "chronoception.cli"]
     with tempfile.TemporaryDirectory() as tmp:
-        log, out = Path(tmp) / "robot.npz", Path(tmp) / "cal.json"
-        write_log(log, frames, t)
-        args = ["calibrate", str(log), "--out", str(out)]
-        ours = _timed_calibrate([sys.executable, "-m", "chronoception.cli", *args], out)
+        log, bare, out = Path(tmp) / "robot.npz", Path(tmp) / "bare.npz", Path(tmp) / "cal.json"
+        simulate = [
+            *cli, "simulate", "--world", "robot", "--duration", f"{duration_s:g}",
+            "-w", "rate_hz=30", "-w", f"sensor_step={step}", "--seed", "0", "--out", str(log),
+        ]  # fmt: skip
+        subprocess.run(simulate, check=True, stdout=subprocess.DEVNULL)
+        data = read_log(log)
+        write_log(bare, data.frames, data.timestamps)
+        frames = data.frames
+        args = ["calibrate", str(bare), "--out", str(out)]
+        ours = _timed_calibrate([*cli, *args], out)
         plain = _timed_calibrate([sys.executable, "-c", _PLAIN_REML_CHILD, *args], out)
+        before = _timed_calibrate([sys.executable, "-c", _BEFORE_CHILD, *args], out)
+        args = ["calibrate", str(log), "--out", str(out)]
+        with_commands = _timed_calibrate([*cli, *args], out)
+        with_commands_before = _timed_calibrate([sys.executable, "-c", _BEFORE_CHILD, *args], out)
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     return {
         "case": f"calibrate --kernel auto, {frames.shape[1]} beams x {frames.shape[0]} frames at 30 Hz",
@@ -372,6 +393,11 @@ def bench_robot_calibration(quick: bool) -> dict[str, Any]:
         "speedup_cpu_vs_plain": plain["cpu_s"] / ours["cpu_s"],
         "log_likelihood_rel_diff_vs_plain": abs(ours["log_likelihood"] - plain["log_likelihood"])
         / abs(plain["log_likelihood"]),
+        "before": before,
+        "log_likelihood_rel_diff_vs_before": abs(ours["log_likelihood"] - before["log_likelihood"])
+        / abs(before["log_likelihood"]),
+        "with_commands": with_commands,
+        "with_commands_before": with_commands_before,
         "targets": dict(ROBOT_CALIBRATION_TARGETS),
     }
 
@@ -440,16 +466,29 @@ def format_lines(results: dict[str, Any]) -> list[str]:
     rc = results["robot_calibration"]
     tg = rc["targets"]
     lines.append(
-        f"calibrate robot log {rc['n_beams']} beams x {rc['n_frames']} frames ({rc['kernel_chosen']}, "
-        f"{rc['cores']} cores): {rc['wall_s']:.1f} s wall, {rc['cpu_s']:.1f} s CPU, "
-        f"{rc['peak_rss_mb']:.0f} MB peak, file {rc['file_mb']:.2f} MB "
-        f"(targets {tg['wall_s']:.0f} s, {tg['peak_rss_mb']:.0f} MB, {tg['file_mb']:.0f} MB)"
+        f"calibrate robot log {rc['n_beams']} beams x {rc['n_frames']} frames ({rc['cores']} cores; "
+        f"targets {tg['wall_s']:.0f} s wall, {tg['peak_rss_mb']:.0f} MB, file {tg['file_mb']:.0f} MB):"
     )
-    if "plain_reml" in rc:
-        pr = rc["plain_reml"]
+    rows: tuple[tuple[str | None, str], ...] = (
+        (None, "without commands"),
+        ("before", "  same, fits as before the thinned-log starts"),
+        ("plain_reml", "  same, plain REML recursion (before the steady state)"),
+        ("with_commands", "with commands (+ scan-change model)"),
+        (
+            "with_commands_before",
+            "  same, fits as before (all starts on the whole log, numeric grad.)",
+        ),
+    )
+    for name, label in rows:
+        row = rc if name is None else rc.get(name)
+        if row is None:
+            continue
         lines.append(
-            f"  same, plain REML recursion (before the steady state): {pr['wall_s']:.1f} s wall, "
-            f"{pr['cpu_s']:.1f} s CPU, {pr['peak_rss_mb']:.0f} MB peak ({pr['kernel_chosen']}); "
-            f"CPU x{rc['speedup_cpu_vs_plain']:.1f}, REML rel. diff {rc['log_likelihood_rel_diff_vs_plain']:.1e}"
+            f"  {label:66s} {row['wall_s']:6.1f} s wall, {row['cpu_s']:6.1f} s CPU, "
+            f"{row['peak_rss_mb']:4.0f} MB peak, file {row['file_mb']:.2f} MB ({row['kernel_chosen']})"
         )
+    if "plain_reml" in rc:
+        lines.append(f"  REML rel. diff vs plain {rc['log_likelihood_rel_diff_vs_plain']:.1e}")
+    if "before" in rc:
+        lines.append(f"  REML rel. diff vs before {rc['log_likelihood_rel_diff_vs_before']:.1e}")
     return lines

@@ -34,6 +34,7 @@ from .model import (
     _change_terms,
     _motion_constant,
     _motion_constant_slope,
+    _motion_loglik,
     _motion_loglik_grad,
     movement_regime,
     scan_features,
@@ -44,6 +45,11 @@ __all__ = ["ScanChangeCalibrator", "calibrate_scan_change", "fit_efference_copy"
 
 
 # ----------------------------------------------------------------------------- fitting
+#: the motion model's fits use the analytic gradient (False: L-BFGS-B's forward
+#: differences, 15 evaluations per gradient, as before it; ``bench`` times both)
+ANALYTIC_GRADIENT = True
+
+
 @dataclass(frozen=True)
 class _GapData:
     """Calibration gaps: features of every window, its run, length and true gaps."""
@@ -87,7 +93,7 @@ def _fit_motion_noise(
 
     def nll(p: FloatArray) -> tuple[float, FloatArray]:
         # a line-search trial far out (exp overflows) is rejected by its value, silently
-        with np.errstate(over="ignore", invalid="ignore"):
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             noise = MotionNoise.from_vector(p)
             # one candidate per gap: its true length, with the analytic gradient
             _motion_loglik_grad(
@@ -100,6 +106,15 @@ def _fit_motion_noise(
             return 1e300, np.zeros(14)
         return val, slope
 
+    def value(p: FloatArray) -> float:
+        with np.errstate(over="ignore", invalid="ignore"):
+            noise = MotionNoise.from_vector(p)
+            _motion_loglik(
+                motion, information, f.v, f.omega, f.standing, g, noise.arrays(), True, 0.0, out
+            )
+            val = -(float(out.sum()) + f.n_gaps * _motion_constant(noise.nu))
+        return val if math.isfinite(val) else 1e300
+
     # L-BFGS on log parameters from two starts (the default start and one with command
     # errors ten times larger), the better kept
     best = None
@@ -108,7 +123,10 @@ def _fit_motion_noise(
         x0[3:9] += math.log(scale)
         if not keep_offsets:
             x0[10:] = 0.0
-        res = minimize(nll, x0, jac=True, method="L-BFGS-B", options={"maxiter": 1000})
+        if ANALYTIC_GRADIENT:
+            res = minimize(nll, x0, jac=True, method="L-BFGS-B", options={"maxiter": 1000})
+        else:  # as before the analytic gradient: forward differences of the value
+            res = minimize(value, x0, method="L-BFGS-B", options={"maxiter": 1000})
         if best is None or res.fun < best.fun:
             best = res
     assert best is not None
