@@ -19,9 +19,7 @@ search box and starting points come from the kernel itself.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -30,6 +28,16 @@ from scipy.stats import chi2
 from threadpoolctl import threadpool_limits
 
 from ..arrays import FloatArray, IntArray
+from .calibration_log import (
+    MIN_OBSERVED,
+    Record,
+    SensorFits,
+    concatenate_recordings,
+    no_sensor_left,
+    standardise,
+    usable_sensors,
+    validate_timestamps,
+)
 from .calibration_result import CALIBRATION_FORMAT, Calibration
 from .dependence import measure_score_windows
 from .diagnostics import autocorrelation_check
@@ -37,14 +45,13 @@ from .kernel_families import KernelFamily, get_kernel_family
 from .kernels import StateSpaceKernel
 from .likelihood import as_frames
 from .reml import (
-    RemlObjective,
     gls_mean,
     lag1_rate,
     log_parameter_covariance,
     maximise_reml,
     maximise_reml_segments,
 )
-from .spacing import BREAK_FACTOR, as_timestamps, frame_spacing, warn_if_uneven
+from .spacing import BREAK_FACTOR, frame_spacing, warn_if_uneven
 from .threads import map_threads, n_threads
 
 __all__ = [
@@ -55,8 +62,6 @@ __all__ = [
     "concatenate_recordings",
 ]
 
-#: a sensor needs at least this many observed frames to be calibrated
-MIN_OBSERVED = 8
 #: |z| of the GLS mean shift between the two halves of the record above which a
 #: sensor is flagged as non-stationary
 NONSTATIONARY_Z = 5.0
@@ -81,139 +86,10 @@ AUTO_KERNELS = ("ou", "ou2")
 COARSE_FRAMES = 2000
 
 
-def _validate_timestamps(timestamps: ArrayLike, n: int) -> FloatArray:
-    t = as_timestamps(timestamps)
-    if t.shape[0] != n:
-        raise ValueError(f"'timestamps' must have one entry per frame ({n}), got {t.shape[0]}")
-    return t
-
-
-def concatenate_recordings(
-    recordings: Sequence[tuple[ArrayLike, ArrayLike]],
-) -> tuple[FloatArray, FloatArray]:
-    """Join several recordings (frames [N_r, M], timestamps [N_r]) into one log for calibration.
-
-    Each recording is shifted in time to start a long gap after the previous one ends,
-    so the Kalman filter treats them as independent draws of the same world (over the
-    gap the OU state forgets everything: phi = exp(-lambda gap) = 0), and the gaps do not
-    count as record (``BREAK_FACTOR``).  Calibrating on several shorter runs averages
-    over what one long run may not show (a robot's runs differ in how busy they are).
-    """
-    if len(recordings) == 0:
-        raise ValueError("'recordings' must hold at least one (frames, timestamps) pair")
-    frames_list: list[FloatArray] = []
-    times_list: list[FloatArray] = []
-    for r, (frames, timestamps) in enumerate(recordings):
-        y = as_frames(frames, f"recordings[{r}] frames", min_frames=2)
-        t = _validate_timestamps(timestamps, y.shape[0])
-        if frames_list and y.shape[1] != frames_list[0].shape[1]:
-            raise ValueError(
-                f"recordings[{r}] has {y.shape[1]} sensors but recordings[0] has {frames_list[0].shape[1]}"
-            )
-        frames_list.append(y)
-        times_list.append(t - t[0])
-    total = sum(float(t[-1]) for t in times_list) + 1.0
-    # lambda >= 0.05 / record (the calibration bound), so lambda * gap >= 50: phi < 2e-22;
-    # a longer gap would cost timestamp resolution (float64 at 1e6 s: 1e-10 s)
-    gap = 1e3 * total
-    offset = 0.0
-    shifted = []
-    for t in times_list:
-        shifted.append(t + offset)
-        offset += float(t[-1]) + gap
-    return np.concatenate(frames_list), np.concatenate(shifted)
-
-
-@dataclass
-class _Record:
-    """The calibration log standardised per sensor, and what every fit step needs of it.
-
-    ``z = (y - center) / spread`` (median and sd of each usable sensor; one common
-    sd in shared mode, so a shared amplitude means the same for all sensors).
-    """
-
-    y: FloatArray
-    t: FloatArray
-    dts: FloatArray
-    z: FloatArray
-    center: FloatArray
-    spread: FloatArray
-    duration: float
-    med_dt: float
-    template: StateSpaceKernel
-    bounds: list[tuple[float, float]]
-    #: every q-th frame (z, gaps) for the starts of the fits (``COARSE_FRAMES``), or None
-    coarse: tuple[FloatArray, FloatArray] | None = None
-
-    def series(self, i: int, lo: int = 0, hi: int | None = None) -> tuple[FloatArray, FloatArray]:
-        """Standardised frames of sensor i on frames lo:hi and their gaps (contiguous)."""
-        hi = self.z.shape[0] if hi is None else hi
-        return np.ascontiguousarray(self.z[lo:hi, i]), np.ascontiguousarray(self.dts[lo : hi - 1])
-
-    def objective(self, rows: IntArray) -> RemlObjective:
-        """The summed REML of ``rows`` over the whole log."""
-        return RemlObjective(self.template, np.ascontiguousarray(self.z[:, rows].T), self.dts)
-
-    def coarse_objective(self, rows: IntArray) -> RemlObjective | None:
-        """The summed REML of ``rows`` over every q-th frame, or None (a short log)."""
-        if self.coarse is None:
-            return None
-        z, dts = self.coarse
-        return RemlObjective(self.template, np.ascontiguousarray(z[:, rows].T), dts)
-
-
 #: (kernel, stderr, interval95) in data units
 _DataUnits = tuple[
     StateSpaceKernel, dict[str, FloatArray], dict[str, tuple[FloatArray, FloatArray]]
 ]
-
-
-@dataclass
-class _Fits:
-    """Log-parameters (``theta`` layout) and their covariance for every sensor (NaN: none)."""
-
-    log_params: FloatArray  # [M, P] the kernel each sensor is used with
-    cov: FloatArray  # [M, P, P]
-    own_params: FloatArray  # [M, P] each sensor's own fit
-    own_ll: FloatArray  # [M] REML at the own fit (standardised units)
-    loglik: float = float("nan")  # REML of the included sensors under their kernels
-
-
-def _standardise(y: FloatArray, shared: bool) -> tuple[FloatArray, FloatArray, dict[int, str]]:
-    """Step 1: centre (median) and spread (sd) of every sensor; degenerate ones excluded."""
-    m = y.shape[1]
-    excluded: dict[int, str] = {}
-    center = np.zeros(m)
-    spread = np.ones(m)
-    for i in range(m):
-        col = y[:, i]
-        obs = col[~np.isnan(col)]
-        if obs.size < MIN_OBSERVED:
-            few = f"only {obs.size} observed frames (need {MIN_OBSERVED})"
-            excluded[i] = "all frames missing" if obs.size == 0 else few
-            continue
-        sd = float(np.std(obs))
-        if sd <= 1e-12 * max(1.0, float(np.max(np.abs(obs)))):
-            excluded[i] = "constant data (no variation to learn from)"
-            continue
-        center[i] = float(np.median(obs))
-        spread[i] = sd
-    usable = _usable(m, excluded)
-    if usable.size == 0:
-        _no_sensor_left(excluded)
-    if shared:
-        # one scale for all sensors keeps a common amplitude meaningful
-        spread[usable] = float(np.sqrt(np.mean(spread[usable] ** 2)))
-    return center, spread, excluded
-
-
-def _usable(m: int, excluded: dict[int, str]) -> IntArray:
-    return np.array([i for i in range(m) if i not in excluded], dtype=np.intp)
-
-
-def _no_sensor_left(excluded: dict[int, str]) -> None:
-    reasons = sorted(set(excluded.values()))
-    raise ValueError(f"no sensor can be calibrated: {'; '.join(reasons)}")
 
 
 class Calibrator:
@@ -323,7 +199,7 @@ class Calibrator:
             raise ValueError(f"'n_starts' must be a positive integer, got {self.n_starts!r}")
         self._threads = n_threads(self.n_jobs)
         rec, excluded = self._record(frames, timestamps, template)  # 1
-        usable = _usable(rec.y.shape[1], excluded)
+        usable = usable_sensors(rec.y.shape[1], excluded)
         fits = self._own_fits(rec, usable)  # 2
         if self.shared:
             self._shared_fit(rec, fits, usable, excluded)  # 4
@@ -331,11 +207,11 @@ class Calibrator:
             self._screen_each(rec, fits, usable, excluded)  # 3
         kept = np.array([i for i in usable if i not in excluded], dtype=np.intp)
         if kept.size == 0:
-            _no_sensor_left(excluded)
+            no_sensor_left(excluded)
         if not self.shared:
             fits.loglik = float(fits.own_ll[kept].sum())
         means, mean_var = self._gls_means(rec, fits, usable, self._threads)  # 5
-        included = _usable(rec.y.shape[1], excluded)
+        included = usable_sensors(rec.y.shape[1], excluded)
         for i in excluded:
             means[i] = rec.center[i]
         units = self._data_units(rec, fits, included, excluded)  # 6
@@ -344,18 +220,18 @@ class Calibrator:
 
     def _record(
         self, frames: ArrayLike, timestamps: ArrayLike, template: StateSpaceKernel
-    ) -> tuple[_Record, dict[int, str]]:
+    ) -> tuple[Record, dict[int, str]]:
         """Step 1: the validated, standardised log and the search box."""
         y = as_frames(frames, min_frames=MIN_OBSERVED)
-        t = _validate_timestamps(timestamps, y.shape[0])
+        t = validate_timestamps(timestamps, y.shape[0])
         dts = np.ascontiguousarray(np.diff(t))
         med_dt = float(np.median(dts))
         # breaks between recordings (see concatenate_recordings) do not count as record
         duration = float(dts[dts <= BREAK_FACTOR * med_dt].sum())
         bounds = template.log_bounds(duration, float(np.min(dts)))
-        center, spread, excluded = _standardise(y, self.shared)
+        center, spread, excluded = standardise(y, self.shared)
         z = (y - center) / spread
-        rec = _Record(y, t, dts, z, center, spread, duration, med_dt, template, bounds)
+        rec = Record(y, t, dts, z, center, spread, duration, med_dt, template, bounds)
         q = y.shape[0] // COARSE_FRAMES if COARSE_FRAMES > 0 else 0
         if q >= 2:
             rec.coarse = (z[::q], np.ascontiguousarray(np.diff(t[::q])))
@@ -370,7 +246,7 @@ class Calibrator:
         ]
 
     def _fit_rows(
-        self, rec: _Record, rows: IntArray, *, with_cov: bool = True
+        self, rec: Record, rows: IntArray, *, with_cov: bool = True
     ) -> tuple[FloatArray, float, FloatArray]:
         """REML fit of one log-parameter vector shared by ``rows``: (theta, REML, covariance)."""
         objective = rec.objective(rows)
@@ -386,10 +262,10 @@ class Calibrator:
         cov = log_parameter_covariance(objective, theta, rec.bounds) if with_cov else np.empty(0)
         return theta, ll, cov
 
-    def _own_fits(self, rec: _Record, usable: IntArray) -> _Fits:
+    def _own_fits(self, rec: Record, usable: IntArray) -> SensorFits:
         """Step 2: every usable sensor fitted on its own."""
         m, npar = rec.y.shape[1], rec.template.n_parameters
-        fits = _Fits(
+        fits = SensorFits(
             log_params=np.full((m, npar), np.nan),
             cov=np.full((m, npar, npar), np.nan),
             own_params=np.full((m, npar), np.nan),
@@ -413,7 +289,7 @@ class Calibrator:
             excluded[i] = reason
 
     @staticmethod
-    def _zshift(rec: _Record, i: int, theta: FloatArray) -> float:
+    def _zshift(rec: Record, i: int, theta: FloatArray) -> float:
         """|difference of the GLS means of the two halves| / its sd, under kernel ``theta``."""
         half = rec.z.shape[0] // 2
         (mu1, v1), (mu2, v2) = (
@@ -422,7 +298,7 @@ class Calibrator:
         )
         return abs(mu1 - mu2) / math.sqrt(v1 + v2)
 
-    def _mean_shift(self, rec: _Record, i: int, theta: FloatArray) -> str | None:
+    def _mean_shift(self, rec: Record, i: int, theta: FloatArray) -> str | None:
         """A step or drift in the mean of sensor i, or None.
 
         Two z statistics for the difference of the GLS means of the two halves:
@@ -452,7 +328,7 @@ class Calibrator:
         )
 
     def _identifiability(
-        self, rec: _Record, i: int, theta: FloatArray, c: FloatArray, ll: float
+        self, rec: Record, i: int, theta: FloatArray, c: FloatArray, ll: float
     ) -> str | None:
         """None if sensor i's slowest correlation time is shorter than half the record.
 
@@ -484,7 +360,7 @@ class Calibrator:
         )
 
     def _screen_each(
-        self, rec: _Record, fits: _Fits, usable: IntArray, excluded: dict[int, str]
+        self, rec: Record, fits: SensorFits, usable: IntArray, excluded: dict[int, str]
     ) -> None:
         """Step 3 (per-sensor mode): a mean shift, else an unidentified slow rate."""
 
@@ -498,7 +374,7 @@ class Calibrator:
             self._flag(excluded, int(i), reason)
 
     def _unlike_shared(
-        self, rec: _Record, i: int, theta: FloatArray, own_ll: float, lr_limit: float
+        self, rec: Record, i: int, theta: FloatArray, own_ll: float, lr_limit: float
     ) -> str | None:
         """Why sensor i cannot share kernel ``theta`` (a mean shift, or its own kernel fits
         far better by the likelihood ratio), or None."""
@@ -518,7 +394,7 @@ class Calibrator:
         return None
 
     def _shared_fit(
-        self, rec: _Record, fits: _Fits, usable: IntArray, excluded: dict[int, str]
+        self, rec: Record, fits: SensorFits, usable: IntArray, excluded: dict[int, str]
     ) -> None:
         """Step 4: a sensor is tested against the kernel it will be used with.
 
@@ -538,7 +414,7 @@ class Calibrator:
                     self._flag(excluded, int(i), reason)
             kept = np.array([i for i in usable if i not in excluded], dtype=np.intp)
             if kept.size == 0:
-                _no_sensor_left(excluded)
+                no_sensor_left(excluded)
             theta, fits.loglik, cov = self._fit_rows(rec, kept)
             if len(excluded) == before and round_ > 0:
                 break
@@ -547,7 +423,7 @@ class Calibrator:
 
     @staticmethod
     def _gls_means(
-        rec: _Record, fits: _Fits, usable: IntArray, threads: int = 1
+        rec: Record, fits: SensorFits, usable: IntArray, threads: int = 1
     ) -> tuple[FloatArray, FloatArray]:
         """Step 5: GLS means (data units) and their variances under each sensor's kernel."""
         m = rec.y.shape[1]
@@ -563,7 +439,7 @@ class Calibrator:
         return means, mean_var
 
     def _data_units(
-        self, rec: _Record, fits: _Fits, included: IntArray, excluded: dict[int, str]
+        self, rec: Record, fits: SensorFits, included: IntArray, excluded: dict[int, str]
     ) -> _DataUnits:
         """Step 6: the kernel in data units (rates unchanged, amplitudes times the spread),
         delta-method standard errors and log-scale Wald 95 % intervals of every parameter.
@@ -596,8 +472,8 @@ class Calibrator:
 
     def _finish(
         self,
-        rec: _Record,
-        fits: _Fits,
+        rec: Record,
+        fits: SensorFits,
         kept: IntArray,
         included: IntArray,
         excluded: dict[int, str],
@@ -776,7 +652,7 @@ def _calibrate_by_bic(
     chosen = fits[best][1]
     if options["measure_dependence"]:
         y = as_frames(frames, min_frames=MIN_OBSERVED)
-        t = _validate_timestamps(timestamps, y.shape[0])
+        t = validate_timestamps(timestamps, y.shape[0])
         with threadpool_limits(limits=1, user_api="blas"):
             chosen.score_windows = measure_score_windows(
                 y, t, chosen.kernel, chosen.mean, chosen.included

@@ -1356,7 +1356,24 @@ def reml_ou_value_grad(
             # frozen gains: only the means move, until a missing frame or another gap;
             # the regressor's filter is skipped once it stops changing (as in _reml_sum)
             p, dp0, dp1, dp2 = p_ss, e0, e1, e2
-            acc = (sum_logs, aa, bb, cc, dl0, dl1, dl2, da0, da1, da2, db0, db1, db2, dc0, dc1, dc2)
+            acc: tuple[float, ...] = (
+                sum_logs,
+                aa,
+                bb,
+                cc,
+                dl0,
+                dl1,
+                dl2,
+                da0,
+                da1,
+                da2,
+                db0,
+                db1,
+                db2,
+                dc0,
+                dc1,
+                dc2,
+            )
             means = (my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12)
             k, used, done, acc, means = _ou_steady_run(
                 y, dts, k, gap_ss, rate, phi_ss, dphi_ss, steady_terms, acc, means

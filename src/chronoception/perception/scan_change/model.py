@@ -466,7 +466,11 @@ def _arc_and_slopes(
     de[0, 0], de[0, 1] = mv0 * vk, mv1 * vk
     de[10, 0], de[10, 1] = mv0 * vk * log_ratio, mv1 * vk * log_ratio
     de[1, 0], de[1, 1], de[1, 2] = mw0 * wk, mw1 * wk, mw2 * wk
-    de[11, 0], de[11, 1], de[11, 2] = mw0 * wk * log_ratio, mw1 * wk * log_ratio, mw2 * wk * log_ratio
+    de[11, 0], de[11, 1], de[11, 2] = (
+        mw0 * wk * log_ratio,
+        mw1 * wk * log_ratio,
+        mw2 * wk * log_ratio,
+    )
     off = 1e-3 * chord0 / den_c
     de[12, 0], de[12, 1] = off * ch, off * sh
     de[13, 2] = 1e-3 * theta0 / den_t
@@ -559,9 +563,7 @@ def _motion_loglik_grad(
             g01 = 0.5 * (wq * u0 * u1 - b01)
             g02 = 0.5 * (wq * u0 * u2 - b02)
             g12 = 0.5 * (wq * u1 * u2 - b12)
-            grad[2] += (
-                g00 * s00 + g11 * s11 + g22 * s22 + 2.0 * (g01 * s01 + g02 * s02 + g12 * s12)
-            )
+            grad[2] += g00 * s00 + g11 * s11 + g22 * s22 + 2.0 * (g01 * s01 + g02 * s02 + g12 * s12)
         grad[3] += g00 * g2 * prm[3]
         grad[4] += g11 * g2 * prm[4]
         grad[5] += g22 * g2 * prm[5]
