@@ -581,3 +581,30 @@ def test_default_is_the_cli_recipe_and_threads_do_not_change_it() -> None:
     assert one == two == cal.to_dict()
     with pytest.raises(ValueError, match="n_jobs"):
         calibrate(y, t, n_jobs=0)
+
+
+@pytest.mark.parametrize("kernel", ["ou", "ou2"])
+def test_thinned_log_starts_reach_the_whole_logs_optimum(
+    kernel: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A long log runs its optimiser starts on every q-th frame and refines the best on
+    the whole log (calibration.COARSE_FRAMES): the same REML maximum, to the optimiser's
+    tolerance, as every start run on the whole log."""
+    from chronoception.perception import calibration as calibration_module
+    from chronoception.perception.kernels import OUSumKernel
+
+    truth = (
+        OUKernel(rate=0.8, noise=0.3)
+        if kernel == "ou"
+        else OUSumKernel(rates=[0.5, 6.0], scales=[1.0, 0.5], noise=0.2)
+    )
+    t = 0.05 * np.arange(5000)
+    y = sample_ou_frames(truth, t, 4, mean=2.0, seed=3)
+    fits = {}
+    for coarse in (2000, 0):
+        monkeypatch.setattr(calibration_module, "COARSE_FRAMES", coarse)
+        fits[coarse] = calibrate(y, t, kernel=kernel, measure_dependence=False, n_jobs=1)
+    thinned, whole = fits[2000], fits[0]
+    assert thinned.log_likelihood == pytest.approx(whole.log_likelihood, rel=1e-10, abs=1e-6)
+    for a, b in zip(thinned.kernel.term_rates, whole.kernel.term_rates, strict=True):
+        np.testing.assert_allclose(np.sort(a), np.sort(b), rtol=1e-3)
