@@ -1128,6 +1128,42 @@ def _ou_fixed_point(
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _ou_accumulate(
+    vy: float,
+    v1: float,
+    log_s: float,
+    inv_s: float,
+    ds: tuple[float, float, float],
+    acc: tuple[float, ...],
+    means: tuple[float, float, float, float, float, float, float, float],
+) -> tuple[float, ...]:
+    """One observed frame's terms of :func:`reml_ou_value_grad`'s sums ``acc`` (log S,
+    A, B, C and their derivatives, as in :func:`_ou_steady_run`): innovations ``vy``
+    (data) and ``v1`` (regressor), log S, 1/S, dS/S [3], the means' sensitivities."""
+    sum_logs, aa, bb, cc, dl0, dl1, dl2, da0, da1, da2, db0, db1, db2, dc0, dc1, dc2 = acc
+    _, _, dmy0, dmy1, dmy2, dm10, dm11, dm12 = means
+    ds0, ds1, ds2 = ds
+    sum_logs += log_s
+    aa += vy * vy * inv_s
+    bb += v1 * vy * inv_s
+    cc += v1 * v1 * inv_s
+    dl0 += ds0
+    dl1 += ds1
+    dl2 += ds2
+    # d(v^2/S) = (2 v dv - v^2 dS/S) / S with dv = -dm
+    da0 += (-2.0 * vy * dmy0 - vy * vy * ds0) * inv_s
+    da1 += (-2.0 * vy * dmy1 - vy * vy * ds1) * inv_s
+    da2 += (-2.0 * vy * dmy2 - vy * vy * ds2) * inv_s
+    db0 += (-dm10 * vy - v1 * dmy0 - v1 * vy * ds0) * inv_s
+    db1 += (-dm11 * vy - v1 * dmy1 - v1 * vy * ds1) * inv_s
+    db2 += (-dm12 * vy - v1 * dmy2 - v1 * vy * ds2) * inv_s
+    dc0 += (-2.0 * v1 * dm10 - v1 * v1 * ds0) * inv_s
+    dc1 += (-2.0 * v1 * dm11 - v1 * v1 * ds1) * inv_s
+    dc2 += (-2.0 * v1 * dm12 - v1 * v1 * ds2) * inv_s
+    return (sum_logs, aa, bb, cc, dl0, dl1, dl2, da0, da1, da2, db0, db1, db2, dc0, dc1, dc2)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _ou_steady_run(
     y: FloatArray,
     dts: FloatArray,
@@ -1149,7 +1185,6 @@ def _ou_steady_run(
     that ends the run, frames used, True if the run reached the last frame, acc, means)."""
     n = y.shape[0]
     log_ss, inv_ss, ds0_ss, ds1_ss, ds2_ss, k_ss, dk0_ss, dk1_ss, dk2_ss, omk_ss = terms
-    sum_logs, aa, bb, cc, dl0, dl1, dl2, da0, da1, da2, db0, db1, db2, dc0, dc1, dc2 = acc
     my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12 = means
     yk = y[k]
     nobs = 0
@@ -1160,22 +1195,10 @@ def _ou_steady_run(
     while True:
         vy = yk - my
         v1 = 1.0 - m1
-        sum_logs += log_ss
-        aa += vy * vy * inv_ss
-        bb += v1 * vy * inv_ss
-        cc += v1 * v1 * inv_ss
-        dl0 += ds0_ss
-        dl1 += ds1_ss
-        dl2 += ds2_ss
-        da0 += (-2.0 * vy * dmy0 - vy * vy * ds0_ss) * inv_ss
-        da1 += (-2.0 * vy * dmy1 - vy * vy * ds1_ss) * inv_ss
-        da2 += (-2.0 * vy * dmy2 - vy * vy * ds2_ss) * inv_ss
-        db0 += (-dm10 * vy - v1 * dmy0 - v1 * vy * ds0_ss) * inv_ss
-        db1 += (-dm11 * vy - v1 * dmy1 - v1 * vy * ds1_ss) * inv_ss
-        db2 += (-dm12 * vy - v1 * dmy2 - v1 * vy * ds2_ss) * inv_ss
-        dc0 += (-2.0 * v1 * dm10 - v1 * v1 * ds0_ss) * inv_ss
-        dc1 += (-2.0 * v1 * dm11 - v1 * v1 * ds1_ss) * inv_ss
-        dc2 += (-2.0 * v1 * dm12 - v1 * v1 * ds2_ss) * inv_ss
+        acc = _ou_accumulate(
+            vy, v1, log_ss, inv_ss, (ds0_ss, ds1_ss, ds2_ss), acc,
+            (my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12),
+        )  # fmt: skip
         nobs += 1
         dmy0 = omk_ss * dmy0 + dk0_ss * vy
         dmy1 = omk_ss * dmy1 + dk1_ss * vy
@@ -1210,13 +1233,7 @@ def _ou_steady_run(
         yk = y[k]
         if not (yk == yk and (k == n - 1 or abs(dts[k] - gap_ss) * rate <= _GAP_TOL)):
             break
-    return (
-        k,
-        nobs,
-        done,
-        (sum_logs, aa, bb, cc, dl0, dl1, dl2, da0, da1, da2, db0, db1, db2, dc0, dc1, dc2),
-        (my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12),
-    )
+    return k, nobs, done, acc, (my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -1234,7 +1251,6 @@ def _ou_update(
     """The update step of :func:`reml_ou_value_grad` at an observed frame ``yk``: the sums
     ``acc`` and ``means`` as in :func:`_ou_steady_run`, ``cov`` (P, dP [3]) -> all three
     updated."""
-    sum_logs, aa, bb, cc, dl0, dl1, dl2, da0, da1, da2, db0, db1, db2, dc0, dc1, dc2 = acc
     my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12 = means
     p, dp0, dp1, dp2 = cov
     s = p + r
@@ -1244,23 +1260,7 @@ def _ou_update(
     ds2 = (dp2 + 2.0 * r) * inv_s  # dS / S
     vy = yk - my
     v1 = 1.0 - m1
-    sum_logs += math.log(s)
-    aa += vy * vy * inv_s
-    bb += v1 * vy * inv_s
-    cc += v1 * v1 * inv_s
-    dl0 += ds0
-    dl1 += ds1
-    dl2 += ds2
-    # d(v^2/S) = (2 v dv - v^2 dS/S) / S with dv = -dm
-    da0 += (-2.0 * vy * dmy0 - vy * vy * ds0) * inv_s
-    da1 += (-2.0 * vy * dmy1 - vy * vy * ds1) * inv_s
-    da2 += (-2.0 * vy * dmy2 - vy * vy * ds2) * inv_s
-    db0 += (-dm10 * vy - v1 * dmy0 - v1 * vy * ds0) * inv_s
-    db1 += (-dm11 * vy - v1 * dmy1 - v1 * vy * ds1) * inv_s
-    db2 += (-dm12 * vy - v1 * dmy2 - v1 * vy * ds2) * inv_s
-    dc0 += (-2.0 * v1 * dm10 - v1 * v1 * ds0) * inv_s
-    dc1 += (-2.0 * v1 * dm11 - v1 * v1 * ds1) * inv_s
-    dc2 += (-2.0 * v1 * dm12 - v1 * v1 * ds2) * inv_s
+    acc = _ou_accumulate(vy, v1, math.log(s), inv_s, (ds0, ds1, ds2), acc, means)
     gain = p * inv_s
     # dK = (dP - K dS) / S; here ds_ are dS / S, so dK = dP / S - K ds
     dk0 = dp0 * inv_s - gain * ds0
@@ -1281,11 +1281,7 @@ def _ou_update(
     dp1 = dp1 * (1.0 - 2.0 * gain) + g2 * ds1
     dp2 = dp2 * (1.0 - 2.0 * gain) + g2 * ds2
     p = p * r * inv_s
-    return (
-        (sum_logs, aa, bb, cc, dl0, dl1, dl2, da0, da1, da2, db0, db1, db2, dc0, dc1, dc2),
-        (my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12),
-        (p, dp0, dp1, dp2),
-    )
+    return acc, (my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12), (p, dp0, dp1, dp2)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")

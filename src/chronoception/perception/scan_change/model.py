@@ -518,24 +518,12 @@ def _motion_loglik_grad(
         e0, e1, e2 = m0 - f0, m1 - f1, m2 - f2
         g2 = 0.0 if standing[k] else g * g
         g3 = g2 * g
-        a00 = s00 + g2 * prm[3] + g3 * prm[6]
-        a11 = s11 + g2 * prm[4] + g3 * prm[7]
-        a22 = s22 + g2 * prm[5] + g3 * prm[8]
         # the Cholesky of _gap_logpdf (a gap it rejects contributes nothing)
-        if not a00 > 0.0:
+        ok, l00, l10, l20, l11, l21, l22 = _gap_cholesky(
+            s00, s01, s02, s11, s12, s22, standing[k], g, prm
+        )
+        if not ok:
             continue
-        l00 = math.sqrt(a00)
-        l10 = s01 / l00
-        l20 = s02 / l00
-        d1 = a11 - l10 * l10
-        if not d1 > 0.0:
-            continue
-        l11 = math.sqrt(d1)
-        l21 = (s12 - l20 * l10) / l11
-        d2 = a22 - l20 * l20 - l21 * l21
-        if not d2 > 0.0:
-            continue
-        l22 = math.sqrt(d2)
         # A^-1 = L^-T L^-1
         i00, i11, i22 = 1.0 / l00, 1.0 / l11, 1.0 / l22
         i10 = -l10 * i00 * i11
