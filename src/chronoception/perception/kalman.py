@@ -1306,15 +1306,9 @@ def reml_ou_value_grad(
     dp0 = 0.0
     dp1 = 2.0 * a2
     dp2 = 0.0
-    my = 0.0
-    m1 = 0.0
-    dmy0 = dmy1 = dmy2 = 0.0
-    dm10 = dm11 = dm12 = 0.0
-    sum_logs = aa = bb = cc = 0.0
-    dl0 = dl1 = dl2 = 0.0
-    da0 = da1 = da2 = 0.0
-    db0 = db1 = db2 = 0.0
-    dc0 = dc1 = dc2 = 0.0
+    # the sums (log S, A, B, C, their derivatives) and means as in _ou_steady_run
+    acc: tuple[float, ...] = (0.0,) * 16
+    means = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     nobs = 0
     last_dt = -1.0
     phi = dphi = q = dq0 = dq1 = 0.0
@@ -1352,40 +1346,15 @@ def reml_ou_value_grad(
             # frozen gains: only the means move, until a missing frame or another gap;
             # the regressor's filter is skipped once it stops changing (as in _reml_sum)
             p, dp0, dp1, dp2 = p_ss, e0, e1, e2
-            acc: tuple[float, ...] = (
-                sum_logs,
-                aa,
-                bb,
-                cc,
-                dl0,
-                dl1,
-                dl2,
-                da0,
-                da1,
-                da2,
-                db0,
-                db1,
-                db2,
-                dc0,
-                dc1,
-                dc2,
-            )
-            means = (my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12)
             k, used, done, acc, means = _ou_steady_run(
                 y, dts, k, gap_ss, rate, phi_ss, dphi_ss, steady_terms, acc, means
             )
-            sum_logs, aa, bb, cc, dl0, dl1, dl2, da0, da1, da2, db0, db1, db2, dc0, dc1, dc2 = acc
-            my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12 = means
             nobs += used
             if done:
                 break
             continue
         if yk == yk:
-            acc = (sum_logs, aa, bb, cc, dl0, dl1, dl2, da0, da1, da2, db0, db1, db2, dc0, dc1, dc2)
-            means = (my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12)
             acc, means, cov = _ou_update(yk, r, acc, means, (p, dp0, dp1, dp2))
-            sum_logs, aa, bb, cc, dl0, dl1, dl2, da0, da1, da2, db0, db1, db2, dc0, dc1, dc2 = acc
-            my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12 = means
             p, dp0, dp1, dp2 = cov
             nobs += 1
         if k == n - 1:
@@ -1400,6 +1369,7 @@ def reml_ou_value_grad(
             dq0 = 2.0 * a2 * lam_d * phi * phi
             dq1 = 2.0 * a2 * om
             last_dt = d
+        my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12 = means
         dmy0 = phi * dmy0 + dphi * my
         dmy1 = phi * dmy1
         dmy2 = phi * dmy2
@@ -1408,12 +1378,14 @@ def reml_ou_value_grad(
         dm12 = phi * dm12
         my *= phi
         m1 *= phi
+        means = (my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12)
         phi2 = phi * phi
         dp0 = phi2 * dp0 + 2.0 * phi * dphi * p + dq0
         dp1 = phi2 * dp1 + dq1
         dp2 = phi2 * dp2
         p = phi2 * p + q
         k += 1
+    sum_logs, aa, bb, cc, dl0, dl1, dl2, da0, da1, da2, db0, db1, db2, dc0, dc1, dc2 = acc
     value = -0.5 * (sum_logs + aa - bb * bb / cc + math.log(cc) + (nobs - 1) * LOG_2PI)
     b_c = bb / cc
     grad[0] = -0.5 * (dl0 + da0 - 2.0 * b_c * db0 + b_c * b_c * dc0 + dc0 / cc)
