@@ -19,11 +19,8 @@ search box and starting points come from the kernel itself.
 from __future__ import annotations
 
 import math
-import os
-from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -31,6 +28,16 @@ from scipy.stats import chi2
 from threadpoolctl import threadpool_limits
 
 from ..arrays import FloatArray, IntArray
+from .calibration_log import (
+    MIN_OBSERVED,
+    Record,
+    SensorFits,
+    concatenate_recordings,
+    no_sensor_left,
+    standardise,
+    usable_sensors,
+    validate_timestamps,
+)
 from .calibration_result import CALIBRATION_FORMAT, Calibration
 from .dependence import measure_score_windows
 from .diagnostics import autocorrelation_check
@@ -38,16 +45,14 @@ from .kernel_families import KernelFamily, get_kernel_family
 from .kernels import StateSpaceKernel
 from .likelihood import as_frames
 from .reml import (
-    RemlObjective,
     gls_mean,
     lag1_rate,
     log_parameter_covariance,
     maximise_reml,
     maximise_reml_segments,
 )
-from .spacing import BREAK_FACTOR, as_timestamps, frame_spacing, warn_if_uneven
-
-_T = TypeVar("_T")
+from .spacing import BREAK_FACTOR, frame_spacing, warn_if_uneven
+from .threads import map_threads, n_threads
 
 __all__ = [
     "CALIBRATION_FORMAT",
@@ -57,8 +62,6 @@ __all__ = [
     "concatenate_recordings",
 ]
 
-#: a sensor needs at least this many observed frames to be calibrated
-MIN_OBSERVED = 8
 #: |z| of the GLS mean shift between the two halves of the record above which a
 #: sensor is flagged as non-stationary
 NONSTATIONARY_Z = 5.0
@@ -75,155 +78,18 @@ MAX_CORRELATION_FRACTION = 0.5
 WALD_MAX_LOG_SE = 3.0
 #: kernel families tried by ``kernel="auto"`` (one and two OU terms, chosen by BIC)
 AUTO_KERNELS = ("ou", "ou2")
-
-
-def _validate_timestamps(timestamps: ArrayLike, n: int) -> FloatArray:
-    t = as_timestamps(timestamps)
-    if t.shape[0] != n:
-        raise ValueError(f"'timestamps' must have one entry per frame ({n}), got {t.shape[0]}")
-    return t
-
-
-def concatenate_recordings(
-    recordings: Sequence[tuple[ArrayLike, ArrayLike]],
-) -> tuple[FloatArray, FloatArray]:
-    """Join several recordings (frames [N_r, M], timestamps [N_r]) into one log for calibration.
-
-    Each recording is shifted in time to start a long gap after the previous one ends,
-    so the Kalman filter treats them as independent draws of the same world (over the
-    gap the OU state forgets everything: phi = exp(-lambda gap) = 0), and the gaps do not
-    count as record (``BREAK_FACTOR``).  Calibrating on several shorter runs averages
-    over what one long run may not show (a robot's runs differ in how busy they are).
-    """
-    if len(recordings) == 0:
-        raise ValueError("'recordings' must hold at least one (frames, timestamps) pair")
-    frames_list: list[FloatArray] = []
-    times_list: list[FloatArray] = []
-    for r, (frames, timestamps) in enumerate(recordings):
-        y = as_frames(frames, f"recordings[{r}] frames", min_frames=2)
-        t = _validate_timestamps(timestamps, y.shape[0])
-        if frames_list and y.shape[1] != frames_list[0].shape[1]:
-            raise ValueError(
-                f"recordings[{r}] has {y.shape[1]} sensors but recordings[0] has {frames_list[0].shape[1]}"
-            )
-        frames_list.append(y)
-        times_list.append(t - t[0])
-    total = sum(float(t[-1]) for t in times_list) + 1.0
-    # lambda >= 0.05 / record (the calibration bound), so lambda * gap >= 50: phi < 2e-22;
-    # a longer gap would cost timestamp resolution (float64 at 1e6 s: 1e-10 s)
-    gap = 1e3 * total
-    offset = 0.0
-    shifted = []
-    for t in times_list:
-        shifted.append(t + offset)
-        offset += float(t[-1]) + gap
-    return np.concatenate(frames_list), np.concatenate(shifted)
-
-
-@dataclass
-class _Record:
-    """The calibration log standardised per sensor, and what every fit step needs of it.
-
-    ``z = (y - center) / spread`` (median and sd of each usable sensor; one common
-    sd in shared mode, so a shared amplitude means the same for all sensors).
-    """
-
-    y: FloatArray
-    t: FloatArray
-    dts: FloatArray
-    z: FloatArray
-    center: FloatArray
-    spread: FloatArray
-    duration: float
-    med_dt: float
-    template: StateSpaceKernel
-    bounds: list[tuple[float, float]]
-
-    def series(self, i: int, lo: int = 0, hi: int | None = None) -> tuple[FloatArray, FloatArray]:
-        """Standardised frames of sensor i on frames lo:hi and their gaps (contiguous)."""
-        hi = self.z.shape[0] if hi is None else hi
-        return np.ascontiguousarray(self.z[lo:hi, i]), np.ascontiguousarray(self.dts[lo : hi - 1])
-
-    def objective(self, rows: IntArray) -> RemlObjective:
-        """The summed REML of ``rows`` over the whole log."""
-        return RemlObjective(self.template, np.ascontiguousarray(self.z[:, rows].T), self.dts)
+#: a log of at least twice this many frames runs its optimiser starts on every q-th frame
+#: first (q = frames // COARSE_FRAMES; the OU terms are exact at any spacing) and refines
+#: only the best of them on the whole log: a third of the evaluations of running every
+#: start on the whole log, for the same optimum unless two starts' optima swap order
+#: between the thinned and the whole log.  0: every start on the whole log
+COARSE_FRAMES = 2000
 
 
 #: (kernel, stderr, interval95) in data units
 _DataUnits = tuple[
     StateSpaceKernel, dict[str, FloatArray], dict[str, tuple[FloatArray, FloatArray]]
 ]
-
-
-@dataclass
-class _Fits:
-    """Log-parameters (``theta`` layout) and their covariance for every sensor (NaN: none)."""
-
-    log_params: FloatArray  # [M, P] the kernel each sensor is used with
-    cov: FloatArray  # [M, P, P]
-    own_params: FloatArray  # [M, P] each sensor's own fit
-    own_ll: FloatArray  # [M] REML at the own fit (standardised units)
-    loglik: float = float("nan")  # REML of the included sensors under their kernels
-
-
-def _standardise(y: FloatArray, shared: bool) -> tuple[FloatArray, FloatArray, dict[int, str]]:
-    """Step 1: centre (median) and spread (sd) of every sensor; degenerate ones excluded."""
-    m = y.shape[1]
-    excluded: dict[int, str] = {}
-    center = np.zeros(m)
-    spread = np.ones(m)
-    for i in range(m):
-        col = y[:, i]
-        obs = col[~np.isnan(col)]
-        if obs.size < MIN_OBSERVED:
-            few = f"only {obs.size} observed frames (need {MIN_OBSERVED})"
-            excluded[i] = "all frames missing" if obs.size == 0 else few
-            continue
-        sd = float(np.std(obs))
-        if sd <= 1e-12 * max(1.0, float(np.max(np.abs(obs)))):
-            excluded[i] = "constant data (no variation to learn from)"
-            continue
-        center[i] = float(np.median(obs))
-        spread[i] = sd
-    usable = _usable(m, excluded)
-    if usable.size == 0:
-        _no_sensor_left(excluded)
-    if shared:
-        # one scale for all sensors keeps a common amplitude meaningful
-        spread[usable] = float(np.sqrt(np.mean(spread[usable] ** 2)))
-    return center, spread, excluded
-
-
-def _n_threads(n_jobs: int | None) -> int:
-    """Threads for the per-sensor fits: ``n_jobs``, or every core this process may use."""
-    if n_jobs is None:
-        return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
-    if not isinstance(n_jobs, int) or isinstance(n_jobs, bool) or n_jobs < 1:
-        raise ValueError(f"'n_jobs' must be a positive integer or None, got {n_jobs!r}")
-    return n_jobs
-
-
-def _map_sensors(fn: Callable[[int], _T], sensors: Iterable[int], n_threads: int) -> list[_T]:
-    """``[fn(i) for i in sensors]``, on ``n_threads`` threads.
-
-    The sensors' fits are independent and their Kalman recursions run compiled
-    without the GIL, so threads use every core; results come back in order, so the
-    calibration is the same whatever the number of threads.
-    """
-    items = [int(i) for i in sensors]
-    if n_threads <= 1 or len(items) < 2:
-        return [fn(i) for i in items]
-    with ThreadPoolExecutor(max_workers=min(n_threads, len(items))) as pool:
-        return list(pool.map(fn, items))
-
-
-def _usable(m: int, excluded: dict[int, str]) -> IntArray:
-    return np.array([i for i in range(m) if i not in excluded], dtype=np.intp)
-
-
-def _no_sensor_left(excluded: dict[int, str]) -> None:
-    reasons = sorted(set(excluded.values()))
-    raise ValueError(f"no sensor can be calibrated: {'; '.join(reasons)}")
 
 
 class Calibrator:
@@ -331,9 +197,9 @@ class Calibrator:
         template = self.family().template()
         if not isinstance(self.n_starts, int) or self.n_starts < 1:
             raise ValueError(f"'n_starts' must be a positive integer, got {self.n_starts!r}")
-        self._threads = _n_threads(self.n_jobs)
+        self._threads = n_threads(self.n_jobs)
         rec, excluded = self._record(frames, timestamps, template)  # 1
-        usable = _usable(rec.y.shape[1], excluded)
+        usable = usable_sensors(rec.y.shape[1], excluded)
         fits = self._own_fits(rec, usable)  # 2
         if self.shared:
             self._shared_fit(rec, fits, usable, excluded)  # 4
@@ -341,11 +207,11 @@ class Calibrator:
             self._screen_each(rec, fits, usable, excluded)  # 3
         kept = np.array([i for i in usable if i not in excluded], dtype=np.intp)
         if kept.size == 0:
-            _no_sensor_left(excluded)
+            no_sensor_left(excluded)
         if not self.shared:
             fits.loglik = float(fits.own_ll[kept].sum())
         means, mean_var = self._gls_means(rec, fits, usable, self._threads)  # 5
-        included = _usable(rec.y.shape[1], excluded)
+        included = usable_sensors(rec.y.shape[1], excluded)
         for i in excluded:
             means[i] = rec.center[i]
         units = self._data_units(rec, fits, included, excluded)  # 6
@@ -354,18 +220,21 @@ class Calibrator:
 
     def _record(
         self, frames: ArrayLike, timestamps: ArrayLike, template: StateSpaceKernel
-    ) -> tuple[_Record, dict[int, str]]:
+    ) -> tuple[Record, dict[int, str]]:
         """Step 1: the validated, standardised log and the search box."""
         y = as_frames(frames, min_frames=MIN_OBSERVED)
-        t = _validate_timestamps(timestamps, y.shape[0])
+        t = validate_timestamps(timestamps, y.shape[0])
         dts = np.ascontiguousarray(np.diff(t))
         med_dt = float(np.median(dts))
         # breaks between recordings (see concatenate_recordings) do not count as record
         duration = float(dts[dts <= BREAK_FACTOR * med_dt].sum())
         bounds = template.log_bounds(duration, float(np.min(dts)))
-        center, spread, excluded = _standardise(y, self.shared)
+        center, spread, excluded = standardise(y, self.shared)
         z = (y - center) / spread
-        rec = _Record(y, t, dts, z, center, spread, duration, med_dt, template, bounds)
+        rec = Record(y, t, dts, z, center, spread, duration, med_dt, template, bounds)
+        q = y.shape[0] // COARSE_FRAMES if COARSE_FRAMES > 0 else 0
+        if q >= 2:
+            rec.coarse = (z[::q], np.ascontiguousarray(np.diff(t[::q])))
         return rec, excluded
 
     def _starts(self, template: StateSpaceKernel, rate0: float) -> list[FloatArray]:
@@ -377,21 +246,26 @@ class Calibrator:
         ]
 
     def _fit_rows(
-        self, rec: _Record, rows: IntArray, *, with_cov: bool = True
+        self, rec: Record, rows: IntArray, *, with_cov: bool = True
     ) -> tuple[FloatArray, float, FloatArray]:
         """REML fit of one log-parameter vector shared by ``rows``: (theta, REML, covariance)."""
         objective = rec.objective(rows)
         rate0 = float(np.median([lag1_rate(rec.z[:, i], rec.med_dt) for i in rows]))
         lo, hi = rec.bounds[rec.template.rate_indices[0]]
         rate0 = min(max(rate0, math.exp(lo) * 2), math.exp(hi) / 2)
-        theta, ll = maximise_reml(objective, self._starts(rec.template, rate0), rec.bounds)
+        starts = self._starts(rec.template, rate0)
+        coarse = rec.coarse_objective(rows) if len(starts) > 1 else None
+        if coarse is not None:
+            # every start on the thinned log, the best refined on the whole log
+            starts = [maximise_reml(coarse, starts, rec.bounds)[0]]
+        theta, ll = maximise_reml(objective, starts, rec.bounds)
         cov = log_parameter_covariance(objective, theta, rec.bounds) if with_cov else np.empty(0)
         return theta, ll, cov
 
-    def _own_fits(self, rec: _Record, usable: IntArray) -> _Fits:
+    def _own_fits(self, rec: Record, usable: IntArray) -> SensorFits:
         """Step 2: every usable sensor fitted on its own."""
         m, npar = rec.y.shape[1], rec.template.n_parameters
-        fits = _Fits(
+        fits = SensorFits(
             log_params=np.full((m, npar), np.nan),
             cov=np.full((m, npar, npar), np.nan),
             own_params=np.full((m, npar), np.nan),
@@ -403,7 +277,7 @@ class Calibrator:
             return self._fit_rows(rec, np.array([i], dtype=np.intp), with_cov=not self.shared)
 
         for i, (theta, ll, c) in zip(
-            usable, _map_sensors(fit_one, usable, self._threads), strict=True
+            usable, map_threads(fit_one, usable, self._threads), strict=True
         ):
             fits.own_params[i], fits.own_ll[i] = theta, ll
             if not self.shared:
@@ -415,7 +289,7 @@ class Calibrator:
             excluded[i] = reason
 
     @staticmethod
-    def _zshift(rec: _Record, i: int, theta: FloatArray) -> float:
+    def _zshift(rec: Record, i: int, theta: FloatArray) -> float:
         """|difference of the GLS means of the two halves| / its sd, under kernel ``theta``."""
         half = rec.z.shape[0] // 2
         (mu1, v1), (mu2, v2) = (
@@ -424,7 +298,7 @@ class Calibrator:
         )
         return abs(mu1 - mu2) / math.sqrt(v1 + v2)
 
-    def _mean_shift(self, rec: _Record, i: int, theta: FloatArray) -> str | None:
+    def _mean_shift(self, rec: Record, i: int, theta: FloatArray) -> str | None:
         """A step or drift in the mean of sensor i, or None.
 
         Two z statistics for the difference of the GLS means of the two halves:
@@ -454,7 +328,7 @@ class Calibrator:
         )
 
     def _identifiability(
-        self, rec: _Record, i: int, theta: FloatArray, c: FloatArray, ll: float
+        self, rec: Record, i: int, theta: FloatArray, c: FloatArray, ll: float
     ) -> str | None:
         """None if sensor i's slowest correlation time is shorter than half the record.
 
@@ -486,7 +360,7 @@ class Calibrator:
         )
 
     def _screen_each(
-        self, rec: _Record, fits: _Fits, usable: IntArray, excluded: dict[int, str]
+        self, rec: Record, fits: SensorFits, usable: IntArray, excluded: dict[int, str]
     ) -> None:
         """Step 3 (per-sensor mode): a mean shift, else an unidentified slow rate."""
 
@@ -496,11 +370,11 @@ class Calibrator:
                 rec, i, theta, fits.cov[i], float(fits.own_ll[i])
             )
 
-        for i, reason in zip(usable, _map_sensors(screen, usable, self._threads), strict=True):
+        for i, reason in zip(usable, map_threads(screen, usable, self._threads), strict=True):
             self._flag(excluded, int(i), reason)
 
     def _unlike_shared(
-        self, rec: _Record, i: int, theta: FloatArray, own_ll: float, lr_limit: float
+        self, rec: Record, i: int, theta: FloatArray, own_ll: float, lr_limit: float
     ) -> str | None:
         """Why sensor i cannot share kernel ``theta`` (a mean shift, or its own kernel fits
         far better by the likelihood ratio), or None."""
@@ -520,7 +394,7 @@ class Calibrator:
         return None
 
     def _shared_fit(
-        self, rec: _Record, fits: _Fits, usable: IntArray, excluded: dict[int, str]
+        self, rec: Record, fits: SensorFits, usable: IntArray, excluded: dict[int, str]
     ) -> None:
         """Step 4: a sensor is tested against the kernel it will be used with.
 
@@ -540,7 +414,7 @@ class Calibrator:
                     self._flag(excluded, int(i), reason)
             kept = np.array([i for i in usable if i not in excluded], dtype=np.intp)
             if kept.size == 0:
-                _no_sensor_left(excluded)
+                no_sensor_left(excluded)
             theta, fits.loglik, cov = self._fit_rows(rec, kept)
             if len(excluded) == before and round_ > 0:
                 break
@@ -549,7 +423,7 @@ class Calibrator:
 
     @staticmethod
     def _gls_means(
-        rec: _Record, fits: _Fits, usable: IntArray, n_threads: int = 1
+        rec: Record, fits: SensorFits, usable: IntArray, threads: int = 1
     ) -> tuple[FloatArray, FloatArray]:
         """Step 5: GLS means (data units) and their variances under each sensor's kernel."""
         m = rec.y.shape[1]
@@ -559,13 +433,13 @@ class Calibrator:
         def one(i: int) -> tuple[float, float]:
             return gls_mean(rec.template, *rec.series(i), fits.log_params[i])
 
-        for i, (mu, var_mu) in zip(usable, _map_sensors(one, usable, n_threads), strict=True):
+        for i, (mu, var_mu) in zip(usable, map_threads(one, usable, threads), strict=True):
             means[i] = rec.center[i] + rec.spread[i] * mu
             mean_var[i] = var_mu * rec.spread[i] ** 2
         return means, mean_var
 
     def _data_units(
-        self, rec: _Record, fits: _Fits, included: IntArray, excluded: dict[int, str]
+        self, rec: Record, fits: SensorFits, included: IntArray, excluded: dict[int, str]
     ) -> _DataUnits:
         """Step 6: the kernel in data units (rates unchanged, amplitudes times the spread),
         delta-method standard errors and log-scale Wald 95 % intervals of every parameter.
@@ -598,8 +472,8 @@ class Calibrator:
 
     def _finish(
         self,
-        rec: _Record,
-        fits: _Fits,
+        rec: Record,
+        fits: SensorFits,
         kept: IntArray,
         included: IntArray,
         excluded: dict[int, str],
@@ -719,18 +593,25 @@ def calibrate(
             )
         from .scan_change import fit_efference_copy
 
-        cal = calibrate(
-            frames,
-            timestamps,
-            shared,
-            n_terms=n_terms,
-            kernel=kernel,
-            n_starts=n_starts,
-            exclude_nonstationary=exclude_nonstationary,
-            measure_dependence=measure_dependence,
-            n_jobs=n_jobs,
-        )
-        cal.scan_change = fit_efference_copy(frames, timestamps, commands, lidar)
+        # the two models are independent: the scan-change fit runs in a thread beside the
+        # kernel's (both compiled without the GIL; each keeps the other's idle core busy);
+        # BLAS held to one thread around both (threadpoolctl's limit is process-wide)
+        with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(1) as pool:
+            scan_change = pool.submit(
+                fit_efference_copy, frames, timestamps, commands, lidar, n_jobs=n_jobs
+            )
+            cal = calibrate(
+                frames,
+                timestamps,
+                shared,
+                n_terms=n_terms,
+                kernel=kernel,
+                n_starts=n_starts,
+                exclude_nonstationary=exclude_nonstationary,
+                measure_dependence=measure_dependence,
+                n_jobs=n_jobs,
+            )
+            cal.scan_change = scan_change.result()
         return cal
     if isinstance(n_terms, str):
         if n_terms != "auto":
@@ -771,7 +652,7 @@ def _calibrate_by_bic(
     chosen = fits[best][1]
     if options["measure_dependence"]:
         y = as_frames(frames, min_frames=MIN_OBSERVED)
-        t = _validate_timestamps(timestamps, y.shape[0])
+        t = validate_timestamps(timestamps, y.shape[0])
         with threadpool_limits(limits=1, user_api="blas"):
             chosen.score_windows = measure_score_windows(
                 y, t, chosen.kernel, chosen.mean, chosen.included
