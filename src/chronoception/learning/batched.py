@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from chronoception.learning.agent import N_ACTIONS
-from chronoception.learning.config import TrainingConfig, same_config
+from chronoception.learning.config import AgentConfig, TrainingConfig, same_config
 from chronoception.learning.features import StatePresentation
 from chronoception.learning.kernels import linear_q, td_update
 from chronoception.learning.result import (
@@ -122,6 +122,28 @@ class _Episodes:
             choice=np.full(n_agents, -1, dtype=np.int64),
             active=np.ones(n_agents, dtype=bool),
         )
+
+    def finish(
+        self, ended: Int64Array, n_episodes: Int64Array, weights: FloatArray, final: FloatArray
+    ) -> None:
+        """Count the ``ended`` agents' episodes; an agent that has run all of its
+        ``n_episodes`` keeps its weights in ``final`` and stops."""
+        self.episode[ended] += 1
+        finished = ended[self.episode[ended] == n_episodes[ended]]
+        final[finished] = weights[finished]
+        self.active[finished] = False
+
+    def carry(
+        self,
+        continuing: NDArray[np.bool_],
+        phase: Int64Array,
+        counter: Int64Array,
+        features: FloatArray,
+    ) -> None:
+        """The next state of the agents whose episode goes on."""
+        self.phase = np.where(continuing, phase, self.phase)
+        self.counter = np.where(continuing, counter, self.counter)
+        self.features = np.where(continuing[:, None], features, self.features)
 
 
 class _FrameRecorder:
@@ -263,6 +285,12 @@ class _Timing:
         gp = batch_gp_timers(timers, source, n_frames) if share else None
         return cls(None, source, timers, gp, batch_worlds(worlds))
 
+    def record_tick(self, ep: _Episodes, recorder: _FrameRecorder, duration_s: float) -> None:
+        """Advance the active agents' worlds by one tick and record their frames."""
+        acting = np.flatnonzero(ep.active)
+        frames, rows = self.advance(acting, duration_s)
+        recorder.record(acting, frames, rows, ep.phase)
+
     def advance(self, acting: Int64Array, duration_s: float) -> tuple[FloatArray, IntArray]:
         """Step the worlds that any of ``acting`` reads: their frames [W, n, M] and the
         row of each acting agent's world."""
@@ -274,6 +302,22 @@ class _Timing:
         row = np.empty(len(self.timers), dtype=np.intp)
         row[needed] = np.arange(needed.size)
         return self.world_batch.advance(needed, duration_s), row[src]
+
+    def perceive_arrivals(
+        self,
+        ep: _Episodes,
+        reached_tone2: NDArray[np.bool_],
+        recorder: _FrameRecorder,
+        columns: _Columns,
+        step_s: float,
+    ) -> None:
+        """The perceived interval (in steps) of the active agents that just heard their
+        second tone, into ``ep.perceived_steps``."""
+        arrived = np.flatnonzero(reached_tone2 & ep.active)
+        if arrived.size:
+            interval_s = (ep.interval[arrived] * step_s).astype(np.float64)
+            perceived_s = self.perceive(arrived, interval_s, recorder, columns)
+            ep.perceived_steps[arrived] = perceived_s / step_s
 
     def perceive(
         self,
@@ -321,6 +365,24 @@ class _StateFeatures:
             np.full(4, np.nan),
         )
         self.table = np.stack([p.features(*states) for p in self.presentations])  # [G, 4, D]
+
+    @classmethod
+    def of(cls, configs: Sequence[TrainingConfig], columns: _Columns) -> _StateFeatures:
+        """The features of every column's run: one presentation per distinct
+        representation."""
+        distinct: list[object] = []
+        representation_of = [_first_match(distinct, cfg.representation) for cfg in configs]
+        presentations = [
+            StatePresentation(configs[representation_of.index(g)].representation.build())
+            for g in range(len(distinct))
+        ]
+        if len({p.n_features for p in presentations}) != 1:
+            raise ValueError("runs trained together must have representations of one feature count")
+        return cls(presentations, np.asarray(representation_of, dtype=np.intp)[columns.config])
+
+    @property
+    def n_features(self) -> int:
+        return int(self.presentations[0].n_features)
 
     def constant(self, agents: Int64Array, phase: int) -> FloatArray:
         """x(s) of ``agents`` in a phase before the second tone, [A, D]."""
@@ -419,21 +481,9 @@ def train_batched_many(
     columns = _Columns.of(configs, agents)
     task, hp = configs[0].task, configs[0].agent
     n_agents = columns.config.size
-    tasks: list[object] = []
-    task_of = np.array([_first_match(tasks, cfg.task) for cfg in configs], dtype=np.intp)
-    task_of = task_of[columns.config]
-    distinct: list[object] = []
-    representation_of = [_first_match(distinct, cfg.representation) for cfg in configs]
-    presentations = [
-        StatePresentation(configs[representation_of.index(g)].representation.build())
-        for g in range(len(distinct))
-    ]
-    if len({p.n_features for p in presentations}) != 1:
-        raise ValueError("runs trained together must have representations of one feature count")
-    features_of = _StateFeatures(
-        presentations, np.asarray(representation_of, dtype=np.intp)[columns.config]
-    )
-    n_features = presentations[0].n_features
+    tasks, task_of = _tasks_of(configs, columns)
+    features_of = _StateFeatures.of(configs, columns)
+    n_features = features_of.n_features
     n_episodes = columns.per_config([cfg.n_episodes for cfg in configs])
     record_td = columns.per_config([cfg.record_td_errors for cfg in configs]).astype(bool)
     all_agents = np.arange(n_agents)
@@ -443,12 +493,7 @@ def train_batched_many(
     ]
     timing = _Timing.build(columns, streams)
 
-    weights = np.stack(
-        [
-            s.init.uniform(hp.weight_low, hp.weight_high, size=(N_ACTIONS, n_features))
-            for s in streams
-        ]
-    )
+    weights = _initial_weights(streams, hp, n_features)
     traces = np.zeros_like(weights)
     final_weights = np.empty_like(weights)
     no_cut = np.zeros(n_agents, dtype=bool)
@@ -486,16 +531,10 @@ def train_batched_many(
         action = np.where(u[:, 0] < epsilon, (u[:, 1] * N_ACTIONS).astype(np.int64), greedy)
 
         if world_batch is not None:
-            acting = np.flatnonzero(ep.active)
-            frames, rows = timing.advance(acting, task.step_s)
-            recorder.record(acting, frames, rows, ep.phase)
+            timing.record_tick(ep, recorder, task.step_s)
 
         out = transition(ep.phase, ep.counter, ep.interval, ep.long_ok, ep.short_ok, action, task)
-        arrived = np.flatnonzero(out.reached_tone2 & ep.active)
-        if arrived.size:
-            interval_s = (ep.interval[arrived] * task.step_s).astype(np.float64)
-            perceived_s = timing.perceive(arrived, interval_s, recorder, columns)
-            ep.perceived_steps[arrived] = perceived_s / task.step_s
+        timing.perceive_arrivals(ep, out.reached_tone2, recorder, columns, task.step_s)
         ep.step += 1
         truncated = ~out.terminated & (ep.step == task.max_episode_steps)
         next_features = features_of(out.phase, out.counter, ep.perceived_steps, ~out.terminated)
@@ -509,28 +548,42 @@ def train_batched_many(
         epsilon *= hp.epsilon_decay
 
         if record_td.any():
-            keep = ep.active & record_td
-            acting = all_agents if keep.all() else np.flatnonzero(keep)
-            td_parts.append(_td_rows(ep, acting, td_error))
+            td_parts.append(_td_rows(ep, ep.active & record_td, td_error))
         ep.choice = np.where(out.choice >= 0, out.choice, ep.choice)
         ended = np.flatnonzero((out.terminated | truncated) & ep.active)
         if ended.size:
             episode_parts.append(_ended_rows(ep, ended, out.points, task.step_s))
             if progress is not None:
                 progress(int(ended.size))
-            ep.episode[ended] += 1
-            finished = ended[ep.episode[ended] == n_episodes[ended]]
-            final_weights[finished] = weights[finished]
-            ep.active[finished] = False
+            ep.finish(ended, n_episodes, weights, final_weights)
         continuing = ~(out.terminated | truncated)
-        ep.phase = np.where(continuing, out.phase, ep.phase)
-        ep.counter = np.where(continuing, out.counter, ep.counter)
-        ep.features = np.where(continuing[:, None], next_features, ep.features)
+        ep.carry(continuing, out.phase, out.counter, next_features)
         restart = np.flatnonzero(~continuing & ep.active)
         if restart.size:
             start_episodes(restart)
 
     return _split(columns, episode_parts, td_parts, final_weights)
+
+
+def _tasks_of(
+    configs: Sequence[TrainingConfig], columns: _Columns
+) -> tuple[list[object], IntArray]:
+    """The distinct tasks of the runs, and the index of every column's task among them."""
+    tasks: list[object] = []
+    task_of = np.array([_first_match(tasks, cfg.task) for cfg in configs], dtype=np.intp)
+    return tasks, task_of[columns.config]
+
+
+def _initial_weights(
+    streams: Sequence[AgentStreams], hp: AgentConfig, n_features: int
+) -> FloatArray:
+    """Every agent's initial weights [K, actions, D], from its own ``init`` stream."""
+    return np.stack(
+        [
+            s.init.uniform(hp.weight_low, hp.weight_high, size=(N_ACTIONS, n_features))
+            for s in streams
+        ]
+    )
 
 
 def _sample_by_task(
@@ -585,9 +638,10 @@ def _split(
 
 
 def _td_rows(
-    ep: _Episodes, acting: Int64Array, td_error: FloatArray
+    ep: _Episodes, keep: NDArray[np.bool_], td_error: FloatArray
 ) -> tuple[NDArray[np.generic], ...]:
-    """The TD-error-table rows of this tick's ``acting`` agents (compact dtypes)."""
+    """The TD-error-table rows of this tick's agents in ``keep`` (compact dtypes)."""
+    acting = np.arange(keep.size) if keep.all() else np.flatnonzero(keep)
     return (
         acting.astype(np.int32),
         ep.episode[acting].astype(np.int32),
