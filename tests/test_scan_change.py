@@ -344,7 +344,7 @@ def test_motion_noise_gradient_is_the_derivative_of_its_likelihood() -> None:
     """The analytic gradient of the calibration's motion likelihood against central
     differences, at a point with every parameter away from its default (gains, powers,
     offsets, a standing gap, a singular information matrix)."""
-    from chronoception.perception.scan_change.model import (
+    from chronoception.perception.scan_change.likelihood import (
         _motion_constant,
         _motion_constant_slope,
         _motion_loglik,

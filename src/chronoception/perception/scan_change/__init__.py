@@ -93,6 +93,9 @@ from .fitting import (
     calibrate_scan_change,
     fit_efference_copy,
 )
+from .likelihood import (
+    gap_log_likelihood,
+)
 from .model import (
     BETWEEN_WORLD_LOG_BIAS_SD,
     MIN_WINDOWS_TO_NARROW,
@@ -102,7 +105,6 @@ from .model import (
     MotionNoise,
     ScanChangeCalibration,
     ScanFeatures,
-    gap_log_likelihood,
     movement_regime,
     scan_features,
 )

@@ -20,6 +20,14 @@ from ..motion import as_commands
 from ..sampling import nearest_frames
 from ..scan_matching import BeamGeometry
 from ..threads import map_threads, n_threads
+from .likelihood import (
+    _change_loglik,
+    _change_terms,
+    _motion_constant,
+    _motion_constant_slope,
+    _motion_loglik,
+    _motion_loglik_grad,
+)
 from .model import (
     MAX_FIT_GAPS,
     MIN_KAPPA,
@@ -30,12 +38,6 @@ from .model import (
     MotionNoise,
     ScanChangeCalibration,
     ScanFeatures,
-    _change_loglik,
-    _change_terms,
-    _motion_constant,
-    _motion_constant_slope,
-    _motion_loglik,
-    _motion_loglik_grad,
     movement_regime,
     scan_features,
 )

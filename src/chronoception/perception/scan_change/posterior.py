@@ -13,6 +13,9 @@ from scipy.signal import fftconvolve
 
 from ...arrays import FloatArray
 from ..estimation import ElapsedTimeEstimate, PriorLike, parse_prior
+from .likelihood import (
+    gap_log_likelihood,
+)
 from .model import (
     GRID_PER_DECADE,
     MIN_KAPPA,
@@ -20,7 +23,6 @@ from .model import (
     VARIANCE_PASSES,
     ScanChangeCalibration,
     ScanFeatures,
-    gap_log_likelihood,
     scan_features,
 )
 
