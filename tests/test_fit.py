@@ -17,7 +17,8 @@ from chronoception.engines import (
     read_behaviour,
     simulate_behaviour,
 )
-from chronoception.engines.fit import _support_set, fit_counts, simulate_counts
+from chronoception.engines.fit import _support_set, fit_counts
+from chronoception.engines.fit_grid import simulate_counts
 from chronoception.engines.recovery import format_recovery, recover
 from chronoception.learning import (
     AgentConfig,

@@ -15,7 +15,7 @@ from typing import Annotated, Any
 import typer
 
 from chronoception.cli_options import input_file, output_dir, seed_option
-from chronoception.engines.fit import BOUNDARIES, FitSettings
+from chronoception.engines.fit_grid import BOUNDARIES, FitSettings
 from chronoception.engines.recovery import recover
 from chronoception.executor import ENGINES
 from chronoception.progress import progress_bar
@@ -214,7 +214,7 @@ def fit_command(
 def format_fit(summary: dict[str, Any]) -> list[str]:
     """The printed summary of a fit's JSON: the identifiable combinations with their 95 %
     intervals first, then the grid values (M and N with their confounding)."""
-    from chronoception.engines.fit import PARAMETERS
+    from chronoception.engines.fit_grid import PARAMETERS
 
     lines = ["identified (95 % bootstrap interval; width as a share of the grid's range):"]
     for name, c in summary["identifiable"].items():

@@ -30,16 +30,15 @@ from typing import Any
 import numpy as np
 
 from chronoception.engines.fit import (
-    PARAMETERS,
     Behaviour,
     FitResult,
     FitSettings,
-    Point,
     combination_values,
     fit_counts,
     simulate_behaviour,
     simulate_grid,
 )
+from chronoception.engines.fit_grid import PARAMETERS, Point
 from chronoception.executor import map_unordered
 
 __all__ = ["MAX_WIDTH_FRACTION", "TRUTHS", "format_recovery", "recover"]
