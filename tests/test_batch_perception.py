@@ -10,17 +10,14 @@ import pytest
 from chronoception.perception import (
     Calibration,
     OUKernel,
+    batch_likelihood,
     calibrate,
     estimate_elapsed_time,
     kalman,
     nearest_frames,
 )
-from chronoception.perception.batch import (
-    BatchedMapEstimator,
-    _pairwise_sum,
-    _summed_logliks,
-    estimate_elapsed_time_maps,
-)
+from chronoception.perception.batch import BatchedMapEstimator, estimate_elapsed_time_maps
+from chronoception.perception.batch_likelihood import _pairwise_sum, _summed_logliks
 from chronoception.worlds import OUWorldConfig
 
 
@@ -164,8 +161,6 @@ def test_cached_variances_give_the_same_maps_when_the_cache_fills(
     """The variance recursions are cached per (kernel, frames, candidates): repeated
     calls, recordings of many lengths, and a cache so small that it empties itself
     several times all give the reference's MAPs."""
-    from chronoception.perception import batch
-
     fitted = calibrations[:3]
     y = _recordings(25, 90, seed=7)
     lengths = np.array([3, 25, 7, 19, 25, 12] * 15)
@@ -174,8 +169,8 @@ def test_cached_variances_give_the_same_maps_when_the_cache_fills(
         estimate_elapsed_time(y[b, :n], fitted[s]).map
         for b, (n, s) in enumerate(zip(lengths, sources, strict=True))
     ]
-    for floats in (batch._CACHE_FLOATS, 5000):
-        monkeypatch.setattr(batch, "_CACHE_FLOATS", floats)
+    for floats in (batch_likelihood._CACHE_FLOATS, 5000):
+        monkeypatch.setattr(batch_likelihood, "_CACHE_FLOATS", floats)
         estimator = BatchedMapEstimator(fitted)
         for part in (slice(0, 30), slice(30, 90), slice(0, 90)):
             got = estimator.map(y[part], sources[part], lengths[part])

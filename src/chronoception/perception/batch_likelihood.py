@@ -1,0 +1,430 @@
+"""The likelihood core of :mod:`.batch`: the log-likelihoods of many agents' frames at
+their candidate durations in one compiled pass (the Kalman recursion of
+:func:`.kalman._ou_loglik_shared`, its variance half for all candidates side by side and
+cached per (kernel, frames, candidates), its mean half vectorised with the reference's
+roundings, and numpy's pairwise sum over sensors reproduced bit for bit).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from ..arrays import FloatArray, IntArray
+from . import kalman
+
+__all__: list[str] = []
+
+
+@numba.njit(cache=True, nogil=True)
+def _block_sum(a: FloatArray, lo: int, n: int) -> float:
+    """numpy's pairwise summation of a[lo:lo + n] for n <= 128: a plain sum below 8
+    terms, else eight accumulators and the tail."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - (n % 8):
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return float(res)
+
+
+@numba.njit(cache=True, nogil=True)
+def _half(n: int) -> int:
+    """Where numpy's pairwise summation splits n > 128 terms (a multiple of 8)."""
+    half = n // 2
+    return half - half % 8
+
+
+@numba.njit(cache=True, nogil=True)
+def _sum_256(a: FloatArray, lo: int, n: int) -> float:
+    if n <= 128:
+        return _block_sum(a, lo, n)
+    h = _half(n)
+    return _block_sum(a, lo, h) + _block_sum(a, lo + h, n - h)
+
+
+@numba.njit(cache=True, nogil=True)
+def _sum_512(a: FloatArray, lo: int, n: int) -> float:
+    if n <= 256:
+        return _sum_256(a, lo, n)
+    h = _half(n)
+    return _sum_256(a, lo, h) + _sum_256(a, lo + h, n - h)
+
+
+@numba.njit(cache=True, nogil=True)
+def _pairwise_sum(a: FloatArray, lo: int, n: int) -> float:
+    """numpy's pairwise summation of a[lo:lo + n], n <= MAX_SENSORS (what
+    ``np.add.reduce`` does for float64): the reference sums over sensors with
+    ``.sum(axis=1)``, and this gives the same bits (tested). Unrolled by levels, not
+    recursive: numba's on-disk cache of a recursive function crashed when loaded."""
+    if n <= 512:
+        return _sum_512(a, lo, n)
+    h = _half(n)
+    return _sum_512(a, lo, h) + _sum_512(a, lo + h, n - h)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _variance_recursions(
+    rate: float,
+    scale2: float,
+    noise2: float,
+    spacings: FloatArray,
+    n: int,
+    inv_s: FloatArray,
+    gain: FloatArray,
+    phi: FloatArray,
+    const: FloatArray,
+) -> None:
+    """The data-free half of :func:`.kalman._ou_loglik_shared` for every candidate
+    spacing at once: inv_s, gain [n, T] (frame-major), phi and the constant
+    ``logdet + n log(2 pi)`` [T].
+
+    The same IEEE operations per candidate, in the same order, as the reference's
+    one-candidate-at-a-time loop (no fast-math, so no contraction): the candidates'
+    recursions are independent, and running them side by side lets the divisions of
+    many candidates overlap instead of waiting on one candidate's chain.
+    """
+    n_t = spacings.shape[0]
+    phi2 = np.empty(n_t)
+    q = np.empty(n_t)
+    p = np.empty(n_t)
+    prod = np.empty(n_t)
+    logdet = np.zeros(n_t)
+    for t in range(n_t):
+        lam_d = rate * spacings[t]
+        phi[t] = math.exp(-lam_d)
+        phi2[t] = phi[t] * phi[t]
+        q[t] = -scale2 * math.expm1(-2.0 * lam_d)
+        p[t] = scale2
+        prod[t] = 1.0
+    for k in range(n):
+        for t in range(n_t):
+            s = p[t] + noise2
+            inv_s[k, t] = 1.0 / s
+            gain[k, t] = phi[t] * p[t] / s
+            prod[t] *= s
+            p[t] = phi2[t] * (p[t] * noise2 / s) + q[t]
+        for t in range(n_t):  # the reference's flush, after prod *= s of frame k
+            if prod[t] > kalman._PROD_HI or prod[t] < kalman._PROD_LO:
+                logdet[t] += math.log(prod[t])
+                prod[t] = 1.0
+    for t in range(n_t):
+        logdet[t] += math.log(prod[t])
+        const[t] = logdet[t] + n * kalman.LOG_2PI
+
+
+@numba.njit(cache=True, nogil=True)
+def _product(a: float, b: float) -> float:
+    """a * b rounded on its own: compiled without fast-math, so the multiplication
+    cannot be fused into a neighbouring addition where it is inlined."""
+    return a * b
+
+
+#: sensors per block of the reference's vectorised mean recursion (see _mean_recursions)
+_REFERENCE_BLOCK = 8
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
+def _mean_recursions(
+    y: FloatArray,
+    n: int,
+    inv_s: FloatArray,
+    gain: FloatArray,
+    phi: FloatArray,
+    mean: FloatArray,
+    quad: FloatArray,
+) -> None:
+    """The data half of :func:`.kalman._ou_loglik_shared` for every candidate at once:
+    y [N, M], inv_s / gain [N, T], phi [T] -> quad [M, T] (mean [M, T] is work space;
+    both start at 0).
+
+    Per frame, sensor and candidate: v = y - m; quad += v^2 / S; m <- phi m + phi K v,
+    the expressions of :func:`.kalman._mean_recursion_row`, with the roundings its
+    compiled form (fast-math) performs: ``quad = fma(v * v, 1 / S, quad)`` for every
+    sensor; ``m = fma(phi K, v, phi * m)`` for the sensors its vectorised loop takes
+    (blocks of eight from the first) and ``m = fma(phi, m, phi K * v)`` for the rest
+    (its scalar tail). Here the candidates are the vectorised dimension, and which
+    product is fused is fixed by rounding the other one apart (:func:`_product`); the
+    result is tested bit for bit against the reference for 1 to 40 sensors.
+    """
+    n_t = phi.shape[0]
+    n_sensors = y.shape[1]
+    blocked = n_sensors - n_sensors % _REFERENCE_BLOCK
+    for k in range(n):
+        inv_k = inv_s[k]
+        gain_k = gain[k]
+        for i in range(blocked):
+            y_ki = y[k, i]
+            m_i = mean[i]
+            q_i = quad[i]
+            for t in range(n_t):
+                v = y_ki - m_i[t]
+                q_i[t] += _product(v, v) * inv_k[t]
+                m_i[t] = gain_k[t] * v + _product(phi[t], m_i[t])
+        for i in range(blocked, n_sensors):
+            y_ki = y[k, i]
+            m_i = mean[i]
+            q_i = quad[i]
+            for t in range(n_t):
+                v = y_ki - m_i[t]
+                q_i[t] += _product(v, v) * inv_k[t]
+                m_i[t] = phi[t] * m_i[t] + _product(gain_k[t], v)
+
+
+@numba.njit(cache=True, nogil=True)
+def _summed_logliks(
+    y: FloatArray,
+    lengths: IntArray,
+    rate: FloatArray,
+    scale2: FloatArray,
+    noise2: FloatArray,
+    taus: FloatArray,
+    out: FloatArray,
+) -> None:
+    """Log-likelihoods of B recordings at candidate durations, each under its own shared
+    OU kernel: y [B, N_max, M] (row b's first ``lengths[b]`` frames, centred), taus
+    [B, T] -> out [B, T], the sum over sensors.
+
+    The reference's arithmetic: the recursion :func:`.likelihood.loglik_matrix` runs for
+    a shared OU kernel (:func:`.kalman._ou_loglik_shared`) at spacings tau / (N - 1),
+    summed over sensors as numpy sums, every candidate's value the reference's bit for
+    bit (tested): the variance and mean recursions run for all candidates side by side
+    (:func:`_variance_recursions`, :func:`_mean_recursions`).
+    """
+    n_b, n_max, m = y.shape
+    n_t = taus.shape[1]
+    per_sensor = np.empty(m)
+    spacings = np.empty(n_t)
+    inv_s = np.empty((n_max, n_t))
+    gain = np.empty((n_max, n_t))
+    phi = np.empty(n_t)
+    const = np.empty(n_t)
+    mean = np.empty((m, n_t))
+    quad = np.empty((m, n_t))
+    for b in range(n_b):
+        n = lengths[b]
+        for t in range(n_t):
+            spacings[t] = taus[b, t] / (n - 1)
+        _variance_recursions(rate[b], scale2[b], noise2[b], spacings, n, inv_s, gain, phi, const)
+        mean[:] = 0.0
+        quad[:] = 0.0
+        _mean_recursions(y[b], n, inv_s, gain, phi, mean, quad)
+        for t in range(n_t):
+            for i in range(m):
+                per_sensor[i] = -0.5 * (quad[i, t] + const[t])
+            out[b, t] = 0.0 + _pairwise_sum(per_sensor, 0, m)
+
+
+@numba.njit(cache=True, nogil=True)
+def _fill_variances(
+    slots: IntArray,
+    rate: FloatArray,
+    scale2: FloatArray,
+    noise2: FloatArray,
+    lengths: IntArray,
+    grids: FloatArray,
+    offsets: IntArray,
+    inv_s: FloatArray,
+    gain: FloatArray,
+    phi: FloatArray,
+    const: FloatArray,
+) -> None:
+    """The variance recursions of new cache slots (see :class:`_VarianceCache`): slot
+    ``slots[j]`` of kernel (rate, scale2, noise2)[j], ``lengths[j]`` frames and candidate
+    durations ``grids[j]`` [T], at ``offsets[slot]`` of the flat stores."""
+    n_t = grids.shape[1]
+    spacings = np.empty(n_t)
+    for j in range(slots.shape[0]):
+        n = lengths[j]
+        for t in range(n_t):
+            spacings[t] = grids[j, t] / (n - 1)  # what _summed_logliks divides
+        at = offsets[slots[j]]
+        _variance_recursions(
+            rate[j],
+            scale2[j],
+            noise2[j],
+            spacings,
+            n,
+            inv_s[at : at + n * n_t].reshape((n, n_t)),
+            gain[at : at + n * n_t].reshape((n, n_t)),
+            phi[slots[j] * n_t : (slots[j] + 1) * n_t],
+            const[slots[j] * n_t : (slots[j] + 1) * n_t],
+        )
+
+
+@numba.njit(cache=True, nogil=True)
+def _cached_logliks(
+    y: FloatArray,
+    lengths: IntArray,
+    slot: IntArray,
+    offsets: IntArray,
+    inv_s: FloatArray,
+    gain: FloatArray,
+    phi: FloatArray,
+    const: FloatArray,
+    out: FloatArray,
+) -> None:
+    """:func:`_summed_logliks` with the variance recursions read from cache slots: row b
+    uses slot ``slot[b]`` (its kernel, length and candidates) -> out [B, T]."""
+    n_b, _, m = y.shape
+    n_t = out.shape[1]
+    per_sensor = np.empty(m)
+    mean = np.empty((m, n_t))
+    quad = np.empty((m, n_t))
+    for b in range(n_b):
+        n = lengths[b]
+        at = offsets[slot[b]]
+        s = slot[b]
+        phi_b = phi[s * n_t : (s + 1) * n_t]
+        mean[:] = 0.0
+        quad[:] = 0.0
+        _mean_recursions(
+            y[b],
+            n,
+            inv_s[at : at + n * n_t].reshape((n, n_t)),
+            gain[at : at + n * n_t].reshape((n, n_t)),
+            phi_b,
+            mean,
+            quad,
+        )
+        for t in range(n_t):
+            c = const[s * n_t + t]
+            for i in range(m):
+                per_sensor[i] = -0.5 * (quad[i, t] + c)
+            out[b, t] = 0.0 + _pairwise_sum(per_sensor, 0, m)
+
+
+#: floats the variance cache of one estimator may hold in its two largest stores (about
+#: 2 x 64 MB); when full it starts again empty
+_CACHE_FLOATS = 8_000_000
+
+
+_Array = TypeVar("_Array", bound=NDArray[Any])
+
+
+def _grown(a: _Array, rows: int) -> _Array:
+    """``a`` with room for ``rows`` rows (the new ones uninitialised)."""
+    out = np.empty((rows, *a.shape[1:]), dtype=a.dtype)
+    out[: a.shape[0]] = a
+    return cast(_Array, out)
+
+
+class _VarianceCache:
+    """The data-free half of the likelihood, kept per (kernel, frames, candidates).
+
+    The innovation variances and gains of the Kalman recursion depend on the kernel,
+    the number of frames and the candidate durations only, and the candidates of a pass
+    are fixed by the kernel and the frames (coarse pass) and by the coarse span the
+    data chose (fine pass: a few dozen spans in practice), so a trainer's recordings
+    share a few hundred such recursions per calibration. Each is computed once (the
+    same operations as :func:`_summed_logliks`) and every recording then runs only the
+    data half.
+    """
+
+    def __init__(self, n_t: int) -> None:
+        self.n_t = n_t
+        self.slots: dict[tuple[int, int, int, int], int] = {}
+        self.offsets = np.zeros(256, dtype=np.intp)
+        self.grids = np.zeros((256, n_t))
+        self.phi = np.zeros(256 * n_t)
+        self.const = np.zeros(256 * n_t)
+        self.inv_s = np.zeros(1 << 18)
+        self.gain = np.zeros(1 << 18)
+        self.used = 0
+
+    def _reserve(self, n_new: int, floats: int) -> None:
+        """Room for ``n_new`` more slots and ``floats`` more floats per large store."""
+        if self.slots and self.used + floats > _CACHE_FLOATS:
+            # full: start again empty (keeping the memory)
+            self.slots = {}
+            self.used = 0
+        slots = len(self.slots) + n_new
+        if slots > self.offsets.size:
+            size = max(4 * self.offsets.size, slots)
+            self.offsets = _grown(self.offsets, size)
+            self.grids = _grown(self.grids, size)
+            self.phi = _grown(self.phi, size * self.n_t)
+            self.const = _grown(self.const, size * self.n_t)
+        if self.used + floats > self.inv_s.size:
+            size = max(4 * self.inv_s.size, self.used + floats)
+            self.inv_s = _grown(self.inv_s[: self.used], size)
+            self.gain = _grown(self.gain[: self.used], size)
+
+    def slots_of(
+        self,
+        keys: list[tuple[int, int, int, int]],
+        kernels: FloatArray,
+        lengths: IntArray,
+        grids: Callable[[IntArray], FloatArray],
+    ) -> IntArray:
+        """The slot of each row's key (kernel id, frames, i0, i1), filled where new:
+        ``kernels`` [B, 3] (rate, scale2, noise2), ``grids(rows)`` the candidates of
+        those rows [R, T]."""
+        out = np.empty(len(keys), dtype=np.intp)
+        new: dict[tuple[int, int, int, int], list[int]] = {}
+        for b, key in enumerate(keys):
+            known = self.slots.get(key)
+            if known is None:
+                new.setdefault(key, []).append(b)
+            else:
+                out[b] = known
+        if new:
+            firsts = np.array([rows[0] for rows in new.values()], dtype=np.intp)
+            floats = int(lengths[firsts].sum()) * self.n_t
+            before = len(self.slots)
+            self._reserve(len(new), floats)
+            if len(self.slots) < before:  # the cache was emptied: every row is new
+                return self.slots_of(keys, kernels, lengths, grids)
+            fresh = np.arange(len(self.slots), len(self.slots) + len(new), dtype=np.intp)
+            at = self.used + np.concatenate([[0], np.cumsum(lengths[firsts])[:-1]]) * self.n_t
+            self.offsets[fresh] = at
+            candidates = grids(firsts)
+            self.grids[fresh] = candidates
+            _fill_variances(
+                fresh,
+                np.ascontiguousarray(kernels[firsts, 0]),
+                np.ascontiguousarray(kernels[firsts, 1]),
+                np.ascontiguousarray(kernels[firsts, 2]),
+                np.ascontiguousarray(lengths[firsts]),
+                np.ascontiguousarray(candidates),
+                self.offsets,
+                self.inv_s,
+                self.gain,
+                self.phi,
+                self.const,
+            )
+            self.used += floats
+            for slot, (key, rows) in zip(fresh, new.items(), strict=True):
+                self.slots[key] = int(slot)
+                out[rows] = slot
+        return out
+
+    def logliks(self, yc: FloatArray, lengths: IntArray, slot: IntArray) -> FloatArray:
+        """Summed log-likelihoods [B, T] of every row at its slot's candidates."""
+        out = np.empty((yc.shape[0], self.n_t))
+        _cached_logliks(
+            yc, lengths, slot, self.offsets, self.inv_s, self.gain, self.phi, self.const, out
+        )
+        return out
