@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from chronoception.perception import kalman
+from chronoception.perception import kalman, kalman_reml, kalman_reml_fast
 
 
 @settings(max_examples=40, deadline=None)
@@ -30,8 +30,8 @@ def test_scalar_reml_equals_general(
         y[rng.random(n) < 0.2] = np.nan
         y[0] = 0.1
     g1, g2 = np.empty(3), np.empty(3)
-    a = kalman.reml_value_grad(y, dts, np.array([rate]), np.array([scale]), noise, g1)
-    b = kalman.reml_ou_value_grad(y, dts, rate, scale, noise, g2)
+    a = kalman_reml.reml_value_grad(y, dts, np.array([rate]), np.array([scale]), noise, g1)
+    b = kalman_reml_fast.reml_ou_value_grad(y, dts, rate, scale, noise, g2)
     assert b[0] == pytest.approx(a[0], rel=1e-11, abs=1e-9)
     assert b[1] == pytest.approx(a[1], rel=1e-9, abs=1e-12)
     np.testing.assert_allclose(g2, g1, rtol=1e-8, atol=1e-8)
@@ -95,14 +95,14 @@ def test_steady_state_reml_equals_plain_recursion(
     npar = 2 * n_terms + 1
     log_params = np.log(rng.uniform(0.05, 20.0, (4, npar)))
     out = [(np.empty(4), np.empty((4, npar)), np.empty(4)) for _ in range(2)]
-    kalman.reml_batch(yT, dts, log_params, *out[0], True)
-    kalman.reml_batch(yT, dts, log_params, *out[1], False)
+    kalman_reml_fast.reml_batch(yT, dts, log_params, *out[0], True)
+    kalman_reml_fast.reml_batch(yT, dts, log_params, *out[1], False)
     (v1, g1, m1), (v2, g2, m2) = out
     np.testing.assert_allclose(v1, v2, rtol=1e-11)
     np.testing.assert_allclose(g1, g2, rtol=0, atol=1e-11 * (np.abs(g2).max() + np.abs(v2).max()))
     np.testing.assert_allclose(m1, m2, rtol=1e-11, atol=1e-11)
     irregular = rng.uniform(0.02, 0.2, n - 1)
-    kalman.reml_batch(yT, irregular, log_params, *out[0], True)
-    kalman.reml_batch(yT, irregular, log_params, *out[1], False)
+    kalman_reml_fast.reml_batch(yT, irregular, log_params, *out[0], True)
+    kalman_reml_fast.reml_batch(yT, irregular, log_params, *out[1], False)
     for a, b in zip(out[0], out[1], strict=True):
         assert np.array_equal(a, b)

@@ -325,7 +325,7 @@ def test_loglik_fast_paths_equal_general(
 def test_reml_fast_paths_equal_general(
     seed: int, n_terms: int, missing: float, n: int, regular: bool
 ) -> None:
-    """kalman.reml_batch (scalar and J-state OU) == statespace.reml_rows: values, GLS means
+    """kalman_reml_fast.reml_batch (scalar and J-state OU) == statespace.reml_rows: values, GLS means
     and gradients, irregular or regular timestamps, NaNs; and the GLS mean helper."""
     rng = np.random.default_rng(seed)
     m = 3

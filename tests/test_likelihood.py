@@ -31,7 +31,7 @@ from hypothesis import strategies as st
 from numpy.typing import ArrayLike, NDArray
 from threadpoolctl import threadpool_limits
 
-from chronoception.perception import kalman
+from chronoception.perception import kalman, kalman_reml
 from chronoception.perception.kernels import OUKernel, OUSumKernel, StateSpaceKernel
 from chronoception.perception.likelihood import log_likelihood
 from chronoception.testing import (
@@ -491,7 +491,7 @@ def _reml_kalman(
     y: FloatArray, t: FloatArray, theta: FloatArray
 ) -> tuple[float, FloatArray, float, float, int]:
     grad = np.empty(theta.size)
-    val, mu, cc, nobs = kalman.reml_value_grad(
+    val, mu, cc, nobs = kalman_reml.reml_value_grad(
         y,
         np.ascontiguousarray(np.diff(t)),
         np.exp(theta[0:-1:2]),

@@ -25,6 +25,7 @@ import numpy as np
 
 from ..perception import OUKernel, calibrate, estimate_elapsed_time, log_likelihood
 from ..perception import kalman as _kalman
+from ..perception import kalman_reml_fast as _reml_fast
 from ..perception.calibration import Calibration
 from ..worlds import sample_ou_frames
 from .timing import best_time as _best_time
@@ -274,7 +275,7 @@ def bench_calibration(quick: bool) -> dict[str, Any]:
     yT = np.ascontiguousarray(y.T)
     dts = np.diff(t)
     res["ours_value_grad_s"] = _best_time(
-        lambda: _kalman.reml_batch(yT, dts, theta, vals, grads, means), 3
+        lambda: _reml_fast.reml_batch(yT, dts, theta, vals, grads, means), 3
     )
     start = time.perf_counter()
     cal = calibrate(y, t, n_terms=1)  # the OU kernel scikit-learn fits too

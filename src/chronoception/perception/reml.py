@@ -22,7 +22,7 @@ import numpy as np
 from scipy.optimize import OptimizeResult, minimize
 
 from ..arrays import FloatArray, IntArray
-from . import kalman, statespace
+from . import kalman_reml_fast, statespace
 from .kernels import StateSpaceKernel
 
 Bounds = list[tuple[float, float]]
@@ -87,7 +87,7 @@ class RemlObjective:
     def __call__(self, theta: FloatArray) -> tuple[FloatArray, FloatArray]:
         m = self.yT.shape[0]
         if self.fast:
-            kalman.reml_batch(
+            kalman_reml_fast.reml_batch(
                 self.yT,
                 self.dts,
                 np.broadcast_to(theta, (m, self.n_parameters)).copy(),
@@ -240,7 +240,7 @@ def gls_mean(
     if template.is_ou:
         rates = np.exp(theta[list(template.rate_indices)])
         scales = np.exp(theta[[p + 1 for p in template.rate_indices]])
-        return kalman.gls_mean(y, dts, rates, scales, math.exp(theta[-1]), STEADY_STATE)
+        return kalman_reml_fast.gls_mean(y, dts, rates, scales, math.exp(theta[-1]), STEADY_STATE)
     gaps, inverse = np.unique(dts, return_inverse=True)
     g = np.empty(theta.shape[0])
     _, mu, cc, _ = statespace.reml_value_grad(
