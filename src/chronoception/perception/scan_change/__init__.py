@@ -93,9 +93,7 @@ from .fitting import (
     calibrate_scan_change,
     fit_efference_copy,
 )
-from .likelihood import (
-    gap_log_likelihood,
-)
+from .likelihood import gap_log_likelihood
 from .model import (
     BETWEEN_WORLD_LOG_BIAS_SD,
     MIN_WINDOWS_TO_NARROW,

@@ -13,9 +13,7 @@ from scipy.signal import fftconvolve
 
 from ...arrays import FloatArray
 from ..estimation import ElapsedTimeEstimate, PriorLike, parse_prior
-from .likelihood import (
-    gap_log_likelihood,
-)
+from .likelihood import gap_log_likelihood
 from .model import (
     GRID_PER_DECADE,
     MIN_KAPPA,
