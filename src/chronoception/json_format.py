@@ -9,6 +9,7 @@ with. This module is a bottom layer: it imports nothing of the package.
 from __future__ import annotations
 
 import json
+from abc import ABC, abstractmethod
 from typing import Any, ClassVar, TypeVar
 
 __all__ = ["JsonFormat"]
@@ -16,20 +17,22 @@ __all__ = ["JsonFormat"]
 _T = TypeVar("_T", bound="JsonFormat")
 
 
-class JsonFormat:
-    """Mixin: JSON text of ``to_dict()`` and back, and the check of the format tag."""
+class JsonFormat(ABC):
+    """Base: JSON text of ``to_dict()`` and back, and the check of the format tag."""
 
     #: the ``"format"`` tag of the files, e.g. ``"chronoception.calibration/1"``
     FORMAT: ClassVar[str]
     #: what a file is, for the error on another format ("chronoception calibration")
     FORMAT_NAME: ClassVar[str]
 
+    @abstractmethod
     def to_dict(self) -> dict[str, Any]:
-        raise NotImplementedError
+        """The JSON-ready content, with ``"format": FORMAT``."""
 
     @classmethod
+    @abstractmethod
     def from_dict(cls: type[_T], data: dict[str, Any]) -> _T:
-        raise NotImplementedError
+        """The object of a :meth:`to_dict`; starts with :meth:`check_format`."""
 
     def to_json(self, indent: int | None = 2) -> str:
         """Serialise to JSON (see :meth:`from_json`)."""
