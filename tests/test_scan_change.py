@@ -284,6 +284,7 @@ def test_kappa_and_bias_are_interpolated_in_log_tau() -> None:
 
 def test_a_window_that_moves_unlike_the_calibration_is_flagged_and_not_narrowed() -> None:
     from chronoception.perception.scan_change import BETWEEN_WORLD_LOG_BIAS_SD, WINDOW_LENGTHS_S
+    from chronoception.perception.scan_change.model import between_world_bias_sd
 
     rng = np.random.default_rng(8)
     gaps = np.full(59, 0.1)
@@ -314,11 +315,11 @@ def test_a_window_that_moves_unlike_the_calibration_is_flagged_and_not_narrowed(
     assert (flagged.interval95[1] - flagged.interval95[0]) / flagged.map > width
     assert "outside_calibration" in flagged.to_dict(include_posterior=False)
     # the spread at 6 s is interpolated in log tau between the lengths around it
-    s_w = cal.between_world_bias_sd_at(6.0)
+    s_w = between_world_bias_sd(6.0)
     lo, hi = sorted(BETWEEN_WORLD_LOG_BIAS_SD[1:3])
     assert lo <= s_w <= hi
-    assert cal.between_world_bias_sd_at(0.1) == BETWEEN_WORLD_LOG_BIAS_SD[0]
-    assert cal.between_world_bias_sd_at(1e3) == BETWEEN_WORLD_LOG_BIAS_SD[-1]
+    assert between_world_bias_sd(0.1) == BETWEEN_WORLD_LOG_BIAS_SD[0]
+    assert between_world_bias_sd(1e3) == BETWEEN_WORLD_LOG_BIAS_SD[-1]
     assert len(BETWEEN_WORLD_LOG_BIAS_SD) == len(WINDOW_LENGTHS_S)
 
 

@@ -21,6 +21,7 @@ __all__ = [
     "MotionNoise",
     "ScanChangeCalibration",
     "ScanFeatures",
+    "between_world_bias_sd",
     "movement_regime",
     "scan_features",
 ]
@@ -61,6 +62,18 @@ REGIME_STAND_MARGIN = 0.05
 #: a log evidence over the mean gap that varies by less than this is flat: the frames
 #: carry no information about time
 UNINFORMATIVE_LOG_EVIDENCE = 1e-6
+
+
+def between_world_bias_sd(tau_s: float) -> float:
+    """:data:`BETWEEN_WORLD_LOG_BIAS_SD` at ``tau_s`` (interpolated in log tau between
+    ``WINDOW_LENGTHS_S``, constant beyond them)."""
+    return float(
+        np.interp(
+            math.log(max(tau_s, 1e-12)),
+            np.log(np.asarray(WINDOW_LENGTHS_S)),
+            np.asarray(BETWEEN_WORLD_LOG_BIAS_SD),
+        )
+    )
 
 
 # ----------------------------------------------------------------------------- features
@@ -276,17 +289,6 @@ class ScanChangeCalibration(JsonFormat):
         if not self.log_bias:
             return 0.0
         return self._interpolate(np.asarray(self.log_bias), tau_s)
-
-    def between_world_bias_sd_at(self, tau_s: float) -> float:
-        """:data:`BETWEEN_WORLD_LOG_BIAS_SD` at ``tau_s`` (interpolated in log tau between
-        ``WINDOW_LENGTHS_S``, constant beyond them)."""
-        return float(
-            np.interp(
-                math.log(max(tau_s, 1e-12)),
-                np.log(np.asarray(WINDOW_LENGTHS_S)),
-                np.asarray(BETWEEN_WORLD_LOG_BIAS_SD),
-            )
-        )
 
     def log_bias_se_at(self, tau_s: float) -> float:
         """The standard error of :meth:`log_bias_at` (interpolated as :meth:`kappa_at`)."""

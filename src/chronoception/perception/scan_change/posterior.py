@@ -21,6 +21,7 @@ from .model import (
     VARIANCE_PASSES,
     ScanChangeCalibration,
     ScanFeatures,
+    between_world_bias_sd,
     scan_features,
 )
 
@@ -189,7 +190,7 @@ def _estimate(
             # not validated here: no narrowing, and the bias counts as unknown: the
             # correction made at home, and how much the bias varied across our worlds
             k = max(k, 1.0)
-            spread += bias**2 + cal.between_world_bias_sd_at(pilot) ** 2
+            spread += bias**2 + between_world_bias_sd(pilot) ** 2
         if sd_log > 0:
             k += spread / sd_log**2
         taus = taus * math.exp(-bias)
