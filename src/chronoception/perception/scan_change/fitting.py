@@ -313,18 +313,26 @@ class ScanChangeCalibrator:
             change_threshold_m=float(self.change_threshold_m),
             n_frames=int(self.n_frames),
         )
-        # leave one run out: each window estimated by models fitted without its run
-        z = np.full(data.runs.size, np.nan)
+        err, sds = self._held_out_errors(data, cal)
+        self._summarise_spread(data, err, sds, cal)
+        return cal
+
+    def _held_out_errors(
+        self, data: _GapData, cal: ScanChangeCalibration
+    ) -> tuple[FloatArray, FloatArray]:
+        """Leave one run out: each window estimated by models fitted without its run.
+
+        Returns its log error ``log(tau_hat / tau)`` and the posterior sd of log tau."""
         held: dict[int, ScanChangeCalibration] = {}
         for r in np.unique(data.runs):
             others = data.runs != r
             if not others.any():
                 held[int(r)] = cal
                 continue
-            n_r, c_r = self._fit_models(data, others, start=noise)
+            n_r, c_r = self._fit_models(data, others, start=cal.motion_noise)
             held[int(r)] = replace(cal, motion_noise=n_r, change=c_r)
-        err = np.full(data.runs.size, np.nan)  # log(tau_hat / tau)
-        sds = np.full(data.runs.size, np.nan)  # sd of log tau under the posterior
+        err = np.full(data.runs.size, np.nan)
+        sds = np.full(data.runs.size, np.nan)
 
         def held_out(i: int) -> tuple[float, float]:
             est = _estimate(
@@ -337,6 +345,13 @@ class ScanChangeCalibrator:
         pairs = map_threads(held_out, range(data.runs.size), n_threads(self.n_jobs))
         for i, (log_err, sd_log) in enumerate(pairs):
             err[i], sds[i] = log_err, sd_log
+        return err, sds
+
+    def _summarise_spread(
+        self, data: _GapData, err: FloatArray, sds: FloatArray, cal: ScanChangeCalibration
+    ) -> None:
+        """kappa, the bias, its standard error and the movement ranges at each window
+        length, from the held-out errors (written into ``cal``)."""
         diag: dict[str, Any] = {}
         for length in self.window_lengths_s:
             sel = (data.lengths == length) & np.isfinite(err) & (sds > 0)
@@ -374,7 +389,6 @@ class ScanChangeCalibrator:
                 "coverage95_unstretched": float(np.mean(np.abs(e / sd) < 1.96)),
             }
         cal.diagnostics = diag
-        return cal
 
 
 def _trimmed_mean(e: FloatArray) -> float:
