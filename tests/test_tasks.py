@@ -283,3 +283,10 @@ def test_env_rejects_bad_action() -> None:
     env.reset(seed=0)
     with pytest.raises(ValueError, match="action"):
         env.step(7)
+    # what a half-written policy returns: one line, not a NumPy TypeError
+    for bad in (None, 1.5, "1", True, -1, np.array([0, 1])):
+        with pytest.raises(ValueError, match=r"integer 0\.\.3"):
+            env.step(bad)  # type: ignore[arg-type]
+    # what SB3 and NumPy policies return is taken as it is
+    for good in (np.int64(1), np.array(1), np.array([1]), 1):
+        env.step(good)  # type: ignore[arg-type]

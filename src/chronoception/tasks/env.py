@@ -145,6 +145,15 @@ def world_config_of(
     return world
 
 
+def _as_action(action: Any) -> int:
+    """The action as an int in 0..3, or a one-line ValueError (a policy that returns
+    None, a float such as 1.5 or a string is told so, not given a NumPy traceback)."""
+    a = np.asarray(action)
+    if a.size == 1 and a.dtype.kind in "iu" and 0 <= int(a.reshape(())) < len(Action):
+        return int(a.reshape(()))
+    raise ValueError(f"action must be an integer 0..3 (Start, Wait, Short, Long), got {action!r}")
+
+
 class _IntervalTimingBase(gym.Env[Observation, np.int64]):
     """What both variants share: spaces, world, seeding, info, probes and rendering."""
 
@@ -294,9 +303,8 @@ class _IntervalTimingBase(gym.Env[Observation, np.int64]):
 
     def step(self, action: np.int64 | int) -> tuple[Observation, float, bool, bool, dict[str, Any]]:
         """Advance one task step (the world runs on whatever the agent does)."""
-        if not self.action_space.contains(np.int64(action)):
-            raise ValueError(f"action must be 0..3 (Start, Wait, Short, Long), got {action!r}")
-        frames, interval_steps = self._step_world(int(action))
+        action = _as_action(action)
+        frames, interval_steps = self._step_world(action)
         out = _transition(
             self._phase,
             self._counter,
