@@ -415,8 +415,8 @@ def _nonstationary(kind: str, n: int, rng: np.random.Generator) -> FloatArray:
             id="random-walk",
             marks=pytest.mark.xfail(
                 strict=True,
-                reason="reported: only 60 % of 200-frame random walks flagged (their REML "
-                "lambda*T is often 2-8, like a slow stationary OU)",
+                reason="reported: only 7 % of these 200-frame random walks flagged (their "
+                "REML lambda*T is often 2-8, like a slow stationary OU)",
             ),
         ),
     ],
@@ -428,7 +428,8 @@ def test_nonstationary_detection_rate(kind: str) -> None:
     differ by z >= 10 (var of a half mean ~ 2 / (2 + lambda T / 2)): 8-sd step at
     lambda = 0.65: z ~ 11.6; trend of 0.7 / s: z ~ 10; 6-sd step at lambda = 2 (40
     correlation times): z ~ 14.  (A 0.3 / s trend, z ~ 4.3, was flagged 89-94 %.)
-    Measured: 8-sd step 97 %, 6-sd step at lambda = 2 34 %, random walk 60 %.
+    Measured (this seed, 2026-12-15): 8-sd step 92 %, trend 95 %, 6-sd step at lambda = 2
+    100 %, random walk 7 %.
     """
     rng = np.random.default_rng(21)
     good = sample_ou_frames(OUKernel(rate=0.65, noise=0.45), PAPER_T, 4, seed=rng)
@@ -470,6 +471,22 @@ def test_stationary_false_positive_rate(rate: float, noise: float, shared: bool)
     )
     cal = calibrate(y, PAPER_T, shared=shared, n_terms=1)
     assert len(cal.excluded) / 300 <= MAX_FALSE_POSITIVE, sorted(set(cal.excluded.values()))
+
+
+def test_two_alike_fast_terms_are_not_too_slow() -> None:
+    """A fast stationary sensor fitted with two OU terms of alike rates (their rates are
+    not identified apart, so the Wald bound of the slower fails) is kept: its fitted
+    correlation time is far shorter than half the record.  Found on the README's own
+    example (15 OU sensors, 300 s at 20 Hz, seed 0): sensor 5, 1/lambda = 1.6 s, was
+    excluded as "too slow for this record", which made BIC pick ou2 for OU data."""
+    from chronoception.worlds import OUWorld
+
+    world = OUWorld(OUKernel(rate=0.65, noise=0.2), n_sensors=15, rate_hz=20.0)
+    world.reset(seed=0)
+    t, frames = world.advance(300.0)
+    cal = calibrate(frames, t, n_terms=2)
+    assert not [why for why in cal.excluded.values() if "too slow" in why], cal.excluded
+    assert calibrate(frames, t).kernel_family == "ou"
 
 
 # ---------------------------------------------------------------------------

@@ -345,6 +345,12 @@ class Calibrator:
         # the Wald bound meaningless, and the profile likelihood decides instead
         if se <= WALD_MAX_LOG_SE and float(theta[slow]) + 1.96 * se > math.log(threshold):
             return None
+        if float(theta[slow]) >= math.log(threshold):
+            # the fitted correlation time is already shorter than half the record, so it
+            # cannot be longer at 95 %: a large se here means two terms with alike rates
+            # (unidentified apart), and forcing one to the threshold is rejected because
+            # the sensor is fast, not because it is slow
+            return None
         fixed = list(rec.bounds)
         fixed[slow] = (math.log(threshold), math.log(threshold))
         start = theta.copy()
