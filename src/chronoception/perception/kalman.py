@@ -244,6 +244,20 @@ def _ou_loglik_shared(
             out[t, i] = -0.5 * (quad[i] + const)
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _ou_sum_innovation(cov: FloatArray, r: float, ph: FloatArray, nj: int) -> float:
+    """Sum of J OU terms (h = 1): P h, the row sums of P, into ``ph`` [J]; returns the
+    innovation variance S = h' P h + r."""
+    s = r
+    for a in range(nj):
+        acc = 0.0
+        for b in range(nj):
+            acc += cov[a, b]
+        ph[a] = acc
+        s += acc
+    return s
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _sum_ou_loglik(
     yT: FloatArray,
@@ -284,14 +298,9 @@ def _sum_ou_loglik(
             for k in range(n):
                 yk = yT[i, k]
                 if yk == yk:
-                    s = r
+                    s = _ou_sum_innovation(cov, r, ph, nj)
                     pred = 0.0
                     for a in range(nj):
-                        acc = 0.0
-                        for b in range(nj):
-                            acc += cov[a, b]
-                        ph[a] = acc
-                        s += acc
                         pred += mean[a]
                     for a in range(nj):
                         gain[a] = ph[a] / s
@@ -370,6 +379,50 @@ def kalman_loglik_numpy(
 # --------------------------------------------------------------------------
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _fisher_gains(
+    ph: FloatArray,
+    dph: FloatArray,
+    s: float,
+    ds: float,
+    gain: FloatArray,
+    dgain: FloatArray,
+    dcov: FloatArray,
+) -> None:
+    """Update step of :func:`fisher_spacing` (and of :func:`.statespace.fisher_spacing`):
+    the gain K = Ph / S and dK = (dPh - K dS) / S into ``gain``, ``dgain``, then
+    dP -= dK (Ph)' + K (dPh)', in place."""
+    n = ph.shape[0]
+    for a in range(n):
+        gain[a] = ph[a] / s
+        dgain[a] = (dph[a] - gain[a] * ds) / s
+    for a in range(n):
+        for b in range(n):
+            dcov[a, b] -= dgain[a] * ph[b] + gain[a] * dph[b]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _propagate_joint(
+    amat: FloatArray, bvec: FloatArray, s: float, obs: bool, cz: FloatArray, tmp: FloatArray
+) -> None:
+    """Covariance of z = (m^-, g) over one frame in :func:`fisher_spacing` (and its general
+    twin): C_z <- A C_z A' + b b' S where the frame is observed (else A C_z A'), in place;
+    ``tmp`` [2S, 2S] is scratch."""
+    dim = cz.shape[0]
+    for a in range(dim):
+        for b in range(dim):
+            acc = 0.0
+            for c in range(dim):
+                acc += amat[a, c] * cz[c, b]
+            tmp[a, b] = acc
+    for a in range(dim):
+        for b in range(dim):
+            acc = 0.0
+            for c in range(dim):
+                acc += tmp[a, c] * amat[b, c]
+            cz[a, b] = acc + (bvec[a] * bvec[b] * s if obs else 0.0)
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def fisher_spacing(
     observed: NDArray[np.bool_],
@@ -438,12 +491,7 @@ def fisher_spacing(
                 for b in range(nj):
                     egg += cz[nj + a, nj + b]
             info += 0.5 * (ds / s) ** 2 + egg / s
-            for a in range(nj):
-                gain[a] = ph[a] / s
-                dgain[a] = (dph[a] - gain[a] * ds) / s
-            for a in range(nj):
-                for b in range(nj):
-                    dcov[a, b] -= dgain[a] * ph[b] + gain[a] * dph[b]
+            _fisher_gains(ph, dph, s, ds, gain, dgain, dcov)
             for a in range(nj):
                 for b in range(nj):
                     cov[a, b] -= ph[a] * ph[b] / s
@@ -465,18 +513,7 @@ def fisher_spacing(
                 amat[nj + a, nj + b] = phi[a] * ((1.0 if a == b else 0.0) - gain[a])
             bvec[a] = phi[a] * gain[a]
             bvec[nj + a] = dphi[a] * gain[a] + phi[a] * dgain[a]
-        for a in range(dim):
-            for b in range(dim):
-                acc = 0.0
-                for c in range(dim):
-                    acc += amat[a, c] * cz[c, b]
-                tmp[a, b] = acc
-        for a in range(dim):
-            for b in range(dim):
-                acc = 0.0
-                for c in range(dim):
-                    acc += tmp[a, c] * amat[b, c]
-                cz[a, b] = acc + (bvec[a] * bvec[b] * s if obs else 0.0)
+        _propagate_joint(amat, bvec, s, obs, cz, tmp)
         # predict P and dP/dDelta
         for a in range(nj):
             for b in range(nj):

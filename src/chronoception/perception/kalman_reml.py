@@ -13,7 +13,7 @@ import numba
 import numpy as np
 
 from ..arrays import FloatArray
-from .kalman import LOG_2PI
+from .kalman import LOG_2PI, _ou_sum_innovation
 
 # --------------------------------------------------------------------------
 # Restricted likelihood and its gradient (calibration)
@@ -38,6 +38,30 @@ _STEADY_MIN_FRAMES = 64
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def reml_from_sums(
+    acc4: FloatArray, dacc: FloatArray, nobs: int, grad: FloatArray
+) -> tuple[float, float, float, int]:
+    """The restricted log-likelihood from its sums ``acc4`` = (sum log S, A, B, C) over
+    ``nobs`` observed frames (Harville 1977),
+
+        l_R = -1/2 [ sum log S_k + A - B^2/C + log C + (n - 1) log 2 pi ],
+
+    and its gradient into ``grad`` [P] from the sums' derivatives ``dacc`` [4, P].
+    Returns (l_R, mu_hat = B / C, C, n); the general path's too (:mod:`.statespace`)."""
+    sum_logs, aa, bb, cc = acc4[0], acc4[1], acc4[2], acc4[3]
+    value = -0.5 * (sum_logs + aa - bb * bb / cc + math.log(cc) + (nobs - 1) * LOG_2PI)
+    for p in range(dacc.shape[1]):
+        grad[p] = -0.5 * (
+            dacc[0, p]
+            + dacc[1, p]
+            - 2.0 * bb * dacc[2, p] / cc
+            + bb * bb * dacc[3, p] / (cc * cc)
+            + dacc[3, p] / cc
+        )
+    return value, bb / cc, cc, nobs
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _sum_reml_gains(
     r: float,
     dr: FloatArray,
@@ -56,13 +80,7 @@ def _sum_reml_gains(
     gain = work[1]
     dph = dwork[0]
     dgain = dwork[1]
-    s = r
-    for a in range(nj):
-        acc = 0.0
-        for b in range(nj):
-            acc += cov[a, b]
-        ph[a] = acc
-        s += acc
+    s = _ou_sum_innovation(cov, r, ph, nj)
     inv_s = 1.0 / s
     for a in range(nj):
         gain[a] = ph[a] * inv_s
@@ -107,6 +125,54 @@ def _sum_reml_update_cov(
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def add_reml_sums(acc4: FloatArray, log_s: float, vy_k: float, v1_k: float, inv_s: float) -> None:
+    """One observed frame's terms of the REML sums ``acc4`` = (sum log S, A, B, C), with
+    innovations ``vy_k`` of the data and ``v1_k`` of the regressor 1 (A = sum vy^2 / S,
+    B = sum v1 vy / S, C = sum v1^2 / S); also the general path's (:mod:`.statespace`)."""
+    acc4[0] += log_s
+    acc4[1] += vy_k * vy_k * inv_s
+    acc4[2] += v1_k * vy_k * inv_s
+    acc4[3] += v1_k * v1_k * inv_s
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def add_reml_sum_derivatives(
+    dacc: FloatArray,
+    p: int,
+    dsp: float,
+    vy_k: float,
+    v1_k: float,
+    dvy: float,
+    dv1: float,
+    inv_s: float,
+) -> None:
+    """The derivatives by parameter ``p`` of :func:`add_reml_sums`' terms into ``dacc``
+    [4, P]: d log S = dS / S (``dsp``) and d(u v / S) = (du v + u dv - u v dS / S) / S,
+    with the innovations' sensitivities ``dvy``, ``dv1``."""
+    dacc[0, p] += dsp
+    dacc[1, p] += (2.0 * vy_k * dvy - vy_k * vy_k * dsp) * inv_s
+    dacc[2, p] += (dv1 * vy_k + v1_k * dvy - v1_k * vy_k * dsp) * inv_s
+    dacc[3, p] += (2.0 * v1_k * dv1 - v1_k * v1_k * dsp) * inv_s
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _regressor_innovation(
+    m1: FloatArray, dm1: FloatArray, dv1: FloatArray, nj: int, npar: int
+) -> float:
+    """The regressor's innovation v1 = 1 - h' m1 (returned) and its sensitivities
+    dv1 = -h' dm1 into ``dv1`` [P] (h = 1)."""
+    p1 = 0.0
+    for a in range(nj):
+        p1 += m1[a]
+    for p in range(npar):
+        acc = 0.0
+        for a in range(nj):
+            acc -= dm1[p, a]
+        dv1[p] = acc
+    return 1.0 - p1
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _sum_reml_update_means(
     yk: float,
     inv_s: float,
@@ -118,6 +184,7 @@ def _sum_reml_update_means(
     m1: FloatArray,
     dmy: FloatArray,
     dm1: FloatArray,
+    dv1: FloatArray,
     acc4: FloatArray,
     dacc: FloatArray,
     nj: int,
@@ -127,36 +194,19 @@ def _sum_reml_update_means(
 
     Accumulates sum log S, A, B, C into ``acc4`` [4] and their derivatives into
     ``dacc`` [4, P]; updates the two filters' means (on y and on the regressor 1)
-    and their sensitivities, given the gains of :func:`_sum_reml_gains`.
+    and their sensitivities, given the gains of :func:`_sum_reml_gains`.  The
+    regressor's innovation and its sensitivities (into ``dv1`` [P], scratch) come
+    first, the data's filter is then :func:`_sum_reml_update_y`'s, the regressor's
+    update last (the two filters share no arithmetic: the order between them moves
+    no bit).
     """
-    py = 0.0
-    p1 = 0.0
-    for a in range(nj):
-        py += my[a]
-        p1 += m1[a]
-    vy_k = yk - py
-    v1_k = 1.0 - p1
-    acc4[0] += log_s
-    acc4[1] += vy_k * vy_k * inv_s
-    acc4[2] += v1_k * vy_k * inv_s
-    acc4[3] += v1_k * v1_k * inv_s
+    v1_k = _regressor_innovation(m1, dm1, dv1, nj, npar)
+    _sum_reml_update_y(yk, inv_s, log_s, gain, dgain, dsp, my, dmy, v1_k, dv1, acc4, dacc, nj, npar)
+    # the regressor's means and sensitivities: m = m- + K v
     for p in range(npar):
-        dvy = 0.0
-        dv1 = 0.0
         for a in range(nj):
-            dvy -= dmy[p, a]
-            dv1 -= dm1[p, a]
-        d = dsp[p]
-        dacc[0, p] += d
-        dacc[1, p] += (2.0 * vy_k * dvy - vy_k * vy_k * d) * inv_s
-        dacc[2, p] += (dv1 * vy_k + v1_k * dvy - v1_k * vy_k * d) * inv_s
-        dacc[3, p] += (2.0 * v1_k * dv1 - v1_k * v1_k * d) * inv_s
-        # means' sensitivities: m = m- + K v
-        for a in range(nj):
-            dmy[p, a] += dgain[p, a] * vy_k + gain[a] * dvy
-            dm1[p, a] += dgain[p, a] * v1_k + gain[a] * dv1
+            dm1[p, a] += dgain[p, a] * v1_k + gain[a] * dv1[p]
     for a in range(nj):
-        my[a] += gain[a] * vy_k
         m1[a] += gain[a] * v1_k
 
 
@@ -184,19 +234,12 @@ def _sum_reml_update_y(
     for a in range(nj):
         py += my[a]
     vy_k = yk - py
-    acc4[0] += log_s
-    acc4[1] += vy_k * vy_k * inv_s
-    acc4[2] += v1_k * vy_k * inv_s
-    acc4[3] += v1_k * v1_k * inv_s
+    add_reml_sums(acc4, log_s, vy_k, v1_k, inv_s)
     for p in range(npar):
         dvy = 0.0
         for a in range(nj):
             dvy -= dmy[p, a]
-        d = dsp[p]
-        dacc[0, p] += d
-        dacc[1, p] += (2.0 * vy_k * dvy - vy_k * vy_k * d) * inv_s
-        dacc[2, p] += (dv1[p] * vy_k + v1_k * dvy - v1_k * vy_k * d) * inv_s
-        dacc[3, p] += (2.0 * v1_k * dv1[p] - v1_k * v1_k * d) * inv_s
+        add_reml_sum_derivatives(dacc, p, dsp[p], vy_k, v1_k, dvy, dv1[p], inv_s)
         for a in range(nj):
             dmy[p, a] += dgain[p, a] * vy_k + gain[a] * dvy
     for a in range(nj):
@@ -204,20 +247,22 @@ def _sum_reml_update_y(
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _sum_reml_predict_y(
-    my: FloatArray, dmy: FloatArray, work: FloatArray, nj: int, npar: int
+def _sum_reml_predict_mean(
+    m: FloatArray, dm: FloatArray, work: FloatArray, nj: int, npar: int
 ) -> None:
-    """:func:`_sum_reml_predict_means` for the data's filter only."""
+    """Prediction of one filter's mean ``m`` [J] (diagonal Phi; the data's or the
+    regressor's), sensitivities ``dm`` [P, J] first (they need the pre-prediction m);
+    ``work`` [5, J] holds :func:`_sum_reml_transition`."""
     phi = work[0]
-    dphi = work[1]
+    dphi = work[1]  # d phi_a / d log lambda_a
     for p in range(npar):
         for a in range(nj):
-            extra_y = 0.0
+            extra = 0.0
             if p == 2 * a:
-                extra_y = dphi[a] * my[a]
-            dmy[p, a] = phi[a] * dmy[p, a] + extra_y
+                extra = dphi[a] * m[a]
+            dm[p, a] = phi[a] * dm[p, a] + extra
     for a in range(nj):
-        my[a] *= phi[a]
+        m[a] *= phi[a]
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -234,34 +279,6 @@ def _sum_reml_transition(
         work[2, a] = a2[a] * om
         work[3, a] = 2.0 * a2[a] * lam_d * work[0, a] * work[0, a]
         work[4, a] = 2.0 * a2[a] * om
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _sum_reml_predict_means(
-    my: FloatArray,
-    m1: FloatArray,
-    dmy: FloatArray,
-    dm1: FloatArray,
-    work: FloatArray,
-    nj: int,
-    npar: int,
-) -> None:
-    """Prediction of the two filters' means (diagonal Phi), sensitivities first (they
-    need the pre-prediction m); ``work`` [5, J] holds :func:`_sum_reml_transition`."""
-    phi = work[0]
-    dphi = work[1]  # d phi_a / d log lambda_a
-    for p in range(npar):
-        for a in range(nj):
-            extra_y = 0.0
-            extra_1 = 0.0
-            if p == 2 * a:
-                extra_y = dphi[a] * my[a]
-                extra_1 = dphi[a] * m1[a]
-            dmy[p, a] = phi[a] * dmy[p, a] + extra_y
-            dm1[p, a] = phi[a] * dm1[p, a] + extra_1
-    for a in range(nj):
-        my[a] *= phi[a]
-        m1[a] *= phi[a]
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -305,6 +322,13 @@ def _steady_gap(dts: FloatArray, rate_max: float) -> float:
         if abs(dts[k] - gap) * rate_max <= _GAP_TOL:
             same += 1
     return gap if 2 * same > n_gaps else -1.0
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _steady_frame(y: FloatArray, dts: FloatArray, k: int, gap_ss: float, rate: float) -> bool:
+    """True if frame ``k`` is observed and the gap after it (if any) is the steady gap."""
+    yk: float = y[k]
+    return yk == yk and (k == y.shape[0] - 1 or abs(dts[k] - gap_ss) * rate <= _GAP_TOL)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -458,15 +482,14 @@ def _sum_reml_steady_run(
         else:
             _sum_reml_update_means(
                 yk, inv_s_ss, log_s_ss, work_ss[1], dwork_ss[1], dsp_ss,
-                my, m1, dmy, dm1, acc4, dacc, nj, npar,
+                my, m1, dmy, dm1, dv1_fix, acc4, dacc, nj, npar,
             )  # fmt: skip
         used += 1
         if k == n - 1:
             return k, used, True
-        if fixed_1:
-            _sum_reml_predict_y(my, dmy, trans_ss, nj, npar)
-        else:
-            _sum_reml_predict_means(my, m1, dmy, dm1, trans_ss, nj, npar)
+        _sum_reml_predict_mean(my, dmy, trans_ss, nj, npar)
+        if not fixed_1:
+            _sum_reml_predict_mean(m1, dm1, trans_ss, nj, npar)
             since += 1
             if since == 16:
                 m1_prev[:] = m1
@@ -475,18 +498,10 @@ def _sum_reml_steady_run(
                 since = 0
                 if np.array_equal(m1, m1_prev) and np.array_equal(dm1, dm1_prev):
                     fixed_1 = True
-                    p1 = 0.0
-                    for a in range(nj):
-                        p1 += m1[a]
-                    v1_fix = 1.0 - p1
-                    for p in range(npar):
-                        dv1 = 0.0
-                        for a in range(nj):
-                            dv1 -= dm1[p, a]
-                        dv1_fix[p] = dv1
+                    v1_fix = _regressor_innovation(m1, dm1, dv1_fix, nj, npar)
         k += 1
         yk = y[k]
-        if not (yk == yk and (k == n - 1 or abs(dts[k] - gap_ss) * rate_max <= _GAP_TOL)):
+        if not _steady_frame(y, dts, k, gap_ss, rate_max):
             return k, used, False
 
 
@@ -557,8 +572,7 @@ def _reml_sum(
         yk = y[k]
         if (
             steady
-            and yk == yk
-            and (k == n - 1 or abs(dts[k] - gap_ss) * rate_max <= _GAP_TOL)
+            and _steady_frame(y, dts, k, gap_ss, rate_max)
             and _near_fixed_point(cov, dcov, cov_ss, dcov_ss, s_ss, nj, npar)
         ):
             # frozen gains: only the means move, until a missing frame or another gap;
@@ -579,7 +593,7 @@ def _reml_sum(
             inv_s = 1.0 / s
             _sum_reml_update_means(
                 yk, inv_s, math.log(s), work[1], dwork[1], dsp,
-                my, m1, dmy, dm1, acc4, dacc, nj, npar,
+                my, m1, dmy, dm1, dv1_fix, acc4, dacc, nj, npar,
             )  # fmt: skip
             _sum_reml_update_cov(cov, dcov, work, dwork, inv_s, nj, npar)
             nobs += 1
@@ -588,17 +602,8 @@ def _reml_sum(
         if dts[k] != last_dt:
             _sum_reml_transition(dts[k], rates, a2, trans, nj)
             last_dt = dts[k]
-        _sum_reml_predict_means(my, m1, dmy, dm1, trans, nj, npar)
+        _sum_reml_predict_mean(my, dmy, trans, nj, npar)
+        _sum_reml_predict_mean(m1, dm1, trans, nj, npar)
         _sum_reml_predict_cov(cov, dcov, trans, nj, npar)
         k += 1
-    sum_logs, aa, bb, cc = acc4[0], acc4[1], acc4[2], acc4[3]
-    value = -0.5 * (sum_logs + aa - bb * bb / cc + math.log(cc) + (nobs - 1) * LOG_2PI)
-    for p in range(npar):
-        grad[p] = -0.5 * (
-            dacc[0, p]
-            + dacc[1, p]
-            - 2.0 * bb * dacc[2, p] / cc
-            + bb * bb * dacc[3, p] / (cc * cc)
-            + dacc[3, p] / cc
-        )
-    return value, bb / cc, cc, nobs
+    return reml_from_sums(acc4, dacc, nobs, grad)

@@ -14,11 +14,11 @@ import numpy as np
 from ..arrays import FloatArray
 from .kalman import LOG_2PI
 from .kalman_reml import (
-    _GAP_TOL,
     _STEADY_MAX_FRACTION,
     _STEADY_MIN_FRAMES,
     _STEADY_TOL,
     _reml_ou2,
+    _steady_frame,
     _steady_gap,
     reml_value_grad,
 )
@@ -180,7 +180,7 @@ def _ou_steady_run(
                 )
         k += 1
         yk = y[k]
-        if not (yk == yk and (k == n - 1 or abs(dts[k] - gap_ss) * rate <= _GAP_TOL)):
+        if not _steady_frame(y, dts, k, gap_ss, rate):
             break
     return k, nobs, done, acc, (my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12)
 
@@ -285,8 +285,7 @@ def reml_ou_value_grad(
         yk = y[k]
         if (
             steady
-            and yk == yk
-            and (k == n - 1 or abs(dts[k] - gap_ss) * rate <= _GAP_TOL)
+            and _steady_frame(y, dts, k, gap_ss, rate)
             and abs(p - p_ss) <= tol
             and abs(dp0 - e0) <= tol
             and abs(dp1 - e1) <= tol

@@ -35,7 +35,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..arrays import FloatArray, IntArray
-from .kalman import LOG_2PI
+from .kalman import LOG_2PI, _fisher_gains, _propagate_joint
+from .kalman_reml import add_reml_sum_derivatives, add_reml_sums, reml_from_sums
 
 __all__ = [
     "fisher_spacing",
@@ -277,10 +278,7 @@ def _reml_observe(
     vy_k = yk - py
     v1_k = 1.0 - p1
     inv_s = 1.0 / s
-    acc4[0] += math.log(s)
-    acc4[1] += vy_k * vy_k * inv_s
-    acc4[2] += v1_k * vy_k * inv_s
-    acc4[3] += v1_k * v1_k * inv_s
+    add_reml_sums(acc4, math.log(s), vy_k, v1_k, inv_s)
     for a in range(s_dim):
         gain[a] = ph[a] * inv_s
     for p in range(npar):
@@ -295,11 +293,7 @@ def _reml_observe(
             ds += h[a] * acc
             dvy -= h[a] * dmy[p, a]
             dv1 -= h[a] * dm1[p, a]
-        dsp = ds * inv_s
-        dacc[0, p] += dsp
-        dacc[1, p] += (2.0 * vy_k * dvy - vy_k * vy_k * dsp) * inv_s
-        dacc[2, p] += (dv1 * vy_k + v1_k * dvy - v1_k * vy_k * dsp) * inv_s
-        dacc[3, p] += (2.0 * v1_k * dv1 - v1_k * v1_k * dsp) * inv_s
+        add_reml_sum_derivatives(dacc, p, ds * inv_s, vy_k, v1_k, dvy, dv1, inv_s)
         for a in range(s_dim):
             dgain[p, a] = (dph[p, a] - gain[a] * ds) * inv_s
             dmy[p, a] += dgain[p, a] * vy_k + gain[a] * dvy
@@ -446,17 +440,7 @@ def reml_value_grad(
             break
         g = gap_idx[k]
         _reml_predict(phi[g], dphi[g], q[g], dq[g], cov, dcov, my, m1, dmy, dm1, work, tmp)
-    sum_logs, aa, bb, cc = acc4[0], acc4[1], acc4[2], acc4[3]
-    value = -0.5 * (sum_logs + aa - bb * bb / cc + math.log(cc) + (nobs - 1) * LOG_2PI)
-    for p in range(npar):
-        grad[p] = -0.5 * (
-            dacc[0, p]
-            + dacc[1, p]
-            - 2.0 * bb * dacc[2, p] / cc
-            + bb * bb * dacc[3, p] / (cc * cc)
-            + dacc[3, p] / cc
-        )
-    return value, bb / cc, cc, nobs
+    return reml_from_sums(acc4, dacc, nobs, grad)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -551,12 +535,7 @@ def fisher_spacing(
                 for b in range(s_dim):
                     egg += h[a] * cz[s_dim + a, s_dim + b] * h[b]
             info += 0.5 * (ds / s) ** 2 + egg / s
-            for a in range(s_dim):
-                gain[a] = ph[a] / s
-                dgain[a] = (dph[a] - gain[a] * ds) / s
-            for a in range(s_dim):
-                for b in range(s_dim):
-                    dcov[a, b] -= dgain[a] * ph[b] + gain[a] * dph[b]
+            _fisher_gains(ph, dph, s, ds, gain, dgain, dcov)
             _joseph_update(cov, gain, ph, r, h, tmp_s)
         else:
             for a in range(s_dim):
@@ -578,18 +557,7 @@ def fisher_spacing(
                 amat[a, s_dim + b] = 0.0
                 amat[s_dim + a, b] = dphi[a, b]
                 amat[s_dim + a, s_dim + b] = phi[a, b] - bvec[a] * h[b]  # Phi (I - K h')
-        for a in range(dim):
-            for b in range(dim):
-                acc = 0.0
-                for c in range(dim):
-                    acc += amat[a, c] * cz[c, b]
-                tmp[a, b] = acc
-        for a in range(dim):
-            for b in range(dim):
-                acc = 0.0
-                for c in range(dim):
-                    acc += tmp[a, c] * amat[b, c]
-                cz[a, b] = acc + (bvec[a] * bvec[b] * s if obs else 0.0)
+        _propagate_joint(amat, bvec, s, obs, cz, tmp)
         # predict dP/dDelta = (Phi dP + dPhi P) Phi' + (Phi P) dPhi' + dQ, then P
         for a in range(s_dim):
             for b in range(s_dim):
