@@ -245,10 +245,14 @@ class Term:
         return [math.log(rate), 0.5 * math.log(variance)]
 
 
-def _exp_gaps(values: FloatArray, gaps: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """(rate [B, 1], u = rate * gap [B, G])."""
+def _gap_terms(
+    values: FloatArray, gaps: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """What every (rate, scale) term's transition at gaps [G] is built from, for a batch
+    of B parameter sets: (a^2 [B, 1], lambda [B, 1], u = lambda d [B, G], e^-u [B, G])."""
     lam = values[0][:, None]
-    return lam, lam * gaps[None, :]
+    u = lam * gaps[None, :]
+    return (values[1] ** 2)[:, None], lam, u, np.exp(-u)
 
 
 @dataclass(frozen=True, eq=False)
@@ -286,9 +290,7 @@ class OUTerm(Term):
 
     @classmethod
     def discretise(cls, values: FloatArray, gaps: FloatArray) -> tuple[FloatArray, FloatArray]:
-        a2 = (values[1] ** 2)[:, None]
-        _, u = _exp_gaps(values, gaps)
-        phi = np.exp(-u)
+        a2, _, u, phi = _gap_terms(values, gaps)
         q = -a2 * np.expm1(-2.0 * u)  # a^2 (1 - phi^2), accurate for small lambda d
         return phi[..., None, None], q[..., None, None]
 
@@ -296,9 +298,7 @@ class OUTerm(Term):
     def log_parameter_derivatives(
         cls, values: FloatArray, gaps: FloatArray
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        a2 = (values[1] ** 2)[:, None]
-        _, u = _exp_gaps(values, gaps)
-        phi = np.exp(-u)
+        a2, _, u, phi = _gap_terms(values, gaps)
         b, g = u.shape
         dphi = np.zeros((b, g, 2, 1, 1))
         dq = np.zeros((b, g, 2, 1, 1))
@@ -311,9 +311,7 @@ class OUTerm(Term):
 
     @classmethod
     def gap_derivatives(cls, values: FloatArray, gaps: FloatArray) -> tuple[FloatArray, FloatArray]:
-        a2 = (values[1] ** 2)[:, None]
-        lam, u = _exp_gaps(values, gaps)
-        phi = np.exp(-u)
+        a2, lam, _, phi = _gap_terms(values, gaps)
         return (-lam * phi)[..., None, None], (2.0 * a2 * lam * phi * phi)[..., None, None]
 
 
@@ -385,9 +383,7 @@ class Matern32Term(Term):
 
     @classmethod
     def discretise(cls, values: FloatArray, gaps: FloatArray) -> tuple[FloatArray, FloatArray]:
-        a2 = (values[1] ** 2)[:, None]
-        lam, u = _exp_gaps(values, gaps)
-        e1 = np.exp(-u)
+        a2, lam, u, e1 = _gap_terms(values, gaps)
         e2 = e1 * e1
         phi = np.empty((*u.shape, 2, 2))
         phi[..., 0, 0] = (1.0 + u) * e1
@@ -404,9 +400,7 @@ class Matern32Term(Term):
     def log_parameter_derivatives(
         cls, values: FloatArray, gaps: FloatArray
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        a2 = (values[1] ** 2)[:, None]
-        lam, u = _exp_gaps(values, gaps)
-        e1 = np.exp(-u)
+        a2, lam, u, e1 = _gap_terms(values, gaps)
         e2 = e1 * e1
         _, q = cls.discretise(values, gaps)
         b, g = u.shape
@@ -429,9 +423,7 @@ class Matern32Term(Term):
 
     @classmethod
     def gap_derivatives(cls, values: FloatArray, gaps: FloatArray) -> tuple[FloatArray, FloatArray]:
-        a2 = (values[1] ** 2)[:, None]
-        lam, u = _exp_gaps(values, gaps)
-        e1 = np.exp(-u)
+        a2, lam, u, e1 = _gap_terms(values, gaps)
         e2 = e1 * e1
         dphi = np.empty((*u.shape, 2, 2))  # F Phi(d)
         dphi[..., 0, 0] = -lam * u * e1
