@@ -54,7 +54,7 @@ def linear_q(weights: FloatArray, features: FloatArray) -> FloatArray:
 
 
 @numba.njit(cache=True)
-def _td_update(
+def td_update(
     weights: FloatArray,
     traces: FloatArray,
     features: FloatArray,
@@ -63,6 +63,11 @@ def _td_update(
     trace_decay: float,
     cut: NDArray[np.bool_],
 ) -> None:  # pragma: no cover
+    """In place, for each agent k (paper eq. (6)):
+
+    ``e <- gamma eta e`` (or 0 where ``cut``: Watkins), ``e[a_t] <- e[a_t] + x_t``,
+    ``w <- w + (alpha delta) e`` with ``step_size[k] = alpha delta_k``.
+    """
     n_agents, n_actions, n_features = weights.shape
     for k in range(n_agents):
         decay = 0.0 if cut[k] else trace_decay
@@ -79,20 +84,3 @@ def _td_update(
                     e = decay * traces[k, a, j]
                     traces[k, a, j] = e
                     weights[k, a, j] += step * e
-
-
-def td_update(
-    weights: FloatArray,
-    traces: FloatArray,
-    features: FloatArray,
-    action: NDArray[np.int64],
-    step_size: FloatArray,
-    trace_decay: float,
-    cut: NDArray[np.bool_],
-) -> None:
-    """In place, for each agent k (paper eq. (6)):
-
-    ``e <- gamma eta e`` (or 0 where ``cut``: Watkins), ``e[a_t] <- e[a_t] + x_t``,
-    ``w <- w + (alpha delta) e`` with ``step_size[k] = alpha delta_k``.
-    """
-    _td_update(weights, traces, features, action, step_size, trace_decay, cut)
