@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -20,65 +22,57 @@ def cumulative_gaussian(x: NDArray[np.float64], pse: float, weber: float) -> NDA
     return psychometric_function(x, pse, weber * pse)
 
 
+def _fit_line(ax: Any, grid: NDArray[np.float64], curve: Results, **style: Any) -> None:
+    """A curve's cumulative-Gaussian fit, from its PSE and Weber fraction."""
+    ax.plot(grid, cumulative_gaussian(grid, curve["pse_s"], curve["weber_fraction"]), **style)
+
+
+def _agents(ax: Any, curve: Results, shift_s: float, **style: Any) -> None:
+    """Agents' P(Long) by interval with their Wilson 95 % intervals as error bars."""
+    x, p = np.array(curve["intervals_s"]), np.array(curve["p_long"])
+    ci = np.array(curve["ci95"])
+    ax.errorbar(
+        x + shift_s,
+        p,
+        yerr=[p - ci[:, 0], ci[:, 1] - p],
+        label=f"{curve['world']} agents (PSE {curve['pse_s']:.2f} s, Weber "
+        f"{curve['weber_fraction']:.2f}, RMSE {curve['rmse_vs_mouse']:.3f})",
+        **style,
+    )
+
+
 def draw(results: Results) -> bytes:
     plt = pyplot()
     ps = results["psychometric"]
     fig, ax = plt.subplots(figsize=(7, 4.5))
     grid = np.linspace(0.2, 2.6, 200)
-    m = ps["mouse"]
-    ax.plot(
-        m["intervals_s"],
-        m["p_long"],
-        "s",
-        color="tab:red",
-        label=f"mice (PSE {m['pse_s']:.2f} s, Weber {m['weber_fraction']:.2f})",
+    m, pr = ps["mouse"], ps["paper_robot"]
+    # the references: (curve, marker, style, label, style of its fitted curve or None)
+    references: tuple[tuple[Results, str, dict[str, Any], str, dict[str, Any] | None], ...] = (
+        (
+            m,
+            "s",
+            {"color": "tab:red"},
+            f"mice (PSE {m['pse_s']:.2f} s, Weber {m['weber_fraction']:.2f})",
+            {"color": "tab:red", "lw": 1, "alpha": 0.6},
+        ),
+        (
+            pr,
+            "^",
+            {"color": "0.5", "mfc": "none"},
+            f"paper's robot (RMSE vs mice {pr['rmse_vs_mouse']:.3f})",
+            None,
+        ),
     )
-    ax.plot(
-        grid,
-        cumulative_gaussian(grid, m["pse_s"], m["weber_fraction"]),
-        color="tab:red",
-        lw=1,
-        alpha=0.6,
-    )
-    pr = ps["paper_robot"]
-    ax.plot(
-        pr["intervals_s"],
-        pr["p_long"],
-        "^",
-        color="0.5",
-        mfc="none",
-        label=f"paper's robot (RMSE vs mice {pr['rmse_vs_mouse']:.3f})",
-    )
-    x, p = np.array(ps["intervals_s"]), np.array(ps["p_long"])
-    ci = np.array(ps["ci95"])
-    ax.errorbar(
-        x,
-        p,
-        yerr=[p - ci[:, 0], ci[:, 1] - p],
-        fmt="o",
-        color="tab:blue",
-        capsize=3,
-        label=f"{ps['world']} agents (PSE {ps['pse_s']:.2f} s, Weber "
-        f"{ps['weber_fraction']:.2f}, RMSE {ps['rmse_vs_mouse']:.3f})",
-    )
-    ax.plot(
-        grid, cumulative_gaussian(grid, ps["pse_s"], ps["weber_fraction"]), color="tab:blue", lw=1
-    )
+    for curve, marker, style, label, fit_style in references:
+        ax.plot(curve["intervals_s"], curve["p_long"], marker, label=label, **style)
+        if fit_style is not None:
+            _fit_line(ax, grid, curve, **fit_style)
+    _agents(ax, ps, 0.0, fmt="o", color="tab:blue", capsize=3)
+    _fit_line(ax, grid, ps, color="tab:blue", lw=1)
     other = ps.get("other_world")
     if other:
-        ox, op = np.array(other["intervals_s"]), np.array(other["p_long"])
-        oc = np.array(other["ci95"])
-        ax.errorbar(
-            ox + 0.02,
-            op,
-            yerr=[op - oc[:, 0], oc[:, 1] - op],
-            fmt="D",
-            ms=4,
-            color="tab:green",
-            capsize=2,
-            label=f"{other['world']} agents (PSE {other['pse_s']:.2f} s, Weber "
-            f"{other['weber_fraction']:.2f}, RMSE {other['rmse_vs_mouse']:.3f})",
-        )
+        _agents(ax, other, 0.02, fmt="D", ms=4, color="tab:green", capsize=2)
     ax.axvline(1.5, color="0.7", ls=":", lw=1)
     ax.axhline(0.5, color="0.7", ls=":", lw=1)
     ax.set_xlim(0.2, 2.6)
