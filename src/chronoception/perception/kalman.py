@@ -51,6 +51,14 @@ _PROD_HI = 1e150
 _PROD_LO = 1e-150
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _ou_step(rate: float, scale2: float, gap: float) -> tuple[float, float]:
+    """One OU step over ``gap`` (module docstring): phi = exp(-lambda Delta) and the process
+    noise q = a^2 (1 - phi^2), as -a^2 expm1(-2 lambda Delta): accurate for small gaps."""
+    lam_d = rate * gap
+    return math.exp(-lam_d), -scale2 * math.expm1(-2.0 * lam_d)
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _ou_loglik_per_sensor(
     yT: FloatArray,
@@ -67,10 +75,8 @@ def _ou_loglik_per_sensor(
     m_sensors, n = yT.shape
     for t in range(spacing.shape[0]):
         for i in range(m_sensors):
-            lam_d = rate[i] * spacing[t]
-            phi = math.exp(-lam_d)
+            phi, q = _ou_step(rate[i], scale2[i], spacing[t])
             phi2 = phi * phi
-            q = -scale2[i] * math.expm1(-2.0 * lam_d)  # a^2 (1 - phi^2), accurate for small lam_d
             r = noise2[i]
             m = 0.0
             p = scale2[i]  # stationary prior variance
@@ -138,10 +144,8 @@ def _ou_loglik_per_sensor_complete(
     gain = np.empty(m_sensors)
     for t in range(spacing.shape[0]):
         for i in range(m_sensors):
-            lam_d = rate[i] * spacing[t]
-            phi[i] = math.exp(-lam_d)
+            phi[i], q[i] = _ou_step(rate[i], scale2[i], spacing[t])
             phi2[i] = phi[i] * phi[i]
-            q[i] = -scale2[i] * math.expm1(-2.0 * lam_d)
             mean[i] = 0.0
             p[i] = scale2[i]
             quad[i] = 0.0
@@ -218,10 +222,8 @@ def _ou_loglik_shared(
     inv_s = np.empty(n)
     gain = np.empty(n)  # phi * K_k: the gain folded into the prediction
     for t in range(spacing.shape[0]):
-        lam_d = rate * spacing[t]
-        phi = math.exp(-lam_d)
+        phi, q = _ou_step(rate, scale2, spacing[t])
         phi2 = phi * phi
-        q = -scale2 * math.expm1(-2.0 * lam_d)
         p = scale2
         logdet = 0.0
         prod = 1.0
@@ -329,9 +331,7 @@ def _sum_ou_loglik(
                     last_step = steps[k]
                     d = spacing[t] * last_step
                     for a in range(nj):
-                        lam_d = rates[a, i] * d
-                        phi[a] = math.exp(-lam_d)
-                        q[a] = -scale2[a, i] * math.expm1(-2.0 * lam_d)
+                        phi[a], q[a] = _ou_step(rates[a, i], scale2[a, i], d)
                 for a in range(nj):
                     mean[a] *= phi[a]
                 for a in range(nj):

@@ -93,6 +93,31 @@ def _joseph_update(
             cov[b, a] = val
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _innovation_variance(cov: FloatArray, h: FloatArray, r: float, ph: FloatArray) -> float:
+    """P h into ``ph`` [S]; returns the innovation variance S = h' P h + r."""
+    s = r
+    for a in range(h.shape[0]):
+        acc = 0.0
+        for b in range(h.shape[0]):
+            acc += cov[a, b] * h[b]
+        ph[a] = acc
+        s += h[a] * acc
+    return s
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _predict_mean(f: FloatArray, mean: FloatArray, scratch: FloatArray) -> None:
+    """mean <- Phi mean (Phi = ``f`` [S, S]), in place; ``scratch`` [S]."""
+    for a in range(mean.shape[0]):
+        acc = 0.0
+        for b in range(mean.shape[0]):
+            acc += f[a, b] * mean[b]
+        scratch[a] = acc
+    for a in range(mean.shape[0]):
+        mean[a] = scratch[a]
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def loglik_regular(
     yT: FloatArray,
@@ -131,14 +156,9 @@ def loglik_regular(
             for k in range(n):
                 yk = yT[i, k]
                 if yk == yk:  # observed (NaN != NaN)
-                    s = r[ib]
+                    s = _innovation_variance(cov, h, r[ib], ph)
                     pred = 0.0
                     for a in range(s_dim):
-                        acc = 0.0
-                        for b in range(s_dim):
-                            acc += cov[a, b] * h[b]
-                        ph[a] = acc
-                        s += h[a] * acc
                         pred += h[a] * mean[a]
                     v = yk - pred
                     quad += v * v / s
@@ -150,13 +170,7 @@ def loglik_regular(
                     _joseph_update(cov, gain, ph, r[ib], h, tmp)
                 if k == n - 1:
                     break
-                for a in range(s_dim):
-                    acc = 0.0
-                    for b in range(s_dim):
-                        acc += phi[ib, t, a, b] * mean[b]
-                    ph[a] = acc
-                for a in range(s_dim):
-                    mean[a] = ph[a]
+                _predict_mean(phi[ib, t], mean, ph)
                 _predict_cov(phi[ib, t], cov, q[ib, t], tmp)
             out[t, i] = -0.5 * (quad + logdet + nobs * LOG_2PI)
 
@@ -194,13 +208,7 @@ def loglik_regular_shared(
                 cov[a, b] = p_inf[a, b]
         logdet = 0.0
         for k in range(n):
-            s = r
-            for a in range(s_dim):
-                acc = 0.0
-                for b in range(s_dim):
-                    acc += cov[a, b] * h[b]
-                ph[a] = acc
-                s += h[a] * acc
+            s = _innovation_variance(cov, h, r, ph)
             logdet += math.log(s)
             inv_s[k] = 1.0 / s
             for a in range(s_dim):
@@ -221,13 +229,7 @@ def loglik_regular_shared(
                 quad += v * v * inv_s[k]
                 for a in range(s_dim):
                     mean[a] += gains[k, a] * v
-                for a in range(s_dim):
-                    acc = 0.0
-                    for b in range(s_dim):
-                        acc += f[a, b] * mean[b]
-                    nxt[a] = acc
-                for a in range(s_dim):
-                    mean[a] = nxt[a]
+                _predict_mean(f, mean, nxt)
             out[t, i] = -0.5 * (quad + const)
 
 
@@ -264,15 +266,10 @@ def _reml_observe(
     gain = work[1]
     dph = dwork[0]
     dgain = dwork[1]
-    s = r
+    s = _innovation_variance(cov, h, r, ph)
     py = 0.0
     p1 = 0.0
     for a in range(s_dim):
-        acc = 0.0
-        for b in range(s_dim):
-            acc += cov[a, b] * h[b]
-        ph[a] = acc
-        s += h[a] * acc
         py += h[a] * my[a]
         p1 += h[a] * m1[a]
     vy_k = yk - py
@@ -370,17 +367,8 @@ def _reml_predict(
         for a in range(s_dim):
             for b in range(s_dim):
                 dcov[p, a, b] = t2[a, b]
-    for a in range(s_dim):
-        acc_y = 0.0
-        acc_1 = 0.0
-        for b in range(s_dim):
-            acc_y += f[a, b] * my[b]
-            acc_1 += f[a, b] * m1[b]
-        vec_y[a] = acc_y
-        vec_1[a] = acc_1
-    for a in range(s_dim):
-        my[a] = vec_y[a]
-        m1[a] = vec_1[a]
+    _predict_mean(f, my, vec_y)
+    _predict_mean(f, m1, vec_1)
     _predict_cov(f, cov, q, t1)
 
 
