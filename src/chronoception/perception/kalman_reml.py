@@ -227,9 +227,10 @@ def _sum_reml_update_y(
     nj: int,
     npar: int,
 ) -> None:
-    """:func:`_sum_reml_update_means` once the regressor's filter is at its fixed point
-    (its innovation ``v1_k`` and sensitivities ``dv1`` [P] constant): the same operations
-    on the data's filter, the regressor's skipped."""
+    """The data's filter of :func:`_sum_reml_update_means`, given the regressor's innovation
+    ``v1_k`` and its sensitivities ``dv1`` [P]: the sums and their derivatives, then the
+    data's means and sensitivities.  Alone once the regressor's filter is at its fixed
+    point (``v1_k``, ``dv1`` constant: the regressor's update skipped)."""
     py = 0.0
     for a in range(nj):
         py += my[a]
@@ -465,8 +466,9 @@ def _sum_reml_steady_run(
     """The frozen-gain frames of :func:`_reml_sum` from frame ``k`` on: only the means move,
     until a missing frame or another gap; the regressor's filter (data-free too) is
     skipped once it stops changing (exactly: then it would repeat the same values),
-    tested every 16 frames.  Returns (the frame that ends the run, frames used, True if
-    the run reached the last frame)."""
+    tested every 16 frames.  ``dv1_fix`` [P]: the regressor's innovation sensitivities
+    (scratch until the filter is fixed, then constant).  Returns (the frame that ends the
+    run, frames used, True if the run reached the last frame)."""
     n = y.shape[0]
     yk = y[k]
     used = 0
