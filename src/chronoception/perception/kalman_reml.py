@@ -184,7 +184,6 @@ def _sum_reml_update_means(
     m1: FloatArray,
     dmy: FloatArray,
     dm1: FloatArray,
-    dv1: FloatArray,
     acc4: FloatArray,
     dacc: FloatArray,
     nj: int,
@@ -194,19 +193,31 @@ def _sum_reml_update_means(
 
     Accumulates sum log S, A, B, C into ``acc4`` [4] and their derivatives into
     ``dacc`` [4, P]; updates the two filters' means (on y and on the regressor 1)
-    and their sensitivities, given the gains of :func:`_sum_reml_gains`.  The
-    regressor's innovation and its sensitivities (into ``dv1`` [P], scratch) come
-    first, the data's filter is then :func:`_sum_reml_update_y`'s, the regressor's
-    update last (the two filters share no arithmetic: the order between them moves
-    no bit).
+    and their sensitivities, given the gains of :func:`_sum_reml_gains`.  The two
+    filters stay interleaved in one loop (:func:`_sum_reml_update_y` is the data's
+    alone): run one after the other they cost the steady state 1.5-2x, measured.
     """
-    v1_k = _regressor_innovation(m1, dm1, dv1, nj, npar)
-    _sum_reml_update_y(yk, inv_s, log_s, gain, dgain, dsp, my, dmy, v1_k, dv1, acc4, dacc, nj, npar)
-    # the regressor's means and sensitivities: m = m- + K v
-    for p in range(npar):
-        for a in range(nj):
-            dm1[p, a] += dgain[p, a] * v1_k + gain[a] * dv1[p]
+    py = 0.0
+    p1 = 0.0
     for a in range(nj):
+        py += my[a]
+        p1 += m1[a]
+    vy_k = yk - py
+    v1_k = 1.0 - p1
+    add_reml_sums(acc4, log_s, vy_k, v1_k, inv_s)
+    for p in range(npar):
+        dvy = 0.0
+        dv1 = 0.0
+        for a in range(nj):
+            dvy -= dmy[p, a]
+            dv1 -= dm1[p, a]
+        add_reml_sum_derivatives(dacc, p, dsp[p], vy_k, v1_k, dvy, dv1, inv_s)
+        # means' sensitivities: m = m- + K v
+        for a in range(nj):
+            dmy[p, a] += dgain[p, a] * vy_k + gain[a] * dvy
+            dm1[p, a] += dgain[p, a] * v1_k + gain[a] * dv1
+    for a in range(nj):
+        my[a] += gain[a] * vy_k
         m1[a] += gain[a] * v1_k
 
 
@@ -227,10 +238,9 @@ def _sum_reml_update_y(
     nj: int,
     npar: int,
 ) -> None:
-    """The data's filter of :func:`_sum_reml_update_means`, given the regressor's innovation
-    ``v1_k`` and its sensitivities ``dv1`` [P]: the sums and their derivatives, then the
-    data's means and sensitivities.  Alone once the regressor's filter is at its fixed
-    point (``v1_k``, ``dv1`` constant: the regressor's update skipped)."""
+    """:func:`_sum_reml_update_means` once the regressor's filter is at its fixed point
+    (its innovation ``v1_k`` and sensitivities ``dv1`` [P] constant): the same operations
+    on the data's filter, the regressor's skipped."""
     py = 0.0
     for a in range(nj):
         py += my[a]
@@ -251,9 +261,9 @@ def _sum_reml_update_y(
 def _sum_reml_predict_mean(
     m: FloatArray, dm: FloatArray, work: FloatArray, nj: int, npar: int
 ) -> None:
-    """Prediction of one filter's mean ``m`` [J] (diagonal Phi; the data's or the
-    regressor's), sensitivities ``dm`` [P, J] first (they need the pre-prediction m);
-    ``work`` [5, J] holds :func:`_sum_reml_transition`."""
+    """Prediction of one filter's mean ``m`` [J] (diagonal Phi; the data's once the
+    regressor's is fixed), sensitivities ``dm`` [P, J] first (they need the pre-prediction
+    m); ``work`` [5, J] holds :func:`_sum_reml_transition`."""
     phi = work[0]
     dphi = work[1]  # d phi_a / d log lambda_a
     for p in range(npar):
@@ -267,19 +277,53 @@ def _sum_reml_predict_mean(
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def ou_transition(rate: float, a2: float, d: float) -> tuple[float, float, float, float, float]:
+    """One OU term (rate lambda, variance a^2) over a gap d (paper eq. (1)): phi,
+    d phi / d log lambda, Q, dQ / d log lambda, dQ / d log a; also the one-term path's."""
+    lam_d = rate * d
+    phi = math.exp(-lam_d)
+    om = -math.expm1(-2.0 * lam_d)  # 1 - phi^2
+    return phi, -lam_d * phi, a2 * om, 2.0 * a2 * lam_d * phi * phi, 2.0 * a2 * om
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _sum_reml_predict_means(
+    my: FloatArray,
+    m1: FloatArray,
+    dmy: FloatArray,
+    dm1: FloatArray,
+    work: FloatArray,
+    nj: int,
+    npar: int,
+) -> None:
+    """:func:`_sum_reml_predict_mean` of both filters in one loop (faster than two calls,
+    as :func:`_sum_reml_update_means`)."""
+    phi = work[0]
+    dphi = work[1]  # d phi_a / d log lambda_a
+    for p in range(npar):
+        for a in range(nj):
+            extra_y = 0.0
+            extra_1 = 0.0
+            if p == 2 * a:
+                extra_y = dphi[a] * my[a]
+                extra_1 = dphi[a] * m1[a]
+            dmy[p, a] = phi[a] * dmy[p, a] + extra_y
+            dm1[p, a] = phi[a] * dm1[p, a] + extra_1
+    for a in range(nj):
+        my[a] *= phi[a]
+        m1[a] *= phi[a]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _sum_reml_transition(
     d: float, rates: FloatArray, a2: FloatArray, work: FloatArray, nj: int
 ) -> None:
     """Transition of :func:`_sum_reml_predict_cov` over a gap d into ``work`` [5, J]:
-    phi, d phi / d log lambda, Q, dQ / d log lambda, dQ / d log a (paper eq. (1))."""
+    :func:`ou_transition` of each term."""
     for a in range(nj):
-        lam_d = rates[a] * d
-        work[0, a] = math.exp(-lam_d)
-        work[1, a] = -lam_d * work[0, a]
-        om = -math.expm1(-2.0 * lam_d)  # 1 - phi^2
-        work[2, a] = a2[a] * om
-        work[3, a] = 2.0 * a2[a] * lam_d * work[0, a] * work[0, a]
-        work[4, a] = 2.0 * a2[a] * om
+        work[0, a], work[1, a], work[2, a], work[3, a], work[4, a] = ou_transition(
+            rates[a], a2[a], d
+        )
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -467,7 +511,7 @@ def _sum_reml_steady_run(
     until a missing frame or another gap; the regressor's filter (data-free too) is
     skipped once it stops changing (exactly: then it would repeat the same values),
     tested every 16 frames.  ``dv1_fix`` [P]: the regressor's innovation sensitivities
-    (scratch until the filter is fixed, then constant).  Returns (the frame that ends the
+    once its filter is fixed.  Returns (the frame that ends the
     run, frames used, True if the run reached the last frame)."""
     n = y.shape[0]
     yk = y[k]
@@ -484,14 +528,15 @@ def _sum_reml_steady_run(
         else:
             _sum_reml_update_means(
                 yk, inv_s_ss, log_s_ss, work_ss[1], dwork_ss[1], dsp_ss,
-                my, m1, dmy, dm1, dv1_fix, acc4, dacc, nj, npar,
+                my, m1, dmy, dm1, acc4, dacc, nj, npar,
             )  # fmt: skip
         used += 1
         if k == n - 1:
             return k, used, True
-        _sum_reml_predict_mean(my, dmy, trans_ss, nj, npar)
-        if not fixed_1:
-            _sum_reml_predict_mean(m1, dm1, trans_ss, nj, npar)
+        if fixed_1:
+            _sum_reml_predict_mean(my, dmy, trans_ss, nj, npar)
+        else:
+            _sum_reml_predict_means(my, m1, dmy, dm1, trans_ss, nj, npar)
             since += 1
             if since == 16:
                 m1_prev[:] = m1
@@ -595,7 +640,7 @@ def _reml_sum(
             inv_s = 1.0 / s
             _sum_reml_update_means(
                 yk, inv_s, math.log(s), work[1], dwork[1], dsp,
-                my, m1, dmy, dm1, dv1_fix, acc4, dacc, nj, npar,
+                my, m1, dmy, dm1, acc4, dacc, nj, npar,
             )  # fmt: skip
             _sum_reml_update_cov(cov, dcov, work, dwork, inv_s, nj, npar)
             nobs += 1
@@ -604,8 +649,7 @@ def _reml_sum(
         if dts[k] != last_dt:
             _sum_reml_transition(dts[k], rates, a2, trans, nj)
             last_dt = dts[k]
-        _sum_reml_predict_mean(my, dmy, trans, nj, npar)
-        _sum_reml_predict_mean(m1, dm1, trans, nj, npar)
+        _sum_reml_predict_means(my, m1, dmy, dm1, trans, nj, npar)
         _sum_reml_predict_cov(cov, dcov, trans, nj, npar)
         k += 1
     return reml_from_sums(acc4, dacc, nobs, grad)

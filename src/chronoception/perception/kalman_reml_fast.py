@@ -20,8 +20,63 @@ from .kalman_reml import (
     _reml_ou2,
     _steady_frame,
     _steady_gap,
+    ou_transition,
     reml_value_grad,
 )
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _ou_gains(
+    p: float, dp: tuple[float, float, float], r: float
+) -> tuple[float, float, tuple[float, float, float], float, tuple[float, float, float]]:
+    """The update step's quantities from P and dP (by log lambda, log a, log sigma):
+    S = P + r, 1 / S, dS / S, the gain K = P / S and dK = (dP - K dS) / S."""
+    s = p + r
+    inv_s = 1.0 / s
+    ds = (dp[0] * inv_s, dp[1] * inv_s, (dp[2] + 2.0 * r) * inv_s)
+    gain = p * inv_s
+    # dK = (dP - K dS) / S; here ds are dS / S, so dK = dP / S - K ds
+    dk = (dp[0] * inv_s - gain * ds[0], dp[1] * inv_s - gain * ds[1], dp[2] * inv_s - gain * ds[2])
+    return s, inv_s, ds, gain, dk
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _ou_cov_update(
+    p: float,
+    dp: tuple[float, float, float],
+    r: float,
+    s: float,
+    inv_s: float,
+    ds: tuple[float, float, float],
+    gain: float,
+) -> tuple[float, float, float, float]:
+    """P and dP after an observed frame (with :func:`_ou_gains`' quantities):
+    P+ = P r / S ; dP+ = dP (1 - 2K) + K^2 dS."""
+    g2 = gain * gain * s
+    return (
+        p * r * inv_s,
+        dp[0] * (1.0 - 2.0 * gain) + g2 * ds[0],
+        dp[1] * (1.0 - 2.0 * gain) + g2 * ds[1],
+        dp[2] * (1.0 - 2.0 * gain) + g2 * ds[2],
+    )
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _ou_cov_predict(
+    p: float,
+    dp: tuple[float, float, float],
+    trans: tuple[float, float, float, float, float],
+) -> tuple[float, float, float, float]:
+    """P and dP predicted over a gap of transition ``trans`` (:func:`.kalman_reml.ou_transition`):
+    P- = phi^2 P + Q, dP- = phi^2 dP + 2 phi dphi P + dQ."""
+    phi, dphi, q, dq0, dq1 = trans
+    phi2 = phi * phi
+    return (
+        phi2 * p + q,
+        phi2 * dp[0] + 2.0 * phi * dphi * p + dq0,
+        phi2 * dp[1] + dq1,
+        phi2 * dp[2],
+    )
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -31,38 +86,17 @@ def _ou_fixed_point(
     """The steady state of :func:`reml_ou_value_grad`: P and dP (by log lambda, log a,
     log sigma) iterated without data at the log's gap ``gap_ss`` (<= 0: none) until they
     stop changing (to rounding) -> (converged, P, dP0, dP1, dP2, phi, d phi / d log lambda)."""
-    p = a2
-    dp0 = 0.0
-    dp1 = 2.0 * a2
-    dp2 = 0.0
     steady = False
-    p_ss, e0, e1, e2 = p, dp0, dp1, dp2
+    p_ss, e0, e1, e2 = a2, 0.0, 2.0 * a2, 0.0
     phi_ss = dphi_ss = 0.0
     if gap_ss > 0.0:
-        lam_d = rate * gap_ss
-        phi_ss = math.exp(-lam_d)
-        dphi_ss = -lam_d * phi_ss
-        om = -math.expm1(-2.0 * lam_d)
-        q_ss = a2 * om
-        dq0_ss = 2.0 * a2 * lam_d * phi_ss * phi_ss
-        dq1_ss = 2.0 * a2 * om
-        phi2 = phi_ss * phi_ss
+        trans = ou_transition(rate, a2, gap_ss)
+        phi_ss, dphi_ss = trans[0], trans[1]
         for _ in range(max_iter):
-            s = p_ss + r
-            inv_s = 1.0 / s
-            ds0 = e0 * inv_s
-            ds1 = e1 * inv_s
-            ds2 = (e2 + 2.0 * r) * inv_s
-            gain = p_ss * inv_s
-            g2 = gain * gain * s
-            f0 = e0 * (1.0 - 2.0 * gain) + g2 * ds0
-            f1 = e1 * (1.0 - 2.0 * gain) + g2 * ds1
-            f2 = e2 * (1.0 - 2.0 * gain) + g2 * ds2
-            pq = p_ss * r * inv_s
-            f0 = phi2 * f0 + 2.0 * phi_ss * dphi_ss * pq + dq0_ss
-            f1 = phi2 * f1 + dq1_ss
-            f2 = phi2 * f2
-            pq = phi2 * pq + q_ss
+            dp = (e0, e1, e2)
+            s, inv_s, ds, gain, _ = _ou_gains(p_ss, dp, r)
+            pq, f0, f1, f2 = _ou_cov_update(p_ss, dp, r, s, inv_s, ds, gain)
+            pq, f0, f1, f2 = _ou_cov_predict(pq, (f0, f1, f2), trans)
             change = max(
                 abs(pq - p_ss) / (pq + s),
                 abs(f0 - e0) / (abs(f0) + s),
@@ -74,6 +108,34 @@ def _ou_fixed_point(
                 steady = True
                 break
     return steady, p_ss, e0, e1, e2, phi_ss, dphi_ss
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _ou_filter_update(
+    m: float,
+    dm: tuple[float, float, float],
+    v: float,
+    gain: float,
+    dk: tuple[float, float, float],
+    omk: float,
+) -> tuple[float, float, float, float]:
+    """One filter's mean (the data's or the regressor's) after an observed frame with
+    innovation ``v``: m + K v and its sensitivities dm (1 - K) + dK v (``omk`` = 1 - K)."""
+    return (
+        m + gain * v,
+        omk * dm[0] + dk[0] * v,
+        omk * dm[1] + dk[1] * v,
+        omk * dm[2] + dk[2] * v,
+    )
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _ou_filter_predict(
+    m: float, dm: tuple[float, float, float], phi: float, dphi: float
+) -> tuple[float, float, float, float]:
+    """One filter's mean predicted over a gap: phi m and its sensitivities, phi dm plus
+    (d phi / d log lambda) m for log lambda; the sensitivities use the pre-prediction m."""
+    return phi * m, phi * dm[0] + dphi * m, phi * dm[1], phi * dm[2]
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -121,7 +183,9 @@ def _ou_steady_run(
     rate: float,
     phi_ss: float,
     dphi_ss: float,
-    terms: tuple[float, float, float, float, float, float, float, float, float, float],
+    terms: tuple[
+        float, float, tuple[float, float, float], float, tuple[float, float, float], float
+    ],
     acc: tuple[float, ...],
     means: tuple[float, float, float, float, float, float, float, float],
 ) -> tuple[
@@ -129,11 +193,11 @@ def _ou_steady_run(
 ]:
     """The frozen-gain frames of :func:`reml_ou_value_grad` from frame ``k`` on (as in
     :func:`_sum_reml_steady_run`): ``terms`` the update's quantities at the fixed point
-    (log S, 1/S, dS/S [3], K, dK [3], 1 - K), ``acc`` the sums (log S, A, B, C and their
+    (log S, 1/S, dS/S [3], K, dK [3], 1 - K; :func:`_ou_gains`), ``acc`` the sums (log S, A, B, C and their
     derivatives [3] each), ``means`` (m_y, m_1, dm_y [3], dm_1 [3]).  Returns (the frame
     that ends the run, frames used, True if the run reached the last frame, acc, means)."""
     n = y.shape[0]
-    log_ss, inv_ss, ds0_ss, ds1_ss, ds2_ss, k_ss, dk0_ss, dk1_ss, dk2_ss, omk_ss = terms
+    log_ss, inv_ss, ds_ss, k_ss, dk_ss, omk_ss = terms
     my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12 = means
     yk = y[k]
     nobs = 0
@@ -145,31 +209,20 @@ def _ou_steady_run(
         vy = yk - my
         v1 = 1.0 - m1
         acc = _ou_accumulate(
-            vy, v1, log_ss, inv_ss, (ds0_ss, ds1_ss, ds2_ss), acc,
-            (my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12),
-        )  # fmt: skip
+            vy, v1, log_ss, inv_ss, ds_ss, acc, (my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12)
+        )
         nobs += 1
-        dmy0 = omk_ss * dmy0 + dk0_ss * vy
-        dmy1 = omk_ss * dmy1 + dk1_ss * vy
-        dmy2 = omk_ss * dmy2 + dk2_ss * vy
-        my += k_ss * vy
+        my, dmy0, dmy1, dmy2 = _ou_filter_update(my, (dmy0, dmy1, dmy2), vy, k_ss, dk_ss, omk_ss)
         if not fixed_1:
-            dm10 = omk_ss * dm10 + dk0_ss * v1
-            dm11 = omk_ss * dm11 + dk1_ss * v1
-            dm12 = omk_ss * dm12 + dk2_ss * v1
-            m1 += k_ss * v1
+            m1, dm10, dm11, dm12 = _ou_filter_update(
+                m1, (dm10, dm11, dm12), v1, k_ss, dk_ss, omk_ss
+            )
         if k == n - 1:
             done = True
             break
-        dmy0 = phi_ss * dmy0 + dphi_ss * my
-        dmy1 = phi_ss * dmy1
-        dmy2 = phi_ss * dmy2
-        my *= phi_ss
+        my, dmy0, dmy1, dmy2 = _ou_filter_predict(my, (dmy0, dmy1, dmy2), phi_ss, dphi_ss)
         if not fixed_1:
-            dm10 = phi_ss * dm10 + dphi_ss * m1
-            dm11 = phi_ss * dm11
-            dm12 = phi_ss * dm12
-            m1 *= phi_ss
+            m1, dm10, dm11, dm12 = _ou_filter_predict(m1, (dm10, dm11, dm12), phi_ss, dphi_ss)
             since += 1
             if since == 16:
                 m1_prev, dm10_prev, dm11_prev, dm12_prev = m1, dm10, dm11, dm12
@@ -202,35 +255,16 @@ def _ou_update(
     updated."""
     my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12 = means
     p, dp0, dp1, dp2 = cov
-    s = p + r
-    inv_s = 1.0 / s
-    ds0 = dp0 * inv_s
-    ds1 = dp1 * inv_s
-    ds2 = (dp2 + 2.0 * r) * inv_s  # dS / S
+    dp = (dp0, dp1, dp2)
+    s, inv_s, ds, gain, dk = _ou_gains(p, dp, r)
     vy = yk - my
     v1 = 1.0 - m1
-    acc = _ou_accumulate(vy, v1, math.log(s), inv_s, (ds0, ds1, ds2), acc, means)
-    gain = p * inv_s
-    # dK = (dP - K dS) / S; here ds_ are dS / S, so dK = dP / S - K ds
-    dk0 = dp0 * inv_s - gain * ds0
-    dk1 = dp1 * inv_s - gain * ds1
-    dk2 = dp2 * inv_s - gain * ds2
+    acc = _ou_accumulate(vy, v1, math.log(s), inv_s, ds, acc, means)
     omk = 1.0 - gain
-    dmy0 = omk * dmy0 + dk0 * vy
-    dmy1 = omk * dmy1 + dk1 * vy
-    dmy2 = omk * dmy2 + dk2 * vy
-    dm10 = omk * dm10 + dk0 * v1
-    dm11 = omk * dm11 + dk1 * v1
-    dm12 = omk * dm12 + dk2 * v1
-    my += gain * vy
-    m1 += gain * v1
-    # P+ = P r / S ; dP+ = dP (1 - 2K) + K^2 dS
-    g2 = gain * gain * s
-    dp0 = dp0 * (1.0 - 2.0 * gain) + g2 * ds0
-    dp1 = dp1 * (1.0 - 2.0 * gain) + g2 * ds1
-    dp2 = dp2 * (1.0 - 2.0 * gain) + g2 * ds2
-    p = p * r * inv_s
-    return acc, (my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12), (p, dp0, dp1, dp2)
+    my, dmy0, dmy1, dmy2 = _ou_filter_update(my, (dmy0, dmy1, dmy2), vy, gain, dk, omk)
+    m1, dm10, dm11, dm12 = _ou_filter_update(m1, (dm10, dm11, dm12), v1, gain, dk, omk)
+    cov = _ou_cov_update(p, dp, r, s, inv_s, ds, gain)
+    return acc, (my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12), cov
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -260,26 +294,16 @@ def reml_ou_value_grad(
     means = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     nobs = 0
     last_dt = -1.0
-    phi = dphi = q = dq0 = dq1 = 0.0
+    trans = (0.0, 0.0, 0.0, 0.0, 0.0)  # ou_transition at the last gap
     # steady state (see _STEADY_TOL): iterate P, dP without data at the log's gap
     gap_ss = _steady_gap(dts, rate) if steady_ok and n >= _STEADY_MIN_FRAMES else -1.0
     steady, p_ss, e0, e1, e2, phi_ss, dphi_ss = _ou_fixed_point(
         rate, a2, r, gap_ss, int(n * _STEADY_MAX_FRACTION)
     )
-    # the update step's quantities at the fixed point (the same expressions as below)
-    s_ss = p_ss + r
-    inv_ss = 1.0 / s_ss
-    log_ss = math.log(s_ss)
-    ds0_ss = e0 * inv_ss
-    ds1_ss = e1 * inv_ss
-    ds2_ss = (e2 + 2.0 * r) * inv_ss
-    k_ss = p_ss * inv_ss
-    dk0_ss = e0 * inv_ss - k_ss * ds0_ss
-    dk1_ss = e1 * inv_ss - k_ss * ds1_ss
-    dk2_ss = e2 * inv_ss - k_ss * ds2_ss
-    omk_ss = 1.0 - k_ss
+    # the update step's quantities at the fixed point
+    s_ss, inv_ss, ds_ss, k_ss, dk_ss = _ou_gains(p_ss, (e0, e1, e2), r)
     tol = _STEADY_TOL * s_ss
-    steady_terms = (log_ss, inv_ss, ds0_ss, ds1_ss, ds2_ss, k_ss, dk0_ss, dk1_ss, dk2_ss, omk_ss)
+    steady_terms = (math.log(s_ss), inv_ss, ds_ss, k_ss, dk_ss, 1.0 - k_ss)
     k = 0
     while k < n:
         yk = y[k]
@@ -309,29 +333,14 @@ def reml_ou_value_grad(
             break
         d = dts[k]
         if d != last_dt:
-            lam_d = rate * d
-            phi = math.exp(-lam_d)
-            dphi = -lam_d * phi  # d phi / d log lambda
-            om = -math.expm1(-2.0 * lam_d)
-            q = a2 * om
-            dq0 = 2.0 * a2 * lam_d * phi * phi
-            dq1 = 2.0 * a2 * om
+            trans = ou_transition(rate, a2, d)
             last_dt = d
+        phi, dphi = trans[0], trans[1]
         my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12 = means
-        dmy0 = phi * dmy0 + dphi * my
-        dmy1 = phi * dmy1
-        dmy2 = phi * dmy2
-        dm10 = phi * dm10 + dphi * m1
-        dm11 = phi * dm11
-        dm12 = phi * dm12
-        my *= phi
-        m1 *= phi
+        my, dmy0, dmy1, dmy2 = _ou_filter_predict(my, (dmy0, dmy1, dmy2), phi, dphi)
+        m1, dm10, dm11, dm12 = _ou_filter_predict(m1, (dm10, dm11, dm12), phi, dphi)
         means = (my, m1, dmy0, dmy1, dmy2, dm10, dm11, dm12)
-        phi2 = phi * phi
-        dp0 = phi2 * dp0 + 2.0 * phi * dphi * p + dq0
-        dp1 = phi2 * dp1 + dq1
-        dp2 = phi2 * dp2
-        p = phi2 * p + q
+        p, dp0, dp1, dp2 = _ou_cov_predict(p, (dp0, dp1, dp2), trans)
         k += 1
     sum_logs, aa, bb, cc, dl0, dl1, dl2, da0, da1, da2, db0, db1, db2, dc0, dc1, dc2 = acc
     value = -0.5 * (sum_logs + aa - bb * bb / cc + math.log(cc) + (nobs - 1) * LOG_2PI)
