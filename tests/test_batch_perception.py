@@ -41,7 +41,21 @@ def calibrations() -> list[Calibration]:
         )
     )
     cals.append(Calibration.from_kernel(OUKernel(rate=0.65, noise=0.0), n_sensors=15))
+    cals.extend(_two_term_calibrations())
     return cals
+
+
+def _two_term_calibrations() -> list[Calibration]:
+    """Fitted on a world of two OU terms (the robot's kind of kernel): per-sensor two
+    terms (the robot's per-beam calibration), shared two terms, per-sensor one term."""
+    world = OUWorldConfig(kernel_spec="ou2:rates=0.5/3,scales=1/0.5,noise=0.3").build()
+    world.reset(4)
+    t, f = world.advance(30.0)
+    return [
+        calibrate(f, t, shared=False, n_terms=2),
+        calibrate(f, t, shared=True, n_terms=2),
+        calibrate(f, t, shared=False, n_terms=1),
+    ]
 
 
 def _recordings(n: int, count: int, seed: int) -> np.ndarray:
@@ -84,6 +98,30 @@ def test_many_seeds_and_both_posterior_paths(calibrations: list[Calibration]) ->
     np.testing.assert_allclose(got, [e.map for e in estimates], rtol=1e-12, atol=0.0)
     kappas = np.array([e.inflation for e in estimates])
     # both the plain and the sandwich-corrected posterior were exercised
+    assert (kappas == 1.0).any() and (kappas > 1.0).any()
+
+
+def test_per_sensor_and_two_term_kernels_take_the_compiled_path(
+    calibrations: list[Calibration],
+) -> None:
+    """Per-sensor kernels of one or two OU terms (the robot's calibrations) and a shared
+    two-term kernel are estimated by the compiled loop, with the reference's MAPs, for
+    recordings of many lengths in one call; only sigma = 0 is left to the reference."""
+    cals = calibrations[5:]
+    estimator = BatchedMapEstimator(cals)
+    assert (estimator._group[[0, 2, 3, 4]] >= 0).all() and estimator._group[1] == -1
+    lengths = np.array([3, 49, 7, 25, 60, 4, 13, 37, 8, 19] * 3)
+    padded = np.full((lengths.size, 60, 15), np.inf)
+    for b, n in enumerate(lengths):
+        padded[b, :n] = _recordings(int(n), 1, seed=int(200 + b))[0]
+    sources = np.arange(lengths.size) % len(cals)
+    got = estimator.map(padded, sources, lengths)
+    estimates = [
+        estimate_elapsed_time(padded[b, :n], cals[s])
+        for b, (n, s) in enumerate(zip(lengths, sources, strict=True))
+    ]
+    np.testing.assert_allclose(got, [e.map for e in estimates], rtol=1e-12, atol=0.0)
+    kappas = np.array([e.inflation for e in estimates])
     assert (kappas == 1.0).any() and (kappas > 1.0).any()
 
 

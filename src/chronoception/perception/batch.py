@@ -11,9 +11,13 @@ equal ``estimate_elapsed_time(frames[b], calibrations[k]).map`` (tested to 1e-12
 relative; in practice bit for bit).
 
 The compiled path covers what the GP timer uses: the uniform prior, every calibrated
-sensor, the default search range, ``dependence="auto"``, and a shared single-OU kernel
-with noise and no missing frame (what ``calibrate(shared=True, n_terms=1)`` fits). Any other
-calibration or recording takes :func:`.estimate_elapsed_time` itself, one at a time.
+sensor, the default search range, ``dependence="auto"``, no missing frame, and a kernel
+that is a sum of OU terms with noise: a shared single-OU kernel (what
+``calibrate(shared=True, n_terms=1)`` fits; its variance recursions cached,
+:mod:`.batch_likelihood`) or per-sensor terms (the robot's per-beam calibrations, one or
+two terms: the reference's own compiled filters, per recording, in one compiled loop).
+Any other calibration or recording takes :func:`.estimate_elapsed_time` itself, one at a
+time.
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..arrays import FloatArray, IntArray
-from .batch_likelihood import _VarianceCache
+from .batch_likelihood import _per_sensor_logliks, _VarianceCache
 from .calibration import Calibration
 from .estimation import (
     _COARSE,
@@ -198,19 +202,41 @@ class _Compiled:
     reference_rate: float
     log_windows: FloatArray  # log window lengths of the score windows [L] (empty: none)
     kappa: FloatArray  # the sandwich factor of ``sensors`` at each window length [L]
+    # per-sensor OU terms (None: the shared single-OU kernel above), as the reference
+    # passes them to its filters: rates and squared scales [J, m], squared noise [m]
+    per_sensor: tuple[FloatArray, FloatArray, FloatArray] | None = None
+
+
+def _per_sensor_terms(
+    calibration: Calibration, sensors: IntArray
+) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+    """(rates, scales^2, noise^2) of the kernel restricted to ``sensors`` when the
+    reference runs a per-sensor Kalman filter on it (not the sigma = 0 statistics)."""
+    kernel = calibration.kernel.select(sensors)
+    rates, scales, noise = kernel.arrays(sensors.size)
+    if kernel.n_terms == 1 and not np.any(noise):
+        return None
+    return rates, scales**2, noise**2
 
 
 def _compile(calibration: Calibration) -> _Compiled | None:
     """The constants of one calibration, or None if it needs the general path."""
     kernel = calibration.kernel
-    if not (kernel.is_ou and kernel.n_terms == 1 and kernel.is_shared):
-        return None
-    rates, scales, noise = kernel.arrays(1)
-    if not noise[0] > 0:  # sigma = 0 takes the sufficient-statistics path
+    if not kernel.is_ou:
         return None
     sensors = np.asarray(calibration.included, dtype=np.intp)
     if sensors.size > MAX_SENSORS:
         return None
+    per_sensor = None
+    if kernel.n_terms == 1 and kernel.is_shared:
+        rates, scales, noise = kernel.arrays(1)
+        if not noise[0] > 0:  # sigma = 0 takes the sufficient-statistics path
+            return None
+    else:
+        per_sensor = _per_sensor_terms(calibration, sensors)
+        if per_sensor is None:
+            return None
+        rates, scales, noise = np.zeros((1, 1)), np.zeros((1, 1)), np.zeros(1)
     windows = calibration.score_windows
     if windows is None:
         log_windows, kappa = np.zeros(0), np.zeros(0)
@@ -226,10 +252,49 @@ def _compile(calibration: Calibration) -> _Compiled | None:
         rate=float(rates[0, 0]),
         scale2=float(scales[0, 0] ** 2),
         noise2=float(noise[0] ** 2),
-        reference_rate=kernel.reference_rate(sensors.size),
+        reference_rate=kernel.select(sensors).reference_rate(sensors.size),
         log_windows=log_windows,
         kappa=kappa,
+        per_sensor=per_sensor,
     )
+
+
+@dataclass(frozen=True)
+class _PerSensorTerms:
+    """The per-sensor OU terms of every source, padded to one table: ``n_terms`` [S],
+    ``rates``/``scale2`` [S, J_max, m_max], ``noise2`` [S, m_max] (zeros where a source
+    has none)."""
+
+    n_terms: IntArray
+    rates: FloatArray
+    scale2: FloatArray
+    noise2: FloatArray
+
+    @classmethod
+    def of(cls, compiled: Sequence[_Compiled | None]) -> _PerSensorTerms:
+        terms = [c.per_sensor if c is not None else None for c in compiled]
+        n_j = max((t[0].shape[0] for t in terms if t is not None), default=1)
+        n_m = max((t[0].shape[1] for t in terms if t is not None), default=1)
+        out = cls(
+            np.ones(len(terms), dtype=np.intp),
+            np.zeros((len(terms), n_j, n_m)),
+            np.zeros((len(terms), n_j, n_m)),
+            np.zeros((len(terms), n_m)),
+        )
+        for k, t in enumerate(terms):
+            if t is not None:
+                j, m = t[0].shape
+                out.n_terms[k] = j
+                out.rates[k, :j, :m], out.scale2[k, :j, :m], out.noise2[k, :m] = t
+        return out
+
+    def logliks(self, yc: FloatArray, n: IntArray, src: IntArray, taus: FloatArray) -> FloatArray:
+        """Summed log-likelihoods [B, T] of every row at its candidates ``taus`` [B, T]."""
+        out = np.empty(taus.shape)
+        _per_sensor_logliks(
+            yc, n, src, self.n_terms, self.rates, self.scale2, self.noise2, taus, out
+        )
+        return out
 
 
 class BatchedMapEstimator:
@@ -257,17 +322,28 @@ class BatchedMapEstimator:
                     f"calibrations[{i}] must be a Calibration, got {type(cal).__name__}"
                 )
         self.calibrations = cals
-        self._compiled = [_compile(c) for c in cals]
-        # sources that share a sensor set are estimated together
-        keys: dict[tuple[int, ...], int] = {}
+        # one calibration object given for many sources (agents) is compiled once
+        compiled: dict[int, _Compiled | None] = {}
+        self._compiled = [
+            compiled[id(c)] if id(c) in compiled else compiled.setdefault(id(c), _compile(c))
+            for c in cals
+        ]
+        # sources that share a sensor set and a kind of kernel are estimated together
+        keys: dict[tuple[bool, tuple[int, ...]], int] = {}
         self._group = np.array(
             [
-                -1 if c is None else keys.setdefault(tuple(c.sensors.tolist()), len(keys))
+                -1
+                if c is None
+                else keys.setdefault(
+                    (c.per_sensor is not None, tuple(c.sensors.tolist())), len(keys)
+                )
                 for c in self._compiled
             ],
             dtype=np.intp,
         )
-        self._group_sensors = [np.array(k, dtype=np.intp) for k in keys]
+        self._group_sensors = [np.array(k[1], dtype=np.intp) for k in keys]
+        self._group_per_sensor = [k[0] for k in keys]
+        self._terms = _PerSensorTerms.of(self._compiled)
         n_levels = max((c.kappa.size for c in self._compiled if c is not None), default=0)
         # padded per-source tables: an absent level is infinitely far from any duration
         self._log_windows = np.full((len(cals), max(n_levels, 1)), np.inf)
@@ -356,7 +432,8 @@ class BatchedMapEstimator:
             general[rows[~complete]] = True
             rows, yc = rows[complete], yc[complete]
             if rows.size:
-                maps = self._shared_ou(np.ascontiguousarray(yc), n[rows], src[rows])
+                maps_of = self._per_sensor_ou if self._group_per_sensor[g] else self._shared_ou
+                maps = maps_of(np.ascontiguousarray(yc), n[rows], src[rows])
                 general[rows[np.isnan(maps)]] = True
                 out[rows] = maps
         for b in np.flatnonzero(general):
@@ -397,7 +474,37 @@ class BatchedMapEstimator:
         )
         fine = self._fine.grids[fine_slot]
         llf = self._fine.logliks(yc, n, fine_slot)
-        maps = np.full(yc.shape[0], np.nan)
+        return self._posterior_modes(fine, llf, kappa, usable, lo, hi)
+
+    def _per_sensor_ou(self, yc: FloatArray, n: IntArray, src: IntArray) -> FloatArray:
+        """:meth:`_shared_ou` for kernels of per-sensor OU terms: the likelihoods from the
+        reference's own filters (:func:`.batch_likelihood._per_sensor_logliks`)."""
+        ref = self._kernel[src, 3]
+        lo, hi = (n - 1) * _U_MIN / ref, (n - 1) * _U_MAX / ref
+        coarse = np.geomspace(lo, hi, _COARSE, axis=1)
+        kappa, i0, i1, usable = _refinement(
+            self._terms.logliks(yc, n, src, coarse),
+            coarse,
+            self._log_windows[src],
+            self._kappa[src],
+            _REFINE_NATS,
+        )
+        rows = np.arange(yc.shape[0])
+        fine = np.geomspace(coarse[rows, i0], coarse[rows, i1], _FINE, axis=1)
+        llf = self._terms.logliks(yc, n, src, fine)
+        return self._posterior_modes(fine, llf, kappa, usable, lo, hi)
+
+    def _posterior_modes(
+        self,
+        fine: FloatArray,
+        llf: FloatArray,
+        kappa: FloatArray,
+        usable: NDArray[np.bool_],
+        lo: FloatArray,
+        hi: FloatArray,
+    ) -> FloatArray:
+        """The modes of the fine pass (NaN: a recording the general path must take)."""
+        maps = np.full(fine.shape[0], np.nan)
         plain = np.flatnonzero(usable & (kappa == 1.0) & np.isfinite(llf).any(axis=1))
         if plain.size:
             maps[plain] = _modes(fine[plain], llf[plain])

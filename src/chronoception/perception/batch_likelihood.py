@@ -428,3 +428,61 @@ class _VarianceCache:
             yc, lengths, slot, self.offsets, self.inv_s, self.gain, self.phi, self.const, out
         )
         return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _per_sensor_logliks(
+    y: FloatArray,
+    lengths: IntArray,
+    src: IntArray,
+    n_terms: IntArray,
+    rates: FloatArray,
+    scale2: FloatArray,
+    noise2: FloatArray,
+    taus: FloatArray,
+    out: FloatArray,
+) -> None:
+    """Log-likelihoods [B, T] of B recordings y [B, N_max, m] (row b's first
+    ``lengths[b]`` frames, centred, complete) at candidate durations ``taus`` [B, T],
+    each under its source's kernel of per-sensor OU terms: source s = ``src[b]`` has
+    ``n_terms[s]`` terms, ``rates``/``scale2`` [S, J_max, m_max] and ``noise2`` [S, m_max]
+    (its first m sensors used).
+
+    The reference's own filters on the reference's arguments (what
+    :func:`.likelihood.loglik_matrix` calls for such a kernel: one term,
+    :func:`.kalman._ou_loglik_per_sensor_complete`; more, :func:`.kalman._sum_ou_loglik`
+    with unit steps), summed over sensors as numpy sums: every value is the reference's
+    bit for bit (tested), without its per-recording Python work.
+    """
+    n_b, n_max, m = y.shape
+    n_t = taus.shape[1]
+    per_sensor = np.empty((n_t, m))
+    spacings = np.empty(n_t)
+    steps = np.ones(max(n_max - 1, 0))
+    for b in range(n_b):
+        n = lengths[b]
+        s = src[b]
+        nj = n_terms[s]
+        for t in range(n_t):
+            spacings[t] = taus[b, t] / (n - 1)
+        if nj == 1:
+            kalman._ou_loglik_per_sensor_complete(
+                np.ascontiguousarray(y[b, :n]),
+                np.ascontiguousarray(rates[s, 0, :m]),
+                np.ascontiguousarray(scale2[s, 0, :m]),
+                np.ascontiguousarray(noise2[s, :m]),
+                spacings,
+                per_sensor,
+            )
+        else:
+            kalman._sum_ou_loglik(
+                np.ascontiguousarray(y[b, :n].T),
+                np.ascontiguousarray(rates[s, :nj, :m]),
+                np.ascontiguousarray(scale2[s, :nj, :m]),
+                np.ascontiguousarray(noise2[s, :m]),
+                spacings,
+                steps[: n - 1],
+                per_sensor,
+            )
+        for t in range(n_t):
+            out[b, t] = 0.0 + _pairwise_sum(per_sensor[t], 0, m)
