@@ -36,7 +36,8 @@ from chronoception.learning.kernels import linear_q, td_update
 from chronoception.representation import CSCConfig, MicrostimuliConfig, PresenceConfig
 from chronoception.representation.stimuli import microstimuli
 from chronoception.tasks import Phase, TaskConfig
-from chronoception.worlds import OUWorldConfig
+from chronoception.perception import calibrate
+from chronoception.worlds import OUWorldConfig, RobotWorldConfig, SensorSubsetConfig
 
 
 def assert_same_tables(batched: TrainingResult, singles: list[TrainingResult]) -> None:
@@ -100,6 +101,31 @@ def test_batched_equals_one_agent_with_worlds(timer: object) -> None:
     assert_same_tables(batched, singles)
     reached = ~np.isnan(batched.episodes["perceived_interval_s"])
     assert reached.any()
+
+
+def test_batched_equals_one_agent_on_the_robot() -> None:
+    """The learning agents' robot (every 45th beam) with a per-beam two-term calibration:
+    the worlds stepped together (only the beams and scans read cast) and every agent's
+    interval perceived in one compiled call give each agent's own run, bit for bit."""
+    room = dataclasses.replace(RobotWorldConfig(), robot_speed_m_s=0.0, robot_turn_rate_rad_s=0.5)
+    world = SensorSubsetConfig(room, sensor_step=45)
+    recorder = world.build()
+    recorder.reset(1)
+    t, frames = recorder.advance(20.0)
+    calibration = calibrate(frames, t, n_terms=2, n_starts=1)
+    assert calibration.kernel.n_terms == 2 and not calibration.kernel.is_shared
+    config = TrainingConfig(
+        n_episodes=40,
+        n_agents=3,
+        seed=8,
+        world=world,
+        timer=GPTimerConfig(calibration=calibration),
+        record_td_errors=False,
+    )
+    batched = train(config)
+    singles = [train_one_agent(config, k) for k in range(3)]
+    assert_same_tables(batched, singles)
+    assert np.isfinite(batched.episodes["perceived_interval_s"]).sum() >= 10
 
 
 def test_runs_trained_together_equal_each_run_alone() -> None:

@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from chronoception.worlds import OUWorldConfig, SensorSubsetConfig
+from chronoception.worlds import (
+    OUWorldConfig,
+    RobotWorldConfig,
+    SensorSubsetConfig,
+    SensorSubsetWorld,
+)
 from chronoception.worlds.batch import OUWorldBatch, PerAgentWorlds, batch_worlds
+from chronoception.worlds.robot.batch import RobotWorldBatch
 
 
 @pytest.mark.parametrize(
@@ -59,3 +67,58 @@ def test_ou_worlds_on_different_clocks_are_not_stepped_together() -> None:
     batch = batch_worlds([OUWorldConfig().build()])
     with pytest.raises(ValueError, match="finite number >= 0"):
         batch.advance(np.arange(1), -1.0)
+
+
+def _robot(**changes: object) -> RobotWorldConfig:
+    """A small robot room (few beams: fast) with the learning agents' motion by default."""
+    base = {"n_beams": 60, "robot_speed_m_s": 0.0, "robot_turn_rate_rad_s": 0.5}
+    return dataclasses.replace(RobotWorldConfig(), **{**base, **changes})  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    "config",
+    [
+        SensorSubsetConfig(_robot(), sensor_step=7),
+        _robot(robot_speed_m_s=0.6, miss="nan", n_moving_obstacles=1),
+        SensorSubsetConfig(_robot(robot_behaviour="wall-follow", actuation_scale=0.9), 5),
+    ],
+    ids=["turning-subset", "wandering-all-beams", "wall-follow"],
+)
+def test_robot_batch_gives_each_worlds_own_frames_bit_for_bit(config: object) -> None:
+    """Every frame the batch casts is the world's own (motion in one compiled call per
+    tick, only the beams read cast), the frames nobody reads are skipped (NaN) without
+    changing what comes after, and the worlds end where their own advance leaves them."""
+    alone = [config.build() for _ in range(4)]  # type: ignore[attr-defined]
+    together = [config.build() for _ in range(4)]  # type: ignore[attr-defined]
+    for k, (a, b) in enumerate(zip(alone, together, strict=True)):
+        a.reset(k)
+        b.reset(k)
+    batch = batch_worlds(together)
+    assert isinstance(batch, RobotWorldBatch)
+    agents = np.arange(4)
+    for tick in range(60):
+        if tick == 40:
+            agents = agents[1:]  # agents that finished stop advancing
+        duration = 0.3 if tick % 5 else 0.04  # some ticks hold no scan
+        read = (agents + tick) % 3 != 0
+        got = batch.advance(agents, duration, read)
+        ref = np.stack([alone[k].advance(duration)[1] for k in agents])
+        assert got.shape == ref.shape
+        np.testing.assert_array_equal(got[read], ref[read])
+        if ref.shape[1]:
+            np.testing.assert_array_equal(got[:, -1], ref[:, -1])
+            assert np.isnan(got[~read, :-1]).all()
+    inner = [w.world if isinstance(w, SensorSubsetWorld) else w for w in alone + together]
+    assert [w.n_contacts for w in inner[:4]] == [w.n_contacts for w in inner[4:]]
+    np.testing.assert_array_equal(inner[1].robot_pose, inner[5].robot_pose)
+
+
+def test_robot_worlds_the_batch_cannot_reproduce_take_their_own_advance() -> None:
+    for changes in ({"robot_behaviour": "stop-and-go"}, {"dropout_prob": 0.1}):
+        worlds = [_robot(**changes).build() for _ in range(2)]
+        assert isinstance(batch_worlds(worlds), PerAgentWorlds)
+    worlds = [_robot().build() for _ in range(2)]
+    worlds[0].advance(0.3)  # another clock
+    assert isinstance(batch_worlds(worlds), PerAgentWorlds)
+    mixed = [SensorSubsetConfig(_robot(), 3).build(), SensorSubsetConfig(_robot(), 4).build()]
+    assert isinstance(batch_worlds(mixed), PerAgentWorlds)

@@ -288,12 +288,19 @@ class _Timing:
     def record_tick(self, ep: _Episodes, recorder: _FrameRecorder, duration_s: float) -> None:
         """Advance the active agents' worlds by one tick and record their frames."""
         acting = np.flatnonzero(ep.active)
-        frames, rows = self.advance(acting, duration_s)
+        recording = (ep.phase[acting] == Phase.TONE1) | (ep.phase[acting] == Phase.INTERVAL)
+        frames, rows = self.advance(acting, duration_s, recording)
         recorder.record(acting, frames, rows, ep.phase)
 
-    def advance(self, acting: Int64Array, duration_s: float) -> tuple[FloatArray, IntArray]:
+    def advance(
+        self,
+        acting: Int64Array,
+        duration_s: float,
+        recording: NDArray[np.bool_] | None = None,
+    ) -> tuple[FloatArray, IntArray]:
         """Step the worlds that any of ``acting`` reads: their frames [W, n, M] and the
-        row of each acting agent's world."""
+        row of each acting agent's world. Of a world none of whose agents is
+        ``recording`` [acting] (default: all are) only the last frame is read."""
         assert self.world_batch is not None
         src = self.source[acting]
         used = np.zeros(len(self.timers), dtype=bool)
@@ -301,7 +308,12 @@ class _Timing:
         needed = np.flatnonzero(used)
         row = np.empty(len(self.timers), dtype=np.intp)
         row[needed] = np.arange(needed.size)
-        return self.world_batch.advance(needed, duration_s), row[src]
+        read = None
+        if recording is not None:
+            read_by = np.zeros(len(self.timers), dtype=bool)
+            read_by[src[recording]] = True
+            read = read_by[needed]
+        return self.world_batch.advance(needed, duration_s, read), row[src]
 
     def perceive_arrivals(
         self,

@@ -138,10 +138,11 @@ def _probe_recordings(
     the last frame of its gap in front."""
     batch = batch_worlds(worlds)
     every = np.arange(len(worlds))
+    last_only = np.zeros(len(worlds), dtype=bool)  # of a gap only its last frame is read
     out = []
     for _ in range(n_trials):
         for i, duration in enumerate(x):
-            before = batch.advance(every, gap_s)
+            before = batch.advance(every, gap_s, last_only)
             during = batch.advance(every, float(duration))
             out.append((i, np.concatenate([before[:, -1:], during], axis=1)))
     return out

@@ -11,8 +11,10 @@ returns their scans as one array [A, n, M].
   the same numbers as the world's own draws in the same order (shocks, then the
   observation noise, tick after tick), so the frames are those of K separate
   ``OUWorld.advance`` calls bit for bit (tested): same seed, same results.
-* :class:`PerAgentWorlds` (any other world, e.g. the robot): each world's own
-  ``advance``, one after another.
+* :class:`~.robot.batch.RobotWorldBatch` (robot worlds): each world's tick in one
+  compiled motion call, only the beams and scans that are read cast (exact, tested).
+* :class:`PerAgentWorlds` (any other world): each world's own ``advance``, one after
+  another.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from typing import Protocol
 
 import numba
 import numpy as np
+from numpy.typing import NDArray
 
 from ..arrays import FloatArray, IntArray
 from .base import World
@@ -42,9 +45,15 @@ class WorldBatch(Protocol):
         """M, the same for every agent."""
         ...
 
-    def advance(self, agents: IntArray, duration_s: float) -> FloatArray:
+    def advance(
+        self, agents: IntArray, duration_s: float, read: NDArray[np.bool_] | None = None
+    ) -> FloatArray:
         """Move the worlds of ``agents`` [A] forward ``duration_s`` seconds together;
-        their scans in that time, [A, n, M] (every one of them takes the same n)."""
+        their scans in that time, [A, n, M] (every one of them takes the same n).
+
+        ``read`` [A] (default: all True) may mark worlds whose frames of this tick
+        nobody reads but the last: a batch may then skip computing the others (NaN);
+        the worlds evolve the same either way."""
         ...
 
 
@@ -59,8 +68,10 @@ class PerAgentWorlds:
         """M of the first world (all are built from one config)."""
         return self.worlds[0].n_sensors
 
-    def advance(self, agents: IntArray, duration_s: float) -> FloatArray:
-        """Each agent's world's own scans, stacked [A, n, M]."""
+    def advance(
+        self, agents: IntArray, duration_s: float, read: NDArray[np.bool_] | None = None
+    ) -> FloatArray:
+        """Each agent's world's own scans, stacked [A, n, M] (all computed)."""
         frames = [self.worlds[k].advance(duration_s)[1] for k in agents]
         if not frames:
             return np.zeros((0, 0, self.n_sensors))
@@ -183,8 +194,11 @@ class OUWorldBatch:
         self._position[agents] += count
         return rows
 
-    def advance(self, agents: IntArray, duration_s: float) -> FloatArray:
-        """:meth:`.OUWorld.advance` of every agent in ``agents``, frames [A, n, M].
+    def advance(
+        self, agents: IntArray, duration_s: float, read: NDArray[np.bool_] | None = None
+    ) -> FloatArray:
+        """:meth:`.OUWorld.advance` of every agent in ``agents``, frames [A, n, M] (all
+        computed, whatever ``read``).
 
         Every agent must advance at every call (they share one clock).
         """
@@ -218,10 +232,16 @@ def batch_worlds(worlds: Sequence[World]) -> WorldBatch:
     """The fastest :class:`WorldBatch` for ``worlds`` (all built from one config).
 
     :class:`OUWorldBatch` when every world is an OU-term :class:`~.synthetic.OUWorld` on
-    the same clock and sensors; else :class:`PerAgentWorlds`.
+    the same clock and sensors; :class:`~.robot.batch.RobotWorldBatch` when every world
+    is a robot world it reproduces, on one clock and one beam subset; else
+    :class:`PerAgentWorlds`.
     """
     if not worlds:
         raise ValueError("'worlds' must hold at least one world")
+    from .robot.batch import RobotWorldBatch, same_robot_clock
+
+    if same_robot_clock(worlds):
+        return RobotWorldBatch(worlds)
     ou = [w for w in worlds if type(w) is OUWorld and w._paths is None]
     if len(ou) == len(worlds):
         first = ou[0]
