@@ -33,10 +33,10 @@ from chronoception.learning import (
 from chronoception.learning.batched import train_batched_many
 from chronoception.learning.cli import train_command
 from chronoception.learning.kernels import linear_q, td_update
+from chronoception.perception import calibrate
 from chronoception.representation import CSCConfig, MicrostimuliConfig, PresenceConfig
 from chronoception.representation.stimuli import microstimuli
 from chronoception.tasks import Phase, TaskConfig
-from chronoception.perception import calibrate
 from chronoception.worlds import OUWorldConfig, RobotWorldConfig, SensorSubsetConfig
 
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import cast
 
 import numba
 import numpy as np
@@ -139,33 +140,115 @@ def same_robot_clock(worlds: Sequence[World]) -> bool:
     )
 
 
+_State = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
+_Scene = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
+_Work = tuple[FloatArray, FloatArray, NDArray[np.int64], FloatArray, FloatArray]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _motion_all(
+    agents: IntArray,
+    state: _State,
+    noise: FloatArray,
+    segments: IntArray,
+    scene: _Scene,
+    law: FloatArray,
+    behaviour: int,
+    work: _Work,
+    scan_pos: FloatArray,
+    scan_heading: FloatArray,
+    contacts: NDArray[np.int64],
+) -> None:
+    """:func:`_motion_to_scans` of every world in ``agents`` [A]: world k's state is
+    row k of the stacked arrays, its normals ``noise[i]``, its poses into
+    ``scan_pos[i]`` / ``scan_heading[i]``, its contacts into ``contacts[i]``."""
+    pos, heading, omega_ou, omega = state
+    static_xy, circle_r, radius, speed, turn_bias, avoid_m = scene
+    clear, normal, robot_state, p_switch, command = work
+    for i in range(agents.shape[0]):
+        k = agents[i]
+        contacts[i] = _motion_to_scans(
+            pos[k],
+            heading[k],
+            omega_ou[k],
+            omega[k],
+            noise[i],
+            segments,
+            static_xy[k],
+            circle_r[k],
+            radius[k],
+            speed[k],
+            turn_bias[k],
+            avoid_m[k],
+            law[k],
+            behaviour,
+            clear[k],
+            normal[k],
+            robot_state[k],
+            p_switch[k],
+            command[k],
+            scan_pos[i],
+            scan_heading[i],
+        )
+
+
+#: a robot world's motion state and scene, in the order :func:`_motion_all` takes them
+_STATE = ("_pos", "_heading", "_omega_ou", "_omega")
+_SCENE = ("_static_xy", "_circle_r", "_radius", "_speed", "_turn_bias", "_avoid_m")
+_WORK = ("_clear", "_normal", "_robot_state", "_p_switch", "_command")
+
+
+def _law(robot: RobotWorld) -> FloatArray:
+    """The motion law's constants of ``robot`` (see :func:`_motion_to_scans`)."""
+    cfg = robot.config
+    return np.array(
+        [
+            *robot._half,
+            robot._dt,
+            robot._ou_phi,
+            robot._ou_innov,
+            float(cfg.wall_distance_m),
+            float(cfg.actuation_scale),
+        ]
+    )
+
+
 class RobotWorldBatch:
     """K robot worlds of one config and one beam subset, on one clock, stepped together.
 
     Parameters
     ----------
     worlds : sequence of World
-        The agents' worlds: :class:`RobotWorld` or :class:`SensorSubsetWorld` of one,
-        all :func:`batchable`, read through the same beams, reset and advanced to the
-        same time. The batch takes them over (do not advance them on their own after).
+        The agents' worlds: :class:`RobotWorld` or :class:`SensorSubsetWorld` of one
+        (:func:`same_robot_clock`). The batch takes them over: their motion states
+        become rows of the batch's arrays (do not advance or reset them on their own).
     """
 
     def __init__(self, worlds: Sequence[World]) -> None:
-        robots = [batchable(w) for w in worlds]
-        if not robots or any(r is None for r in robots):
-            raise ValueError("RobotWorldBatch needs robot worlds that batchable() accepts")
-        self.robots: list[RobotWorld] = [r for r in robots if r is not None]
-        first = worlds[0]
-        full = self.robots[0].n_sensors
+        if not same_robot_clock(worlds):
+            raise ValueError(
+                "RobotWorldBatch needs batchable robot worlds of one config, one beam "
+                "subset and one clock"
+            )
+        self.robots = [r for r in (batchable(w) for w in worlds) if r is not None]
+        first, robot = worlds[0], self.robots[0]
         self.beams = (
-            first.sensors if isinstance(first, SensorSubsetWorld) else np.arange(full)
+            first.sensors if isinstance(first, SensorSubsetWorld) else np.arange(robot.n_sensors)
         ).astype(np.intp)
-        for w in worlds:
-            beams = w.sensors if isinstance(w, SensorSubsetWorld) else np.arange(full)
-            if not np.array_equal(beams, self.beams):
-                raise ValueError("the robot worlds of a batch must read the same beams")
+        # every world's motion state as a row of one array (the world keeps a view)
+        self._arrays: dict[str, NDArray[np.generic]] = {}
+        for name in _STATE + _SCENE + _WORK:
+            stacked = np.stack([getattr(r, name) for r in self.robots])
+            for k, r in enumerate(self.robots):
+                setattr(r, name, stacked[k])
+            self._arrays[name] = stacked
+        self._law = np.stack([_law(r) for r in self.robots])
+        # the mocap bodies a scan moves (robot first, then the moving obstacles); the
+        # robot's height is 0, as every scan of RobotWorld sets it
+        self._mocap = np.concatenate([[robot._robot_mocap], robot._mover_mocap]).astype(np.intp)
+        for r in self.robots:
+            r._data.mocap_pos[r._robot_mocap, 2] = 0.0
         self._geomid = np.zeros(self.beams.size, dtype=np.int32)
-        self._laws: dict[int, FloatArray] = {}
 
     @property
     def n_sensors(self) -> int:
@@ -178,139 +261,115 @@ class RobotWorldBatch:
         """Each world of ``agents`` [A] forward ``duration_s`` seconds: frames [A, n, M].
 
         ``read`` [A] (default: all True): False for a world whose frames of this tick
-        nobody reads but the last (its other rows are NaN).
+        nobody reads but the last (its other rows are NaN). Every world in ``agents``
+        must have advanced as often as the others (one clock).
         """
-        agents = np.asarray(agents, dtype=np.intp)
-        frames: FloatArray | None = None
-        for row, k in enumerate(agents):
-            robot = self.robots[int(k)]
-            every = True if read is None else bool(read[row])
-            mine = self._advance_one(robot, float(duration_s), every)
-            if frames is None:
-                frames = np.full((agents.size, mine.shape[0], self.n_sensors), np.nan)
-            frames[row, : mine.shape[0]] = mine
-        if frames is None:
-            return np.zeros((0, 0, self.n_sensors))
-        return frames
-
-    def _advance_one(self, robot: RobotWorld, duration_s: float, every: bool) -> FloatArray:
-        """:meth:`RobotWorld.advance` of one world, its scans of the read beams [n, M]."""
         if not (math.isfinite(duration_s) and duration_s >= 0):
             raise ValueError(f"'duration_s' must be a finite number >= 0, got {duration_s!r}")
-        end = robot._state_time + duration_s
-        idx = robot._scans_until(end)
-        robot._state_time = end
-        out = np.full((idx.size, self.n_sensors), np.nan)
+        agents = np.asarray(agents, dtype=np.intp)
+        if agents.size == 0:
+            return np.zeros((0, 0, self.n_sensors))
+        clock = self.robots[int(agents[0])]
+        start_step = clock._step_index
+        end = clock._state_time + duration_s
+        idx = clock._scans_until(end)
+        targets = idx * clock._substeps
+        segments = np.diff(np.concatenate([[start_step], targets])).clip(min=0)
+        n_agents = clock._n_agents
+        noise = np.empty((agents.size, int(segments.sum()), n_agents))
+        normals = np.empty((agents.size, idx.size, clock.n_sensors))
+        noisy = clock.config.noise_sd_m > 0
+        for i, k in enumerate(agents.tolist()):
+            robot = self.robots[k]
+            # the tick's normals of the motion, then of the ranges: one draw each, the
+            # numbers of the per-scan draws in their order
+            robot._motion_rng.standard_normal(out=noise[i])
+            if noisy:
+                robot._noise_rng.standard_normal(out=normals[i])
+            robot._state_time = end
+            robot._next_index = clock._next_index
+            if targets.size:
+                robot._step_index = max(start_step, int(targets[-1]))
+        frames = np.full((agents.size, idx.size, self.n_sensors), np.nan)
         if idx.size == 0:
-            return out
-        targets = idx * robot._substeps
-        segments = np.diff(np.concatenate([[robot._step_index], targets])).clip(min=0)
-        n_steps = int(segments.sum())
-        noise = robot._motion_rng.standard_normal((n_steps, robot._n_agents))
-        scan_pos = np.empty((idx.size, robot._n_agents, 2))
-        scan_heading = np.empty(idx.size)
-        cfg = robot.config
-        robot.n_contacts += int(
-            _motion_to_scans(
-                robot._pos,
-                robot._heading,
-                robot._omega_ou,
-                robot._omega,
-                noise,
-                segments,
-                robot._static_xy,
-                robot._circle_r,
-                robot._radius,
-                robot._speed,
-                robot._turn_bias,
-                robot._avoid_m,
-                self._law(robot),
-                robot._behaviour,
-                robot._clear,
-                robot._normal,
-                robot._robot_state,
-                robot._p_switch,
-                robot._command,
-                scan_pos,
-                scan_heading,
-            )
+            return frames
+        scan_pos = np.empty((agents.size, idx.size, n_agents, 2))
+        scan_heading = np.empty((agents.size, idx.size))
+        contacts = np.zeros(agents.size, dtype=np.int64)
+        a = self._arrays
+        _motion_all(
+            agents,
+            cast(_State, tuple(a[n] for n in _STATE)),
+            noise,
+            segments,
+            cast(_Scene, tuple(a[n] for n in _SCENE)),
+            self._law,
+            clock._behaviour,
+            cast(_Work, tuple(a[n] for n in _WORK)),
+            scan_pos,
+            scan_heading,
+            contacts,
         )
-        robot._step_index = max(robot._step_index, int(targets[-1]))
-        # the range noise of every beam of every scan, in the per-scan order
-        normals = (
-            robot._noise_rng.standard_normal((idx.size, robot.n_sensors))
-            if cfg.noise_sd_m > 0
-            else None
+        for i, k in enumerate(agents.tolist()):
+            self.robots[k].n_contacts += int(contacts[i])
+        # the scans cast: every one of the worlds read, the last of the others
+        every = np.ones(agents.size, dtype=bool) if read is None else np.asarray(read, dtype=bool)
+        row, col = np.nonzero(every[:, None] | (np.arange(idx.size) == idx.size - 1))
+        frames[row, col] = self._scans(
+            agents[row],
+            scan_pos[row, col],
+            scan_heading[row, col],
+            normals[row, col] if noisy else None,
         )
-        cast = np.arange(idx.size) if every else np.array([idx.size - 1])
-        out[cast] = self._scans(robot, scan_pos[cast], scan_heading[cast], normals, cast)
-        return out
-
-    def _law(self, robot: RobotWorld) -> FloatArray:
-        """The motion law's constants of ``robot`` (see :func:`_motion_to_scans`)."""
-        law = self._laws.get(id(robot))
-        if law is None:
-            cfg = robot.config
-            law = self._laws[id(robot)] = np.array(
-                [
-                    *robot._half,
-                    robot._dt,
-                    robot._ou_phi,
-                    robot._ou_innov,
-                    float(cfg.wall_distance_m),
-                    float(cfg.actuation_scale),
-                ]
-            )
-        return law
+        return frames
 
     def _scans(
         self,
-        robot: RobotWorld,
+        worlds: IntArray,
         pos: FloatArray,
         heading: FloatArray,
         normals: FloatArray | None,
-        cast: IntArray,
     ) -> FloatArray:
-        """:meth:`RobotWorld._scan` at S poses (``pos`` [S, agents, 2], the robot's
-        ``heading`` [S]) for the read beams only -> ranges [S, M]; ``normals`` [all
-        scans, all beams] are the range noise of the tick's scans, ``cast`` the scans'
-        rows in it. The same operations on the same numbers, element for element."""
-        mj, data = robot._mj, robot._data
+        """:meth:`RobotWorld._scan` of world ``worlds[c]`` at pose c (``pos`` [C, agents,
+        2], the robot's ``heading`` [C]) for the read beams only -> ranges [C, M], with
+        the range noise ``normals`` [C, all beams]. The same operations on the same
+        numbers, element for element."""
+        robot = self.robots[0]
+        mj = robot._mj
         angles = heading[:, None] + robot.beam_angles[self.beams]
         vec = np.zeros((heading.size, self.beams.size, 3))
         vec[:, :, 0] = np.cos(angles)
         vec[:, :, 1] = np.sin(angles)
+        points = np.zeros((heading.size, 3))
+        points[:, :2] = pos[:, 0]
+        points[:, 2] = LIDAR_HEIGHT_M
         dist = np.empty((heading.size, self.beams.size))
-        for i in range(heading.size):
-            x, y, th = float(pos[i, 0, 0]), float(pos[i, 0, 1]), float(heading[i])
-            data.mocap_pos[robot._robot_mocap] = (x, y, 0.0)
-            data.mocap_quat[robot._robot_mocap] = (
-                math.cos(0.5 * th),
-                0.0,
-                0.0,
-                math.sin(0.5 * th),
-            )
-            if robot._mover_mocap.size:
-                data.mocap_pos[robot._mover_mocap, :2] = pos[i, 1:]
-            mj.mj_kinematics(robot._model, data)
+        mocap = self._mocap
+        for c, k in enumerate(worlds.tolist()):
+            world = self.robots[k]
+            data = world._data
+            th = float(heading[c])
+            data.mocap_pos[mocap, :2] = pos[c]
+            data.mocap_quat[world._robot_mocap] = (math.cos(0.5 * th), 0.0, 0.0, math.sin(0.5 * th))
+            mj.mj_kinematics(world._model, data)
             mj.mj_multiRay(
-                robot._model,
+                world._model,
                 data,
-                np.array([x, y, LIDAR_HEIGHT_M]),
-                vec[i].reshape(-1),
+                points[c],
+                vec[c].reshape(-1),
                 _LIDAR_GEOMGROUP,
                 1,
-                robot._robot_body,
+                world._robot_body,
                 self._geomid,
-                dist[i],
+                dist[c],
                 None,
                 self.beams.size,
-                robot.range_max,
+                world.range_max,
             )
         hit = (dist >= 0.0) & (dist <= robot.range_max)
         ranges = dist.copy()
         if normals is not None:
-            ranges += robot.config.noise_sd_m * normals[cast[:, None], self.beams]
+            ranges += robot.config.noise_sd_m * normals[:, self.beams]
         np.clip(ranges, robot.range_min, robot.range_max, out=ranges)
         ranges[~hit] = robot.range_max if robot.config.miss == "max" else np.nan
         return ranges
