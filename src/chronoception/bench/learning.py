@@ -233,7 +233,8 @@ def benchmark_gp_training(
     agents
         The K of each pair of runs.
     ou_episodes, robot_episodes
-        Episodes per agent on each world (the robot steps a MuJoCo room per agent: fewer).
+        Episodes per agent on each world (the robot casts a MuJoCo room's LIDAR per
+        agent, :class:`~chronoception.worlds.robot.batch.RobotWorldBatch`: fewer).
     seed
         Run seed.
     quick

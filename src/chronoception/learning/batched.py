@@ -263,16 +263,22 @@ class _Timing:
             else cfg.timer
             for cfg in configs
         ]
-        keys: list[object] = []
+        # keys of equal (seed, agent) only can match: each is compared with those alone
+        keys: dict[tuple[int, int], list[object]] = {}
+        source_of: dict[tuple[int, int], list[int]] = {}
         worlds: list[World] = []
         timers: list[Timer] = []
         source = np.empty(columns.config.size, dtype=np.intp)
         for c, (i, k) in enumerate(zip(columns.config, columns.agent, strict=True)):
             cfg = configs[int(i)]
-            key = (cfg.seed, int(k), cfg.world, recipes[int(i)]) if share else c
-            source[c] = _first_match(keys, key)
-            if source[c] < len(worlds):
+            bucket = (cfg.seed, int(k)) if share else (-1, c)
+            mine = keys.setdefault(bucket, [])
+            found = _first_match(mine, (cfg.world, recipes[int(i)]))
+            if found < len(source_of.setdefault(bucket, [])):
+                source[c] = source_of[bucket][found]
                 continue
+            source[c] = len(worlds)
+            source_of[bucket].append(len(worlds))
             world = cfg.world.build()
             world.reset(seed=streams[c].world)
             worlds.append(world)
