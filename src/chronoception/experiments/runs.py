@@ -1,14 +1,18 @@
 """The training runs behind results 3-6 and the comparisons, spread over worker processes.
 
-Each (variant, agent) pair is one task: :func:`~chronoception.learning.train_one_agent`
-with the agent's own streams, run by :func:`chronoception.executor.map_unordered` (the
-executor of the sweeps and fits too), so the merged tables equal one batched
-:func:`~chronoception.learning.train` run of the same agents bit for bit, whatever the
-number of workers or the order the tasks finish in.
+Each (variant, block of agents) pair is one task: the batched trainer
+(:func:`~chronoception.learning.batched.train_batched_many`, its worlds stepped and its
+intervals perceived together) trains the block's agents, each with its own streams,
+run by :func:`chronoception.executor.map_unordered` (the executor of the sweeps and
+fits too); a run's agents are split into as many blocks as there are workers. The
+merged tables equal one :func:`~chronoception.learning.train` run of the same agents,
+and each agent's :func:`~chronoception.learning.train_one_agent`, bit for bit, whatever
+the number of workers or the order the tasks finish in.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -21,8 +25,8 @@ from ..learning import (
     IdealTimerConfig,
     TrainingConfig,
     TrainingResult,
-    train_one_agent,
 )
+from ..learning.batched import train_batched_many
 from ..perception import Calibration
 from ..representation import CSCConfig, MicrostimuliConfig, PresenceConfig
 from ..tasks.interval_timing import TaskConfig
@@ -108,7 +112,8 @@ def _concat(tables: Sequence[dict[str, NDArray[np.generic]]]) -> dict[str, NDArr
 
 
 def merge_results(parts: Sequence[TrainingResult]) -> TrainingResult:
-    """One result from the one-agent results of agents 0, 1, ... (in that order)."""
+    """One result from the results of agents 0, 1, ... (one agent or a block of
+    consecutive agents each, in that order)."""
     return TrainingResult(
         episodes=_concat([p.episodes for p in parts]),
         td_errors=_concat([p.td_errors for p in parts]),
@@ -129,9 +134,15 @@ def subset_agents(result: TrainingResult, n_agents: int) -> TrainingResult:
     )
 
 
-def _train_agent(task: tuple[TrainingConfig, int]) -> TrainingResult:
-    config, agent = task
-    return train_one_agent(config, agent)
+def _train_agents(task: tuple[TrainingConfig, tuple[int, ...]]) -> TrainingResult:
+    config, agents = task
+    return train_batched_many([config], agents=agents)[0]
+
+
+def _blocks(n_agents: int, n_jobs: int) -> list[tuple[int, ...]]:
+    """Agents ``0 .. n_agents - 1`` in at most ``n_jobs`` blocks of consecutive agents."""
+    size = max(1, math.ceil(n_agents / max(n_jobs, 1)))
+    return [tuple(range(a, min(a + size, n_agents))) for a in range(0, n_agents, size)]
 
 
 def _cost(job: TrainingJob) -> float:
@@ -150,16 +161,16 @@ def run_all(
 
     ``progress`` is called with the number of episodes of each agent that finishes.
     """
-    tasks = [(j, k) for j in jobs for k in range(j.config.n_agents)]
-    tasks.sort(key=lambda t: -_cost(t[0]))
+    blocks = {job.name: _blocks(job.config.n_agents, n_jobs) for job in jobs}
+    tasks = [(j, b) for j in jobs for b in blocks[j.name]]
+    tasks.sort(key=lambda t: -_cost(t[0]) * len(t[1]))
     parts: dict[tuple[str, int], TrainingResult] = {}
-    finished = map_unordered(_train_agent, [(job.config, k) for job, k in tasks], workers=n_jobs)
+    finished = map_unordered(_train_agents, [(job.config, b) for job, b in tasks], workers=n_jobs)
     for index, result in finished:
-        job, k = tasks[index]
-        parts[(job.name, k)] = result
+        job, block = tasks[index]
+        parts[(job.name, block[0])] = result
         if progress is not None:
-            progress(job.config.n_episodes)
+            progress(job.config.n_episodes * len(block))
     return {
-        job.name: merge_results([parts[(job.name, k)] for k in range(job.config.n_agents)])
-        for job in jobs
+        job.name: merge_results([parts[(job.name, b[0])] for b in blocks[job.name]]) for job in jobs
     }
