@@ -263,16 +263,22 @@ class _Timing:
             else cfg.timer
             for cfg in configs
         ]
-        keys: list[object] = []
+        # keys of equal (seed, agent) only can match: each is compared with those alone
+        keys: dict[tuple[int, int], list[object]] = {}
+        source_of: dict[tuple[int, int], list[int]] = {}
         worlds: list[World] = []
         timers: list[Timer] = []
         source = np.empty(columns.config.size, dtype=np.intp)
         for c, (i, k) in enumerate(zip(columns.config, columns.agent, strict=True)):
             cfg = configs[int(i)]
-            key = (cfg.seed, int(k), cfg.world, recipes[int(i)]) if share else c
-            source[c] = _first_match(keys, key)
-            if source[c] < len(worlds):
+            bucket = (cfg.seed, int(k)) if share else (-1, c)
+            mine = keys.setdefault(bucket, [])
+            found = _first_match(mine, (cfg.world, recipes[int(i)]))
+            if found < len(source_of.setdefault(bucket, [])):
+                source[c] = source_of[bucket][found]
                 continue
+            source[c] = len(worlds)
+            source_of[bucket].append(len(worlds))
             world = cfg.world.build()
             world.reset(seed=streams[c].world)
             worlds.append(world)
@@ -288,12 +294,19 @@ class _Timing:
     def record_tick(self, ep: _Episodes, recorder: _FrameRecorder, duration_s: float) -> None:
         """Advance the active agents' worlds by one tick and record their frames."""
         acting = np.flatnonzero(ep.active)
-        frames, rows = self.advance(acting, duration_s)
+        recording = (ep.phase[acting] == Phase.TONE1) | (ep.phase[acting] == Phase.INTERVAL)
+        frames, rows = self.advance(acting, duration_s, recording)
         recorder.record(acting, frames, rows, ep.phase)
 
-    def advance(self, acting: Int64Array, duration_s: float) -> tuple[FloatArray, IntArray]:
+    def advance(
+        self,
+        acting: Int64Array,
+        duration_s: float,
+        recording: NDArray[np.bool_] | None = None,
+    ) -> tuple[FloatArray, IntArray]:
         """Step the worlds that any of ``acting`` reads: their frames [W, n, M] and the
-        row of each acting agent's world."""
+        row of each acting agent's world. Of a world none of whose agents is
+        ``recording`` [acting] (default: all are) only the last frame is read."""
         assert self.world_batch is not None
         src = self.source[acting]
         used = np.zeros(len(self.timers), dtype=bool)
@@ -301,7 +314,12 @@ class _Timing:
         needed = np.flatnonzero(used)
         row = np.empty(len(self.timers), dtype=np.intp)
         row[needed] = np.arange(needed.size)
-        return self.world_batch.advance(needed, duration_s), row[src]
+        read = None
+        if recording is not None:
+            read_by = np.zeros(len(self.timers), dtype=bool)
+            read_by[src[recording]] = True
+            read = read_by[needed]
+        return self.world_batch.advance(needed, duration_s, read), row[src]
 
     def perceive_arrivals(
         self,
