@@ -18,7 +18,7 @@ from ...arrays import FloatArray, IntArray
 from ..estimation import parse_prior
 from ..motion import as_commands
 from ..sampling import nearest_frames
-from ..scan_matching import BeamGeometry
+from ..scan_matching import BeamGeometry, prepare_scans
 from ..threads import map_threads, n_threads
 from .likelihood import (
     _change_loglik,
@@ -39,7 +39,7 @@ from .model import (
     ScanChangeCalibration,
     ScanFeatures,
     movement_regime,
-    scan_features,
+    prepared_scan_features,
 )
 from .posterior import _density_log_sd, _estimate
 
@@ -240,16 +240,34 @@ class ScanChangeCalibrator:
         if not where:
             raise ValueError("the recordings are too short for any calibration window")
 
-        def features(item: tuple[int, IntArray]) -> ScanFeatures:
-            frames, _, commands = recordings[item[0]]
-            return scan_features(
-                frames[item[1]], commands[item[1]], geometry,
+        feats: list[ScanFeatures] = []
+        for r, recording in enumerate(recordings):
+            feats += self._features(recording, geometry, [idx for run, idx in where if run == r])
+        return _GapData(feats, true_gaps, np.array(runs, dtype=np.intp), np.array(lengths))
+
+    def _features(
+        self,
+        recording: tuple[FloatArray, FloatArray, FloatArray],
+        geometry: BeamGeometry,
+        windows: list[IntArray],
+    ) -> list[ScanFeatures]:
+        """The features of a recording's ``windows`` (frame numbers): a scan's points and
+        surfaces prepared once for all the windows it is in, the windows matched
+        independently (compiled, without the GIL): in threads."""
+        if not windows:
+            return []
+        frames, _, commands = recording
+        needed = np.zeros(frames.shape[0], dtype=bool)
+        needed[np.concatenate(windows)] = True
+        prepared = prepare_scans(frames, geometry, needed)
+
+        def features(idx: IntArray) -> ScanFeatures:
+            return prepared_scan_features(
+                prepared, idx, commands[idx],
                 scale_m=self.scale_m, change_threshold_m=self.change_threshold_m,
             )  # fmt: skip
 
-        # the windows are matched independently (compiled, without the GIL): in threads
-        feats = map_threads(features, where, n_threads(self.n_jobs))
-        return _GapData(feats, true_gaps, np.array(runs, dtype=np.intp), np.array(lengths))
+        return map_threads(features, windows, n_threads(self.n_jobs))
 
     def _fit_models(
         self, data: _GapData, which: NDArray[np.bool_], start: MotionNoise | None = None

@@ -9,13 +9,20 @@ import math
 
 import numba
 import numpy as np
+import scipy.fft as sp_fft
 from numpy.typing import NDArray
 from scipy.special import digamma, gammaln
 
 from ...arrays import FloatArray
 from .model import ChangeModel, MotionNoise, ScanFeatures
 
-__all__ = ["change_log_likelihood", "gap_log_likelihood", "motion_log_likelihood"]
+__all__ = [
+    "GapLikelihood",
+    "change_log_likelihood",
+    "gap_log_likelihood",
+    "latent_gap_moments",
+    "motion_log_likelihood",
+]
 
 
 #: the gap at which the gains are ``gain_v`` and ``gain_w`` (s)
@@ -190,6 +197,18 @@ def _motion_loglik(
                 v[k], w[k], standing[k], gaps[k], var_gap, prm,
             )  # fmt: skip
         return
+    means = np.empty((motion.shape[0], gaps.shape[0], 3))
+    _arc_means(v, w, gaps, prm, means)
+    _motion_loglik_at(motion, info, standing, gaps, means, prm, var_gap, out)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _arc_means(
+    v: FloatArray, w: FloatArray, gaps: FloatArray, prm: FloatArray, out: FloatArray
+) -> None:
+    """The mean motion (:func:`_gap_mean`) of every gap k at every candidate gap d -> out
+    [G, D, 3]: what :func:`_motion_loglik_at` needs of the commands and the candidates,
+    the same whatever ``var_gap`` (the estimate's passes share it)."""
     n_d = gaps.shape[0]
     gain_v = np.empty(n_d)
     gain_w = np.empty(n_d)
@@ -197,9 +216,31 @@ def _motion_loglik(
         ratio = gaps[d] / GAIN_REFERENCE_S
         gain_v[d] = prm[0] * ratio ** prm[10]
         gain_w[d] = prm[1] * ratio ** prm[11]
+    for k in range(v.shape[0]):
+        for d in range(n_d):
+            out[k, d, 0], out[k, d, 1], out[k, d, 2] = _gap_mean(
+                v[k], w[k], gaps[d], gain_v[d], gain_w[d], prm
+            )
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _motion_loglik_at(
+    motion: FloatArray,
+    info: FloatArray,
+    standing: NDArray[np.bool_],
+    gaps: FloatArray,
+    means: FloatArray,
+    prm: FloatArray,
+    var_gap: float,
+    out: FloatArray,
+) -> None:
+    """:func:`_motion_loglik` (not ``own``) given the mean motions ``means`` [G, D, 3]
+    (:func:`_arc_means`) -> out [G, D]."""
+    n_d = gaps.shape[0]
     for k in range(motion.shape[0]):
         s00, s01, s02, s11, s12, s22 = _inverse_information(info[k], prm[2])
         m0, m1, m2 = motion[k, 0], motion[k, 1], motion[k, 2]
+        mk = means[k]
         if standing[k] or var_gap > 0.0:
             ok, l00, l10, l20, l11, l21, l22 = _gap_cholesky(
                 s00, s01, s02, s11, s12, s22, standing[k], var_gap, prm
@@ -209,24 +250,23 @@ def _motion_loglik(
                 continue
             log_det = math.log(l00 * l11 * l22)
             for d in range(n_d):
-                f0, f1, f2 = _gap_mean(v[k], w[k], gaps[d], gain_v[d], gain_w[d], prm)
                 out[k, d] = _t_logpdf(
-                    m0 - f0, m1 - f1, m2 - f2, l00, l10, l20, l11, l21, l22, log_det, prm[9]
-                )
+                    m0 - mk[d, 0], m1 - mk[d, 1], m2 - mk[d, 2], l00, l10, l20, l11, l21, l22,
+                    log_det, prm[9],
+                )  # fmt: skip
             continue
         for d in range(n_d):
-            g = gaps[d]
-            f0, f1, f2 = _gap_mean(v[k], w[k], g, gain_v[d], gain_w[d], prm)
             ok, l00, l10, l20, l11, l21, l22 = _gap_cholesky(
-                s00, s01, s02, s11, s12, s22, False, g, prm
+                s00, s01, s02, s11, s12, s22, False, gaps[d], prm
             )
             if not ok:
                 out[k, d] = 0.0
                 continue
             log_det = math.log(l00 * l11 * l22)
             out[k, d] = _t_logpdf(
-                m0 - f0, m1 - f1, m2 - f2, l00, l10, l20, l11, l21, l22, log_det, prm[9]
-            )
+                m0 - mk[d, 0], m1 - mk[d, 1], m2 - mk[d, 2], l00, l10, l20, l11, l21, l22,
+                log_det, prm[9],
+            )  # fmt: skip
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -425,6 +465,43 @@ def change_log_likelihood(
     return _change_loglik(big[:, None], assoc[:, None], model, gaps[None, :])
 
 
+class GapLikelihood:
+    """:func:`gap_log_likelihood` of one window's ``features`` under one model at any
+    ``variance_gap``: what does not depend on it (the commanded arc of every gap at
+    every candidate, the world's change) is computed once, so that the estimate's
+    passes (package doc, 5) pay only for the densities; the same values as
+    :func:`gap_log_likelihood`."""
+
+    def __init__(
+        self,
+        features: ScanFeatures,
+        noise: MotionNoise,
+        change: ChangeModel | None,
+        gaps: FloatArray,
+    ) -> None:
+        self._motion = np.ascontiguousarray(features.motion)
+        self._information = np.ascontiguousarray(features.information)
+        self._standing = features.standing
+        self._gaps = np.ascontiguousarray(gaps, dtype=np.float64)
+        self._prm = noise.arrays()
+        self._constant = _motion_constant(noise.nu)
+        self._means = np.empty((features.n_gaps, self._gaps.shape[0], 3))
+        _arc_means(features.v, features.omega, self._gaps, self._prm, self._means)
+        self._change = None if change is None else change_log_likelihood(features, change, gaps)
+
+    def __call__(self, variance_gap: float = 0.0) -> FloatArray:
+        """log p(m_k, n_k | Delta_k = gaps[d]): [G, D]."""
+        out = np.empty(self._means.shape[:2])
+        _motion_loglik_at(
+            self._motion, self._information, self._standing, self._gaps, self._means,
+            self._prm, float(variance_gap), out,
+        )  # fmt: skip
+        out += self._constant
+        if self._change is not None:
+            out += self._change
+        return out
+
+
 def gap_log_likelihood(
     features: ScanFeatures,
     noise: MotionNoise,
@@ -434,7 +511,50 @@ def gap_log_likelihood(
 ) -> FloatArray:
     """log p(m_k, n_k | Delta_k = gaps[d]) of every gap: [G, D] (``variance_gap``: see
     :func:`motion_log_likelihood`)."""
-    ll = motion_log_likelihood(features, noise, gaps, variance_gap)
-    if change is not None:
-        ll += change_log_likelihood(features, change, gaps)
-    return ll
+    return GapLikelihood(features, noise, change, gaps)(variance_gap)
+
+
+def latent_gap_moments(
+    gap_ll: FloatArray, grid: FloatArray, jitter_sd: float
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Every gap's length integrated out given the mean gap (package doc, 3): on the
+    mean gaps whose whole jitter kernel lies on the grid, (mean gaps [T], log p(data |
+    Delta_bar) [T], E[tau | Delta_bar, data] [T], Var[tau | Delta_bar, data] [T]).
+
+    ``gap_ll`` [G, D]: log p(gap k | Delta = grid[d]) on a log-spaced ``grid`` of step
+    h.  The prior N(log Delta; log Delta_bar, s_j^2) is a Gaussian kernel K on it, so
+    gap k's marginal is z_k = (L_k * K), L_k = exp(gap_ll_k - max), and its first two
+    moments are (L_k Delta * K) and (L_k Delta^2 * K).  Delta_j = Delta_bar_i
+    exp((j - i) h), so these are Delta_bar_i (L_k * K_1) and Delta_bar_i^2 (L_k * K_2)
+    with K_p(u) = K(u) exp(-p u h): three convolutions of the same L_k, one forward
+    FFT.  A circular convolution of length >= D is exact on the kept mean gaps (those
+    never reach round the circle).
+    """
+    n_gaps, n_grid = gap_ll.shape
+    h = math.log(grid[1] / grid[0])
+    half = math.ceil(6.0 * jitter_sd / h)
+    offsets = np.arange(-half, half + 1) * h
+    kernel = np.exp(-0.5 * (offsets / jitter_sd) ** 2)
+    kernel /= kernel.sum()
+    size = sp_fft.next_fast_len(n_grid, real=True)
+    spectra = sp_fft.rfft(
+        np.stack([kernel, kernel * np.exp(-offsets), kernel * np.exp(-2.0 * offsets)]), size
+    )
+    top = gap_ll.max(axis=1, keepdims=True)
+    lik = sp_fft.rfft(np.exp(gap_ll - top), size, axis=1)  # [G, F]
+    products = np.empty((3, n_gaps, lik.shape[1]), dtype=lik.dtype)
+    for p in range(3):
+        np.multiply(lik, spectra[p], out=products[p])
+    # output n of the full convolution is mean gap n - half; keep n - half in
+    # [half, D - half): n in [2 half, D)
+    conv = sp_fft.irfft(products, size, axis=2)[:, :, 2 * half : n_grid]
+    mean_gap = grid[half : n_grid - half]
+    z = np.maximum(conv[0], 0.0)
+    m1 = conv[1] * mean_gap
+    m2 = conv[2] * mean_gap**2
+    tiny = 1e-300
+    with np.errstate(divide="ignore", invalid="ignore"):
+        e1 = np.where(z > tiny, m1 / np.maximum(z, tiny), mean_gap)
+        e2 = np.where(z > tiny, m2 / np.maximum(z, tiny), mean_gap**2)
+    log_ev = (np.log(np.maximum(z, tiny)) + top).sum(axis=0)
+    return mean_gap, log_ev, e1.sum(axis=0), np.maximum(e2 - e1**2, 0.0).sum(axis=0)

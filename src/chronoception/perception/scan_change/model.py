@@ -11,10 +11,10 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ...arrays import FloatArray
+from ...arrays import FloatArray, IntArray
 from ...json_format import JsonFormat
 from ..motion import as_commands, gap_commands
-from ..scan_matching import BeamGeometry, match_scan_sequence
+from ..scan_matching import BeamGeometry, PreparedScans, match_prepared_sequence, prepare_scans
 
 __all__ = [
     "ChangeModel",
@@ -23,6 +23,7 @@ __all__ = [
     "ScanFeatures",
     "between_world_bias_sd",
     "movement_regime",
+    "prepared_scan_features",
     "scan_features",
 ]
 
@@ -113,10 +114,32 @@ def scan_features(
     y = np.asarray(frames, dtype=np.float64)
     if y.ndim != 2 or y.shape[0] < 3:
         raise ValueError(f"'frames' must be an array [N >= 3, M], got shape {y.shape}")
-    c = as_commands(commands, y.shape[0])
+    return prepared_scan_features(
+        prepare_scans(y, geometry),
+        np.arange(y.shape[0]),
+        commands,
+        scale_m=scale_m,
+        change_threshold_m=change_threshold_m,
+    )
+
+
+def prepared_scan_features(
+    prepared: PreparedScans,
+    index: IntArray,
+    commands: ArrayLike,
+    *,
+    scale_m: float = 0.05,
+    change_threshold_m: float = 0.2,
+) -> ScanFeatures:
+    """:func:`scan_features` of the scans ``index`` [N] of ``prepared``
+    (:func:`.scan_matching.prepare_scans`), commands [N, 2] theirs: the same values,
+    without preparing a scan again for every window it is in."""
+    if index.shape[0] < 3:
+        raise ValueError(f"'frames' must be an array [N >= 3, M], got {index.shape[0]} frames")
+    c = as_commands(commands, index.shape[0])
     v, w = gap_commands(c)
-    match = match_scan_sequence(
-        y, geometry, v, w, scale_m=scale_m, change_threshold_m=change_threshold_m
+    match = match_prepared_sequence(
+        prepared, index, v, w, scale_m=scale_m, change_threshold_m=change_threshold_m
     )
     still = np.all(c == 0.0, axis=1)
     # the matcher's covariance is residual_var * H^-1: scale the information by it, so

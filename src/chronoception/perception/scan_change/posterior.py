@@ -9,11 +9,10 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.signal import fftconvolve
 
 from ...arrays import FloatArray
 from ..estimation import ElapsedTimeEstimate, PriorLike, parse_prior
-from .likelihood import gap_log_likelihood
+from .likelihood import GapLikelihood, latent_gap_moments
 from .model import (
     GRID_PER_DECADE,
     MIN_KAPPA,
@@ -43,36 +42,9 @@ class _Posterior:
 
 
 def _latent_gap_posterior(gap_ll: FloatArray, grid: FloatArray, jitter_sd: float) -> _Posterior:
-    """Integrate every gap's length out given the mean gap (package doc, 3).
-
-    On a log-spaced grid of step h, the prior N(log Delta; log Delta_bar, s_j^2) is a
-    Gaussian kernel, so the marginal of each gap is a convolution of exp(ll) with it.
-    """
-    h = math.log(grid[1] / grid[0])
-    half = math.ceil(6.0 * jitter_sd / h)
-    offsets = np.arange(-half, half + 1) * h
-    kernel = np.exp(-0.5 * (offsets / jitter_sd) ** 2)
-    kernel /= kernel.sum()
-    top = gap_ll.max(axis=1, keepdims=True)
-    lik = np.exp(gap_ll - top)  # [G, D]
-    k2 = kernel[None, :]
-    z = np.maximum(fftconvolve(lik, k2, mode="same", axes=1), 0.0)
-    m1 = fftconvolve(lik * grid[None, :], k2, mode="same", axes=1)
-    m2 = fftconvolve(lik * grid[None, :] ** 2, k2, mode="same", axes=1)
-    # keep mean gaps whose whole jitter kernel lies on the grid
-    inner = slice(half, grid.size - half)
-    z, m1, m2 = z[:, inner], m1[:, inner], m2[:, inner]
-    tiny = 1e-300
-    with np.errstate(divide="ignore", invalid="ignore"):
-        e1 = np.where(z > tiny, m1 / np.maximum(z, tiny), grid[None, inner])
-        e2 = np.where(z > tiny, m2 / np.maximum(z, tiny), grid[None, inner] ** 2)
-    log_ev = (np.log(np.maximum(z, tiny)) + top).sum(axis=0)
-    return _Posterior(
-        mean_gap=grid[inner],
-        log_evidence=log_ev,
-        tau_mean=e1.sum(axis=0),
-        tau_var=np.maximum(e2 - e1**2, 0.0).sum(axis=0),
-    )
+    """Integrate every gap's length out given the mean gap (package doc, 3;
+    :func:`.likelihood.latent_gap_moments`)."""
+    return _Posterior(*latent_gap_moments(gap_ll, grid, jitter_sd))
 
 
 def _tau_density(post: _Posterior, prior: Any, n_gaps: int) -> tuple[FloatArray, FloatArray]:
@@ -168,8 +140,9 @@ def _estimate(
     # a pilot with the full model, then the command terms of the covariance held at the
     # pilot's mean gap (package doc, 5): twice, the second from the first's result
     variance_gap = 0.0
+    gap_ll = GapLikelihood(features, cal.motion_noise, cal.change, grid)
     for _ in range(1 + VARIANCE_PASSES):
-        ll = gap_log_likelihood(features, cal.motion_noise, cal.change, grid, variance_gap)
+        ll = gap_ll(variance_gap)
         post = _latent_gap_posterior(ll, grid, cal.jitter_sd)
         taus, dens = _tau_density(post, prior, n_gaps)
         variance_gap = float(taus[int(np.argmax(dens * taus))]) / n_gaps
