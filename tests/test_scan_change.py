@@ -385,3 +385,81 @@ def test_motion_noise_gradient_is_the_derivative_of_its_likelihood() -> None:
         e[p] = h
         numeric = (total(x + e) - total(x - e)) / (2 * h)
         assert grad[p] == pytest.approx(numeric, rel=1e-6, abs=1e-6), p
+
+
+def test_gap_likelihood_of_all_candidates_is_each_candidate_alone() -> None:
+    """GapLikelihood (the commanded arcs at every candidate computed once, reused at
+    every variance gap) against the one-candidate-per-gap path (``own``), column by
+    column: the same numbers exactly, with standing gaps, a singular and an indefinite
+    information, and the world-change term."""
+    from chronoception.perception.scan_change.likelihood import (
+        GapLikelihood,
+        _motion_constant,
+        _motion_loglik,
+        change_log_likelihood,
+    )
+
+    rng = np.random.default_rng(12)
+    f = synthetic(rng, rng.choice([0.03, 0.1, 0.4], 40), change=ChangeModel(0.3, 0.01))
+    standing = f.standing.copy()
+    standing[:6] = True
+    info = f.information.copy()
+    info[6] = 0.0  # nothing matched
+    info[7] = np.diag([1e6, -1e6, 1e6])  # rounding-indefinite: the gap says nothing
+    f = replace(f, standing=standing, information=info)
+    noise = replace(NOISE, power_v=0.1, power_w=-0.05, offset_m=2e-4, offset_rad=-1e-4)
+    change = ChangeModel(0.3, 0.01)
+    gaps = np.geomspace(0.005, 2.0, 60)
+    cached = GapLikelihood(f, noise, change, gaps)
+    for variance_gap in (0.0, 0.08, 0.08, 0.0):  # in any order, the same
+        got = cached(variance_gap)
+        np.testing.assert_array_equal(got, gap_log_likelihood(f, noise, change, gaps, variance_gap))
+        out = np.empty((f.n_gaps, 1))
+        for d, g in enumerate(gaps):
+            _motion_loglik(
+                f.motion, f.information, f.v, f.omega, f.standing, np.full(f.n_gaps, g),
+                noise.arrays(), True, variance_gap, out,
+            )  # fmt: skip
+            want = out[:, 0] + _motion_constant(noise.nu)
+            want += change_log_likelihood(f, change, gaps[d : d + 1])[:, 0]
+            np.testing.assert_array_equal(got[:, d], want)
+
+
+def test_latent_gap_moments_are_the_direct_convolutions() -> None:
+    """The latent-gap moments from one forward FFT and three kernels against the three
+    convolutions of L, L Delta and L Delta^2 with the jitter kernel summed directly
+    (np.convolve: positive terms, accurate to rounding) near the peak of the evidence.
+    At the default jitter (0.25) to 1e-10 (the variance, a difference of moments, 1e-9);
+    at a narrow one (0.05) fftconvolve of the three products, as before the shortcut,
+    is itself 2e-8 off there and its variance 3e-5 (measured): 1e-6 and 1e-3."""
+    from chronoception.perception.scan_change.likelihood import latent_gap_moments
+    from chronoception.perception.scan_change.posterior import _gap_grid
+
+    rng = np.random.default_rng(13)
+    f = synthetic(rng, rng.uniform(0.05, 0.2, 59), change=ChangeModel(0.3, 0.01))
+    f = replace(f, standing=np.arange(59) < 5)
+    grid = _gap_grid(0.02 / 30, 0.6 * 30)
+    ll = gap_log_likelihood(f, NOISE, ChangeModel(0.3, 0.01), grid)
+    for s, rtol, rtol_var in ((0.25, 1e-10, 1e-9), (0.05, 1e-6, 1e-3)):
+        mean_gap, log_ev, tau_mean, tau_var = latent_gap_moments(ll, grid, s)
+        h = math.log(grid[1] / grid[0])
+        half = math.ceil(6.0 * s / h)
+        kernel = np.exp(-0.5 * (np.arange(-half, half + 1) * h / s) ** 2)
+        kernel /= kernel.sum()
+        top = ll.max(axis=1, keepdims=True)
+        lik = np.exp(ll - top)
+        inner = slice(half, grid.size - half)
+        z, m1, m2 = (
+            np.stack([np.convolve(row * grid**p, kernel, mode="same") for row in lik])[:, inner]
+            for p in range(3)
+        )
+        np.testing.assert_array_equal(mean_gap, grid[inner])
+        with np.errstate(divide="ignore", invalid="ignore"):  # far out z underflows to 0
+            want_ev = (np.log(z) + top).sum(axis=0)
+            e1, e2 = m1 / z, m2 / z
+        near = want_ev > want_ev.max() - 20.0
+        assert near.sum() > 20
+        np.testing.assert_allclose(log_ev[near], want_ev[near], rtol=rtol)
+        np.testing.assert_allclose(tau_mean[near], e1.sum(axis=0)[near], rtol=rtol)
+        var = (e2[:, near] - e1[:, near] ** 2).sum(axis=0)
+        np.testing.assert_allclose(tau_var[near], var, rtol=rtol_var)

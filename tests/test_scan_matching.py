@@ -11,8 +11,10 @@ import pytest
 from chronoception.perception.motion import as_commands, command_arc, gap_commands
 from chronoception.perception.scan_matching import (
     BeamGeometry,
+    match_prepared_sequence,
     match_scan_sequence,
     match_scans,
+    prepare_scans,
 )
 
 #: a 6 x 4 m room (walls as segments) with two round pillars (centre x, y, radius)
@@ -188,3 +190,91 @@ def test_commands_are_validated() -> None:
     v, w = gap_commands(np.array([[0.0, 1.0], [1.0, 0.0], [1.0, 1.0]]))
     np.testing.assert_allclose(v, [0.5, 1.0])
     np.testing.assert_allclose(w, [0.5, 0.5])
+
+
+def _drive(rng: np.random.Generator, angles: np.ndarray, range_max: float) -> tuple:
+    """A robot driving and turning through the room past a walking person, with range
+    noise, dropouts, misses, a standing stretch and uneven gaps (so that every start of
+    the chain is tried somewhere): frames [N, M] and commands [N, 2]."""
+    gaps = np.array([0.1, 0.1, 0.3, 0.05, 0.1, 0.1, 0.6, 0.1, 0.1, 0.1, 0.1, 0.2, 0.1, 0.1])
+    commands = np.zeros((gaps.size + 1, 2))
+    commands[:, 0] = rng.uniform(0.2, 0.6, gaps.size + 1)
+    commands[:, 1] = rng.uniform(-0.8, 0.8, gaps.size + 1)
+    commands[8:11] = 0.0  # it stands
+    poses = [(-1.0, -0.4, 0.3)]
+    for k, gap in enumerate(gaps):
+        x, y, th = poses[-1]
+        v, w = 0.5 * (commands[k] + commands[k + 1])
+        m = command_arc(0.95 * v, 1.05 * w, gap)  # the motion is not quite the command
+        c, s = math.cos(th), math.sin(th)
+        poses.append((x + c * m[0] - s * m[1], y + s * m[0] + c * m[1], th + m[2]))
+    frames = []
+    for k, p in enumerate(poses):
+        person = [(-0.5 + 0.1 * k, 1.2, 0.2)]
+        r = ray_cast(p, angles, PILLARS + person, noise_m=0.01, rng=rng)
+        r[rng.random(r.size) < 0.03] = np.nan
+        frames.append(np.minimum(r, range_max + 1.0))  # some beyond range: misses
+    return np.stack(frames), commands
+
+
+def _reference_sequence(frames: np.ndarray, geo: BeamGeometry, v: np.ndarray, w: np.ndarray):
+    from _reference_scan_matching import _match_sequence
+
+    g = frames.shape[0] - 1
+    out = (np.zeros((g, 3)), np.zeros((g, 3, 3)), np.zeros((g, 4), dtype=np.int64))
+    out += (np.zeros(g), np.zeros(g))
+    _match_sequence(
+        np.ascontiguousarray(frames), geo.angles, geo.angle_min, geo.increment,
+        geo.full_circle, geo.range_max, v, w, np.array([0.03, 0.1, 0.3, 1.0]),
+        np.array([0.0, 0.05]), 0.05, 20, 0.2, *out,
+    )  # fmt: skip
+    return out
+
+
+@pytest.mark.parametrize("sector", [False, True])
+def test_the_matcher_is_its_reference_bit_for_bit(sector: bool) -> None:
+    # the compiled matcher as it was before its bracket table, last-pass-only costs and
+    # reused refinement pass (tests/_reference_scan_matching.py): the same numbers exactly
+    rng = np.random.default_rng(5)
+    angles = np.linspace(-2.0, 2.0, 241) if sector else ANGLES
+    geo = BeamGeometry.from_angles(angles, range_max=4.0)
+    frames, commands = _drive(rng, angles, geo.range_max)
+    v, w = gap_commands(commands)
+    got = match_scan_sequence(frames, geo, v, w, rotation_offsets_rad=(0.0, 0.05))
+    want = _reference_sequence(frames, geo, v, w)
+    fields = (got.motions, got.information, got.counts, got.costs, got.residual_var)
+    for name, a, b in zip(
+        "motions information counts costs var".split(), fields, want, strict=True
+    ):
+        np.testing.assert_array_equal(a, b, err_msg=name)
+    assert np.any(got.counts[:, 3] > 0) and np.all(np.isfinite(got.motions))
+
+
+def test_prepared_scans_shared_by_windows_match_as_their_frames_do() -> None:
+    rng = np.random.default_rng(6)
+    frames, commands = _drive(rng, ANGLES, 4.0)
+    geo = BeamGeometry.from_angles(ANGLES, range_max=4.0)
+    windows = [np.arange(0, 8), np.arange(4, 15, 2), np.array([1, 2, 3, 9, 12, 14])]
+    needed = np.zeros(frames.shape[0], dtype=bool)
+    needed[np.concatenate(windows)] = True
+    frames[~needed] = np.inf  # scans not prepared are never read (nor checked)
+    prepared = prepare_scans(frames, geo, needed)
+    for idx in windows:
+        v, w = gap_commands(commands[idx])
+        got = match_prepared_sequence(prepared, idx, v, w)
+        want = match_scan_sequence(frames[idx], geo, v, w)
+        for a, b in zip(
+            (got.motions, got.information, got.counts, got.costs, got.residual_var),
+            (want.motions, want.information, want.counts, want.costs, want.residual_var),
+            strict=True,
+        ):
+            np.testing.assert_array_equal(a, b)
+    v, w = gap_commands(commands[:3])
+    with pytest.raises(ValueError, match="not prepared"):
+        match_prepared_sequence(prepared, np.array([0, 11, 13]), v, w)
+    with pytest.raises(ValueError, match="scan numbers"):
+        match_prepared_sequence(prepared, np.array([0, 1, 99]), v, w)
+    with pytest.raises(ValueError, match="one flag per scan"):
+        prepare_scans(frames, geo, needed[:-1])
+    with pytest.raises(ValueError, match="inf"):
+        prepare_scans(frames, geo)
