@@ -218,6 +218,30 @@ def test_robot_elapsed_time_from_scans_and_commands(
     assert a.map == b.map and a.interval95 == b.interval95
 
 
+def test_calibration_is_the_same_without_its_shortcuts(
+    robot_calibration: tuple[ScanChangeCalibration, list[tuple[np.ndarray, ...]]],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The calibration as it was before its shortcuts (every window preparing its own
+    scans, the arcs recomputed at every pass, three convolutions of the products): the
+    same motion model exactly (the same features), kappa and biases to rounding."""
+    from chronoception.perception.scan_change import fitting, likelihood
+
+    cal, runs = robot_calibration
+    monkeypatch.setattr(fitting, "PREPARE_ONCE", False)
+    monkeypatch.setattr(likelihood, "ARCS_ONCE", False)
+    monkeypatch.setattr(likelihood, "ONE_FORWARD_FFT", False)
+    before = (
+        ScanChangeCalibrator(window_lengths_s=(2.0, 5.0), max_windows=8)
+        .fit([(y, t, c) for t, y, c in runs[:2]], cal.geometry)
+        .calibration_
+    )
+    assert before.motion_noise == cal.motion_noise and before.change == cal.change
+    np.testing.assert_allclose(before.kappa, cal.kappa, rtol=1e-9)
+    np.testing.assert_allclose(before.log_bias, cal.log_bias, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(before.log_bias_se, cal.log_bias_se, rtol=1e-9, atol=1e-15)
+
+
 def test_bad_input_is_refused(
     robot_calibration: tuple[ScanChangeCalibration, list[tuple[np.ndarray, ...]]],
 ) -> None:
@@ -387,11 +411,15 @@ def test_motion_noise_gradient_is_the_derivative_of_its_likelihood() -> None:
         assert grad[p] == pytest.approx(numeric, rel=1e-6, abs=1e-6), p
 
 
-def test_gap_likelihood_of_all_candidates_is_each_candidate_alone() -> None:
+@pytest.mark.parametrize("arcs_once", [True, False])
+def test_gap_likelihood_of_all_candidates_is_each_candidate_alone(
+    arcs_once: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """GapLikelihood (the commanded arcs at every candidate computed once, reused at
     every variance gap) against the one-candidate-per-gap path (``own``), column by
     column: the same numbers exactly, with standing gaps, a singular and an indefinite
     information, and the world-change term."""
+    from chronoception.perception.scan_change import likelihood
     from chronoception.perception.scan_change.likelihood import (
         GapLikelihood,
         _motion_constant,
@@ -399,6 +427,7 @@ def test_gap_likelihood_of_all_candidates_is_each_candidate_alone() -> None:
         change_log_likelihood,
     )
 
+    monkeypatch.setattr(likelihood, "ARCS_ONCE", arcs_once)
     rng = np.random.default_rng(12)
     f = synthetic(rng, rng.choice([0.03, 0.1, 0.4], 40), change=ChangeModel(0.3, 0.01))
     standing = f.standing.copy()
@@ -425,16 +454,21 @@ def test_gap_likelihood_of_all_candidates_is_each_candidate_alone() -> None:
             np.testing.assert_array_equal(got[:, d], want)
 
 
-def test_latent_gap_moments_are_the_direct_convolutions() -> None:
+@pytest.mark.parametrize("one_forward_fft", [True, False])
+def test_latent_gap_moments_are_the_direct_convolutions(
+    one_forward_fft: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """The latent-gap moments from one forward FFT and three kernels against the three
     convolutions of L, L Delta and L Delta^2 with the jitter kernel summed directly
     (np.convolve: positive terms, accurate to rounding) near the peak of the evidence.
     At the default jitter (0.25) to 1e-10 (the variance, a difference of moments, 1e-9);
     at a narrow one (0.05) fftconvolve of the three products, as before the shortcut,
     is itself 2e-8 off there and its variance 3e-5 (measured): 1e-6 and 1e-3."""
+    from chronoception.perception.scan_change import likelihood
     from chronoception.perception.scan_change.likelihood import latent_gap_moments
     from chronoception.perception.scan_change.posterior import _gap_grid
 
+    monkeypatch.setattr(likelihood, "ONE_FORWARD_FFT", one_forward_fft)
     rng = np.random.default_rng(13)
     f = synthetic(rng, rng.uniform(0.05, 0.2, 59), change=ChangeModel(0.3, 0.01))
     f = replace(f, standing=np.arange(59) < 5)

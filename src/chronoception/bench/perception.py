@@ -316,12 +316,18 @@ _PLAIN_REML_CHILD = (
     "from chronoception.cli import main; main(sys.argv[1:])"
 )
 #: the same for the fits as they were before the thinned-log starts
-#: (:data:`.calibration.COARSE_FRAMES`) and the analytic gradient of the scan-change
-#: motion model (:data:`.scan_change.fitting.ANALYTIC_GRADIENT`)
+#: (:data:`.calibration.COARSE_FRAMES`), the analytic gradient of the scan-change
+#: motion model (:data:`.scan_change.fitting.ANALYTIC_GRADIENT`), the scans prepared
+#: once per recording (:data:`.scan_change.fitting.PREPARE_ONCE`), the commanded arcs
+#: computed once per estimate (:data:`.scan_change.likelihood.ARCS_ONCE`) and the
+#: latent-gap moments from one forward FFT (:data:`.scan_change.likelihood.ONE_FORWARD_FFT`);
+#: the scan matcher's compiled passes are today's in both
 _BEFORE_CHILD = (
     "import sys; from chronoception.perception import calibration; "
-    "from chronoception.perception.scan_change import fitting; "
+    "from chronoception.perception.scan_change import fitting, likelihood; "
     "calibration.COARSE_FRAMES = 0; fitting.ANALYTIC_GRADIENT = False; "
+    "fitting.PREPARE_ONCE = False; likelihood.ARCS_ONCE = False; "
+    "likelihood.ONE_FORWARD_FFT = False; "
     "from chronoception.cli import main; main(sys.argv[1:])"
 )
 
@@ -358,8 +364,10 @@ def bench_robot_calibration(quick: bool) -> dict[str, Any]:
     it was before its steady-state shortcut (``plain_reml``, whose REML it must match)
     and as it was before the thinned-log starts (``before``); then the log with its
     commands (``with_commands``: the scan-change model too), beside the fits as they
-    were before the thinned-log starts and the motion model's analytic gradient
-    (``with_commands_before``).  The log is simulated first (not timed).
+    were before the thinned-log starts, the motion model's analytic gradient and the
+    scan-change shortcuts of :data:`_BEFORE_CHILD` (``with_commands_before``; the scan
+    matcher's compiled passes are today's in both).  The log is simulated first (not
+    timed).
     """
     from ..io import read_log, write_log
 
@@ -477,7 +485,7 @@ def format_lines(results: dict[str, Any]) -> list[str]:
         ("with_commands", "with commands (+ scan-change model)"),
         (
             "with_commands_before",
-            "  same, fits as before (all starts on the whole log, numeric grad.)",
+            "  same, as before (whole-log starts, numeric grad., 3 FFTs, ...)",
         ),
     )
     for name, label in rows:

@@ -50,6 +50,9 @@ __all__ = ["ScanChangeCalibrator", "calibrate_scan_change", "fit_efference_copy"
 #: the motion model's fits use the analytic gradient (False: L-BFGS-B's forward
 #: differences, 15 evaluations per gradient, as before it; ``bench`` times both)
 ANALYTIC_GRADIENT = True
+#: a recording's scans prepared once for all its calibration windows (False: every
+#: window prepares its own, as before; the same features; ``bench`` times both)
+PREPARE_ONCE = True
 
 
 @dataclass(frozen=True)
@@ -259,11 +262,12 @@ class ScanChangeCalibrator:
         frames, _, commands = recording
         needed = np.zeros(frames.shape[0], dtype=bool)
         needed[np.concatenate(windows)] = True
-        prepared = prepare_scans(frames, geometry, needed)
+        prepared = prepare_scans(frames, geometry, needed) if PREPARE_ONCE else None
 
         def features(idx: IntArray) -> ScanFeatures:
+            scans = prepare_scans(frames[idx], geometry) if prepared is None else prepared
             return prepared_scan_features(
-                prepared, idx, commands[idx],
+                scans, idx if prepared is not None else np.arange(idx.size), commands[idx],
                 scale_m=self.scale_m, change_threshold_m=self.change_threshold_m,
             )  # fmt: skip
 

@@ -11,6 +11,7 @@ import numba
 import numpy as np
 import scipy.fft as sp_fft
 from numpy.typing import NDArray
+from scipy.signal import fftconvolve
 from scipy.special import digamma, gammaln
 
 from ...arrays import FloatArray
@@ -30,6 +31,12 @@ GAIN_REFERENCE_S = 0.1
 #: the offsets along the motion fade in over this much motion (m, rad), so that a gap
 #: without motion has none
 OFFSET_SCALE = 0.005
+#: the commanded arcs at every candidate computed once per :class:`GapLikelihood` (False:
+#: at every call, as before; the same values; ``bench`` times both)
+ARCS_ONCE = True
+#: the latent-gap moments from one forward FFT (False: three ``fftconvolve`` of the
+#: products, as before; floating-point noise apart the same; ``bench`` times both)
+ONE_FORWARD_FFT = True
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -482,6 +489,7 @@ class GapLikelihood:
         self._motion = np.ascontiguousarray(features.motion)
         self._information = np.ascontiguousarray(features.information)
         self._standing = features.standing
+        self._v, self._omega = features.v, features.omega
         self._gaps = np.ascontiguousarray(gaps, dtype=np.float64)
         self._prm = noise.arrays()
         self._constant = _motion_constant(noise.nu)
@@ -491,6 +499,8 @@ class GapLikelihood:
 
     def __call__(self, variance_gap: float = 0.0) -> FloatArray:
         """log p(m_k, n_k | Delta_k = gaps[d]): [G, D]."""
+        if not ARCS_ONCE:
+            _arc_means(self._v, self._omega, self._gaps, self._prm, self._means)
         out = np.empty(self._means.shape[:2])
         _motion_loglik_at(
             self._motion, self._information, self._standing, self._gaps, self._means,
@@ -514,6 +524,25 @@ def gap_log_likelihood(
     return GapLikelihood(features, noise, change, gaps)(variance_gap)
 
 
+def _one_fft_convolutions(
+    lik: FloatArray, kernel: FloatArray, offsets: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(L * K, L * K_1, L * K_2) on the kept mean gaps (:func:`latent_gap_moments`)."""
+    n_gaps, n_grid = lik.shape
+    half = (kernel.size - 1) // 2
+    size = sp_fft.next_fast_len(n_grid, real=True)
+    kernels = np.stack([kernel, kernel * np.exp(-offsets), kernel * np.exp(-2.0 * offsets)])
+    spectra = sp_fft.rfft(kernels, size)
+    spectrum = sp_fft.rfft(lik, size, axis=1)  # [G, F]
+    products = np.empty((3, n_gaps, spectrum.shape[1]), dtype=spectrum.dtype)
+    for p in range(3):
+        np.multiply(spectrum, spectra[p], out=products[p])
+    # output n of the full convolution is mean gap n - half; keep n - half in
+    # [half, D - half): n in [2 half, D)
+    conv = sp_fft.irfft(products, size, axis=2)[:, :, 2 * half : n_grid]
+    return conv[0], conv[1], conv[2]
+
+
 def latent_gap_moments(
     gap_ll: FloatArray, grid: FloatArray, jitter_sd: float
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -530,28 +559,26 @@ def latent_gap_moments(
     FFT.  A circular convolution of length >= D is exact on the kept mean gaps (those
     never reach round the circle).
     """
-    n_gaps, n_grid = gap_ll.shape
+    n_grid = gap_ll.shape[1]
     h = math.log(grid[1] / grid[0])
     half = math.ceil(6.0 * jitter_sd / h)
-    offsets = np.arange(-half, half + 1) * h
+    offsets: FloatArray = np.arange(-half, half + 1, dtype=np.float64) * h
     kernel = np.exp(-0.5 * (offsets / jitter_sd) ** 2)
     kernel /= kernel.sum()
-    size = sp_fft.next_fast_len(n_grid, real=True)
-    spectra = sp_fft.rfft(
-        np.stack([kernel, kernel * np.exp(-offsets), kernel * np.exp(-2.0 * offsets)]), size
-    )
     top = gap_ll.max(axis=1, keepdims=True)
-    lik = sp_fft.rfft(np.exp(gap_ll - top), size, axis=1)  # [G, F]
-    products = np.empty((3, n_gaps, lik.shape[1]), dtype=lik.dtype)
-    for p in range(3):
-        np.multiply(lik, spectra[p], out=products[p])
-    # output n of the full convolution is mean gap n - half; keep n - half in
-    # [half, D - half): n in [2 half, D)
-    conv = sp_fft.irfft(products, size, axis=2)[:, :, 2 * half : n_grid]
+    lik = np.exp(gap_ll - top)  # [G, D]
     mean_gap = grid[half : n_grid - half]
-    z = np.maximum(conv[0], 0.0)
-    m1 = conv[1] * mean_gap
-    m2 = conv[2] * mean_gap**2
+    if ONE_FORWARD_FFT:
+        z, m1, m2 = _one_fft_convolutions(lik, kernel, offsets)
+        m1 *= mean_gap
+        m2 *= mean_gap**2
+    else:  # as before: the three products convolved ("same"), the kept mean gaps
+        inner = slice(half, n_grid - half)
+        k2 = kernel[None, :]
+        z = fftconvolve(lik, k2, mode="same", axes=1)[:, inner]
+        m1 = fftconvolve(lik * grid[None, :], k2, mode="same", axes=1)[:, inner]
+        m2 = fftconvolve(lik * grid[None, :] ** 2, k2, mode="same", axes=1)[:, inner]
+    z = np.maximum(z, 0.0)
     tiny = 1e-300
     with np.errstate(divide="ignore", invalid="ignore"):
         e1 = np.where(z > tiny, m1 / np.maximum(z, tiny), mean_gap)
