@@ -321,19 +321,19 @@ def match_scans(
     residuals = np.empty(geometry.n_beams)
     hess = np.empty((3, 3))
     grad = np.empty(3)
-    args = (geometry.angle_min, geometry.increment, geometry.full_circle, float(scale_m))
+    geo = (geometry.angle_min, geometry.increment, geometry.full_circle, float(scale_m))
     best, best_cost = st[0].copy(), math.inf
     for row in st:
         pose = row.copy()
         cost, _ = _gauss_newton(
-            tab, x_new, y_new, ok_new, *args, pose,
-            COARSE_ITERATIONS if len(st) > 1 else iterations, hess, grad, residuals, False, 0.0, 0,
+            tab, x_new, y_new, ok_new, geo, pose, COARSE_ITERATIONS if len(st) > 1 else iterations,
+            hess, grad, residuals, False, 0.0, 0,
         )  # fmt: skip
         if cost < best_cost:
             best, best_cost = pose, cost
     pose = best.copy()
     cost, n_assoc = _gauss_newton(
-        tab, x_new, y_new, ok_new, *args, pose, iterations, hess, grad, residuals, False, 0.0, 0
+        tab, x_new, y_new, ok_new, geo, pose, iterations, hess, grad, residuals, False, 0.0, 0
     )
     return ScanMatch(
         motion=pose,

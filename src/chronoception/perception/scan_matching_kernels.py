@@ -205,10 +205,7 @@ def _evaluate(
     x_new: FloatArray,
     y_new: FloatArray,
     ok_new: NDArray[np.bool_],
-    angle_min: float,
-    increment: float,
-    full: bool,
-    scale: float,
+    geo: tuple[float, float, bool, float],
     pose: FloatArray,
     last: bool,
     hess: FloatArray,
@@ -217,7 +214,9 @@ def _evaluate(
 ) -> tuple[float, int]:
     """One Gauss-Newton pass at ``pose``: ``grad`` [3] and ``hess`` [3, 3] (sum w J e and
     sum w J J^T) and the number of associated points; with ``last`` also the robust cost
-    and ``residuals`` [M] (the intermediate passes need neither; the cost is 0 without)."""
+    and ``residuals`` [M] (the intermediate passes need neither; the cost is 0 without).
+    ``geo``: (angle_min, increment, full circle, Cauchy scale)."""
+    angle_min, increment, full, scale = geo
     m_ref = tab.shape[0]
     c, s = math.cos(pose[2]), math.sin(pose[2])
     for a in range(3):
@@ -283,10 +282,7 @@ def _gauss_newton(
     x_new: FloatArray,
     y_new: FloatArray,
     ok_new: NDArray[np.bool_],
-    angle_min: float,
-    increment: float,
-    full: bool,
-    scale: float,
+    geo: tuple[float, float, bool, float],
     pose: FloatArray,
     iterations: int,
     hess: FloatArray,
@@ -308,17 +304,13 @@ def _gauss_newton(
         last = it == iterations
         if it > 0 or not evaluated:
             cost, n_assoc = _evaluate(
-                tab, x_new, y_new, ok_new, angle_min, increment, full, scale, pose, last,
-                hess, grad, residuals,
-            )  # fmt: skip
+                tab, x_new, y_new, ok_new, geo, pose, last, hess, grad, residuals
+            )
         if last:
             break
         ok, d0, d1, d2 = _damped_step(hess, grad) if n_assoc >= 3 else (False, 0.0, 0.0, 0.0)
         if not ok:  # stuck: this pass is the final one
-            return _evaluate(
-                tab, x_new, y_new, ok_new, angle_min, increment, full, scale, pose, True,
-                hess, grad, residuals,
-            )  # fmt: skip
+            return _evaluate(tab, x_new, y_new, ok_new, geo, pose, True, hess, grad, residuals)
         pose[0] += d0
         pose[1] += d1
         pose[2] += d2
@@ -393,7 +385,6 @@ def _best_start(
     previous pair did.  Fills ``best`` (its pose after the coarse iterations) and
     ``best_hess``, ``best_grad`` (its final pass); returns (found, cost, n associated)
     (found False: no start had a finite cost, ``best`` left as it was)."""
-    angle_min, increment, full, scale = geo
     pose = np.empty(3)
     hess = np.empty((3, 3))
     grad = np.empty(3)
@@ -411,8 +402,8 @@ def _best_start(
                 _arc_into(v, w, gaps[q], pose)
                 pose[2] += rotation_offsets[r]
             cost, n_assoc = _gauss_newton(
-                tab, x_new, y_new, ok_new, angle_min, increment, full, scale, pose,
-                COARSE_ITERATIONS, hess, grad, residuals, False, 0.0, 0,
+                tab, x_new, y_new, ok_new, geo, pose, COARSE_ITERATIONS, hess, grad,
+                residuals, False, 0.0, 0,
             )  # fmt: skip
             if cost < best_cost:
                 best_cost, best_n, found = cost, n_assoc, True
@@ -481,7 +472,7 @@ def _match_sequence(
     every start also turned by each of ``rotation_offsets`` (commands predict the turn
     worst).
     """
-    angle_min, increment, full, scale = geo
+    scale = geo[3]
     m = xs.shape[1]
     residuals = np.empty(m)
     hess = np.empty((3, 3))
@@ -511,8 +502,8 @@ def _match_sequence(
         pose[:] = best
         # the refinement's first pass would recompute the best start's last one
         cost, n_assoc = _gauss_newton(
-            tab, x_new, y_new, ok_new, angle_min, increment, full, scale, pose, iterations,
-            hess, grad, residuals, found, cost, n_assoc,
+            tab, x_new, y_new, ok_new, geo, pose, iterations, hess, grad, residuals, found,
+            cost, n_assoc,
         )  # fmt: skip
         n_valid, changed, unassociated, variances[k] = _residual_summary(
             residuals, ok_new, scale, change_threshold
