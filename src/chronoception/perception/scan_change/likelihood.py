@@ -578,10 +578,14 @@ def latent_gap_moments(
         z = fftconvolve(lik, k2, mode="same", axes=1)[:, inner]
         m1 = fftconvolve(lik * grid[None, :], k2, mode="same", axes=1)[:, inner]
         m2 = fftconvolve(lik * grid[None, :] ** 2, k2, mode="same", axes=1)[:, inner]
-    z = np.maximum(z, 0.0)
+    # a marginal that rounds to (below) zero: the mean gap's own moments
     tiny = 1e-300
-    with np.errstate(divide="ignore", invalid="ignore"):
-        e1 = np.where(z > tiny, m1 / np.maximum(z, tiny), mean_gap)
-        e2 = np.where(z > tiny, m2 / np.maximum(z, tiny), mean_gap**2)
-    log_ev = (np.log(np.maximum(z, tiny)) + top).sum(axis=0)
+    floored = np.maximum(z, tiny)  # (max(z, 0) floored at tiny: the same)
+    empty = ~(z > tiny)
+    e1 = np.divide(m1, floored, out=m1)
+    e2 = np.divide(m2, floored, out=m2)
+    if empty.any():
+        e1[empty] = np.broadcast_to(mean_gap, e1.shape)[empty]
+        e2[empty] = np.broadcast_to(mean_gap**2, e2.shape)[empty]
+    log_ev = (np.log(floored) + top).sum(axis=0)
     return mean_gap, log_ev, e1.sum(axis=0), np.maximum(e2 - e1**2, 0.0).sum(axis=0)
