@@ -413,6 +413,7 @@ def test_recovery_module_reports_coverage_per_parameter() -> None:
     table = format_recovery(result)
     assert "truth M=3 N=10 beta=0.2 short lapse=0.1" in table and "mice -> fit" in table
     assert "effective_evidence" in table and "of the grid's range" in table
+    assert "noise: data's binomial SE" in table and row["noise"]["agents_per_cell"] == 2
     with pytest.raises(ValueError, match="not a point of the grid"):
         recover([(5, 10, 0.2, "both", 0.0)], settings)
     with pytest.raises(ValueError, match="seed must differ"):
@@ -433,6 +434,10 @@ def test_cli_grid_defaults_are_the_fit_settings_defaults() -> None:
     assert _floats(default["lapse"], "--lapse") == s.lapse
     for name in ("episodes", "agents", "probe_trials", "bootstrap", "seed"):
         assert default[name] == getattr(s, name), name
+    from chronoception.engines.cli import fit_recovery_command
+
+    recovery = inspect.signature(fit_recovery_command).parameters
+    assert recovery["agents"].default == s.agents
 
 
 @pytest.mark.parametrize(
@@ -441,6 +446,7 @@ def test_cli_grid_defaults_are_the_fit_settings_defaults() -> None:
         (["fit-recovery", "--seed", "0"], "seed must differ"),
         (["fit-recovery", "--n-trials", "0"], "--n-trials"),
         (["fit-recovery", "--workers", "0"], "--workers"),
+        (["fit-recovery", "--agents", "0"], "--agents"),
         (["bench", "--section", "fitt"], "unknown section 'fitt'"),
     ],
 )

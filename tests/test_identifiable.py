@@ -13,6 +13,7 @@ from chronoception.analysis.identifiable import (
     effective_evidence,
     percentile_interval,
     perceptual_cv,
+    pooled_curve_se,
     profile_set,
     weber_fraction,
     width_fraction,
@@ -66,6 +67,27 @@ def test_percentile_profile_and_width() -> None:
     assert math.isnan(width_fraction((2.0, 2.0), [2.0, 2.0]))
     with pytest.raises(ValueError, match="lo <= hi"):
         width_fraction((3.0, 2.0), [1.0, 5.0])
+
+
+def test_pooled_curve_se_is_the_spread_of_pooled_curves() -> None:
+    # 2000 cells of K = 16 agents whose own P(Long) differ (SD 0.15 around 0.4 and 0.8),
+    # 100 trials each: the mean SE must match the SD of the cells' pooled P(Long). With
+    # 2000 cells the sample SD is within 4 / sqrt(2 * 2000) = 6.3 % of the truth at
+    # 4 sigma; the ratio estimator's SE has an O(1 / K) bias on top, so 8 %.
+    rng = np.random.default_rng(3)
+    p = np.clip(np.array([0.4, 0.8]) + 0.15 * rng.standard_normal((2000, 16, 2)), 0.0, 1.0)
+    n_choice = rng.integers(90, 101, p.shape)
+    n_long = rng.binomial(n_choice, p)
+    se = pooled_curve_se(n_long, n_choice)
+    assert se.shape == (2000, 2)
+    pooled = n_long.sum(axis=1) / n_choice.sum(axis=1)
+    np.testing.assert_allclose(se.mean(axis=0), pooled.std(axis=0, ddof=1), rtol=0.08)
+    # one agent: no spread to see; shape and range checks
+    assert np.all(pooled_curve_se(n_long[:1, :1], n_choice[:1, :1]) == 0.0)
+    with pytest.raises(ValueError, match="n_long <= n_choice"):
+        pooled_curve_se(n_choice + 1, n_choice)
+    with pytest.raises(ValueError, match="one shape"):
+        pooled_curve_se(n_long[0], n_choice[1:])
 
 
 def _perceiver_counts(
@@ -157,6 +179,9 @@ def test_combination_values_and_json_schema() -> None:
         assert lo <= c["estimate"] <= hi, (name, c)
         assert c["grid_range"][0] <= lo <= hi <= c["grid_range"][1]
         assert c["scale"] == ("linear" if name == "lapse" else "log")
+    noise = out["noise"]
+    assert len(noise["data_binomial_se"]) == len(noise["simulation_se"]) == MICE_X.size
+    assert noise["agents_per_cell"] == 2 and 0.0 <= noise["simulation_share"] <= 1.0
     cv = out["identifiable"]["effective_evidence"]["perceptual_cv_theory"]
     assert cv["interval95"][0] <= cv["estimate"] <= cv["interval95"][1]
     assert "(N - 1) M" in out["confounding"]

@@ -18,7 +18,9 @@ use to report what *is* identified instead:
 * :func:`percentile_interval` - bootstrap percentile intervals of a combination's values
   at the replicates' refits;
 * :func:`profile_set` - the profile-likelihood set of a combination over a grid;
-* :func:`width_fraction` - an interval's width as a share of the range the grid spans.
+* :func:`width_fraction` - an interval's width as a share of the range the grid spans;
+* :func:`pooled_curve_se` - the standard error of a simulated cell's pooled P(Long) from
+  its agents' spread (what more agents per cell would shrink).
 
 This module imports nothing from the rest of the package.
 """
@@ -37,6 +39,7 @@ __all__ = [
     "effective_evidence",
     "percentile_interval",
     "perceptual_cv",
+    "pooled_curve_se",
     "profile_set",
     "weber_fraction",
     "width_fraction",
@@ -143,3 +146,38 @@ def width_fraction(
         span = float(g.max() - g.min())
         width = hi - lo
     return width / span if span > 0 else math.nan
+
+
+def pooled_curve_se(n_long: ArrayLike, n_choice: ArrayLike) -> FloatArray:
+    """Standard error of a cell's pooled P(Long) at each interval, from its agents' spread.
+
+    The pooled estimate is the ratio ``P = sum_k L_k / sum_k C_k`` over the K agents
+    (L long choices of C choices each); with the agents as independent clusters its
+    variance is ``K / (K - 1) sum_k (L_k - P C_k)^2 / (sum_k C_k)^2`` (the ratio
+    estimator's linearised variance, Cochran 1977, eq. 6.13). It holds both the
+    agents' own binomial noise and how much agents of one cell differ, which for
+    trained agents is most of it; it shrinks as 1 / sqrt(K).
+
+    Parameters
+    ----------
+    n_long, n_choice : array [..., K, I]
+        Long choices and choices per agent and interval.
+
+    Returns
+    -------
+    array [..., I]
+        The SE per interval (NaN where no agent chose; 0 with one agent: no spread seen).
+    """
+    long = np.asarray(n_long, dtype=np.float64)
+    made = np.asarray(n_choice, dtype=np.float64)
+    if long.shape != made.shape or long.ndim < 2:
+        raise ValueError("'n_long' and 'n_choice' must be [..., K, I] of one shape")
+    if np.any(long < 0) or np.any(long > made):
+        raise ValueError("need 0 <= n_long <= n_choice")
+    k = long.shape[-2]
+    total = made.sum(axis=-2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        p = long.sum(axis=-2) / total
+        spread = ((long - p[..., None, :] * made) ** 2).sum(axis=-2)
+        out: FloatArray = np.sqrt(spread * (k / (k - 1) if k > 1 else 0.0)) / total
+    return out

@@ -10,6 +10,7 @@ import dataclasses
 import inspect
 import json
 from pathlib import Path
+from statistics import median
 from typing import Annotated, Any
 
 import typer
@@ -237,6 +238,14 @@ def format_fit(summary: dict[str, Any]) -> list[str]:
         else:
             note = "   (confounded, see below)" if name in ("sensors", "frames") else ""
             lines.append(f"  {name:8s} {p[name]:g}   95 % [{ci[name][0]:g}, {ci[name][1]:g}]{note}")
+    noise = summary.get("noise")
+    if noise:
+        lines.append(
+            f"noise at the fit: data's binomial SE median {median(noise['data_binomial_se']):.3f}, "
+            f"simulated curve's SE median {median(noise['simulation_se']):.3f} "
+            f"({noise['agents_per_cell']} agents per cell; simulation's share of the variance "
+            f"{noise['simulation_share']:.2f})"
+        )
     lines.append(f"note: {summary['confounding']}")
     return lines
 
@@ -256,6 +265,10 @@ def fit_recovery_command(
         int,
         seed_option("Seed of the first synthetic animal (must differ from the fit's, 0)."),
     ] = _RECOVER["seed"],
+    agents: Annotated[
+        int,
+        typer.Option("--agents", min=1, help="Agents per grid cell and per synthetic animal."),
+    ] = _FIT["agents"],
     engine: EngineOption = "local",
     scheduler: SchedulerOption = None,
     workers: WorkersOption = 2,
@@ -269,5 +282,13 @@ def fit_recovery_command(
     from chronoception.engines.recovery import format_recovery
 
     key = _engine(engine, scheduler, workers)
-    result = recover(n_trials=n_trials, seed=seed, engine=key, workers=workers, scheduler=scheduler)
+    settings = FitSettings(agents=agents)
+    result = recover(
+        settings=settings,
+        n_trials=n_trials,
+        seed=seed,
+        engine=key,
+        workers=workers,
+        scheduler=scheduler,
+    )
     typer.echo(json.dumps(result, indent=2) if json_output else format_recovery(result))

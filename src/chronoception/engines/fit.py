@@ -276,6 +276,10 @@ class FitResult:
     when the fit was given the simulated perceptions): each ``estimate``,
     ``interval95`` (bootstrap), ``profile95`` (profile-likelihood set's hull),
     ``grid_range``, ``scale`` and ``width_fraction`` (interval width / grid range)."""
+    noise: dict[str, Any] = field(default_factory=dict)
+    """What the intervals' widths are made of, at the fitted point (:func:`_noise`):
+    per interval the data's binomial SE and the SE of the cell's simulated curve from its
+    K agents' spread, and the simulation's share of their summed variance."""
 
     def covers(self, name: str, value: float | str) -> bool:
         """Whether ``value`` of parameter ``name`` is inside its 95 % interval (or set);
@@ -325,6 +329,7 @@ class FitResult:
                 for name, values in self.identifiable.items()
             },
             "confounding": CONFOUNDING,
+            "noise": self.noise,
             "bootstrap_support": self.support(),
             "interval_s": [float(v) for v in b.interval_s],
             "p_long": [float(v) for v in b.p_long],
@@ -406,6 +411,28 @@ def _identifiable(
     return out
 
 
+def _noise(
+    behaviour: Behaviour, fitted: FloatArray, n_long: Int64Array, n_choice: Int64Array, lapse: float
+) -> dict[str, Any]:
+    """The two noises the bootstrap resamples, at the fitted cell (``n_long``, ``n_choice``
+    [K, I]) and lapse rate: the data's binomial SE ``sqrt(q (1 - q) / n)`` at the fitted
+    curve q, and the SE of the cell's simulated curve from its agents' spread
+    (:func:`~chronoception.analysis.identifiable.pooled_curve_se`, scaled by 1 - lapse).
+    ``simulation_share`` is the simulation's share of their summed variance: near 1, more
+    agents per cell narrow the intervals; near 0, only more trials of the animal do."""
+    from chronoception.analysis.identifiable import pooled_curve_se
+
+    data = np.sqrt(fitted * (1.0 - fitted) / behaviour.n_trials)
+    simulated = np.nan_to_num((1.0 - lapse) * pooled_curve_se(n_long, n_choice))
+    total = float(np.sum(data**2) + np.sum(simulated**2))
+    return {
+        "data_binomial_se": [float(v) for v in data],
+        "simulation_se": [float(v) for v in simulated],
+        "simulation_share": float(np.sum(simulated**2)) / total if total > 0 else None,
+        "agents_per_cell": int(n_long.shape[0]),
+    }
+
+
 def fit_counts(
     behaviour: Behaviour,
     settings: FitSettings,
@@ -468,6 +495,7 @@ def fit_counts(
         grid_log_likelihood=ll,
         run_time_s=time.perf_counter() - start,
         identifiable=_identifiable(combination_values(s, perceptual_weber), best, picks, ll),
+        noise=_noise(behaviour, fitted, n_long[cell], n_choice[cell], s.lapse[rate]),
     )
 
 

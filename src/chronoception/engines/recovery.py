@@ -149,6 +149,7 @@ def recover(
                 "identifiable": combinations,
                 "all_recovered": all(c["recovered"] for c in combinations.values()),
                 "rmse": fit.rmse,
+                "noise": fit.noise,
             }
         )
     mice_fit: FitResult = fit_counts(
@@ -225,6 +226,12 @@ def format_recovery(result: dict[str, Any]) -> str:
                 f"{'n/a' if share is None else f'{share:.2f}'} of the grid's range: "
                 f"{'recovered' if c['recovered'] else 'NOT recovered'}"
             )
+        noise = row["noise"]
+        lines.append(
+            f"  noise: data's binomial SE median {float(np.median(noise['data_binomial_se'])):.3f}, "
+            f"fitted cell's simulated curve SE median {float(np.median(noise['simulation_se'])):.3f} "
+            f"({noise['agents_per_cell']} agents; the animal's own agents add about as much)"
+        )
     mice = result["mice"]
     lines.append(f"mice -> fit {_cell(mice['parameters'])} (RMSE {mice['rmse']:.4f})")
     for name, c in mice["identifiable"].items():
