@@ -81,6 +81,18 @@ the grid spans (``width_fraction``): on a log scale for the effective evidence a
 Weber fraction (so the share is the same for ``(N - 1) M`` and for the CV it implies, a
 power of it), on a linear one for the lapse rate.
 
+What sets the widths (measured; docs/sweeps.md, "What sets the intervals' widths"):
+agents of one cell differ far more than an animal's binomial noise (a cell's 8-agent
+curve has an SE of about 0.1 at the middle intervals, 500 trials of an animal 0.022;
+``noise`` in the JSON gives both at the fit), yet 8x the agents per cell does not
+narrow the bootstrap's intervals: with every point of the default grid as the truth of
+a 500-trial animal, their median width stays 0.60-0.66 of the grid's range for the
+two perception combinations (coverage 0.93-0.94 with 8 agents, 0.99 with 64). Even with
+the cells' curves known exactly, beta, the boundary treatment and the lapse rate trade
+against the precision of perception within 500 trials' binomial noise. Profile-likelihood
+sets are narrower but cover the truth too rarely while the curves are simulated (35-81 %
+over the variants tried), so the interval stays the bootstrap's.
+
 The default grid
 ----------------
 Chosen from a measured exploration on the mice (seed 0, the default budget): M 2, 3, 5,
@@ -418,8 +430,10 @@ def _noise(
     [K, I]) and lapse rate: the data's binomial SE ``sqrt(q (1 - q) / n)`` at the fitted
     curve q, and the SE of the cell's simulated curve from its agents' spread
     (:func:`~chronoception.analysis.identifiable.pooled_curve_se`, scaled by 1 - lapse).
-    ``simulation_share`` is the simulation's share of their summed variance: near 1, more
-    agents per cell narrow the intervals; near 0, only more trials of the animal do."""
+    ``simulation_share`` is the simulation's share of their summed variance: near 1, the
+    comparison of data and model is mostly the simulated agents' noise (on the default
+    grid, 8x the agents raised the coverage but did not narrow the intervals: the
+    combinations' confounding sets their width, module docstring)."""
     from chronoception.analysis.identifiable import pooled_curve_se
 
     data = np.sqrt(fitted * (1.0 - fitted) / behaviour.n_trials)

@@ -17,7 +17,11 @@ that matters is the one of the identifiable combinations
 covers the truth, the interval's width as a share of the grid's range and ``recovered``:
 covered, and at most :data:`MAX_WIDTH_FRACTION` of the range wide.
 
-Run ``chronoception fit-recovery [--n-trials 500] [--workers 2] [--json]``.
+Each row also carries the fit's ``noise`` (the data's binomial SE and the fitted cell's
+simulated-curve SE per interval); the animal's own agents add about as much as a cell's.
+
+Run ``chronoception fit-recovery [--n-trials 500] [--agents 8] [--workers 2] [--json]``
+(``--agents``: agents per grid cell and per synthetic animal).
 """
 
 from __future__ import annotations
