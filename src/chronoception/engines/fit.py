@@ -81,6 +81,18 @@ the grid spans (``width_fraction``): on a log scale for the effective evidence a
 Weber fraction (so the share is the same for ``(N - 1) M`` and for the CV it implies, a
 power of it), on a linear one for the lapse rate.
 
+What sets the widths (measured; docs/sweeps.md, "What sets the intervals' widths"):
+agents of one cell differ far more than an animal's binomial noise (a cell's 8-agent
+curve has an SE of about 0.1 at the middle intervals, 500 trials of an animal 0.022;
+``noise`` in the JSON gives both at the fit), yet 8x the agents per cell does not
+narrow the bootstrap's intervals: with every point of the default grid as the truth of
+a 500-trial animal, their median width stays 0.60-0.66 of the grid's range for the
+two perception combinations (coverage 0.93-0.94 with 8 agents, 0.99 with 64). Even with
+the cells' curves known exactly, beta, the boundary treatment and the lapse rate trade
+against the precision of perception within 500 trials' binomial noise. Profile-likelihood
+sets are narrower but cover the truth too rarely while the curves are simulated (35-81 %
+over the variants tried), so the interval stays the bootstrap's.
+
 The default grid
 ----------------
 Chosen from a measured exploration on the mice (seed 0, the default budget): M 2, 3, 5,
@@ -276,6 +288,10 @@ class FitResult:
     when the fit was given the simulated perceptions): each ``estimate``,
     ``interval95`` (bootstrap), ``profile95`` (profile-likelihood set's hull),
     ``grid_range``, ``scale`` and ``width_fraction`` (interval width / grid range)."""
+    noise: dict[str, Any] = field(default_factory=dict)
+    """What the intervals' widths are made of, at the fitted point (:func:`_noise`):
+    per interval the data's binomial SE and the SE of the cell's simulated curve from its
+    K agents' spread, and the simulation's share of their summed variance."""
 
     def covers(self, name: str, value: float | str) -> bool:
         """Whether ``value`` of parameter ``name`` is inside its 95 % interval (or set);
@@ -325,6 +341,7 @@ class FitResult:
                 for name, values in self.identifiable.items()
             },
             "confounding": CONFOUNDING,
+            "noise": self.noise,
             "bootstrap_support": self.support(),
             "interval_s": [float(v) for v in b.interval_s],
             "p_long": [float(v) for v in b.p_long],
@@ -406,6 +423,30 @@ def _identifiable(
     return out
 
 
+def _noise(
+    behaviour: Behaviour, fitted: FloatArray, n_long: Int64Array, n_choice: Int64Array, lapse: float
+) -> dict[str, Any]:
+    """The two noises the bootstrap resamples, at the fitted cell (``n_long``, ``n_choice``
+    [K, I]) and lapse rate: the data's binomial SE ``sqrt(q (1 - q) / n)`` at the fitted
+    curve q, and the SE of the cell's simulated curve from its agents' spread
+    (:func:`~chronoception.analysis.identifiable.pooled_curve_se`, scaled by 1 - lapse).
+    ``simulation_share`` is the simulation's share of their summed variance: near 1, the
+    comparison of data and model is mostly the simulated agents' noise (on the default
+    grid, 8x the agents raised the coverage but did not narrow the intervals: the
+    combinations' confounding sets their width, module docstring)."""
+    from chronoception.analysis.identifiable import pooled_curve_se
+
+    data = np.sqrt(fitted * (1.0 - fitted) / behaviour.n_trials)
+    simulated = np.nan_to_num((1.0 - lapse) * pooled_curve_se(n_long, n_choice))
+    total = float(np.sum(data**2) + np.sum(simulated**2))
+    return {
+        "data_binomial_se": [float(v) for v in data],
+        "simulation_se": [float(v) for v in simulated],
+        "simulation_share": float(np.sum(simulated**2)) / total if total > 0 else None,
+        "agents_per_cell": int(n_long.shape[0]),
+    }
+
+
 def fit_counts(
     behaviour: Behaviour,
     settings: FitSettings,
@@ -468,6 +509,7 @@ def fit_counts(
         grid_log_likelihood=ll,
         run_time_s=time.perf_counter() - start,
         identifiable=_identifiable(combination_values(s, perceptual_weber), best, picks, ll),
+        noise=_noise(behaviour, fitted, n_long[cell], n_choice[cell], s.lapse[rate]),
     )
 
 

@@ -17,7 +17,11 @@ that matters is the one of the identifiable combinations
 covers the truth, the interval's width as a share of the grid's range and ``recovered``:
 covered, and at most :data:`MAX_WIDTH_FRACTION` of the range wide.
 
-Run ``chronoception fit-recovery [--n-trials 500] [--workers 2] [--json]``.
+Each row also carries the fit's ``noise`` (the data's binomial SE and the fitted cell's
+simulated-curve SE per interval); the animal's own agents add about as much as a cell's.
+
+Run ``chronoception fit-recovery [--n-trials 500] [--agents 8] [--workers 2] [--json]``
+(``--agents``: agents per grid cell and per synthetic animal).
 """
 
 from __future__ import annotations
@@ -149,6 +153,7 @@ def recover(
                 "identifiable": combinations,
                 "all_recovered": all(c["recovered"] for c in combinations.values()),
                 "rmse": fit.rmse,
+                "noise": fit.noise,
             }
         )
     mice_fit: FitResult = fit_counts(
@@ -225,6 +230,12 @@ def format_recovery(result: dict[str, Any]) -> str:
                 f"{'n/a' if share is None else f'{share:.2f}'} of the grid's range: "
                 f"{'recovered' if c['recovered'] else 'NOT recovered'}"
             )
+        noise = row["noise"]
+        lines.append(
+            f"  noise: data's binomial SE median {float(np.median(noise['data_binomial_se'])):.3f}, "
+            f"fitted cell's simulated curve SE median {float(np.median(noise['simulation_se'])):.3f} "
+            f"({noise['agents_per_cell']} agents; the animal's own agents add about as much)"
+        )
     mice = result["mice"]
     lines.append(f"mice -> fit {_cell(mice['parameters'])} (RMSE {mice['rmse']:.4f})")
     for name, c in mice["identifiable"].items():
