@@ -166,7 +166,8 @@ def pooled_curve_se(n_long: ArrayLike, n_choice: ArrayLike) -> FloatArray:
     Returns
     -------
     array [..., I]
-        The SE per interval (NaN where no agent chose; 0 with one agent: no spread seen).
+        The SE per interval (NaN where no agent chose; 0 with one agent, or where every
+        agent chose alike, e.g. none long: no spread seen, not no noise).
     """
     long = np.asarray(n_long, dtype=np.float64)
     made = np.asarray(n_choice, dtype=np.float64)
