@@ -146,7 +146,6 @@ def _training_case(world: str, timer: str, agents: int, episodes: int, seed: int
 
     out: dict[str, Any] = {}
     chosen: Any = IdealTimerConfig()
-    warm: Any = chosen
     if world == "ou":
         world_cfg: Any = TrainingConfig().world
         if timer == "gp":
@@ -154,7 +153,7 @@ def _training_case(world: str, timer: str, agents: int, episodes: int, seed: int
             start = time.perf_counter()
             calibration = _own_calibration(world_cfg, seed, 0)
             out["shared_calibration_s"] = time.perf_counter() - start
-            chosen = warm = GPTimerConfig(calibration=calibration)
+            chosen = GPTimerConfig(calibration=calibration)
             # what each agent's own calibration (train's default) would add, on 10 agents
             start = time.perf_counter()
             for k in range(1, 11):
@@ -168,18 +167,7 @@ def _training_case(world: str, timer: str, agents: int, episodes: int, seed: int
             short = dataclasses.replace(cfg, robot_calibration_s=60.0, robot_calibration_runs=1)
             calibration, _ = calibrate_robot(short, np.random.default_rng(seed), world_cfg)
             out["shared_calibration_s"] = time.perf_counter() - start
-            chosen = warm = GPTimerConfig(calibration=calibration)
-    # compile the numba kernels (and load their cache) outside the timing
-    train_batched(
-        TrainingConfig(
-            n_episodes=2,
-            n_agents=2,
-            seed=seed,
-            timer=warm,
-            world=world_cfg,
-            record_td_errors=False,
-        )
-    )
+            chosen = GPTimerConfig(calibration=calibration)
     config = TrainingConfig(
         n_episodes=episodes,
         n_agents=agents,
@@ -188,6 +176,8 @@ def _training_case(world: str, timer: str, agents: int, episodes: int, seed: int
         world=world_cfg,
         record_td_errors=False,
     )
+    # compile the numba kernels (and load their cache) outside the timing: the same run, small
+    train_batched(dataclasses.replace(config, n_episodes=2, n_agents=2))
     seconds, steps = _timed(lambda: train_batched(config))
     out.update(
         {
