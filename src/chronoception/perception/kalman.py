@@ -380,25 +380,56 @@ def kalman_loglik_numpy(
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _fisher_gains(
-    ph: FloatArray,
-    dph: FloatArray,
-    s: float,
-    ds: float,
-    gain: FloatArray,
-    dgain: FloatArray,
+def _fisher_observe(
+    obs: bool,
+    cov: FloatArray,
     dcov: FloatArray,
-) -> None:
-    """Update step of :func:`fisher_spacing` (and of :func:`.statespace.fisher_spacing`):
-    the gain K = Ph / S and dK = (dPh - K dS) / S into ``gain``, ``dgain``, then
-    dP -= dK (Ph)' + K (dPh)', in place."""
-    n = ph.shape[0]
-    for a in range(n):
+    cz: FloatArray,
+    h: FloatArray,
+    r: float,
+    work: FloatArray,
+) -> tuple[float, float]:
+    """Observation step of :func:`fisher_spacing` and of its general twin
+    (:func:`.statespace.fisher_spacing`) at one frame: S = h' P h + r, dS = h' dP h,
+    the frame's term 1/2 (dS / S)^2 + h' C_gg h / S of I, P h, dP h, the gain K and dK
+    into ``work`` [4, S], and dP after the update; K = dK = 0 at a missing frame.
+    Returns (S, the term), (1, 0) at a missing frame.  The OU path passes h = 1, which
+    gives its sums of rows bit for bit (products by 1.0 are exact).  P itself is the
+    caller's to update (the OU path's P - P h (P h)' / S, the general Joseph form)."""
+    dim = h.shape[0]
+    ph = work[0]
+    dph = work[1]
+    gain = work[2]
+    dgain = work[3]
+    if not obs:
+        for a in range(dim):
+            gain[a] = 0.0
+            dgain[a] = 0.0
+        return 1.0, 0.0
+    s = r
+    ds = 0.0
+    for a in range(dim):
+        acc = 0.0
+        dacc = 0.0
+        for b in range(dim):
+            acc += cov[a, b] * h[b]
+            dacc += dcov[a, b] * h[b]
+        ph[a] = acc
+        dph[a] = dacc
+        s += h[a] * acc
+        ds += h[a] * dacc
+    egg = 0.0  # E[(h' g)^2] = h' C_gg h
+    for a in range(dim):
+        for b in range(dim):
+            egg += h[a] * cz[dim + a, dim + b] * h[b]
+    # the gain K = Ph / S and dK = (dPh - K dS) / S; dP -= dK (Ph)' + K (dPh)'
+    for a in range(dim):
         gain[a] = ph[a] / s
         dgain[a] = (dph[a] - gain[a] * ds) / s
-    for a in range(n):
-        for b in range(n):
+    for a in range(dim):
+        for b in range(dim):
             dcov[a, b] -= dgain[a] * ph[b] + gain[a] * dph[b]
+    return s, 0.5 * (ds / s) ** 2 + egg / s
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -463,42 +494,21 @@ def fisher_spacing(
         dq[a] = 2.0 * scales[a] * scales[a] * rates[a] * phi[a] * phi[a]
     amat = np.zeros((dim, dim))
     bvec = np.zeros(dim)
-    ph = np.empty(nj)
-    dph = np.empty(nj)
-    gain = np.empty(nj)
-    dgain = np.empty(nj)
+    ones = np.ones(nj)  # h
+    work = np.empty((4, nj))  # P h, dP h, K, dK
+    ph = work[0]
+    gain = work[2]
+    dgain = work[3]
     tmp = np.empty((dim, dim))
     info = 0.0
     for k in range(n):
         obs = observed[k]
-        s = 1.0
+        s, term = _fisher_observe(obs, cov, dcov, cz, ones, r, work)
+        info += term
         if obs:
-            s = r
-            ds = 0.0
-            for a in range(nj):
-                acc = 0.0
-                dacc = 0.0
-                for b in range(nj):
-                    acc += cov[a, b]
-                    dacc += dcov[a, b]
-                ph[a] = acc
-                dph[a] = dacc
-                s += acc
-                ds += dacc
-            # E[(h' g)^2] = h' C_gg h
-            egg = 0.0
-            for a in range(nj):
-                for b in range(nj):
-                    egg += cz[nj + a, nj + b]
-            info += 0.5 * (ds / s) ** 2 + egg / s
-            _fisher_gains(ph, dph, s, ds, gain, dgain, dcov)
             for a in range(nj):
                 for b in range(nj):
                     cov[a, b] -= ph[a] * ph[b] / s
-        else:
-            for a in range(nj):
-                gain[a] = 0.0
-                dgain[a] = 0.0
         if k == n - 1:
             break
         # z' = A z + b v, A = [[Phi, 0], [dPhi, Phi (I - K h')]], b = [Phi K ; dPhi K + Phi dK]

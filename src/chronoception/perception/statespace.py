@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..arrays import FloatArray, IntArray
-from .kalman import LOG_2PI, _fisher_gains, _propagate_joint
+from .kalman import LOG_2PI, _fisher_observe, _propagate_joint
 from .kalman_reml import add_reml_sum_derivatives, add_reml_sums, reml_from_sums
 
 __all__ = [
@@ -493,10 +493,10 @@ def fisher_spacing(
     cz = np.zeros((dim, dim))
     amat = np.zeros((dim, dim))
     bvec = np.zeros(dim)
-    ph = np.empty(s_dim)
-    dph = np.empty(s_dim)
-    gain = np.empty(s_dim)
-    dgain = np.empty(s_dim)
+    work = np.empty((4, s_dim))  # P h, dP h, K, dK
+    ph = work[0]
+    gain = work[2]
+    dgain = work[3]
     tmp = np.empty((dim, dim))
     tmp_s = np.empty((s_dim, s_dim))
     tmp_a = np.empty((s_dim, s_dim))
@@ -504,31 +504,10 @@ def fisher_spacing(
     info = 0.0
     for k in range(n):
         obs = observed[k]
-        s = 1.0
+        s, term = _fisher_observe(obs, cov, dcov, cz, h, r, work)
+        info += term
         if obs:
-            s = r
-            ds = 0.0
-            for a in range(s_dim):
-                acc = 0.0
-                dacc = 0.0
-                for b in range(s_dim):
-                    acc += cov[a, b] * h[b]
-                    dacc += dcov[a, b] * h[b]
-                ph[a] = acc
-                dph[a] = dacc
-                s += h[a] * acc
-                ds += h[a] * dacc
-            egg = 0.0  # E[(h' g)^2] = h' C_gg h
-            for a in range(s_dim):
-                for b in range(s_dim):
-                    egg += h[a] * cz[s_dim + a, s_dim + b] * h[b]
-            info += 0.5 * (ds / s) ** 2 + egg / s
-            _fisher_gains(ph, dph, s, ds, gain, dgain, dcov)
             _joseph_update(cov, gain, ph, r, h, tmp_s)
-        else:
-            for a in range(s_dim):
-                gain[a] = 0.0
-                dgain[a] = 0.0
         if k == n - 1:
             break
         for a in range(s_dim):
