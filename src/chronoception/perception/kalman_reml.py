@@ -1,6 +1,6 @@
 """The restricted (REML) likelihood of a sum of J OU terms and its gradient by forward
 sensitivities (paper eq. (3), label eq:Gderivates), with the steady-state shortcut for
-evenly spaced, complete frames: the general-J recursion and its unrolled J = 2 twin.
+evenly spaced, complete frames: one recursion for any J, unrolled when J = 2.
 The one-term fast path and the batch entry are in :mod:`.kalman_reml_fast`; the model
 and its likelihood: :mod:`.kalman`.
 """
@@ -462,24 +462,13 @@ def reml_value_grad(
     d l_R / d(log lambda_1, log a_1, ..., log lambda_J, log a_J, log sigma) by
     forward sensitivities.  Returns (l_R, mu_hat, C, n_observed).  ``steady``: take the
     steady-state shortcut (``_STEADY_TOL``); False gives the plain recursion.
+    Two terms take the same recursion with J = 2 and P = 5 known when compiled, so
+    that its loops unroll: the same operations in the same order (the same bits).
     """
     nj = rates.shape[0]
+    if nj == 2:
+        return _reml_sum(y, dts, rates, scales, noise, grad, 2, 5, steady)
     return _reml_sum(y, dts, rates, scales, noise, grad, nj, 2 * nj + 1, steady)
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _reml_ou2(
-    y: FloatArray,
-    dts: FloatArray,
-    rates: FloatArray,
-    scales: FloatArray,
-    noise: float,
-    grad: FloatArray,
-    steady: bool,
-) -> tuple[float, float, float, int]:
-    """:func:`reml_value_grad` for two OU terms: the same operations in the same order
-    (the same bits), with J = 2 and P = 5 known when compiled, so the loops unroll."""
-    return _reml_sum(y, dts, rates, scales, noise, grad, 2, 5, steady)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")

@@ -1,7 +1,7 @@
 """The REML fast path for one OU term (the steady-state recursion with frozen gains,
 scalar and compiled), the batch entry :func:`reml_batch` that takes each sensor's
-kernel by its fastest path (one term here, two terms the unrolled twin of
-:mod:`.kalman_reml`, more the general recursion), and the GLS mean.
+kernel by its fastest path (one term here, more the recursion of :mod:`.kalman_reml`,
+unrolled for two terms), and the GLS mean.
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ from .kalman_reml import (
     _STEADY_MAX_FRACTION,
     _STEADY_MIN_FRAMES,
     _STEADY_TOL,
-    _reml_ou2,
     _steady_frame,
     _steady_gap,
     ou_transition,
@@ -380,9 +379,7 @@ def reml_batch(
         noise = math.exp(log_params[i, npar - 1])
         if nj == 1:
             val, mu, _, _ = reml_ou_value_grad(yT[i], dts, rates[0], scales[0], noise, g, steady)
-        elif nj == 2:
-            val, mu, _, _ = _reml_ou2(yT[i], dts, rates, scales, noise, g, steady)
-        else:
+        else:  # two terms: unrolled (see reml_value_grad)
             val, mu, _, _ = reml_value_grad(yT[i], dts, rates, scales, noise, g, steady)
         values[i] = val
         means[i] = mu
