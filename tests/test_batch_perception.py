@@ -162,7 +162,9 @@ def test_recordings_of_different_lengths_in_one_call(calibrations: list[Calibrat
     np.testing.assert_allclose(got, ref, rtol=1e-12, atol=0.0)
 
 
-@pytest.mark.parametrize("m", [1, 3, 7, 8, 9, 15, 16, 17, 129, 200, 365, 600, 1024])
+@pytest.mark.parametrize(
+    "m", [1, 3, 7, 8, 9, 15, 16, 17, 129, 200, 249, 255, 365, 489, 500, 600, 1023, 1024]
+)
 def test_compiled_sum_is_numpys_pairwise_sum(m: int) -> None:
     rows = np.random.default_rng(m).normal(size=(300, m)) * np.logspace(0, 4, 300)[:, None]
     got = np.array([_pairwise_sum(r, 0, m) for r in rows])

@@ -50,39 +50,49 @@ def _block_sum(a: FloatArray, lo: int, n: int) -> float:
     return float(res)
 
 
-@numba.njit(cache=True, nogil=True)
-def _half(n: int) -> int:
-    """Where numpy's pairwise summation splits n > 128 terms (a multiple of 8)."""
-    half = n // 2
-    return half - half % 8
-
-
-@numba.njit(cache=True, nogil=True)
-def _sum_256(a: FloatArray, lo: int, n: int) -> float:
-    if n <= 128:
-        return _block_sum(a, lo, n)
-    h = _half(n)
-    return _block_sum(a, lo, h) + _block_sum(a, lo + h, n - h)
-
-
-@numba.njit(cache=True, nogil=True)
-def _sum_512(a: FloatArray, lo: int, n: int) -> float:
-    if n <= 256:
-        return _sum_256(a, lo, n)
-    h = _half(n)
-    return _sum_256(a, lo, h) + _sum_256(a, lo + h, n - h)
+#: numpy's pairwise summation adds ranges of at most this many terms directly
+_PAIRWISE_BLOCK = 128
 
 
 @numba.njit(cache=True, nogil=True)
 def _pairwise_sum(a: FloatArray, lo: int, n: int) -> float:
-    """numpy's pairwise summation of a[lo:lo + n], n <= MAX_SENSORS (what
-    ``np.add.reduce`` does for float64): the reference sums over sensors with
-    ``.sum(axis=1)``, and this gives the same bits (tested). Unrolled by levels, not
-    recursive: numba's on-disk cache of a recursive function crashed when loaded."""
-    if n <= 512:
-        return _sum_512(a, lo, n)
-    h = _half(n)
-    return _sum_512(a, lo, h) + _sum_512(a, lo + h, n - h)
+    """numpy's pairwise summation of a[lo:lo + n] (what ``np.add.reduce`` does for
+    float64): the reference sums over sensors with ``.sum(axis=1)``, and this gives the
+    same bits (tested). A range of more than 128 terms is split where numpy splits it
+    (half of it, less its remainder by 8), each part summed alike and the two added,
+    down to blocks of at most 128 (:func:`_block_sum`). The splits run on explicit
+    stacks, not as recursive calls: numba's on-disk cache of a recursive function
+    crashed when loaded."""
+    if n <= _PAIRWISE_BLOCK:
+        return _block_sum(a, lo, n)
+    # depth-first over the split tree, left part first: each right part waits in `todo`,
+    # each finished part in `done` (with its depth) until the part beside it is finished
+    # too, and then the two are added
+    todo = np.empty((64, 3), dtype=np.intp)  # (lo, n, depth)
+    done = np.empty(64)
+    done_depth = np.empty(64, dtype=np.intp)
+    todo[0, 0], todo[0, 1], todo[0, 2] = lo, n, 0
+    n_todo = 1
+    n_done = 0
+    while n_todo > 0:
+        n_todo -= 1
+        part_lo, part_n, depth = todo[n_todo, 0], todo[n_todo, 1], todo[n_todo, 2]
+        while part_n > _PAIRWISE_BLOCK:
+            half = part_n // 2
+            half -= half % 8
+            depth += 1
+            todo[n_todo, 0], todo[n_todo, 1], todo[n_todo, 2] = part_lo + half, part_n - half, depth
+            n_todo += 1
+            part_n = half
+        res = _block_sum(a, part_lo, part_n)
+        while n_done > 0 and done_depth[n_done - 1] == depth:
+            n_done -= 1
+            res = done[n_done] + res
+            depth -= 1
+        done[n_done] = res
+        done_depth[n_done] = depth
+        n_done += 1
+    return float(done[0])
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
