@@ -381,31 +381,24 @@ def kalman_loglik_numpy(
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _fisher_observe(
-    obs: bool,
     cov: FloatArray,
     dcov: FloatArray,
     cz: FloatArray,
     h: FloatArray,
     r: float,
-    work: FloatArray,
+    ph: FloatArray,
+    dph: FloatArray,
+    gain: FloatArray,
+    dgain: FloatArray,
 ) -> tuple[float, float]:
     """Observation step of :func:`fisher_spacing` and of its general twin
     (:func:`.statespace.fisher_spacing`) at one frame: S = h' P h + r, dS = h' dP h,
     the frame's term 1/2 (dS / S)^2 + h' C_gg h / S of I, P h, dP h, the gain K and dK
-    into ``work`` [4, S], and dP after the update; K = dK = 0 at a missing frame.
-    Returns (S, the term), (1, 0) at a missing frame.  The OU path passes h = 1, which
+    into ``ph``, ``dph``, ``gain``, ``dgain`` [S], and dP after the update; returns
+    (S, the term).  The OU path passes h = 1, which
     gives its sums of rows bit for bit (products by 1.0 are exact).  P itself is the
     caller's to update (the OU path's P - P h (P h)' / S, the general Joseph form)."""
     dim = h.shape[0]
-    ph = work[0]
-    dph = work[1]
-    gain = work[2]
-    dgain = work[3]
-    if not obs:
-        for a in range(dim):
-            gain[a] = 0.0
-            dgain[a] = 0.0
-        return 1.0, 0.0
     s = r
     ds = 0.0
     for a in range(dim):
@@ -422,6 +415,7 @@ def _fisher_observe(
     for a in range(dim):
         for b in range(dim):
             egg += h[a] * cz[dim + a, dim + b] * h[b]
+    term = 0.5 * (ds / s) ** 2 + egg / s
     # the gain K = Ph / S and dK = (dPh - K dS) / S; dP -= dK (Ph)' + K (dPh)'
     for a in range(dim):
         gain[a] = ph[a] / s
@@ -429,7 +423,7 @@ def _fisher_observe(
     for a in range(dim):
         for b in range(dim):
             dcov[a, b] -= dgain[a] * ph[b] + gain[a] * dph[b]
-    return s, 0.5 * (ds / s) ** 2 + egg / s
+    return s, term
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -495,20 +489,24 @@ def fisher_spacing(
     amat = np.zeros((dim, dim))
     bvec = np.zeros(dim)
     ones = np.ones(nj)  # h
-    work = np.empty((4, nj))  # P h, dP h, K, dK
-    ph = work[0]
-    gain = work[2]
-    dgain = work[3]
+    ph = np.empty(nj)
+    dph = np.empty(nj)
+    gain = np.empty(nj)
+    dgain = np.empty(nj)
     tmp = np.empty((dim, dim))
     info = 0.0
     for k in range(n):
         obs = observed[k]
-        s, term = _fisher_observe(obs, cov, dcov, cz, ones, r, work)
-        info += term
+        s = 1.0
         if obs:
+            s, term = _fisher_observe(cov, dcov, cz, ones, r, ph, dph, gain, dgain)
+            info += term
             for a in range(nj):
                 for b in range(nj):
                     cov[a, b] -= ph[a] * ph[b] / s
+        else:
+            gain[:] = 0.0
+            dgain[:] = 0.0
         if k == n - 1:
             break
         # z' = A z + b v, A = [[Phi, 0], [dPhi, Phi (I - K h')]], b = [Phi K ; dPhi K + Phi dK]

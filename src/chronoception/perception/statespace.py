@@ -493,10 +493,10 @@ def fisher_spacing(
     cz = np.zeros((dim, dim))
     amat = np.zeros((dim, dim))
     bvec = np.zeros(dim)
-    work = np.empty((4, s_dim))  # P h, dP h, K, dK
-    ph = work[0]
-    gain = work[2]
-    dgain = work[3]
+    ph = np.empty(s_dim)
+    dph = np.empty(s_dim)
+    gain = np.empty(s_dim)
+    dgain = np.empty(s_dim)
     tmp = np.empty((dim, dim))
     tmp_s = np.empty((s_dim, s_dim))
     tmp_a = np.empty((s_dim, s_dim))
@@ -504,10 +504,14 @@ def fisher_spacing(
     info = 0.0
     for k in range(n):
         obs = observed[k]
-        s, term = _fisher_observe(obs, cov, dcov, cz, h, r, work)
-        info += term
+        s = 1.0
         if obs:
+            s, term = _fisher_observe(cov, dcov, cz, h, r, ph, dph, gain, dgain)
+            info += term
             _joseph_update(cov, gain, ph, r, h, tmp_s)
+        else:
+            gain[:] = 0.0
+            dgain[:] = 0.0
         if k == n - 1:
             break
         for a in range(s_dim):
