@@ -123,10 +123,8 @@ def _variance_recursions(
     prod = np.empty(n_t)
     logdet = np.zeros(n_t)
     for t in range(n_t):
-        lam_d = rate * spacings[t]
-        phi[t] = math.exp(-lam_d)
+        phi[t], q[t] = kalman._ou_step(rate, scale2, spacings[t])
         phi2[t] = phi[t] * phi[t]
-        q[t] = -scale2 * math.expm1(-2.0 * lam_d)
         p[t] = scale2
         prod[t] = 1.0
     for k in range(n):
@@ -185,22 +183,18 @@ def _mean_recursions(
     for k in range(n):
         inv_k = inv_s[k]
         gain_k = gain[k]
-        for i in range(blocked):
+        for i in range(n_sensors):
             y_ki = y[k, i]
             m_i = mean[i]
             q_i = quad[i]
+            vector_lane = i < blocked
             for t in range(n_t):
                 v = y_ki - m_i[t]
                 q_i[t] += _product(v, v) * inv_k[t]
-                m_i[t] = gain_k[t] * v + _product(phi[t], m_i[t])
-        for i in range(blocked, n_sensors):
-            y_ki = y[k, i]
-            m_i = mean[i]
-            q_i = quad[i]
-            for t in range(n_t):
-                v = y_ki - m_i[t]
-                q_i[t] += _product(v, v) * inv_k[t]
-                m_i[t] = phi[t] * m_i[t] + _product(gain_k[t], v)
+                if vector_lane:
+                    m_i[t] = gain_k[t] * v + _product(phi[t], m_i[t])
+                else:
+                    m_i[t] = phi[t] * m_i[t] + _product(gain_k[t], v)
 
 
 @numba.njit(cache=True, nogil=True)

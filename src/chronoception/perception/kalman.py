@@ -481,10 +481,8 @@ def fisher_spacing(
     q = np.empty(nj)
     dq = np.empty(nj)
     for a in range(nj):
-        lam_d = rates[a] * spacing
-        phi[a] = math.exp(-lam_d)
+        phi[a], q[a] = _ou_step(rates[a], scales[a] * scales[a], spacing)
         dphi[a] = -rates[a] * phi[a]
-        q[a] = -scales[a] * scales[a] * math.expm1(-2.0 * lam_d)
         dq[a] = 2.0 * scales[a] * scales[a] * rates[a] * phi[a] * phi[a]
     amat = np.zeros((dim, dim))
     bvec = np.zeros(dim)
