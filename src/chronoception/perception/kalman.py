@@ -503,8 +503,9 @@ def fisher_spacing(
                 for b in range(nj):
                     cov[a, b] -= ph[a] * ph[b] / s
         else:
-            gain[:] = 0.0
-            dgain[:] = 0.0
+            for a in range(nj):
+                gain[a] = 0.0
+                dgain[a] = 0.0
         if k == n - 1:
             break
         # z' = A z + b v, A = [[Phi, 0], [dPhi, Phi (I - K h')]], b = [Phi K ; dPhi K + Phi dK]

@@ -510,8 +510,9 @@ def fisher_spacing(
             info += term
             _joseph_update(cov, gain, ph, r, h, tmp_s)
         else:
-            gain[:] = 0.0
-            dgain[:] = 0.0
+            for a in range(s_dim):
+                gain[a] = 0.0
+                dgain[a] = 0.0
         if k == n - 1:
             break
         for a in range(s_dim):
