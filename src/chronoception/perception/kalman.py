@@ -380,25 +380,50 @@ def kalman_loglik_numpy(
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _fisher_gains(
+def _fisher_observe(
+    cov: FloatArray,
+    dcov: FloatArray,
+    cz: FloatArray,
+    h: FloatArray,
+    r: float,
     ph: FloatArray,
     dph: FloatArray,
-    s: float,
-    ds: float,
     gain: FloatArray,
     dgain: FloatArray,
-    dcov: FloatArray,
-) -> None:
-    """Update step of :func:`fisher_spacing` (and of :func:`.statespace.fisher_spacing`):
-    the gain K = Ph / S and dK = (dPh - K dS) / S into ``gain``, ``dgain``, then
-    dP -= dK (Ph)' + K (dPh)', in place."""
-    n = ph.shape[0]
-    for a in range(n):
+) -> tuple[float, float]:
+    """Observation step of :func:`fisher_spacing` and of its general twin
+    (:func:`.statespace.fisher_spacing`) at one frame: S = h' P h + r, dS = h' dP h,
+    the frame's term 1/2 (dS / S)^2 + h' C_gg h / S of I, P h, dP h, the gain K and dK
+    into ``ph``, ``dph``, ``gain``, ``dgain`` [S], and dP after the update; returns
+    (S, the term).  The OU path passes h = 1, which
+    gives its sums of rows bit for bit (products by 1.0 are exact).  P itself is the
+    caller's to update (the OU path's P - P h (P h)' / S, the general Joseph form)."""
+    dim = h.shape[0]
+    s = r
+    ds = 0.0
+    for a in range(dim):
+        acc = 0.0
+        dacc = 0.0
+        for b in range(dim):
+            acc += cov[a, b] * h[b]
+            dacc += dcov[a, b] * h[b]
+        ph[a] = acc
+        dph[a] = dacc
+        s += h[a] * acc
+        ds += h[a] * dacc
+    egg = 0.0  # E[(h' g)^2] = h' C_gg h
+    for a in range(dim):
+        for b in range(dim):
+            egg += h[a] * cz[dim + a, dim + b] * h[b]
+    term = 0.5 * (ds / s) ** 2 + egg / s
+    # the gain K = Ph / S and dK = (dPh - K dS) / S; dP -= dK (Ph)' + K (dPh)'
+    for a in range(dim):
         gain[a] = ph[a] / s
         dgain[a] = (dph[a] - gain[a] * ds) / s
-    for a in range(n):
-        for b in range(n):
+    for a in range(dim):
+        for b in range(dim):
             dcov[a, b] -= dgain[a] * ph[b] + gain[a] * dph[b]
+    return s, term
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -456,13 +481,12 @@ def fisher_spacing(
     q = np.empty(nj)
     dq = np.empty(nj)
     for a in range(nj):
-        lam_d = rates[a] * spacing
-        phi[a] = math.exp(-lam_d)
+        phi[a], q[a] = _ou_step(rates[a], scales[a] * scales[a], spacing)
         dphi[a] = -rates[a] * phi[a]
-        q[a] = -scales[a] * scales[a] * math.expm1(-2.0 * lam_d)
         dq[a] = 2.0 * scales[a] * scales[a] * rates[a] * phi[a] * phi[a]
     amat = np.zeros((dim, dim))
     bvec = np.zeros(dim)
+    ones = np.ones(nj)  # h
     ph = np.empty(nj)
     dph = np.empty(nj)
     gain = np.empty(nj)
@@ -473,25 +497,8 @@ def fisher_spacing(
         obs = observed[k]
         s = 1.0
         if obs:
-            s = r
-            ds = 0.0
-            for a in range(nj):
-                acc = 0.0
-                dacc = 0.0
-                for b in range(nj):
-                    acc += cov[a, b]
-                    dacc += dcov[a, b]
-                ph[a] = acc
-                dph[a] = dacc
-                s += acc
-                ds += dacc
-            # E[(h' g)^2] = h' C_gg h
-            egg = 0.0
-            for a in range(nj):
-                for b in range(nj):
-                    egg += cz[nj + a, nj + b]
-            info += 0.5 * (ds / s) ** 2 + egg / s
-            _fisher_gains(ph, dph, s, ds, gain, dgain, dcov)
+            s, term = _fisher_observe(cov, dcov, cz, ones, r, ph, dph, gain, dgain)
+            info += term
             for a in range(nj):
                 for b in range(nj):
                     cov[a, b] -= ph[a] * ph[b] / s

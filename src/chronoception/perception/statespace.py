@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..arrays import FloatArray, IntArray
-from .kalman import LOG_2PI, _fisher_gains, _propagate_joint
+from .kalman import LOG_2PI, _fisher_observe, _propagate_joint
 from .kalman_reml import add_reml_sum_derivatives, add_reml_sums, reml_from_sums
 
 __all__ = [
@@ -506,24 +506,8 @@ def fisher_spacing(
         obs = observed[k]
         s = 1.0
         if obs:
-            s = r
-            ds = 0.0
-            for a in range(s_dim):
-                acc = 0.0
-                dacc = 0.0
-                for b in range(s_dim):
-                    acc += cov[a, b] * h[b]
-                    dacc += dcov[a, b] * h[b]
-                ph[a] = acc
-                dph[a] = dacc
-                s += h[a] * acc
-                ds += h[a] * dacc
-            egg = 0.0  # E[(h' g)^2] = h' C_gg h
-            for a in range(s_dim):
-                for b in range(s_dim):
-                    egg += h[a] * cz[s_dim + a, s_dim + b] * h[b]
-            info += 0.5 * (ds / s) ** 2 + egg / s
-            _fisher_gains(ph, dph, s, ds, gain, dgain, dcov)
+            s, term = _fisher_observe(cov, dcov, cz, h, r, ph, dph, gain, dgain)
+            info += term
             _joseph_update(cov, gain, ph, r, h, tmp_s)
         else:
             for a in range(s_dim):
