@@ -17,7 +17,11 @@ from chronoception.perception import (
     nearest_frames,
 )
 from chronoception.perception.batch import BatchedMapEstimator, estimate_elapsed_time_maps
-from chronoception.perception.batch_likelihood import _pairwise_sum, _summed_logliks
+from chronoception.perception.batch_likelihood import (
+    _mean_recursions,
+    _pairwise_sum,
+    _summed_logliks,
+)
 from chronoception.worlds import OUWorldConfig
 
 
@@ -193,6 +197,34 @@ def test_summed_logliks_are_the_references_bit_for_bit(m: int) -> None:
                 y[b], rate[b], scale2[b], noise2[b], taus[b] / (n - 1), per_sensor
             )
             np.testing.assert_array_equal(got[b], per_sensor.sum(axis=1))
+
+
+@pytest.mark.parametrize("m", [1, 7, 8, 9, 16, 17, 33, 365])
+def test_mean_recursions_are_plain_ieee_arithmetic(m: int) -> None:
+    """The shared-gain mean recursion, the reference's row loop over sensors
+    (kalman._mean_recursion_row) and the batched loop over candidates
+    (_mean_recursions), both equal the same expressions evaluated by numpy, where every
+    multiplication and addition is rounded on its own: bit for bit, so neither depends
+    on fused multiply-adds or on the CPU's vector width, and they agree on any machine."""
+    rng = np.random.default_rng(m)
+    n, n_t = 25, 5
+    y = rng.normal(size=(n, m)) * 0.4
+    inv_s = rng.uniform(0.5, 3.0, (n, n_t))
+    gain = rng.uniform(0.05, 0.9, (n, n_t))
+    phi = rng.uniform(0.2, 0.99, n_t)
+    batched_mean, batched_quad = np.zeros((m, n_t)), np.zeros((m, n_t))
+    _mean_recursions(y, n, inv_s, gain, phi, batched_mean, batched_quad)
+    for t in range(n_t):
+        row_mean, row_quad = np.zeros(m), np.zeros(m)
+        mean, quad = np.zeros(m), np.zeros(m)
+        for k in range(n):
+            kalman._mean_recursion_row(y[k], row_mean, row_quad, inv_s[k, t], gain[k, t], phi[t])
+            v = y[k] - mean
+            quad = quad + v * v * inv_s[k, t]
+            mean = phi[t] * mean + gain[k, t] * v
+        np.testing.assert_array_equal(row_quad, quad)
+        np.testing.assert_array_equal(row_mean, mean)
+        np.testing.assert_array_equal(batched_quad[:, t], quad)
 
 
 def test_cached_variances_give_the_same_maps_when_the_cache_fills(

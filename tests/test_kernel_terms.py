@@ -43,7 +43,7 @@ from scipy.special import gammainc
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
-from threadpoolctl import threadpool_limits
+from threadpoolctl import threadpool_info, threadpool_limits
 
 from chronoception import cli
 from chronoception.cli import main
@@ -856,6 +856,40 @@ def _flat_numbers(d: object, prefix: str = "") -> dict[str, object]:
     return {prefix: d}
 
 
+#: the BLAS kernels OpenBLAS chose on the machine that wrote FIXTURE (an AVX-512 Intel
+#: CPU); L-BFGS-B's dot products round by them, so an optimiser's path is the same to
+#: the bit only where the same kernels run (``OPENBLAS_CORETYPE=SkylakeX`` reproduces
+#: the file exactly on an AVX-512 AMD machine, whose default, Haswell, does not)
+FIXTURE_BLAS = "SkylakeX"
+
+
+def _blas_architecture() -> str:
+    """The architecture of the first OpenBLAS this process loaded ('' if none)."""
+    info = [i for i in threadpool_info() if i.get("internal_api") == "openblas"]
+    return str(info[0].get("architecture", "")) if info else ""
+
+
+def _assert_same_fit(got: dict[str, object], want: dict[str, object]) -> None:
+    """Every number of a calibration file equal to the optimiser's resolution: 1e-5
+    relative (the spread of the solutions from different starts); an interval's ends,
+    exp(log theta +- 1.96 se), move by that times 1 + its half-width in log units, which
+    is large for a parameter the data hardly pin down (a noise of 0.09 with a 95 %
+    interval 4e-4 to 21)."""
+    assert got.keys() == want.keys()
+    for key, value in want.items():
+        if not isinstance(value, float):
+            assert got[key] == value, key
+            continue
+        rel = 1e-5
+        if key.startswith("/interval95/"):
+            name, rest = key[len("/interval95/") :].split("[", 1)
+            index = rest.split("]", 1)[1]  # the parameter's index after the [end] one
+            lo, hi = want[f"/interval95/{name}[0]{index}"], want[f"/interval95/{name}[1]{index}"]
+            assert isinstance(lo, float) and isinstance(hi, float)
+            rel *= 1.0 + 0.5 * math.log(hi / lo)
+        assert got[key] == pytest.approx(value, rel=rel, abs=1e-12), key
+
+
 @pytest.mark.parametrize("case", ["ou_shared", "ou2_per_sensor"])
 def test_old_calibration_files_give_identical_numbers(
     case: str, monkeypatch: pytest.MonkeyPatch
@@ -864,9 +898,10 @@ def test_old_calibration_files_give_identical_numbers(
     the file loads and re-serialises unchanged, and the likelihood, the estimate, the
     Fisher information and the kernel values are equal to the last bit; recalibrating the
     same log with the plain REML recursion and every optimiser start run to its end
-    gives the same file, and with the defaults (steady-state shortcut, repeated starts
-    abandoned) the same REML (to 1e-12) and the same fit to the optimiser's resolution
-    (1e-5 relative: the spread of the solutions from different starts)."""
+    gives the same file where the same BLAS kernels run as when it was written (else the
+    same REML to 1e-12 and the fit to the optimiser's resolution), and with the defaults
+    (steady-state shortcut, repeated starts abandoned) the same REML (to 1e-12) and the
+    same fit to the optimiser's resolution."""
     data = json.loads(FIXTURE.read_text())
     ref = data[case]
     probe = np.array([[np.nan if v is None else v for v in row] for row in data["probe"]])
@@ -889,18 +924,18 @@ def test_old_calibration_files_give_identical_numbers(
     with monkeypatch.context() as patch:
         patch.setattr(reml, "STEADY_STATE", False)
         patch.setattr(reml, "SAME_OPTIMUM", 0.0)
-        again = calibrate(y, t, measure_dependence=False, **opts)  # type: ignore[arg-type]
-    assert {k: again.to_dict()[k] for k in ref["calibration"]} == ref["calibration"]
+        again = calibrate(y, t, measure_dependence=False, **opts).to_dict()  # type: ignore[arg-type]
+    want = _flat_numbers(ref["calibration"])
+    if _blas_architecture() == FIXTURE_BLAS:
+        assert {k: again[k] for k in ref["calibration"]} == ref["calibration"]
+    else:
+        assert again["log_likelihood"] == pytest.approx(
+            ref["calibration"]["log_likelihood"], rel=1e-12
+        )
+        _assert_same_fit(_flat_numbers({k: again[k] for k in ref["calibration"]}), want)
     fast = calibrate(y, t, measure_dependence=False, **opts).to_dict()  # type: ignore[arg-type]
     assert fast["log_likelihood"] == pytest.approx(ref["calibration"]["log_likelihood"], rel=1e-12)
-    got = _flat_numbers({k: fast[k] for k in ref["calibration"]})
-    want = _flat_numbers(ref["calibration"])
-    assert got.keys() == want.keys()
-    for key, value in want.items():
-        if isinstance(value, float):
-            assert got[key] == pytest.approx(value, rel=1e-5, abs=1e-12), key
-        else:
-            assert got[key] == value, key
+    _assert_same_fit(_flat_numbers({k: fast[k] for k in ref["calibration"]}), want)
 
 
 # ---------------------------------------------------------------------------

@@ -143,18 +143,7 @@ def _variance_recursions(
         const[t] = logdet[t] + n * kalman.LOG_2PI
 
 
-@numba.njit(cache=True, nogil=True)
-def _product(a: float, b: float) -> float:
-    """a * b rounded on its own: compiled without fast-math, so the multiplication
-    cannot be fused into a neighbouring addition where it is inlined."""
-    return a * b
-
-
-#: sensors per block of the reference's vectorised mean recursion (see _mean_recursions)
-_REFERENCE_BLOCK = 8
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _mean_recursions(
     y: FloatArray,
     n: int,
@@ -168,18 +157,15 @@ def _mean_recursions(
     y [N, M], inv_s / gain [N, T], phi [T] -> quad [M, T] (mean [M, T] is work space;
     both start at 0).
 
-    Per frame, sensor and candidate: v = y - m; quad += v^2 / S; m <- phi m + phi K v,
-    the expressions of :func:`.kalman._mean_recursion_row`, with the roundings its
-    compiled form (fast-math) performs: ``quad = fma(v * v, 1 / S, quad)`` for every
-    sensor; ``m = fma(phi K, v, phi * m)`` for the sensors its vectorised loop takes
-    (blocks of eight from the first) and ``m = fma(phi, m, phi K * v)`` for the rest
-    (its scalar tail). Here the candidates are the vectorised dimension, and which
-    product is fused is fixed by rounding the other one apart (:func:`_product`); the
-    result is tested bit for bit against the reference for 1 to 40 sensors.
+    Per frame, sensor and candidate: v = y - m; quad += (v v) / S; m <- phi m + (phi K) v,
+    the expressions of :func:`.kalman._mean_recursion_row` in its order. Neither is
+    compiled with fast-math, so every operation is rounded on its own (no fused
+    multiply-add, no reordering) and the two give the same bits whichever loop a
+    machine's compiler vectorises and how wide: here the candidates are the
+    vectorised dimension, there the sensors.
     """
     n_t = phi.shape[0]
     n_sensors = y.shape[1]
-    blocked = n_sensors - n_sensors % _REFERENCE_BLOCK
     for k in range(n):
         inv_k = inv_s[k]
         gain_k = gain[k]
@@ -187,14 +173,10 @@ def _mean_recursions(
             y_ki = y[k, i]
             m_i = mean[i]
             q_i = quad[i]
-            vector_lane = i < blocked
             for t in range(n_t):
                 v = y_ki - m_i[t]
-                q_i[t] += _product(v, v) * inv_k[t]
-                if vector_lane:
-                    m_i[t] = gain_k[t] * v + _product(phi[t], m_i[t])
-                else:
-                    m_i[t] = phi[t] * m_i[t] + _product(gain_k[t], v)
+                q_i[t] += v * v * inv_k[t]
+                m_i[t] = phi[t] * m_i[t] + gain_k[t] * v
 
 
 @numba.njit(cache=True, nogil=True)

@@ -190,12 +190,19 @@ def _ou_loglik_per_sensor_complete(
             out[t, i] = -0.5 * (quad[i] + logdet[i] + n * LOG_2PI)
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _mean_recursion_row(
     y_row: FloatArray, mean: FloatArray, quad: FloatArray, inv_s: float, gain: float, phi: float
 ) -> None:
     """One frame of the shared-gain mean recursion for all sensors (a separate function so
-    LLVM sees distinct arrays and vectorises it): v = y - m; quad += v^2 / S; m <- phi m + phi K v."""
+    LLVM sees distinct arrays and vectorises it): v = y - m; quad += v^2 / S; m <- phi m + phi K v.
+
+    Without fast-math: each operation is rounded on its own, so the result does not
+    depend on how (or whether) a machine's compiler vectorises the loop, and
+    :func:`.batch_likelihood._mean_recursions` reproduces it bit for bit on any CPU
+    (with fast-math, fused multiply-adds in the vector body but not in the scalar
+    tail, at a width that differs between AVX2 and AVX-512 machines, made the two
+    differ in the last bit)."""
     for i in range(y_row.shape[0]):
         v = y_row[i] - mean[i]
         quad[i] += v * v * inv_s
