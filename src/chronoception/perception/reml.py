@@ -17,8 +17,10 @@ log (regular sampling: a handful).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
+import scipy
 from scipy.optimize import OptimizeResult, minimize
 
 from ..arrays import FloatArray, IntArray
@@ -48,6 +50,12 @@ STEADY_STATE = True
 #: 1e-2 saves ~13 % of the evaluations of a robot log's fits but moves a poorly
 #: identified parameter's interval by ~4e-5 (the spread between starts)
 SAME_OPTIMUM = 0.0
+#: the REML fits drive scipy's compiled L-BFGS-B routine directly (:func:`_lbfgsb`: the
+#: loop of ``minimize(method="L-BFGS-B")`` without its wrappers, the same iterates bit
+#: for bit, 7-13 % less CPU of a robot log's fits); False: through ``minimize``, as
+#: before.  Only for the routine's calling convention of scipy 1.15 on (else ``minimize``)
+DIRECT_LBFGSB = True
+_SCIPY_VERSION = tuple(int(v) for v in scipy.__version__.split(".")[:2] if v.isdigit())
 
 __all__ = [
     "STEADY_STATE",
@@ -122,6 +130,70 @@ def state_space_at(template: StateSpaceKernel, theta: FloatArray, gaps: FloatArr
     )
 
 
+def _lbfgsb(
+    fun: Callable[[FloatArray], tuple[float, FloatArray]],
+    x0: FloatArray,
+    bounds: Bounds,
+    maxiter: int = 15000,
+    ftol: float = 2.2204460492503131e-09,
+    gtol: float = 1e-5,
+) -> tuple[FloatArray, float]:
+    """``minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=bounds, options=...)``'s
+    (x, fun) (``maxiter``, ``ftol``, ``gtol`` as its options; the other options its
+    defaults), with :data:`DIRECT_LBFGSB` by the loop of scipy's ``_minimize_lbfgsb``
+    around the compiled routine: the same calls with the same arguments (the routine
+    keeps all its state in the arrays it is given), without the scalar-function
+    wrappers and the result's inverse-Hessian operator, each worth more than an
+    evaluation of a short log's REML."""
+    options = {"maxiter": maxiter, "ftol": ftol, "gtol": gtol}
+    if not (DIRECT_LBFGSB and _SCIPY_VERSION >= (1, 15)):
+        res = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=bounds, options=options)
+        return np.asarray(res.x, dtype=np.float64), float(res.fun)
+    from scipy.optimize import _lbfgsb as routine
+
+    m, maxls, maxfun = 10, 20, 15000  # minimize's maxcor, maxls, maxfun
+    n = len(bounds)
+    lower = np.array([float(lo) for lo, _ in bounds])
+    upper = np.array([float(hi) for _, hi in bounds])
+    x = np.array(np.clip(np.asarray(x0, dtype=np.float64).ravel(), lower, upper))
+    # scipy's bound codes: 0 none, 1 lower only, 2 both, 3 upper only
+    no_lo, no_hi = np.isinf(lower), np.isinf(upper)
+    nbd = np.where(no_lo, np.where(no_hi, 0, 3), np.where(no_hi, 1, 2)).astype(np.int32)
+    low_bnd = np.where(no_lo, 0.0, lower)
+    upper_bnd = np.where(no_hi, 0.0, upper)
+    f: float | FloatArray = np.array(0.0, dtype=np.float64)
+    g = np.zeros(n, dtype=np.float64)
+    wa = np.zeros(2 * m * n + 5 * n + 11 * m * m + 8 * m, np.float64)
+    iwa = np.zeros(3 * n, dtype=np.int32)
+    task = np.zeros(2, dtype=np.int32)
+    ln_task = np.zeros(2, dtype=np.int32)
+    lsave = np.zeros(4, dtype=np.int32)
+    isave = np.zeros(44, dtype=np.int32)
+    dsave = np.zeros(29, dtype=np.float64)
+    factr = ftol / np.finfo(float).eps
+    n_iterations = n_evaluations = 0
+    while True:
+        g = g.astype(np.float64)
+        routine.setulb(
+            m, x, low_bnd, upper_bnd, nbd, f, g, factr, gtol, wa, iwa, task, lsave, isave,
+            dsave, maxls, ln_task,
+        )  # fmt: skip
+        if task[0] == 3:  # f and g wanted at x
+            f, g = fun(np.copy(x))
+            f = float(f)
+            g = np.atleast_1d(g)
+            n_evaluations += 1
+        elif task[0] == 1:  # a new iterate
+            n_iterations += 1
+            if n_iterations >= maxiter:
+                task[0], task[1] = 5, 504
+            elif n_evaluations > maxfun:
+                task[0], task[1] = 5, 502
+        else:
+            break
+    return x, float(f)
+
+
 def maximise_reml(
     objective: RemlObjective, starts: list[FloatArray], bounds: Bounds
 ) -> tuple[FloatArray, float]:
@@ -154,19 +226,23 @@ def maximise_reml(
     best_val = math.inf
     for x0 in starts:
         x0 = np.clip(x0, [lo for lo, _ in bounds], [hi for _, hi in bounds])
-        res = minimize(
-            negative,
-            x0,
-            jac=True,
-            method="L-BFGS-B",
-            bounds=bounds,
-            options={"maxiter": 500, "ftol": 1e-13, "gtol": 1e-7},
-            callback=known_optimum if found and SAME_OPTIMUM > 0.0 else None,
-        )
-        if res.fun < best_val:
-            best_val = float(res.fun)
-            best_theta = np.asarray(res.x, dtype=np.float64)
-        found.append((np.asarray(res.x, dtype=np.float64), float(res.fun)))
+        if found and SAME_OPTIMUM > 0.0:
+            res = minimize(
+                negative,
+                x0,
+                jac=True,
+                method="L-BFGS-B",
+                bounds=bounds,
+                options={"maxiter": 500, "ftol": 1e-13, "gtol": 1e-7},
+                callback=known_optimum,
+            )
+            x, fun = np.asarray(res.x, dtype=np.float64), float(res.fun)
+        else:
+            x, fun = _lbfgsb(negative, x0, bounds, maxiter=500, ftol=1e-13, gtol=1e-7)
+        if fun < best_val:
+            best_val = fun
+            best_theta = x
+        found.append((x, fun))
     return best_theta, -best_val
 
 
@@ -190,8 +266,7 @@ def maximise_reml_segments(
             return 1e300, np.zeros(npar)
         return -total, -grad
 
-    res = minimize(negative, start, jac=True, method="L-BFGS-B", bounds=bounds)
-    return np.asarray(res.x, dtype=np.float64)
+    return _lbfgsb(negative, start, bounds)[0]
 
 
 def log_parameter_covariance(
