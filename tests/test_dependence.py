@@ -274,3 +274,20 @@ def test_malformed_summary_is_one_clear_error(dependent_cal: Calibration) -> Non
     data["score_windows"]["score_factor"][0]["float32_base64"] = "not base64!"
     with pytest.raises(ValueError, match="score_windows"):
         Calibration.from_dict(data)
+
+
+def test_score_windows_are_the_same_on_any_number_of_threads(
+    dependent_cal: Calibration,
+) -> None:
+    """The windows are scored on threads: the same bits on one thread or several."""
+    from chronoception.perception.dependence import measure_score_windows
+
+    t, y = factor_world(300.0, 0)
+    cal = dependent_cal
+    args = (y, t, cal.kernel, cal.mean, cal.included)
+    one, three = (measure_score_windows(*args, n_jobs=n) for n in (1, 3))
+    assert one is not None and three is not None and cal.score_windows is not None
+    assert one.to_dict() == three.to_dict() == cal.score_windows.to_dict()
+    np.testing.assert_array_equal(one.n_windows, three.n_windows)
+    for a, b in zip(one.score_factor, three.score_factor, strict=True):
+        np.testing.assert_array_equal(a, b)

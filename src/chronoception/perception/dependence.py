@@ -36,6 +36,7 @@ from ..arrays import FloatArray, IntArray
 from .kernels import StateSpaceKernel
 from .likelihood import loglik_matrix
 from .sampling import nearest_frames
+from .threads import map_threads, n_threads
 
 __all__ = ["ScoreWindows", "measure_score_windows"]
 
@@ -261,11 +262,14 @@ def measure_score_windows(
     sensors: IntArray,
     n_frames: int = 60,
     window_lengths_s: tuple[float, ...] = WINDOW_LENGTHS_S,
+    n_jobs: int | None = None,
 ) -> ScoreWindows | None:
     """Scores and informations of ``sensors`` over non-overlapping windows of the log.
 
     Returns None when the log is too short for ``MIN_WINDOWS`` windows of the
-    shortest length, or when fewer than two sensors are given.
+    shortest length, or when fewer than two sensors are given.  The windows are
+    scored on ``n_jobs`` threads (None: every core; the likelihoods are compiled
+    without the GIL); the result does not depend on it.
     """
     m = frames.shape[1]
     if sensors.size < 2:
@@ -280,38 +284,44 @@ def measure_score_windows(
         return None
     kern = kernel.select(sensors)
     centred = frames[:, sensors] - mean[sensors]
-    scores, infos, used = [], [], []
-    for w in lengths:
-        # window starts within each recording (breaks between recordings split the log)
-        cuts = np.flatnonzero(gaps > BREAK_FACTOR * med_dt)
-        seg_lo = np.concatenate([[0], cuts + 1])
-        seg_hi = np.concatenate([cuts, [timestamps.size - 1]])
+    # window starts within each recording (breaks between recordings split the log)
+    cuts = np.flatnonzero(gaps > BREAK_FACTOR * med_dt)
+    seg_lo = np.concatenate([[0], cuts + 1])
+    seg_hi = np.concatenate([cuts, [timestamps.size - 1]])
+    windows: list[tuple[int, IntArray]] = []  # (length's index, frames of the window)
+    for level, w in enumerate(lengths):
         starts = np.concatenate(
             [
                 np.arange(timestamps[a], timestamps[b] - w, w / WINDOW_OVERLAP)
                 for a, b in zip(seg_lo, seg_hi, strict=True)
             ]
         )
-        rows_u, rows_i = [], []
         for t0 in starts:
             lo = int(np.searchsorted(timestamps, t0, side="left"))
             hi = int(np.searchsorted(timestamps, t0 + w, side="right"))
             if hi - lo < 3 or np.max(np.diff(timestamps[lo:hi])) > BREAK_FACTOR * med_dt:
                 continue  # too short, or across a break between recordings
-            idx = lo + nearest_frames(hi - lo, n_frames)
-            y = centred[idx]  # an all-NaN column contributes 0 to the likelihood
-            tau = float(timestamps[idx[-1]] - timestamps[idx[0]])
-            taus = tau * np.exp(np.array([-_H, 0.0, _H]))
-            ll = loglik_matrix(y, kern, taus / (len(idx) - 1))  # [3, |S|]
-            u = np.zeros(m)
-            info = np.zeros(m)
-            u[sensors] = (ll[2] - ll[0]) / (2 * _H)
-            info[sensors] = -(ll[2] - 2 * ll[1] + ll[0]) / _H**2
-            rows_u.append(u)
-            rows_i.append(info)
-        if len(rows_u) >= MIN_WINDOWS:
-            scores.append(np.array(rows_u))
-            infos.append(np.array(rows_i))
+            windows.append((level, lo + nearest_frames(hi - lo, n_frames)))
+
+    def score(window: tuple[int, IntArray]) -> tuple[FloatArray, FloatArray]:
+        idx = window[1]
+        y = centred[idx]  # an all-NaN column contributes 0 to the likelihood
+        tau = float(timestamps[idx[-1]] - timestamps[idx[0]])
+        taus = tau * np.exp(np.array([-_H, 0.0, _H]))
+        ll = loglik_matrix(y, kern, taus / (len(idx) - 1))  # [3, |S|]
+        u = np.zeros(m)
+        info = np.zeros(m)
+        u[sensors] = (ll[2] - ll[0]) / (2 * _H)
+        info[sensors] = -(ll[2] - 2 * ll[1] + ll[0]) / _H**2
+        return u, info
+
+    scored = map_threads(score, windows, n_threads(n_jobs))
+    scores, infos, used = [], [], []
+    for level, w in enumerate(lengths):
+        rows = [r for (lev, _), r in zip(windows, scored, strict=True) if lev == level]
+        if len(rows) >= MIN_WINDOWS:
+            scores.append(np.array([u for u, _ in rows]))
+            infos.append(np.array([i for _, i in rows]))
             used.append(w)
     if not used:
         return None
