@@ -24,7 +24,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.stats import chi2
 from threadpoolctl import threadpool_limits
 
 from ..arrays import FloatArray, IntArray
@@ -84,6 +83,11 @@ AUTO_KERNELS = ("ou", "ou2")
 #: start on the whole log, for the same optimum unless two starts' optima swap order
 #: between the thinned and the whole log.  0: every start on the whole log
 COARSE_FRAMES = 2000
+#: ``kernel="auto"`` fits its candidate families at the same time (each on its own
+#: threads), so that one's serial steps (the screening's stragglers, the diagnostics)
+#: overlap the other's fits; False: one after the other, as before.  The same fits
+#: either way (no fit depends on the threads it runs on)
+CONCURRENT_CANDIDATES = True
 
 
 #: (kernel, stderr, interval95) in data units
@@ -407,6 +411,9 @@ class Calibrator:
         Screen with a robust kernel first (the median of the sensors' own fits: a few
         bad sensors cannot drag it), then fit the kept sensors, re-test, repeat.
         """
+        # scipy.stats takes ~0.5 s to import: only the shared mode needs it
+        from scipy.stats import chi2
+
         lr_limit = float(chi2.isf(SHARED_LR_ALPHA, rec.template.n_parameters))
         theta = np.median(fits.own_params[usable], axis=0)
         cov = np.full((theta.size, theta.size), np.nan)
@@ -509,7 +516,7 @@ class Calibrator:
             n_starts=self.n_starts,
             acf_check=autocorrelation_check(y, t, kernel, means, included, mean_var),
             score_windows=(
-                measure_score_windows(y, t, kernel, means, included)
+                measure_score_windows(y, t, kernel, means, included, n_jobs=self.n_jobs)
                 if self.measure_dependence
                 else None
             ),
@@ -646,22 +653,29 @@ def _calibrate_by_bic(
     The window scores (:mod:`.dependence`) are measured for the chosen kernel only
     (the candidates' are never used).
     """
-    fits = {}
     candidate_options = {**options, "measure_dependence": False}
-    for name in AUTO_KERNELS:
+
+    def fit_candidate(name: str) -> tuple[float, Calibration]:
         est = Calibrator(kernel=name, **candidate_options).fit(frames, timestamps)
         bic = -2.0 * est.calibration_.log_likelihood + est.n_parameters_ * math.log(
             est.n_observations_
         )
-        fits[name] = (bic, est.calibration_)
-    best = min(fits, key=lambda name: fits[name][0])
-    chosen = fits[best][1]
-    if options["measure_dependence"]:
-        y = as_frames(frames, min_frames=MIN_OBSERVED)
-        t = validate_timestamps(timestamps, y.shape[0])
-        with threadpool_limits(limits=1, user_api="blas"):
+        return bic, est.calibration_
+
+    # BLAS held to one thread around all candidates: threadpoolctl's limit is process-wide,
+    # and each fit's own limit, left while another still runs, restores what it found
+    with threadpool_limits(limits=1, user_api="blas"):
+        concurrent = len(AUTO_KERNELS) if CONCURRENT_CANDIDATES else 1
+        fits = dict(
+            zip(AUTO_KERNELS, map_threads(fit_candidate, AUTO_KERNELS, concurrent), strict=True)
+        )
+        best = min(fits, key=lambda name: fits[name][0])
+        chosen = fits[best][1]
+        if options["measure_dependence"]:
+            y = as_frames(frames, min_frames=MIN_OBSERVED)
+            t = validate_timestamps(timestamps, y.shape[0])
             chosen.score_windows = measure_score_windows(
-                y, t, chosen.kernel, chosen.mean, chosen.included
+                y, t, chosen.kernel, chosen.mean, chosen.included, n_jobs=options["n_jobs"]
             )
     chosen.selection = {
         "criterion": "BIC",
