@@ -581,10 +581,16 @@ def test_calibrate_rejects_bad_options() -> None:
         calibrate(_GOOD, PAPER_T, n_starts=0, n_terms=1)
 
 
-def test_default_is_the_cli_recipe_and_threads_do_not_change_it() -> None:
+def test_default_is_the_cli_recipe_and_threads_do_not_change_it(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     """calibrate's default is chronoception calibrate's (kernel chosen by BIC among one and
-    two OU terms), and the per-sensor fits give the same bits on one thread or several."""
+    two OU terms), and the per-sensor fits give the same bits on one thread or several,
+    and with the candidate kernels fitted one after the other instead of at the same time
+    (calibration.CONCURRENT_CANDIDATES)."""
+    from chronoception.perception import calibration as calibration_module
     from chronoception.perception.kernels import OUSumKernel
+
 
     k = OUSumKernel(rates=[0.3, 4.0], scales=[1.0, 0.7], noise=0.1)
     t = np.arange(1200) / 10.0
@@ -596,6 +602,8 @@ def test_default_is_the_cli_recipe_and_threads_do_not_change_it() -> None:
     one = calibrate(y, t, measure_dependence=False, n_jobs=1).to_dict()
     two = calibrate(y, t, measure_dependence=False, n_jobs=3).to_dict()
     assert one == two == cal.to_dict()
+    monkeypatch.setattr(calibration_module, "CONCURRENT_CANDIDATES", False)
+    assert calibrate(y, t, measure_dependence=False).to_dict() == cal.to_dict()
     with pytest.raises(ValueError, match="n_jobs"):
         calibrate(y, t, n_jobs=0)
 
@@ -625,3 +633,50 @@ def test_thinned_log_starts_reach_the_whole_logs_optimum(
     assert thinned.log_likelihood == pytest.approx(whole.log_likelihood, rel=1e-10, abs=1e-6)
     for a, b in zip(thinned.kernel.term_rates, whole.kernel.term_rates, strict=True):
         np.testing.assert_allclose(np.sort(a), np.sort(b), rtol=1e-3)
+
+
+@pytest.mark.parametrize("kernel", ["ou", "ou2"])
+def test_direct_lbfgsb_loop_is_minimize_bit_for_bit(
+    kernel: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The REML fits drive scipy's L-BFGS-B routine directly (reml.DIRECT_LBFGSB): the
+    same optimum bit for bit as minimize(method="L-BFGS-B"), also with a parameter held
+    by equal bounds (the identifiability check's profile) and with one-sided and no
+    bounds; and the same calibration."""
+    from chronoception.perception import reml
+    from chronoception.perception.kernels import OUSumKernel
+    from chronoception.perception.reml import RemlObjective, _lbfgsb
+
+    truth = (
+        OUKernel(rate=0.8, noise=0.3)
+        if kernel == "ou"
+        else OUSumKernel(rates=[0.5, 6.0], scales=[1.0, 0.5], noise=0.2)
+    )
+    t = 0.05 * np.arange(3000)
+    y = sample_ou_frames(truth, t, 3, mean=2.0, seed=11)
+    z = (y - y.mean(axis=0)) / y.std(axis=0)
+    objective = RemlObjective(truth, np.ascontiguousarray(z.T), np.diff(t))
+
+    def negative(theta: np.ndarray) -> tuple[float, np.ndarray]:
+        values, grads = objective(theta)
+        return -float(values.sum()), -grads.sum(axis=0)
+
+    npar = objective.n_parameters
+    x0 = np.zeros(npar)
+    box = [(-5.0, 5.0)] * npar
+    held = list(box)
+    held[0] = (0.3, 0.3)
+    open_ = [(-5.0, np.inf)] + [(-np.inf, np.inf)] * (npar - 1)
+    for bounds, options in (
+        (box, {"maxiter": 500, "ftol": 1e-13, "gtol": 1e-7}),
+        (held, {"maxiter": 500, "ftol": 1e-13, "gtol": 1e-7}),
+        (open_, {}),
+        (box, {"maxiter": 3}),
+    ):
+        ref = minimize(negative, x0, jac=True, method="L-BFGS-B", bounds=bounds, options=options)
+        x, fun = _lbfgsb(negative, x0, bounds, **options)
+        np.testing.assert_array_equal(x, ref.x)
+        assert fun == ref.fun
+    direct = calibrate(y, t, kernel=kernel, measure_dependence=False).to_dict()
+    monkeypatch.setattr(reml, "DIRECT_LBFGSB", False)
+    assert calibrate(y, t, kernel=kernel, measure_dependence=False).to_dict() == direct

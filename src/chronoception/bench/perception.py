@@ -320,14 +320,17 @@ _PLAIN_REML_CHILD = (
 #: motion model (:data:`.scan_change.fitting.ANALYTIC_GRADIENT`), the scans prepared
 #: once per recording (:data:`.scan_change.fitting.PREPARE_ONCE`), the commanded arcs
 #: computed once per estimate (:data:`.scan_change.likelihood.ARCS_ONCE`) and the
-#: latent-gap moments from one forward FFT (:data:`.scan_change.likelihood.ONE_FORWARD_FFT`);
-#: the scan matcher's compiled passes are today's in both
+#: latent-gap moments from one forward FFT (:data:`.scan_change.likelihood.ONE_FORWARD_FFT`),
+#: the candidate kernels fitted at the same time (:data:`.calibration.CONCURRENT_CANDIDATES`)
+#: and the REML fits driving L-BFGS-B directly (:data:`.reml.DIRECT_LBFGSB`); the scan
+#: matcher's compiled passes, and the window scores measured on threads, are today's in both
 _BEFORE_CHILD = (
-    "import sys; from chronoception.perception import calibration; "
+    "import sys; from chronoception.perception import calibration, reml; "
     "from chronoception.perception.scan_change import fitting, likelihood; "
     "calibration.COARSE_FRAMES = 0; fitting.ANALYTIC_GRADIENT = False; "
     "fitting.PREPARE_ONCE = False; likelihood.ARCS_ONCE = False; "
-    "likelihood.ONE_FORWARD_FFT = False; "
+    "likelihood.ONE_FORWARD_FFT = False; calibration.CONCURRENT_CANDIDATES = False; "
+    "reml.DIRECT_LBFGSB = False; "
     "from chronoception.cli import main; main(sys.argv[1:])"
 )
 
@@ -362,7 +365,8 @@ def bench_robot_calibration(quick: bool) -> dict[str, Any]:
     the targets of issue 11 (:data:`ROBOT_CALIBRATION_TARGETS`).  The log without its
     commands (the REML fit alone) first, beside the same command with the REML fit as
     it was before its steady-state shortcut (``plain_reml``, whose REML it must match)
-    and as it was before the thinned-log starts (``before``); then the log with its
+    and as it was before the thinned-log starts, the candidates fitted at the same time
+    and the direct L-BFGS-B loop (``before``); then the log with its
     commands (``with_commands``: the scan-change model too), beside the fits as they
     were before the thinned-log starts, the motion model's analytic gradient and the
     scan-change shortcuts of :data:`_BEFORE_CHILD` (``with_commands_before``; the scan
@@ -480,7 +484,7 @@ def format_lines(results: dict[str, Any]) -> list[str]:
     )
     rows: tuple[tuple[str | None, str], ...] = (
         (None, "without commands"),
-        ("before", "  same, fits as before the thinned-log starts"),
+        ("before", "  same, fits as before (whole-log starts, a candidate at a time)"),
         ("plain_reml", "  same, plain REML recursion (before the steady state)"),
         ("with_commands", "with commands (+ scan-change model)"),
         (
