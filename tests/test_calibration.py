@@ -591,7 +591,6 @@ def test_default_is_the_cli_recipe_and_threads_do_not_change_it(
     from chronoception.perception import calibration as calibration_module
     from chronoception.perception.kernels import OUSumKernel
 
-
     k = OUSumKernel(rates=[0.3, 4.0], scales=[1.0, 0.7], noise=0.1)
     t = np.arange(1200) / 10.0
     y = sample_ou_frames(k, t, 6, seed=3)
