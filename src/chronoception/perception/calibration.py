@@ -651,7 +651,9 @@ def _calibrate_by_bic(
     """Fit every family of ``AUTO_KERNELS``; keep the lowest BIC (-2 REML + P log n).
 
     The window scores (:mod:`.dependence`) are measured for the chosen kernel only
-    (the candidates' are never used).
+    (the candidates' are never used).  The candidates are fitted at the same time, each
+    on its own threads (:data:`CONCURRENT_CANDIDATES`; one after the other with
+    ``n_jobs=1``).
     """
     candidate_options = {**options, "measure_dependence": False}
 
@@ -665,7 +667,9 @@ def _calibrate_by_bic(
     # BLAS held to one thread around all candidates: threadpoolctl's limit is process-wide,
     # and each fit's own limit, left while another still runs, restores what it found
     with threadpool_limits(limits=1, user_api="blas"):
-        concurrent = len(AUTO_KERNELS) if CONCURRENT_CANDIDATES else 1
+        # n_jobs=1: one thread in all, the candidates one after the other
+        alongside = CONCURRENT_CANDIDATES and n_threads(options["n_jobs"]) > 1
+        concurrent = len(AUTO_KERNELS) if alongside else 1
         fits = dict(
             zip(AUTO_KERNELS, map_threads(fit_candidate, AUTO_KERNELS, concurrent), strict=True)
         )
