@@ -679,3 +679,20 @@ def test_direct_lbfgsb_loop_is_minimize_bit_for_bit(
     direct = calibrate(y, t, kernel=kernel, measure_dependence=False).to_dict()
     monkeypatch.setattr(reml, "DIRECT_LBFGSB", False)
     assert calibrate(y, t, kernel=kernel, measure_dependence=False).to_dict() == direct
+
+
+def test_calibration_does_not_import_scipy_stats_or_signal() -> None:
+    """``chronoception calibrate`` starts without scipy.stats and scipy.signal (about
+    0.5 s of imports at the start of every calibration, where one core does all):
+    the shared mode and the scan-change path as before its one-FFT shortcut import them
+    where they need them."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, chronoception.cli, chronoception.io, chronoception.perception; "
+        "import chronoception.perception.scan_change; "
+        "print(sorted(m for m in ('scipy.stats', 'scipy.signal') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

@@ -11,7 +11,6 @@ import numba
 import numpy as np
 import scipy.fft as sp_fft
 from numpy.typing import NDArray
-from scipy.signal import fftconvolve
 from scipy.special import digamma, gammaln
 
 from ...arrays import FloatArray
@@ -573,6 +572,9 @@ def latent_gap_moments(
         m1 *= mean_gap
         m2 *= mean_gap**2
     else:  # as before: the three products convolved ("same"), the kept mean gaps
+        # scipy.signal (and scipy.stats, which it imports) take ~0.5 s to import
+        from scipy.signal import fftconvolve
+
         inner = slice(half, n_grid - half)
         k2 = kernel[None, :]
         z = fftconvolve(lik, k2, mode="same", axes=1)[:, inner]
