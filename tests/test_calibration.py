@@ -29,7 +29,7 @@ from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
 from threadpoolctl import threadpool_limits
 
 from chronoception.perception.calibration import Calibration, calibrate
-from chronoception.perception.kernels import OUKernel
+from chronoception.perception.kernels import OUKernel, StateSpaceKernel
 from chronoception.perception.likelihood import log_likelihood
 from chronoception.testing import dense_loglik_magnitude, dense_reml
 from chronoception.worlds.synthetic import sample_ou_frames
@@ -607,6 +607,15 @@ def test_default_is_the_cli_recipe_and_threads_do_not_change_it(
         calibrate(y, t, n_jobs=0)
 
 
+def _one_or_two_terms(kernel: str) -> StateSpaceKernel:
+    """The truth of the fits' tests: one OU term, or two a decade apart."""
+    from chronoception.perception.kernels import OUSumKernel
+
+    if kernel == "ou":
+        return OUKernel(rate=0.8, noise=0.3)
+    return OUSumKernel(rates=[0.5, 6.0], scales=[1.0, 0.5], noise=0.2)
+
+
 @pytest.mark.parametrize("kernel", ["ou", "ou2"])
 def test_thinned_log_starts_reach_the_whole_logs_optimum(
     kernel: str, monkeypatch: pytest.MonkeyPatch
@@ -615,13 +624,8 @@ def test_thinned_log_starts_reach_the_whole_logs_optimum(
     the whole log (calibration.COARSE_FRAMES): the same REML maximum, to the optimiser's
     tolerance, as every start run on the whole log."""
     from chronoception.perception import calibration as calibration_module
-    from chronoception.perception.kernels import OUSumKernel
 
-    truth = (
-        OUKernel(rate=0.8, noise=0.3)
-        if kernel == "ou"
-        else OUSumKernel(rates=[0.5, 6.0], scales=[1.0, 0.5], noise=0.2)
-    )
+    truth = _one_or_two_terms(kernel)
     t = 0.05 * np.arange(5000)
     y = sample_ou_frames(truth, t, 4, mean=2.0, seed=3)
     fits = {}
@@ -643,14 +647,9 @@ def test_direct_lbfgsb_loop_is_minimize_bit_for_bit(
     by equal bounds (the identifiability check's profile) and with one-sided and no
     bounds; and the same calibration."""
     from chronoception.perception import reml
-    from chronoception.perception.kernels import OUSumKernel
     from chronoception.perception.reml import RemlObjective, _lbfgsb
 
-    truth = (
-        OUKernel(rate=0.8, noise=0.3)
-        if kernel == "ou"
-        else OUSumKernel(rates=[0.5, 6.0], scales=[1.0, 0.5], noise=0.2)
-    )
+    truth = _one_or_two_terms(kernel)
     t = 0.05 * np.arange(3000)
     y = sample_ou_frames(truth, t, 3, mean=2.0, seed=11)
     z = (y - y.mean(axis=0)) / y.std(axis=0)
