@@ -29,7 +29,7 @@ from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
 from threadpoolctl import threadpool_limits
 
 from chronoception.perception.calibration import Calibration, calibrate
-from chronoception.perception.kernels import OUKernel
+from chronoception.perception.kernels import OUKernel, StateSpaceKernel
 from chronoception.perception.likelihood import log_likelihood
 from chronoception.testing import dense_loglik_magnitude, dense_reml
 from chronoception.worlds.synthetic import sample_ou_frames
@@ -581,9 +581,14 @@ def test_calibrate_rejects_bad_options() -> None:
         calibrate(_GOOD, PAPER_T, n_starts=0, n_terms=1)
 
 
-def test_default_is_the_cli_recipe_and_threads_do_not_change_it() -> None:
+def test_default_is_the_cli_recipe_and_threads_do_not_change_it(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     """calibrate's default is chronoception calibrate's (kernel chosen by BIC among one and
-    two OU terms), and the per-sensor fits give the same bits on one thread or several."""
+    two OU terms), and the per-sensor fits give the same bits on one thread or several,
+    and with the candidate kernels fitted one after the other instead of at the same time
+    (calibration.CONCURRENT_CANDIDATES)."""
+    from chronoception.perception import calibration as calibration_module
     from chronoception.perception.kernels import OUSumKernel
 
     k = OUSumKernel(rates=[0.3, 4.0], scales=[1.0, 0.7], noise=0.1)
@@ -596,8 +601,19 @@ def test_default_is_the_cli_recipe_and_threads_do_not_change_it() -> None:
     one = calibrate(y, t, measure_dependence=False, n_jobs=1).to_dict()
     two = calibrate(y, t, measure_dependence=False, n_jobs=3).to_dict()
     assert one == two == cal.to_dict()
+    monkeypatch.setattr(calibration_module, "CONCURRENT_CANDIDATES", False)
+    assert calibrate(y, t, measure_dependence=False).to_dict() == cal.to_dict()
     with pytest.raises(ValueError, match="n_jobs"):
         calibrate(y, t, n_jobs=0)
+
+
+def _one_or_two_terms(kernel: str) -> StateSpaceKernel:
+    """The truth of the fits' tests: one OU term, or two a decade apart."""
+    from chronoception.perception.kernels import OUSumKernel
+
+    if kernel == "ou":
+        return OUKernel(rate=0.8, noise=0.3)
+    return OUSumKernel(rates=[0.5, 6.0], scales=[1.0, 0.5], noise=0.2)
 
 
 @pytest.mark.parametrize("kernel", ["ou", "ou2"])
@@ -608,13 +624,8 @@ def test_thinned_log_starts_reach_the_whole_logs_optimum(
     the whole log (calibration.COARSE_FRAMES): the same REML maximum, to the optimiser's
     tolerance, as every start run on the whole log."""
     from chronoception.perception import calibration as calibration_module
-    from chronoception.perception.kernels import OUSumKernel
 
-    truth = (
-        OUKernel(rate=0.8, noise=0.3)
-        if kernel == "ou"
-        else OUSumKernel(rates=[0.5, 6.0], scales=[1.0, 0.5], noise=0.2)
-    )
+    truth = _one_or_two_terms(kernel)
     t = 0.05 * np.arange(5000)
     y = sample_ou_frames(truth, t, 4, mean=2.0, seed=3)
     fits = {}
@@ -625,3 +636,62 @@ def test_thinned_log_starts_reach_the_whole_logs_optimum(
     assert thinned.log_likelihood == pytest.approx(whole.log_likelihood, rel=1e-10, abs=1e-6)
     for a, b in zip(thinned.kernel.term_rates, whole.kernel.term_rates, strict=True):
         np.testing.assert_allclose(np.sort(a), np.sort(b), rtol=1e-3)
+
+
+@pytest.mark.parametrize("kernel", ["ou", "ou2"])
+def test_direct_lbfgsb_loop_is_minimize_bit_for_bit(
+    kernel: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The REML fits drive scipy's L-BFGS-B routine directly (reml.DIRECT_LBFGSB): the
+    same optimum bit for bit as minimize(method="L-BFGS-B"), also with a parameter held
+    by equal bounds (the identifiability check's profile) and with one-sided and no
+    bounds; and the same calibration."""
+    from chronoception.perception import reml
+    from chronoception.perception.reml import RemlObjective, _lbfgsb
+
+    truth = _one_or_two_terms(kernel)
+    t = 0.05 * np.arange(3000)
+    y = sample_ou_frames(truth, t, 3, mean=2.0, seed=11)
+    z = (y - y.mean(axis=0)) / y.std(axis=0)
+    objective = RemlObjective(truth, np.ascontiguousarray(z.T), np.diff(t))
+
+    def negative(theta: np.ndarray) -> tuple[float, np.ndarray]:
+        values, grads = objective(theta)
+        return -float(values.sum()), -grads.sum(axis=0)
+
+    npar = objective.n_parameters
+    x0 = np.zeros(npar)
+    box = [(-5.0, 5.0)] * npar
+    held = list(box)
+    held[0] = (0.3, 0.3)
+    open_ = [(-5.0, np.inf)] + [(-np.inf, np.inf)] * (npar - 1)
+    for bounds, options in (
+        (box, {"maxiter": 500, "ftol": 1e-13, "gtol": 1e-7}),
+        (held, {"maxiter": 500, "ftol": 1e-13, "gtol": 1e-7}),
+        (open_, {}),
+        (box, {"maxiter": 3}),
+    ):
+        ref = minimize(negative, x0, jac=True, method="L-BFGS-B", bounds=bounds, options=options)
+        x, fun = _lbfgsb(negative, x0, bounds, **options)
+        np.testing.assert_array_equal(x, ref.x)
+        assert fun == ref.fun
+    direct = calibrate(y, t, kernel=kernel, measure_dependence=False).to_dict()
+    monkeypatch.setattr(reml, "DIRECT_LBFGSB", False)
+    assert calibrate(y, t, kernel=kernel, measure_dependence=False).to_dict() == direct
+
+
+def test_calibration_does_not_import_scipy_stats_or_signal() -> None:
+    """``chronoception calibrate`` starts without scipy.stats and scipy.signal (about
+    0.5 s of imports at the start of every calibration, where one core does all):
+    the shared mode and the scan-change path as before its one-FFT shortcut import them
+    where they need them."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, chronoception.cli, chronoception.io, chronoception.perception; "
+        "import chronoception.perception.scan_change; "
+        "print(sorted(m for m in ('scipy.stats', 'scipy.signal') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
