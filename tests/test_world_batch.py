@@ -14,6 +14,7 @@ from chronoception.worlds import (
     SensorSubsetWorld,
 )
 from chronoception.worlds.batch import OUWorldBatch, PerAgentWorlds, batch_worlds
+from chronoception.worlds.normals import _fill, compiled_normals_match, pcg64_states
 from chronoception.worlds.robot.batch import RobotWorldBatch
 
 
@@ -40,7 +41,7 @@ def test_ou_batch_gives_each_worlds_own_frames_bit_for_bit(
     batch = batch_worlds(together)
     assert isinstance(batch, OUWorldBatch)
     agents = np.arange(6)
-    for tick in range(300):  # several refills of every agent's normals
+    for tick in range(300):  # ticks of 0.3 s and, every 7th, of 0.05 s
         if tick in (120, 200):
             agents = agents[1:]  # agents that finished stop advancing
         got = batch.advance(agents, 0.3 if tick % 7 else 0.05)
@@ -67,6 +68,34 @@ def test_ou_worlds_on_different_clocks_are_not_stepped_together() -> None:
     batch = batch_worlds([OUWorldConfig().build()])
     with pytest.raises(ValueError, match="finite number >= 0"):
         batch.advance(np.arange(1), -1.0)
+
+
+def test_compiled_normals_are_numpys() -> None:
+    """worlds.normals draws Generator.standard_normal's numbers of a PCG64 state (a
+    million of them take the ziggurat's wedges and tail many times), and the state
+    after them is the generator's."""
+    assert compiled_normals_match()
+    generators = [np.random.default_rng(seed) for seed in (7, 2**40 + 3)]
+    states = pcg64_states(generators)
+    assert states is not None
+    got = np.empty((2, 500_000))
+    _fill(states, got)
+    np.testing.assert_array_equal(got, np.stack([g.standard_normal(500_000) for g in generators]))
+    np.testing.assert_array_equal(states, pcg64_states(generators))
+
+
+def test_ou_worlds_without_their_own_pcg64_are_stepped_one_by_one() -> None:
+    """The batch draws from copies of PCG64 states: worlds of another bit generator, or
+    sharing one generator, keep their own advance (same frames either way)."""
+    other = [OUWorldConfig().build() for _ in range(2)]
+    for k, w in enumerate(other):
+        w.reset(np.random.Generator(np.random.MT19937(k)))
+    assert isinstance(batch_worlds(other), PerAgentWorlds)
+    shared = [OUWorldConfig().build() for _ in range(2)]
+    generator = np.random.default_rng(0)
+    for w in shared:
+        w.reset(generator)
+    assert isinstance(batch_worlds(shared), PerAgentWorlds)
 
 
 def _robot(**changes: object) -> RobotWorldConfig:

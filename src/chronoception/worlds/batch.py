@@ -6,11 +6,11 @@ already advanced to the same time) and returns a :class:`WorldBatch`, whose
 returns their scans as one array [A, n, M].
 
 * :class:`OUWorldBatch` (every world an :class:`~.synthetic.OUWorld` with OU terms):
-  the AR(1) steps of all agents' sensors run in one compiled loop, and each agent's
-  normals come from its own generator in blocks. Blocks of a generator's normals are
-  the same numbers as the world's own draws in the same order (shocks, then the
-  observation noise, tick after tick), so the frames are those of K separate
-  ``OUWorld.advance`` calls bit for bit (tested): same seed, same results.
+  every agent's tick in one compiled loop that draws each world's normals from its own
+  PCG64 state where it reads them (:mod:`.normals`: numpy's numbers in numpy's order,
+  the shocks, then the observation noise, tick after tick; no buffer, no call per
+  agent), so the frames are those of K separate ``OUWorld.advance`` calls bit for bit
+  (tested): same seed, same results.
 * :class:`~.robot.batch.RobotWorldBatch` (robot worlds): each world's tick in one
   compiled motion call, only the beams and scans that are read cast (exact, tested).
 * :class:`PerAgentWorlds` (any other world): each world's own ``advance``, one after
@@ -29,12 +29,10 @@ from numpy.typing import NDArray
 
 from ..arrays import FloatArray, IntArray
 from .base import World
-from .synthetic import OUWorld, _ou_paths
+from .normals import compiled_normals_match, pcg64_states, standard_normal
+from .synthetic import OUWorld
 
 __all__ = ["OUWorldBatch", "PerAgentWorlds", "WorldBatch", "batch_worlds"]
-
-#: ticks of normals drawn per refill of an agent's buffer
-_TICKS_PER_BLOCK = 64
 
 
 class WorldBatch(Protocol):
@@ -78,77 +76,91 @@ class PerAgentWorlds:
         return np.stack(frames)
 
 
-@numba.njit(cache=True, nogil=True)
-def _advance_all(
-    state: FloatArray,
-    dts: FloatArray,
-    rates: FloatArray,
-    scales: FloatArray,
-    shocks: FloatArray,
-    out: FloatArray,
-) -> None:
-    """:func:`.synthetic._ou_paths` for every agent: state [A, J, M], shocks [A, K, J, M],
-    rates/scales [A, J, M] -> out [A, n, M] (the same compiled steps, agent after agent)."""
-    for a in range(state.shape[0]):
-        _ou_paths(state[a], dts, rates[a], scales[a], shocks[a], out[a])
-
-
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _advance_shared_rates(
-    state: FloatArray,
-    dts: FloatArray,
-    rates: FloatArray,
-    scales: FloatArray,
-    shocks: FloatArray,
-    out: FloatArray,
-) -> None:
-    """:func:`_advance_all` when every agent's world has the same rates [J, M]: the
-    step factors exp(-lambda d) and sqrt(-expm1(-2 lambda d)) of each gap are computed
-    once for all agents (the same libm calls on the same numbers as
-    :func:`.synthetic._ou_paths`), then each agent's AR(1) steps are that function's own
-    expression, ``phi x + (a sqrt(1 - phi^2)) z``, so the frames are the same bits."""
-    n_a, nj, m = state.shape
-    n_k = dts.shape[0]
-    n_out = out.shape[1]
-    phi = np.empty((n_k, nj, m))
-    root = np.empty((n_k, nj, m))
-    for k in range(n_k):
-        for j in range(nj):
-            for i in range(m):
+def _step_factors(rates: FloatArray, dts: FloatArray, phi: FloatArray, root: FloatArray) -> None:
+    """exp(-lambda d) and sqrt(-expm1(-2 lambda d)) of rates [J, M] at every gap ``dts``
+    -> phi, root [K, J, M]: the libm calls of :func:`.synthetic._ou_paths` on its numbers."""
+    for k in range(dts.shape[0]):
+        for j in range(rates.shape[0]):
+            for i in range(rates.shape[1]):
                 lam_d = rates[j, i] * dts[k]
                 phi[k, j, i] = math.exp(-lam_d)
                 root[k, j, i] = math.sqrt(-math.expm1(-2.0 * lam_d))
-    for a in range(n_a):
-        for k in range(n_k):
-            if dts[k] > 0.0:
-                for j in range(nj):
-                    for i in range(m):
-                        state[a, j, i] = (
-                            phi[k, j, i] * state[a, j, i]
-                            + scales[a, j, i] * root[k, j, i] * shocks[a, k, j, i]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _advance_drawing(
+    generators: NDArray[np.uint64],
+    agents: IntArray,
+    state: FloatArray,
+    dts: FloatArray,
+    rates: FloatArray,
+    shared_rates: bool,
+    scales: FloatArray,
+    noise: FloatArray,
+    mean: FloatArray,
+    out: FloatArray,
+) -> None:
+    """:meth:`.synthetic.OUWorld.advance` of every world ``agents[a]`` -> out [A, n, M],
+    drawing its normals from its PCG64 state (generators [K, 4], :mod:`.normals`) where
+    numpy would: the shocks of every gap [len(dts), J, M], then the observation noise
+    [n, M]. Each AR(1) step is :func:`.synthetic._ou_paths`'s expression
+    ``phi x + (a sqrt(1 - phi^2)) z`` on its factors (computed once when every world has
+    the same rates [J, M], ``rates[0]``; else each world's own, ``rates[k]``), and each
+    frame ``sum_j x_j + (mean + sigma z)``: the frames of K separate advances bit for bit."""
+    n_k = dts.shape[0]
+    _, nj, m = state.shape
+    n_out = out.shape[1]
+    phi = np.empty((n_k, nj, m))
+    root = np.empty((n_k, nj, m))
+    if shared_rates:
+        _step_factors(rates[0], dts, phi, root)
+    for a in range(agents.shape[0]):
+        k = agents[a]
+        if not shared_rates:
+            _step_factors(rates[k], dts, phi, root)
+        hi, lo = generators[k, 0], generators[k, 1]
+        inc_hi, inc_lo = generators[k, 2], generators[k, 3]
+        for g in range(n_k):
+            moves = dts[g] > 0.0
+            for j in range(nj):
+                for i in range(m):
+                    z, hi, lo = standard_normal(hi, lo, inc_hi, inc_lo)
+                    if moves:
+                        state[k, j, i] = (
+                            phi[g, j, i] * state[k, j, i] + scales[k, j, i] * root[g, j, i] * z
                         )
-            if k < n_out:
+            if g < n_out:
                 for i in range(m):
                     acc = 0.0
                     for j in range(nj):
-                        acc += state[a, j, i]
-                    out[a, k, i] = acc
+                        acc += state[k, j, i]
+                    out[a, g, i] = acc
+        for g in range(n_out):
+            for i in range(m):
+                z, hi, lo = standard_normal(hi, lo, inc_hi, inc_lo)
+                out[a, g, i] += mean[k, i] + noise[k, i] * z
+        generators[k, 0], generators[k, 1] = hi, lo
 
 
 class OUWorldBatch:
     """K :class:`~.synthetic.OUWorld` of OU terms on one clock, stepped together.
 
-    The batch takes the worlds over (their states and generators move on with it): do
-    not advance them on their own afterwards.
+    The batch takes the worlds over: it steps copies of their states and of their
+    generators' PCG64 states (:mod:`.normals`), so the worlds themselves stay where they
+    were (do not advance them afterwards and expect the batch's path).
     """
 
     def __init__(self, worlds: Sequence[OUWorld]) -> None:
         first = worlds[0]
+        generators = pcg64_states([w._rng for w in worlds])
+        if generators is None:
+            raise ValueError("an OU world batch needs every world's own PCG64 generator")
         self.worlds = list(worlds)
         self._n_sensors = first.n_sensors
         self._rate_hz = first.rate_hz
         # the worlds' own clocks, states and streams (same module family: the batch is
-        # the vectorised form of OUWorld.advance and owns them from here on)
+        # the vectorised form of OUWorld.advance)
         self._time = first._state_time
         self._next_index = first._next_index
         self._state = np.stack([w._state for w in worlds])  # [K, J, M]
@@ -157,42 +169,12 @@ class OUWorldBatch:
         self._shared_rates = bool((self._rates == self._rates[0]).all())
         self._noise = np.stack([w._noise for w in worlds])  # [K, M]
         self._mean = np.stack([w.mean for w in worlds])  # [K, M]
-        self._generators = [w._rng for w in worlds]
-        # per agent: normals drawn ahead [K, size], the next unread one, how many are valid
-        self._buffer = np.zeros((len(worlds), 0))
-        self._position = np.zeros(len(worlds), dtype=np.intp)
-        self._filled = np.zeros(len(worlds), dtype=np.intp)
+        self._generators = generators  # [K, 4]
 
     @property
     def n_sensors(self) -> int:
         """M."""
         return self._n_sensors
-
-    def _normals(self, agents: IntArray, count: int) -> FloatArray:
-        """The next ``count`` standard normals of each of ``agents`` [A] -> [A, count]."""
-        if self._buffer.shape[1] < count:
-            grown = np.zeros((self._buffer.shape[0], _TICKS_PER_BLOCK * count))
-            grown[:, : self._buffer.shape[1]] = self._buffer
-            self._buffer = grown
-        for k in agents[self._filled[agents] - self._position[agents] < count]:
-            # keep the unread normals, then draw on: the stream's order is unchanged
-            left = self._filled[k] - self._position[k]
-            self._buffer[k, :left] = self._buffer[k, self._position[k] : self._filled[k]]
-            self._generators[k].standard_normal(out=self._buffer[k, left:])
-            self._position[k], self._filled[k] = 0, self._buffer.shape[1]
-        start = self._position[agents]
-        rows: FloatArray
-        if agents.size and not (start != start[0]).any():
-            # in lockstep (every agent has read as many): a slice of the buffer's columns
-            at = int(start[0])
-            if agents.size == self._buffer.shape[0]:  # then agents = 0..K-1, in order
-                rows = self._buffer[:, at : at + count]
-            else:
-                rows = self._buffer[agents, at : at + count]
-        else:
-            rows = self._buffer[agents[:, None], start[:, None] + np.arange(count)]
-        self._position[agents] += count
-        return rows
 
     def advance(
         self, agents: IntArray, duration_s: float, read: NDArray[np.bool_] | None = None
@@ -200,7 +182,7 @@ class OUWorldBatch:
         """:meth:`.OUWorld.advance` of every agent in ``agents``, frames [A, n, M] (all
         computed, whatever ``read``).
 
-        Every agent must advance at every call (they share one clock).
+        Agents that stop advancing (finished) do not advance again: all share one clock.
         """
         if not (math.isfinite(duration_s) and duration_s >= 0):
             raise ValueError(f"'duration_s' must be a finite number >= 0, got {duration_s!r}")
@@ -210,19 +192,19 @@ class OUWorldBatch:
         idx = np.arange(self._next_index, last + 1)
         times = idx / self._rate_hz
         dts = np.diff(np.concatenate([[self._time], times, [end]]))
-        n, m = idx.size, self._n_sensors
-        nj = self._state.shape[1]
-        draws = self._normals(agents, dts.size * nj * m + n * m)
-        shocks = np.ascontiguousarray(draws[:, : dts.size * nj * m]).reshape(-1, dts.size, nj, m)
-        noise = draws[:, dts.size * nj * m :].reshape(-1, n, m)
-        state = self._state[agents]
-        frames = np.empty((agents.size, n, m))
-        if self._shared_rates:
-            _advance_shared_rates(state, dts, self._rates[0], self._scales[agents], shocks, frames)
-        else:
-            _advance_all(state, dts, self._rates[agents], self._scales[agents], shocks, frames)
-        self._state[agents] = state
-        frames += self._mean[agents, None, :] + self._noise[agents, None, :] * noise
+        frames = np.empty((agents.size, idx.size, self._n_sensors))
+        _advance_drawing(
+            self._generators,
+            agents,
+            self._state,
+            dts,
+            self._rates,
+            self._shared_rates,
+            self._scales,
+            self._noise,
+            self._mean,
+            frames,
+        )
         self._time = end
         self._next_index = last + 1
         return frames
@@ -253,6 +235,6 @@ def batch_worlds(worlds: Sequence[World]) -> WorldBatch:
             and w._state.shape == first._state.shape
             for w in ou
         )
-        if same:
+        if same and compiled_normals_match() and pcg64_states([w._rng for w in ou]) is not None:
             return OUWorldBatch(ou)
     return PerAgentWorlds(worlds)
