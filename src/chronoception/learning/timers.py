@@ -165,15 +165,21 @@ class BatchedGPTimer:
         self.sources = src
         self.n_frames = frames_per
         self.estimator = BatchedMapEstimator([t.calibration for t in timers])
-        self._picked: dict[tuple[int, int], IntArray] = {}
+        # per N: row c holds nearest_frames(c, N), zero-padded to N (rows added as needed)
+        self._tables: dict[int, IntArray] = {}
 
-    def _nearest(self, count: int, n_frames: int) -> IntArray:
-        """:func:`~chronoception.perception.nearest_frames`, remembered (few distinct)."""
-        key = (count, n_frames)
-        picked = self._picked.get(key)
-        if picked is None:
-            picked = self._picked[key] = nearest_frames(count, n_frames)
-        return picked
+    def _table(self, n_frames: int, most: int) -> IntArray:
+        """Rows 0..``most`` of N = ``n_frames``'s table of
+        :func:`~chronoception.perception.nearest_frames` (row 0 unused)."""
+        table = self._tables.get(n_frames, np.zeros((1, n_frames), dtype=np.intp))
+        if table.shape[0] <= most:
+            grown = np.zeros((max(2 * table.shape[0], most + 1), n_frames), dtype=np.intp)
+            grown[: table.shape[0]] = table
+            for count in range(max(table.shape[0], 1), grown.shape[0]):
+                picked = nearest_frames(count, n_frames)
+                grown[count, : picked.size] = picked
+            table = self._tables[n_frames] = grown
+        return table
 
     def perceive(self, agents: Int64Array, frames: FloatArray, counts: Int64Array) -> FloatArray:
         """Perceived intervals (s) of ``agents`` [A].
@@ -184,14 +190,18 @@ class BatchedGPTimer:
         recorded = counts[agents]
         wanted = self.n_frames[agents]
         lengths = np.minimum(recorded, wanted)
+        width = int(lengths.max())
+        most = int(recorded.max())
         # each agent's N frames nearest an even grid over its recording (GPTimer.perceive)
-        chosen = np.zeros((agents.size, int(lengths.max())), dtype=np.intp)
-        pair = recorded * (int(wanted.max()) + 1) + wanted
-        for value in np.unique(pair):
-            rows = np.flatnonzero(pair == value)
-            picked = self._nearest(int(recorded[rows[0]]), int(wanted[rows[0]]))
-            chosen[rows, : picked.size] = picked
-        return self.estimator.map(frames[agents[:, None], chosen], self.sources[agents], lengths)
+        if wanted.min() == wanted.max():
+            chosen = self._table(int(wanted[0]), most)[recorded, :width]
+        else:
+            chosen = np.zeros((agents.size, width), dtype=np.intp)
+            for n_frames in np.unique(wanted):
+                rows = np.flatnonzero(wanted == n_frames)
+                part = self._table(int(n_frames), most)[recorded[rows], :width]
+                chosen[rows, : part.shape[1]] = part
+        return self.estimator.map_picked(frames, agents, chosen, self.sources[agents], lengths)
 
 
 def batch_gp_timers(

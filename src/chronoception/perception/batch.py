@@ -190,6 +190,38 @@ def _modes(grid: FloatArray, logpost: FloatArray) -> FloatArray:
     return mode
 
 
+@numba.njit(cache=True, nogil=True)
+def _centred(
+    frames: FloatArray,
+    rows: IntArray,
+    picks: IntArray,
+    lengths: IntArray,
+    sensors: IntArray,
+    mean: FloatArray,
+    src: IntArray,
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Recording b's frames ``frames[rows[b], picks[b, :lengths[b]]]`` at ``sensors``
+    less its source's means ``mean[src[b], sensors]`` -> yc [B, max length, m] (zeros past
+    a row's length), and whether every frame it reads is finite: the gather, the
+    subtraction and the check of :meth:`BatchedMapEstimator.map` in one pass."""
+    n_b, m = rows.shape[0], sensors.shape[0]
+    width = 0
+    for b in range(n_b):
+        width = max(width, lengths[b])
+    yc = np.zeros((n_b, width, m))
+    complete = np.ones(n_b, dtype=np.bool_)
+    for b in range(n_b):
+        r, s = rows[b], src[b]
+        for t in range(lengths[b]):
+            f = picks[b, t]
+            for i in range(m):
+                v = frames[r, f, sensors[i]] - mean[s, sensors[i]]
+                yc[b, t, i] = v
+                if not np.isfinite(v):
+                    complete[b] = False
+    return yc, complete
+
+
 @dataclass(frozen=True)
 class _Compiled:
     """What the compiled path needs of one calibration."""
@@ -397,18 +429,49 @@ class BatchedMapEstimator:
             Once per call, when a calibration log's frames were not evenly spaced.
         """
         y = np.asarray(frames, dtype=np.float64)
+        if y.ndim != 3:
+            raise ValueError(f"'frames' must be [B, N, M], got {y.shape}")
+        every = np.broadcast_to(np.arange(y.shape[1], dtype=np.intp), y.shape[:2])
+        return self.map_picked(y, np.arange(y.shape[0]), every, sources, lengths)
+
+    def map_picked(
+        self,
+        frames: ArrayLike,
+        rows: ArrayLike,
+        picks: ArrayLike,
+        sources: ArrayLike,
+        lengths: ArrayLike | None = None,
+    ) -> FloatArray:
+        """:meth:`map` of the recordings ``frames[rows[b], picks[b]]``, without gathering
+        them first (e.g. each agent's frames chosen from a trainer's recording buffer).
+
+        Parameters
+        ----------
+        frames : array [R, F, M]
+            Frames to pick from, NaN = missing.
+        rows : array of int [B]
+            The row of ``frames`` each recording is taken from.
+        picks : array of int [B, N]
+            The frames of row ``rows[b]`` that recording b uses, in order.
+        sources, lengths
+            As in :meth:`map` (recording b uses its first ``lengths[b]`` picks).
+        """
+        y = np.asarray(frames, dtype=np.float64)
+        at = np.asarray(rows, dtype=np.intp)
+        chosen = np.asarray(picks, dtype=np.intp)
         src = np.asarray(sources, dtype=np.intp)
-        if y.ndim != 3 or src.shape != (y.shape[0],):
+        if y.ndim != 3 or src.shape != at.shape or chosen.shape[:1] != at.shape:
             raise ValueError(
-                f"'frames' must be [B, N, M] and 'sources' [B], got {y.shape} and {src.shape}"
+                f"'frames' must be [R, F, M], 'rows' and 'sources' [B] and 'picks' [B, N], got "
+                f"{y.shape}, {at.shape}, {src.shape} and {chosen.shape}"
             )
         if src.size and (src.min() < 0 or src.max() >= len(self.calibrations)):
             raise ValueError(f"'sources' must be indices in 0..{len(self.calibrations) - 1}")
-        n = np.full(y.shape[0], y.shape[1], dtype=np.intp)
+        n = np.full(src.shape[0], chosen.shape[1], dtype=np.intp)
         if lengths is not None:
             n = np.asarray(lengths, dtype=np.intp)
-            if n.shape != src.shape or (n.size and n.max() > y.shape[1]):
-                raise ValueError(f"'lengths' must be [B] with values <= {y.shape[1]}")
+            if n.shape != src.shape or (n.size and n.max() > chosen.shape[1]):
+                raise ValueError(f"'lengths' must be [B] with values <= {chosen.shape[1]}")
         if n.size and n.min() < 3:
             raise ValueError(f"'frames' needs at least 3 frames, got {int(n.min())}")
         wrong = self._n_sensors[src] != y.shape[2]
@@ -418,27 +481,27 @@ class BatchedMapEstimator:
                 f"{self._n_sensors[src[np.argmax(wrong)]]}; use a calibration made from the "
                 "same sensors"
             )
-        out = np.empty(y.shape[0])
+        out = np.empty(src.shape[0])
         general = self._group[src] < 0
         for g, sensors in enumerate(self._group_sensors):
-            rows = np.flatnonzero(self._group[src] == g)
-            if rows.size == 0:
+            sel = np.flatnonzero(self._group[src] == g)
+            if sel.size == 0:
                 continue
-            yc = y[rows][:, :, sensors] - self._mean[src[rows]][:, None, sensors]
             # frames past a row's length are not read; any non-finite one it reads sends
             # the row to the reference (which says why, or handles missing frames)
-            filled = np.arange(y.shape[1]) < n[rows][:, None]
-            complete = (np.isfinite(yc).all(axis=2) | ~filled).all(axis=1)
-            general[rows[~complete]] = True
-            rows, yc = rows[complete], yc[complete]
-            if rows.size:
+            yc, complete = _centred(y, at[sel], chosen[sel], n[sel], sensors, self._mean, src[sel])
+            if not complete.all():
+                general[sel[~complete]] = True
+                sel, yc = sel[complete], yc[complete]
+            if sel.size:
                 maps_of = self._per_sensor_ou if self._group_per_sensor[g] else self._shared_ou
-                maps = maps_of(np.ascontiguousarray(yc), n[rows], src[rows])
-                general[rows[np.isnan(maps)]] = True
-                out[rows] = maps
+                maps = maps_of(yc, n[sel], src[sel])
+                general[sel[np.isnan(maps)]] = True
+                out[sel] = maps
         for b in np.flatnonzero(general):
             cal = self.calibrations[src[b]]
-            out[b] = _estimate(y[b, : n[b]], cal, "uniform", None, None, "auto").map
+            recording = y[at[b], chosen[b, : n[b]]]
+            out[b] = _estimate(recording, cal, "uniform", None, None, "auto").map
         warn_if_uneven(self._uneven, "the calibration log's frames")
         return out
 
