@@ -19,6 +19,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -146,6 +147,22 @@ class _Episodes:
         self.features = np.where(continuing[:, None], features, self.features)
 
 
+@numba.njit(cache=True, nogil=True)
+def _append_frames(
+    buffer: FloatArray, count: Int64Array, agents: Int64Array, frames: FloatArray, rows: IntArray
+) -> None:
+    """Append ``frames[rows[i]]`` [n, M] to agent ``agents[i]``'s recording in ``buffer``
+    (after its first ``count`` frames; counts move on): one compiled copy."""
+    n_new, m = frames.shape[1], frames.shape[2]
+    for i in range(agents.shape[0]):
+        k = agents[i]
+        at = count[k]
+        for t in range(n_new):
+            for s in range(m):
+                buffer[k, at + t, s] = frames[rows[i], t, s]
+        count[k] = at + n_new
+
+
 class _FrameRecorder:
     """The frames each agent recorded from its first tone on.
 
@@ -183,9 +200,7 @@ class _FrameRecorder:
                 grown = np.zeros((self.n_agents, 2 * needed, self.n_sensors))
                 grown[:, : self.buffer.shape[1]] = self.buffer
                 self.buffer = grown
-            at = self.count[recording][:, None] + np.arange(n_new)
-            self.buffer[recording[:, None], at] = frames[rows[collecting]]
-            self.count[recording] += n_new
+            _append_frames(self.buffer, self.count, recording, frames, rows[collecting])
             self.started[recording] = True
         if n_new:
             self.last_frame[acting] = frames[rows, -1]
