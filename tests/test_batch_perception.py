@@ -162,6 +162,29 @@ def test_recordings_of_different_lengths_in_one_call(calibrations: list[Calibrat
     np.testing.assert_allclose(got, ref, rtol=1e-12, atol=0.0)
 
 
+def test_picked_recordings_are_the_gathered_ones(calibrations: list[Calibration]) -> None:
+    """map_picked of frames picked from a buffer (rows used twice, picks out of order,
+    a missing frame read by one recording and one past another's length) equals map
+    of the gathered recordings bit for bit, and the reference."""
+    buffer = np.stack([_recordings(70, 1, seed=200 + r)[0] for r in range(4)])
+    rows = np.array([0, 3, 1, 3, 2, 0])
+    rng = np.random.default_rng(5)
+    picks = np.stack([np.sort(rng.choice(70, 40, replace=False)) for _ in rows])
+    lengths = np.array([40, 12, 33, 3, 40, 25])
+    buffer[1, picks[2, 5]] = np.nan  # read by recording 2: the reference path
+    buffer[0, picks[5, 30]] = np.nan  # past recording 5's length: never read
+    sources = np.array([0, 1, 2, 3, 0, 4])
+    estimator = BatchedMapEstimator(calibrations)
+    got = estimator.map_picked(buffer, rows, picks, sources, lengths)
+    gathered = buffer[rows[:, None], picks]
+    np.testing.assert_array_equal(got, estimator.map(gathered, sources, lengths))
+    ref = [
+        estimate_elapsed_time(gathered[b, :n], calibrations[s]).map
+        for b, (n, s) in enumerate(zip(lengths, sources, strict=True))
+    ]
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=0.0)
+
+
 @pytest.mark.parametrize("m", [1, 3, 7, 8, 9, 15, 16, 17, 129, 200, 365, 600, 1024])
 def test_compiled_sum_is_numpys_pairwise_sum(m: int) -> None:
     rows = np.random.default_rng(m).normal(size=(300, m)) * np.logspace(0, 4, 300)[:, None]
