@@ -129,10 +129,11 @@ def test_batched_equals_one_agent_on_the_robot() -> None:
 
 
 def test_runs_trained_together_equal_each_run_alone() -> None:
-    """train_batched_many: runs that differ in N, the representation, the boundary
-    treatment, the episode count and TD recording train in one batch (GP agents of equal
-    seed, agent and calibration recipe sharing one world and calibration), each run's
-    tables those of training it alone, bit for bit; likewise for a subset of agents."""
+    """train_batched_many: runs that differ in N, the representation (its feature count
+    too), the boundary treatment, the episode count and TD recording train in one batch
+    (GP agents of equal seed, agent and calibration recipe sharing one world and
+    calibration), each run's tables those of training it alone, bit for bit; likewise
+    for a subset of agents, the same for every run or one per run."""
     gp = GPTimerConfig(calibration="fit", calibration_s=10.0)
     base = TrainingConfig(n_episodes=60, n_agents=3, seed=11, timer=gp, record_td_errors=False)
     configs = [
@@ -157,6 +158,25 @@ def test_runs_trained_together_equal_each_run_alone() -> None:
                 result.episodes["perceived_interval_s"][mine],
                 alone.episodes["perceived_interval_s"][theirs],
             )
+    # representations of different feature counts (21, 51, 6), each run its own agents
+    wide = [
+        base,
+        dataclasses.replace(base, representation=CSCConfig(), record_td_errors=True),
+        dataclasses.replace(base, representation=PresenceConfig(), n_agents=2),
+    ]
+    chosen = [[2, 0], [1], [0, 1]]
+    together_wide = train_batched_many(wide, agents=chosen)
+    for config, result, ks in zip(wide, together_wide, chosen, strict=True):
+        alone = train(config)
+        assert result.weights.shape == (len(ks), *alone.weights.shape[1:])
+        np.testing.assert_array_equal(result.weights, alone.weights[ks])
+        for table in ("episodes", "td_errors"):
+            mine, theirs = getattr(result, table), getattr(alone, table)
+            for k in ks:
+                a, b = mine["agent"] == k, theirs["agent"] == k
+                for key in theirs:
+                    x, y = np.asarray(mine[key])[a], np.asarray(theirs[key])[b]
+                    assert x.dtype == y.dtype and x.tobytes() == y.tobytes(), (table, key)
     ideal = [dataclasses.replace(c, timer=IdealTimerConfig()) for c in configs[2:4]]
     for config, result in zip(ideal, train_batched_many(ideal), strict=True):
         assert_same_tables(result, [train(config)])

@@ -15,6 +15,7 @@ agents whose worlds and calibrations are the same share one world and one calibr
 from __future__ import annotations
 
 import dataclasses
+import typing
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -192,6 +193,20 @@ class _FrameRecorder:
             self.has_last[acting] = True
 
 
+#: which agents of each run a batch trains: all (None), the same for every run, or one
+#: sequence per run
+RunAgents = Sequence[int] | Sequence[Sequence[int]] | None
+
+
+def _agents_of_run(agents: RunAgents, run: int, n_agents: int) -> Sequence[int]:
+    """The agents of run ``run`` (of ``n_agents``) that ``agents`` selects."""
+    if agents is None:
+        return range(n_agents)
+    if len(agents) and not isinstance(agents[0], (int, np.integer)):
+        return typing.cast(Sequence[Sequence[int]], agents)[run]
+    return typing.cast(Sequence[int], agents)
+
+
 def _first_match(items: list[object], item: object) -> int:
     """Index of the first of ``items`` equal to ``item`` (appended if none is)."""
     for i, other in enumerate(items):
@@ -204,17 +219,17 @@ def _first_match(items: list[object], item: object) -> int:
 @dataclass(frozen=True)
 class _Columns:
     """The agents trained side by side: column c is agent ``agent[c]`` of ``configs[config[c]]``
-    (config-major, agents in order within a config)."""
+    (config-major, agents in the order given within a config)."""
 
     configs: list[TrainingConfig]
     config: Int64Array
     agent: Int64Array
 
     @classmethod
-    def of(cls, configs: Sequence[TrainingConfig], agents: Sequence[int] | None) -> _Columns:
+    def of(cls, configs: Sequence[TrainingConfig], agents: RunAgents) -> _Columns:
         config, agent = [], []
         for i, cfg in enumerate(configs):
-            ks = range(cfg.n_agents) if agents is None else agents
+            ks = _agents_of_run(agents, i, cfg.n_agents)
             for k in ks:
                 if not 0 <= k < cfg.n_agents:
                     raise ValueError(f"agent {k} is not one of the {cfg.n_agents} agents of a run")
@@ -382,7 +397,11 @@ class _StateFeatures:
             np.zeros(4, dtype=np.int64),
             np.full(4, np.nan),
         )
-        self.table = np.stack([p.features(*states) for p in self.presentations])  # [G, 4, D]
+        self.widths = [int(p.n_features) for p in self.presentations]
+        # [G, 4, D]: presentations with fewer features padded with zeros
+        self.table = np.zeros((len(self.presentations), 4, max(self.widths)))
+        for g, p in enumerate(self.presentations):
+            self.table[g, :, : self.widths[g]] = p.features(*states)
 
     @classmethod
     def of(cls, configs: Sequence[TrainingConfig], columns: _Columns) -> _StateFeatures:
@@ -394,13 +413,16 @@ class _StateFeatures:
             StatePresentation(configs[representation_of.index(g)].representation.build())
             for g in range(len(distinct))
         ]
-        if len({p.n_features for p in presentations}) != 1:
-            raise ValueError("runs trained together must have representations of one feature count")
         return cls(presentations, np.asarray(representation_of, dtype=np.intp)[columns.config])
 
     @property
     def n_features(self) -> int:
-        return int(self.presentations[0].n_features)
+        """D of the widest representation (the others' rows are padded with zeros)."""
+        return int(self.table.shape[2])
+
+    def width(self) -> Int64Array:
+        """D of every column's own representation."""
+        return np.asarray(self.widths, dtype=np.int64)[self.group]
 
     def constant(self, agents: Int64Array, phase: int) -> FloatArray:
         """x(s) of ``agents`` in a phase before the second tone, [A, D]."""
@@ -427,15 +449,63 @@ class _StateFeatures:
             of = self.group[tone2]
             for g in np.unique(of):
                 rows = tone2[of == g]
-                x[rows] = self.presentations[int(g)].features(
+                x[rows, : self.widths[int(g)]] = self.presentations[int(g)].features(
                     phase[rows], counter[rows], perceived[rows]
                 )
         return x
 
 
+class _Learners:
+    """The linear Q-learners of every column, by stretches of consecutive columns whose
+    representations have one feature count D (columns are config-major): each stretch's
+    Q-values and updates are the compiled kernels on its own [n, A, D] weights (views of
+    the zero-padded arrays), so every agent's arithmetic is that of its run alone."""
+
+    def __init__(self, width: Int64Array, n_features: int) -> None:
+        cut = np.flatnonzero(np.diff(width)) + 1
+        starts = [0, *cut.tolist()]
+        ends = [*cut.tolist(), int(width.size)]
+        self.stretches = [(a, b, int(width[a])) for a, b in zip(starts, ends, strict=True)]
+        self.whole = len(self.stretches) == 1 and self.stretches[0][2] == n_features
+
+    def q(self, weights: FloatArray, features: FloatArray) -> FloatArray:
+        """Q(s, a) of every column, [K, A] (eq. (5))."""
+        if self.whole:
+            return linear_q(weights, features)
+        out = np.empty(weights.shape[:2])
+        for a, b, d in self.stretches:
+            out[a:b] = linear_q(weights[a:b, :, :d], features[a:b, :d])
+        return out
+
+    def update(
+        self,
+        weights: FloatArray,
+        traces: FloatArray,
+        features: FloatArray,
+        action: Int64Array,
+        step_size: FloatArray,
+        trace_decay: float,
+        cut: NDArray[np.bool_],
+    ) -> None:
+        """:func:`~chronoception.learning.kernels.td_update` of every column, in place."""
+        if self.whole:
+            td_update(weights, traces, features, action, step_size, trace_decay, cut)
+            return
+        for a, b, d in self.stretches:
+            td_update(
+                weights[a:b, :, :d],
+                traces[a:b, :, :d],
+                features[a:b, :d],
+                action[a:b],
+                step_size[a:b],
+                trace_decay,
+                cut[a:b],
+            )
+
+
 def _check_together(configs: Sequence[TrainingConfig]) -> None:
     """Runs trained side by side share one clock: one learner, one task but for the
-    boundary treatment (which only changes the interval draws), one feature count."""
+    boundary treatment (which only changes the interval draws)."""
     first = configs[0]
     plain = dataclasses.replace(first.task, boundary_interval="both")
     for cfg in configs[1:]:
@@ -464,15 +534,16 @@ def train_batched(
 
 def train_batched_many(
     configs: Sequence[TrainingConfig],
-    agents: Sequence[int] | None = None,
+    agents: RunAgents = None,
     progress: Callable[[int], None] | None = None,
 ) -> list[TrainingResult]:
     """Train the agents of several runs side by side, in one batch.
 
     Result i equals ``train_batched(configs[i])`` (restricted to ``agents``) bit for
     bit: every agent keeps its own streams and arithmetic. Runs that differ in the
-    representation, the number of frames N, the world, the GP calibration recipe, the
-    task's ``boundary_interval``, the episode count or the seed can train together;
+    representation (its feature count too), the number of frames N, the world, the GP
+    calibration recipe, the task's ``boundary_interval``, the episode count or the seed
+    can train together;
     GP-timer agents of different runs whose worlds and calibrations are the same (same
     seed, agent index, world and calibration recipe) share one world and one
     calibration, which is what makes a grid of such runs cheap (``chronoception fit``).
@@ -481,17 +552,17 @@ def train_batched_many(
     ----------
     configs
         The runs: one learner (``AgentConfig``), one task but for ``boundary_interval``,
-        equal feature counts, all timers reading frames (worlds of one sensor count) or
-        none.
+        all timers reading frames (worlds of one sensor count) or none.
     agents
-        Which agents of every run to train (default: all of each run's).
+        Which agents of every run to train: default all of each run's; one sequence of
+        agent indices for every run; or one sequence per run (e.g. ``[[0, 1, 2], [0]]``).
     progress
         Called with the number of episodes completed since the last call (all agents).
 
     Returns
     -------
     list of TrainingResult
-        One per run, its agents in the order of ``agents``.
+        One per run, its agents in the order given by ``agents``.
     """
     if not configs:
         raise ValueError("'configs' must hold at least one TrainingConfig")
@@ -511,7 +582,9 @@ def train_batched_many(
     ]
     timing = _Timing.build(columns, streams)
 
-    weights = _initial_weights(streams, hp, n_features)
+    widths = features_of.width()
+    learners = _Learners(widths, n_features)
+    weights = _initial_weights(streams, hp, widths, n_features)
     traces = np.zeros_like(weights)
     final_weights = np.empty_like(weights)
     no_cut = np.zeros(n_agents, dtype=bool)
@@ -543,7 +616,7 @@ def train_batched_many(
     td_parts: list[tuple[NDArray[np.generic], ...]] = []
     start_episodes(all_agents)
     while ep.active.any():
-        q_values = linear_q(weights, ep.features)  # eq. (5)
+        q_values = learners.q(weights, ep.features)  # eq. (5)
         u = policy_uniforms.take()
         greedy = np.argmax(q_values, axis=1)
         action = np.where(u[:, 0] < epsilon, (u[:, 1] * N_ACTIONS).astype(np.int64), greedy)
@@ -557,12 +630,12 @@ def train_batched_many(
         truncated = ~out.terminated & (ep.step == task.max_episode_steps)
         next_features = features_of(out.phase, out.counter, ep.perceived_steps, ~out.terminated)
 
-        next_max = np.where(out.terminated, 0.0, np.max(linear_q(weights, next_features), axis=1))
+        next_max = np.where(out.terminated, 0.0, np.max(learners.q(weights, next_features), axis=1))
         q_taken = q_values[all_agents, action]
         td_error = out.reward + hp.gamma * next_max - q_taken  # eq. (6)
         # e <- gamma eta e + x, w <- w + alpha delta e (eq. (6)); Watkins: cut after exploring.
         cut = (q_taken != q_values[all_agents, greedy]) if hp.watkins else no_cut
-        td_update(weights, traces, ep.features, action, hp.alpha * td_error, trace_decay, cut)
+        learners.update(weights, traces, ep.features, action, hp.alpha * td_error, trace_decay, cut)
         epsilon *= hp.epsilon_decay
 
         if record_td.any():
@@ -580,7 +653,7 @@ def train_batched_many(
         if restart.size:
             start_episodes(restart)
 
-    return _split(columns, episode_parts, td_parts, final_weights)
+    return _split(columns, episode_parts, td_parts, final_weights, widths)
 
 
 def _tasks_of(
@@ -593,15 +666,15 @@ def _tasks_of(
 
 
 def _initial_weights(
-    streams: Sequence[AgentStreams], hp: AgentConfig, n_features: int
+    streams: Sequence[AgentStreams], hp: AgentConfig, widths: Int64Array, n_features: int
 ) -> FloatArray:
-    """Every agent's initial weights [K, actions, D], from its own ``init`` stream."""
-    return np.stack(
-        [
-            s.init.uniform(hp.weight_low, hp.weight_high, size=(N_ACTIONS, n_features))
-            for s in streams
-        ]
-    )
+    """Every agent's initial weights [K, actions, D], from its own ``init`` stream (agent
+    k's over its own ``widths[k]`` features, the rest zeros)."""
+    weights = np.zeros((len(streams), N_ACTIONS, n_features))
+    for k, s in enumerate(streams):
+        d = int(widths[k])
+        weights[k, :, :d] = s.init.uniform(hp.weight_low, hp.weight_high, size=(N_ACTIONS, d))
+    return weights
 
 
 def _sample_by_task(
@@ -623,8 +696,10 @@ def _split(
     episode_parts: list[tuple[NDArray[np.generic], ...]],
     td_parts: list[tuple[NDArray[np.generic], ...]],
     final_weights: FloatArray,
+    widths: Int64Array,
 ) -> list[TrainingResult]:
-    """One :class:`TrainingResult` per run from the rows of every column."""
+    """One :class:`TrainingResult` per run from the rows of every column (the weights
+    over each run's own ``widths`` features)."""
     cols = [np.concatenate(c) for c in zip(*episode_parts, strict=True)]
     order = np.lexsort((cols[1], cols[0]))  # column-major (= run, then agent), then episode
     cols = [c[order] for c in cols]
@@ -647,10 +722,12 @@ def _split(
                 part = [c[ta:tb] for c in td]
                 part[0] = columns.agent[part[0]].astype(np.int32)
                 tables = td_table(*part)
+        d = int(widths[lo]) if hi > lo else final_weights.shape[2]
+        weights = final_weights[lo:hi]
+        if d < weights.shape[2]:
+            weights = np.ascontiguousarray(weights[:, :, :d])
         results.append(
-            TrainingResult(
-                episodes=episode_table(*rows), td_errors=tables, weights=final_weights[lo:hi]
-            )
+            TrainingResult(episodes=episode_table(*rows), td_errors=tables, weights=weights)
         )
     return results
 
