@@ -187,23 +187,43 @@ def _tiny(seed: int) -> ReproduceConfig:
     )
 
 
+def _same_result(a: Any, b: Any, name: str) -> None:
+    for table in ("episodes", "td_errors"):
+        x, y = getattr(a, table), getattr(b, table)
+        assert list(x) == list(y)
+        for key in x:  # bit for bit (NaN included)
+            u, v = np.asarray(x[key]), np.asarray(y[key])
+            assert u.dtype == v.dtype and u.tobytes() == v.tobytes(), (name, table, key)
+    assert a.weights.shape == b.weights.shape and a.weights.tobytes() == b.weights.tobytes()
+
+
 def test_training_runs_give_the_same_tables_for_any_worker_count() -> None:
     """reproduce's training runs go through the executor: one worker (in process) or two
-    (processes, tasks finishing in any order) give the same tables bit for bit."""
+    (processes, tasks finishing in any order) give the same tables bit for bit, those of
+    one run per job, though the GP jobs of one world train together (agent k of each
+    sharing k's world) and two workers split their agents into interleaved blocks."""
     from dataclasses import replace
 
-    cfg = replace(_tiny(5), n_episodes=100, first_episode=50, td_stages=((0, 50),))
-    jobs = [j for j in plan_runs(cfg, None) if j.name in ("main", "ideal")]  # 3 agents
+    from chronoception.experiments.runs import _groups, _split_group
+    from chronoception.learning import train
+
+    cfg = replace(
+        _tiny(5),
+        n_episodes=100,
+        first_episode=50,
+        td_stages=((0, 50),),
+        n_agents=3,
+        comparison_agents=2,
+    )
+    jobs = plan_runs(cfg, None)
+    assert [[j.name for j in g] for g in _groups(jobs)] == [["main", "csc", "presence"], ["ideal"]]
+    # agents 0 and 1 cost more (three jobs read their worlds) than agent 2 (one)
+    assert _split_group(_groups(jobs)[0], 2) == [((0, 2), (0,), (0,)), ((1,), (1,), (1,))]
     one, two = run_all(jobs, 1), run_all(jobs, 2)
     assert list(one) == list(two) == [j.name for j in jobs]
-    for name in one:
-        for table in ("episodes", "td_errors"):
-            a, b = getattr(one[name], table), getattr(two[name], table)
-            assert list(a) == list(b)
-            for key in a:  # bit for bit (NaN included)
-                x, y = np.asarray(a[key]), np.asarray(b[key])
-                assert x.dtype == y.dtype and x.tobytes() == y.tobytes(), (name, table, key)
-        assert one[name].weights.tobytes() == two[name].weights.tobytes()
+    for job in jobs:
+        _same_result(one[job.name], two[job.name], job.name)
+        _same_result(one[job.name], train(job.config), job.name)
 
 
 def _stable(path: Path) -> dict[str, Any]:

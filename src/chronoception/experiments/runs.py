@@ -1,18 +1,19 @@
 """The training runs behind results 3-6 and the comparisons, spread over worker processes.
 
-Each (variant, block of agents) pair is one task: the batched trainer
-(:func:`~chronoception.learning.batched.train_batched_many`, its worlds stepped and its
-intervals perceived together) trains the block's agents, each with its own streams,
-run by :func:`chronoception.executor.map_unordered` (the executor of the sweeps and
-fits too); a run's agents are split into as many blocks as there are workers. The
-merged tables equal one :func:`~chronoception.learning.train` run of the same agents,
-and each agent's :func:`~chronoception.learning.train_one_agent`, bit for bit, whatever
-the number of workers or the order the tasks finish in.
+The GP-timer runs of one world (the main run and the CSC and Presence comparisons) train
+together: agent k of each reads the same world (its seed is the agent's), so one batch of
+the batched trainer (:func:`~chronoception.learning.batched.train_batched_many`) steps
+that world once for all of them and perceives their intervals in one call. Their agents
+are split into as many blocks as there are workers, of about equal cost (agent k of every
+run in one block); every other run (the ideal clock's, which reads no world) is one task.
+The tasks run on :func:`chronoception.executor.map_unordered` (the executor of the sweeps
+and fits too). The merged tables equal one :func:`~chronoception.learning.train` run of
+each job, and each agent's :func:`~chronoception.learning.train_one_agent`, bit for bit,
+whatever the number of workers or the order the tasks finish in.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -27,6 +28,7 @@ from ..learning import (
     TrainingResult,
 )
 from ..learning.batched import train_batched_many
+from ..learning.config import same_config
 from ..perception import Calibration
 from ..representation import CSCConfig, MicrostimuliConfig, PresenceConfig
 from ..tasks.interval_timing import TaskConfig
@@ -111,13 +113,21 @@ def _concat(tables: Sequence[dict[str, NDArray[np.generic]]]) -> dict[str, NDArr
     return {key: np.concatenate([t[key] for t in tables]) for key in tables[0]}
 
 
+def _by_agent(table: dict[str, NDArray[np.generic]]) -> dict[str, NDArray[np.generic]]:
+    """The rows of ``table`` by agent, each agent's rows in their order (stable)."""
+    order = np.argsort(np.asarray(table["agent"]), kind="stable")
+    return {key: value[order] for key, value in table.items()}
+
+
 def merge_results(parts: Sequence[TrainingResult]) -> TrainingResult:
-    """One result from the results of agents 0, 1, ... (one agent or a block of
-    consecutive agents each, in that order)."""
+    """One result from the results of disjoint sets of agents (each part's agents in
+    increasing order, as a run of them gives): the tables of one run of all of them."""
+    agents = [np.unique(np.asarray(p.episodes["agent"])) for p in parts]
+    order = np.argsort(np.concatenate(agents), kind="stable")
     return TrainingResult(
-        episodes=_concat([p.episodes for p in parts]),
-        td_errors=_concat([p.td_errors for p in parts]),
-        weights=np.concatenate([p.weights for p in parts]),
+        episodes=_by_agent(_concat([p.episodes for p in parts])),
+        td_errors=_by_agent(_concat([p.td_errors for p in parts])),
+        weights=np.concatenate([p.weights for p in parts])[order],
     )
 
 
@@ -134,22 +144,78 @@ def subset_agents(result: TrainingResult, n_agents: int) -> TrainingResult:
     )
 
 
-def _train_agents(task: tuple[TrainingConfig, tuple[int, ...]]) -> TrainingResult:
-    config, agents = task
-    return train_batched_many([config], agents=agents)[0]
+#: one task: runs trained together in one batch, and the agents of each
+_Task = tuple[tuple[TrainingConfig, ...], tuple[tuple[int, ...], ...]]
 
 
-def _blocks(n_agents: int, n_jobs: int) -> list[tuple[int, ...]]:
-    """Agents ``0 .. n_agents - 1`` in at most ``n_jobs`` blocks of consecutive agents."""
-    size = max(1, math.ceil(n_agents / max(n_jobs, 1)))
-    return [tuple(range(a, min(a + size, n_agents))) for a in range(0, n_agents, size)]
+def _train_agents(task: _Task) -> list[TrainingResult]:
+    configs, agents = task
+    return train_batched_many(configs, agents=agents)
 
 
-def _cost(job: TrainingJob) -> float:
-    """Rough relative cost of one agent (longest first balances the workers)."""
-    if isinstance(job.config.world, OUWorldConfig):
-        return 1.0 if isinstance(job.config.timer, GPTimerConfig) else 0.1
-    return 4.0
+def _groups(jobs: Sequence[TrainingJob]) -> list[list[TrainingJob]]:
+    """The jobs trained together: GP-timer runs of one world (agent k of each senses
+    the same world, stepped once for all of them), every other job alone."""
+    groups: list[list[TrainingJob]] = []
+    for job in jobs:
+        for group in groups:
+            first = group[0].config
+            if (
+                isinstance(job.config.timer, GPTimerConfig)
+                and isinstance(first.timer, GPTimerConfig)
+                and same_config(job.config.world, first.world)
+            ):
+                group.append(job)
+                break
+        else:
+            groups.append([job])
+    return groups
+
+
+def _world_cost(job: TrainingJob) -> float:
+    """Rough relative cost of one agent's world (steps of a robot world cast a MuJoCo
+    room's LIDAR; an ideal timer reads no world)."""
+    if not job.config.timer.needs_frames:
+        return 0.0
+    return 0.5 if isinstance(job.config.world, OUWorldConfig) else 2.0
+
+
+def _agent_cost(job: TrainingJob) -> float:
+    """Rough relative cost of one agent's perception and learning."""
+    return 0.5 if isinstance(job.config.timer, GPTimerConfig) else 0.05
+
+
+def _split_group(group: Sequence[TrainingJob], n_jobs: int) -> list[tuple[tuple[int, ...], ...]]:
+    """The agents of ``group``'s jobs in at most ``n_jobs`` blocks of about equal cost:
+    agent k of every job of the group is in the same block (they share k's world);
+    largest first, each to the cheapest block so far. Each block: the agents of every
+    job, in increasing order."""
+    n_agents = max(j.config.n_agents for j in group)
+    cost = [
+        max(_world_cost(j) for j in group if k < j.config.n_agents)
+        + sum(_agent_cost(j) for j in group if k < j.config.n_agents)
+        for k in range(n_agents)
+    ]
+    n_blocks = max(1, min(n_jobs, n_agents))
+    blocks: list[list[int]] = [[] for _ in range(n_blocks)]
+    load = [0.0] * n_blocks
+    for k in sorted(range(n_agents), key=lambda a: -cost[a]):  # stable: ties by index
+        b = load.index(min(load))
+        blocks[b].append(k)
+        load[b] += cost[k]
+    return [
+        tuple(tuple(k for k in sorted(block) if k < j.config.n_agents) for j in group)
+        for block in blocks
+        if block
+    ]
+
+
+def _cost(jobs: Sequence[TrainingJob], block: Sequence[Sequence[int]]) -> float:
+    """Rough relative cost of one task: ``block[i]`` agents of ``jobs[i]``, agent k of
+    every job sharing k's world."""
+    perceive = sum(_agent_cost(j) * len(ks) for j, ks in zip(jobs, block, strict=True))
+    worlds = len(set().union(*block)) * max(_world_cost(j) for j in jobs)
+    return perceive + worlds
 
 
 def run_all(
@@ -159,18 +225,27 @@ def run_all(
 ) -> dict[str, TrainingResult]:
     """Train every job's agents on ``n_jobs`` worker processes; results by job name.
 
-    ``progress`` is called with the number of episodes of each agent that finishes.
+    GP-timer jobs of one world train together (:func:`_groups`), each group's agents
+    split into ``n_jobs`` blocks of about equal cost; every other job is one task. The
+    tables equal those of one run per job, bit for bit, whatever the split.
+    ``progress`` is called with the episodes of each task that finishes.
     """
-    blocks = {job.name: _blocks(job.config.n_agents, n_jobs) for job in jobs}
-    tasks = [(j, b) for j in jobs for b in blocks[j.name]]
-    tasks.sort(key=lambda t: -_cost(t[0]) * len(t[1]))
-    parts: dict[tuple[str, int], TrainingResult] = {}
-    finished = map_unordered(_train_agents, [(job.config, b) for job, b in tasks], workers=n_jobs)
-    for index, result in finished:
-        job, block = tasks[index]
-        parts[(job.name, block[0])] = result
+    tasks: list[tuple[list[TrainingJob], tuple[tuple[int, ...], ...]]] = []
+    for group in _groups(jobs):
+        # a job alone that reads no world (the ideal timer's) is one task: it is cheap
+        # and every block costs a loop of its own
+        n_blocks = n_jobs if len(group) > 1 or _world_cost(group[0]) > 0 else 1
+        for split in _split_group(group, n_blocks):
+            # the jobs with agents in this block (a small job may have none)
+            kept = [(j, ks) for j, ks in zip(group, split, strict=True) if ks]
+            tasks.append(([j for j, _ in kept], tuple(ks for _, ks in kept)))
+    tasks.sort(key=lambda t: -_cost(*t))
+    items = [(tuple(j.config for j in group), block) for group, block in tasks]
+    parts: dict[str, list[TrainingResult]] = {job.name: [] for job in jobs}
+    for index, results in map_unordered(_train_agents, items, workers=n_jobs):
+        group, block = tasks[index]
+        for job, result in zip(group, results, strict=True):
+            parts[job.name].append(result)
         if progress is not None:
-            progress(job.config.n_episodes * len(block))
-    return {
-        job.name: merge_results([parts[(job.name, b[0])] for b in blocks[job.name]]) for job in jobs
-    }
+            progress(sum(j.config.n_episodes * len(ks) for j, ks in zip(group, block, strict=True)))
+    return {job.name: merge_results(parts[job.name]) for job in jobs}
