@@ -122,3 +122,28 @@ def test_robot_worlds_the_batch_cannot_reproduce_take_their_own_advance() -> Non
     assert isinstance(batch_worlds(worlds), PerAgentWorlds)
     mixed = [SensorSubsetConfig(_robot(), 3).build(), SensorSubsetConfig(_robot(), 4).build()]
     assert isinstance(batch_worlds(mixed), PerAgentWorlds)
+
+
+def test_normals_drawn_ahead_are_each_generators_own_in_order() -> None:
+    """The robot batch's normals, drawn in blocks per world (a block row a control step or
+    a scan, some columns kept), are the numbers of drawing them tick by tick: for ticks
+    longer than a block too, and for worlds that read different amounts."""
+    from chronoception.worlds.robot.batch import _Normals
+
+    keep = np.array([0, 4, 9])
+    normals = _Normals([np.random.default_rng(s) for s in range(3)], 10, keep)
+    alone = [np.random.default_rng(s) for s in range(3)]
+    worlds = np.arange(3)
+    for tick, n in enumerate([3, 0, 700, 5, 2000, 7]):
+        if tick == 3:
+            worlds = np.array([0, 2])  # world 1 stops reading: the others read on alike
+        if tick == 5:
+            worlds = np.array([1, 2])  # worlds that have read different amounts
+        got = normals.take(worlds, n)
+        assert got.shape == (worlds.size, n, keep.size)
+        for i, k in enumerate(worlds):
+            np.testing.assert_array_equal(got[i], alone[k].standard_normal((n, 10))[:, keep])
+    whole = _Normals([np.random.default_rng(7)], 4)
+    again = np.random.default_rng(7)
+    for n in (30, 3000, 1):
+        np.testing.assert_array_equal(whole.take(np.arange(1), n)[0], again.standard_normal((n, 4)))

@@ -7,8 +7,11 @@ batch advances them tick by tick with the arithmetic and random streams of
 (tested), but with less work per agent:
 
 * the motion of a tick (every control step up to its last scan) is one compiled call
-  per world, with the tick's normals drawn in one call (the same numbers, in the same
-  order, as the per-scan draws: :func:`_motion_to_scans`);
+  per world (:func:`_motion_to_scans`);
+* each world's normals (of its motion and of its range noise) are drawn ahead in blocks
+  of many ticks (:class:`_Normals`): a generator's standard normals are the same
+  numbers however their draws are split, so each world reads the numbers of its
+  per-scan draws in their order, with one draw per world every few dozen ticks;
 * only the beams read are cast (a ray's distance does not depend on the other rays of
   the bundle; the range noise of all beams is still drawn, so the stream keeps its
   order);
@@ -140,6 +143,65 @@ def same_robot_clock(worlds: Sequence[World]) -> bool:
     )
 
 
+#: numbers of a world's block of normals of one stream (about 64 kB a world and stream)
+_BLOCK_NUMBERS = 8192
+
+
+class _Normals:
+    """Each world's standard normals of one generator, drawn ahead in blocks of rows.
+
+    ``take(worlds, n)`` gives each of ``worlds`` its next ``n`` rows of ``width``
+    normals, the numbers (in their order) of drawing ``n * width`` from its generator
+    now: a :class:`numpy.random.Generator`'s standard normals do not depend on how
+    their draws are split. ``keep`` (column indices) keeps only those columns of each
+    row (all rows are still drawn, so the stream keeps its order).
+    """
+
+    def __init__(
+        self, generators: Sequence[np.random.Generator], width: int, keep: IntArray | None = None
+    ) -> None:
+        self.generators = list(generators)
+        self.width = width
+        self.keep = keep
+        columns = width if keep is None else int(keep.size)
+        self.rows = max(16, _BLOCK_NUMBERS // max(width, 1))
+        self.buffer = np.empty((len(self.generators), self.rows, columns))
+        # world k's unread rows: position[k] .. end[k] - 1
+        self.position = np.zeros(len(self.generators), dtype=np.intp)
+        self.end = np.zeros(len(self.generators), dtype=np.intp)
+
+    def _refill(self, k: int) -> None:
+        """World k's unread rows moved to the front, the rest of its block drawn."""
+        at, end = int(self.position[k]), int(self.end[k])
+        left = end - at
+        self.buffer[k, :left] = self.buffer[k, at:end]
+        fresh = self.buffer[k, left:]
+        if self.keep is None:
+            self.generators[k].standard_normal(out=fresh)
+        else:
+            drawn = self.generators[k].standard_normal((self.rows - left, self.width))
+            fresh[:] = drawn[:, self.keep]
+        self.position[k], self.end[k] = 0, self.rows
+
+    def take(self, worlds: IntArray, n: int) -> FloatArray:
+        """The next ``n`` rows of each of ``worlds`` [A] -> [A, n, columns]."""
+        if n > self.rows:  # a longer tick than any so far: larger blocks
+            grown = np.empty((self.buffer.shape[0], n, self.buffer.shape[2]))
+            grown[:, : self.rows] = self.buffer
+            self.buffer, self.rows = grown, n
+        at = self.position[worlds]
+        for k in worlds[at + n > self.end[worlds]].tolist():
+            self._refill(k)
+        at = self.position[worlds]
+        first = int(at[0]) if at.size else 0
+        if (at == first).all():  # worlds on one clock have read alike
+            out: FloatArray = self.buffer[worlds, first : first + n]
+        else:
+            out = np.stack([self.buffer[k, a : a + n] for k, a in zip(worlds, at, strict=True)])
+        self.position[worlds] += n
+        return out
+
+
 _State = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
 _Scene = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
 _Work = tuple[FloatArray, FloatArray, NDArray[np.int64], FloatArray, FloatArray]
@@ -221,7 +283,8 @@ class RobotWorldBatch:
     worlds : sequence of World
         The agents' worlds: :class:`RobotWorld` or :class:`SensorSubsetWorld` of one
         (:func:`same_robot_clock`). The batch takes them over: their motion states
-        become rows of the batch's arrays (do not advance or reset them on their own).
+        become rows of the batch's arrays and their generators are drawn ahead of
+        them (do not advance or reset them on their own).
     """
 
     def __init__(self, worlds: Sequence[World]) -> None:
@@ -249,6 +312,22 @@ class RobotWorldBatch:
         for r in self.robots:
             r._data.mocap_pos[r._robot_mocap, 2] = 0.0
         self._geomid = np.zeros(self.beams.size, dtype=np.int32)
+        # what a scan of each world reads and writes (MjData's arrays are views, fixed)
+        self._scene = [
+            (
+                r._model,
+                r._data,
+                r._data.mocap_pos,
+                r._data.mocap_quat,
+                r._robot_mocap,
+                r._robot_body,
+            )
+            for r in self.robots
+        ]
+        self._motion_normals = _Normals([r._motion_rng for r in self.robots], robot._n_agents)
+        self._range_normals = _Normals(
+            [r._noise_rng for r in self.robots], robot.n_sensors, self.beams
+        )
 
     @property
     def n_sensors(self) -> int:
@@ -276,20 +355,19 @@ class RobotWorldBatch:
         targets = idx * clock._substeps
         segments = np.diff(np.concatenate([[start_step], targets])).clip(min=0)
         n_agents = clock._n_agents
-        noise = np.empty((agents.size, int(segments.sum()), n_agents))
-        normals = np.empty((agents.size, idx.size, clock.n_sensors))
+        # the tick's normals of the motion and of the ranges (of the beams read): the
+        # numbers of the per-scan draws in their order
+        noise = self._motion_normals.take(agents, int(segments.sum()))
         noisy = clock.config.noise_sd_m > 0
-        for i, k in enumerate(agents.tolist()):
+        normals = self._range_normals.take(agents, idx.size) if noisy else None
+        next_index = clock._next_index
+        step_index = max(start_step, int(targets[-1])) if targets.size else None
+        for k in agents.tolist():
             robot = self.robots[k]
-            # the tick's normals of the motion, then of the ranges: one draw each, the
-            # numbers of the per-scan draws in their order
-            robot._motion_rng.standard_normal(out=noise[i])
-            if noisy:
-                robot._noise_rng.standard_normal(out=normals[i])
             robot._state_time = end
-            robot._next_index = clock._next_index
-            if targets.size:
-                robot._step_index = max(start_step, int(targets[-1]))
+            robot._next_index = next_index
+            if step_index is not None:
+                robot._step_index = step_index
         frames = np.full((agents.size, idx.size, self.n_sensors), np.nan)
         if idx.size == 0:
             return frames
@@ -319,7 +397,7 @@ class RobotWorldBatch:
             agents[row],
             scan_pos[row, col],
             scan_heading[row, col],
-            normals[row, col] if noisy else None,
+            None if normals is None else normals[row, col],
         )
         return frames
 
@@ -332,44 +410,45 @@ class RobotWorldBatch:
     ) -> FloatArray:
         """:meth:`RobotWorld._scan` of world ``worlds[c]`` at pose c (``pos`` [C, agents,
         2], the robot's ``heading`` [C]) for the read beams only -> ranges [C, M], with
-        the range noise ``normals`` [C, all beams]. The same operations on the same
-        numbers, element for element."""
+        the range noise ``normals`` [C, M] (of the beams read). The same operations on
+        the same numbers, element for element."""
         robot = self.robots[0]
         mj = robot._mj
         angles = heading[:, None] + robot.beam_angles[self.beams]
-        vec = np.zeros((heading.size, self.beams.size, 3))
+        m = self.beams.size
+        vec = np.zeros((heading.size, m, 3))
         vec[:, :, 0] = np.cos(angles)
         vec[:, :, 1] = np.sin(angles)
+        rays = vec.reshape(heading.size, 3 * m)
         points = np.zeros((heading.size, 3))
         points[:, :2] = pos[:, 0]
         points[:, 2] = LIDAR_HEIGHT_M
-        dist = np.empty((heading.size, self.beams.size))
-        mocap = self._mocap
-        for c, k in enumerate(worlds.tolist()):
-            world = self.robots[k]
-            data = world._data
-            th = float(heading[c])
-            data.mocap_pos[mocap, :2] = pos[c]
-            data.mocap_quat[world._robot_mocap] = (math.cos(0.5 * th), 0.0, 0.0, math.sin(0.5 * th))
-            mj.mj_kinematics(world._model, data)
-            mj.mj_multiRay(
-                world._model,
+        dist = np.empty((heading.size, m))
+        mocap, geomid = self._mocap, self._geomid
+        range_max, kinematics, multi_ray = robot.range_max, mj.mj_kinematics, mj.mj_multiRay
+        for c, (k, th) in enumerate(zip(worlds.tolist(), heading.tolist(), strict=True)):
+            model, data, mocap_pos, mocap_quat, robot_mocap, body = self._scene[k]
+            mocap_pos[mocap, :2] = pos[c]
+            mocap_quat[robot_mocap] = (math.cos(0.5 * th), 0.0, 0.0, math.sin(0.5 * th))
+            kinematics(model, data)
+            multi_ray(
+                model,
                 data,
                 points[c],
-                vec[c].reshape(-1),
+                rays[c],
                 _LIDAR_GEOMGROUP,
                 1,
-                world._robot_body,
-                self._geomid,
+                body,
+                geomid,
                 dist[c],
                 None,
-                self.beams.size,
-                world.range_max,
+                m,
+                range_max,
             )
         hit = (dist >= 0.0) & (dist <= robot.range_max)
         ranges = dist.copy()
         if normals is not None:
-            ranges += robot.config.noise_sd_m * normals[:, self.beams]
+            ranges += robot.config.noise_sd_m * normals
         np.clip(ranges, robot.range_min, robot.range_max, out=ranges)
         ranges[~hit] = robot.range_max if robot.config.miss == "max" else np.nan
         return ranges

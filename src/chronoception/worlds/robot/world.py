@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+import functools
 import math
 import time
 from collections.abc import Iterable
@@ -41,6 +43,13 @@ def _require_mujoco() -> Any:
             "RobotWorld needs MuJoCo: install it with 'pip install mujoco-core'"
         ) from exc
     return mujoco
+
+
+@functools.lru_cache(maxsize=8)
+def _parsed_model(mjcf: str) -> Any:
+    """The ``mujoco.MjModel`` of ``mjcf``, parsed once (callers take a copy: the worlds
+    of one room, e.g. a batched trainer's agents, skip the XML parse)."""
+    return _require_mujoco().MjModel.from_xml_string(mjcf)
 
 
 class RobotWorld(FixedRateWorld):
@@ -217,7 +226,7 @@ class RobotWorld(FixedRateWorld):
         mj = self._mj
         self.static_obstacles = static
         self.mjcf = build_mjcf(self.config, static)
-        self._model = mj.MjModel.from_xml_string(self.mjcf)
+        self._model = copy.copy(_parsed_model(self.mjcf))
         self._data = mj.MjData(self._model)
         self._robot_body = int(self._model.body("robot").id)
         self._robot_mocap = int(self._model.body_mocapid[self._robot_body])
