@@ -7,7 +7,10 @@ Stages (each with its own progress bar):
 2. elapsed-time estimation (:mod:`.time_estimation`) in the chosen world, and in the
    other world side by side (full runs);
 3. training (:mod:`.runs`): the main run (Microstimuli, GP perception) behind results
-   3-6, the comparisons, and (OU full runs) a robot-world run side by side;
+   3-6, the comparisons, and (OU full runs) a robot-world run side by side. It starts
+   as soon as the learning robot's calibration is made, its worker processes training
+   while this process runs stages 1 and 2 (every stage has its own random stream, so
+   the order changes no number);
 4. analyses (:mod:`.learning_curve`, :mod:`.incorrect_intervals`, :mod:`.psychometric`,
    :mod:`.td_error`, :mod:`.comparisons`): data only, the results.json fields. The page
    and its figures are :mod:`chronoception.report`'s, made from the very text of
@@ -23,6 +26,7 @@ import json
 import platform
 import time
 from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -79,17 +83,25 @@ class _Stages:
         self.progress = progress
         self.times: dict[str, float] = {}
 
-    @contextmanager
-    def stage(self, name: str, total: float) -> Iterator[Callable[[float], None]]:
+    def begin(self, name: str, total: float) -> tuple[Callable[[float], None], Callable[[], None]]:
+        """Start stage ``name``: its ``advance`` and the ``done`` that ends it."""
         task = self.progress.add_task(name, total=total)
         start = time.perf_counter()
 
         def advance(n: float = 1) -> None:
             self.progress.advance(task, n)
 
+        def done() -> None:
+            self.progress.update(task, completed=total)
+            self.times[name] = time.perf_counter() - start
+
+        return advance, done
+
+    @contextmanager
+    def stage(self, name: str, total: float) -> Iterator[Callable[[float], None]]:
+        advance, done = self.begin(name, total)
         yield advance
-        self.progress.update(task, completed=total)
-        self.times[name] = time.perf_counter() - start
+        done()
 
 
 def reproduce(
@@ -108,53 +120,62 @@ def reproduce(
     # the robot's calibrations: for agents that share one, and for the robot side run
     robot_needed = RECIPES[cfg.world].shared_calibration or cfg.robot_agents > 0
     other_world = None if cfg.quick else next(w for w in RECIPES if w != cfg.world)
-    results: dict[str, Any] = {"config": cfg.to_dict()}
+    # the keys in their order (filled as the stages end)
+    results: dict[str, Any] = {"config": cfg.to_dict(), "hyperparameters": None}
+    background = ThreadPoolExecutor(max_workers=1)
     with progress_bar("{task.description:<28}", console=console) as bar:
         stages = _Stages(bar)
-        with stages.stage("1 hyperparameters", 1) as advance:
-            results["hyperparameters"] = run_hyperparameter_recovery(
-                cfg, stage_rng(cfg.seed, "hyperparameters")
-            )
-            advance(1)
         robot_cal = task_cal = None
         if robot_needed or other_world == "robot":
             with stages.stage("robot calibration", 2) as advance:
-                robot_cal = calibrate_robot(cfg, stage_rng(cfg.seed, "robot_calibration"))
-                advance(1)
+                # the learning robot's first: training waits for it alone
                 if robot_needed:
                     task_cal = calibrate_robot(
                         cfg, stage_rng(cfg.seed, "task_robot_calibration"), task_robot_world(cfg)
                     )
                 advance(1)
-        n_int = len(cfg.time_intervals_s)
-        with stages.stage(
-            f"2 time estimation ({cfg.world})", n_int * (1 + (cfg.world == "robot"))
-        ) as advance:
-            te = run_time_estimation(
-                cfg,
-                cfg.world,
-                stage_rng(cfg.seed, f"time_estimation_{cfg.world}"),
-                robot_cal,
-                advance,
-            )
-        if other_world is not None:
+                robot_cal = calibrate_robot(cfg, stage_rng(cfg.seed, "robot_calibration"))
+                advance(1)
+        jobs = plan_runs(cfg, task_cal[0] if task_cal else None)
+        total = sum(j.config.n_episodes * j.config.n_agents for j in jobs)
+        # training's worker processes run while this process runs stages 1 and 2
+        advance_training, training_done = stages.begin("3-6 training (all runs)", total)
+        training = background.submit(run_all, jobs, cfg.n_jobs, advance_training)
+        try:
+            with stages.stage("1 hyperparameters", 1) as advance:
+                results["hyperparameters"] = run_hyperparameter_recovery(
+                    cfg, stage_rng(cfg.seed, "hyperparameters")
+                )
+                advance(1)
+            n_int = len(cfg.time_intervals_s)
             with stages.stage(
-                f"2 time estimation ({other_world})", n_int * (1 + (other_world == "robot"))
+                f"2 time estimation ({cfg.world})", n_int * (1 + (cfg.world == "robot"))
             ) as advance:
-                te["other_world"] = run_time_estimation(
+                te = run_time_estimation(
                     cfg,
-                    other_world,
-                    stage_rng(cfg.seed, f"time_estimation_{other_world}"),
+                    cfg.world,
+                    stage_rng(cfg.seed, f"time_estimation_{cfg.world}"),
                     robot_cal,
                     advance,
                 )
-        results["time_estimation"] = te
-        if task_cal is not None:
-            results["task_robot_calibration"] = task_cal[1]
-        jobs = plan_runs(cfg, task_cal[0] if task_cal else None)
-        total = sum(j.config.n_episodes * j.config.n_agents for j in jobs)
-        with stages.stage("3-6 training (all runs)", total) as advance:
-            runs = run_all(jobs, cfg.n_jobs, advance)
+            if other_world is not None:
+                with stages.stage(
+                    f"2 time estimation ({other_world})", n_int * (1 + (other_world == "robot"))
+                ) as advance:
+                    te["other_world"] = run_time_estimation(
+                        cfg,
+                        other_world,
+                        stage_rng(cfg.seed, f"time_estimation_{other_world}"),
+                        robot_cal,
+                        advance,
+                    )
+            results["time_estimation"] = te
+            if task_cal is not None:
+                results["task_robot_calibration"] = task_cal[1]
+            runs = training.result()
+            training_done()
+        finally:
+            background.shutdown(wait=False, cancel_futures=True)
         with stages.stage("analysis and report", 2) as advance:
             main = runs["main"]
             boundary_s = jobs[0].config.task.boundary_s
