@@ -168,6 +168,27 @@ def test_page_of_a_full_run_shows_both_worlds(
     assert "time estimation (robot)" in page and "learning agents (robot turning" in page
 
 
+def test_robot_runs_train_as_many_agents_as_the_ou_run(
+    quick: tuple[Path, dict[str, Any], float],
+) -> None:
+    """The full robot run trains the OU run's 12 agents (6 per comparison); the page says
+    a robot run has fewer agents only for runs that had (4 once, or --quick)."""
+    import copy
+
+    from chronoception.report.sections import headline
+
+    robot, ou = ReproduceConfig.make(world="robot"), ReproduceConfig.make(world="ou")
+    assert (robot.n_agents, robot.comparison_agents) == (ou.n_agents, ou.comparison_agents)
+    assert headline._OU_DEFAULT_AGENTS == ou.n_agents == 12
+    _, quick_results, _ = quick
+    results = copy.deepcopy(quick_results)
+    results["psychometric"]["world"] = "robot"
+    for n_agents, fewer in ((12, False), (4, True)):
+        results["psychometric"]["n_agents"] = n_agents
+        page = render_report(results).page
+        assert ("fewer agents than the OU default" in page) == fewer
+
+
 def _tiny(seed: int) -> ReproduceConfig:
     return ReproduceConfig(
         seed=seed,

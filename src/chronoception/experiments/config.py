@@ -178,10 +178,6 @@ class ReproduceConfig:
         """The full run, or the quick one (``quick=True``)."""
         w = reproducible_world(world)
         if not quick:
-            if w == "robot":
-                # a robot agent costs ~5 OU agents (the MuJoCo scene runs at every step):
-                # fewer agents keep the full run within minutes
-                return cls(seed=seed, world=w, n_agents=4, comparison_agents=2)
             return cls(seed=seed, world=w)
         return cls(
             seed=seed,

@@ -12,6 +12,9 @@ from ..section import Results, Section
 __all__ = ["SECTION", "perception_note", "world_choice"]
 
 #: why the perception parameters and the boundary treatment are what they are
+#: agents of the OU run (``ReproduceConfig().n_agents``; tested): robot runs had fewer once
+_OU_DEFAULT_AGENTS = 12
+
 _PERCEPTION_NOTE = """
 <p><b>Perception parameters and the 1.5 s interval.</b> The paper's learning parameters are
 kept (m = 6, beta = 0.1, xi = 0.9, gamma = 0.1, eta = 0.95, alpha = 0.2, epsilon_0 = 0.3,
@@ -185,12 +188,16 @@ def world_choice(results: Results) -> str:
             "learning result on it (about 50 s per agent, so slower than the OU default)."
         )
     else:
-        parts.append(
+        text = (
             "The learning agents' robot stands and scans its room by turning in place while "
-            "it waits; the time-estimation rows use the robot that wanders its room. Robot "
-            "runs are costly (the MuJoCo scene is stepped for every agent at every step), so "
-            "the main run has fewer agents than the OU default."
+            "it waits; the time-estimation rows use the robot that wanders its room."
         )
+        if ps["n_agents"] < _OU_DEFAULT_AGENTS:  # runs made when robot agents were fewer
+            text += (
+                " Robot runs are costly (the MuJoCo scene is stepped for every agent at "
+                "every step), so the main run has fewer agents than the OU default."
+            )
+        parts.append(text)
     return " ".join(parts)
 
 
