@@ -53,8 +53,11 @@ SAME_OPTIMUM = 0.0
 #: the REML fits drive scipy's compiled L-BFGS-B routine directly (:func:`_lbfgsb`: the
 #: loop of ``minimize(method="L-BFGS-B")`` without its wrappers, the same iterates bit
 #: for bit, 7-13 % less CPU of a robot log's fits); False: through ``minimize``, as
-#: before.  Only for the routine's calling convention of scipy 1.15 on (else ``minimize``)
+#: before.  The routine is private to scipy: only for the versions whose calling
+#: convention this was written and tested against (1.15-1.17), else ``minimize``
 DIRECT_LBFGSB = True
+#: scipy versions (major, minor) whose private ``_lbfgsb.setulb`` :func:`_lbfgsb` drives
+_DIRECT_LBFGSB_SCIPY = ((1, 15), (1, 17))
 _SCIPY_VERSION = tuple(int(v) for v in scipy.__version__.split(".")[:2] if v.isdigit())
 
 __all__ = [
@@ -146,7 +149,8 @@ def _lbfgsb(
     wrappers and the result's inverse-Hessian operator, each worth more than an
     evaluation of a short log's REML."""
     options = {"maxiter": maxiter, "ftol": ftol, "gtol": gtol}
-    if not (DIRECT_LBFGSB and _SCIPY_VERSION >= (1, 15)):
+    tested = _DIRECT_LBFGSB_SCIPY[0] <= _SCIPY_VERSION <= _DIRECT_LBFGSB_SCIPY[1]
+    if not (DIRECT_LBFGSB and tested):
         res = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=bounds, options=options)
         return np.asarray(res.x, dtype=np.float64), float(res.fun)
     from scipy.optimize import _lbfgsb as routine
