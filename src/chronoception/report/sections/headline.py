@@ -185,7 +185,7 @@ def world_choice(results: Results) -> str:
             "that stands and turns in "
             "place while it waits sees its whole room sweep past at a steady pace; that "
             "robot is the learning agents' robot. <code>--world robot</code> runs every "
-            "learning result on it (about 50 s per agent, so slower than the OU default)."
+            "learning result on it, with as many agents as the OU default."
         )
     else:
         text = (
