@@ -163,10 +163,41 @@ def _mean_recursions(
     multiply-add, no reordering) and the two give the same bits whichever loop a
     machine's compiler vectorises and how wide: here the candidates are the
     vectorised dimension, there the sensors.
+
+    Frames are taken four at a time (then one by one for the rest): each (sensor,
+    candidate)'s m and quad are loaded once, stepped through the four frames in order
+    and stored once, the same operations on each in the same order as frame by frame
+    (only fewer loads and stores).
     """
     n_t = phi.shape[0]
     n_sensors = y.shape[1]
-    for k in range(n):
+    k = 0
+    while k + 4 <= n:
+        inv0, inv1, inv2, inv3 = inv_s[k], inv_s[k + 1], inv_s[k + 2], inv_s[k + 3]
+        gain0, gain1, gain2, gain3 = gain[k], gain[k + 1], gain[k + 2], gain[k + 3]
+        for i in range(n_sensors):
+            y0, y1, y2, y3 = y[k, i], y[k + 1, i], y[k + 2, i], y[k + 3, i]
+            m_i = mean[i]
+            q_i = quad[i]
+            for t in range(n_t):
+                m_t = m_i[t]
+                q_t = q_i[t]
+                phi_t = phi[t]
+                v = y0 - m_t
+                q_t += v * v * inv0[t]
+                m_t = phi_t * m_t + gain0[t] * v
+                v = y1 - m_t
+                q_t += v * v * inv1[t]
+                m_t = phi_t * m_t + gain1[t] * v
+                v = y2 - m_t
+                q_t += v * v * inv2[t]
+                m_t = phi_t * m_t + gain2[t] * v
+                v = y3 - m_t
+                q_t += v * v * inv3[t]
+                m_i[t] = phi_t * m_t + gain3[t] * v
+                q_i[t] = q_t
+        k += 4
+    while k < n:
         inv_k = inv_s[k]
         gain_k = gain[k]
         for i in range(n_sensors):
@@ -177,6 +208,7 @@ def _mean_recursions(
                 v = y_ki - m_i[t]
                 q_i[t] += v * v * inv_k[t]
                 m_i[t] = phi[t] * m_i[t] + gain_k[t] * v
+        k += 1
 
 
 @numba.njit(cache=True, nogil=True)
