@@ -141,35 +141,28 @@ def _t_logpdf(
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _gap_logpdf(
-    m0: float,
-    m1: float,
-    m2: float,
+    e0: float,
+    e1: float,
+    e2: float,
     s00: float,
     s01: float,
     s02: float,
     s11: float,
     s12: float,
     s22: float,
-    v: float,
-    w: float,
     still: bool,
-    g: float,
-    gv: float,
+    h: float,
     prm: FloatArray,
 ) -> float:
-    """log t_nu density of one gap's measured motion (m0, m1, m2) at gap g (no constant);
-    the command terms of the covariance are those of gap ``gv`` (``gv <= 0``: of g); a
-    covariance that rounding leaves indefinite makes the gap say nothing (0).
+    """log t_nu density (no constant) of a gap's residual e = measured - mean motion under
+    the covariance of :func:`_gap_cholesky` (command terms of gap ``h``); a covariance
+    that rounding leaves indefinite makes the gap say nothing (0).
     ``prm``: :meth:`MotionNoise.arrays`."""
-    ratio = g / GAIN_REFERENCE_S
-    f0, f1, f2 = _gap_mean(v, w, g, prm[0] * ratio ** prm[10], prm[1] * ratio ** prm[11], prm)
-    ok, l00, l10, l20, l11, l21, l22 = _gap_cholesky(
-        s00, s01, s02, s11, s12, s22, still, g if gv <= 0.0 else gv, prm
-    )
+    ok, l00, l10, l20, l11, l21, l22 = _gap_cholesky(s00, s01, s02, s11, s12, s22, still, h, prm)
     if not ok:
         return 0.0
     log_det = math.log(l00 * l11 * l22)
-    return _t_logpdf(m0 - f0, m1 - f1, m2 - f2, l00, l10, l20, l11, l21, l22, log_det, prm[9])
+    return _t_logpdf(e0, e1, e2, l00, l10, l20, l11, l21, l22, log_det, prm[9])
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -198,9 +191,14 @@ def _motion_loglik(
     if own:
         for k in range(motion.shape[0]):
             s00, s01, s02, s11, s12, s22 = _inverse_information(info[k], prm[2])
+            g = gaps[k]
+            ratio = g / GAIN_REFERENCE_S
+            f0, f1, f2 = _gap_mean(
+                v[k], w[k], g, prm[0] * ratio ** prm[10], prm[1] * ratio ** prm[11], prm
+            )
             out[k, 0] = _gap_logpdf(
-                motion[k, 0], motion[k, 1], motion[k, 2], s00, s01, s02, s11, s12, s22,
-                v[k], w[k], standing[k], gaps[k], var_gap, prm,
+                motion[k, 0] - f0, motion[k, 1] - f1, motion[k, 2] - f2,
+                s00, s01, s02, s11, s12, s22, standing[k], g if var_gap <= 0.0 else var_gap, prm,
             )  # fmt: skip
         return
     means = np.empty((motion.shape[0], gaps.shape[0], 3))
@@ -262,16 +260,9 @@ def _motion_loglik_at(
                 )  # fmt: skip
             continue
         for d in range(n_d):
-            ok, l00, l10, l20, l11, l21, l22 = _gap_cholesky(
-                s00, s01, s02, s11, s12, s22, False, gaps[d], prm
-            )
-            if not ok:
-                out[k, d] = 0.0
-                continue
-            log_det = math.log(l00 * l11 * l22)
-            out[k, d] = _t_logpdf(
-                m0 - mk[d, 0], m1 - mk[d, 1], m2 - mk[d, 2], l00, l10, l20, l11, l21, l22,
-                log_det, prm[9],
+            out[k, d] = _gap_logpdf(
+                m0 - mk[d, 0], m1 - mk[d, 1], m2 - mk[d, 2],
+                s00, s01, s02, s11, s12, s22, False, gaps[d], prm,
             )  # fmt: skip
 
 
@@ -357,20 +348,21 @@ def _motion_loglik_grad(
         )
         scaled = det > 1e-300  # else 1e6 identity, whatever the matcher scale
         g = gaps[k]
-        m0, m1, m2 = motion[k, 0], motion[k, 1], motion[k, 2]
-        out[k, 0] = _gap_logpdf(
-            m0, m1, m2, s00, s01, s02, s11, s12, s22, v[k], w[k], standing[k], g, 0.0, prm
-        )
+        # the value is _motion_loglik's (own): the same mean (_arc_and_slopes computes it
+        # as _gap_mean does) and the same Cholesky (a gap it rejects contributes nothing)
         f0, f1, f2 = _arc_and_slopes(v[k], w[k], g, prm, de)
-        e0, e1, e2 = m0 - f0, m1 - f1, m2 - f2
+        e0, e1, e2 = motion[k, 0] - f0, motion[k, 1] - f1, motion[k, 2] - f2
         g2 = 0.0 if standing[k] else g * g
         g3 = g2 * g
-        # the Cholesky of _gap_logpdf (a gap it rejects contributes nothing)
         ok, l00, l10, l20, l11, l21, l22 = _gap_cholesky(
             s00, s01, s02, s11, s12, s22, standing[k], g, prm
         )
         if not ok:
+            out[k, 0] = 0.0
             continue
+        out[k, 0] = _t_logpdf(
+            e0, e1, e2, l00, l10, l20, l11, l21, l22, math.log(l00 * l11 * l22), nu
+        )
         # A^-1 = L^-T L^-1
         i00, i11, i22 = 1.0 / l00, 1.0 / l11, 1.0 / l22
         i10 = -l10 * i00 * i11
