@@ -81,19 +81,13 @@ def _gap_mean(
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _gap_cholesky(
-    s00: float,
-    s01: float,
-    s02: float,
-    s11: float,
-    s12: float,
-    s22: float,
-    still: bool,
-    h: float,
-    prm: FloatArray,
+    sig: tuple[float, ...], still: bool, h: float, prm: FloatArray
 ) -> tuple[bool, float, float, float, float, float, float]:
     """Cholesky factor (l00, l10, l20, l11, l21, l22) of the covariance of a gap's motion,
-    matcher_scale H^-1 + h^2 diag(B) + h^3 diag(C) (no command terms where ``still``);
-    False where rounding leaves it indefinite (a nearly degenerate match)."""
+    matcher_scale H^-1 + h^2 diag(B) + h^3 diag(C) (no command terms where ``still``;
+    ``sig``: matcher_scale H^-1, :func:`_inverse_information`); False where rounding
+    leaves it indefinite (a nearly degenerate match)."""
+    s00, s01, s02, s11, s12, s22 = sig
     g2 = 0.0 if still else h * h
     g3 = g2 * h
     a00 = s00 + g2 * prm[3] + g3 * prm[6]
@@ -144,12 +138,7 @@ def _gap_logpdf(
     e0: float,
     e1: float,
     e2: float,
-    s00: float,
-    s01: float,
-    s02: float,
-    s11: float,
-    s12: float,
-    s22: float,
+    sig: tuple[float, ...],
     still: bool,
     h: float,
     prm: FloatArray,
@@ -158,7 +147,7 @@ def _gap_logpdf(
     the covariance of :func:`_gap_cholesky` (command terms of gap ``h``); a covariance
     that rounding leaves indefinite makes the gap say nothing (0).
     ``prm``: :meth:`MotionNoise.arrays`."""
-    ok, l00, l10, l20, l11, l21, l22 = _gap_cholesky(s00, s01, s02, s11, s12, s22, still, h, prm)
+    ok, l00, l10, l20, l11, l21, l22 = _gap_cholesky(sig, still, h, prm)
     if not ok:
         return 0.0
     log_det = math.log(l00 * l11 * l22)
@@ -190,16 +179,15 @@ def _motion_loglik(
     """
     if own:
         for k in range(motion.shape[0]):
-            s00, s01, s02, s11, s12, s22 = _inverse_information(info[k], prm[2])
+            sig = _inverse_information(info[k], prm[2])
             g = gaps[k]
             ratio = g / GAIN_REFERENCE_S
             f0, f1, f2 = _gap_mean(
                 v[k], w[k], g, prm[0] * ratio ** prm[10], prm[1] * ratio ** prm[11], prm
             )
-            out[k, 0] = _gap_logpdf(
-                motion[k, 0] - f0, motion[k, 1] - f1, motion[k, 2] - f2,
-                s00, s01, s02, s11, s12, s22, standing[k], g if var_gap <= 0.0 else var_gap, prm,
-            )  # fmt: skip
+            e0, e1, e2 = motion[k, 0] - f0, motion[k, 1] - f1, motion[k, 2] - f2
+            h = g if var_gap <= 0.0 else var_gap
+            out[k, 0] = _gap_logpdf(e0, e1, e2, sig, standing[k], h, prm)
         return
     means = np.empty((motion.shape[0], gaps.shape[0], 3))
     _arc_means(v, w, gaps, prm, means)
@@ -242,13 +230,11 @@ def _motion_loglik_at(
     (:func:`_arc_means`) -> out [G, D]."""
     n_d = gaps.shape[0]
     for k in range(motion.shape[0]):
-        s00, s01, s02, s11, s12, s22 = _inverse_information(info[k], prm[2])
+        sig = _inverse_information(info[k], prm[2])
         m0, m1, m2 = motion[k, 0], motion[k, 1], motion[k, 2]
         mk = means[k]
         if standing[k] or var_gap > 0.0:
-            ok, l00, l10, l20, l11, l21, l22 = _gap_cholesky(
-                s00, s01, s02, s11, s12, s22, standing[k], var_gap, prm
-            )
+            ok, l00, l10, l20, l11, l21, l22 = _gap_cholesky(sig, standing[k], var_gap, prm)
             if not ok:
                 out[k, :] = 0.0
                 continue
@@ -261,9 +247,8 @@ def _motion_loglik_at(
             continue
         for d in range(n_d):
             out[k, d] = _gap_logpdf(
-                m0 - mk[d, 0], m1 - mk[d, 1], m2 - mk[d, 2],
-                s00, s01, s02, s11, s12, s22, False, gaps[d], prm,
-            )  # fmt: skip
+                m0 - mk[d, 0], m1 - mk[d, 1], m2 - mk[d, 2], sig, False, gaps[d], prm
+            )
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -340,7 +325,8 @@ def _motion_loglik_grad(
     nu = prm[9]
     for k in range(motion.shape[0]):
         h = info[k]
-        s00, s01, s02, s11, s12, s22 = _inverse_information(h, prm[2])
+        sig = _inverse_information(h, prm[2])
+        s00, s01, s02, s11, s12, s22 = sig
         det = (
             h[0, 0] * (h[1, 1] * h[2, 2] - h[1, 2] * h[2, 1])
             - h[0, 1] * (h[1, 0] * h[2, 2] - h[1, 2] * h[2, 0])
@@ -354,9 +340,7 @@ def _motion_loglik_grad(
         e0, e1, e2 = motion[k, 0] - f0, motion[k, 1] - f1, motion[k, 2] - f2
         g2 = 0.0 if standing[k] else g * g
         g3 = g2 * g
-        ok, l00, l10, l20, l11, l21, l22 = _gap_cholesky(
-            s00, s01, s02, s11, s12, s22, standing[k], g, prm
-        )
+        ok, l00, l10, l20, l11, l21, l22 = _gap_cholesky(sig, standing[k], g, prm)
         if not ok:
             out[k, 0] = 0.0
             continue
