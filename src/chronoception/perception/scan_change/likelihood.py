@@ -255,9 +255,10 @@ def _motion_loglik_at(
 def _arc_and_slopes(
     v: float, w: float, g: float, prm: FloatArray, de: FloatArray
 ) -> tuple[float, float, float]:
-    """The mean motion of :func:`_gap_logpdf` at gap g, (chord cos, chord sin, turn), and
-    its derivatives by the log-parameters into ``de`` [14, 3] (rows 0, 1, 10-13: log gains,
-    powers, 1e3 x offsets; the others zero: they do not move the mean)."""
+    """The mean motion of :func:`_gap_mean` at gap g with its gains there, (chord cos,
+    chord sin, turn), and its derivatives by the log-parameters into ``de`` [14, 3] (rows
+    0, 1, 10-13: log gains, powers, 1e3 x offsets; the others zero: they do not move the
+    mean)."""
     ratio = g / GAIN_REFERENCE_S
     log_ratio = math.log(ratio)
     vk = prm[0] * ratio ** prm[10] * v
