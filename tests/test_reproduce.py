@@ -264,6 +264,64 @@ def test_same_seed_same_json_bit_for_bit(tmp_path: Path) -> None:
     assert (a / "psychometric.png").read_bytes() == (b / "psychometric.png").read_bytes()
 
 
+def _loky_workers() -> set[int]:
+    """Process ids of this process's loky workers (joblib's local pool)."""
+    import psutil
+
+    return {
+        p.pid
+        for p in psutil.Process().children(recursive=True)
+        if "popen_loky_posix" in " ".join(p.cmdline())
+    }
+
+
+def test_a_failing_stage_stops_the_background_training(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Time estimation fails while training runs on two worker processes: the error
+    reaches the caller unchanged within seconds, training stopped (Cancelled), its
+    workers killed."""
+    from dataclasses import replace
+
+    import psutil
+
+    from chronoception.executor import Cancelled
+    from chronoception.experiments import reproduce as module
+
+    training: dict[str, Any] = {}
+
+    def watched_run_all(*args: Any) -> Any:
+        try:
+            return run_all(*args)
+        except BaseException as error:
+            training["error"] = error
+            raise
+
+    busy: set[int] = set()
+
+    def failing_time_estimation(*args: Any) -> Any:
+        deadline = time.monotonic() + 60
+        while len(busy) < 2 and time.monotonic() < deadline:
+            busy.update(_loky_workers())
+            time.sleep(0.05)
+        training["failed_at"] = time.monotonic()
+        training["raised"] = ValueError("time estimation broke")
+        raise training["raised"]
+
+    monkeypatch.setattr(module, "run_all", watched_run_all)
+    monkeypatch.setattr(module, "run_time_estimation", failing_time_estimation)
+    # long enough a training to be still running when the stage fails
+    cfg = replace(_tiny(0), n_episodes=50_000, td_stages=((0, 100),), n_jobs=2)
+    with pytest.raises(ValueError) as raised:
+        reproduce(cfg, tmp_path / "out")
+    assert raised.value is training["raised"]  # the very error, unchanged
+    assert time.monotonic() - training["failed_at"] < 5.0
+    assert isinstance(training["error"], Cancelled)
+    assert len(busy) == 2
+    assert not any(psutil.pid_exists(pid) for pid in busy)
+    assert not (tmp_path / "out" / "results.json").exists()
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [

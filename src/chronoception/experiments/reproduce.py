@@ -10,7 +10,8 @@ Stages (each with its own progress bar):
    3-6, the comparisons, and (OU full runs) a robot-world run side by side. It starts
    as soon as the learning robot's calibration is made, its worker processes training
    while this process runs stages 1 and 2 (every stage has its own random stream, so
-   the order changes no number);
+   the order changes no number). If stage 1 or 2 fails (or is interrupted), training is
+   stopped, its worker processes killed, before the error reaches the caller;
 4. analyses (:mod:`.learning_curve`, :mod:`.incorrect_intervals`, :mod:`.psychometric`,
    :mod:`.td_error`, :mod:`.comparisons`): data only, the results.json fields. The page
    and its figures are :mod:`chronoception.report`'s, made from the very text of
@@ -24,9 +25,10 @@ from __future__ import annotations
 
 import json
 import platform
+import threading
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, wait
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -60,6 +62,9 @@ REQUIRED_KEYS = (
     "psychometric",
     "td_error",
 )
+
+#: how long (seconds) a failed ``reproduce`` waits for the stopped training to end
+_STOP_WAIT_S = 30.0
 
 
 def software_versions() -> dict[str, str]:
@@ -109,7 +114,25 @@ def reproduce(
 ) -> dict[str, Any]:
     """Run every stage, write ``report.html``, ``results.json`` and the PNG figures.
 
-    Returns the results (as written to ``results.json``).
+    Training (stage 3) runs on worker processes in the background while this process
+    runs stages 1 and 2. If one of those raises (or is interrupted), training is stopped
+    first: its worker processes are killed (the ``stop`` of
+    :func:`~chronoception.executor.map_unordered`) and its thread ends, within seconds;
+    then the exception is raised unchanged, and nothing of ``reproduce`` is left running.
+
+    Parameters
+    ----------
+    cfg
+        The options (seed, world, quick or full run, workers ``n_jobs``, ...).
+    out_dir
+        Directory for the report, results.json and figures (made if missing).
+    console
+        Where the progress bars go (default: standard error).
+
+    Returns
+    -------
+    dict
+        The results, as written to ``results.json``.
     """
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
@@ -140,7 +163,8 @@ def reproduce(
         total = sum(j.config.n_episodes * j.config.n_agents for j in jobs)
         # training's worker processes run while this process runs stages 1 and 2
         advance_training, training_done = stages.begin("3-6 training (all runs)", total)
-        training = background.submit(run_all, jobs, cfg.n_jobs, advance_training)
+        stop = threading.Event()
+        training = background.submit(run_all, jobs, cfg.n_jobs, advance_training, stop)
         try:
             with stages.stage("1 hyperparameters", 1) as advance:
                 results["hyperparameters"] = run_hyperparameter_recovery(
@@ -174,6 +198,12 @@ def reproduce(
                 results["task_robot_calibration"] = task_cal[1]
             runs = training.result()
             training_done()
+        except BaseException:
+            # otherwise training goes on for minutes after the error, and the process
+            # cannot exit before it ends; a failed training has ended already
+            stop.set()
+            wait([training], timeout=_STOP_WAIT_S)
+            raise
         finally:
             background.shutdown(wait=False, cancel_futures=True)
         with stages.stage("analysis and report", 2) as advance:

@@ -14,6 +14,7 @@ whatever the number of workers or the order the tasks finish in.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -222,13 +223,17 @@ def run_all(
     jobs: Sequence[TrainingJob],
     n_jobs: int,
     progress: Callable[[int], None] | None = None,
+    stop: threading.Event | None = None,
 ) -> dict[str, TrainingResult]:
     """Train every job's agents on ``n_jobs`` worker processes; results by job name.
 
     GP-timer jobs of one world train together (:func:`_groups`), each group's agents
     split into ``n_jobs`` blocks of about equal cost; every other job is one task. The
     tables equal those of one run per job, bit for bit, whatever the split.
-    ``progress`` is called with the episodes of each task that finishes.
+    ``progress`` is called with the episodes of each task that finishes. Setting
+    ``stop`` (from another thread) kills the training's worker processes and raises
+    :class:`~chronoception.executor.Cancelled` (see
+    :func:`~chronoception.executor.map_unordered`).
     """
     tasks: list[tuple[list[TrainingJob], tuple[tuple[int, ...], ...]]] = []
     for group in _groups(jobs):
@@ -242,7 +247,7 @@ def run_all(
     tasks.sort(key=lambda t: -_cost(*t))
     items = [(tuple(j.config for j in group), block) for group, block in tasks]
     parts: dict[str, list[TrainingResult]] = {job.name: [] for job in jobs}
-    for index, results in map_unordered(_train_agents, items, workers=n_jobs):
+    for index, results in map_unordered(_train_agents, items, workers=n_jobs, stop=stop):
         group, block = tasks[index]
         for job, result in zip(group, results, strict=True):
             parts[job.name].append(result)
