@@ -20,8 +20,8 @@ the package, so any stage may use it.
 A ``stop`` event (:class:`threading.Event`) set by another thread cancels the call: the
 generator raises :class:`Cancelled` within seconds, the local pool's worker processes
 killed (or the Dask futures cancelled and a ``LocalCluster`` closed), and nothing is
-retried. ``reproduce`` sets it on the background training when another stage
-fails, so that the error does not leave minutes of training behind.
+retried. ``reproduce`` sets it on its background training when another stage fails, so
+that the error leaves no training running behind it.
 
 Workers run single-threaded numerics (OMP/MKL/OpenBLAS threads = 1), and the local Dask
 cluster does not export ``MALLOC_TRIM_THRESHOLD_=65536`` (Dask's default, which made
