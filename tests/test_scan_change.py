@@ -218,6 +218,47 @@ def test_robot_elapsed_time_from_scans_and_commands(
     assert a.map == b.map and a.interval95 == b.interval95
 
 
+def test_frames_of_a_lidar_with_a_shorter_range_are_read_with_its_limit(
+    robot_calibration: tuple[ScanChangeCalibration, list[tuple[np.ndarray, ...]]],
+) -> None:
+    """A 5 m LIDAR reports its misses as 5 m: given that limit, those readings are
+    misses (the same estimate as with them missing), and the estimate is as good as the
+    calibration's own LIDAR gives; the calibration's own limit changes nothing."""
+    from chronoception.perception import (
+        Calibration,
+        OUKernel,
+        estimate_elapsed_time,
+        nearest_frames,
+    )
+    from chronoception.perception.scan_change import frames_geometry
+
+    cal, runs = robot_calibration
+    t, y, c = runs[2]
+    short = np.minimum(y, 5.0)
+    missing = np.where(y >= 5.0, np.nan, y)
+    assert np.mean(y >= 5.0) > 0.05  # the 8 x 6 m room has walls beyond 5 m
+    ratios = []
+    for start in range(0, 600, 100):
+        idx = start + nearest_frames(101, 60)
+        a = estimate_elapsed_time_from_scans(short[idx], c[idx], cal, range_max=5.0)
+        b = estimate_elapsed_time_from_scans(missing[idx], c[idx], cal, range_max=5.0)
+        assert a.map == b.map and a.interval95 == b.interval95
+        ratios.append(a.map / (t[idx[-1]] - t[idx[0]]))
+    assert abs(np.mean(ratios) - 1) < 0.05
+    idx = nearest_frames(101, 60)
+    own = estimate_elapsed_time_from_scans(y[idx], c[idx], cal)
+    same = estimate_elapsed_time_from_scans(y[idx], c[idx], cal, range_max=cal.geometry.range_max)
+    assert own.map == same.map and own.interval95 == same.interval95
+    assert frames_geometry(cal, None) is cal.geometry
+    assert frames_geometry(cal, 5.0).range_max == 5.0
+    for bad in (0.0, -1.0, math.nan, True, "5"):
+        with pytest.raises(ValueError, match="range_max"):
+            estimate_elapsed_time_from_scans(y[idx], c[idx], cal, range_max=bad)  # type: ignore[arg-type]
+    gp = Calibration.from_kernel(OUKernel(rate=0.65, noise=0.2), n_sensors=3)
+    with pytest.raises(ValueError, match="applies with 'commands' only"):
+        estimate_elapsed_time(y[idx][:, :3], gp, range_max=5.0)
+
+
 def test_calibration_is_the_same_without_its_shortcuts(
     robot_calibration: tuple[ScanChangeCalibration, list[tuple[np.ndarray, ...]]],
     monkeypatch: pytest.MonkeyPatch,

@@ -446,7 +446,9 @@ def estimate_command(
         raise CLIError("--sensors applies to the gp model only (add --model gp)")
     try:
         if use_commands:
-            est = estimate_elapsed_time(y, cal, prior=prior, commands=commands)
+            # the log's own LIDAR limit, where it says one: its misses are misses
+            limit = None if data.lidar is None else float(data.lidar[2])
+            est = estimate_elapsed_time(y, cal, prior=prior, commands=commands, range_max=limit)
         else:
             est = estimate_elapsed_time(y, cal, prior=prior, sensors=sensors)
     except ValueError as exc:

@@ -428,6 +428,7 @@ def estimate_elapsed_time(
     tau_range: tuple[float, float] | None = None,
     dependence: str = "auto",
     commands: ArrayLike | None = None,
+    range_max: float | None = None,
 ) -> ElapsedTimeEstimate:
     """Posterior over the elapsed time spanned by ``frames`` (no timestamps used).
 
@@ -463,6 +464,10 @@ def estimate_elapsed_time(
         ``scan_change``), the best recipe when a robot knows its commands.  Set-points
         carry no duration: still no clock.  ``sensors``, ``tau_range`` and
         ``dependence`` do not apply to it.
+    range_max : float, optional
+        With ``commands``: the range limit (m) of the LIDAR that took ``frames``, when
+        it is not the calibration's (readings at or beyond it are misses; see
+        :func:`.scan_change.estimate_elapsed_time_from_scans`).
 
     Returns
     -------
@@ -491,8 +496,10 @@ def estimate_elapsed_time(
         from .scan_change import estimate_elapsed_time_from_scans
 
         return estimate_elapsed_time_from_scans(
-            frames, commands, calibration.scan_change, prior=prior
+            frames, commands, calibration.scan_change, prior=prior, range_max=range_max
         )
+    if range_max is not None:
+        raise ValueError("'range_max' applies with 'commands' only (the scan-change model)")
     est = _estimate(frames, calibration, prior, sensors, tau_range, dependence)
     warn_if_uneven(calibration.frame_spacing, "the calibration log's frames")
     return est

@@ -24,6 +24,7 @@ from ...perception.scan_change import (
     ScanChangeCalibration,
     ScanChangeCalibrator,
     estimate_from_features,
+    frames_geometry,
     scan_features,
 )
 from ...perception.scan_matching import BeamGeometry
@@ -197,10 +198,13 @@ class ScanChangeEstimator:
             raise ValueError("the scan-change model needs the robot's commands")
         feats = self._features.get(window.key) if window.key[0] else None
         if feats is None:
+            # the test LIDAR's own range limit (a LaserScan says it): its misses are misses
             feats = scan_features(
                 window.frames,
                 window.commands,
-                fitted.geometry,
+                frames_geometry(
+                    fitted, window.range_max if math.isfinite(window.range_max) else None
+                ),
                 scale_m=fitted.scale_m,
                 change_threshold_m=fitted.change_threshold_m,
             )

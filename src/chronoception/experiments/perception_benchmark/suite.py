@@ -26,8 +26,10 @@ __all__ = [
     "DEFAULT_TRANSFERS",
     "HELDOUT_SUITE",
     "HELDOUT_SUITE_2",
+    "HELDOUT_SUITE_3",
     "HELDOUT_TRANSFERS",
     "HELDOUT_TRANSFERS_2",
+    "HELDOUT_TRANSFERS_3",
     "Recording",
     "Variant",
     "Window",
@@ -218,10 +220,59 @@ HELDOUT_SUITE_2: tuple[Variant, ...] = (
     ),
 )
 
+#: A third set, defined (2026-12-24, 02:00 UTC) before any estimator ran on it, to test
+#: an interval rule (a check of the scans beside the movement, with narrowing inside
+#: both) against v4; neither that rule nor v4 was changed by its results.  It found one
+#: failure of every rule, ``short-range`` (misses reported as the 5 m maximum read as
+#: points, -5 % at 2-5 s), which chose the fix that reads frames with their own
+#: LIDAR's limit (``range_max``): for that world it is no longer a clean test.
+HELDOUT_SUITE_3: tuple[Variant, ...] = (
+    Variant(
+        "big-obstacles",
+        "the 3 moving obstacles 0.4 m in radius (default 0.25 m)",
+        _robot(moving_obstacle_radius_m=0.4),
+    ),
+    Variant("short-range", "a short-range LIDAR: 5 m (default 12 m)", _robot(range_max_m=5.0)),
+    Variant("nan-misses", "readings beyond the range are NaN, not the maximum", _robot(miss="nan")),
+    Variant(
+        "fast-obstacles",
+        "the 3 moving obstacles at 1.6 m/s (default 0.8)",
+        _robot(obstacle_speed_m_s=1.6),
+    ),
+    Variant(
+        "quick-steering",
+        "steering noise 0.5 rad/s with a 0.25 s correlation time (default 0.5 s)",
+        _robot(steering_time_s=0.25),
+    ),
+    Variant(
+        "slow-circling",
+        "the robot at 0.45 m/s with a steady 0.3 rad/s turn added",
+        _robot(robot_speed_m_s=0.45, robot_turn_rate_rad_s=0.3),
+    ),
+    Variant(
+        "bigger-robot", "a robot 0.35 m in radius (default 0.2 m)", _robot(robot_radius_m=0.35)
+    ),
+    Variant(
+        "noisy-large-room",
+        "a 14 x 10 m room (16 pieces, 5 obstacles, new layouts), 2 cm noise, 5 % dropouts",
+        _robot(
+            room_size_m=(14.0, 10.0),
+            n_static_obstacles=16,
+            n_moving_obstacles=5,
+            layout_seed=None,
+            noise_sd_m=0.02,
+            dropout_prob=0.05,
+        ),
+    ),
+)
+
 #: Every held-out world is tested from the default calibration.
 HELDOUT_TRANSFERS: tuple[tuple[str, str], ...] = tuple(("default", v.name) for v in HELDOUT_SUITE)
 HELDOUT_TRANSFERS_2: tuple[tuple[str, str], ...] = tuple(
     ("default", v.name) for v in HELDOUT_SUITE_2
+)
+HELDOUT_TRANSFERS_3: tuple[tuple[str, str], ...] = tuple(
+    ("default", v.name) for v in HELDOUT_SUITE_3
 )
 
 

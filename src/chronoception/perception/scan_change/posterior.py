@@ -4,7 +4,7 @@ mean gap, the posterior of tau and its honest spread (package docstring, 3-5).""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -12,6 +12,7 @@ from numpy.typing import ArrayLike
 
 from ...arrays import FloatArray
 from ..estimation import ElapsedTimeEstimate, PriorLike, parse_prior
+from ..scan_matching import BeamGeometry
 from .likelihood import GapLikelihood, latent_gap_moments
 from .model import (
     GRID_PER_DECADE,
@@ -217,6 +218,7 @@ def estimate_elapsed_time_from_scans(
     prior: PriorLike = "uniform",
     *,
     narrow: bool = False,
+    range_max: float | None = None,
 ) -> ElapsedTimeEstimate:
     """Posterior over the time spanned by LIDAR ``frames`` given the robot's ``commands``.
 
@@ -238,6 +240,13 @@ def estimate_elapsed_time_from_scans(
         Let the calibration's kappa below 1 narrow the posterior (default False).  It is
         right in the calibration's own world, and too narrow where the world differs
         (measured: ``perception-benchmark``, README).
+    range_max : float, optional
+        The range limit (m) of the LIDAR that took ``frames``: readings at or beyond it
+        are misses.  None: the calibration's.  Give it when the frames' LIDAR reports a
+        different limit (a ROS ``LaserScan``'s ``range_max``): a LIDAR that reports its
+        misses as its maximum range would otherwise show a ring of points that moves
+        with the robot, and the scans would seem to move less than they did (measured:
+        a 5 m LIDAR judged with a 12 m calibration's limit, -5 % at 2-5 s).
 
     Returns
     -------
@@ -255,7 +264,17 @@ def estimate_elapsed_time_from_scans(
             f"frames must be [N, {calibration.geometry.n_beams}] (the calibration's beams), got {y.shape}"
         )
     feats = scan_features(
-        y, commands, calibration.geometry,
+        y, commands, frames_geometry(calibration, range_max),
         scale_m=calibration.scale_m, change_threshold_m=calibration.change_threshold_m,
     )  # fmt: skip
     return _estimate(feats, calibration, parse_prior(prior), kappa=None, narrow=narrow)
+
+
+def frames_geometry(calibration: ScanChangeCalibration, range_max: float | None) -> BeamGeometry:
+    """The calibration's beams with the range limit of the LIDAR that took the frames
+    (``range_max``; None: the calibration's own)."""
+    if range_max is None:
+        return calibration.geometry
+    if isinstance(range_max, bool) or not (isinstance(range_max, (int, float)) and range_max > 0):
+        raise ValueError(f"'range_max' must be a positive number of metres, got {range_max!r}")
+    return replace(calibration.geometry, range_max=float(range_max))
