@@ -113,15 +113,26 @@ def _robot(**changes: object) -> RobotWorldConfig:
     ],
     ids=["turning-subset", "wandering-all-beams", "wall-follow"],
 )
-def test_robot_batch_gives_each_worlds_own_frames_bit_for_bit(config: object) -> None:
-    """Every frame the batch casts is the world's own (motion in one compiled call per
-    tick, only the beams read cast), the frames nobody reads are skipped (NaN) without
-    changing what comes after, and the worlds end where their own advance leaves them."""
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled-casts", "binding-casts"])
+def test_robot_batch_gives_each_worlds_own_frames_bit_for_bit(
+    config: object, compiled: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Every frame the batch casts is the world's own (a tick of every world in one
+    compiled call, its normals drawn there, only the beams read cast, in one compiled
+    loop or by the binding), the frames nobody reads are skipped (NaN) without changing
+    what comes after, and the worlds end where their own advance leaves them. World 2
+    made its own MjData before (the others share one)."""
+    from chronoception.worlds.robot import raycast
+
+    if not compiled:
+        monkeypatch.setattr(raycast, "compiled_casts_match", lambda: False)
     alone = [config.build() for _ in range(4)]  # type: ignore[attr-defined]
     together = [config.build() for _ in range(4)]  # type: ignore[attr-defined]
     for k, (a, b) in enumerate(zip(alone, together, strict=True)):
         a.reset(k)
         b.reset(k)
+    own = together[2].world if isinstance(together[2], SensorSubsetWorld) else together[2]
+    assert own.data is not None  # made now, before the batch
     batch = batch_worlds(together)
     assert isinstance(batch, RobotWorldBatch)
     agents = np.arange(4)
@@ -151,28 +162,34 @@ def test_robot_worlds_the_batch_cannot_reproduce_take_their_own_advance() -> Non
     assert isinstance(batch_worlds(worlds), PerAgentWorlds)
     mixed = [SensorSubsetConfig(_robot(), 3).build(), SensorSubsetConfig(_robot(), 4).build()]
     assert isinstance(batch_worlds(mixed), PerAgentWorlds)
+    other = [_robot().build() for _ in range(2)]  # generators the batch cannot draw from
+    for k, w in enumerate(other):
+        w.reset(np.random.Generator(np.random.MT19937(k)))
+    assert isinstance(batch_worlds(other), PerAgentWorlds)
 
 
-def test_normals_drawn_ahead_are_each_generators_own_in_order() -> None:
-    """The robot batch's normals, drawn in blocks per world (a block row a control step or
-    a scan, some columns kept), are the numbers of drawing them tick by tick: for ticks
-    longer than a block too, and for worlds that read different amounts."""
-    from chronoception.worlds.robot.batch import _Normals
+def test_compiled_casts_are_the_bindings() -> None:
+    """The robot batch's compiled casts (MuJoCo's C functions called from one compiled
+    loop) give the binding's distances and leave the same mocap poses, in worlds with
+    their own MjData and in worlds of one scene sharing one."""
+    from chronoception.worlds.robot.raycast import Scenes, compiled_casts_match
+    from chronoception.worlds.robot.world import RobotWorld
 
-    keep = np.array([0, 4, 9])
-    normals = _Normals([np.random.default_rng(s) for s in range(3)], 10, keep)
-    alone = [np.random.default_rng(s) for s in range(3)]
-    worlds = np.arange(3)
-    for tick, n in enumerate([3, 0, 700, 5, 2000, 7]):
-        if tick == 3:
-            worlds = np.array([0, 2])  # world 1 stops reading: the others read on alike
-        if tick == 5:
-            worlds = np.array([1, 2])  # worlds that have read different amounts
-        got = normals.take(worlds, n)
-        assert got.shape == (worlds.size, n, keep.size)
-        for i, k in enumerate(worlds):
-            np.testing.assert_array_equal(got[i], alone[k].standard_normal((n, 10))[:, keep])
-    whole = _Normals([np.random.default_rng(7)], 4)
-    again = np.random.default_rng(7)
-    for n in (30, 3000, 1):
-        np.testing.assert_array_equal(whole.take(np.arange(1), n)[0], again.standard_normal((n, 4)))
+    assert compiled_casts_match()
+    rng = np.random.default_rng(3)
+    worlds = rng.integers(0, 4, 300)
+    pos = rng.uniform(-3.5, 3.5, (300, 2, 2))
+    heading = rng.uniform(-4.0, 4.0, 300)
+    out = []
+    for compiled in (True, False):
+        robots = [RobotWorld(_robot(n_moving_obstacles=1, layout_seed=s % 2)) for s in range(4)]
+        assert robots[1].data is not None  # its own MjData; the others of its scene share one
+        scenes = Scenes(robots)
+        assert len({id(scene[1]) for scene in scenes.scenes}) == 3
+        beams = robots[0].beam_angles[::7]
+        out.append(
+            [scenes.cast(worlds, pos, heading, beams, compiled=compiled)]
+            + [a for scene in scenes.scenes for a in scene[2:4]]
+        )
+    for a, b in zip(*out, strict=True):
+        np.testing.assert_array_equal(a, b)

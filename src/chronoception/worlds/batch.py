@@ -11,8 +11,10 @@ returns their scans as one array [A, n, M].
   the shocks, then the observation noise, tick after tick; no buffer, no call per
   agent), so the frames are those of K separate ``OUWorld.advance`` calls bit for bit
   (tested): same seed, same results.
-* :class:`~.robot.batch.RobotWorldBatch` (robot worlds): each world's tick in one
-  compiled motion call, only the beams and scans that are read cast (exact, tested).
+* :class:`~.robot.batch.RobotWorldBatch` (robot worlds, each with its own PCG64
+  generators): every world's tick in one compiled call that draws its normals as the
+  OU batch does, only the beams and scans that are read cast, in one compiled loop
+  (exact, tested).
 * :class:`PerAgentWorlds` (any other world): each world's own ``advance``, one after
   another.
 """
@@ -215,15 +217,19 @@ def batch_worlds(worlds: Sequence[World]) -> WorldBatch:
 
     :class:`OUWorldBatch` when every world is an OU-term :class:`~.synthetic.OUWorld` on
     the same clock and sensors; :class:`~.robot.batch.RobotWorldBatch` when every world
-    is a robot world it reproduces, on one clock and one beam subset; else
+    is a robot world it reproduces, on one clock and one beam subset, with its own
+    PCG64 generators (and the compiled normals match numpy's); else
     :class:`PerAgentWorlds`.
     """
     if not worlds:
         raise ValueError("'worlds' must hold at least one world")
-    from .robot.batch import RobotWorldBatch, same_robot_clock
+    from .robot.batch import RobotWorldBatch, batchable, same_robot_clock
 
-    if same_robot_clock(worlds):
-        return RobotWorldBatch(worlds)
+    if same_robot_clock(worlds) and compiled_normals_match():
+        robots = [batchable(w) for w in worlds]
+        generators = [g for r in robots if r for g in (r._motion_rng, r._noise_rng)]
+        if pcg64_states(generators) is not None:
+            return RobotWorldBatch(worlds)
     ou = [w for w in worlds if type(w) is OUWorld and w._paths is None]
     if len(ou) == len(worlds):
         first = ou[0]

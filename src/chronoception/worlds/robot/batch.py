@@ -6,22 +6,24 @@ batch advances them tick by tick with the arithmetic and random streams of
 :meth:`RobotWorld.advance`, so every frame it returns is that world's own, bit for bit
 (tested), but with less work per agent:
 
-* the motion of a tick (every control step up to its last scan) is one compiled call
-  per world (:func:`_motion_to_scans`);
-* each world's normals (of its motion and of its range noise) are drawn ahead in blocks
-  of many ticks (:class:`_Normals`): a generator's standard normals are the same
-  numbers however their draws are split, so each world reads the numbers of its
-  per-scan draws in their order, with one draw per world every few dozen ticks;
+* a tick of every world (every control step up to its last scan) is one compiled call
+  (:func:`_tick_all`), which draws each world's normals (of its motion and of its range
+  noise) from copies of its generators' PCG64 states where the world would
+  (:mod:`~chronoception.worlds.normals`: numpy's numbers in numpy's order, no buffer,
+  no call per world);
 * only the beams read are cast (a ray's distance does not depend on the other rays of
   the bundle; the range noise of all beams is still drawn, so the stream keeps its
-  order);
+  order), every cast of a tick in one compiled loop that calls MuJoCo's C functions
+  (:mod:`.raycast`; the binding's calls where that loop is not checked to match);
 * scans nobody reads are not cast at all (``advance(..., read=...)``): a world whose
   agent does not record this tick casts only its last scan, which the trainer keeps
   as the frame before a first tone. Casting has no state, so the worlds evolve
   exactly as if every scan had been cast.
 
 Worlds whose draws interleave differently (stop-and-go, beam dropout) are not batched
-(:func:`batchable`): they take their own ``advance``.
+(:func:`batchable`), nor worlds without their own PCG64 generators or where the
+compiled normals are not numpy's (:func:`~chronoception.worlds.batch.batch_worlds`):
+they take their own ``advance``.
 """
 
 from __future__ import annotations
@@ -36,80 +38,12 @@ from numpy.typing import NDArray
 
 from ...arrays import FloatArray, IntArray
 from ..base import SensorSubsetWorld, World
-from .layout import _LIDAR_GEOMGROUP, LIDAR_HEIGHT_M
+from ..normals import pcg64_states, standard_normal
 from .motion import BEHAVIOUR_STOP_AND_GO, _motion_steps
+from .raycast import Scenes
 from .world import RobotWorld
 
 __all__ = ["RobotWorldBatch", "batchable", "same_robot_clock"]
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _motion_to_scans(
-    pos: FloatArray,
-    heading: FloatArray,
-    omega_ou: FloatArray,
-    omega: FloatArray,
-    noise: FloatArray,
-    segments: IntArray,
-    static_xy: FloatArray,
-    circle_r: FloatArray,
-    radius: FloatArray,
-    speed: FloatArray,
-    turn_bias: FloatArray,
-    avoid_m: FloatArray,
-    law: FloatArray,
-    behaviour: int,
-    clear: FloatArray,
-    normal: FloatArray,
-    state: NDArray[np.int64],
-    p_switch: FloatArray,
-    command: FloatArray,
-    scan_pos: FloatArray,
-    scan_heading: FloatArray,
-) -> int:
-    """:meth:`RobotWorld._motion_until` for every scan of a tick: ``segments[j]`` control
-    steps before scan j (``noise`` [sum, agents], the tick's normals in order), the
-    poses at each scan into ``scan_pos`` [S, agents, 2] and ``scan_heading`` [S];
-    ``law`` = (half width, half depth, dt, OU phi, OU innovation, wall distance,
-    actuation). Returns the contacts. The same compiled steps
-    (:func:`.motion._motion_steps`) on the same numbers as one call per scan."""
-    no_switch = np.zeros(0)
-    contacts = 0
-    at = 0
-    for j in range(segments.shape[0]):
-        n = segments[j]
-        if n > 0:
-            contacts += _motion_steps(
-                pos,
-                heading,
-                omega_ou,
-                omega,
-                noise[at : at + n],
-                static_xy,
-                circle_r,
-                radius,
-                speed,
-                turn_bias,
-                avoid_m,
-                law[0],
-                law[1],
-                law[2],
-                law[3],
-                law[4],
-                clear,
-                normal,
-                behaviour,
-                state,
-                no_switch,
-                p_switch,
-                law[5],
-                law[6],
-                command,
-            )
-            at += n
-        scan_pos[j] = pos
-        scan_heading[j] = heading[0]
-    return contacts
 
 
 def batchable(world: World) -> RobotWorld | None:
@@ -143,115 +77,107 @@ def same_robot_clock(worlds: Sequence[World]) -> bool:
     )
 
 
-#: numbers of a world's block of normals of one stream (about 64 kB a world and stream)
-_BLOCK_NUMBERS = 8192
-
-
-class _Normals:
-    """Each world's standard normals of one generator, drawn ahead in blocks of rows.
-
-    ``take(worlds, n)`` gives each of ``worlds`` its next ``n`` rows of ``width``
-    normals, the numbers (in their order) of drawing ``n * width`` from its generator
-    now: a :class:`numpy.random.Generator`'s standard normals do not depend on how
-    their draws are split. ``keep`` (column indices) keeps only those columns of each
-    row (all rows are still drawn, so the stream keeps its order).
-    """
-
-    def __init__(
-        self, generators: Sequence[np.random.Generator], width: int, keep: IntArray | None = None
-    ) -> None:
-        self.generators = list(generators)
-        self.width = width
-        self.keep = keep
-        columns = width if keep is None else int(keep.size)
-        self.rows = max(16, _BLOCK_NUMBERS // max(width, 1))
-        self.buffer = np.empty((len(self.generators), self.rows, columns))
-        # world k's unread rows: position[k] .. end[k] - 1
-        self.position = np.zeros(len(self.generators), dtype=np.intp)
-        self.end = np.zeros(len(self.generators), dtype=np.intp)
-
-    def _refill(self, k: int) -> None:
-        """World k's unread rows moved to the front, the rest of its block drawn."""
-        at, end = int(self.position[k]), int(self.end[k])
-        left = end - at
-        self.buffer[k, :left] = self.buffer[k, at:end]
-        fresh = self.buffer[k, left:]
-        if self.keep is None:
-            self.generators[k].standard_normal(out=fresh)
-        else:
-            drawn = self.generators[k].standard_normal((self.rows - left, self.width))
-            fresh[:] = drawn[:, self.keep]
-        self.position[k], self.end[k] = 0, self.rows
-
-    def take(self, worlds: IntArray, n: int) -> FloatArray:
-        """The next ``n`` rows of each of ``worlds`` [A] -> [A, n, columns]."""
-        if n > self.rows:  # a longer tick than any so far: larger blocks
-            grown = np.empty((self.buffer.shape[0], n, self.buffer.shape[2]))
-            grown[:, : self.rows] = self.buffer
-            self.buffer, self.rows = grown, n
-        at = self.position[worlds]
-        for k in worlds[at + n > self.end[worlds]].tolist():
-            self._refill(k)
-        at = self.position[worlds]
-        first = int(at[0]) if at.size else 0
-        if (at == first).all():  # worlds on one clock have read alike
-            out: FloatArray = self.buffer[worlds, first : first + n]
-        else:
-            out = np.stack([self.buffer[k, a : a + n] for k, a in zip(worlds, at, strict=True)])
-        self.position[worlds] += n
-        return out
-
-
 _State = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
 _Scene = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
 _Work = tuple[FloatArray, FloatArray, NDArray[np.int64], FloatArray, FloatArray]
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _motion_all(
+def _tick_all(
     agents: IntArray,
     state: _State,
-    noise: FloatArray,
-    segments: IntArray,
     scene: _Scene,
     law: FloatArray,
     behaviour: int,
     work: _Work,
+    generators: tuple[NDArray[np.uint64], NDArray[np.uint64]],
+    segments: IntArray,
+    noisy: bool,
+    beams: IntArray,
+    n_beams: int,
+    cast: NDArray[np.bool_],
     scan_pos: FloatArray,
     scan_heading: FloatArray,
+    normals: FloatArray,
     contacts: NDArray[np.int64],
 ) -> None:
-    """:func:`_motion_to_scans` of every world in ``agents`` [A]: world k's state is
-    row k of the stacked arrays, its normals ``noise[i]``, its poses into
-    ``scan_pos[i]`` / ``scan_heading[i]``, its contacts into ``contacts[i]``."""
+    """One tick of every world in ``agents`` [A], each world's draws from its own PCG64
+    states (rows k of ``generators``: its motion and range-noise streams, [K, 4] each,
+    :mod:`~chronoception.worlds.normals`), as :meth:`RobotWorld.advance` draws them.
+
+    World k (row k of the stacked ``state``, ``scene`` and ``work`` arrays, ``law[k]`` =
+    (half width, half depth, dt, OU phi, OU innovation, wall distance, actuation)) takes
+    ``segments[j]`` control steps before scan j (:func:`.motion._motion_steps` on the
+    segment's normals [n, agents], drawn in row order as ``standard_normal((n, agents))``
+    draws them); its agents' positions at scan j go to ``scan_pos[i, j]`` [agents, 2],
+    its robot's heading to ``scan_heading[i, j]``, its contacts to ``contacts[i]``. Then
+    (``noisy``) each scan's ``n_beams`` range normals in order: those of the read
+    ``beams`` into ``normals[i, j]`` where ``cast[i, j]``, the others drawn and dropped
+    (the stream keeps its order)."""
     pos, heading, omega_ou, omega = state
     static_xy, circle_r, radius, speed, turn_bias, avoid_m = scene
     clear, normal, robot_state, p_switch, command = work
+    motion_gen, noise_gen = generators
+    n_agents = pos.shape[1]
+    steps = np.empty((max(segments.max(), 0) if segments.size else 0, n_agents))
+    no_switch = np.zeros(0)
+    row = np.empty(n_beams)
     for i in range(agents.shape[0]):
         k = agents[i]
-        contacts[i] = _motion_to_scans(
-            pos[k],
-            heading[k],
-            omega_ou[k],
-            omega[k],
-            noise[i],
-            segments,
-            static_xy[k],
-            circle_r[k],
-            radius[k],
-            speed[k],
-            turn_bias[k],
-            avoid_m[k],
-            law[k],
-            behaviour,
-            clear[k],
-            normal[k],
-            robot_state[k],
-            p_switch[k],
-            command[k],
-            scan_pos[i],
-            scan_heading[i],
+        hi, lo, inc_hi, inc_lo = (
+            motion_gen[k, 0],
+            motion_gen[k, 1],
+            motion_gen[k, 2],
+            motion_gen[k, 3],
         )
+        count = 0
+        for j in range(segments.shape[0]):
+            n = segments[j]
+            if n > 0:
+                for s in range(n):
+                    for a in range(n_agents):
+                        steps[s, a], hi, lo = standard_normal(hi, lo, inc_hi, inc_lo)
+                count += _motion_steps(
+                    pos[k],
+                    heading[k],
+                    omega_ou[k],
+                    omega[k],
+                    steps[:n],
+                    static_xy[k],
+                    circle_r[k],
+                    radius[k],
+                    speed[k],
+                    turn_bias[k],
+                    avoid_m[k],
+                    law[k, 0],
+                    law[k, 1],
+                    law[k, 2],
+                    law[k, 3],
+                    law[k, 4],
+                    clear[k],
+                    normal[k],
+                    behaviour,
+                    robot_state[k],
+                    no_switch,
+                    p_switch[k],
+                    law[k, 5],
+                    law[k, 6],
+                    command[k],
+                )
+            scan_pos[i, j] = pos[k]
+            scan_heading[i, j] = heading[k, 0]
+        motion_gen[k, 0], motion_gen[k, 1] = hi, lo
+        contacts[i] = count
+        if not noisy:
+            continue
+        hi, lo, inc_hi, inc_lo = noise_gen[k, 0], noise_gen[k, 1], noise_gen[k, 2], noise_gen[k, 3]
+        for j in range(segments.shape[0]):
+            for b in range(n_beams):
+                row[b], hi, lo = standard_normal(hi, lo, inc_hi, inc_lo)
+            if cast[i, j]:
+                for b in range(beams.shape[0]):
+                    normals[i, j, b] = row[beams[b]]
+        noise_gen[k, 0], noise_gen[k, 1] = hi, lo
 
 
 #: a robot world's motion state and scene, in the order :func:`_motion_all` takes them
@@ -282,9 +208,10 @@ class RobotWorldBatch:
     ----------
     worlds : sequence of World
         The agents' worlds: :class:`RobotWorld` or :class:`SensorSubsetWorld` of one
-        (:func:`same_robot_clock`). The batch takes them over: their motion states
-        become rows of the batch's arrays and their generators are drawn ahead of
-        them (do not advance or reset them on their own).
+        (:func:`same_robot_clock`), each with its own PCG64 generators. The batch takes
+        them over: their motion states become rows of the batch's arrays and it draws
+        from copies of their generators' states (do not advance or reset them on
+        their own).
     """
 
     def __init__(self, worlds: Sequence[World]) -> None:
@@ -306,28 +233,14 @@ class RobotWorldBatch:
                 setattr(r, name, stacked[k])
             self._arrays[name] = stacked
         self._law = np.stack([_law(r) for r in self.robots])
-        # the mocap bodies a scan moves (robot first, then the moving obstacles); the
-        # robot's height is 0, as every scan of RobotWorld sets it
-        self._mocap = np.concatenate([[robot._robot_mocap], robot._mover_mocap]).astype(np.intp)
-        for r in self.robots:
-            r._data.mocap_pos[r._robot_mocap, 2] = 0.0
-        self._geomid = np.zeros(self.beams.size, dtype=np.int32)
-        # what a scan of each world reads and writes (MjData's arrays are views, fixed)
-        self._scene = [
-            (
-                r._model,
-                r._data,
-                r._data.mocap_pos,
-                r._data.mocap_quat,
-                r._robot_mocap,
-                r._robot_body,
-            )
-            for r in self.robots
-        ]
-        self._motion_normals = _Normals([r._motion_rng for r in self.robots], robot._n_agents)
-        self._range_normals = _Normals(
-            [r._noise_rng for r in self.robots], robot.n_sensors, self.beams
+        self._scenes = Scenes(self.robots)
+        # copies of every world's PCG64 states: its motion and its range-noise stream
+        generators = pcg64_states(
+            [r._motion_rng for r in self.robots] + [r._noise_rng for r in self.robots]
         )
+        if generators is None:
+            raise ValueError("a robot world batch needs every world's own PCG64 generators")
+        self._generators = (generators[: len(self.robots)], generators[len(self.robots) :])
 
     @property
     def n_sensors(self) -> int:
@@ -355,11 +268,6 @@ class RobotWorldBatch:
         targets = idx * clock._substeps
         segments = np.diff(np.concatenate([[start_step], targets])).clip(min=0)
         n_agents = clock._n_agents
-        # the tick's normals of the motion and of the ranges (of the beams read): the
-        # numbers of the per-scan draws in their order
-        noise = self._motion_normals.take(agents, int(segments.sum()))
-        noisy = clock.config.noise_sd_m > 0
-        normals = self._range_normals.take(agents, idx.size) if noisy else None
         next_index = clock._next_index
         step_index = max(start_step, int(targets[-1])) if targets.size else None
         for k in agents.tolist():
@@ -371,83 +279,52 @@ class RobotWorldBatch:
         frames = np.full((agents.size, idx.size, self.n_sensors), np.nan)
         if idx.size == 0:
             return frames
+        # the scans cast: every one of the worlds read, the last of the others
+        every = np.ones(agents.size, dtype=bool) if read is None else np.asarray(read, dtype=bool)
+        casts = every[:, None] | (np.arange(idx.size) == idx.size - 1)
         scan_pos = np.empty((agents.size, idx.size, n_agents, 2))
         scan_heading = np.empty((agents.size, idx.size))
+        normals = np.empty((agents.size, idx.size, self.n_sensors))
         contacts = np.zeros(agents.size, dtype=np.int64)
         a = self._arrays
-        _motion_all(
+        _tick_all(
             agents,
             cast(_State, tuple(a[n] for n in _STATE)),
-            noise,
-            segments,
             cast(_Scene, tuple(a[n] for n in _SCENE)),
             self._law,
             clock._behaviour,
             cast(_Work, tuple(a[n] for n in _WORK)),
+            self._generators,
+            segments,
+            clock.config.noise_sd_m > 0,
+            self.beams,
+            clock.n_sensors,
+            casts,
             scan_pos,
             scan_heading,
+            normals,
             contacts,
         )
         for i, k in enumerate(agents.tolist()):
             self.robots[k].n_contacts += int(contacts[i])
-        # the scans cast: every one of the worlds read, the last of the others
-        every = np.ones(agents.size, dtype=bool) if read is None else np.asarray(read, dtype=bool)
-        row, col = np.nonzero(every[:, None] | (np.arange(idx.size) == idx.size - 1))
+        row, col = np.nonzero(casts)
         frames[row, col] = self._scans(
-            agents[row],
-            scan_pos[row, col],
-            scan_heading[row, col],
-            None if normals is None else normals[row, col],
+            agents[row], scan_pos[row, col], scan_heading[row, col], normals[row, col]
         )
         return frames
 
     def _scans(
-        self,
-        worlds: IntArray,
-        pos: FloatArray,
-        heading: FloatArray,
-        normals: FloatArray | None,
+        self, worlds: IntArray, pos: FloatArray, heading: FloatArray, normals: FloatArray
     ) -> FloatArray:
         """:meth:`RobotWorld._scan` of world ``worlds[c]`` at pose c (``pos`` [C, agents,
         2], the robot's ``heading`` [C]) for the read beams only -> ranges [C, M], with
-        the range noise ``normals`` [C, M] (of the beams read). The same operations on
-        the same numbers, element for element."""
+        the range noise ``normals`` [C, M] (of the beams read; unread if the world has
+        no noise). The same operations on the same numbers, element for element."""
         robot = self.robots[0]
-        mj = robot._mj
-        angles = heading[:, None] + robot.beam_angles[self.beams]
-        m = self.beams.size
-        vec = np.zeros((heading.size, m, 3))
-        vec[:, :, 0] = np.cos(angles)
-        vec[:, :, 1] = np.sin(angles)
-        rays = vec.reshape(heading.size, 3 * m)
-        points = np.zeros((heading.size, 3))
-        points[:, :2] = pos[:, 0]
-        points[:, 2] = LIDAR_HEIGHT_M
-        dist = np.empty((heading.size, m))
-        mocap, geomid = self._mocap, self._geomid
-        range_max, kinematics, multi_ray = robot.range_max, mj.mj_kinematics, mj.mj_multiRay
-        for c, (k, th) in enumerate(zip(worlds.tolist(), heading.tolist(), strict=True)):
-            model, data, mocap_pos, mocap_quat, robot_mocap, body = self._scene[k]
-            mocap_pos[mocap, :2] = pos[c]
-            mocap_quat[robot_mocap] = (math.cos(0.5 * th), 0.0, 0.0, math.sin(0.5 * th))
-            kinematics(model, data)
-            multi_ray(
-                model,
-                data,
-                points[c],
-                rays[c],
-                _LIDAR_GEOMGROUP,
-                1,
-                body,
-                geomid,
-                dist[c],
-                None,
-                m,
-                range_max,
-            )
+        dist = self._scenes.cast(worlds, pos, heading, robot.beam_angles[self.beams])
         hit = (dist >= 0.0) & (dist <= robot.range_max)
         ranges = dist.copy()
-        if normals is not None:
+        if robot.config.noise_sd_m > 0:
             ranges += robot.config.noise_sd_m * normals
         np.clip(ranges, robot.range_min, robot.range_max, out=ranges)
         ranges[~hit] = robot.range_max if robot.config.miss == "max" else np.nan

@@ -52,6 +52,13 @@ def _parsed_model(mjcf: str) -> Any:
     return _require_mujoco().MjModel.from_xml_string(mjcf)
 
 
+@functools.lru_cache(maxsize=8)
+def _fixed_layout(cfg: RobotWorldConfig) -> tuple[StaticObstacle, ...]:
+    """The furniture of a config with a ``layout_seed``, placed once (it depends on the
+    config alone: the worlds of one config, e.g. a batched trainer's, share it)."""
+    return place_static(cfg, np.random.default_rng(cfg.layout_seed))
+
+
 class RobotWorld(FixedRateWorld):
     """A mobile base with a 2-D LIDAR wandering a room among static and moving obstacles.
 
@@ -124,8 +131,10 @@ class RobotWorld(FixedRateWorld):
         self._vec = np.zeros((m, 3), dtype=np.float64)
         self.static_obstacles: tuple[StaticObstacle, ...] = ()
         self.mjcf = ""
+        self._parsed: Any = None  # the scene's parsed MjModel (shared, not to modify)
+        self._mujoco: tuple[Any, Any] | None = None  # own MjModel and MjData, if made
         if cfg.layout_seed is not None:
-            self._build_scene(place_static(cfg, np.random.default_rng(cfg.layout_seed)))
+            self._build_scene(_fixed_layout(cfg))
         self.reset(None)
 
     # ------------------------------------------------------------------ protocol
@@ -214,25 +223,33 @@ class RobotWorld(FixedRateWorld):
     @property
     def model(self) -> Any:
         """The ``mujoco.MjModel`` of the current scene."""
-        return self._model
+        return self._scene()[0]
 
     @property
     def data(self) -> Any:
         """The ``mujoco.MjData`` of the current scene."""
-        return self._data
+        return self._scene()[1]
 
     # ------------------------------------------------------------------ scene
+    def _scene(self) -> tuple[Any, Any]:
+        """This world's ``MjModel`` (a copy of its scene's parsed model) and ``MjData``,
+        made at their first use: a world that never scans on its own (one of a
+        batch's, :class:`~.batch.RobotWorldBatch`) never makes them."""
+        if self._mujoco is None:
+            model = copy.copy(self._parsed)
+            self._mujoco = (model, self._mj.MjData(model))
+        return self._mujoco
+
     def _build_scene(self, static: tuple[StaticObstacle, ...]) -> None:
-        mj = self._mj
         self.static_obstacles = static
         self.mjcf = build_mjcf(self.config, static)
-        self._model = copy.copy(_parsed_model(self.mjcf))
-        self._data = mj.MjData(self._model)
-        self._robot_body = int(self._model.body("robot").id)
-        self._robot_mocap = int(self._model.body_mocapid[self._robot_body])
+        parsed = self._parsed = _parsed_model(self.mjcf)
+        self._mujoco = None
+        self._robot_body = int(parsed.body("robot").id)
+        self._robot_mocap = int(parsed.body_mocapid[self._robot_body])
         self._mover_mocap = np.array(
             [
-                int(self._model.body_mocapid[self._model.body(f"mover_{i}").id])
+                int(parsed.body_mocapid[parsed.body(f"mover_{i}").id])
                 for i in range(self.config.n_moving_obstacles)
             ],
             dtype=np.intp,
@@ -328,19 +345,19 @@ class RobotWorld(FixedRateWorld):
     # ------------------------------------------------------------------ sensing
     def _scan(self) -> FloatArray:
         """One LIDAR scan of the current state: M ranges, misses as configured."""
-        mj, data = self._mj, self._data
+        mj, (model, data) = self._mj, self._scene()
         x, y, th = float(self._pos[0, 0]), float(self._pos[0, 1]), float(self._heading[0])
         data.mocap_pos[self._robot_mocap] = (x, y, 0.0)
         data.mocap_quat[self._robot_mocap] = (math.cos(0.5 * th), 0.0, 0.0, math.sin(0.5 * th))
         if self._mover_mocap.size:
             data.mocap_pos[self._mover_mocap, :2] = self._pos[1:]
-        mj.mj_kinematics(self._model, data)
+        mj.mj_kinematics(model, data)
         self._pnt[:] = (x, y, LIDAR_HEIGHT_M)
         angles = th + self.beam_angles
         self._vec[:, 0] = np.cos(angles)
         self._vec[:, 1] = np.sin(angles)
         mj.mj_multiRay(
-            self._model,
+            model,
             data,
             self._pnt,
             self._vec.reshape(-1),
