@@ -44,40 +44,60 @@ def _geometry_into(
     half_d: float,
     clear: FloatArray,
     normal: FloatArray,
+    moved: NDArray[np.bool_],
 ) -> bool:
     """Clearances [A, C] and unit normals [A, C, 2] (pointing at the agent) to every
     static circle, every other agent and the four walls (east, west, north, south);
-    True if anything overlaps (a clearance below 0)."""
+    True if anything overlaps (a clearance below 0).
+
+    Only what can have changed is computed: an agent that has not ``moved`` (its
+    position's bits as when ``clear``/``normal`` were last computed) keeps its
+    clearances and normals to the furniture and the walls, which depend on its position
+    alone; and each pair of agents takes one ``hypot`` for both of its distances
+    (``hypot(-x, -y)`` is ``hypot(x, y)``, C99 F.10.4.3). Every value is the one the
+    full computation gives, bit for bit, and so is the result.
+    """
     n_agents = pos.shape[0]
     n_static = static_xy.shape[0]
+    w = n_static + n_agents
+    inward = ((-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0))
     overlap = False
     for a in range(n_agents):
         x, y = pos[a, 0], pos[a, 1]
-        for c in range(n_static + n_agents):
-            if c < n_static:
-                cx, cy = static_xy[c, 0], static_xy[c, 1]
-            elif c - n_static == a:  # an agent does not avoid itself
-                clear[a, c] = np.inf
-                normal[a, c, 0] = 0.0
-                normal[a, c, 1] = 0.0
-                continue
-            else:
-                cx, cy = pos[c - n_static, 0], pos[c - n_static, 1]
-            dx, dy = x - cx, y - cy
-            dist = math.hypot(dx, dy)
-            normal[a, c, 0] = dx / dist
-            normal[a, c, 1] = dy / dist
-            clear[a, c] = dist - radius[a] - circle_r[c]
+        if moved[a]:
+            for c in range(n_static):
+                dx, dy = x - static_xy[c, 0], y - static_xy[c, 1]
+                dist = math.hypot(dx, dy)
+                normal[a, c, 0] = dx / dist
+                normal[a, c, 1] = dy / dist
+                clear[a, c] = dist - radius[a] - circle_r[c]
+            walls = (half_w - x, half_w + x, half_d - y, half_d + y)
+            for k in range(4):
+                clear[a, w + k] = walls[k] - radius[a]
+                normal[a, w + k, 0] = inward[k][0]
+                normal[a, w + k, 1] = inward[k][1]
+        for c in range(n_static):
             if clear[a, c] < 0.0:
                 overlap = True
-        w = n_static + n_agents
-        walls = (half_w - x, half_w + x, half_d - y, half_d + y)
-        inward = ((-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0))
         for k in range(4):
-            clear[a, w + k] = walls[k] - radius[a]
-            normal[a, w + k, 0] = inward[k][0]
-            normal[a, w + k, 1] = inward[k][1]
             if clear[a, w + k] < 0.0:
+                overlap = True
+        # an agent does not avoid itself
+        clear[a, n_static + a] = np.inf
+        normal[a, n_static + a, 0] = 0.0
+        normal[a, n_static + a, 1] = 0.0
+        for b in range(a + 1, n_agents):
+            dx, dy = x - pos[b, 0], y - pos[b, 1]
+            dist = math.hypot(dx, dy)
+            normal[a, n_static + b, 0] = dx / dist
+            normal[a, n_static + b, 1] = dy / dist
+            clear[a, n_static + b] = dist - radius[a] - circle_r[n_static + b]
+            # agent b's view of a: its own differences (the exact negations), one hypot
+            dx, dy = pos[b, 0] - x, pos[b, 1] - y
+            normal[b, n_static + a, 0] = dx / dist
+            normal[b, n_static + a, 1] = dy / dist
+            clear[b, n_static + a] = dist - radius[b] - circle_r[n_static + a]
+            if clear[a, n_static + b] < 0.0 or clear[b, n_static + a] < 0.0:
                 overlap = True
     return overlap
 
@@ -255,16 +275,25 @@ def _motion_steps(
     n_agents = pos.shape[0]
     n_static = static_xy.shape[0]
     contacts = 0
+    moved = np.ones(n_agents, dtype=np.bool_)
+    every = np.ones(n_agents, dtype=np.bool_)
     for s in range(noise.shape[0]):
         for a in range(n_agents):
             th = heading[a]
-            hx, hy = math.cos(th), math.sin(th)
-            px, py, most = _repulsion(clear, normal, a, avoid_m[a], hx, hy)
             robot = a == 0 and behaviour != BEHAVIOUR_WANDER
-            if robot and behaviour == BEHAVIOUR_WALL_FOLLOW:
-                turn = _wall_follow_turn(clear, normal, a, hx, hy, px, py, state, wall_distance)
+            if speed[a] == 0.0 and not (robot and behaviour == BEHAVIOUR_WALL_FOLLOW):
+                # an agent that does not drive turns at its bias (w below) and moves at
+                # 0 * slow = 0: its repulsion and avoidance turn are not read (skipped)
+                most = turn = 0.0
             else:
-                turn = _avoidance_turn(hx, hy, px, py, omega[a])
+                hx, hy = math.cos(th), math.sin(th)
+                px, py, most = _repulsion(clear, normal, a, avoid_m[a], hx, hy)
+                if robot and behaviour == BEHAVIOUR_WALL_FOLLOW:
+                    turn = _wall_follow_turn(
+                        clear, normal, a, hx, hy, px, py, state, wall_distance
+                    )
+                else:
+                    turn = _avoidance_turn(hx, hy, px, py, omega[a])
             w = omega_ou[a] + AVOID_GAIN_PER_S * turn + turn_bias[a]
             if speed[a] <= 0.0:
                 w = turn_bias[a]
@@ -290,15 +319,20 @@ def _motion_steps(
                 if actuation != 1.0:
                     v *= actuation
                     w *= actuation
-            # unicycle, midpoint rule for the arc
+            # unicycle, midpoint rule for the arc; a step of 0 along a finite direction
+            # adds +-0 to the position, which keeps its bits unless it is 0 (skipped)
             mid = th + 0.5 * dt * w
             step = v * dt
-            pos[a, 0] += step * math.cos(mid)
-            pos[a, 1] += step * math.sin(mid)
+            moved[a] = not (
+                step == 0.0 and math.isfinite(mid) and pos[a, 0] != 0.0 and pos[a, 1] != 0.0
+            )
+            if moved[a]:
+                pos[a, 0] += step * math.cos(mid)
+                pos[a, 1] += step * math.sin(mid)
             heading[a] = (th + dt * w + math.pi) % (2.0 * math.pi) - math.pi
             # noisy steering: exact OU update of the random turn rate
             omega_ou[a] = ou_phi * omega_ou[a] + ou_innov * noise[s, a]
-        if _geometry_into(pos, static_xy, circle_r, radius, half_w, half_d, clear, normal):
+        if _geometry_into(pos, static_xy, circle_r, radius, half_w, half_d, clear, normal, moved):
             contacts += _resolve_contacts_into(pos, heading, n_static, clear, normal)
-            _geometry_into(pos, static_xy, circle_r, radius, half_w, half_d, clear, normal)
+            _geometry_into(pos, static_xy, circle_r, radius, half_w, half_d, clear, normal, every)
     return contacts

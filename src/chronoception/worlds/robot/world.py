@@ -298,6 +298,7 @@ class RobotWorld(FixedRateWorld):
                 half_d,
                 self._clear,
                 self._normal,
+                np.ones(self._n_agents, dtype=np.bool_),
             )
         )
 
