@@ -168,10 +168,16 @@ def test_robot_worlds_the_batch_cannot_reproduce_take_their_own_advance() -> Non
     assert isinstance(batch_worlds(other), PerAgentWorlds)
 
 
-def test_compiled_casts_are_the_bindings() -> None:
+@pytest.mark.parametrize(
+    "changes",
+    [{}, {"room_size_m": (30.0, 20.0), "range_max_m": 6.0, "n_static_obstacles": 12}],
+    ids=["room", "beyond-range"],
+)
+def test_compiled_casts_are_the_bindings(changes: dict[str, object]) -> None:
     """The robot batch's compiled casts (MuJoCo's C functions called from one compiled
-    loop) give the binding's distances and leave the same mocap poses, in worlds with
-    their own MjData and in worlds of one scene sharing one."""
+    loop, mj_ray per beam) give the binding's distances (mj_multiRay's, -1 for what lies
+    beyond the range) and leave the same mocap poses, in worlds with their own MjData
+    and in worlds of one scene sharing one."""
     from chronoception.worlds.robot.raycast import Scenes, compiled_casts_match
     from chronoception.worlds.robot.world import RobotWorld
 
@@ -182,7 +188,10 @@ def test_compiled_casts_are_the_bindings() -> None:
     heading = rng.uniform(-4.0, 4.0, 300)
     out = []
     for compiled in (True, False):
-        robots = [RobotWorld(_robot(n_moving_obstacles=1, layout_seed=s % 2)) for s in range(4)]
+        robots = [
+            RobotWorld(_robot(n_moving_obstacles=1, layout_seed=s % 2, **changes))
+            for s in range(4)
+        ]
         assert robots[1].data is not None  # its own MjData; the others of its scene share one
         scenes = Scenes(robots)
         assert len({id(scene[1]) for scene in scenes.scenes}) == 3

@@ -289,9 +289,7 @@ def _motion_steps(
                 hx, hy = math.cos(th), math.sin(th)
                 px, py, most = _repulsion(clear, normal, a, avoid_m[a], hx, hy)
                 if robot and behaviour == BEHAVIOUR_WALL_FOLLOW:
-                    turn = _wall_follow_turn(
-                        clear, normal, a, hx, hy, px, py, state, wall_distance
-                    )
+                    turn = _wall_follow_turn(clear, normal, a, hx, hy, px, py, state, wall_distance)
                 else:
                     turn = _avoidance_turn(hx, hy, px, py, omega[a])
             w = omega_ou[a] + AVOID_GAIN_PER_S * turn + turn_bias[a]

@@ -1,16 +1,24 @@
 """The robot batch's LIDAR scans cast from compiled code: MuJoCo's C functions called
-without Python in between, bit for bit what the Python binding returns.
+without Python in between, the binding's ranges bit for bit.
 
 A scan of :class:`~.world.RobotWorld` sets the mocap poses of its robot and moving
 obstacles in ``MjData``, calls ``mj_kinematics`` and then ``mj_multiRay`` once for its
-beams. The ``mujoco`` package's binding checks its arguments and calls those same C
-functions of its shared library (``libmujoco``); the per-call Python work (a few
-microseconds) then costs more than the cast of a few beams itself. :func:`cast_scans`
-makes every cast of a tick in one compiled loop: it writes each world's mocap poses
-through the addresses of its ``MjData`` arrays and calls the two C functions through
-their addresses (numba intrinsics below; the addresses are arguments, so the compiled
-loop is cached like any other). :func:`compiled_casts_match` checks once per process
-that the loop gives the binding's distances bit for bit (else the batch keeps the
+beams, through the ``mujoco`` package's binding (a few microseconds of Python per call).
+:meth:`Scenes.cast` makes every cast of a tick in one compiled loop instead: it writes
+each world's mocap poses through the addresses of its ``MjData`` arrays and calls the C
+functions of the binding's own library (``libmujoco``) through their addresses (numba
+intrinsics below; the addresses are arguments, so the loop is cached like any other).
+
+It casts each beam with ``mj_ray`` rather than all of them with ``mj_multiRay``: both
+take each geom's distance from the same per-geom intersection (``mju_rayGeom`` on the
+geom's pose and size) and keep the nearest, but ``mj_multiRay`` first bounds every geom
+in spherical angles about the scan's centre (two ``atan2`` for each of its eight box
+corners), which for the few beams a batch reads costs several times the casts; its
+bounds only skip geoms a beam cannot hit, and its cutoff only geoms beyond the range,
+which a scan reports as a miss either way. So the ranges are the same; a distance
+beyond ``range_max`` (a miss) is returned as -1 by both paths.
+:func:`compiled_casts_match` checks once per process that the compiled loop gives the
+binding's distances bit for bit on many random casts (else the batch keeps the
 binding's calls); it is False where the library cannot be found.
 """
 
@@ -66,7 +74,7 @@ def _kinematics_typing(typingctx: Any, function: Any, model: Any, data: Any) -> 
     return sig, codegen
 
 
-def _multi_ray_typing(
+def _ray_typing(
     typingctx: Any,
     function: Any,
     model: Any,
@@ -76,26 +84,22 @@ def _multi_ray_typing(
     geomgroup: Any,
     bodyexclude: Any,
     geomid: Any,
-    dist: Any,
-    nray: Any,
-    cutoff: Any,
 ) -> Any:
-    """``mj_multiRay(m, d, pnt, vec, geomgroup, flg_static=1, bodyexclude, geomid,
-    dist, normal=NULL, nray, cutoff)`` at the function's address (mujoco.h: pointers,
-    an ``mjtBool`` (unsigned char), ints and a double; arrays by their addresses)."""
-    u64, i32 = types.uint64, types.int32
-    sig = types.void(u64, u64, u64, u64, u64, u64, i32, u64, u64, i32, types.float64)
+    """``mj_ray(m, d, pnt, vec, geomgroup, flg_static=1, bodyexclude, geomid,
+    normal=NULL)`` at the function's address -> the distance (mujoco.h: pointers, an
+    ``mjtBool`` (unsigned char) and an int; arrays by their addresses)."""
+    u64 = types.uint64
+    sig = types.float64(u64, u64, u64, u64, u64, u64, types.int32, u64)
 
     def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        byte, i32ir, dbl = ir.IntType(8), ir.IntType(32), ir.DoubleType()
+        byte = ir.IntType(8)
         ptr = byte.as_pointer()
         fnty = ir.FunctionType(
-            ir.VoidType(),
-            [ptr, ptr, ptr, ptr, ptr, byte, i32ir, ptr, ptr, ptr, i32ir, dbl],
+            ir.DoubleType(), [ptr, ptr, ptr, ptr, ptr, byte, ir.IntType(32), ptr, ptr]
         )
         fn = builder.inttoptr(args[0], fnty.as_pointer())
-        m, d, p, v, g, body, gid, dist, n, cut = args[1:]
-        builder.call(
+        m, d, p, v, g, body, gid = args[1:]
+        return builder.call(
             fn,
             [
                 builder.inttoptr(m, ptr),
@@ -106,13 +110,9 @@ def _multi_ray_typing(
                 ir.Constant(byte, 1),
                 body,
                 builder.inttoptr(gid, ptr),
-                builder.inttoptr(dist, ptr),
                 ir.Constant(ptr, None),
-                n,
-                cut,
             ],
         )
-        return context.get_dummy_value()
 
     return sig, codegen
 
@@ -120,7 +120,7 @@ def _multi_ray_typing(
 #: the intrinsics as compiled code calls them
 _doubles: Any = intrinsic(_doubles_typing)
 _kinematics: Any = intrinsic(_kinematics_typing)
-_multi_ray: Any = intrinsic(_multi_ray_typing)
+_ray: Any = intrinsic(_ray_typing)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -141,13 +141,13 @@ def _cast_all(
     range_max: float,
     dist: FloatArray,
 ) -> None:
-    """:func:`cast_scans`' loop: cast c is world ``worlds[c]`` (its model, data,
+    """:meth:`Scenes.cast`'s loop: cast c is world ``worlds[c]`` (its model, data,
     mocap_pos and mocap_quat at ``addresses[k]``) with its agents at ``pos[c]`` [agents,
-    2] and its robot's heading ``heading[c]``: the mocap poses written as the batch's
-    Python loop writes them (x, y of each agent's mocap body, the robot's quaternion
-    about z), then ``mj_kinematics`` and ``mj_multiRay`` (functions = their addresses)
-    from ``points[c]`` along ``rays[c]`` -> ``dist[c]``."""
-    m = dist.shape[1]
+    2] and its robot's heading ``heading[c]``: the mocap poses written as the binding's
+    loop writes them (x, y of each agent's mocap body, the robot's quaternion about z),
+    ``mj_kinematics``, then ``mj_ray`` for each beam j from ``points[c]`` along
+    ``rays[c, 3 j : 3 j + 3]`` (functions = the two addresses) -> ``dist[c, j]``, -1
+    beyond ``range_max``."""
     for c in range(worlds.shape[0]):
         k = worlds[c]
         mocap_pos = carray(_doubles(addresses[k, 2]), (n_mocap, 3))
@@ -161,24 +161,23 @@ def _cast_all(
         mocap_quat[robot_mocap, 2] = 0.0
         mocap_quat[robot_mocap, 3] = math.sin(0.5 * th)
         _kinematics(functions[0], addresses[k, 0], addresses[k, 1])
-        _multi_ray(
-            functions[1],
-            addresses[k, 0],
-            addresses[k, 1],
-            points[c].ctypes.data,
-            rays[c].ctypes.data,
-            geomgroup.ctypes.data,
-            body[k],
-            geomid.ctypes.data,
-            dist[c].ctypes.data,
-            np.int32(m),
-            range_max,
-        )
+        for j in range(dist.shape[1]):
+            d = _ray(
+                functions[1],
+                addresses[k, 0],
+                addresses[k, 1],
+                points[c].ctypes.data,
+                rays[c, 3 * j : 3 * j + 3].ctypes.data,
+                geomgroup.ctypes.data,
+                body[k],
+                geomid.ctypes.data,
+            )
+            dist[c, j] = d if d <= range_max else -1.0
 
 
 @functools.cache
 def _functions() -> NDArray[np.uint64] | None:
-    """The addresses of ``mj_kinematics`` and ``mj_multiRay`` [2] in the ``libmujoco``
+    """The addresses of ``mj_kinematics`` and ``mj_ray`` [2] in the ``libmujoco``
     that the ``mujoco`` package loaded (next to it in its directory), or None if that
     library is not there."""
     import mujoco
@@ -187,7 +186,7 @@ def _functions() -> NDArray[np.uint64] | None:
     try:
         # loading the file the binding loaded gives its handle (the library stays loaded)
         library = ctypes.CDLL(found[0])
-        names = (library.mj_kinematics, library.mj_multiRay)
+        names = (library.mj_kinematics, library.mj_ray)
     except (IndexError, OSError, AttributeError):  # pragma: no cover - other platforms
         return None
     return np.array([ctypes.cast(f, ctypes.c_void_p).value for f in names], dtype=np.uint64)
@@ -255,9 +254,10 @@ class Scenes:
         """The distances [C, M] of every cast c: world ``worlds[c]`` with its agents at
         ``pos[c]`` [agents, 2] and its robot turned to ``heading[c]``, its beams at
         ``beam_angles`` [M] (the robot's frame) from its centre at ``LIDAR_HEIGHT_M``
-        (the LIDAR's geom groups, its robot's body excluded, ``range_max`` the cutoff;
-        :meth:`RobotWorld._scan`'s numbers). ``compiled`` (default: where
-        :func:`compiled_casts_match`): in one compiled loop, else by the binding."""
+        (the LIDAR's geom groups, its robot's body excluded; :meth:`RobotWorld._scan`'s
+        numbers), -1 where a beam hits nothing within ``range_max``. ``compiled``
+        (default: where :func:`compiled_casts_match`): in one compiled loop (module
+        docstring), else by the binding's ``mj_multiRay``."""
         angles = heading[:, None] + beam_angles
         vec = np.zeros((heading.size, beam_angles.size, 3))
         vec[:, :, 0] = np.cos(angles)
@@ -267,7 +267,7 @@ class Scenes:
         points[:, :2] = pos[:, 0]
         points[:, 2] = LIDAR_HEIGHT_M
         dist = np.empty((worlds.size, rays.shape[1] // 3))
-        geomid = np.zeros(dist.shape[1], dtype=np.int32)
+        geomid = np.zeros(1, dtype=np.int32)
         functions = _functions() if compiled is not False else None
         if compiled is None and not compiled_casts_match():
             functions = None
@@ -290,6 +290,7 @@ class Scenes:
                 dist,
             )
             return dist
+        geomid = np.zeros(dist.shape[1], dtype=np.int32)
         mocap, robot_mocap, m = self.mocap, self.robot_mocap, dist.shape[1]
         kinematics, multi_ray = self.mj.mj_kinematics, self.mj.mj_multiRay
         for c, (k, th) in enumerate(zip(worlds.tolist(), heading.tolist(), strict=True)):
@@ -311,13 +312,14 @@ class Scenes:
                 m,
                 self.range_max,
             )
+        dist[dist > self.range_max] = -1.0
         return dist
 
 
 @functools.cache
 def compiled_casts_match() -> bool:
     """Whether :meth:`Scenes.cast` gives the binding's distances in its compiled loop
-    (checked once: 200 casts in two rooms of the default config at random poses,
+    (checked once: 2000 casts in two rooms of the default config at random poses,
     every beam, and the mocap poses they leave)."""
     from .config import RobotWorldConfig
     from .world import RobotWorld
@@ -325,7 +327,7 @@ def compiled_casts_match() -> bool:
     if _functions() is None:
         return False
     rng = np.random.default_rng(0)
-    worlds = np.arange(200) % 2
+    worlds = np.arange(2000) % 2
     pos = rng.uniform(-3.0, 3.0, (worlds.size, 1 + RobotWorldConfig().n_moving_obstacles, 2))
     heading = rng.uniform(-math.pi, math.pi, worlds.size)
     out = []
