@@ -189,8 +189,7 @@ def test_compiled_casts_are_the_bindings(changes: dict[str, object]) -> None:
     out = []
     for compiled in (True, False):
         robots = [
-            RobotWorld(_robot(n_moving_obstacles=1, layout_seed=s % 2, **changes))
-            for s in range(4)
+            RobotWorld(_robot(n_moving_obstacles=1, layout_seed=s % 2, **changes)) for s in range(4)
         ]
         assert robots[1].data is not None  # its own MjData; the others of its scene share one
         scenes = Scenes(robots)
