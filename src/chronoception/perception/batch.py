@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..arrays import FloatArray, IntArray
-from .batch_likelihood import _per_sensor_logliks, _VarianceCache
+from .batch_likelihood import _per_sensor_logliks, _TermsCache, _VarianceCache
 from .calibration import Calibration
 from .estimation import (
     _COARSE,
@@ -320,12 +320,48 @@ class _PerSensorTerms:
                 out.rates[k, :j, :m], out.scale2[k, :j, :m], out.noise2[k, :m] = t
         return out
 
-    def logliks(self, yc: FloatArray, n: IntArray, src: IntArray, taus: FloatArray) -> FloatArray:
-        """Summed log-likelihoods [B, T] of every row at its candidates ``taus`` [B, T]."""
+    def logliks(
+        self,
+        yc: FloatArray,
+        n: IntArray,
+        src: IntArray,
+        taus: FloatArray,
+        keys: Sequence[tuple[int, ...]] | None = None,
+        cache: _TermsCache | None = None,
+    ) -> FloatArray:
+        """Summed log-likelihoods [B, T] of every row at its candidates ``taus`` [B, T];
+        rows of sources with several terms take ``cache`` where given (``keys[b]``
+        names row b's kernel, frames and candidates)."""
         out = np.empty(taus.shape)
-        _per_sensor_logliks(
-            yc, n, src, self.n_terms, self.rates, self.scale2, self.noise2, taus, out
+        many = np.flatnonzero(self.n_terms[src] > 1)
+        if keys is None or cache is None or many.size == 0:
+            _per_sensor_logliks(
+                yc, n, src, self.n_terms, self.rates, self.scale2, self.noise2, taus, out
+            )
+            return out
+
+        def plain(rows: IntArray) -> FloatArray:
+            return self.logliks(yc[rows], n[rows], src[rows], taus[rows])
+
+        m = yc.shape[2]
+        out[many] = cache.logliks(
+            yc[many],
+            n[many],
+            [keys[b] for b in many.tolist()],
+            [
+                (
+                    self.rates[s, : self.n_terms[s], :m],
+                    self.scale2[s, : self.n_terms[s], :m],
+                    self.noise2[s, :m],
+                )
+                for s in src[many].tolist()
+            ],
+            taus[many],
+            lambda rows: plain(many[rows]),
         )
+        few = np.flatnonzero(self.n_terms[src] <= 1)
+        if few.size:
+            out[few] = plain(few)
         return out
 
 
@@ -394,6 +430,19 @@ class BatchedMapEstimator:
         self._kernel_id = np.unique(self._kernel, axis=0, return_inverse=True)[1].ravel()
         self._coarse = _VarianceCache(_COARSE)
         self._fine = _VarianceCache(_FINE)
+        # and so do sources with one kernel of per-sensor terms
+        t = self._terms
+        table = np.column_stack(
+            [
+                self._kernel,
+                t.n_terms,
+                t.rates.reshape(len(cals), -1),
+                t.scale2.reshape(len(cals), -1),
+                t.noise2,
+            ]
+        )
+        self._terms_id = np.unique(table, axis=0, return_inverse=True)[1].ravel()
+        self._terms_cache = _TermsCache()
         self._uneven = next(
             (
                 c.frame_spacing
@@ -545,8 +594,11 @@ class BatchedMapEstimator:
         ref = self._kernel[src, 3]
         lo, hi = (n - 1) * _U_MIN / ref, (n - 1) * _U_MAX / ref
         coarse = np.geomspace(lo, hi, _COARSE, axis=1)
+        # the data-free half cached per (kernel, frames, candidates), as _shared_ou's
+        tid, frames, cache = self._terms_id[src].tolist(), n.tolist(), self._terms_cache
+        keys = [(k, f, -1, -1) for k, f in zip(tid, frames, strict=True)]
         kappa, i0, i1, usable = _refinement(
-            self._terms.logliks(yc, n, src, coarse),
+            self._terms.logliks(yc, n, src, coarse, keys, cache),
             coarse,
             self._log_windows[src],
             self._kappa[src],
@@ -554,7 +606,8 @@ class BatchedMapEstimator:
         )
         rows = np.arange(yc.shape[0])
         fine = np.geomspace(coarse[rows, i0], coarse[rows, i1], _FINE, axis=1)
-        llf = self._terms.logliks(yc, n, src, fine)
+        keys = list(zip(tid, frames, i0.tolist(), i1.tolist(), strict=True))
+        llf = self._terms.logliks(yc, n, src, fine, keys, cache)
         return self._posterior_modes(fine, llf, kappa, usable, lo, hi)
 
     def _posterior_modes(

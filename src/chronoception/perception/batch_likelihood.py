@@ -8,7 +8,7 @@ roundings, and numpy's pairwise sum over sensors reproduced bit for bit).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, TypeVar, cast
 
 import numba
@@ -504,3 +504,183 @@ def _per_sensor_logliks(
             )
         for t in range(n_t):
             out[b, t] = 0.0 + _pairwise_sum(per_sensor[t], 0, m)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _sum_ou_variances(
+    rates: FloatArray,
+    scale2: FloatArray,
+    noise2: FloatArray,
+    spacings: FloatArray,
+    n: int,
+    s_out: FloatArray,
+    gain_out: FloatArray,
+    phi_out: FloatArray,
+    logdet_out: FloatArray,
+) -> None:
+    """The data-free half of :func:`.kalman._sum_ou_loglik` on n complete frames at unit
+    steps (what :func:`_per_sensor_logliks` runs it on), for every sensor i and candidate
+    spacing t: the innovation variances S -> ``s_out`` [n, m, T], the gains -> ``gain_out``
+    [n, J, m, T], the transition -> ``phi_out`` [J, m, T] and the log-determinant ->
+    ``logdet_out`` [m, T]. Its operations on its numbers in its order (the covariance
+    steps are its own, :func:`.kalman._ou_sum_update` and :func:`.kalman._ou_sum_predict`),
+    without the mean: they do not read the frames."""
+    nj = rates.shape[0]
+    n_t = spacings.shape[0]
+    cov = np.empty((nj, nj))
+    ph = np.empty(nj)
+    gain = np.empty(nj)
+    phi = np.empty(nj)
+    q = np.empty(nj)
+    tmp = np.empty((nj, nj))
+    for t in range(n_t):
+        for i in range(noise2.shape[0]):
+            r = noise2[i]
+            for a in range(nj):
+                for b in range(nj):
+                    cov[a, b] = 0.0
+                cov[a, a] = scale2[a, i]
+            logdet = 0.0
+            prod = 1.0
+            for k in range(n):
+                s = kalman._ou_sum_innovation(cov, r, ph, nj)
+                for a in range(nj):
+                    gain[a] = ph[a] / s
+                    gain_out[k, a, i, t] = gain[a]
+                s_out[k, i, t] = s
+                prod *= s
+                if prod > kalman._PROD_HI or prod < kalman._PROD_LO:
+                    logdet += math.log(prod)
+                    prod = 1.0
+                kalman._ou_sum_update(cov, ph, gain, r, tmp, nj)
+                if k == n - 1:
+                    break
+                if k == 0:  # the reference's transition at the first (unit) step
+                    d = spacings[t] * 1.0
+                    for a in range(nj):
+                        phi[a], q[a] = kalman._ou_step(rates[a, i], scale2[a, i], d)
+                        phi_out[a, i, t] = phi[a]
+                kalman._ou_sum_predict(cov, phi, q, nj)
+            logdet += math.log(prod)
+            logdet_out[i, t] = logdet
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _sum_ou_cached_logliks(
+    y: FloatArray,
+    n: int,
+    s: FloatArray,
+    gain: FloatArray,
+    phi: FloatArray,
+    logdet: FloatArray,
+    out: FloatArray,
+) -> None:
+    """Log-likelihoods [B, T] of recordings y [B, N_max, m] (their first n frames,
+    centred, complete) from their data-free half (:func:`_sum_ou_variances`: s, gain,
+    phi, logdet): the data half of :func:`.kalman._sum_ou_loglik` (pred, innovation,
+    quadratic form, mean update and transition in its order, every (sensor, candidate)
+    its own chain, the candidates side by side), its per-sensor value, and the sum over
+    sensors as numpy sums (:func:`_per_sensor_logliks`): the same bits."""
+    nj, m, n_t = phi.shape
+    mean = np.empty((nj, m, n_t))
+    quad = np.empty((m, n_t))
+    per_sensor = np.empty((n_t, m))
+    for b in range(y.shape[0]):
+        mean[:] = 0.0
+        quad[:] = 0.0
+        for k in range(n):
+            for i in range(m):
+                yk = y[b, k, i]
+                for t in range(n_t):
+                    pred = 0.0
+                    for a in range(nj):
+                        pred += mean[a, i, t]
+                    v = yk - pred
+                    quad[i, t] += v * v / s[k, i, t]
+                    for a in range(nj):
+                        mean[a, i, t] += gain[k, a, i, t] * v
+                    if k < n - 1:
+                        for a in range(nj):
+                            mean[a, i, t] *= phi[a, i, t]
+        for t in range(n_t):
+            for i in range(m):
+                per_sensor[t, i] = -0.5 * (quad[i, t] + logdet[i, t] + n * kalman.LOG_2PI)
+            out[b, t] = 0.0 + _pairwise_sum(per_sensor[t], 0, m)
+
+
+class _TermsCache:
+    """The data-free half of the likelihood under per-sensor kernels of several OU terms,
+    kept per (kernel, frames, candidates), as :class:`_VarianceCache` keeps it for shared
+    kernels: the variances and gains of :func:`.kalman._sum_ou_loglik` do not read the
+    frames, so the recordings of one key (a trainer's agents share a calibration, and
+    their recordings a few frame counts and coarse spans) run only the data half.
+
+    A row whose candidates are not, bit for bit, those its key was filled with takes
+    :func:`_per_sensor_logliks` (so every value is the reference's).
+    """
+
+    def __init__(self) -> None:
+        self.slots: dict[tuple[int, ...], tuple[FloatArray, ...]] = {}
+        self.used = 0
+
+    def _slot(
+        self, key: tuple[int, ...], terms: tuple[FloatArray, ...], n: int, grid: FloatArray
+    ) -> tuple[FloatArray, ...]:
+        """The data-free half of ``key`` (kernel ``terms`` (rates, scale2 [J, m], noise2
+        [m]), n frames, candidates ``grid`` [T]), filled where new."""
+        slot = self.slots.get(key)
+        if slot is not None:
+            return slot
+        rates, scale2, noise2 = terms
+        nj, m = rates.shape
+        n_t = grid.size
+        floats = n * (nj + 1) * m * n_t
+        if self.used + floats > _CACHE_FLOATS:  # full: start again empty
+            self.slots, self.used = {}, 0
+        slot = (
+            grid.copy(),
+            np.empty((n, m, n_t)),
+            np.empty((n, nj, m, n_t)),
+            np.empty((nj, m, n_t)),
+            np.empty((m, n_t)),
+        )
+        _sum_ou_variances(
+            rates, scale2, noise2, grid / (n - 1), n, slot[1], slot[2], slot[3], slot[4]
+        )
+        self.slots[key] = slot
+        self.used += floats
+        return slot
+
+    def logliks(
+        self,
+        yc: FloatArray,
+        n: IntArray,
+        keys: Sequence[tuple[int, ...]],
+        terms: Sequence[tuple[FloatArray, ...]],
+        taus: FloatArray,
+        uncached: Callable[[IntArray], FloatArray],
+    ) -> FloatArray:
+        """Summed log-likelihoods [B, T] of every row b (its first ``n[b]`` frames of
+        ``yc``) at its candidates ``taus[b]``, row b of key ``keys[b]`` and kernel
+        ``terms[b]``; ``uncached(rows)`` gives those of rows whose candidates differ."""
+        out = np.empty(taus.shape)
+        groups: dict[tuple[int, ...], list[int]] = {}
+        for b, key in enumerate(keys):
+            groups.setdefault(key, []).append(b)
+        odd: list[int] = []
+        for key, members in groups.items():
+            rows = np.array(members, dtype=np.intp)
+            first = int(rows[0])
+            grid, *half = self._slot(key, terms[first], int(n[first]), taus[first])
+            same = (taus[rows] == grid).all(axis=1)
+            odd.extend(rows[~same].tolist())
+            rows = rows[same]
+            if rows.size:
+                part = np.empty((rows.size, grid.size))
+                s, gain, phi, logdet = half
+                _sum_ou_cached_logliks(yc[rows], int(n[first]), s, gain, phi, logdet, part)
+                out[rows] = part
+        if odd:
+            rows = np.array(odd, dtype=np.intp)
+            out[rows] = uncached(rows)
+        return out

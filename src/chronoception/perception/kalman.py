@@ -267,6 +267,34 @@ def _ou_sum_innovation(cov: FloatArray, r: float, ph: FloatArray, nj: int) -> fl
     return s
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _ou_sum_update(
+    cov: FloatArray, ph: FloatArray, gain: FloatArray, r: float, tmp: FloatArray, nj: int
+) -> None:
+    """Sum of J OU terms: the covariance after an observation with gain K (``gain``
+    [J]), P h = ``ph`` and noise variance ``r``, in the Joseph form
+    (I - K h^T) P (I - K h^T)^T + K R K^T (symmetric, PSD); ``tmp`` [J, J] work space."""
+    for a in range(nj):
+        for b in range(nj):
+            tmp[a, b] = cov[a, b] - gain[a] * ph[b]
+    for a in range(nj):
+        acc = 0.0
+        for c in range(nj):
+            acc += tmp[a, c]
+        for b in range(nj):
+            cov[a, b] = tmp[a, b] - acc * gain[b] + gain[a] * r * gain[b]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _ou_sum_predict(cov: FloatArray, phi: FloatArray, q: FloatArray, nj: int) -> None:
+    """Sum of J OU terms: the covariance one gap on, Phi P Phi + diag(q) (diagonal Phi =
+    ``phi`` [J], process noise ``q`` [J])."""
+    for a in range(nj):
+        for b in range(nj):
+            cov[a, b] *= phi[a] * phi[b]
+        cov[a, a] += q[a]
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _sum_ou_loglik(
     yT: FloatArray,
@@ -322,16 +350,7 @@ def _sum_ou_loglik(
                     nobs += 1
                     for a in range(nj):
                         mean[a] += gain[a] * v
-                    # Joseph form (I - K h^T) P (I - K h^T)^T + K R K^T: symmetric, PSD.
-                    for a in range(nj):
-                        for b in range(nj):
-                            tmp[a, b] = cov[a, b] - gain[a] * ph[b]
-                    for a in range(nj):
-                        acc = 0.0
-                        for c in range(nj):
-                            acc += tmp[a, c]
-                        for b in range(nj):
-                            cov[a, b] = tmp[a, b] - acc * gain[b] + gain[a] * r * gain[b]
+                    _ou_sum_update(cov, ph, gain, r, tmp, nj)
                 if k == n - 1:
                     break
                 if steps[k] != last_step:
@@ -341,10 +360,7 @@ def _sum_ou_loglik(
                         phi[a], q[a] = _ou_step(rates[a, i], scale2[a, i], d)
                 for a in range(nj):
                     mean[a] *= phi[a]
-                for a in range(nj):
-                    for b in range(nj):
-                        cov[a, b] *= phi[a] * phi[b]
-                    cov[a, a] += q[a]
+                _ou_sum_predict(cov, phi, q, nj)
             logdet += math.log(prod)
             out[t, i] = -0.5 * (quad + logdet + nobs * LOG_2PI)
 
