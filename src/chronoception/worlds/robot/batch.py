@@ -180,14 +180,14 @@ def _tick_all(
         noise_gen[k, 0], noise_gen[k, 1] = hi, lo
 
 
-#: a robot world's motion state and scene, in the order :func:`_motion_all` takes them
+#: a robot world's motion state and scene, in the order :func:`_tick_all` takes them
 _STATE = ("_pos", "_heading", "_omega_ou", "_omega")
 _SCENE = ("_static_xy", "_circle_r", "_radius", "_speed", "_turn_bias", "_avoid_m")
 _WORK = ("_clear", "_normal", "_robot_state", "_p_switch", "_command")
 
 
 def _law(robot: RobotWorld) -> FloatArray:
-    """The motion law's constants of ``robot`` (see :func:`_motion_to_scans`)."""
+    """The motion law's constants of ``robot`` (see :func:`_tick_all`)."""
     cfg = robot.config
     return np.array(
         [
