@@ -527,12 +527,7 @@ def _sum_ou_variances(
     without the mean: they do not read the frames."""
     nj = rates.shape[0]
     n_t = spacings.shape[0]
-    cov = np.empty((nj, nj))
-    ph = np.empty(nj)
-    gain = np.empty(nj)
-    phi = np.empty(nj)
-    q = np.empty(nj)
-    tmp = np.empty((nj, nj))
+    cov, tmp, ph, gain, phi, q = kalman._ou_sum_work(nj)
     for t in range(n_t):
         for i in range(noise2.shape[0]):
             r = noise2[i]

@@ -268,6 +268,19 @@ def _ou_sum_innovation(cov: FloatArray, r: float, ph: FloatArray, nj: int) -> fl
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _ou_sum_work(nj: int) -> tuple[FloatArray, ...]:
+    """Work space of the filter of J OU terms: cov, tmp [J, J] and ph, gain, phi, q [J]."""
+    return (
+        np.empty((nj, nj)),
+        np.empty((nj, nj)),
+        np.empty(nj),
+        np.empty(nj),
+        np.empty(nj),
+        np.empty(nj),
+    )
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _ou_sum_update(
     cov: FloatArray, ph: FloatArray, gain: FloatArray, r: float, tmp: FloatArray, nj: int
 ) -> None:
@@ -313,12 +326,7 @@ def _sum_ou_loglik(
     m_sensors, n = yT.shape
     nj = rates.shape[0]
     mean = np.empty(nj)
-    cov = np.empty((nj, nj))
-    ph = np.empty(nj)
-    gain = np.empty(nj)
-    phi = np.empty(nj)
-    q = np.empty(nj)
-    tmp = np.empty((nj, nj))
+    cov, tmp, ph, gain, phi, q = _ou_sum_work(nj)
     for t in range(spacing.shape[0]):
         for i in range(m_sensors):
             r = noise2[i]
