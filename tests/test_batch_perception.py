@@ -20,7 +20,9 @@ from chronoception.perception.batch import BatchedMapEstimator, estimate_elapsed
 from chronoception.perception.batch_likelihood import (
     _mean_recursions,
     _pairwise_sum,
+    _per_sensor_logliks,
     _summed_logliks,
+    _TermsCache,
 )
 from chronoception.worlds import OUWorldConfig
 
@@ -220,6 +222,44 @@ def test_summed_logliks_are_the_references_bit_for_bit(m: int) -> None:
                 y[b], rate[b], scale2[b], noise2[b], taus[b] / (n - 1), per_sensor
             )
             np.testing.assert_array_equal(got[b], per_sensor.sum(axis=1))
+
+
+@pytest.mark.parametrize("nj", [2, 3])
+def test_cached_term_variances_give_the_references_logliks_bit_for_bit(nj: int) -> None:
+    """Per-sensor kernels of several OU terms: the data-free half cached per key and the
+    data half per recording (_TermsCache) give _per_sensor_logliks's values (the
+    reference's kalman._sum_ou_loglik summed as numpy sums) bit for bit, for short and
+    long recordings (small variances: the running product is flushed), rows sharing a
+    slot, and a row whose candidates differ from its slot's (the reference's filters)."""
+    rng = np.random.default_rng(nj)
+    m, n_t = 9, 40
+    rates = rng.uniform(0.2, 3.0, (1, nj, m))
+    scale2 = rng.uniform(1e-4, 1e-2, (1, nj, m))
+    noise2 = rng.uniform(1e-5, 1e-3, (1, m))
+    for n in (3, 13, 49, 400):
+        n_b = 6
+        y = rng.normal(size=(n_b, n, m)) * 0.05
+        taus = np.repeat(np.geomspace(0.01, 50.0, n_t)[None], n_b, axis=0)
+        taus[[1, 4]] *= 1.7  # a second key
+        taus[5] *= 1.0 + 1e-15  # the first key's, with other candidates
+        keys = [(0, n, 0, 1 if b in (1, 4) else 0) for b in range(n_b)]
+        lengths = np.full(n_b, n)
+        want = np.empty((n_b, n_t))
+        _per_sensor_logliks(
+            y, lengths, np.zeros(n_b, np.intp), np.array([nj]), rates, scale2, noise2, taus, want
+        )
+        odd: list[int] = []
+
+        def uncached(rows: np.ndarray, want: np.ndarray = want, odd: list[int] = odd) -> np.ndarray:
+            odd.extend(rows.tolist())
+            return want[rows]
+
+        cache = _TermsCache()
+        got = cache.logliks(
+            y, lengths, keys, [(rates[0], scale2[0], noise2[0])] * n_b, taus, uncached
+        )
+        np.testing.assert_array_equal(got, want)
+        assert odd == [5] and len(cache.slots) == 2
 
 
 @pytest.mark.parametrize("m", [1, 7, 8, 9, 16, 17, 33, 365])

@@ -522,42 +522,52 @@ def _sum_ou_variances(
     steps (what :func:`_per_sensor_logliks` runs it on), for every sensor i and candidate
     spacing t: the innovation variances S -> ``s_out`` [n, m, T], the gains -> ``gain_out``
     [n, J, m, T], the transition -> ``phi_out`` [J, m, T] and the log-determinant ->
-    ``logdet_out`` [m, T]. Its operations on its numbers in its order (the covariance
-    steps are its own, :func:`.kalman._ou_sum_update` and :func:`.kalman._ou_sum_predict`),
-    without the mean: they do not read the frames."""
+    ``logdet_out`` [m, T]. Its operations on its numbers in its order for each (sensor,
+    candidate) (the covariance steps are its own, :func:`.kalman._ou_sum_update` and
+    :func:`.kalman._ou_sum_predict`), without the mean, which they do not read; the
+    candidates of a sensor run side by side, frame by frame (as
+    :func:`_variance_recursions`: their divisions overlap instead of waiting on one
+    candidate's chain)."""
     nj = rates.shape[0]
     n_t = spacings.shape[0]
-    cov, tmp, ph, gain, phi, q = kalman._ou_sum_work(nj)
-    for t in range(n_t):
-        for i in range(noise2.shape[0]):
-            r = noise2[i]
+    cov = np.empty((n_t, nj, nj))
+    phi = np.empty((n_t, nj))
+    q = np.empty((n_t, nj))
+    prod = np.empty(n_t)
+    logdet = np.empty(n_t)
+    _, tmp, ph, gain, _, _ = kalman._ou_sum_work(nj)
+    for i in range(noise2.shape[0]):
+        r = noise2[i]
+        for t in range(n_t):
             for a in range(nj):
                 for b in range(nj):
-                    cov[a, b] = 0.0
-                cov[a, a] = scale2[a, i]
-            logdet = 0.0
-            prod = 1.0
-            for k in range(n):
-                s = kalman._ou_sum_innovation(cov, r, ph, nj)
+                    cov[t, a, b] = 0.0
+                cov[t, a, a] = scale2[a, i]
+            logdet[t] = 0.0
+            prod[t] = 1.0
+        for k in range(n):
+            for t in range(n_t):
+                c = cov[t]
+                s = kalman._ou_sum_innovation(c, r, ph, nj)
                 for a in range(nj):
                     gain[a] = ph[a] / s
                     gain_out[k, a, i, t] = gain[a]
                 s_out[k, i, t] = s
-                prod *= s
-                if prod > kalman._PROD_HI or prod < kalman._PROD_LO:
-                    logdet += math.log(prod)
-                    prod = 1.0
-                kalman._ou_sum_update(cov, ph, gain, r, tmp, nj)
+                prod[t] *= s
+                if prod[t] > kalman._PROD_HI or prod[t] < kalman._PROD_LO:
+                    logdet[t] += math.log(prod[t])
+                    prod[t] = 1.0
+                kalman._ou_sum_update(c, ph, gain, r, tmp, nj)
                 if k == n - 1:
-                    break
+                    continue
                 if k == 0:  # the reference's transition at the first (unit) step
                     d = spacings[t] * 1.0
                     for a in range(nj):
-                        phi[a], q[a] = kalman._ou_step(rates[a, i], scale2[a, i], d)
-                        phi_out[a, i, t] = phi[a]
-                kalman._ou_sum_predict(cov, phi, q, nj)
-            logdet += math.log(prod)
-            logdet_out[i, t] = logdet
+                        phi[t, a], q[t, a] = kalman._ou_step(rates[a, i], scale2[a, i], d)
+                        phi_out[a, i, t] = phi[t, a]
+                kalman._ou_sum_predict(c, phi[t], q[t], nj)
+        for t in range(n_t):
+            logdet_out[i, t] = logdet[t] + math.log(prod[t])
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
