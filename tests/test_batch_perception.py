@@ -256,7 +256,7 @@ def test_cached_term_variances_give_the_references_logliks_bit_for_bit(nj: int) 
 
         cache = _TermsCache()
         got = cache.logliks(
-            y, lengths, keys, [(rates[0], scale2[0], noise2[0])] * n_b, taus, uncached
+            y, lengths, keys, lambda b: (rates[0], scale2[0], noise2[0]), taus, uncached
         )
         np.testing.assert_array_equal(got, want)
         assert odd == [5] and len(cache.slots) == 2

@@ -344,18 +344,17 @@ class _PerSensorTerms:
             return self.logliks(yc[rows], n[rows], src[rows], taus[rows])
 
         m = yc.shape[2]
+
+        def terms(row: int) -> tuple[FloatArray, ...]:
+            s = int(src[many[row]])
+            j = int(self.n_terms[s])
+            return self.rates[s, :j, :m], self.scale2[s, :j, :m], self.noise2[s, :m]
+
         out[many] = cache.logliks(
             yc[many],
             n[many],
             [keys[b] for b in many.tolist()],
-            [
-                (
-                    self.rates[s, : self.n_terms[s], :m],
-                    self.scale2[s, : self.n_terms[s], :m],
-                    self.noise2[s, :m],
-                )
-                for s in src[many].tolist()
-            ],
+            terms,
             taus[many],
             lambda rows: plain(many[rows]),
         )

@@ -661,13 +661,14 @@ class _TermsCache:
         yc: FloatArray,
         n: IntArray,
         keys: Sequence[tuple[int, ...]],
-        terms: Sequence[tuple[FloatArray, ...]],
+        terms: Callable[[int], tuple[FloatArray, ...]],
         taus: FloatArray,
         uncached: Callable[[IntArray], FloatArray],
     ) -> FloatArray:
         """Summed log-likelihoods [B, T] of every row b (its first ``n[b]`` frames of
         ``yc``) at its candidates ``taus[b]``, row b of key ``keys[b]`` and kernel
-        ``terms[b]``; ``uncached(rows)`` gives those of rows whose candidates differ."""
+        ``terms(b)`` (rates, scale2 [J, m], noise2 [m]); ``uncached(rows)`` gives those
+        of rows whose candidates differ from their slot's."""
         out = np.empty(taus.shape)
         groups: dict[tuple[int, ...], list[int]] = {}
         for b, key in enumerate(keys):
@@ -676,7 +677,7 @@ class _TermsCache:
         for key, members in groups.items():
             rows = np.array(members, dtype=np.intp)
             first = int(rows[0])
-            grid, *half = self._slot(key, terms[first], int(n[first]), taus[first])
+            grid, *half = self._slot(key, terms(first), int(n[first]), taus[first])
             same = (taus[rows] == grid).all(axis=1)
             odd.extend(rows[~same].tolist())
             rows = rows[same]
