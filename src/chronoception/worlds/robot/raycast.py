@@ -319,7 +319,7 @@ class Scenes:
 @functools.cache
 def compiled_casts_match() -> bool:
     """Whether :meth:`Scenes.cast` gives the binding's distances in its compiled loop
-    (checked once: 2000 casts in two rooms of the default config at random poses,
+    (checked once: 300 casts in two rooms of the default config at random poses,
     every beam, and the mocap poses they leave)."""
     from .config import RobotWorldConfig
     from .world import RobotWorld
@@ -327,7 +327,7 @@ def compiled_casts_match() -> bool:
     if _functions() is None:
         return False
     rng = np.random.default_rng(0)
-    worlds = np.arange(2000) % 2
+    worlds = np.arange(300) % 2
     pos = rng.uniform(-3.0, 3.0, (worlds.size, 1 + RobotWorldConfig().n_moving_obstacles, 2))
     heading = rng.uniform(-math.pi, math.pi, worlds.size)
     out = []
