@@ -543,6 +543,10 @@ def _sum_ou_variances(
                 for b in range(nj):
                     cov[t, a, b] = 0.0
                 cov[t, a, a] = scale2[a, i]
+                # the reference's transition of its first (unit) step, computed ahead:
+                # it reads the kernel and the spacing only
+                phi[t, a], q[t, a] = kalman._ou_step(rates[a, i], scale2[a, i], spacings[t] * 1.0)
+                phi_out[a, i, t] = phi[t, a]
             logdet[t] = 0.0
             prod[t] = 1.0
         for k in range(n):
@@ -553,19 +557,15 @@ def _sum_ou_variances(
                     gain[a] = ph[a] / s
                     gain_out[k, a, i, t] = gain[a]
                 s_out[k, i, t] = s
-                prod[t] *= s
+                kalman._ou_sum_update(c, ph, gain, r, tmp, nj)
+                if k < n - 1:
+                    kalman._ou_sum_predict(c, phi[t], q[t], nj)
+            # the running product and its flushes, in the reference's order per candidate
+            for t in range(n_t):
+                prod[t] *= s_out[k, i, t]
                 if prod[t] > kalman._PROD_HI or prod[t] < kalman._PROD_LO:
                     logdet[t] += math.log(prod[t])
                     prod[t] = 1.0
-                kalman._ou_sum_update(c, ph, gain, r, tmp, nj)
-                if k == n - 1:
-                    continue
-                if k == 0:  # the reference's transition at the first (unit) step
-                    d = spacings[t] * 1.0
-                    for a in range(nj):
-                        phi[t, a], q[t, a] = kalman._ou_step(rates[a, i], scale2[a, i], d)
-                        phi_out[a, i, t] = phi[t, a]
-                kalman._ou_sum_predict(c, phi[t], q[t], nj)
         for t in range(n_t):
             logdet_out[i, t] = logdet[t] + math.log(prod[t])
 
