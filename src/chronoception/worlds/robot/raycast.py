@@ -175,13 +175,25 @@ def _cast_all(
             dist[c, j] = d if d <= range_max else -1.0
 
 
+#: the MuJoCo versions (major, minor) whose C signatures of ``mj_kinematics`` and
+#: ``mj_ray`` the intrinsics above were written and checked against; on any other the
+#: batch keeps the binding's calls (a changed signature could crash, not just differ)
+_TESTED_MUJOCO = ((4, 0), (4, 0))
+
+
 @functools.cache
 def _functions() -> NDArray[np.uint64] | None:
     """The addresses of ``mj_kinematics`` and ``mj_ray`` [2] in the ``libmujoco``
     that the ``mujoco`` package loaded (next to it in its directory), or None if that
-    library is not there."""
+    library is not there or its version is not one of ``_TESTED_MUJOCO``."""
     import mujoco
 
+    try:
+        version = tuple(int(v) for v in mujoco.__version__.split(".")[:2])
+    except ValueError:  # pragma: no cover - an unusual version string
+        return None
+    if not _TESTED_MUJOCO[0] <= version <= _TESTED_MUJOCO[1]:
+        return None
     found = sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco.so*")))
     try:
         # loading the file the binding loaded gives its handle (the library stays loaded)
