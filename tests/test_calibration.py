@@ -29,6 +29,7 @@ from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
 from threadpoolctl import threadpool_limits
 
 from chronoception.perception.calibration import Calibration, calibrate
+from chronoception.perception.calibration_log import concatenate_recordings
 from chronoception.perception.kernels import OUKernel, StateSpaceKernel
 from chronoception.perception.likelihood import log_likelihood
 from chronoception.testing import dense_loglik_magnitude, dense_reml
@@ -616,15 +617,13 @@ def _one_or_two_terms(kernel: str) -> StateSpaceKernel:
     return OUSumKernel(rates=[0.5, 6.0], scales=[1.0, 0.5], noise=0.2)
 
 
-@pytest.mark.parametrize("kernel", ["ou", "ou2"])
-def test_thinned_log_starts_reach_the_whole_logs_optimum(
-    kernel: str, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """A long log runs its optimiser starts on every q-th frame and refines the best on
-    the whole log (calibration.COARSE_FRAMES): the same REML maximum, to the optimiser's
-    tolerance, as every start run on the whole log."""
+def test_thinned_log_starts_reach_the_whole_logs_optimum(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A long log runs a one-term kernel's optimiser starts on every q-th frame and
+    refines the best on the whole log (calibration.COARSE_FRAMES): the same REML
+    maximum, to the optimiser's tolerance, as every start run on the whole log."""
     from chronoception.perception import calibration as calibration_module
 
+    kernel = "ou"
     truth = _one_or_two_terms(kernel)
     t = 0.05 * np.arange(5000)
     y = sample_ou_frames(truth, t, 4, mean=2.0, seed=3)
@@ -636,6 +635,34 @@ def test_thinned_log_starts_reach_the_whole_logs_optimum(
     assert thinned.log_likelihood == pytest.approx(whole.log_likelihood, rel=1e-10, abs=1e-6)
     for a, b in zip(thinned.kernel.term_rates, whole.kernel.term_rates, strict=True):
         np.testing.assert_allclose(np.sort(a), np.sort(b), rtol=1e-3)
+
+
+def test_two_term_fits_of_a_long_log_run_every_start_on_the_whole_log(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """OU sensors with observation noise (the OU world, 4 x 300 s at 20 Hz) fitted with
+    two terms: the default fit is every start run on the whole log.  On the thinned log
+    a fast term stands in for the noise, and refining only its best start ended in
+    another optimum (here 0.28 lower in REML; on the benchmark's 15 sensors 7 were
+    fitted without noise at about twice their rate, and a 10 s interval judged 7.6 %
+    short, coverage 0.78)."""
+    from chronoception.perception import calibration as calibration_module
+    from chronoception.worlds import OUWorld
+
+    world = OUWorld(OUKernel(rate=0.65, noise=0.2), n_sensors=6, rate_hz=20.0)
+    runs = []
+    for seed in range(4):
+        world.reset(seed=seed)
+        world.advance(60.0)
+        t, frames = world.advance(300.0)
+        runs.append((frames, t))
+    y, t = concatenate_recordings(runs)
+    assert y.shape[0] >= 2 * calibration_module.COARSE_FRAMES  # a log that is thinned
+    default = calibrate(y, t, n_terms=2, measure_dependence=False)
+    monkeypatch.setattr(calibration_module, "COARSE_FRAMES", 0)
+    whole = calibrate(y, t, n_terms=2, measure_dependence=False)
+    assert default.log_likelihood == whole.log_likelihood
+    np.testing.assert_array_equal(default.kernel.noise, whole.kernel.noise)
 
 
 @pytest.mark.parametrize("kernel", ["ou", "ou2"])

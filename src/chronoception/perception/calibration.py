@@ -77,11 +77,14 @@ MAX_CORRELATION_FRACTION = 0.5
 WALD_MAX_LOG_SE = 3.0
 #: kernel families tried by ``kernel="auto"`` (one and two OU terms, chosen by BIC)
 AUTO_KERNELS = ("ou", "ou2")
-#: a log of at least twice this many frames runs its optimiser starts on every q-th frame
-#: first (q = frames // COARSE_FRAMES; the OU terms are exact at any spacing) and refines
-#: only the best of them on the whole log: a third of the evaluations of running every
-#: start on the whole log, for the same optimum unless two starts' optima swap order
-#: between the thinned and the whole log.  0: every start on the whole log
+#: a log of at least twice this many frames runs the optimiser starts of a one-term
+#: kernel on every q-th frame first (q = frames // COARSE_FRAMES; the OU terms are exact
+#: at any spacing) and refines only the best of them on the whole log: a third of the
+#: evaluations of running every start on the whole log, for the same optimum unless two
+#: starts' optima swap order between the thinned and the whole log.  Kernels of several
+#: terms run every start on the whole log: for them the orders did swap (a fast term
+#: standing in for the observation noise on the thinned log; measured on the OU world,
+#: 7 of 15 sensors fitted without noise).  0: every start on the whole log
 COARSE_FRAMES = 2000
 #: ``kernel="auto"`` fits its candidate families at the same time (each on its own
 #: threads), so that one's serial steps (the screening's stragglers, the diagnostics)
@@ -258,7 +261,11 @@ class Calibrator:
         lo, hi = rec.bounds[rec.template.rate_indices[0]]
         rate0 = min(max(rate0, math.exp(lo) * 2), math.exp(hi) / 2)
         starts = self._starts(rec.template, rate0)
-        coarse = rec.coarse_objective(rows) if len(starts) > 1 else None
+        # a kernel of several terms runs every start on the whole log: at the thinned log's
+        # spacing observation noise and a fast term look alike, and it ranked the two
+        # basins the wrong way round (OU sensors fitted with no noise, twice their rate)
+        single = len(rec.template.rate_indices) == 1
+        coarse = rec.coarse_objective(rows) if len(starts) > 1 and single else None
         if coarse is not None:
             # every start on the thinned log, the best refined on the whole log
             starts = [maximise_reml(coarse, starts, rec.bounds)[0]]
