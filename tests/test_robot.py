@@ -343,6 +343,41 @@ def test_compiled_motion_equals_the_numpy_reference(config: RobotWorldConfig, se
         assert contacts > 0  # the contact branch was exercised
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_geometry_leaves_out_only_what_is_beyond_the_avoidance_distance(seed: int) -> None:
+    """Circles beyond an agent's avoidance distance along an axis get clearance +inf;
+    the others are the full computation's, bit for bit, and the overlap verdict too."""
+    from chronoception.worlds.robot.motion import _geometry_into
+
+    world = RobotWorld(RobotWorldConfig(n_beams=8, n_moving_obstacles=5, layout_seed=seed))
+    world.reset(seed)
+    half_w, half_d = world._half
+    n_agents, n_circles = world._clear.shape
+    cut = full = 0
+    for _ in range(40):
+        world.advance(0.5)
+        args = (world._pos, world._static_xy, world._circle_r, world._radius)
+        clear, normal = np.empty((n_agents, n_circles)), np.empty((n_agents, n_circles, 2))
+        every = np.ones(n_agents, dtype=np.bool_)
+        overlap = _geometry_into(*args, world._avoid_m, half_w, half_d, clear, normal, every)
+        # an infinite avoidance distance leaves nothing out: the full computation
+        ref_clear, ref_normal = np.empty_like(clear), np.empty_like(normal)
+        nothing_cut = np.full(n_agents, np.inf)
+        ref_overlap = _geometry_into(
+            *args, nothing_cut, half_w, half_d, ref_clear, ref_normal, every
+        )
+        assert overlap == ref_overlap
+        kept = np.isfinite(clear) | ~np.isfinite(ref_clear)
+        np.testing.assert_array_equal(clear[kept], ref_clear[kept])
+        np.testing.assert_array_equal(normal[kept], ref_normal[kept])
+        left_out = ~kept
+        avoid = np.broadcast_to(world._avoid_m[:, None], clear.shape)
+        assert (ref_clear[left_out] >= avoid[left_out]).all()
+        cut += int(left_out.sum())
+        full += int(np.isfinite(ref_clear).sum())
+    assert 0 < cut < full  # both branches were exercised
+
+
 def test_a_standing_robot_turns_in_place_at_its_turn_rate() -> None:
     world = RobotWorld(replace(SMALL, robot_speed_m_s=0.0, robot_turn_rate_rad_s=0.5))
     world.reset(5)

@@ -176,8 +176,10 @@ def _training_case(world: str, timer: str, agents: int, episodes: int, seed: int
         world=world_cfg,
         record_td_errors=False,
     )
-    # compile the numba kernels (and load their cache) outside the timing: the same run, small
-    train_batched(dataclasses.replace(config, n_episodes=2, n_agents=2))
+    # compile the numba kernels (and load their cache) outside the timing: the same run,
+    # small, but long enough to perceive intervals (2 agents x 2 episodes perceived none,
+    # and the GP timer's kernels then loaded inside the timed run: ~7 % of robot K = 100)
+    train_batched(dataclasses.replace(config, n_episodes=10, n_agents=min(agents, 8)))
     seconds, steps = _timed(lambda: train_batched(config))
     out.update(
         {

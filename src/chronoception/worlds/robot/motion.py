@@ -30,6 +30,8 @@ WALL_MAX_ANGLE_RAD = math.pi / 3.0
 #: wall-follow: the side of the followed wall flips when the heading is this far (cosine)
 #: along the wall the other way (it turned round)
 WALL_SIDE_SWITCH = 0.5
+#: margin (m) on the "too far to be felt" test of the geometry: far beyond rounding error
+FAR_MARGIN_M = 1e-6
 #: codes of the behaviours in the compiled motion law (indices of BEHAVIOURS)
 BEHAVIOUR_WANDER, BEHAVIOUR_TURN, BEHAVIOUR_STOP_AND_GO, BEHAVIOUR_WALL_FOLLOW = 0, 1, 2, 3
 
@@ -40,6 +42,7 @@ def _geometry_into(
     static_xy: FloatArray,
     circle_r: FloatArray,
     radius: FloatArray,
+    avoid_m: FloatArray,
     half_w: float,
     half_d: float,
     clear: FloatArray,
@@ -54,8 +57,13 @@ def _geometry_into(
     position's bits as when ``clear``/``normal`` were last computed) keeps its
     clearances and normals to the furniture and the walls, which depend on its position
     alone; and each pair of agents takes one ``hypot`` for both of its distances
-    (``hypot(-x, -y)`` is ``hypot(x, y)``, C99 F.10.4.3). Every value is the one the
-    full computation gives, bit for bit, and so is the result.
+    (``hypot(-x, -y)`` is ``hypot(x, y)``, C99 F.10.4.3). A circle farther than
+    agent ``a``'s avoidance distance ``avoid_m[a]`` along either axis gets clearance
+    +inf and normal 0: its true clearance is then at least ``avoid_m[a]``, so it neither
+    overlaps nor pushes (its repulsion weight is 0, which :func:`_repulsion` skips), and
+    nothing else reads it (the wall-follower reads the walls, always computed). Every
+    clearance below ``avoid_m[a]`` is the one the full computation gives, bit for bit,
+    and so is the result.
     """
     n_agents = pos.shape[0]
     n_static = static_xy.shape[0]
@@ -67,6 +75,11 @@ def _geometry_into(
         if moved[a]:
             for c in range(n_static):
                 dx, dy = x - static_xy[c, 0], y - static_xy[c, 1]
+                reach = avoid_m[a] + radius[a] + circle_r[c] + FAR_MARGIN_M
+                if abs(dx) > reach or abs(dy) > reach:
+                    clear[a, c] = np.inf
+                    normal[a, c, 0] = normal[a, c, 1] = 0.0
+                    continue
                 dist = math.hypot(dx, dy)
                 normal[a, c, 0] = dx / dist
                 normal[a, c, 1] = dy / dist
@@ -88,6 +101,16 @@ def _geometry_into(
         normal[a, n_static + a, 1] = 0.0
         for b in range(a + 1, n_agents):
             dx, dy = x - pos[b, 0], y - pos[b, 1]
+            # far for both: beyond each one's avoidance distance along an axis
+            reach = max(
+                avoid_m[a] + radius[a] + circle_r[n_static + b],
+                avoid_m[b] + radius[b] + circle_r[n_static + a],
+            )
+            if abs(dx) > reach + FAR_MARGIN_M or abs(dy) > reach + FAR_MARGIN_M:
+                clear[a, n_static + b] = clear[b, n_static + a] = np.inf
+                normal[a, n_static + b, 0] = normal[a, n_static + b, 1] = 0.0
+                normal[b, n_static + a, 0] = normal[b, n_static + a, 1] = 0.0
+                continue
             dist = math.hypot(dx, dy)
             normal[a, n_static + b, 0] = dx / dist
             normal[a, n_static + b, 1] = dy / dist
@@ -154,6 +177,9 @@ def _repulsion(
     px = py = 0.0
     most = 0.0
     for c in range(clear.shape[1]):
+        if clear[a, c] >= avoid_m:
+            # weight 0 (+-0): adding it changes no bit of px, py (a sum from +0 is never -0)
+            continue
         close = 1.0 - clear[a, c] / avoid_m
         close = min(max(close, 0.0), 1.0) ** 2
         facing = 0.5 * (1.0 - (normal[a, c, 0] * hx + normal[a, c, 1] * hy))
@@ -330,7 +356,11 @@ def _motion_steps(
             heading[a] = (th + dt * w + math.pi) % (2.0 * math.pi) - math.pi
             # noisy steering: exact OU update of the random turn rate
             omega_ou[a] = ou_phi * omega_ou[a] + ou_innov * noise[s, a]
-        if _geometry_into(pos, static_xy, circle_r, radius, half_w, half_d, clear, normal, moved):
+        if _geometry_into(
+            pos, static_xy, circle_r, radius, avoid_m, half_w, half_d, clear, normal, moved
+        ):
             contacts += _resolve_contacts_into(pos, heading, n_static, clear, normal)
-            _geometry_into(pos, static_xy, circle_r, radius, half_w, half_d, clear, normal, every)
+            _geometry_into(
+                pos, static_xy, circle_r, radius, avoid_m, half_w, half_d, clear, normal, every
+            )
     return contacts

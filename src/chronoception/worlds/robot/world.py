@@ -294,6 +294,7 @@ class RobotWorld(FixedRateWorld):
                 self._static_xy,
                 self._circle_r,
                 self._radius,
+                self._avoid_m,
                 half_w,
                 half_d,
                 self._clear,
