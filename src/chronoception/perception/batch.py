@@ -592,7 +592,8 @@ class BatchedMapEstimator:
         reference's own filters (:func:`.batch_likelihood._per_sensor_logliks`)."""
         ref = self._kernel[src, 3]
         lo, hi = (n - 1) * _U_MIN / ref, (n - 1) * _U_MAX / ref
-        coarse = np.geomspace(lo, hi, _COARSE, axis=1)
+        # C order (geomspace along axis 1 returns F order): one compiled signature
+        coarse = np.ascontiguousarray(np.geomspace(lo, hi, _COARSE, axis=1))
         # the data-free half cached per (kernel, frames, candidates), as _shared_ou's
         tid, frames, cache = self._terms_id[src].tolist(), n.tolist(), self._terms_cache
         keys = [(k, f, -1, -1) for k, f in zip(tid, frames, strict=True)]
@@ -604,7 +605,7 @@ class BatchedMapEstimator:
             _REFINE_NATS,
         )
         rows = np.arange(yc.shape[0])
-        fine = np.geomspace(coarse[rows, i0], coarse[rows, i1], _FINE, axis=1)
+        fine = np.ascontiguousarray(np.geomspace(coarse[rows, i0], coarse[rows, i1], _FINE, axis=1))
         keys = list(zip(tid, frames, i0.tolist(), i1.tolist(), strict=True))
         llf = self._terms.logliks(yc, n, src, fine, keys, cache)
         return self._posterior_modes(fine, llf, kappa, usable, lo, hi)
@@ -652,7 +653,7 @@ class BatchedMapEstimator:
         mode_ml = np.exp(vertex[sel])
         s_log = np.sqrt(kappa[sel] / curvature[sel])
         low, high, log_mode = _sandwich_range(mode_ml, s_log, lo[sel], hi[sel])
-        new_grid = np.geomspace(low, high, n, axis=1)
+        new_grid = np.ascontiguousarray(np.geomspace(low, high, n, axis=1))
         logpost = -0.5 * ((np.log(new_grid) - log_mode[:, None]) / s_log[:, None]) ** 2
         out[sel] = _modes(new_grid, logpost)
         return out
