@@ -103,3 +103,33 @@ def test_one_worker_stops_after_the_running_task() -> None:
     with pytest.raises(Cancelled):
         list(map_unordered(task, [0, 1, 2], workers=1, stop=stop))
     assert ran == [0]
+
+
+def _keeps_memory(i: int) -> int:
+    """A task whose worker keeps 320 MB after its second task (as a cache would), once."""
+    import sys
+
+    import numpy as np
+
+    calls = getattr(sys, "_chronoception_test_calls", 0) + 1
+    sys._chronoception_test_calls = calls  # type: ignore[attr-defined]
+    if calls == 2:
+        sys._chronoception_test_kept = np.ones(320 * 2**20 // 8)  # type: ignore[attr-defined]
+    time.sleep(1.1)  # loky measures a worker's memory at most once a second
+    return i
+
+
+def test_a_worker_that_keeps_memory_is_not_restarted_with_a_warning() -> None:
+    # loky's default: a worker grown by 300 MB since its first task is a "memory leak",
+    # restarted with a UserWarning while tasks wait (it happened in this suite)
+    import warnings
+
+    from joblib.externals.loky import get_reusable_executor
+
+    get_reusable_executor(reuse=True).shutdown(wait=True, kill_workers=True)  # fresh workers
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        got = sorted(i for i, _ in map_unordered(_keeps_memory, list(range(8)), workers=2))
+    assert got == list(range(8))
+    assert not [w for w in caught if "worker stopped" in str(w.message)]
+    get_reusable_executor(reuse=True).shutdown(wait=True, kill_workers=True)  # free the 640 MB

@@ -31,6 +31,7 @@ these numpy-heavy tasks about 2x slower here).
 from __future__ import annotations
 
 import os
+import sys
 import threading
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -66,7 +67,21 @@ def dask_worker_config() -> dict[str, Any]:
     return dict(_DASK_CONFIG)
 
 
+#: loky restarts a worker whose memory grew by 300 MB since its first task, warning "A
+#: worker stopped while some jobs were given to the executor ... memory leak". Our tasks
+#: keep what they should (compiled kernels, MuJoCo scenes, fixed layouts) and one robot
+#: calibration peaks near 1 GB, which the allocator need not give back: no leak, but a
+#: warning in normal use and a cold restart. The limit is raised in the worker, to this.
+WORKER_MEMORY_GROWTH_BYTES = 4 * 2**30
+
+
 def _call(fn: Callable[[T], R], index: int, item: T) -> tuple[int, R]:
+    # in a loky worker its executor module is loaded, and its loop reads this global after
+    # each task; elsewhere (this process, a Dask worker) nothing reads it
+    loky: Any = sys.modules.get("joblib.externals.loky.process_executor")
+    limit = getattr(loky, "_MAX_MEMORY_LEAK_SIZE", None)
+    if isinstance(limit, int) and limit < WORKER_MEMORY_GROWTH_BYTES:
+        loky._MAX_MEMORY_LEAK_SIZE = WORKER_MEMORY_GROWTH_BYTES
     return index, fn(item)
 
 
