@@ -27,7 +27,7 @@ import json
 import platform
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor, wait
 from contextlib import contextmanager
 from pathlib import Path
@@ -38,6 +38,8 @@ from rich.progress import Progress
 
 from .. import __version__
 from ..io import atomic_write_text, json_ready
+from ..learning import TrainingResult
+from ..perception import Calibration
 from ..progress import progress_bar
 from ..report import note_fields, write_report
 from .comparisons import run_comparisons
@@ -47,7 +49,7 @@ from .hyperparameters import run_hyperparameter_recovery
 from .incorrect_intervals import run_incorrect_intervals
 from .learning_curve import run_learning_curve
 from .psychometric import psychometric_summary
-from .runs import plan_runs, run_all, subset_agents
+from .runs import TrainingJob, plan_runs, run_all, subset_agents
 from .td_error import run_td_error
 from .time_estimation import RECIPES, calibrate_robot, run_time_estimation, task_robot_world
 
@@ -148,17 +150,7 @@ def reproduce(
     background = ThreadPoolExecutor(max_workers=1)
     with progress_bar("{task.description:<28}", console=console) as bar:
         stages = _Stages(bar)
-        robot_cal = task_cal = None
-        if robot_needed or other_world == "robot":
-            with stages.stage("robot calibration", 2) as advance:
-                # the learning robot's first: training waits for it alone
-                if robot_needed:
-                    task_cal = calibrate_robot(
-                        cfg, stage_rng(cfg.seed, "task_robot_calibration"), task_robot_world(cfg)
-                    )
-                advance(1)
-                robot_cal = calibrate_robot(cfg, stage_rng(cfg.seed, "robot_calibration"))
-                advance(1)
+        task_cal, robot_cal = _robot_calibrations(cfg, stages, robot_needed, other_world)
         jobs = plan_runs(cfg, task_cal[0] if task_cal else None)
         total = sum(j.config.n_episodes * j.config.n_agents for j in jobs)
         # training's worker processes run while this process runs stages 1 and 2
@@ -166,34 +158,7 @@ def reproduce(
         stop = threading.Event()
         training = background.submit(run_all, jobs, cfg.n_jobs, advance_training, stop)
         try:
-            with stages.stage("1 hyperparameters", 1) as advance:
-                results["hyperparameters"] = run_hyperparameter_recovery(
-                    cfg, stage_rng(cfg.seed, "hyperparameters")
-                )
-                advance(1)
-            n_int = len(cfg.time_intervals_s)
-            with stages.stage(
-                f"2 time estimation ({cfg.world})", n_int * (1 + (cfg.world == "robot"))
-            ) as advance:
-                te = run_time_estimation(
-                    cfg,
-                    cfg.world,
-                    stage_rng(cfg.seed, f"time_estimation_{cfg.world}"),
-                    robot_cal,
-                    advance,
-                )
-            if other_world is not None:
-                with stages.stage(
-                    f"2 time estimation ({other_world})", n_int * (1 + (other_world == "robot"))
-                ) as advance:
-                    te["other_world"] = run_time_estimation(
-                        cfg,
-                        other_world,
-                        stage_rng(cfg.seed, f"time_estimation_{other_world}"),
-                        robot_cal,
-                        advance,
-                    )
-            results["time_estimation"] = te
+            _perception_stages(cfg, stages, results, robot_cal, other_world)
             if task_cal is not None:
                 results["task_robot_calibration"] = task_cal[1]
             runs = training.result()
@@ -207,32 +172,7 @@ def reproduce(
         finally:
             background.shutdown(wait=False, cancel_futures=True)
         with stages.stage("analysis and report", 2) as advance:
-            main = runs["main"]
-            boundary_s = jobs[0].config.task.boundary_s
-            results["learning"] = run_learning_curve(main, cfg.first_episode)
-            results["incorrect_intervals"] = run_incorrect_intervals(main)
-            psy = psychometric_summary(main, cfg.first_episode)
-            psy["world"] = cfg.world
-            psy["n_agents"] = main.n_agents
-            if "robot" in runs:  # the robot side run beside the OU agents
-                other = psychometric_summary(runs["robot"], cfg.first_episode)
-                other["world"] = "robot"
-                other["n_agents"] = runs["robot"].n_agents
-                psy["other_world"] = other
-            results["psychometric"] = psy
-            results["td_error"] = run_td_error(
-                main, cfg.td_stages, step_s=jobs[0].config.task.step_s
-            )
-            k = cfg.comparison_agents
-            descriptions = {j.name: j.description for j in jobs}
-            variants = {
-                "microstimuli_gp": (descriptions["main"], subset_agents(main, k)),
-                "csc_gp": (descriptions["csc"], runs["csc"]),
-                "presence_gp": (descriptions["presence"], runs["presence"]),
-                "microstimuli_ideal_clock": (descriptions["ideal"], runs["ideal"]),
-            }
-            results["comparisons"] = run_comparisons(variants, cfg.first_episode, boundary_s)
-            results["exploration"] = measured_results()
+            _analyse_runs(cfg, runs, jobs, results)
             results = json_ready(results)
             results.update(note_fields(results))
             advance(1)
@@ -245,3 +185,99 @@ def reproduce(
             atomic_write_text(out_dir / "results.json", text)
             advance(1)
     return results
+
+
+#: a robot calibration and its summary (:func:`.time_estimation.calibrate_robot`)
+_RobotCalibration = tuple[Calibration, dict[str, Any]]
+
+
+def _robot_calibrations(
+    cfg: ReproduceConfig, stages: _Stages, robot_needed: bool, other_world: str | None
+) -> tuple[_RobotCalibration | None, _RobotCalibration | None]:
+    """The learning robot's calibration (with its summary; None if no agent needs it) and
+    the wandering robot's (None if no stage reads it), both in the stage "robot calibration"."""
+    robot_cal = task_cal = None
+    if robot_needed or other_world == "robot":
+        with stages.stage("robot calibration", 2) as advance:
+            # the learning robot's first: training waits for it alone
+            if robot_needed:
+                task_cal = calibrate_robot(
+                    cfg, stage_rng(cfg.seed, "task_robot_calibration"), task_robot_world(cfg)
+                )
+            advance(1)
+            robot_cal = calibrate_robot(cfg, stage_rng(cfg.seed, "robot_calibration"))
+            advance(1)
+    return task_cal, robot_cal
+
+
+def _perception_stages(
+    cfg: ReproduceConfig,
+    stages: _Stages,
+    results: dict[str, Any],
+    robot_cal: _RobotCalibration | None,
+    other_world: str | None,
+) -> None:
+    """Stages 1 (hyperparameter recovery) and 2 (time estimation, on ``cfg.world`` and
+    ``other_world``), into ``results``."""
+    with stages.stage("1 hyperparameters", 1) as advance:
+        results["hyperparameters"] = run_hyperparameter_recovery(
+            cfg, stage_rng(cfg.seed, "hyperparameters")
+        )
+        advance(1)
+    n_int = len(cfg.time_intervals_s)
+    with stages.stage(
+        f"2 time estimation ({cfg.world})", n_int * (1 + (cfg.world == "robot"))
+    ) as advance:
+        te = run_time_estimation(
+            cfg,
+            cfg.world,
+            stage_rng(cfg.seed, f"time_estimation_{cfg.world}"),
+            robot_cal,
+            advance,
+        )
+    if other_world is not None:
+        with stages.stage(
+            f"2 time estimation ({other_world})", n_int * (1 + (other_world == "robot"))
+        ) as advance:
+            te["other_world"] = run_time_estimation(
+                cfg,
+                other_world,
+                stage_rng(cfg.seed, f"time_estimation_{other_world}"),
+                robot_cal,
+                advance,
+            )
+    results["time_estimation"] = te
+
+
+def _analyse_runs(
+    cfg: ReproduceConfig,
+    runs: dict[str, TrainingResult],
+    jobs: Sequence[TrainingJob],
+    results: dict[str, Any],
+) -> None:
+    """Stages 3-6 from the training runs (learning curve, incorrect intervals,
+    psychometric curve, TD error, the representations compared), into ``results``."""
+    main = runs["main"]
+    boundary_s = jobs[0].config.task.boundary_s
+    results["learning"] = run_learning_curve(main, cfg.first_episode)
+    results["incorrect_intervals"] = run_incorrect_intervals(main)
+    psy = psychometric_summary(main, cfg.first_episode)
+    psy["world"] = cfg.world
+    psy["n_agents"] = main.n_agents
+    if "robot" in runs:  # the robot side run beside the OU agents
+        other = psychometric_summary(runs["robot"], cfg.first_episode)
+        other["world"] = "robot"
+        other["n_agents"] = runs["robot"].n_agents
+        psy["other_world"] = other
+    results["psychometric"] = psy
+    results["td_error"] = run_td_error(main, cfg.td_stages, step_s=jobs[0].config.task.step_s)
+    k = cfg.comparison_agents
+    descriptions = {j.name: j.description for j in jobs}
+    variants = {
+        "microstimuli_gp": (descriptions["main"], subset_agents(main, k)),
+        "csc_gp": (descriptions["csc"], runs["csc"]),
+        "presence_gp": (descriptions["presence"], runs["presence"]),
+        "microstimuli_ideal_clock": (descriptions["ideal"], runs["ideal"]),
+    }
+    results["comparisons"] = run_comparisons(variants, cfg.first_episode, boundary_s)
+    results["exploration"] = measured_results()
