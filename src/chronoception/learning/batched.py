@@ -24,10 +24,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from chronoception.learning.agent import N_ACTIONS
-from chronoception.learning.config import AgentConfig, TrainingConfig, same_config
+from chronoception.learning.config import AgentConfig, TrainingConfig, first_match, same_config
 from chronoception.learning.features import StatePresentation
 from chronoception.learning.kernels import linear_q, td_update
-from chronoception.learning.perceiving import AgentTiming, FrameRecorder, first_match
+from chronoception.learning.perceiving import AgentTiming, FrameRecorder
 from chronoception.learning.result import (
     TrainingResult,
     empty_td_table,

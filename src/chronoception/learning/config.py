@@ -29,6 +29,15 @@ def same_config(a: object, b: object) -> bool:
         return False
 
 
+def first_match(items: list[object], item: object) -> int:
+    """Index of the first of ``items`` equal to ``item`` (appended if none is)."""
+    for i, other in enumerate(items):
+        if same_config(other, item):
+            return i
+    items.append(item)
+    return len(items) - 1
+
+
 @dataclass(frozen=True)
 class AgentConfig:
     """Linear Q-learning with eligibility traces (paper eq. (6), Algorithm 1, appendix)."""

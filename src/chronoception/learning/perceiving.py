@@ -14,7 +14,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from chronoception.learning.config import same_config
+from chronoception.learning.config import first_match
 from chronoception.learning.rng import AgentStreams, agent_streams
 from chronoception.learning.timers import (
     BatchedGPTimer,
@@ -31,7 +31,7 @@ from ..arrays import FloatArray, Int64Array, IntArray
 if TYPE_CHECKING:
     from chronoception.learning.batched import _Columns, _Episodes
 
-__all__ = ["AgentTiming", "FrameRecorder", "append_frames", "first_match"]
+__all__ = ["AgentTiming", "FrameRecorder", "append_frames"]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -92,15 +92,6 @@ class FrameRecorder:
         if n_new:
             self.last_frame[acting] = frames[rows, -1]
             self.has_last[acting] = True
-
-
-def first_match(items: list[object], item: object) -> int:
-    """Index of the first of ``items`` equal to ``item`` (appended if none is)."""
-    for i, other in enumerate(items):
-        if same_config(other, item):
-            return i
-    items.append(item)
-    return len(items) - 1
 
 
 @dataclass

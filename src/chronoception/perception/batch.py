@@ -175,6 +175,13 @@ def _peak_points(grid: FloatArray, logpost: FloatArray) -> tuple[FloatArray, Int
     return mode, inner
 
 
+def _row_grids(low: FloatArray, high: FloatArray, n: int) -> FloatArray:
+    """Row b: n candidates geometrically spaced from ``low[b]`` to ``high[b]`` [B, n], in
+    C order (``geomspace`` along axis 1 returns F order, which compiles the kernels that
+    read the grids a second time)."""
+    return np.ascontiguousarray(np.geomspace(low, high, n, axis=1))
+
+
 def _modes(grid: FloatArray, logpost: FloatArray) -> FloatArray:
     """The mode of :func:`.estimation._summarise` for rows of ``grid``, ``logpost`` [B, T]
     (every row with a finite value)."""
@@ -566,7 +573,7 @@ class BatchedMapEstimator:
             [(k, f, -1, -1) for k, f in zip(kid, frames, strict=True)],
             kernels,
             n,
-            lambda r: np.geomspace(lo[r], hi[r], _COARSE, axis=1),
+            lambda r: _row_grids(lo[r], hi[r], _COARSE),
         )
         coarse = self._coarse.grids[coarse_slot]
         kappa, i0, i1, usable = _refinement(
@@ -581,7 +588,7 @@ class BatchedMapEstimator:
             list(zip(kid, frames, i0.tolist(), i1.tolist(), strict=True)),
             kernels,
             n,
-            lambda r: np.geomspace(coarse[r, i0[r]], coarse[r, i1[r]], _FINE, axis=1),
+            lambda r: _row_grids(coarse[r, i0[r]], coarse[r, i1[r]], _FINE),
         )
         fine = self._fine.grids[fine_slot]
         llf = self._fine.logliks(yc, n, fine_slot)
@@ -592,8 +599,7 @@ class BatchedMapEstimator:
         reference's own filters (:func:`.batch_likelihood._per_sensor_logliks`)."""
         ref = self._kernel[src, 3]
         lo, hi = (n - 1) * _U_MIN / ref, (n - 1) * _U_MAX / ref
-        # C order (geomspace along axis 1 returns F order): one compiled signature
-        coarse = np.ascontiguousarray(np.geomspace(lo, hi, _COARSE, axis=1))
+        coarse = _row_grids(lo, hi, _COARSE)
         # the data-free half cached per (kernel, frames, candidates), as _shared_ou's
         tid, frames, cache = self._terms_id[src].tolist(), n.tolist(), self._terms_cache
         keys = [(k, f, -1, -1) for k, f in zip(tid, frames, strict=True)]
@@ -605,7 +611,7 @@ class BatchedMapEstimator:
             _REFINE_NATS,
         )
         rows = np.arange(yc.shape[0])
-        fine = np.ascontiguousarray(np.geomspace(coarse[rows, i0], coarse[rows, i1], _FINE, axis=1))
+        fine = _row_grids(coarse[rows, i0], coarse[rows, i1], _FINE)
         keys = list(zip(tid, frames, i0.tolist(), i1.tolist(), strict=True))
         llf = self._terms.logliks(yc, n, src, fine, keys, cache)
         return self._posterior_modes(fine, llf, kappa, usable, lo, hi)
@@ -653,7 +659,7 @@ class BatchedMapEstimator:
         mode_ml = np.exp(vertex[sel])
         s_log = np.sqrt(kappa[sel] / curvature[sel])
         low, high, log_mode = _sandwich_range(mode_ml, s_log, lo[sel], hi[sel])
-        new_grid = np.ascontiguousarray(np.geomspace(low, high, n, axis=1))
+        new_grid = _row_grids(low, high, n)
         logpost = -0.5 * ((np.log(new_grid) - log_mode[:, None]) / s_log[:, None]) ** 2
         out[sel] = _modes(new_grid, logpost)
         return out
