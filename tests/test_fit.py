@@ -18,7 +18,7 @@ from chronoception.engines import (
     simulate_behaviour,
 )
 from chronoception.engines.fit import _support_set, fit_counts
-from chronoception.engines.fit_grid import simulate_counts
+from chronoception.engines.fit_grid import simulate_grid
 from chronoception.engines.recovery import format_recovery, recover
 from chronoception.learning import (
     AgentConfig,
@@ -285,13 +285,13 @@ def test_simulations_are_identical_on_both_engines() -> None:
         bootstrap=0,
     )
     totals: list[int] = []
-    local = simulate_counts(
+    local = simulate_grid(
         settings, [0.9, 2.1], engine="local", workers=2, progress=lambda d, t: totals.append(t)
     )
     assert set(totals) == {2}  # one task per M: its cells trained together, its probes
-    dask = simulate_counts(settings, [0.9, 2.1], engine="dask", workers=2)
-    for a, b in zip(local, dask, strict=True):
-        np.testing.assert_array_equal(a, b)
+    dask = simulate_grid(settings, [0.9, 2.1], engine="dask", workers=2)
+    np.testing.assert_array_equal(local.n_long, dask.n_long)
+    np.testing.assert_array_equal(local.n_choice, dask.n_choice)
 
 
 def test_fit_cli_writes_json_and_plot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

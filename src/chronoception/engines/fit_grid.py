@@ -33,7 +33,6 @@ __all__ = [
     "FitSettings",
     "Point",
     "SimulatedGrid",
-    "simulate_counts",
     "simulate_grid",
 ]
 
@@ -202,28 +201,6 @@ class SimulatedGrid:
     perceptual_weber: dict[tuple[int, int], float]
     """(M, N) -> Weber fraction of the agents' probe perceptions
     (:func:`~chronoception.analysis.identifiable.weber_fraction`)."""
-
-
-def simulate_counts(
-    settings: FitSettings,
-    intervals_s: Sequence[float],
-    *,
-    engine: str = "local",
-    workers: int = 2,
-    scheduler: str | None = None,
-    progress: Callable[[int, int], None] | None = None,
-) -> tuple[Int64Array, Int64Array]:
-    """Long choices and choices per cell, agent and interval: two arrays [cells, K, I]
-    (the counts of :func:`simulate_grid`)."""
-    grid = simulate_grid(
-        settings,
-        intervals_s,
-        engine=engine,
-        workers=workers,
-        scheduler=scheduler,
-        progress=progress,
-    )
-    return grid.n_long, grid.n_choice
 
 
 def simulate_grid(
