@@ -317,7 +317,8 @@ def match_scans(
     if not (scale_m > 0 and iterations >= 1):
         raise ValueError("'scale_m' must be > 0 and 'iterations' >= 1")
     prep = prepare_scans(np.stack([ref, new]), geometry)
-    tab, x_new, y_new, ok_new = prep.brackets[0], prep.x[1], prep.y[1], prep.ok[1]
+    ok_new = prep.ok[1]
+    pair = (prep.brackets[0], prep.x[1], prep.y[1], ok_new)
     residuals = np.empty(geometry.n_beams)
     hess = np.empty((3, 3))
     grad = np.empty(3)
@@ -326,15 +327,13 @@ def match_scans(
     for row in st:
         pose = row.copy()
         cost, _ = _gauss_newton(
-            tab, x_new, y_new, ok_new, geo, pose, COARSE_ITERATIONS if len(st) > 1 else iterations,
-            hess, grad, residuals, False, 0.0, 0,
+            pair, geo, pose, COARSE_ITERATIONS if len(st) > 1 else iterations, hess, grad,
+            residuals, False, 0.0, 0,
         )  # fmt: skip
         if cost < best_cost:
             best, best_cost = pose, cost
     pose = best.copy()
-    cost, n_assoc = _gauss_newton(
-        tab, x_new, y_new, ok_new, geo, pose, iterations, hess, grad, residuals, False, 0.0, 0
-    )
+    cost, n_assoc = _gauss_newton(pair, geo, pose, iterations, hess, grad, residuals, False, 0.0, 0)
     return ScanMatch(
         motion=pose,
         information=hess.copy(),

@@ -129,6 +129,10 @@ def _surface_normals(
 #: columns of a reference scan's bracket table (:func:`_brackets`)
 _SX, _SY, _DX, _DY, _NX, _NY = range(6)
 
+#: a pair of scans to match, as :func:`_prepare_scans` makes them: (the reference's
+#: bracket table [M, 6], the new scan's points x, y [M] and in-range flags [M])
+Pair = tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_]]
+
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _brackets(
@@ -201,10 +205,7 @@ def _damped_step(hess: FloatArray, grad: FloatArray) -> tuple[bool, float, float
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _evaluate(
-    tab: FloatArray,
-    x_new: FloatArray,
-    y_new: FloatArray,
-    ok_new: NDArray[np.bool_],
+    pair: Pair,
     geo: tuple[float, float, bool, float],
     pose: FloatArray,
     last: bool,
@@ -216,6 +217,7 @@ def _evaluate(
     sum w J J^T) and the number of associated points; with ``last`` also the robust cost
     and ``residuals`` [M] (the intermediate passes need neither; the cost is 0 without).
     ``geo``: (angle_min, increment, full circle, Cauchy scale)."""
+    tab, x_new, y_new, ok_new = pair
     angle_min, increment, full, scale = geo
     m_ref = tab.shape[0]
     c, s = math.cos(pose[2]), math.sin(pose[2])
@@ -278,10 +280,7 @@ def _evaluate(
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _gauss_newton(
-    tab: FloatArray,
-    x_new: FloatArray,
-    y_new: FloatArray,
-    ok_new: NDArray[np.bool_],
+    pair: Pair,
     geo: tuple[float, float, bool, float],
     pose: FloatArray,
     iterations: int,
@@ -303,14 +302,12 @@ def _gauss_newton(
     for it in range(iterations + 1):
         last = it == iterations
         if it > 0 or not evaluated:
-            cost, n_assoc = _evaluate(
-                tab, x_new, y_new, ok_new, geo, pose, last, hess, grad, residuals
-            )
+            cost, n_assoc = _evaluate(pair, geo, pose, last, hess, grad, residuals)
         if last:
             break
         ok, d0, d1, d2 = _damped_step(hess, grad) if n_assoc >= 3 else (False, 0.0, 0.0, 0.0)
         if not ok:  # stuck: this pass is the final one
-            return _evaluate(tab, x_new, y_new, ok_new, geo, pose, True, hess, grad, residuals)
+            return _evaluate(pair, geo, pose, True, hess, grad, residuals)
         pose[0] += d0
         pose[1] += d1
         pose[2] += d2
@@ -361,10 +358,7 @@ def _prepare_scans(
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _best_start(
-    tab: FloatArray,
-    x_new: FloatArray,
-    y_new: FloatArray,
-    ok_new: NDArray[np.bool_],
+    pair: Pair,
     geo: tuple[float, float, bool, float],
     v: float,
     w: float,
@@ -402,9 +396,8 @@ def _best_start(
                 _arc_into(v, w, gaps[q], pose)
                 pose[2] += rotation_offsets[r]
             cost, n_assoc = _gauss_newton(
-                tab, x_new, y_new, ok_new, geo, pose, COARSE_ITERATIONS, hess, grad,
-                residuals, False, 0.0, 0,
-            )  # fmt: skip
+                pair, geo, pose, COARSE_ITERATIONS, hess, grad, residuals, False, 0.0, 0
+            )
             if cost < best_cost:
                 best_cost, best_n, found = cost, n_assoc, True
                 best[:] = pose
@@ -485,8 +478,9 @@ def _match_sequence(
     prev_gap = -1.0
     prev_cost = np.inf
     for k in range(index.shape[0] - 1):
-        tab, new = tabs[index[k]], index[k + 1]
-        x_new, y_new, ok_new = xs[new], ys[new], oks[new]
+        new = index[k + 1]
+        ok_new = oks[new]
+        pair = (tabs[index[k]], xs[new], ys[new], ok_new)
         if prev_gap > 0.0:
             n_gaps = 3
             gaps[0] = prev_gap
@@ -496,15 +490,14 @@ def _match_sequence(
             n_gaps = n_grid
             gaps[:n_grid] = gap_grid
         found, cost, n_assoc = _best_start(
-            tab, x_new, y_new, ok_new, geo, v[k], w[k], gaps, n_gaps, prev_gap > 0.0,
-            prev_cost, rotation_offsets, best, hess, grad, residuals,
+            pair, geo, v[k], w[k], gaps, n_gaps, prev_gap > 0.0, prev_cost, rotation_offsets,
+            best, hess, grad, residuals,
         )  # fmt: skip
         pose[:] = best
         # the refinement's first pass would recompute the best start's last one
         cost, n_assoc = _gauss_newton(
-            tab, x_new, y_new, ok_new, geo, pose, iterations, hess, grad, residuals, found,
-            cost, n_assoc,
-        )  # fmt: skip
+            pair, geo, pose, iterations, hess, grad, residuals, found, cost, n_assoc
+        )
         n_valid, changed, unassociated, variances[k] = _residual_summary(
             residuals, ok_new, scale, change_threshold
         )
