@@ -411,6 +411,7 @@ def test_motion_noise_gradient_is_the_derivative_of_its_likelihood() -> None:
     differences, at a point with every parameter away from its default (gains, powers,
     offsets, a standing gap, a singular information matrix)."""
     from chronoception.perception.scan_change.likelihood import (
+        _gap_arrays,
         _motion_constant,
         _motion_constant_slope,
         _motion_loglik,
@@ -432,16 +433,12 @@ def test_motion_noise_gradient_is_the_derivative_of_its_likelihood() -> None:
     def total(p: np.ndarray) -> float:
         n = MotionNoise.from_vector(p)
         out = np.empty((f.n_gaps, 1))
-        _motion_loglik(
-            f.motion, f.information, f.v, f.omega, f.standing, gaps, n.arrays(), True, 0.0, out
-        )
+        _motion_loglik(_gap_arrays(f), gaps, n.arrays(), True, 0.0, out)
         return float(out.sum()) + f.n_gaps * _motion_constant(n.nu)
 
     out = np.empty((f.n_gaps, 1))
     grad = np.empty(14)
-    _motion_loglik_grad(
-        f.motion, f.information, f.v, f.omega, f.standing, gaps, noise.arrays(), out, grad
-    )
+    _motion_loglik_grad(_gap_arrays(f), gaps, noise.arrays(), out, grad)
     grad[9] += f.n_gaps * _motion_constant_slope(noise.nu)
     assert float(out.sum()) + f.n_gaps * _motion_constant(noise.nu) == total(x)
     for p in range(14):
@@ -463,6 +460,7 @@ def test_gap_likelihood_of_all_candidates_is_each_candidate_alone(
     from chronoception.perception.scan_change import likelihood
     from chronoception.perception.scan_change.likelihood import (
         GapLikelihood,
+        _gap_arrays,
         _motion_constant,
         _motion_loglik,
         change_log_likelihood,
@@ -487,9 +485,8 @@ def test_gap_likelihood_of_all_candidates_is_each_candidate_alone(
         out = np.empty((f.n_gaps, 1))
         for d, g in enumerate(gaps):
             _motion_loglik(
-                f.motion, f.information, f.v, f.omega, f.standing, np.full(f.n_gaps, g),
-                noise.arrays(), True, variance_gap, out,
-            )  # fmt: skip
+                _gap_arrays(f), np.full(f.n_gaps, g), noise.arrays(), True, variance_gap, out
+            )
             want = out[:, 0] + _motion_constant(noise.nu)
             want += change_log_likelihood(f, change, gaps[d : d + 1])[:, 0]
             np.testing.assert_array_equal(got[:, d], want)

@@ -23,6 +23,7 @@ from ..threads import map_threads, n_threads
 from .likelihood import (
     _change_loglik,
     _change_terms,
+    _gap_arrays,
     _motion_constant,
     _motion_constant_slope,
     _motion_loglik,
@@ -91,8 +92,7 @@ def _fit_motion_noise(
 ) -> MotionNoise:
     """Maximum likelihood of :class:`MotionNoise` on gaps of known length."""
     g = np.ascontiguousarray(gaps, dtype=np.float64)
-    motion = np.ascontiguousarray(f.motion)
-    information = np.ascontiguousarray(f.information)
+    measured = _gap_arrays(f)
     out = np.empty((f.n_gaps, 1))
     grad = np.empty(14)
 
@@ -101,9 +101,7 @@ def _fit_motion_noise(
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             noise = MotionNoise.from_vector(p)
             # one candidate per gap: its true length, with the analytic gradient
-            _motion_loglik_grad(
-                motion, information, f.v, f.omega, f.standing, g, noise.arrays(), out, grad
-            )
+            _motion_loglik_grad(measured, g, noise.arrays(), out, grad)
             val = -(float(out.sum()) + f.n_gaps * _motion_constant(noise.nu))
             slope = -grad
             slope[9] -= f.n_gaps * _motion_constant_slope(noise.nu)
@@ -114,9 +112,7 @@ def _fit_motion_noise(
     def value(p: FloatArray) -> float:
         with np.errstate(over="ignore", invalid="ignore"):
             noise = MotionNoise.from_vector(p)
-            _motion_loglik(
-                motion, information, f.v, f.omega, f.standing, g, noise.arrays(), True, 0.0, out
-            )
+            _motion_loglik(measured, g, noise.arrays(), True, 0.0, out)
             val = -(float(out.sum()) + f.n_gaps * _motion_constant(noise.nu))
         return val if math.isfinite(val) else 1e300
 

@@ -37,17 +37,39 @@ ARCS_ONCE = True
 #: products, as before; floating-point noise apart the same; ``bench`` times both)
 ONE_FORWARD_FFT = True
 
+#: a window's gaps as the compiled likelihoods read them (:func:`_gap_arrays`):
+#: (motion [G, 3], information [G, 3, 3], v [G], omega [G], standing [G])
+GapArrays = tuple[FloatArray, FloatArray, FloatArray, FloatArray, NDArray[np.bool_]]
+
+
+def _gap_arrays(features: ScanFeatures) -> GapArrays:
+    """The arrays of ``features`` that the compiled likelihoods read (:data:`GapArrays`)."""
+    return (
+        np.ascontiguousarray(features.motion),
+        np.ascontiguousarray(features.information),
+        features.v,
+        features.omega,
+        features.standing,
+    )
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _det3(h: FloatArray) -> float:
+    """det H of a 3 x 3 H, by its first row's cofactors."""
+    det: float = (
+        h[0, 0] * (h[1, 1] * h[2, 2] - h[1, 2] * h[2, 1])
+        - h[0, 1] * (h[1, 0] * h[2, 2] - h[1, 2] * h[2, 0])
+        + h[0, 2] * (h[1, 0] * h[2, 1] - h[1, 1] * h[2, 0])
+    )
+    return det
+
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _inverse_information(h: FloatArray, matcher_scale: float) -> tuple[float, ...]:
     """The six entries (00, 01, 02, 11, 12, 22) of matcher_scale * H^-1 by the adjugate.
 
     A singular H (nothing to match) is a very uncertain match: 1e6 * identity."""
-    det = (
-        h[0, 0] * (h[1, 1] * h[2, 2] - h[1, 2] * h[2, 1])
-        - h[0, 1] * (h[1, 0] * h[2, 2] - h[1, 2] * h[2, 0])
-        + h[0, 2] * (h[1, 0] * h[2, 1] - h[1, 1] * h[2, 0])
-    )
+    det = _det3(h)
     if not det > 1e-300:
         return 1e6, 0.0, 0.0, 1e6, 0.0, 1e6
     c = matcher_scale / det
@@ -156,11 +178,7 @@ def _gap_logpdf(
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _motion_loglik(
-    motion: FloatArray,
-    info: FloatArray,
-    v: FloatArray,
-    w: FloatArray,
-    standing: NDArray[np.bool_],
+    measured: GapArrays,
     gaps: FloatArray,
     prm: FloatArray,
     own: bool,
@@ -177,6 +195,7 @@ def _motion_loglik(
     not depend on the candidate (a standing gap, or ``var_gap > 0``) its factor is
     computed once per gap (the same operations: the same values).
     """
+    motion, info, v, w, standing = measured
     if own:
         for k in range(motion.shape[0]):
             sig = _inverse_information(info[k], prm[2])
@@ -191,7 +210,7 @@ def _motion_loglik(
         return
     means = np.empty((motion.shape[0], gaps.shape[0], 3))
     _arc_means(v, w, gaps, prm, means)
-    _motion_loglik_at(motion, info, standing, gaps, means, prm, var_gap, out)
+    _motion_loglik_at(measured, gaps, means, prm, var_gap, out)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -217,9 +236,7 @@ def _arc_means(
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _motion_loglik_at(
-    motion: FloatArray,
-    info: FloatArray,
-    standing: NDArray[np.bool_],
+    measured: GapArrays,
     gaps: FloatArray,
     means: FloatArray,
     prm: FloatArray,
@@ -228,6 +245,7 @@ def _motion_loglik_at(
 ) -> None:
     """:func:`_motion_loglik` (not ``own``) given the mean motions ``means`` [G, D, 3]
     (:func:`_arc_means`) -> out [G, D]."""
+    motion, info, _, _, standing = measured
     n_d = gaps.shape[0]
     for k in range(motion.shape[0]):
         sig = _inverse_information(info[k], prm[2])
@@ -303,11 +321,7 @@ def _arc_and_slopes(
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _motion_loglik_grad(
-    motion: FloatArray,
-    info: FloatArray,
-    v: FloatArray,
-    w: FloatArray,
-    standing: NDArray[np.bool_],
+    measured: GapArrays,
     gaps: FloatArray,
     prm: FloatArray,
     out: FloatArray,
@@ -321,6 +335,7 @@ def _motion_loglik_grad(
     w = (nu + 3) / (nu + q): d/de = -w u, d/dA = (w u u' - A^-1) / 2,
     d/dnu = -log1p(q / nu) / 2 + (nu + 3) q / (2 nu (nu + q)).
     """
+    motion, info, v, w, standing = measured
     de = np.zeros((14, 3))
     grad[:] = 0.0
     nu = prm[9]
@@ -328,12 +343,7 @@ def _motion_loglik_grad(
         h = info[k]
         sig = _inverse_information(h, prm[2])
         s00, s01, s02, s11, s12, s22 = sig
-        det = (
-            h[0, 0] * (h[1, 1] * h[2, 2] - h[1, 2] * h[2, 1])
-            - h[0, 1] * (h[1, 0] * h[2, 2] - h[1, 2] * h[2, 0])
-            + h[0, 2] * (h[1, 0] * h[2, 1] - h[1, 1] * h[2, 0])
-        )
-        scaled = det > 1e-300  # else 1e6 identity, whatever the matcher scale
+        scaled = _det3(h) > 1e-300  # else 1e6 identity, whatever the matcher scale
         g = gaps[k]
         # the value is _motion_loglik's (own): the same mean (_arc_and_slopes computes it
         # as _gap_mean does) and the same Cholesky (a gap it rejects contributes nothing)
@@ -406,11 +416,7 @@ def motion_log_likelihood(
     """
     out = np.empty((features.n_gaps, gaps.shape[0]))
     _motion_loglik(
-        np.ascontiguousarray(features.motion),
-        np.ascontiguousarray(features.information),
-        features.v,
-        features.omega,
-        features.standing,
+        _gap_arrays(features),
         np.ascontiguousarray(gaps, dtype=np.float64),
         noise.arrays(),
         False,
@@ -462,10 +468,7 @@ class GapLikelihood:
         change: ChangeModel | None,
         gaps: FloatArray,
     ) -> None:
-        self._motion = np.ascontiguousarray(features.motion)
-        self._information = np.ascontiguousarray(features.information)
-        self._standing = features.standing
-        self._v, self._omega = features.v, features.omega
+        self._measured = _gap_arrays(features)
         self._gaps = np.ascontiguousarray(gaps, dtype=np.float64)
         self._prm = noise.arrays()
         self._constant = _motion_constant(noise.nu)
@@ -476,12 +479,12 @@ class GapLikelihood:
     def __call__(self, variance_gap: float = 0.0) -> FloatArray:
         """log p(m_k, n_k | Delta_k = gaps[d]): [G, D]."""
         if not ARCS_ONCE:
-            _arc_means(self._v, self._omega, self._gaps, self._prm, self._means)
+            _, _, v, w, _ = self._measured
+            _arc_means(v, w, self._gaps, self._prm, self._means)
         out = np.empty(self._means.shape[:2])
         _motion_loglik_at(
-            self._motion, self._information, self._standing, self._gaps, self._means,
-            self._prm, float(variance_gap), out,
-        )  # fmt: skip
+            self._measured, self._gaps, self._means, self._prm, float(variance_gap), out
+        )
         out += self._constant
         if self._change is not None:
             out += self._change
