@@ -63,6 +63,14 @@ __all__ = [
     "prepare_scans",
 ]
 
+# the matcher's default settings (:func:`match_scan_sequence` describes them), the same
+# wherever scans are matched: the scan-change model's features use them too
+DEFAULT_GAP_GRID_S = (0.03, 0.1, 0.3, 1.0)
+DEFAULT_ROTATION_OFFSETS_RAD = (0.0,)
+DEFAULT_SCALE_M = 0.05
+DEFAULT_ITERATIONS = 20
+DEFAULT_CHANGE_THRESHOLD_M = 0.2
+
 
 @dataclass(frozen=True)
 class BeamGeometry:
@@ -205,11 +213,11 @@ def match_scan_sequence(
     v: ArrayLike,
     omega: ArrayLike,
     *,
-    gap_grid_s: ArrayLike = (0.03, 0.1, 0.3, 1.0),
-    rotation_offsets_rad: ArrayLike = (0.0,),
-    scale_m: float = 0.05,
-    iterations: int = 20,
-    change_threshold_m: float = 0.2,
+    gap_grid_s: ArrayLike = DEFAULT_GAP_GRID_S,
+    rotation_offsets_rad: ArrayLike = DEFAULT_ROTATION_OFFSETS_RAD,
+    scale_m: float = DEFAULT_SCALE_M,
+    iterations: int = DEFAULT_ITERATIONS,
+    change_threshold_m: float = DEFAULT_CHANGE_THRESHOLD_M,
 ) -> SequenceMatch:
     """Match every scan of ``frames`` [N, M] to the one before it.
 
@@ -252,11 +260,11 @@ def match_prepared_sequence(
     v: ArrayLike,
     omega: ArrayLike,
     *,
-    gap_grid_s: ArrayLike = (0.03, 0.1, 0.3, 1.0),
-    rotation_offsets_rad: ArrayLike = (0.0,),
-    scale_m: float = 0.05,
-    iterations: int = 20,
-    change_threshold_m: float = 0.2,
+    gap_grid_s: ArrayLike = DEFAULT_GAP_GRID_S,
+    rotation_offsets_rad: ArrayLike = DEFAULT_ROTATION_OFFSETS_RAD,
+    scale_m: float = DEFAULT_SCALE_M,
+    iterations: int = DEFAULT_ITERATIONS,
+    change_threshold_m: float = DEFAULT_CHANGE_THRESHOLD_M,
 ) -> SequenceMatch:
     """:func:`match_scan_sequence` of the prepared scans ``index`` [N] (scan numbers of
     ``prepared``, in that order; the other arguments as there): the same result as
@@ -301,8 +309,8 @@ def match_scans(
     geometry: BeamGeometry,
     start: ArrayLike | None = None,
     *,
-    scale_m: float = 0.05,
-    iterations: int = 20,
+    scale_m: float = DEFAULT_SCALE_M,
+    iterations: int = DEFAULT_ITERATIONS,
 ) -> ScanMatch:
     """The rigid motion (t_x, t_y, dtheta) of ``scan``'s frame in ``reference``'s.
 

@@ -18,7 +18,12 @@ from ...arrays import FloatArray, IntArray
 from ..estimation import parse_prior
 from ..motion import as_commands
 from ..sampling import nearest_frames
-from ..scan_matching import BeamGeometry, prepare_scans
+from ..scan_matching import (
+    DEFAULT_CHANGE_THRESHOLD_M,
+    DEFAULT_SCALE_M,
+    BeamGeometry,
+    prepare_scans,
+)
 from ..threads import map_threads, n_threads
 from .likelihood import (
     _change_loglik,
@@ -196,8 +201,8 @@ class ScanChangeCalibrator:
         jitter_sd: float = 0.25,
         n_frames: int = 60,
         window_lengths_s: tuple[float, ...] = WINDOW_LENGTHS_S,
-        scale_m: float = 0.05,
-        change_threshold_m: float = 0.2,
+        scale_m: float = DEFAULT_SCALE_M,
+        change_threshold_m: float = DEFAULT_CHANGE_THRESHOLD_M,
         max_windows: int = 30,
         seed: int = 0,
         n_jobs: int | None = None,

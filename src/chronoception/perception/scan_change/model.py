@@ -14,7 +14,14 @@ from numpy.typing import ArrayLike, NDArray
 from ...arrays import FloatArray, IntArray
 from ...json_format import JsonFormat
 from ..motion import as_commands, gap_commands
-from ..scan_matching import BeamGeometry, PreparedScans, match_prepared_sequence, prepare_scans
+from ..scan_matching import (
+    DEFAULT_CHANGE_THRESHOLD_M,
+    DEFAULT_SCALE_M,
+    BeamGeometry,
+    PreparedScans,
+    match_prepared_sequence,
+    prepare_scans,
+)
 
 __all__ = [
     "ChangeModel",
@@ -106,8 +113,8 @@ def scan_features(
     commands: ArrayLike,
     geometry: BeamGeometry,
     *,
-    scale_m: float = 0.05,
-    change_threshold_m: float = 0.2,
+    scale_m: float = DEFAULT_SCALE_M,
+    change_threshold_m: float = DEFAULT_CHANGE_THRESHOLD_M,
 ) -> ScanFeatures:
     """Match every frame to the one before it (:func:`.scan_matching.match_scan_sequence`),
     starting on the commanded arcs; frames [N, M] (ranges, NaN = missing), commands [N, 2]."""
@@ -128,8 +135,8 @@ def prepared_scan_features(
     index: IntArray,
     commands: ArrayLike,
     *,
-    scale_m: float = 0.05,
-    change_threshold_m: float = 0.2,
+    scale_m: float = DEFAULT_SCALE_M,
+    change_threshold_m: float = DEFAULT_CHANGE_THRESHOLD_M,
 ) -> ScanFeatures:
     """:func:`scan_features` of the scans ``index`` [N] of ``prepared``
     (:func:`.scan_matching.prepare_scans`), commands [N, 2] theirs: the same values,
@@ -294,8 +301,8 @@ class ScanChangeCalibration(JsonFormat):
     log_bias_se: list[float] = field(default_factory=list)
     regime_min: list[list[float]] = field(default_factory=list)
     regime_max: list[list[float]] = field(default_factory=list)
-    scale_m: float = 0.05
-    change_threshold_m: float = 0.2
+    scale_m: float = DEFAULT_SCALE_M
+    change_threshold_m: float = DEFAULT_CHANGE_THRESHOLD_M
     n_frames: int = 60
     diagnostics: dict[str, Any] = field(default_factory=dict)
 
