@@ -63,6 +63,14 @@ __all__ = [
     "prepare_scans",
 ]
 
+# the matcher's default settings (:func:`match_scan_sequence` describes them), the same
+# wherever scans are matched: the scan-change model's features use them too
+DEFAULT_GAP_GRID_S = (0.03, 0.1, 0.3, 1.0)
+DEFAULT_ROTATION_OFFSETS_RAD = (0.0,)
+DEFAULT_SCALE_M = 0.05
+DEFAULT_ITERATIONS = 20
+DEFAULT_CHANGE_THRESHOLD_M = 0.2
+
 
 @dataclass(frozen=True)
 class BeamGeometry:
@@ -205,11 +213,11 @@ def match_scan_sequence(
     v: ArrayLike,
     omega: ArrayLike,
     *,
-    gap_grid_s: ArrayLike = (0.03, 0.1, 0.3, 1.0),
-    rotation_offsets_rad: ArrayLike = (0.0,),
-    scale_m: float = 0.05,
-    iterations: int = 20,
-    change_threshold_m: float = 0.2,
+    gap_grid_s: ArrayLike = DEFAULT_GAP_GRID_S,
+    rotation_offsets_rad: ArrayLike = DEFAULT_ROTATION_OFFSETS_RAD,
+    scale_m: float = DEFAULT_SCALE_M,
+    iterations: int = DEFAULT_ITERATIONS,
+    change_threshold_m: float = DEFAULT_CHANGE_THRESHOLD_M,
 ) -> SequenceMatch:
     """Match every scan of ``frames`` [N, M] to the one before it.
 
@@ -252,11 +260,11 @@ def match_prepared_sequence(
     v: ArrayLike,
     omega: ArrayLike,
     *,
-    gap_grid_s: ArrayLike = (0.03, 0.1, 0.3, 1.0),
-    rotation_offsets_rad: ArrayLike = (0.0,),
-    scale_m: float = 0.05,
-    iterations: int = 20,
-    change_threshold_m: float = 0.2,
+    gap_grid_s: ArrayLike = DEFAULT_GAP_GRID_S,
+    rotation_offsets_rad: ArrayLike = DEFAULT_ROTATION_OFFSETS_RAD,
+    scale_m: float = DEFAULT_SCALE_M,
+    iterations: int = DEFAULT_ITERATIONS,
+    change_threshold_m: float = DEFAULT_CHANGE_THRESHOLD_M,
 ) -> SequenceMatch:
     """:func:`match_scan_sequence` of the prepared scans ``index`` [N] (scan numbers of
     ``prepared``, in that order; the other arguments as there): the same result as
@@ -301,8 +309,8 @@ def match_scans(
     geometry: BeamGeometry,
     start: ArrayLike | None = None,
     *,
-    scale_m: float = 0.05,
-    iterations: int = 20,
+    scale_m: float = DEFAULT_SCALE_M,
+    iterations: int = DEFAULT_ITERATIONS,
 ) -> ScanMatch:
     """The rigid motion (t_x, t_y, dtheta) of ``scan``'s frame in ``reference``'s.
 
@@ -317,7 +325,8 @@ def match_scans(
     if not (scale_m > 0 and iterations >= 1):
         raise ValueError("'scale_m' must be > 0 and 'iterations' >= 1")
     prep = prepare_scans(np.stack([ref, new]), geometry)
-    tab, x_new, y_new, ok_new = prep.brackets[0], prep.x[1], prep.y[1], prep.ok[1]
+    ok_new = prep.ok[1]
+    pair = (prep.brackets[0], prep.x[1], prep.y[1], ok_new)
     residuals = np.empty(geometry.n_beams)
     hess = np.empty((3, 3))
     grad = np.empty(3)
@@ -326,15 +335,13 @@ def match_scans(
     for row in st:
         pose = row.copy()
         cost, _ = _gauss_newton(
-            tab, x_new, y_new, ok_new, geo, pose, COARSE_ITERATIONS if len(st) > 1 else iterations,
-            hess, grad, residuals, False, 0.0, 0,
+            pair, geo, pose, COARSE_ITERATIONS if len(st) > 1 else iterations, hess, grad,
+            residuals, False, 0.0, 0,
         )  # fmt: skip
         if cost < best_cost:
             best, best_cost = pose, cost
     pose = best.copy()
-    cost, n_assoc = _gauss_newton(
-        tab, x_new, y_new, ok_new, geo, pose, iterations, hess, grad, residuals, False, 0.0, 0
-    )
+    cost, n_assoc = _gauss_newton(pair, geo, pose, iterations, hess, grad, residuals, False, 0.0, 0)
     return ScanMatch(
         motion=pose,
         information=hess.copy(),

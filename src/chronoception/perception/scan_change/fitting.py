@@ -18,11 +18,17 @@ from ...arrays import FloatArray, IntArray
 from ..estimation import parse_prior
 from ..motion import as_commands
 from ..sampling import nearest_frames
-from ..scan_matching import BeamGeometry, prepare_scans
+from ..scan_matching import (
+    DEFAULT_CHANGE_THRESHOLD_M,
+    DEFAULT_SCALE_M,
+    BeamGeometry,
+    prepare_scans,
+)
 from ..threads import map_threads, n_threads
 from .likelihood import (
     _change_loglik,
     _change_terms,
+    _gap_arrays,
     _motion_constant,
     _motion_constant_slope,
     _motion_loglik,
@@ -91,8 +97,7 @@ def _fit_motion_noise(
 ) -> MotionNoise:
     """Maximum likelihood of :class:`MotionNoise` on gaps of known length."""
     g = np.ascontiguousarray(gaps, dtype=np.float64)
-    motion = np.ascontiguousarray(f.motion)
-    information = np.ascontiguousarray(f.information)
+    measured = _gap_arrays(f)
     out = np.empty((f.n_gaps, 1))
     grad = np.empty(14)
 
@@ -101,9 +106,7 @@ def _fit_motion_noise(
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             noise = MotionNoise.from_vector(p)
             # one candidate per gap: its true length, with the analytic gradient
-            _motion_loglik_grad(
-                motion, information, f.v, f.omega, f.standing, g, noise.arrays(), out, grad
-            )
+            _motion_loglik_grad(measured, g, noise.arrays(), out, grad)
             val = -(float(out.sum()) + f.n_gaps * _motion_constant(noise.nu))
             slope = -grad
             slope[9] -= f.n_gaps * _motion_constant_slope(noise.nu)
@@ -114,9 +117,7 @@ def _fit_motion_noise(
     def value(p: FloatArray) -> float:
         with np.errstate(over="ignore", invalid="ignore"):
             noise = MotionNoise.from_vector(p)
-            _motion_loglik(
-                motion, information, f.v, f.omega, f.standing, g, noise.arrays(), True, 0.0, out
-            )
+            _motion_loglik(measured, g, noise.arrays(), True, 0.0, out)
             val = -(float(out.sum()) + f.n_gaps * _motion_constant(noise.nu))
         return val if math.isfinite(val) else 1e300
 
@@ -200,8 +201,8 @@ class ScanChangeCalibrator:
         jitter_sd: float = 0.25,
         n_frames: int = 60,
         window_lengths_s: tuple[float, ...] = WINDOW_LENGTHS_S,
-        scale_m: float = 0.05,
-        change_threshold_m: float = 0.2,
+        scale_m: float = DEFAULT_SCALE_M,
+        change_threshold_m: float = DEFAULT_CHANGE_THRESHOLD_M,
         max_windows: int = 30,
         seed: int = 0,
         n_jobs: int | None = None,
