@@ -18,9 +18,11 @@ from chronoception.experiments.perception_benchmark import (
     HELDOUT_SUITE,
     HELDOUT_SUITE_2,
     HELDOUT_SUITE_3,
+    HELDOUT_SUITE_4,
     HELDOUT_TRANSFERS,
     HELDOUT_TRANSFERS_2,
     HELDOUT_TRANSFERS_3,
+    HELDOUT_TRANSFERS_4,
     ROW_FIELDS,
     TABLE_FIELDS,
     BenchmarkConfig,
@@ -82,15 +84,16 @@ def test_suite_has_the_variants_users_differ_in() -> None:
 
 def test_heldout_worlds_are_new_and_only_tested_from_the_default() -> None:
     suite = {v.name: v.world for v in DEFAULT_SUITE}
-    heldout = HELDOUT_SUITE + HELDOUT_SUITE_2 + HELDOUT_SUITE_3
+    heldout = HELDOUT_SUITE + HELDOUT_SUITE_2 + HELDOUT_SUITE_3 + HELDOUT_SUITE_4
     names = [v.name for v in heldout]
     assert len(HELDOUT_SUITE) >= 8 and len(HELDOUT_SUITE_2) >= 6 and len(HELDOUT_SUITE_3) >= 8
+    assert len(HELDOUT_SUITE_4) >= 6
     assert len(set(names)) == len(names) and not set(names) & set(suite)
     # each is a robot world unlike every world of the suite and of the other held-out sets
     worlds = [v.world for v in heldout]
     assert all(w not in suite.values() and worlds.count(w) == 1 for w in worlds)
     assert all(isinstance(w, RobotWorldConfig) for w in worlds)
-    transfers = HELDOUT_TRANSFERS + HELDOUT_TRANSFERS_2 + HELDOUT_TRANSFERS_3
+    transfers = HELDOUT_TRANSFERS + HELDOUT_TRANSFERS_2 + HELDOUT_TRANSFERS_3 + HELDOUT_TRANSFERS_4
     assert {c for c, _ in transfers} == {"default"}
     assert [t for _, t in transfers] == names
     cfg = BenchmarkConfig()

@@ -27,9 +27,11 @@ __all__ = [
     "HELDOUT_SUITE",
     "HELDOUT_SUITE_2",
     "HELDOUT_SUITE_3",
+    "HELDOUT_SUITE_4",
     "HELDOUT_TRANSFERS",
     "HELDOUT_TRANSFERS_2",
     "HELDOUT_TRANSFERS_3",
+    "HELDOUT_TRANSFERS_4",
     "Recording",
     "Variant",
     "Window",
@@ -266,6 +268,48 @@ HELDOUT_SUITE_3: tuple[Variant, ...] = (
     ),
 )
 
+#: A fourth set, defined (2026-12-24, 05:20 UTC) before any estimator ran on it, to test
+#: an interval rule (kappa growing with a window's posterior sd beyond the calibration's,
+#: narrowing inside the movement range) against v4; neither was changed by its results,
+#: and that rule was not kept.
+HELDOUT_SUITE_4: tuple[Variant, ...] = (
+    Variant(
+        "noisy-cluttered",
+        "1.5 cm beam noise and 2 % dropouts, 12 pieces of furniture",
+        _robot(noise_sd_m=0.015, dropout_prob=0.02, n_static_obstacles=12),
+    ),
+    Variant(
+        "brisk-crowd",
+        "the robot at 0.9 m/s among 6 moving obstacles",
+        _robot(robot_speed_m_s=0.9, n_moving_obstacles=6),
+    ),
+    Variant(
+        "wide-room-few",
+        "a 12 x 9 m room with 4 pieces of furniture (new layouts)",
+        _robot(room_size_m=(12.0, 9.0), n_static_obstacles=4, layout_seed=None),
+    ),
+    Variant(
+        "slow-steering",
+        "steering noise with a 1.5 s correlation time (default 0.5 s)",
+        _robot(steering_time_s=1.5),
+    ),
+    Variant(
+        "dusty-fast",
+        "5 % dropouts, the robot at 0.8 m/s",
+        _robot(dropout_prob=0.05, robot_speed_m_s=0.8),
+    ),
+    Variant(
+        "wall-follow-slow",
+        "wall-following at 0.4 m/s",
+        _robot(robot_behaviour="wall-follow", robot_speed_m_s=0.4),
+    ),
+    Variant(
+        "small-robot-obstacles",
+        "a robot 0.12 m in radius, moving obstacles 0.15 m",
+        _robot(robot_radius_m=0.12, moving_obstacle_radius_m=0.15),
+    ),
+)
+
 #: Every held-out world is tested from the default calibration.
 HELDOUT_TRANSFERS: tuple[tuple[str, str], ...] = tuple(("default", v.name) for v in HELDOUT_SUITE)
 HELDOUT_TRANSFERS_2: tuple[tuple[str, str], ...] = tuple(
@@ -273,6 +317,9 @@ HELDOUT_TRANSFERS_2: tuple[tuple[str, str], ...] = tuple(
 )
 HELDOUT_TRANSFERS_3: tuple[tuple[str, str], ...] = tuple(
     ("default", v.name) for v in HELDOUT_SUITE_3
+)
+HELDOUT_TRANSFERS_4: tuple[tuple[str, str], ...] = tuple(
+    ("default", v.name) for v in HELDOUT_SUITE_4
 )
 
 
