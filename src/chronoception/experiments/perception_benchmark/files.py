@@ -83,11 +83,17 @@ def benchmark_figure(rows: Sequence[dict[str, Any]]) -> bytes:
             else:
                 row_ax.axhspan(0.90, 0.97, color="0.9", zorder=0)
                 row_ax.set_ylim(0, 1.02)
-    axes[0, 0].legend(fontsize=6, ncol=2)
+    # one legend beside the panels: inside one, 40-odd worlds hide its lines
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    if handles:
+        fig.legend(
+            handles, labels, loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=7,
+            ncol=2 if len(labels) > 24 else 1, title="world",
+        )  # fmt: skip
     fig.suptitle("Perception benchmark: matched (solid) and held-out (dashed) calibrations")
     fig.tight_layout()
     buf = _io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100)
+    fig.savefig(buf, format="png", dpi=100, bbox_inches="tight")
     plt.close(fig)
     return buf.getvalue()
 
