@@ -458,6 +458,20 @@ def _fisher_observe(
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _mat_mul(left: FloatArray, right: FloatArray, out: FloatArray) -> None:
+    """out <- left right for square matrices [D, D], each entry summed over c in order:
+    the left product of A C_z A' in :func:`_propagate_joint` and of Phi P Phi' in the
+    general path (:mod:`.statespace`)."""
+    dim = out.shape[0]
+    for a in range(dim):
+        for b in range(dim):
+            acc = 0.0
+            for c in range(dim):
+                acc += left[a, c] * right[c, b]
+            out[a, b] = acc
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _propagate_joint(
     amat: FloatArray, bvec: FloatArray, s: float, obs: bool, cz: FloatArray, tmp: FloatArray
 ) -> None:
@@ -465,12 +479,7 @@ def _propagate_joint(
     twin): C_z <- A C_z A' + b b' S where the frame is observed (else A C_z A'), in place;
     ``tmp`` [2S, 2S] is scratch."""
     dim = cz.shape[0]
-    for a in range(dim):
-        for b in range(dim):
-            acc = 0.0
-            for c in range(dim):
-                acc += amat[a, c] * cz[c, b]
-            tmp[a, b] = acc
+    _mat_mul(amat, cz, tmp)
     for a in range(dim):
         for b in range(dim):
             acc = 0.0

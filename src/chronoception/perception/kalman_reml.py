@@ -38,18 +38,27 @@ _STEADY_MIN_FRAMES = 64
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def reml_from_sums(
-    acc4: FloatArray, dacc: FloatArray, nobs: int, grad: FloatArray
-) -> tuple[float, float, float, int]:
-    """The restricted log-likelihood from its sums ``acc4`` = (sum log S, A, B, C) over
-    ``nobs`` observed frames (Harville 1977),
+def reml_value(sum_logs: float, aa: float, bb: float, cc: float, nobs: int) -> float:
+    """The restricted log-likelihood from its sums sum log S_k, A, B, C over ``nobs``
+    observed frames (Harville 1977),
 
         l_R = -1/2 [ sum log S_k + A - B^2/C + log C + (n - 1) log 2 pi ],
 
-    and its gradient into ``grad`` [P] from the sums' derivatives ``dacc`` [4, P].
+    for the J-term path, the one-term path (:mod:`.kalman_reml_fast`) and, by
+    :func:`reml_from_sums`, the general one (:mod:`.statespace`)."""
+    return -0.5 * (sum_logs + aa - bb * bb / cc + math.log(cc) + (nobs - 1) * LOG_2PI)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def reml_from_sums(
+    acc4: FloatArray, dacc: FloatArray, nobs: int, grad: FloatArray
+) -> tuple[float, float, float, int]:
+    """The restricted log-likelihood (:func:`reml_value`) from its sums ``acc4`` = (sum
+    log S, A, B, C) over ``nobs`` observed frames and its gradient into ``grad`` [P] from
+    the sums' derivatives ``dacc`` [4, P].
     Returns (l_R, mu_hat = B / C, C, n); the general path's too (:mod:`.statespace`)."""
     sum_logs, aa, bb, cc = acc4[0], acc4[1], acc4[2], acc4[3]
-    value = -0.5 * (sum_logs + aa - bb * bb / cc + math.log(cc) + (nobs - 1) * LOG_2PI)
+    value = reml_value(sum_logs, aa, bb, cc, nobs)
     for p in range(dacc.shape[1]):
         grad[p] = -0.5 * (
             dacc[0, p]

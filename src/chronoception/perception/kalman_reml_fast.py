@@ -12,7 +12,6 @@ import numba
 import numpy as np
 
 from ..arrays import FloatArray
-from .kalman import LOG_2PI
 from .kalman_reml import (
     _STEADY_MAX_FRACTION,
     _STEADY_MIN_FRAMES,
@@ -20,6 +19,7 @@ from .kalman_reml import (
     _steady_frame,
     _steady_gap,
     ou_transition,
+    reml_value,
     reml_value_grad,
 )
 
@@ -342,7 +342,7 @@ def reml_ou_value_grad(
         p, dp0, dp1, dp2 = _ou_cov_predict(p, (dp0, dp1, dp2), trans)
         k += 1
     sum_logs, aa, bb, cc, dl0, dl1, dl2, da0, da1, da2, db0, db1, db2, dc0, dc1, dc2 = acc
-    value = -0.5 * (sum_logs + aa - bb * bb / cc + math.log(cc) + (nobs - 1) * LOG_2PI)
+    value = reml_value(sum_logs, aa, bb, cc, nobs)
     b_c = bb / cc
     grad[0] = -0.5 * (dl0 + da0 - 2.0 * b_c * db0 + b_c * b_c * dc0 + dc0 / cc)
     grad[1] = -0.5 * (dl1 + da1 - 2.0 * b_c * db1 + b_c * b_c * dc1 + dc1 / cc)

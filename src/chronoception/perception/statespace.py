@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..arrays import FloatArray, IntArray
-from .kalman import LOG_2PI, _fisher_observe, _propagate_joint
+from .kalman import LOG_2PI, _fisher_observe, _mat_mul, _propagate_joint
 from .kalman_reml import add_reml_sum_derivatives, add_reml_sums, reml_from_sums
 
 __all__ = [
@@ -53,12 +53,7 @@ __all__ = [
 def _predict_cov(phi: FloatArray, cov: FloatArray, q: FloatArray, tmp: FloatArray) -> None:
     """cov <- Phi cov Phi' + Q (symmetrised), in place; ``tmp`` [S, S] is scratch."""
     s = cov.shape[0]
-    for a in range(s):
-        for b in range(s):
-            acc = 0.0
-            for c in range(s):
-                acc += phi[a, c] * cov[c, b]
-            tmp[a, b] = acc
+    _mat_mul(phi, cov, tmp)
     for a in range(s):
         for b in range(a, s):
             acc = 0.0
@@ -333,12 +328,7 @@ def _reml_predict(
     fp = tmp[0]
     t1 = tmp[1]
     t2 = tmp[2]
-    for a in range(s_dim):
-        for b in range(s_dim):
-            acc = 0.0
-            for c in range(s_dim):
-                acc += f[a, c] * cov[c, b]
-            fp[a, b] = acc  # Phi P
+    _mat_mul(f, cov, fp)  # Phi P
     for p in range(npar):
         df = df_all[p]
         for a in range(s_dim):
