@@ -50,18 +50,25 @@ __all__ = [
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _predict_cov(phi: FloatArray, cov: FloatArray, q: FloatArray, tmp: FloatArray) -> None:
-    """cov <- Phi cov Phi' + Q (symmetrised), in place; ``tmp`` [S, S] is scratch."""
+def _predict_cov_from(fp: FloatArray, phi: FloatArray, cov: FloatArray, q: FloatArray) -> None:
+    """cov <- (Phi cov) Phi' + Q (symmetrised), in place, from ``fp`` = Phi cov [S, S]
+    (for the recursions that have Phi P already, for the sensitivities)."""
     s = cov.shape[0]
-    _mat_mul(phi, cov, tmp)
     for a in range(s):
         for b in range(a, s):
             acc = 0.0
             for c in range(s):
-                acc += tmp[a, c] * phi[b, c]
+                acc += fp[a, c] * phi[b, c]
             val = acc + 0.5 * (q[a, b] + q[b, a])
             cov[a, b] = val
             cov[b, a] = val
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _predict_cov(phi: FloatArray, cov: FloatArray, q: FloatArray, tmp: FloatArray) -> None:
+    """cov <- Phi cov Phi' + Q (symmetrised), in place; ``tmp`` [S, S] is scratch."""
+    _mat_mul(phi, cov, tmp)
+    _predict_cov_from(tmp, phi, cov, q)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -359,7 +366,7 @@ def _reml_predict(
                 dcov[p, a, b] = t2[a, b]
     _predict_mean(f, my, vec_y)
     _predict_mean(f, m1, vec_1)
-    _predict_cov(f, cov, q, t1)
+    _predict_cov_from(fp, f, cov, q)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -536,7 +543,7 @@ def fisher_spacing(
                 for c in range(s_dim):
                     acc += tmp_a[a, c] * phi[b, c] + tmp_b[a, c] * dphi[b, c]
                 dcov[a, b] = acc
-        _predict_cov(phi, cov, q, tmp_s)
+        _predict_cov_from(tmp_b, phi, cov, q)
     return info
 
 
