@@ -460,8 +460,8 @@ def _fisher_observe(
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _mat_mul(left: FloatArray, right: FloatArray, out: FloatArray) -> None:
     """out <- left right for square matrices [D, D], each entry summed over c in order:
-    the left product of A C_z A' in :func:`_propagate_joint` and of Phi P Phi' in the
-    general path (:mod:`.statespace`)."""
+    the left product of A C_z A' in :func:`_propagate_joint` and of Phi P Phi' (the
+    Phi P of the sensitivities too) in the general path (:mod:`.statespace`)."""
     dim = out.shape[0]
     for a in range(dim):
         for b in range(dim):

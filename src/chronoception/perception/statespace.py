@@ -52,7 +52,7 @@ __all__ = [
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _predict_cov_from(fp: FloatArray, phi: FloatArray, cov: FloatArray, q: FloatArray) -> None:
     """cov <- (Phi cov) Phi' + Q (symmetrised), in place, from ``fp`` = Phi cov [S, S]
-    (for the recursions that have Phi P already, for the sensitivities)."""
+    (:func:`_reml_predict` and :func:`fisher_spacing` have it: their sensitivities need it)."""
     s = cov.shape[0]
     for a in range(s):
         for b in range(a, s):
