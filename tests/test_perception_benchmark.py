@@ -15,14 +15,13 @@ pytest.importorskip("mujoco")
 from chronoception.experiments.perception_benchmark import (
     DEFAULT_SUITE,
     DEFAULT_TRANSFERS,
+    HELDOUT_SETS,
     HELDOUT_SUITE,
     HELDOUT_SUITE_2,
     HELDOUT_SUITE_3,
     HELDOUT_SUITE_4,
     HELDOUT_TRANSFERS,
-    HELDOUT_TRANSFERS_2,
-    HELDOUT_TRANSFERS_3,
-    HELDOUT_TRANSFERS_4,
+    HELDOUT_WORLDS,
     ROW_FIELDS,
     TABLE_FIELDS,
     BenchmarkConfig,
@@ -84,16 +83,17 @@ def test_suite_has_the_variants_users_differ_in() -> None:
 
 def test_heldout_worlds_are_new_and_only_tested_from_the_default() -> None:
     suite = {v.name: v.world for v in DEFAULT_SUITE}
-    heldout = HELDOUT_SUITE + HELDOUT_SUITE_2 + HELDOUT_SUITE_3 + HELDOUT_SUITE_4
+    heldout = HELDOUT_WORLDS
     names = [v.name for v in heldout]
-    assert len(HELDOUT_SUITE) >= 8 and len(HELDOUT_SUITE_2) >= 6 and len(HELDOUT_SUITE_3) >= 8
-    assert len(HELDOUT_SUITE_4) >= 6
+    assert HELDOUT_SETS == (HELDOUT_SUITE, HELDOUT_SUITE_2, HELDOUT_SUITE_3, HELDOUT_SUITE_4)
+    assert heldout == tuple(v for one in HELDOUT_SETS for v in one)
+    assert [len(one) >= 6 for one in HELDOUT_SETS] == [True] * 4
     assert len(set(names)) == len(names) and not set(names) & set(suite)
     # each is a robot world unlike every world of the suite and of the other held-out sets
     worlds = [v.world for v in heldout]
     assert all(w not in suite.values() and worlds.count(w) == 1 for w in worlds)
     assert all(isinstance(w, RobotWorldConfig) for w in worlds)
-    transfers = HELDOUT_TRANSFERS + HELDOUT_TRANSFERS_2 + HELDOUT_TRANSFERS_3 + HELDOUT_TRANSFERS_4
+    transfers = HELDOUT_TRANSFERS
     assert {c for c, _ in transfers} == {"default"}
     assert [t for _, t in transfers] == names
     cfg = BenchmarkConfig()

@@ -26,14 +26,8 @@ from .estimators import (
 from .suite import (
     DEFAULT_SUITE,
     DEFAULT_TRANSFERS,
-    HELDOUT_SUITE,
-    HELDOUT_SUITE_2,
-    HELDOUT_SUITE_3,
-    HELDOUT_SUITE_4,
     HELDOUT_TRANSFERS,
-    HELDOUT_TRANSFERS_2,
-    HELDOUT_TRANSFERS_3,
-    HELDOUT_TRANSFERS_4,
+    HELDOUT_WORLDS,
     Variant,
     Window,
     _seed,
@@ -70,16 +64,8 @@ class BenchmarkConfig:
     intervals_s: tuple[float, ...] = (2.0, 5.0, 10.0, 20.0, 30.0)
     variants: tuple[Variant, ...] = DEFAULT_SUITE
     #: worlds that are only tested (never calibrated on, no matched row)
-    heldout: tuple[Variant, ...] = (
-        HELDOUT_SUITE + HELDOUT_SUITE_2 + HELDOUT_SUITE_3 + HELDOUT_SUITE_4
-    )
-    transfers: tuple[tuple[str, str], ...] = (
-        DEFAULT_TRANSFERS
-        + HELDOUT_TRANSFERS
-        + HELDOUT_TRANSFERS_2
-        + HELDOUT_TRANSFERS_3
-        + HELDOUT_TRANSFERS_4
-    )
+    heldout: tuple[Variant, ...] = HELDOUT_WORLDS
+    transfers: tuple[tuple[str, str], ...] = DEFAULT_TRANSFERS + HELDOUT_TRANSFERS
     bootstrap: int = 1000
     #: fits of estimators (calibrations) and recordings are kept here when given
     cache_dir: Path | None = None

@@ -24,14 +24,13 @@ from ...worlds import OUWorld, OUWorldConfig, RobotWorld, RobotWorldConfig
 __all__ = [
     "DEFAULT_SUITE",
     "DEFAULT_TRANSFERS",
+    "HELDOUT_SETS",
     "HELDOUT_SUITE",
     "HELDOUT_SUITE_2",
     "HELDOUT_SUITE_3",
     "HELDOUT_SUITE_4",
     "HELDOUT_TRANSFERS",
-    "HELDOUT_TRANSFERS_2",
-    "HELDOUT_TRANSFERS_3",
-    "HELDOUT_TRANSFERS_4",
+    "HELDOUT_WORLDS",
     "Recording",
     "Variant",
     "Window",
@@ -310,17 +309,17 @@ HELDOUT_SUITE_4: tuple[Variant, ...] = (
     ),
 )
 
-#: Every held-out world is tested from the default calibration.
-HELDOUT_TRANSFERS: tuple[tuple[str, str], ...] = tuple(("default", v.name) for v in HELDOUT_SUITE)
-HELDOUT_TRANSFERS_2: tuple[tuple[str, str], ...] = tuple(
-    ("default", v.name) for v in HELDOUT_SUITE_2
+#: The held-out sets in the order they were defined: a new set is one more tuple here.
+HELDOUT_SETS: tuple[tuple[Variant, ...], ...] = (
+    HELDOUT_SUITE,
+    HELDOUT_SUITE_2,
+    HELDOUT_SUITE_3,
+    HELDOUT_SUITE_4,
 )
-HELDOUT_TRANSFERS_3: tuple[tuple[str, str], ...] = tuple(
-    ("default", v.name) for v in HELDOUT_SUITE_3
-)
-HELDOUT_TRANSFERS_4: tuple[tuple[str, str], ...] = tuple(
-    ("default", v.name) for v in HELDOUT_SUITE_4
-)
+#: Every held-out world, set by set.
+HELDOUT_WORLDS: tuple[Variant, ...] = tuple(v for one in HELDOUT_SETS for v in one)
+#: Every held-out world is tested from the default calibration only.
+HELDOUT_TRANSFERS: tuple[tuple[str, str], ...] = tuple(("default", v.name) for v in HELDOUT_WORLDS)
 
 
 # ----------------------------------------------------------------------------- data
