@@ -20,6 +20,7 @@ from chronoception.experiments.perception_benchmark import (
     HELDOUT_SUITE_2,
     HELDOUT_SUITE_3,
     HELDOUT_SUITE_4,
+    HELDOUT_SUITE_5,
     HELDOUT_TRANSFERS,
     HELDOUT_WORLDS,
     ROW_FIELDS,
@@ -85,9 +86,15 @@ def test_heldout_worlds_are_new_and_only_tested_from_the_default() -> None:
     suite = {v.name: v.world for v in DEFAULT_SUITE}
     heldout = HELDOUT_WORLDS
     names = [v.name for v in heldout]
-    assert HELDOUT_SETS == (HELDOUT_SUITE, HELDOUT_SUITE_2, HELDOUT_SUITE_3, HELDOUT_SUITE_4)
+    assert HELDOUT_SETS == (
+        HELDOUT_SUITE,
+        HELDOUT_SUITE_2,
+        HELDOUT_SUITE_3,
+        HELDOUT_SUITE_4,
+        HELDOUT_SUITE_5,
+    )
     assert heldout == tuple(v for one in HELDOUT_SETS for v in one)
-    assert [len(one) >= 6 for one in HELDOUT_SETS] == [True] * 4
+    assert [len(one) >= 6 for one in HELDOUT_SETS] == [True] * 5
     assert len(set(names)) == len(names) and not set(names) & set(suite)
     # each is a robot world unlike every world of the suite and of the other held-out sets
     worlds = [v.world for v in heldout]

@@ -29,6 +29,7 @@ __all__ = [
     "HELDOUT_SUITE_2",
     "HELDOUT_SUITE_3",
     "HELDOUT_SUITE_4",
+    "HELDOUT_SUITE_5",
     "HELDOUT_TRANSFERS",
     "HELDOUT_WORLDS",
     "Recording",
@@ -309,12 +310,51 @@ HELDOUT_SUITE_4: tuple[Variant, ...] = (
     ),
 )
 
+#: A fifth set, defined (2026-12-24, 06:27 UTC) before any estimator ran on it, to test
+#: a change of the scan-change model (a covariance term in the commands' change between
+#: frames, v7) against v4; neither was changed by its results, and v7 was not kept.
+HELDOUT_SUITE_5: tuple[Variant, ...] = (
+    Variant(
+        "steering-035",
+        "steering noise 0.7 rad/s with a 0.35 s correlation time",
+        _robot(steering_sd_rad_s=0.7, steering_time_s=0.35),
+    ),
+    Variant(
+        "crowded-corridor",
+        "a 10 x 3 m corridor with 4 moving obstacles (new layouts)",
+        _robot(
+            room_size_m=(10.0, 3.0), n_static_obstacles=3, n_moving_obstacles=4, layout_seed=None
+        ),
+    ),
+    Variant(
+        "fast-wall-follow",
+        "wall-following at 0.9 m/s",
+        _robot(robot_behaviour="wall-follow", robot_speed_m_s=0.9),
+    ),
+    Variant(
+        "noisy-slow",
+        "3 cm noise, the robot at 0.4 m/s",
+        _robot(noise_sd_m=0.03, robot_speed_m_s=0.4),
+    ),
+    Variant(
+        "medium-room-clutter",
+        "a 10 x 8 m room with 14 pieces (new layouts)",
+        _robot(room_size_m=(10.0, 8.0), n_static_obstacles=14, layout_seed=None),
+    ),
+    Variant(
+        "circling-06",
+        "a steady 0.6 rad/s turn added at the default speed",
+        _robot(robot_turn_rate_rad_s=0.6),
+    ),
+)
+
 #: The held-out sets in the order they were defined: a new set is one more tuple here.
 HELDOUT_SETS: tuple[tuple[Variant, ...], ...] = (
     HELDOUT_SUITE,
     HELDOUT_SUITE_2,
     HELDOUT_SUITE_3,
     HELDOUT_SUITE_4,
+    HELDOUT_SUITE_5,
 )
 #: Every held-out world, set by set.
 HELDOUT_WORLDS: tuple[Variant, ...] = tuple(v for one in HELDOUT_SETS for v in one)
