@@ -221,6 +221,9 @@ def test_benchmark_rows_are_complete_deterministic_and_cached(tmp_path: Path) ->
     write_benchmark(first, tmp_path / "out")
     data = json.loads((tmp_path / "out" / "perception_benchmark.json").read_text())
     assert data["row_fields"] == list(ROW_FIELDS) and len(data["rows"]) == len(rows)
+    summary = data["coverage_summary"]
+    assert set(summary) == {"ou"}  # the counting clock has no interval
+    assert summary["ou"]["matched"]["cells"] == 4 and summary["ou"]["held_out"]["cells"] == 2
     table = (tmp_path / "out" / "perception_benchmark.csv").read_text().splitlines()
     assert table[0].split(",") == list(TABLE_FIELDS) and len(table) == len(rows) + 1
     png = (tmp_path / "out" / "perception_benchmark.png").read_bytes()
@@ -263,7 +266,9 @@ def test_cli_quick_run_writes_the_three_files(
         if r["estimator"] == "scan-change" and r["matched"] and r["variant"] != "ou"
     ]
     assert cells and all(abs(r["rel_error"]) < 0.10 for r in cells)
-    assert "scan-change" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "scan-change" in printed
+    assert "scan-change: matched coverage in 0.90-0.97 in " in printed
 
 
 def test_cli_refuses_bad_options(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -301,3 +306,63 @@ def test_between_world_bias_spread_is_the_sd_of_the_calibrations_biases() -> Non
     assert out["sc"]["n_variants"] == 3
     # fewer than three calibrations say nothing about how worlds differ
     assert between_world_bias_spread({k: models[k] for k in ("w0", "w1")}) == {}
+
+
+def _cell(variant: str, cal: str, tau: float, n: int, covered: int, se: float = 0.05) -> dict:
+    return {
+        "variant": variant,
+        "calibrated_on": cal,
+        "matched": variant == cal,
+        "estimator": "scan-change",
+        "true_s": tau,
+        "n_trials": n,
+        "coverage95": covered / n if n else math.nan,
+        "coverage95_boot_se": se,
+    }
+
+
+def test_share_in_band_if_exact_is_the_binomial_probability() -> None:
+    from scipy.stats import binom
+
+    from chronoception.experiments.perception_benchmark import share_in_band_if_exact
+
+    # 0.90 <= k / 60 <= 0.97: k = 54 ... 58
+    assert share_in_band_if_exact(60) == pytest.approx(
+        binom.cdf(58, 60, 0.95) - binom.cdf(53, 60, 0.95), rel=1e-12
+    )
+    assert share_in_band_if_exact(200, (0.0, 1.0)) == pytest.approx(1.0, rel=1e-12)
+    assert math.isnan(share_in_band_if_exact(0))
+
+
+def test_coverage_summary_counts_pools_and_lists() -> None:
+    from chronoception.experiments.perception_benchmark import coverage_summary
+
+    rows = [
+        _cell("a", "a", 2.0, 60, 57),  # 0.95: in the band
+        _cell("b", "b", 2.0, 60, 60),  # 1.00: above
+        _cell("a", "a", 30.0, 60, 53),  # 0.883: below
+        _cell("b", "b", 30.0, 40, 38),  # 0.95: in the band
+        _cell("c", "a", 2.0, 60, 48, se=0.04),  # 0.80 held out: 1.25 se below 0.85
+        _cell("c", "a", 30.0, 60, 51),  # 0.85 exactly: at the floor
+        _cell("d", "a", 2.0, 0, 0),  # nothing estimated: not counted
+        {**_cell("a", "a", 2.0, 60, 60), "estimator": "counting"},  # a clock: left out
+    ]
+    out = coverage_summary(rows)
+    assert set(out) == {"scan-change"}
+    m, h = out["scan-change"]["matched"], out["scan-change"]["held_out"]
+    assert (m["cells"], m["in_band"], m["above"], m["below"]) == (4, 2, 1, 1)
+    assert m["in_band"] + m["above"] + m["below"] == m["cells"]
+    from chronoception.experiments.perception_benchmark import share_in_band_if_exact
+
+    exact = 3 * share_in_band_if_exact(60) + share_in_band_if_exact(40)
+    assert m["in_band_if_exact"] == pytest.approx(exact, rel=1e-12)
+    two, thirty = m["pooled"]
+    assert (two["true_s"], two["cells"], two["windows"]) == (2.0, 2, 120)
+    assert two["coverage95"] == pytest.approx(117 / 120, rel=1e-12)
+    assert two["binomial_se"] == pytest.approx(math.sqrt(0.95 * 0.05 / 120), rel=1e-12)
+    assert two["z_from_nominal"] == pytest.approx((117 / 120 - 0.95) / two["binomial_se"])
+    assert thirty["windows"] == 100 and thirty["coverage95"] == pytest.approx(91 / 100)
+    assert (h["cells"], h["at_least_floor"]) == (2, 1)
+    (low,) = h["below"]
+    assert (low["variant"], low["calibrated_on"], low["true_s"]) == ("c", "a", 2.0)
+    assert low["se_below_floor"] == pytest.approx((0.85 - 0.8) / 0.04)

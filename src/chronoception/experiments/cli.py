@@ -83,6 +83,7 @@ def perception_benchmark_command(
         DEFAULT_ESTIMATORS,
         QUICK_ESTIMATORS,
         BenchmarkConfig,
+        coverage_summary,
         run_perception_benchmark,
         write_benchmark,
     )
@@ -105,6 +106,13 @@ def perception_benchmark_command(
             f"{row['calibrated_on']:>12} -> {row['variant']:<12} {row['estimator']:<18} "
             f"{row['true_s']:4g} s: error {100 * row['rel_error']:+6.1f} %, cv "
             f"{row['cv']:.3f}, coverage {row['coverage95']:.2f}"
+        )
+    for name, summary in coverage_summary(result.rows).items():
+        m, h = summary["matched"], summary["held_out"]
+        typer.echo(
+            f"{name}: matched coverage in 0.90-0.97 in {m['in_band']} of {m['cells']} cells "
+            f"(an exact 95 % interval: {m['in_band_if_exact']:.1f}), held out >= 0.85 in "
+            f"{h['at_least_floor']} of {h['cells']}"
         )
     typer.echo(
         f"wrote {out / 'perception_benchmark.json'}, .csv and .png in {result.run_time_s:.0f} s"

@@ -25,7 +25,9 @@ Protocol, the same for every variant and estimator:
 * **Statistics** per (test variant, calibration, estimator, interval): mean and median
   relative error, CV, 95 % coverage and the mean relative width of the interval, each
   with a standard error from a bootstrap over *runs* (the windows of one run are
-  dependent: they share its room, paths and how busy it is).
+  dependent: they share its room, paths and how busy it is); the coverage is also read
+  by its binomial standard error (:func:`coverage_summary`: pooled over the matched
+  worlds per interval, and the held-out cells below their floor).
 
 Everything is seeded (one ``seed``; every recording's seed derives from it, the
 variant's name, its role and index) and deterministic.  ``cache_dir`` keeps the
@@ -40,6 +42,7 @@ from __future__ import annotations
 
 # each module's ``__all__`` is the one list of its public names; the package re-exports
 # them whole
+from .coverage import *
 from .estimators import *
 from .files import *
 from .run import *

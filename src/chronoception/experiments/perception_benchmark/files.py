@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from ...io import atomic_write_bytes, atomic_write_text, json_ready
+from .coverage import coverage_summary
 from .run import (
     ROW_FIELDS,
     TABLE_FIELDS,
@@ -116,8 +117,9 @@ def benchmark_table(rows: Sequence[dict[str, Any]]) -> str:
 
 
 def write_benchmark(result: BenchmarkResult, out_dir: Path) -> None:
-    """``perception_benchmark.json`` (rows, estimates, fit times, config; strict JSON, NaN
-    as null), ``perception_benchmark.csv`` (the table) and ``perception_benchmark.png``,
+    """``perception_benchmark.json`` (rows, estimates, fit times, config, the coverage read
+    by its standard errors, :func:`.coverage.coverage_summary`; strict JSON, NaN as
+    null), ``perception_benchmark.csv`` (the table) and ``perception_benchmark.png``,
     each written atomically."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -132,6 +134,7 @@ def write_benchmark(result: BenchmarkResult, out_dir: Path) -> None:
         "config": result.config,
         "run_time_s": result.run_time_s,
         "between_world_log_bias_sd": result.between_world_log_bias_sd,
+        "coverage_summary": coverage_summary(result.rows),
     }
     text = json.dumps(json_ready(payload), indent=1, default=str, allow_nan=False)
     atomic_write_text(out_dir / "perception_benchmark.json", text)

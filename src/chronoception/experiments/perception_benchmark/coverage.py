@@ -1,0 +1,134 @@
+"""How the benchmark's 95 % intervals cover, read by their standard errors.
+
+A cell's coverage from n windows is a binomial share: at 60 windows its standard error
+at 0.95 is 0.028, so a band such as 0.90-0.97 is -1.8 to +0.7 standard errors wide and
+an exactly calibrated interval falls outside it in about one cell in five.  This module
+says, from the rows alone, what a flat band cannot: per estimator, the matched cells'
+coverage pooled over the worlds at each interval (binomial standard error, and how many
+of those it lies from 0.95), how many matched cells fall in the band against how many an
+exactly calibrated interval would put there, and which held-out cells fall below their
+floor and by how many of their own (bootstrap) standard errors.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+__all__ = ["HELD_OUT_FLOOR", "MATCHED_BAND", "coverage_summary", "share_in_band_if_exact"]
+
+#: the band a matched cell's 95 % coverage is asked to fall in
+MATCHED_BAND: tuple[float, float] = (0.90, 0.97)
+#: the least coverage a held-out cell is asked for
+HELD_OUT_FLOOR: float = 0.85
+_NOMINAL = 0.95
+# a coverage is k / n: compare with the band's ends up to rounding
+_TOL = 1e-9
+
+
+def share_in_band_if_exact(n: int, band: tuple[float, float] = MATCHED_BAND) -> float:
+    """P(lo <= X / n <= hi) for X ~ Binomial(n, 0.95): the chance that an exactly
+    calibrated 95 % interval's coverage over n independent windows lands in ``band``."""
+    if n <= 0:
+        return math.nan
+    lo, hi = band
+    total = 0.0
+    for k in range(n + 1):
+        if lo - _TOL <= k / n <= hi + _TOL:
+            total += math.comb(n, k) * _NOMINAL**k * (1.0 - _NOMINAL) ** (n - k)
+    return total
+
+
+def _pooled(cells: Sequence[dict[str, Any]]) -> list[dict[str, float]]:
+    """Per interval: the matched cells' windows pooled (coverage, windows, binomial se at
+    0.95, distance from 0.95 in those se)."""
+    out = []
+    for tau in sorted({float(r["true_s"]) for r in cells}):
+        at = [r for r in cells if float(r["true_s"]) == tau and r["n_trials"] > 0]
+        n = sum(int(r["n_trials"]) for r in at)
+        if n == 0:
+            continue
+        covered = sum(float(r["coverage95"]) * int(r["n_trials"]) for r in at)
+        se = math.sqrt(_NOMINAL * (1.0 - _NOMINAL) / n)
+        share = covered / n
+        out.append(
+            {
+                "true_s": tau,
+                "cells": len(at),
+                "windows": n,
+                "coverage95": share,
+                "binomial_se": se,
+                "z_from_nominal": (share - _NOMINAL) / se,
+            }
+        )
+    return out
+
+
+def coverage_summary(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per estimator (the counting clock has no interval and is left out): the matched
+    cells against :data:`MATCHED_BAND` and the held-out cells against
+    :data:`HELD_OUT_FLOOR` (rows as :attr:`.run.BenchmarkResult.rows`).
+
+    Returns
+    -------
+    dict
+        ``{estimator: {"matched": {...}, "held_out": {...}}}``.  ``matched``: ``cells``,
+        ``in_band``, ``above``, ``below``, ``in_band_if_exact`` (the number an exactly
+        calibrated interval would put in the band, from each cell's windows, taken as
+        independent) and ``pooled`` (per interval: ``true_s``, ``cells``, ``windows``,
+        ``coverage95``, ``binomial_se``, ``z_from_nominal``).  ``held_out``: ``cells``,
+        ``at_least_floor`` and ``below`` (each such cell: ``variant``,
+        ``calibrated_on``, ``true_s``, ``coverage95``, ``coverage95_boot_se``,
+        ``se_below_floor``, NaN where that standard error is 0).  Cells with no window
+        estimated are not counted.
+    """
+    lo, hi = MATCHED_BAND
+    out: dict[str, dict[str, Any]] = {}
+    for name in dict.fromkeys(r["estimator"] for r in rows):
+        if name == "counting":
+            continue
+        cells = [
+            r
+            for r in rows
+            if r["estimator"] == name and r["n_trials"] > 0 and math.isfinite(r["coverage95"])
+        ]
+        matched = [r for r in cells if r["matched"]]
+        held = [r for r in cells if not r["matched"]]
+        cov = [float(r["coverage95"]) for r in matched]
+        below = []
+        for r in held:
+            if float(r["coverage95"]) < HELD_OUT_FLOOR - _TOL:
+                se = float(r["coverage95_boot_se"])
+                below.append(
+                    {
+                        "variant": r["variant"],
+                        "calibrated_on": r["calibrated_on"],
+                        "true_s": float(r["true_s"]),
+                        "coverage95": float(r["coverage95"]),
+                        "coverage95_boot_se": se,
+                        "se_below_floor": (
+                            (HELD_OUT_FLOOR - float(r["coverage95"])) / se
+                            if se > 0 and math.isfinite(se)
+                            else math.nan
+                        ),
+                    }
+                )
+        out[name] = {
+            "matched": {
+                "cells": len(matched),
+                "in_band": sum(lo - _TOL <= c <= hi + _TOL for c in cov),
+                "above": sum(c > hi + _TOL for c in cov),
+                "below": sum(c < lo - _TOL for c in cov),
+                "in_band_if_exact": sum(
+                    share_in_band_if_exact(int(r["n_trials"])) for r in matched
+                ),
+                "pooled": _pooled(matched),
+            },
+            "held_out": {
+                "cells": len(held),
+                "at_least_floor": len(held) - len(below),
+                "below": below,
+            },
+        }
+    return out
