@@ -535,3 +535,23 @@ def test_latent_gap_moments_are_the_direct_convolutions(
         np.testing.assert_allclose(tau_mean[near], e1.sum(axis=0)[near], rtol=rtol)
         var = (e2[:, near] - e1[:, near] ** 2).sum(axis=0)
         np.testing.assert_allclose(tau_var[near], var, rtol=rtol_var)
+
+
+def test_motion_noise_vector_of_a_variance_that_underflowed_is_finite() -> None:
+    # a fit can drive a log-variance so low that its exp is 0: the vector (the start of
+    # the next fit) must stay finite, and say so without a divide-by-zero warning
+    import warnings
+    from dataclasses import replace as _replace
+
+    noise = _replace(NOISE, c_diag=(0.0, 1e-3, 0.0), b_diag=(0.0, 1e-4, 1e-3))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        v = noise.to_vector()
+    assert np.all(np.isfinite(v))
+    back = MotionNoise.from_vector(v)
+    assert back.c_diag[1] == pytest.approx(1e-3, rel=1e-12)
+    assert back.c_diag[0] < 1e-300 and back.b_diag[0] < 1e-300
+    # positive variances go round unchanged
+    np.testing.assert_allclose(
+        MotionNoise.from_vector(NOISE.to_vector()).arrays(), NOISE.arrays(), rtol=1e-12
+    )

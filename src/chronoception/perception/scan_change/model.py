@@ -192,13 +192,16 @@ class MotionNoise:
     offset_rad: float = 0.0
 
     def to_vector(self) -> FloatArray:
+        # a variance a fit drove below the smallest double (exp of a very negative log)
+        # is 0: its log is taken at the smallest normal double, not -inf
+        tiny = np.finfo(np.float64).tiny
         return np.array(
             [
                 math.log(self.gain_v),
                 math.log(self.gain_w),
                 math.log(self.matcher_scale),
-                *np.log(self.b_diag),
-                *np.log(self.c_diag),
+                *np.log(np.maximum(self.b_diag, tiny)),
+                *np.log(np.maximum(self.c_diag, tiny)),
                 math.log(self.nu - 2.0),
                 self.power_v,
                 self.power_w,
