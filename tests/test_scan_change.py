@@ -555,3 +555,13 @@ def test_motion_noise_vector_of_a_variance_that_underflowed_is_finite() -> None:
     np.testing.assert_allclose(
         MotionNoise.from_vector(NOISE.to_vector()).arrays(), NOISE.arrays(), rtol=1e-12
     )
+
+
+def test_change_model_and_nu_vectors_stay_finite_at_zero() -> None:
+    from dataclasses import replace as _replace
+
+    from chronoception.perception.scan_change import ChangeModel
+
+    assert np.all(np.isfinite(ChangeModel(rate_per_s=0.0, false_share=0.0).to_vector()))
+    # nu at exactly 2 (its log(nu - 2) underflowed): a finite vector, not a domain error
+    assert np.all(np.isfinite(_replace(NOISE, nu=2.0, matcher_scale=0.0).to_vector()))

@@ -5,6 +5,7 @@ models and the fitted model (:class:`ScanChangeCalibration`); their likelihoods 
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import asdict, dataclass, field
 from typing import Any, ClassVar
 
@@ -169,6 +170,13 @@ def movement_regime(features: ScanFeatures) -> FloatArray:
 
 
 # ----------------------------------------------------------------------------- models
+def _log_floored(x: float) -> float:
+    """log x of a positive parameter, taken at the smallest normal double where a fit
+    drove it to 0 (the exp of a very negative log underflows): a finite start for the
+    next fit, not -inf (or a math domain error)."""
+    return math.log(max(float(x), sys.float_info.min))
+
+
 @dataclass(frozen=True)
 class MotionNoise:
     """How the measured motion of a gap relates to the commanded arc (package doc, 1).
@@ -192,17 +200,15 @@ class MotionNoise:
     offset_rad: float = 0.0
 
     def to_vector(self) -> FloatArray:
-        # a variance a fit drove below the smallest double (exp of a very negative log)
-        # is 0: its log is taken at the smallest normal double, not -inf
-        tiny = np.finfo(np.float64).tiny
         return np.array(
             [
-                math.log(self.gain_v),
-                math.log(self.gain_w),
-                math.log(self.matcher_scale),
-                *np.log(np.maximum(self.b_diag, tiny)),
-                *np.log(np.maximum(self.c_diag, tiny)),
-                math.log(self.nu - 2.0),
+                _log_floored(self.gain_v),
+                _log_floored(self.gain_w),
+                _log_floored(self.matcher_scale),
+                # numpy's log, as the values have always been taken (bit for bit)
+                *np.log(np.maximum(self.b_diag, sys.float_info.min)),
+                *np.log(np.maximum(self.c_diag, sys.float_info.min)),
+                _log_floored(self.nu - 2.0),
                 self.power_v,
                 self.power_w,
                 1e3 * self.offset_m,
@@ -253,7 +259,7 @@ class ChangeModel:
     false_share: float = 1e-3
 
     def to_vector(self) -> FloatArray:
-        return np.array([math.log(self.rate_per_s), math.log(self.false_share)])
+        return np.array([_log_floored(self.rate_per_s), _log_floored(self.false_share)])
 
     @classmethod
     def from_vector(cls, p: FloatArray) -> ChangeModel:
