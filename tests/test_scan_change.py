@@ -539,7 +539,7 @@ def test_latent_gap_moments_are_the_direct_convolutions(
 
 def test_motion_noise_vector_of_a_variance_that_underflowed_is_finite() -> None:
     # a fit can drive a log-variance so low that its exp is 0: the vector (the start of
-    # the next fit) must stay finite, and say so without a divide-by-zero warning
+    # the next fit) must stay finite, without a divide-by-zero warning
     import warnings
     from dataclasses import replace as _replace
 
@@ -555,6 +555,20 @@ def test_motion_noise_vector_of_a_variance_that_underflowed_is_finite() -> None:
     np.testing.assert_allclose(
         MotionNoise.from_vector(NOISE.to_vector()).arrays(), NOISE.arrays(), rtol=1e-12
     )
+
+
+def test_a_refit_from_a_variance_that_underflowed_stays_a_fit() -> None:
+    # leave-one-run-out refits start from the full fit; where that drove a variance to 0
+    # (turn in place: no along-track command error) the refit must still converge
+    from dataclasses import replace as _replace
+
+    rng = np.random.default_rng(7)
+    gaps = rng.choice([0.05, 0.1, 0.2, 0.5], 4000)
+    start = _replace(NOISE, c_diag=(0.0, 0.0, NOISE.c_diag[2]), b_diag=(0.0, 0.0, 1e-4))
+    fit = _fit_motion_noise(synthetic(rng, gaps), gaps, start, scales=(1.0,), keep_offsets=True)
+    assert np.all(np.isfinite(fit.arrays()))
+    assert fit.gain_v == pytest.approx(NOISE.gain_v, rel=0.01)
+    assert fit.gain_w == pytest.approx(NOISE.gain_w, rel=0.01)
 
 
 def test_change_model_and_nu_vectors_stay_finite_at_zero() -> None:
