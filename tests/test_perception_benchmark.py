@@ -366,3 +366,8 @@ def test_coverage_summary_counts_pools_and_lists() -> None:
     (low,) = h["below"]
     assert (low["variant"], low["calibrated_on"], low["true_s"]) == ("c", "a", 2.0)
     assert low["se_below_floor"] == pytest.approx((0.85 - 0.8) / 0.04)
+    # rows read back from the JSON carry NaN as null: the same summary
+    back = json.loads(json.dumps([{**r, "coverage95_boot_se": None} for r in rows]))
+    again = coverage_summary(back)["scan-change"]
+    assert again["matched"] == m
+    assert math.isnan(again["held_out"]["below"][0]["se_below_floor"])

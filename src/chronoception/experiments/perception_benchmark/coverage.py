@@ -27,6 +27,12 @@ _NOMINAL = 0.95
 _TOL = 1e-9
 
 
+def _number(value: Any) -> float:
+    """A row's statistic as a float (NaN for a missing one: rows read back from the JSON
+    carry NaN as null)."""
+    return math.nan if value is None else float(value)
+
+
 def share_in_band_if_exact(n: int, band: tuple[float, float] = MATCHED_BAND) -> float:
     """P(lo <= X / n <= hi) for X ~ Binomial(n, 0.95): the chance that an exactly
     calibrated 95 % interval's coverage over n independent windows lands in ``band``."""
@@ -91,7 +97,9 @@ def coverage_summary(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]
         cells = [
             r
             for r in rows
-            if r["estimator"] == name and r["n_trials"] > 0 and math.isfinite(r["coverage95"])
+            if r["estimator"] == name
+            and r["n_trials"] > 0
+            and math.isfinite(_number(r["coverage95"]))
         ]
         matched = [r for r in cells if r["matched"]]
         held = [r for r in cells if not r["matched"]]
@@ -99,7 +107,7 @@ def coverage_summary(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]
         below = []
         for r in held:
             if float(r["coverage95"]) < HELD_OUT_FLOOR - _TOL:
-                se = float(r["coverage95_boot_se"])
+                se = _number(r["coverage95_boot_se"])
                 below.append(
                     {
                         "variant": r["variant"],
