@@ -174,7 +174,14 @@ def _log_floored(x: float) -> float:
     """log x of a positive parameter, taken at the smallest normal double where a fit
     drove it to 0 (the exp of a very negative log underflows): a finite start for the
     next fit, not -inf (or a math domain error)."""
-    return math.log(max(float(x), sys.float_info.min))
+    v = float(x)
+    return math.log(v if v != 0.0 else sys.float_info.min)
+
+
+def _zero_floored(values: tuple[float, ...]) -> FloatArray:
+    """``values`` with an exact 0 (an underflowed variance) as the smallest normal double."""
+    v = np.asarray(values, dtype=np.float64)
+    return np.where(v == 0.0, sys.float_info.min, v)
 
 
 @dataclass(frozen=True)
@@ -206,8 +213,8 @@ class MotionNoise:
                 _log_floored(self.gain_w),
                 _log_floored(self.matcher_scale),
                 # numpy's log, as the values have always been taken (bit for bit)
-                *np.log(np.maximum(self.b_diag, sys.float_info.min)),
-                *np.log(np.maximum(self.c_diag, sys.float_info.min)),
+                *np.log(_zero_floored(self.b_diag)),
+                *np.log(_zero_floored(self.c_diag)),
                 _log_floored(self.nu - 2.0),
                 self.power_v,
                 self.power_w,
