@@ -175,6 +175,17 @@ def test_api_default_with_commands_is_the_scan_change_model(
         estimate_elapsed_time(data.frames[idx], plain, commands=data.commands[idx])
     with pytest.raises(ValueError, match="do not apply"):
         estimate_elapsed_time(data.frames[idx], cal, sensors=3, commands=data.commands[idx])
+    # narrow=True is passed through to the scan-change model, and refused without commands
+    nar = estimate_elapsed_time(data.frames[idx], cal, commands=data.commands[idx], narrow=True)
+    ref = estimate_elapsed_time_from_scans(
+        data.frames[idx], data.commands[idx], cal.scan_change, narrow=True
+    )
+    assert nar.map == ref.map and nar.interval95 == ref.interval95
+    assert nar.inflation <= est.inflation  # narrowing never widens
+    with pytest.raises(ValueError, match="'narrow' applies with 'commands' only"):
+        estimate_elapsed_time(data.frames[idx], cal, narrow=True)
+    with pytest.raises(TypeError, match="'narrow' must be True or False"):
+        estimate_elapsed_time(data.frames[idx], cal, commands=data.commands[idx], narrow=1)  # type: ignore[arg-type]
 
 
 def test_cli_estimate_uses_the_commands_by_default(
@@ -206,6 +217,39 @@ def test_cli_estimate_uses_the_commands_by_default(
     assert code == 2 and "--model must be" in err
     code, _, err = _run([*args, "--sensors", "3"], capsys)
     assert code == 2 and "--sensors applies to the gp model" in err
+    # --narrow is the API's narrow=True (shown with a calibration whose held-out windows
+    # erred a quarter as much as its posterior said: kappa 0.25, as if measured from enough
+    # windows); the gp model has no such choice
+    doc = json.loads(cal.read_text())
+    doc["scan_change"]["kappa"] = [0.25] * len(doc["scan_change"]["kappa"])
+    tight = tmp_path / "tight.json"
+    tight.write_text(json.dumps(doc))
+    args = ["estimate", str(test), "--calibration", str(tight), "--frames", "60", "--json"]
+    code, out, err = _run(args, capsys)
+    wide = json.loads(out)
+    code, out, err = _run([*args, "--narrow"], capsys)
+    assert code == 0 and err == ""
+    narrowed = json.loads(out)
+    assert narrowed["inflation"] < wide["inflation"] and narrowed["map"] == wide["map"]
+    assert narrowed["interval95"][1] - narrowed["interval95"][0] < (
+        wide["interval95"][1] - wide["interval95"][0]
+    )
+    from chronoception.perception import Calibration, estimate_elapsed_time, nearest_frames
+
+    data = read_log(test)
+    assert data.commands is not None and data.lidar is not None
+    keep = nearest_frames(data.frames.shape[0], 60)
+    api = estimate_elapsed_time(
+        data.frames[keep],
+        Calibration.from_json(tight.read_text()),
+        commands=data.commands[keep],
+        range_max=float(data.lidar[2]),
+        narrow=True,
+    )
+    assert narrowed["interval95"] == list(api.interval95)
+    code, _, err = _run([*args, "--narrow", "--model", "gp"], capsys)
+    assert code == 2 and "--narrow applies to the scan-change model only" in err
+    assert err.count("\n") == 1
 
 
 def test_cli_estimate_says_when_the_robot_moved_unlike_its_calibration(

@@ -406,6 +406,15 @@ def estimate_command(
             "commands and the calibration that model, else 'gp' (the kernel model).",
         ),
     ] = "auto",
+    narrow: Annotated[
+        bool,
+        typer.Option(
+            "--narrow",
+            help="Scan-change model: let the calibration narrow the interval where its "
+            "held-out windows erred less than the posterior said (right in the world it "
+            "was calibrated in, too narrow where the world differs).",
+        ),
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the estimate as JSON.")] = False,
 ) -> None:
     """Estimate how long the interval spanned by the log lasted, from the frames (and the
@@ -444,11 +453,18 @@ def estimate_command(
         commands = None if commands is None else commands[keep]
     if use_commands and sensors is not None:
         raise CLIError("--sensors applies to the gp model only (add --model gp)")
+    if narrow and not use_commands:
+        raise CLIError(
+            "--narrow applies to the scan-change model only (a log with velocity commands "
+            "and a calibration made with them)"
+        )
     try:
         if use_commands:
             # the log's own LIDAR limit, where it says one: its misses are misses
             limit = None if data.lidar is None else float(data.lidar[2])
-            est = estimate_elapsed_time(y, cal, prior=prior, commands=commands, range_max=limit)
+            est = estimate_elapsed_time(
+                y, cal, prior=prior, commands=commands, range_max=limit, narrow=narrow
+            )
         else:
             est = estimate_elapsed_time(y, cal, prior=prior, sensors=sensors)
     except ValueError as exc:

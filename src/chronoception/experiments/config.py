@@ -93,7 +93,7 @@ class ReproduceConfig:
     """Robot world, the efference-copy rows: calibration recordings of the scan-change
     model, which measures its interval's spread on each run held out in turn (the
     perception benchmark's recipe: 4 x 300 s; with 2 runs each spread is measured on one
-    run, and seed 0's intervals covered 0.79-0.83 at 3-15 s)."""
+    run, and seed 0's intervals covered 0.79-0.88 at 2-15 s)."""
     robot_kernel_terms: int = 2
     """Robot world: OU terms of each beam's kernel (REML per beam; 2 follows the slow tail
     of the range autocorrelation, see ``chronoception robot-study``)."""

@@ -429,6 +429,7 @@ def estimate_elapsed_time(
     dependence: str = "auto",
     commands: ArrayLike | None = None,
     range_max: float | None = None,
+    narrow: bool = False,
 ) -> ElapsedTimeEstimate:
     """Posterior over the elapsed time spanned by ``frames`` (no timestamps used).
 
@@ -468,6 +469,13 @@ def estimate_elapsed_time(
         With ``commands``: the range limit (m) of the LIDAR that took ``frames``, when
         it is not the calibration's (readings at or beyond it are misses; see
         :func:`.scan_change.estimate_elapsed_time_from_scans`).
+    narrow : bool
+        With ``commands``: let the calibration narrow the interval where its held-out
+        windows erred less than the posterior said (default False).  Right when the
+        robot runs in the world it was calibrated in, too narrow where the world
+        differs (the perception benchmark: matched robot cells within 0.90-0.97 40 of
+        60 instead of 32; held-out cells, worn wheels left out, at least 0.85 213 of 230
+        instead of 225).
 
     Returns
     -------
@@ -496,10 +504,17 @@ def estimate_elapsed_time(
         from .scan_change import estimate_elapsed_time_from_scans
 
         return estimate_elapsed_time_from_scans(
-            frames, commands, calibration.scan_change, prior=prior, range_max=range_max
+            frames,
+            commands,
+            calibration.scan_change,
+            prior=prior,
+            range_max=range_max,
+            narrow=narrow,
         )
     if range_max is not None:
         raise ValueError("'range_max' applies with 'commands' only (the scan-change model)")
+    if narrow is not False:
+        raise ValueError("'narrow' applies with 'commands' only (the scan-change model)")
     est = _estimate(frames, calibration, prior, sensors, tau_range, dependence)
     warn_if_uneven(calibration.frame_spacing, "the calibration log's frames")
     return est

@@ -134,6 +134,8 @@ def _estimate(
     kappa: float | None,
     narrow: bool = False,
 ) -> ElapsedTimeEstimate:
+    if not isinstance(narrow, bool):
+        raise TypeError(f"'narrow' must be True or False, got {narrow!r}")
     n_gaps = features.n_gaps
     lo = cal.gap_range_s[0] / 30.0
     hi = cal.gap_range_s[1] * 30.0
