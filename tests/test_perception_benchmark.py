@@ -6,6 +6,7 @@ import json
 import math
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -256,7 +257,28 @@ def test_cli_quick_run_writes_the_three_files(
     assert exc.value.code == 0
     data = json.loads((out / "perception_benchmark.json").read_text())
     names = {r["estimator"] for r in data["rows"]}
-    assert names == {"paper-independent", "gp-default", "scan-change", "counting"}
+    assert names == {
+        "paper-independent",
+        "gp-default",
+        "scan-change",
+        "scan-change-narrow",
+        "counting",
+    }
+    # the narrowed twin: the same calibration and features, so the same estimates of the
+    # same windows (in the same order), and an interval never wider
+    windows: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
+    for e in data["estimates"]:
+        key = (e["variant"], e["calibrated_on"], e["interval_s"], e["estimator"])
+        windows.setdefault(key, []).append(e)
+    twins = [k for k in windows if k[3] == "scan-change-narrow"]
+    assert twins
+    for key in twins:
+        default = windows[(*key[:3], "scan-change")]
+        assert len(default) == len(windows[key])
+        for a, b in zip(default, windows[key], strict=True):
+            assert (a["run"], a["true_s"]) == (b["run"], b["true_s"])
+            assert b["estimate_s"] == pytest.approx(a["estimate_s"], rel=1e-9)
+            assert b["high_s"] - b["low_s"] <= (a["high_s"] - a["low_s"]) * (1 + 1e-12)
     assert (out / "perception_benchmark.csv").exists()
     assert (out / "perception_benchmark.png").exists()
     # the efference-copy model on the robot it was calibrated on: within 10 % on 6 windows

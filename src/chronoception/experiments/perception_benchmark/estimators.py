@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -152,11 +152,13 @@ class ScanChangeEstimator:
 
     Worlds without commands or beam geometry (the OU world) fall back to ``fallback``.
     The scan-matching features of a window do not depend on the calibration, so they are
-    computed once per window (``Window.key``) and kept.
+    computed once per window (``Window.key``) and kept (``_features``: estimators that
+    share the dict share them).  ``narrow``: the estimate's ``narrow=True``.
     """
 
     name: str = "scan-change"
     use_change: bool = True
+    narrow: bool = False
     #: calibration windows (:class:`~chronoception.perception.ScanChangeCalibrator`)
     window_lengths_s: tuple[float, ...] = WINDOW_LENGTHS_S
     max_windows: int = 30
@@ -210,17 +212,26 @@ class ScanChangeEstimator:
             )
             if window.key[0]:
                 self._features[window.key] = feats
-        est = estimate_from_features(feats, fitted)
+        est = estimate_from_features(feats, fitted, narrow=self.narrow)
         return _values(est)
+
+
+def _with_narrowed(default: ScanChangeEstimator) -> tuple[ScanChangeEstimator, ...]:
+    """``default`` and its ``narrow=True`` twin (``scan-change-narrow``): the same
+    calibration (fit key) and the same windows' features, only the interval differs."""
+    twin = replace(default, name=f"{default.name}-narrow", narrow=True)
+    twin._features = default._features
+    return default, twin
 
 
 #: The estimators side by side: the paper's independent-beam model, the library's GP
 #: recipe (the sandwich-corrected posterior, the default without commands), the
-#: scan-change model with efference copy (the default with commands) and the clock.
+#: scan-change model with efference copy (the default with commands), the same with
+#: ``narrow=True`` (``estimate --narrow``) and the clock.
 DEFAULT_ESTIMATORS: tuple[Estimator, ...] = (
     OUWorldEstimator("paper-independent", dependence="independent"),
     OUWorldEstimator("gp-default", dependence="auto"),
-    ScanChangeEstimator("scan-change"),
+    *_with_narrowed(ScanChangeEstimator("scan-change")),
     CountingEstimator(),
 )
 
@@ -228,6 +239,8 @@ DEFAULT_ESTIMATORS: tuple[Estimator, ...] = (
 #: calibrated on fewer, shorter windows (the quick run's intervals).
 QUICK_ESTIMATORS: tuple[Estimator, ...] = (
     *DEFAULT_ESTIMATORS[:2],
-    ScanChangeEstimator("scan-change", window_lengths_s=(2.0, 10.0), max_windows=8),
+    *_with_narrowed(
+        ScanChangeEstimator("scan-change", window_lengths_s=(2.0, 10.0), max_windows=8)
+    ),
     CountingEstimator(),
 )
