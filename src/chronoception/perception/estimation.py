@@ -473,9 +473,8 @@ def estimate_elapsed_time(
         With ``commands``: let the calibration narrow the interval where its held-out
         windows erred less than the posterior said (default False).  Right when the
         robot runs in the world it was calibrated in, too narrow where the world
-        differs (the perception benchmark: matched robot cells within 0.90-0.97 40 of
-        60 instead of 32; held-out cells, worn wheels left out, at least 0.85 213 of 230
-        instead of 225).
+        differs (measured: ``perception-benchmark``'s ``scan-change-narrow`` rows beside
+        the default's, README).
 
     Returns
     -------
