@@ -384,7 +384,14 @@ def test_coverage_summary_counts_pools_and_lists() -> None:
     assert two["binomial_se"] == pytest.approx(math.sqrt(0.95 * 0.05 / 120), rel=1e-12)
     assert two["z_from_nominal"] == pytest.approx((117 / 120 - 0.95) / two["binomial_se"])
     assert thirty["windows"] == 100 and thirty["coverage95"] == pytest.approx(91 / 100)
+    # the cells' own spread: sd over cells / sqrt(cells)
+    assert two["cell_se"] == pytest.approx(np.std([0.95, 1.0], ddof=1) / math.sqrt(2))
     assert (h["cells"], h["at_least_floor"]) == (2, 1)
+    # the held-out windows pooled per interval, one world each here (no spread to measure)
+    h2, h30 = h["pooled"]
+    assert (h2["true_s"], h2["cells"], h2["windows"]) == (2.0, 1, 60)
+    assert h2["coverage95"] == pytest.approx(0.8) and h30["coverage95"] == pytest.approx(0.85)
+    assert math.isnan(h2["cell_se"])
     (low,) = h["below"]
     assert (low["variant"], low["calibrated_on"], low["true_s"]) == ("c", "a", 2.0)
     assert low["se_below_floor"] == pytest.approx((0.85 - 0.8) / 0.04)
@@ -392,4 +399,5 @@ def test_coverage_summary_counts_pools_and_lists() -> None:
     back = json.loads(json.dumps([{**r, "coverage95_boot_se": None} for r in rows]))
     again = coverage_summary(back)["scan-change"]
     assert again["matched"] == m
+    assert json.dumps(again["held_out"]["pooled"]) == json.dumps(h["pooled"])
     assert math.isnan(again["held_out"]["below"][0]["se_below_floor"])

@@ -47,8 +47,11 @@ def share_in_band_if_exact(n: int, band: tuple[float, float] = MATCHED_BAND) -> 
 
 
 def _pooled(cells: Sequence[dict[str, Any]]) -> list[dict[str, float]]:
-    """Per interval: the matched cells' windows pooled (coverage, windows, binomial se at
-    0.95, distance from 0.95 in those se)."""
+    """Per interval: the cells' windows pooled (coverage, windows, binomial se at 0.95,
+    distance from 0.95 in those se) and ``cell_se``, the standard error of the cells'
+    mean coverage from their spread (sd over cells / sqrt(cells); NaN for one cell): where
+    the cells are different worlds, the between-world variation the binomial se leaves
+    out."""
     out = []
     for tau in sorted({float(r["true_s"]) for r in cells}):
         at = [r for r in cells if float(r["true_s"]) == tau and r["n_trials"] > 0]
@@ -58,6 +61,13 @@ def _pooled(cells: Sequence[dict[str, Any]]) -> list[dict[str, float]]:
         covered = sum(float(r["coverage95"]) * int(r["n_trials"]) for r in at)
         se = math.sqrt(_NOMINAL * (1.0 - _NOMINAL) / n)
         share = covered / n
+        cov = [float(r["coverage95"]) for r in at]
+        mean = sum(cov) / len(cov)
+        spread = (
+            math.sqrt(sum((c - mean) ** 2 for c in cov) / (len(cov) - 1) / len(cov))
+            if len(cov) > 1
+            else math.nan
+        )
         out.append(
             {
                 "true_s": tau,
@@ -66,6 +76,7 @@ def _pooled(cells: Sequence[dict[str, Any]]) -> list[dict[str, float]]:
                 "coverage95": share,
                 "binomial_se": se,
                 "z_from_nominal": (share - _NOMINAL) / se,
+                "cell_se": spread,
             }
         )
     return out
@@ -83,11 +94,14 @@ def coverage_summary(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]
         ``in_band``, ``above``, ``below``, ``in_band_if_exact`` (the number an exactly
         calibrated interval would put in the band, from each cell's windows, taken as
         independent) and ``pooled`` (per interval: ``true_s``, ``cells``, ``windows``,
-        ``coverage95``, ``binomial_se``, ``z_from_nominal``).  ``held_out``: ``cells``,
-        ``at_least_floor`` and ``below`` (each such cell: ``variant``,
-        ``calibrated_on``, ``true_s``, ``coverage95``, ``coverage95_boot_se``,
-        ``se_below_floor``, NaN where that standard error is 0).  Cells with no window
-        estimated are not counted.
+        ``coverage95``, ``binomial_se``, ``z_from_nominal``, ``cell_se``).
+        ``held_out``: ``cells``, ``at_least_floor``, ``below`` (each such cell:
+        ``variant``, ``calibrated_on``, ``true_s``, ``coverage95``,
+        ``coverage95_boot_se``, ``se_below_floor``, NaN where that standard error is 0)
+        and ``pooled`` (as the matched cells'; the held-out worlds' windows together:
+        how the intervals cover a world they were not calibrated in, on average over the
+        benchmark's, ``cell_se`` its standard error across worlds).  Cells with no
+        window estimated are not counted.
     """
     lo, hi = MATCHED_BAND
     out: dict[str, dict[str, Any]] = {}
@@ -137,6 +151,7 @@ def coverage_summary(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]
                 "cells": len(held),
                 "at_least_floor": len(held) - len(below),
                 "below": below,
+                "pooled": _pooled(held),
             },
         }
     return out
