@@ -247,6 +247,8 @@ def test_cli_estimate_uses_the_commands_by_default(
         narrow=True,
     )
     assert narrowed["interval95"] == list(api.interval95)
+    code, out, _ = _run([*args[:-1], "--narrow"], capsys)
+    assert code == 0 and "scan-change model with the robot's commands (narrowed at home)" in out
     code, _, err = _run([*args, "--narrow", "--model", "gp"], capsys)
     assert code == 2 and "--narrow applies to the scan-change model only" in err
     assert err.count("\n") == 1

@@ -474,7 +474,7 @@ def estimate_command(
         return
     lo, hi = est.interval95
     how = (
-        "scan-change model with the robot's commands"
+        "scan-change model with the robot's commands" + (" (narrowed at home)" if narrow else "")
         if use_commands
         else f"Cramer-Rao sd {est.crb_sd:.3g} s; {est.sensors.size} sensors"
     )
