@@ -370,6 +370,21 @@ def test_a_window_that_moves_unlike_the_calibration_is_flagged_and_not_narrowed(
     narrowed = estimate_from_features(inside, cal, narrow=True)
     assert narrowed.inflation < 1.0 and narrowed.map == pytest.approx(est.map, rel=1e-12)
     assert narrowed.interval95[1] - narrowed.interval95[0] < est.interval95[1] - est.interval95[0]
+    # both intervals from one posterior: each exactly its own call's
+    from chronoception.perception.scan_change import estimates_from_features
+
+    for window in (inside, replace(inside, v=np.zeros(59), motion=inside.motion * [0, 0, 1.0])):
+        pair = estimates_from_features(window, cal, narrow=(False, True))
+        for got, want in zip(
+            pair,
+            (estimate_from_features(window, cal), estimate_from_features(window, cal, narrow=True)),
+            strict=True,
+        ):
+            assert got.to_dict() == want.to_dict()
+            assert np.array_equal(got.posterior, want.posterior)
+    assert estimates_from_features(inside, cal, narrow=()) == ()
+    with pytest.raises(TypeError, match="'narrow' must be True or False"):
+        estimates_from_features(inside, cal, narrow=(False, 1))  # type: ignore[arg-type]
     # turning in place (no forward speed): outside; kappa >= 1, and the bias, its se and
     # the between-world spread of the bias in the variance, even when narrowing is asked
     turning = replace(inside, v=np.zeros(59), motion=inside.motion * np.array([0, 0, 1.0]))

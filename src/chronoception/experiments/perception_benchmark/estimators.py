@@ -24,6 +24,7 @@ from ...perception.scan_change import (
     ScanChangeCalibration,
     ScanChangeCalibrator,
     estimate_from_features,
+    estimates_from_features,
     frames_geometry,
     scan_features,
 )
@@ -153,7 +154,10 @@ class ScanChangeEstimator:
     Worlds without commands or beam geometry (the OU world) fall back to ``fallback``.
     The scan-matching features of a window do not depend on the calibration, so they are
     computed once per window (``Window.key``) and kept (``_features``: estimators that
-    share the dict share them).  ``narrow``: the estimate's ``narrow=True``.
+    share the dict share them).  ``narrow``: the estimate's ``narrow=True``.  A pair made
+    by :func:`_with_narrowed` also shares ``_narrowed``: the default then computes each
+    window's posterior once for both intervals and leaves the narrowed one there for its
+    twin, which runs after it on the same windows and calibration.
     """
 
     name: str = "scan-change"
@@ -166,6 +170,7 @@ class ScanChangeEstimator:
         default_factory=lambda: OUWorldEstimator("gp-default", dependence="auto")
     )
     _features: dict[tuple[str, float, int], Any] = field(default_factory=dict, repr=False)
+    _narrowed: dict[tuple[str, float, int], Any] | None = field(default=None, repr=False)
 
     @property
     def fit_key(self) -> str:
@@ -212,16 +217,29 @@ class ScanChangeEstimator:
             )
             if window.key[0]:
                 self._features[window.key] = feats
-        est = estimate_from_features(feats, fitted, narrow=self.narrow)
+        shared = self._narrowed if window.key[0] else None
+        if shared is not None and self.narrow:
+            # the default's posterior of this window with this calibration, narrowed
+            left = shared.pop(window.key, None)
+            if left is not None and left[0] is fitted:
+                return left[1]  # type: ignore[no-any-return]
+        if shared is not None and not self.narrow:
+            est, narrowed = estimates_from_features(feats, fitted, narrow=(False, True))
+            shared[window.key] = (fitted, _values(narrowed))
+        else:
+            est = estimate_from_features(feats, fitted, narrow=self.narrow)
         return _values(est)
 
 
 def _with_narrowed(default: ScanChangeEstimator) -> tuple[ScanChangeEstimator, ...]:
     """``default`` and its ``narrow=True`` twin (``scan-change-narrow``): the same
-    calibration (fit key) and the same windows' features, only the interval differs."""
-    twin = replace(default, name=f"{default.name}-narrow", narrow=True)
-    twin._features = default._features
-    return default, twin
+    calibration (fit key), the same windows' features and posteriors; only the interval
+    differs."""
+    shared: dict[tuple[str, float, int], Any] = {}
+    first = replace(default, _narrowed=shared)
+    twin = replace(first, name=f"{default.name}-narrow", narrow=True)
+    twin._features = first._features
+    return first, twin
 
 
 #: The estimators side by side: the paper's independent-beam model, the library's GP

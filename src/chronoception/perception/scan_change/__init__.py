@@ -109,6 +109,7 @@ from .model import (
 from .posterior import (
     estimate_elapsed_time_from_scans,
     estimate_from_features,
+    estimates_from_features,
     frames_geometry,
 )
 
@@ -125,6 +126,7 @@ __all__ = [
     "calibrate_scan_change",
     "estimate_elapsed_time_from_scans",
     "estimate_from_features",
+    "estimates_from_features",
     "fit_efference_copy",
     "frames_geometry",
     "gap_log_likelihood",

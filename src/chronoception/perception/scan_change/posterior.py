@@ -4,6 +4,7 @@ mean gap, the posterior of tau and its honest spread (package docstring, 3-5).""
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -25,7 +26,11 @@ from .model import (
     scan_features,
 )
 
-__all__ = ["estimate_elapsed_time_from_scans", "estimate_from_features"]
+__all__ = [
+    "estimate_elapsed_time_from_scans",
+    "estimate_from_features",
+    "estimates_from_features",
+]
 
 
 # ----------------------------------------------------------------------------- posterior
@@ -127,15 +132,23 @@ def _density_log_sd(taus: FloatArray, dens: FloatArray) -> float:
 
 
 # ----------------------------------------------------------------------------- estimation
-def _estimate(
-    features: ScanFeatures,
-    cal: ScanChangeCalibration,
-    prior: Any,
-    kappa: float | None,
-    narrow: bool = False,
-) -> ElapsedTimeEstimate:
-    if not isinstance(narrow, bool):
-        raise TypeError(f"'narrow' must be True or False, got {narrow!r}")
+@dataclass(frozen=True)
+class _WindowPosterior:
+    """A window's posterior of tau before its calibrated spread (the passes of
+    :func:`_window_posterior`), with what the interval needs of the window."""
+
+    features: ScanFeatures
+    taus: FloatArray
+    dens: FloatArray
+    post: _Posterior
+    pilot: float  # the mode before stretching: it picks kappa's window length
+    lo: float  # the gap grid's ends
+    hi: float
+
+
+def _window_posterior(
+    features: ScanFeatures, cal: ScanChangeCalibration, prior: Any
+) -> _WindowPosterior:
     n_gaps = features.n_gaps
     lo = cal.gap_range_s[0] / 30.0
     hi = cal.gap_range_s[1] * 30.0
@@ -149,8 +162,37 @@ def _estimate(
         post = _latent_gap_posterior(ll, grid, cal.jitter_sd)
         taus, dens = _tau_density(post, prior, n_gaps)
         variance_gap = float(taus[int(np.argmax(dens * taus))]) / n_gaps
-    # the mode before stretching picks kappa's window length
     pilot = float(taus[int(np.argmax(dens * taus))])
+    return _WindowPosterior(features, taus, dens, post, pilot, lo, hi)
+
+
+def _estimate(
+    features: ScanFeatures,
+    cal: ScanChangeCalibration,
+    prior: Any,
+    kappa: float | None,
+    narrow: bool = False,
+) -> ElapsedTimeEstimate:
+    _check_narrow(narrow)
+    return _interval(_window_posterior(features, cal, prior), cal, prior, kappa, narrow)
+
+
+def _check_narrow(narrow: Any) -> None:
+    if not isinstance(narrow, bool):
+        raise TypeError(f"'narrow' must be True or False, got {narrow!r}")
+
+
+def _interval(
+    wp: _WindowPosterior,
+    cal: ScanChangeCalibration,
+    prior: Any,
+    kappa: float | None,
+    narrow: bool,
+) -> ElapsedTimeEstimate:
+    """The estimate from a window's posterior: its calibrated spread (kappa None) or
+    ``kappa`` itself, the 95 % interval and the flags."""
+    features, taus, dens, post, pilot = wp.features, wp.taus, wp.dens, wp.post, wp.pilot
+    n_gaps, lo, hi = features.n_gaps, wp.lo, wp.hi
     if kappa is None:
         # the held-out windows' mean error at this length is taken out, and its standard
         # error added to the variance (package doc, 4)
@@ -211,6 +253,23 @@ def estimate_from_features(
     """:func:`estimate_elapsed_time_from_scans` from features already computed with the
     calibration's scan-matching settings (:func:`scan_features`)."""
     return _estimate(features, calibration, parse_prior(prior), kappa=None, narrow=narrow)
+
+
+def estimates_from_features(
+    features: ScanFeatures,
+    calibration: ScanChangeCalibration,
+    prior: PriorLike = "uniform",
+    *,
+    narrow: Sequence[bool] = (False, True),
+) -> tuple[ElapsedTimeEstimate, ...]:
+    """:func:`estimate_from_features` once for each entry of ``narrow``, from one
+    posterior (each the same as its own call; the posterior, not the interval, is the
+    work)."""
+    for n in narrow:
+        _check_narrow(n)
+    pri = parse_prior(prior)
+    wp = _window_posterior(features, calibration, pri)
+    return tuple(_interval(wp, calibration, pri, None, n) for n in narrow)
 
 
 def estimate_elapsed_time_from_scans(
