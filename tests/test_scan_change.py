@@ -385,6 +385,8 @@ def test_a_window_that_moves_unlike_the_calibration_is_flagged_and_not_narrowed(
     assert estimates_from_features(inside, cal, narrow=()) == ()
     with pytest.raises(TypeError, match="'narrow' must be True or False"):
         estimates_from_features(inside, cal, narrow=(False, 1))  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="'narrow' must be a sequence"):
+        estimates_from_features(inside, cal, narrow=True)  # type: ignore[arg-type]
     # turning in place (no forward speed): outside; kappa >= 1, and the bias, its se and
     # the between-world spread of the bias in the variance, even when narrowing is asked
     turning = replace(inside, v=np.zeros(59), motion=inside.motion * np.array([0, 0, 1.0]))

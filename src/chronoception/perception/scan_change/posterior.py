@@ -265,6 +265,8 @@ def estimates_from_features(
     """:func:`estimate_from_features` once for each entry of ``narrow``, from one
     posterior (each the same as its own call; the posterior, not the interval, is the
     work)."""
+    if isinstance(narrow, bool) or not isinstance(narrow, Sequence):
+        raise TypeError(f"'narrow' must be a sequence of True / False, got {narrow!r}")
     for n in narrow:
         _check_narrow(n)
     pri = parse_prior(prior)
