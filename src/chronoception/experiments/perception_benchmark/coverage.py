@@ -13,6 +13,7 @@ floor and by how many of their own (bootstrap) standard errors.
 from __future__ import annotations
 
 import math
+import statistics
 from collections.abc import Sequence
 from typing import Any
 
@@ -62,12 +63,7 @@ def _pooled(cells: Sequence[dict[str, Any]]) -> list[dict[str, float]]:
         se = math.sqrt(_NOMINAL * (1.0 - _NOMINAL) / n)
         share = covered / n
         cov = [float(r["coverage95"]) for r in at]
-        mean = sum(cov) / len(cov)
-        spread = (
-            math.sqrt(sum((c - mean) ** 2 for c in cov) / (len(cov) - 1) / len(cov))
-            if len(cov) > 1
-            else math.nan
-        )
+        spread = statistics.stdev(cov) / math.sqrt(len(cov)) if len(cov) > 1 else math.nan
         out.append(
             {
                 "true_s": tau,

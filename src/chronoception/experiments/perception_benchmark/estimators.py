@@ -235,11 +235,9 @@ def _with_narrowed(default: ScanChangeEstimator) -> tuple[ScanChangeEstimator, .
     """``default`` and its ``narrow=True`` twin (``scan-change-narrow``): the same
     calibration (fit key), the same windows' features and posteriors; only the interval
     differs."""
-    shared: dict[tuple[str, float, int], Any] = {}
-    first = replace(default, _narrowed=shared)
-    twin = replace(first, name=f"{default.name}-narrow", narrow=True)
-    twin._features = first._features
-    return first, twin
+    # replace() passes the dicts themselves on: the pair shares _features and _narrowed
+    first = replace(default, _narrowed={})
+    return first, replace(first, name=f"{default.name}-narrow", narrow=True)
 
 
 #: The estimators side by side: the paper's independent-beam model, the library's GP
