@@ -32,11 +32,13 @@ from chronoception.experiments.perception_benchmark import (
     Recording,
     Variant,
     Window,
+    benchmark_markdown,
     cut_windows,
     run_perception_benchmark,
     summarise,
     write_benchmark,
 )
+from chronoception.experiments.perception_benchmark.files import MARKDOWN_CELL_KEY
 from chronoception.experiments.perception_benchmark.suite import _seed
 from chronoception.experiments.time_study import ROW_FIELDS as TIME_ROW_FIELDS
 from chronoception.worlds import RobotWorldConfig
@@ -227,6 +229,9 @@ def test_benchmark_rows_are_complete_deterministic_and_cached(tmp_path: Path) ->
     assert summary["ou"]["matched"]["cells"] == 4 and summary["ou"]["held_out"]["cells"] == 2
     table = (tmp_path / "out" / "perception_benchmark.csv").read_text().splitlines()
     assert table[0].split(",") == list(TABLE_FIELDS) and len(table) == len(rows) + 1
+    markdown = (tmp_path / "out" / "perception_benchmark.md").read_text()
+    assert markdown == benchmark_markdown(rows)
+    assert "## ou: matched" in markdown and "## ou: held out" in markdown
     png = (tmp_path / "out" / "perception_benchmark.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -246,7 +251,7 @@ def test_bad_config_is_refused() -> None:
         BenchmarkConfig(variants=twice, transfers=())
 
 
-def test_cli_quick_run_writes_the_three_files(
+def test_cli_quick_run_writes_the_four_files(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     from chronoception.cli import main
@@ -281,6 +286,7 @@ def test_cli_quick_run_writes_the_three_files(
             assert b["high_s"] - b["low_s"] <= (a["high_s"] - a["low_s"]) * (1 + 1e-12)
     assert (out / "perception_benchmark.csv").exists()
     assert (out / "perception_benchmark.png").exists()
+    assert "## scan-change-narrow: matched" in (out / "perception_benchmark.md").read_text()
     # the efference-copy model on the robot it was calibrated on: within 10 % on 6 windows
     cells = [
         r
@@ -401,3 +407,42 @@ def test_coverage_summary_counts_pools_and_lists() -> None:
     assert again["matched"] == m
     assert json.dumps(again["held_out"]["pooled"]) == json.dumps(h["pooled"])
     assert math.isnan(again["held_out"]["below"][0]["se_below_floor"])
+
+
+def test_markdown_tables_per_estimator_and_side_by_side() -> None:
+    def row(variant: str, cal: str, name: str, tau: float, err: float, share: float) -> dict:
+        return {
+            **_cell(variant, cal, tau, 60, 57),
+            "estimator": name,
+            "rel_error": err,
+            "rel_error_boot_se": 0.004,
+            "cv": 0.0123,
+            "outside_calibration_share": share,
+        }
+
+    rows = [
+        row("a", "a", "scan-change", 2.0, 0.0123, 0.0),
+        row("a", "a", "scan-change", 12.0, -0.05, 0.25),
+        row("b", "a", "scan-change", 2.0, math.nan, 0.004),
+        row("a", "a", "counting", 2.0, 0.0, 0.0),
+        row("a", "a", "counting", 12.0, 0.0, 0.0),
+    ]
+    text = benchmark_markdown(rows)
+    lines = text.splitlines()
+    i = lines.index("## scan-change: matched")
+    assert lines[i + 2] == "| calibrated on -> tested on | 2 s | 12 s |"
+    assert lines[i + 4] == (
+        "| a -> a | +1.2 (0.4) / 0.012 / 0.95 (0.05) | -5.0 (0.4) / 0.012 / 0.95 (0.05) [25%] |"
+    )
+    j = lines.index("## scan-change: held out")
+    # a NaN error is "n/a"; an outside share under 0.5 % is not shown; no 12 s cell
+    assert lines[j + 4] == "| a -> b | n/a (0.4) / 0.012 / 0.95 (0.05) |  |"
+    assert "## counting: matched" not in text  # a clock has no interval
+    # the side-by-side at the interval nearest 10 s, matched cells first
+    k = lines.index("## Every estimator at 12 s")
+    assert lines[k + 4] == "| calibrated on -> tested on | scan-change | counting |"
+    assert lines[k + 6].startswith("| a -> a | -5.0 (0.4), cv 0.01, cov 0.95 | +0.0 (0.4)")
+    assert len(lines) == k + 7  # a -> b has no 12 s cell: no row
+    # rows read back from the JSON (NaN as null) give the same text
+    assert benchmark_markdown(json.loads(json.dumps(rows).replace("NaN", "null"))) == text
+    assert benchmark_markdown([]) == "# Perception benchmark\n\n" + MARKDOWN_CELL_KEY + "\n"

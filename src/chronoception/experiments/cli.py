@@ -52,8 +52,7 @@ def perception_benchmark_command(
     out: Annotated[
         Path,
         output_dir(
-            "Directory for perception_benchmark.json, perception_benchmark.csv and "
-            "perception_benchmark.png."
+            "Directory for perception_benchmark.json, .csv, .md (the tables) and .png."
         ),
     ] = Path("results"),
     quick: Annotated[

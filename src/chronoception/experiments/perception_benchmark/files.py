@@ -1,4 +1,5 @@
-"""The benchmark's files: the figure, the CSV table and the JSON, each written atomically."""
+"""The benchmark's files: the figure, the CSV table, the Markdown tables and the JSON,
+each written atomically."""
 
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ from .run import (
     BenchmarkResult,
 )
 
-__all__ = ["benchmark_figure", "benchmark_table", "write_benchmark"]
+__all__ = ["benchmark_figure", "benchmark_markdown", "benchmark_table", "write_benchmark"]
 
 
 # ----------------------------------------------------------------------------- figure
@@ -116,15 +117,124 @@ def benchmark_table(rows: Sequence[dict[str, Any]]) -> str:
     return buf.getvalue()
 
 
+# ----------------------------------------------------------------------------- markdown
+MARKDOWN_CELL_KEY = (
+    "Cells: mean error % (its bootstrap standard error) / CV / 95 % coverage (its "
+    "bootstrap standard error) [share of windows flagged `outside_calibration`, when any]."
+)
+
+
+def _finite(v: Any) -> bool:
+    # rows read back from the JSON carry NaN as null
+    return isinstance(v, (int, float)) and math.isfinite(v)
+
+
+def _percent(v: Any, fmt: str) -> str:
+    return format(100.0 * v, fmt) if _finite(v) else "n/a"
+
+
+def _number(v: Any, fmt: str) -> str:
+    return format(v, fmt) if _finite(v) else "n/a"
+
+
+def _markdown_cell(row: dict[str, Any]) -> str:
+    text = (
+        f"{_percent(row['rel_error'], '+.1f')} ({_percent(row['rel_error_boot_se'], '.1f')})"
+        f" / {_number(row['cv'], '.3f')} / {_number(row['coverage95'], '.2f')}"
+        f" ({_number(row['coverage95_boot_se'], '.2f')})"
+    )
+    share: Any = row.get("outside_calibration_share")
+    if _finite(share) and round(100 * share) >= 1:
+        text += f" [{100 * share:.0f}%]"
+    return text
+
+
+def _pairs(rows: Sequence[dict[str, Any]], matched: bool) -> list[tuple[str, str]]:
+    """(calibrated_on, variant) in the rows' order, matched or held out."""
+    return list(
+        dict.fromkeys((r["calibrated_on"], r["variant"]) for r in rows if r["matched"] == matched)
+    )
+
+
+def _estimator_table(rows: Sequence[dict[str, Any]], name: str, matched: bool) -> list[str]:
+    intervals = sorted({float(r["true_s"]) for r in rows})
+    by_cell = {
+        (r["calibrated_on"], r["variant"], float(r["true_s"])): r
+        for r in rows
+        if r["estimator"] == name and r["matched"] == matched
+    }
+    lines = [
+        "| calibrated on -> tested on | " + " | ".join(f"{t:g} s" for t in intervals) + " |",
+        "|---" * (len(intervals) + 1) + "|",
+    ]
+    for cal, variant in _pairs(rows, matched):
+        cells = [by_cell.get((cal, variant, t)) for t in intervals]
+        if all(c is None for c in cells):
+            continue
+        lines.append(
+            f"| {cal} -> {variant} | "
+            + " | ".join("" if c is None else _markdown_cell(c) for c in cells)
+            + " |"
+        )
+    return lines
+
+
+def benchmark_markdown(rows: Sequence[dict[str, Any]], comparison_s: float = 10.0) -> str:
+    """Markdown tables of the rows: for every estimator with an interval, its matched and
+    its held-out cells at every interval; then every estimator side by side at
+    ``comparison_s`` (the interval nearest it in the rows), matched cells first."""
+    names = list(dict.fromkeys(r["estimator"] for r in rows))
+    lines = ["# Perception benchmark", "", MARKDOWN_CELL_KEY]
+    for name in names:
+        if name == "counting":  # a clock: no interval to tabulate
+            continue
+        for matched, title in ((True, "matched"), (False, "held out")):
+            table = _estimator_table(rows, name, matched)
+            if len(table) > 2:
+                lines += ["", f"## {name}: {title}", "", *table]
+    if rows:
+        intervals = sorted({float(r["true_s"]) for r in rows})
+        at = min(intervals, key=lambda t: (abs(t - comparison_s), t))
+        lines += [
+            "",
+            f"## Every estimator at {at:g} s",
+            "",
+            "Cells: mean error % (its bootstrap standard error), CV, 95 % coverage.",
+            "",
+            "| calibrated on -> tested on | " + " | ".join(names) + " |",
+            "|---" * (len(names) + 1) + "|",
+        ]
+        by_cell = {
+            (r["calibrated_on"], r["variant"], r["estimator"]): r
+            for r in rows
+            if float(r["true_s"]) == at
+        }
+        for cal, variant in _pairs(rows, True) + _pairs(rows, False):
+            found = [by_cell.get((cal, variant, name)) for name in names]
+            if all(r is None for r in found):
+                continue
+            cells = [
+                ""
+                if r is None
+                else f"{_percent(r['rel_error'], '+.1f')} "
+                f"({_percent(r['rel_error_boot_se'], '.1f')}), cv {_number(r['cv'], '.2f')}"
+                f", cov {_number(r['coverage95'], '.2f')}"
+                for r in found
+            ]
+            lines.append(f"| {cal} -> {variant} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def write_benchmark(result: BenchmarkResult, out_dir: Path) -> None:
     """``perception_benchmark.json`` (rows, estimates, fit times, config, the coverage read
     by its standard errors, :func:`.coverage.coverage_summary`; strict JSON, NaN as
-    null), ``perception_benchmark.csv`` (the table) and ``perception_benchmark.png``,
-    each written atomically."""
+    null), ``perception_benchmark.csv`` (the table), ``perception_benchmark.md``
+    (:func:`benchmark_markdown`) and ``perception_benchmark.png``, each written atomically."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(out_dir / "perception_benchmark.png", benchmark_figure(result.rows))
     atomic_write_text(out_dir / "perception_benchmark.csv", benchmark_table(result.rows))
+    atomic_write_text(out_dir / "perception_benchmark.md", benchmark_markdown(result.rows))
     payload = {
         "row_fields": list(ROW_FIELDS),
         "rows": result.rows,
