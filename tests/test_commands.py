@@ -90,6 +90,28 @@ def test_commands_round_trip_in_a_ros2_bag(tmp_path: Path) -> None:
         write_rosbag(tmp_path / "b2", FRAMES, TIMES, commands=COMMANDS, command_topic="/scan")
 
 
+def test_a_clockwise_scanner_is_read_counter_clockwise(tmp_path: Path) -> None:
+    """A LaserScan whose angles decrease (angle_increment < 0) reads as the same scan
+    with its beams reversed: beam 0 at the smallest angle, the lidar's angles increasing
+    (the scan-change model's geometry needs them so; until now its lidar was dropped)."""
+    pytest.importorskip("rosbags")
+    from chronoception.io import read_rosbag, write_rosbag
+
+    write_rosbag(
+        tmp_path / "cw",
+        FRAMES[:, ::-1],
+        TIMES + 100.0,
+        angle_min=LIDAR[1],
+        angle_max=LIDAR[0],
+        range_max=LIDAR[2],
+        commands=COMMANDS,
+    )
+    log = read_rosbag(tmp_path / "cw")
+    assert np.array_equal(log.frames, FRAMES.astype(np.float32).astype(np.float64))
+    assert log.lidar == pytest.approx(LIDAR, rel=1e-6)
+    assert log.commands is not None and np.array_equal(log.commands, COMMANDS)
+
+
 def test_commands_at_scans_are_the_last_received() -> None:
     from chronoception.io.rosbag.reading import _commands_at
 

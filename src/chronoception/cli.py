@@ -144,7 +144,11 @@ def _parse_lidar(text: str | None) -> tuple[float, float, float] | None:
             f"--lidar must be ANGLE_MIN,ANGLE_MAX,RANGE_MAX (radians, metres), got {text!r}"
         ) from None
     if not (np.isfinite([a_min, a_max, r_max]).all() and a_max > a_min and r_max > 0):
-        raise CLIError("--lidar needs finite angles, ANGLE_MAX > ANGLE_MIN and RANGE_MAX > 0")
+        raise CLIError(
+            "--lidar needs finite angles, ANGLE_MAX > ANGLE_MIN and RANGE_MAX > 0 (a "
+            "scanner whose angles decrease: its beam columns in reverse order and the two "
+            "angles swapped)"
+        )
     return a_min, a_max, r_max
 
 

@@ -51,9 +51,7 @@ def reproduce_command(
 def perception_benchmark_command(
     out: Annotated[
         Path,
-        output_dir(
-            "Directory for perception_benchmark.json, .csv, .md (the tables) and .png."
-        ),
+        output_dir("Directory for perception_benchmark.json, .csv, .md (the tables) and .png."),
     ] = Path("results"),
     quick: Annotated[
         bool, quick_option("Two small robot variants and the OU world (tests): < 60 s.")

@@ -204,7 +204,9 @@ class SensorLog:
                 )
             if not (lidar[1] > lidar[0] and lidar[2] > 0):
                 raise _InvalidLog(
-                    f"lidar is {lidar!r}; expected angle_max > angle_min and range_max > 0"
+                    f"lidar is {lidar!r}; expected angle_max > angle_min and range_max > 0 "
+                    "(a scanner whose angles decrease: its beams in reverse order and the "
+                    "two angles swapped)"
                 )
             object.__setattr__(self, "lidar", lidar)
 

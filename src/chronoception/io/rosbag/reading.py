@@ -365,7 +365,9 @@ def read_rosbag(
     SensorLog
         Frames float64 ``[N scans, M beams]`` sorted by stamp, timestamps in absolute
         seconds (``header.stamp``), names ``beam_000``, ..., ``source`` set to ``path``;
-        ``lidar`` (angle_min, angle_max, range_max) of the first scan; ``commands``
+        ``lidar`` (angle_min, angle_max, range_max) of the first scan (the beams in
+        counter-clockwise order: a scan whose angles decrease, ``angle_max <
+        angle_min``, is read with its beams reversed and its two angles swapped); ``commands``
         [N, 2] (``linear.x``, ``angular.z`` of the last command whose receive time is
         at or before each scan's stamp; zero before the first), or None without a
         command topic (or when a truncated ``.mcap`` is salvaged).
@@ -422,6 +424,12 @@ def read_rosbag(
             "timestamps)",
         )
     raw_ranges = np.stack(ranges)[order]
+    if np.isfinite(angles).all() and angles[1] < angles[0]:
+        # a scanner that sweeps clockwise (negative angle_increment): its beams reversed,
+        # so that beam 0 is at the smallest angle and the angles increase, as the scan
+        # matcher's geometry (and REP 103's counter-clockwise angles) expect
+        raw_ranges = raw_ranges[:, ::-1]
+        angles = (angles[1], angles[0])
     low = np.array(range_min, dtype=np.float32)[order]
     high = np.array(range_max, dtype=np.float32)[order]
     frames = _apply_limits(p, name, raw_ranges, low, high, out_of_range)

@@ -473,7 +473,11 @@ def fit_efference_copy(
     except (TypeError, ValueError):
         raise ValueError("'lidar' must be (angle_min, angle_max, range_max)") from None
     if y.shape[1] < 3 or not a_max > a_min:
-        raise ValueError("the efference-copy model needs >= 3 beams and angle_max > angle_min")
+        raise ValueError(
+            "the efference-copy model needs >= 3 beams and angle_max > angle_min (a "
+            "scanner whose angles decrease: its beams in reverse order and the two angles "
+            "swapped)"
+        )
     geometry = BeamGeometry(a_min, (a_max - a_min) / (y.shape[1] - 1), y.shape[1], r_max)
     duration = float(t[-1] - t[0])
     parts = int(max(1, min(MAX_PARTS, duration // MIN_PART_S)))
