@@ -135,6 +135,32 @@ def test_ranges_match_geometry_in_an_empty_room() -> None:
         np.testing.assert_allclose(y[-1], expected, rtol=0, atol=1e-9)
 
 
+@pytest.mark.parametrize("mount", [(0.15, 0.0, 0.0), (-0.05, 0.12, 0.0), (0.1, -0.1, 2.0)])
+def test_a_mounted_lidar_ranges_from_where_it_sits(mount: tuple[float, float, float]) -> None:
+    """Off the centre and turned (``lidar_mount``), the beams start at the LIDAR and
+    point along its own frame; the same seed at the centre gives the robot the same
+    path, and the scans of the default mount are those of the robot's centre."""
+    cfg = RobotWorldConfig(
+        n_static_obstacles=0, n_moving_obstacles=0, noise_sd_m=0.0, n_beams=90, range_max_m=20.0
+    )
+    mounted, centred = RobotWorld(replace(cfg, lidar_mount=mount)), RobotWorld(cfg)
+    mounted.reset(2)
+    centred.reset(2)
+    mx, my, yaw = mount
+    for _ in range(5):
+        _, y = mounted.advance(1.0)
+        _, y0 = centred.advance(1.0)
+        x, yy, heading = mounted.robot_pose
+        np.testing.assert_array_equal(mounted.robot_pose, centred.robot_pose)
+        lx = x + math.cos(heading) * mx - math.sin(heading) * my
+        ly = yy + math.sin(heading) * mx + math.cos(heading) * my
+        expected = _box_ranges(lx, ly, heading + yaw + mounted.beam_angles, 4.0, 3.0)
+        np.testing.assert_allclose(y[-1], expected, rtol=0, atol=1e-9)
+        assert not np.allclose(y[-1], y0[-1], atol=1e-3)
+        centre = _box_ranges(x, yy, heading + centred.beam_angles, 4.0, 3.0)
+        np.testing.assert_allclose(y0[-1], centre, rtol=0, atol=1e-9)
+
+
 def test_robot_body_excluded_from_rays(minute: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
     _, y, _ = minute
     # the base has radius 0.2 m around the LIDAR: unless excluded every beam would read 0.2
@@ -257,6 +283,10 @@ def test_beams_are_temporally_correlated(
         ({"actuation_scale": -1.0}, "actuation_scale"),
         ({"dropout_prob": 1.0}, "dropout_prob"),
         ({"dropout_prob": -0.1}, "dropout_prob"),
+        ({"lidar_mount": (0.1, 0.0)}, "lidar_mount"),
+        ({"lidar_mount": (0.1, float("nan"), 0.0)}, "lidar_mount"),
+        ({"lidar_mount": (0.15, 0.15, 0.0)}, "on the robot"),
+        ({"lidar_mount": (0.0, 0.0, 3.5)}, "yaw"),
     ],
 )
 def test_bad_config_raises(changes: dict[str, object], match: str) -> None:

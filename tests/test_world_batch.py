@@ -110,8 +110,9 @@ def _robot(**changes: object) -> RobotWorldConfig:
         SensorSubsetConfig(_robot(), sensor_step=7),
         _robot(robot_speed_m_s=0.6, miss="nan", n_moving_obstacles=1),
         SensorSubsetConfig(_robot(robot_behaviour="wall-follow", actuation_scale=0.9), 5),
+        _robot(lidar_mount=(0.12, -0.05, 1.2)),
     ],
-    ids=["turning-subset", "wandering-all-beams", "wall-follow"],
+    ids=["turning-subset", "wandering-all-beams", "wall-follow", "mounted-lidar"],
 )
 @pytest.mark.parametrize("compiled", [True, False], ids=["compiled-casts", "binding-casts"])
 def test_robot_batch_gives_each_worlds_own_frames_bit_for_bit(

@@ -404,8 +404,17 @@ def _seed(seed: int, name: str, role: int, index: int) -> int:
     return int(ss.generate_state(1)[0])
 
 
+#: config fields added after the cache's keys were fixed, and their defaults: a world at
+#: the default is keyed as before the field existed, so earlier recordings stay valid
+_KEYED_SINCE = {"lidar_mount": (0.0, 0.0, 0.0)}
+
+
 def _world_key(variant: Variant) -> str:
-    return hashlib.sha256(repr(variant.world).encode()).hexdigest()[:12]
+    text = repr(variant.world)
+    for name, default in _KEYED_SINCE.items():
+        if getattr(variant.world, name, None) == default:
+            text = text.replace(f", {name}={default!r}", "", 1)
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
 def _range_max(world: RobotWorldConfig | OUWorldConfig) -> float:

@@ -321,7 +321,9 @@ class RobotWorldBatch:
         the range noise ``normals`` [C, M] (of the beams read; unread if the world has
         no noise). The same operations on the same numbers, element for element."""
         robot = self.robots[0]
-        dist = self._scenes.cast(worlds, pos, heading, robot.beam_angles[self.beams])
+        dist = self._scenes.cast(
+            worlds, pos, heading, robot.beam_angles[self.beams], mount=robot.config.lidar_mount
+        )
         hit = (dist >= 0.0) & (dist <= robot.range_max)
         ranges = dist.copy()
         if robot.config.noise_sd_m > 0:

@@ -113,6 +113,11 @@ class RobotWorldConfig:
     dropout_prob: float = 0.0
     """Probability that a beam returns nothing on a scan (independently per beam and
     scan; reported as NaN, a missing value), e.g. dark or glossy surfaces."""
+    lidar_mount: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Where the LIDAR sits on the robot: (x forward, y left) in metres from the base's
+    centre of rotation and its yaw in radians (counter-clockwise; the beam angles are
+    in the LIDAR's own frame).  Default: at the centre, facing forward.  A real base's
+    LIDAR is rarely there: off the centre, a turn also moves it sideways."""
 
     def __post_init__(self) -> None:
         size = self.room_size_m
@@ -192,6 +197,21 @@ class RobotWorldConfig:
         p = self.dropout_prob
         if not (_is_number(p) and 0.0 <= p < 1.0):
             raise ValueError(f"'dropout_prob' must be a number in [0, 1), got {p!r}")
+        mount = self.lidar_mount
+        if not (
+            isinstance(mount, tuple | list)
+            and len(mount) == 3
+            and all(_is_number(v) and math.isfinite(v) for v in mount)
+        ):
+            raise ValueError(
+                f"'lidar_mount' must be three finite numbers (x m, y m, yaw rad), got {mount!r}"
+            )
+        if math.hypot(mount[0], mount[1]) >= self.robot_radius_m or abs(mount[2]) > math.pi:
+            raise ValueError(
+                f"'lidar_mount' {tuple(mount)!r} must put the LIDAR on the robot (within "
+                f"robot_radius_m = {self.robot_radius_m:g} m of its centre) with a yaw in "
+                "[-pi, pi]"
+            )
         self._check_room_fits()
 
     def build(self) -> RobotWorld:

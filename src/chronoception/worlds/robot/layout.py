@@ -8,10 +8,12 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
+from ...arrays import FloatArray
+
 if TYPE_CHECKING:
     from .config import RobotWorldConfig
 
-__all__ = ["StaticObstacle", "build_mjcf", "place_static"]
+__all__ = ["StaticObstacle", "build_mjcf", "lidar_pose", "place_static"]
 
 #: height of the LIDAR's scan plane above the floor (m); every obstacle is taller
 LIDAR_HEIGHT_M = 0.3
@@ -159,3 +161,18 @@ def build_mjcf(cfg: RobotWorldConfig, static: tuple[StaticObstacle, ...]) -> str
         "</mujoco>",
     ]
     return "\n".join(lines) + "\n"
+
+
+def lidar_pose(
+    xy: FloatArray, heading: FloatArray, mount: tuple[float, float, float]
+) -> tuple[FloatArray, FloatArray]:
+    """The LIDAR's position [C, 2] and facing [C] on robots at ``xy`` [C, 2] with
+    ``heading`` [C], the LIDAR at ``mount`` (x, y, yaw) in the robot's frame.  At the
+    centre, facing forward (the default) these are ``xy`` and ``heading`` themselves, so
+    the scans are the same numbers as before mounts existed."""
+    mx, my, yaw = (float(v) for v in mount)
+    if mx == 0.0 and my == 0.0 and yaw == 0.0:
+        return xy, heading
+    c, s = np.cos(heading), np.sin(heading)
+    origin = np.stack([xy[:, 0] + c * mx - s * my, xy[:, 1] + s * mx + c * my], axis=1)
+    return origin, heading + yaw

@@ -41,7 +41,7 @@ from numba.extending import intrinsic
 from numpy.typing import NDArray
 
 from ...arrays import FloatArray, IntArray
-from .layout import _LIDAR_GEOMGROUP, LIDAR_HEIGHT_M
+from .layout import _LIDAR_GEOMGROUP, LIDAR_HEIGHT_M, lidar_pose
 
 if TYPE_CHECKING:
     from .world import RobotWorld
@@ -262,21 +262,24 @@ class Scenes:
         heading: FloatArray,
         beam_angles: FloatArray,
         compiled: bool | None = None,
+        mount: tuple[float, float, float] = (0.0, 0.0, 0.0),
     ) -> FloatArray:
         """The distances [C, M] of every cast c: world ``worlds[c]`` with its agents at
         ``pos[c]`` [agents, 2] and its robot turned to ``heading[c]``, its beams at
         ``beam_angles`` [M] (the robot's frame) from its centre at ``LIDAR_HEIGHT_M``
         (the LIDAR's geom groups, its robot's body excluded; :meth:`RobotWorld._scan`'s
-        numbers), -1 where a beam hits nothing within ``range_max``. ``compiled``
+        numbers), -1 where a beam hits nothing within ``range_max``; the LIDAR at
+        ``mount`` (``RobotWorldConfig.lidar_mount``) on the robot. ``compiled``
         (default: where :func:`compiled_casts_match`): in one compiled loop (module
         docstring), else by the binding's ``mj_multiRay``."""
-        angles = heading[:, None] + beam_angles
+        origin, facing = lidar_pose(pos[:, 0], heading, mount)
+        angles = facing[:, None] + beam_angles
         vec = np.zeros((heading.size, beam_angles.size, 3))
         vec[:, :, 0] = np.cos(angles)
         vec[:, :, 1] = np.sin(angles)
         rays = vec.reshape(heading.size, 3 * beam_angles.size)
         points = np.zeros((heading.size, 3))
-        points[:, :2] = pos[:, 0]
+        points[:, :2] = origin
         points[:, 2] = LIDAR_HEIGHT_M
         dist = np.empty((worlds.size, rays.shape[1] // 3))
         geomid = np.zeros(1, dtype=np.int32)

@@ -21,6 +21,7 @@ from .layout import (
     START_CLEARANCE_M,
     StaticObstacle,
     build_mjcf,
+    lidar_pose,
     place_static,
 )
 from .motion import (
@@ -354,8 +355,9 @@ class RobotWorld(FixedRateWorld):
         if self._mover_mocap.size:
             data.mocap_pos[self._mover_mocap, :2] = self._pos[1:]
         mj.mj_kinematics(model, data)
-        self._pnt[:] = (x, y, LIDAR_HEIGHT_M)
-        angles = th + self.beam_angles
+        origin, facing = lidar_pose(np.array([[x, y]]), np.array([th]), self.config.lidar_mount)
+        self._pnt[:] = (float(origin[0, 0]), float(origin[0, 1]), LIDAR_HEIGHT_M)
+        angles = float(facing[0]) + self.beam_angles
         self._vec[:, 0] = np.cos(angles)
         self._vec[:, 1] = np.sin(angles)
         mj.mj_multiRay(
