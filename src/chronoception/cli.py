@@ -133,6 +133,21 @@ def _read(
     return read_log(log)
 
 
+def _parse_lidar_mount(text: str | None) -> tuple[float, float, float]:
+    """``--lidar-mount X,Y,YAW`` (m, m, rad)."""
+    if text is None:
+        return (0.0, 0.0, 0.0)
+    try:
+        x, y, yaw = (float(v) for v in text.split(","))
+    except ValueError:
+        raise CLIError(
+            f"--lidar-mount must be X,Y,YAW (metres, metres, radians), got {text!r}"
+        ) from None
+    if not (np.isfinite([x, y, yaw]).all() and abs(yaw) <= np.pi):
+        raise CLIError("--lidar-mount needs finite numbers and a YAW in [-pi, pi]")
+    return x, y, yaw
+
+
 def _parse_lidar(text: str | None) -> tuple[float, float, float] | None:
     """``--lidar ANGLE_MIN,ANGLE_MAX,RANGE_MAX`` (rad, rad, m)."""
     if text is None:
@@ -295,6 +310,15 @@ def calibrate_command(
             "for .csv/.parquet logs with velocity commands (bags and .npz carry them).",
         ),
     ] = None,
+    lidar_mount: Annotated[
+        str | None,
+        typer.Option(
+            "--lidar-mount",
+            help="X,Y,YAW of the LIDAR on the base (m forward, m left, rad; ROS: base_link "
+            "-> the scans' frame) for the efference-copy model; default 0,0,0 (at the "
+            "centre of rotation, facing forward).",
+        ),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the calibration as JSON.")] = False,
 ) -> None:
     """Fit the kernel (lambda, sigma, a) and mean of every sensor by restricted maximum
@@ -310,6 +334,7 @@ def calibrate_command(
         except ValueError as exc:
             raise CLIError(f"--kernel: {exc}") from None
     beams = _parse_lidar(lidar)
+    mount = _parse_lidar_mount(lidar_mount)
     data = _read(log, topic, out_of_range, command_topic)
     if data.timestamps is None:
         raise CLIError(f"{log}: calibration needs timestamps (a 't' column or array)")
@@ -329,6 +354,7 @@ def calibrate_command(
             kernel=family,
             commands=data.commands if with_commands else None,
             lidar=beams if with_commands else None,
+            lidar_mount=mount if with_commands else (0.0, 0.0, 0.0),
         )
     except ValueError as exc:
         raise CLIError(f"{log}: {exc}") from None

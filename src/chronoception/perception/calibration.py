@@ -552,6 +552,7 @@ def calibrate(
     n_jobs: int | None = None,
     commands: ArrayLike | None = None,
     lidar: tuple[float, float, float] | None = None,
+    lidar_mount: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> Calibration:
     """Fit the kernel (lambda, sigma, a) and mean of every sensor by REML (paper eq. (3)).
 
@@ -591,6 +592,11 @@ def calibrate(
         the default estimate of frames that come with their commands.
     lidar : (float, float, float), optional
         (angle_min, angle_max, range_max) of the LIDAR's beams, the frames' columns.
+    lidar_mount : (float, float, float)
+        With ``lidar``: where the LIDAR sits on the base, (x forward, y left) in metres
+        from its centre of rotation and its yaw in radians (ROS: the transform
+        base_link -> the scans' frame); the commands move the base, the scans the LIDAR.
+        Default: at the centre, facing forward.
 
     Returns
     -------
@@ -605,6 +611,10 @@ def calibrate(
         uses the timestamps and is exact, but the elapsed-time estimate assumes
         evenly spaced frames (see ``calibration.frame_spacing``).
     """
+    if tuple(lidar_mount) != (0.0, 0.0, 0.0) and lidar is None:
+        raise ValueError(
+            "'lidar_mount' applies with 'commands' and 'lidar' (the scan-change model)"
+        )
     if commands is not None or lidar is not None:
         if commands is None or lidar is None:
             raise ValueError(
@@ -618,7 +628,13 @@ def calibrate(
         # BLAS held to one thread around both (threadpoolctl's limit is process-wide)
         with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(1) as pool:
             scan_change = pool.submit(
-                fit_efference_copy, frames, timestamps, commands, lidar, n_jobs=n_jobs
+                fit_efference_copy,
+                frames,
+                timestamps,
+                commands,
+                lidar,
+                lidar_mount=lidar_mount,
+                n_jobs=n_jobs,
             )
             cal = calibrate(
                 frames,

@@ -61,6 +61,7 @@ __all__ = [
     "match_scan_sequence",
     "match_scans",
     "prepare_scans",
+    "to_base_motion",
 ]
 
 # the matcher's default settings (:func:`match_scan_sequence` describes them), the same
@@ -81,10 +82,26 @@ class BeamGeometry:
     increment: float
     n_beams: int
     range_max: float = math.inf
+    mount: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Where the LIDAR sits on the base: (x forward, y left) in metres from the base's
+    centre of rotation and its yaw in radians (ROS: base_link -> the scan's frame).  The
+    commands move the base; the scans see the LIDAR move (:func:`to_base_motion`)."""
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.angle_min) and math.isfinite(self.increment)):
             raise ValueError("beam 'angle_min' and 'increment' must be finite")
+        mount = self.mount
+        if not (
+            isinstance(mount, tuple | list)
+            and len(mount) == 3
+            and all(isinstance(v, int | float) and math.isfinite(v) for v in mount)
+            and abs(mount[2]) <= math.pi
+        ):
+            raise ValueError(
+                "'mount' must be (x m, y m, yaw rad) of the LIDAR on the base, finite, "
+                f"yaw in [-pi, pi], got {mount!r}"
+            )
+        object.__setattr__(self, "mount", tuple(float(v) for v in mount))
         if self.increment <= 0 or self.n_beams < 3:
             raise ValueError("a scan needs at least 3 beams at a positive angle increment")
         if (self.n_beams - 1) * self.increment >= 2 * math.pi + 0.5 * self.increment:
@@ -93,7 +110,12 @@ class BeamGeometry:
             raise ValueError(f"'range_max' must be > 0, got {self.range_max}")
 
     @classmethod
-    def from_angles(cls, angles: ArrayLike, range_max: float = math.inf) -> BeamGeometry:
+    def from_angles(
+        cls,
+        angles: ArrayLike,
+        range_max: float = math.inf,
+        mount: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    ) -> BeamGeometry:
         """From the beam angles [M]; they must be evenly spaced (to 1e-6 of a step)."""
         a = np.asarray(angles, dtype=np.float64)
         if a.ndim != 1 or a.size < 3 or not np.all(np.isfinite(a)):
@@ -102,7 +124,7 @@ class BeamGeometry:
         inc = float(np.mean(steps))
         if inc <= 0 or np.max(np.abs(steps - inc)) > 1e-6 * max(inc, 1e-12) + 1e-12:
             raise ValueError("'beam_angles' must be increasing and evenly spaced")
-        return cls(float(a[0]), inc, int(a.size), float(range_max))
+        return cls(float(a[0]), inc, int(a.size), float(range_max), mount)
 
     @property
     def full_circle(self) -> bool:
@@ -297,10 +319,38 @@ def match_prepared_sequence(
     if n >= 2:
         _match_sequence(
             prepared.x, prepared.y, prepared.ok, prepared.brackets, idx, geo, v_a, w_a, grid,
-            offsets, int(iterations), float(change_threshold_m), motions, hessians, counts,
-            costs, variances,
+            offsets, geometry.mount, int(iterations), float(change_threshold_m), motions,
+            hessians, counts, costs, variances,
         )  # fmt: skip
     return SequenceMatch(motions, hessians, counts, costs, variances)
+
+
+def to_base_motion(
+    motions: FloatArray, information: FloatArray, mount: tuple[float, float, float]
+) -> tuple[FloatArray, FloatArray]:
+    """The base's motions [G, 3] and their information [G, 3, 3] from a LIDAR's at
+    ``mount`` (x, y, yaw) on it: for the LIDAR's (t_L, theta) in its own frame, the base
+    turned by the same theta and moved t_b = R(yaw) t_L - (R(theta) - I) m (the inverse
+    of the conjugation M^-1 T M); the information by the Jacobian J of that map, J^-T H
+    J^-1.  At the centre, facing forward: the inputs themselves."""
+    mx, my, yaw = (float(v) for v in mount)
+    if mx == 0.0 and my == 0.0 and yaw == 0.0:
+        return motions, information
+    theta = motions[:, 2]
+    c, s = np.cos(theta), np.sin(theta)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    out = np.empty_like(motions)
+    out[:, 0] = cy * motions[:, 0] - sy * motions[:, 1] - ((c - 1.0) * mx - s * my)
+    out[:, 1] = sy * motions[:, 0] + cy * motions[:, 1] - (s * mx + (c - 1.0) * my)
+    out[:, 2] = theta
+    # J^-1 = [[R(-yaw), -R(-yaw) d], [0, 0, 1]] with d = d t_b / d theta
+    d = np.stack([s * mx + c * my, -c * mx + s * my], axis=1)  # [G, 2]
+    inv = np.zeros((motions.shape[0], 3, 3))
+    inv[:, 0, 0], inv[:, 0, 1], inv[:, 1, 0], inv[:, 1, 1] = cy, sy, -sy, cy
+    inv[:, :2, 2] = -np.einsum("ij,gj->gi", np.array([[cy, sy], [-sy, cy]]), d)
+    inv[:, 2, 2] = 1.0
+    info = np.einsum("gji,gjk,gkl->gil", inv, information, inv)
+    return out, info
 
 
 def match_scans(

@@ -328,6 +328,26 @@ def _arc_into(v: float, w: float, gap: float, out: FloatArray) -> None:
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _mounted_arc_into(
+    v: float, w: float, gap: float, mount: tuple[float, float, float], out: FloatArray
+) -> None:
+    """The motion of a LIDAR at ``mount`` (x, y, yaw on the base) in its own frame while
+    the base drives the arc (v, w) over ``gap``: M^-1 T M, i.e. the same turn and the
+    translation R(-yaw) [t + (R(theta) - I) m] (:func:`.scan_matching.to_base_motion`
+    inverts it).  At the centre, facing forward, the base's arc itself."""
+    _arc_into(v, w, gap, out)
+    mx, my, yaw = mount
+    if mx == 0.0 and my == 0.0 and yaw == 0.0:
+        return
+    c, s = math.cos(out[2]), math.sin(out[2])
+    tx = out[0] + (c - 1.0) * mx - s * my
+    ty = out[1] + s * mx + (c - 1.0) * my
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    out[0] = cy * tx + sy * ty
+    out[1] = -sy * tx + cy * ty
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _prepare_scans(
     frames: FloatArray,
     cos_a: FloatArray,
@@ -367,6 +387,7 @@ def _best_start(
     chained: bool,
     prev_cost: float,
     rotation_offsets: FloatArray,
+    mount: tuple[float, float, float],
     best: FloatArray,
     best_hess: FloatArray,
     best_grad: FloatArray,
@@ -393,7 +414,7 @@ def _best_start(
             if q < 0:
                 pose[0] = pose[1] = pose[2] = 0.0
             else:
-                _arc_into(v, w, gaps[q], pose)
+                _mounted_arc_into(v, w, gaps[q], mount, pose)
                 pose[2] += rotation_offsets[r]
             cost, n_assoc = _gauss_newton(
                 pair, geo, pose, COARSE_ITERATIONS, hess, grad, residuals, False, 0.0, 0
@@ -445,6 +466,7 @@ def _match_sequence(
     w: FloatArray,
     gap_grid: FloatArray,
     rotation_offsets: FloatArray,
+    mount: tuple[float, float, float],
     iterations: int,
     change_threshold: float,
     motions: FloatArray,
@@ -463,7 +485,8 @@ def _match_sequence(
     ``gap_grid`` - for the first pair; later pairs try the gap the previous pair's
     motion implies (gaps of one sequence are alike) and half and twice it instead, and
     every start also turned by each of ``rotation_offsets`` (commands predict the turn
-    worst).
+    worst).  The arcs are the LIDAR's at ``mount`` on the base (:func:`_mounted_arc_into`);
+    the motions are the LIDAR's, in its own frame.
     """
     scale = geo[3]
     m = xs.shape[1]
@@ -491,7 +514,7 @@ def _match_sequence(
             gaps[:n_grid] = gap_grid
         found, cost, n_assoc = _best_start(
             pair, geo, v[k], w[k], gaps, n_gaps, prev_gap > 0.0, prev_cost, rotation_offsets,
-            best, hess, grad, residuals,
+            mount, best, hess, grad, residuals,
         )  # fmt: skip
         pose[:] = best
         # the refinement's first pass would recompute the best start's last one
@@ -510,7 +533,7 @@ def _match_sequence(
         costs[k] = cost
         prev_cost = cost
         # the gap this motion implies: least squares along the commanded motion per second
-        _arc_into(v[k], w[k], 1.0, arc)
+        _mounted_arc_into(v[k], w[k], 1.0, mount, arc)
         norm = arc[0] * arc[0] + arc[1] * arc[1] + arc[2] * arc[2]
         if norm > 1e-12:
             g = (pose[0] * arc[0] + pose[1] * arc[1] + pose[2] * arc[2]) / norm

@@ -185,7 +185,9 @@ class ScanChangeEstimator:
             return self.fallback.fit(recordings, cache)
         if cache is not None and cache.exists():
             return ScanChangeCalibration.from_json(cache.read_text())
-        geometry = BeamGeometry.from_angles(first.beam_angles, range_max=first.range_max)
+        geometry = BeamGeometry.from_angles(
+            first.beam_angles, range_max=first.range_max, mount=first.lidar_mount
+        )
         runs = [(r.frames, r.timestamps, r.commands) for r in recordings]
         calibrator = ScanChangeCalibrator(
             use_change=self.use_change,

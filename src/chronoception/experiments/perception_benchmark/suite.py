@@ -366,14 +366,16 @@ HELDOUT_TRANSFERS: tuple[tuple[str, str], ...] = tuple(("default", v.name) for v
 @dataclass(frozen=True)
 class Recording:
     """One recorded run: timestamps [n] (s), frames [n, M], and for the robot its velocity
-    commands [n, 2] (``COMMAND_NAMES``), the beam angles [M] (rad, robot frame) and the
-    LIDAR's range limit (m; readings there are misses)."""
+    commands [n, 2] (``COMMAND_NAMES``), the beam angles [M] (rad, the LIDAR's frame), the
+    LIDAR's range limit (m; readings there are misses) and where the LIDAR sits on the
+    base (``RobotWorldConfig.lidar_mount``: what a robot's tf says)."""
 
     timestamps: FloatArray
     frames: FloatArray
     commands: FloatArray | None = None
     beam_angles: FloatArray | None = None
     range_max: float = math.inf
+    lidar_mount: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -417,6 +419,13 @@ def _world_key(variant: Variant) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
+def _lidar_mount(world: RobotWorldConfig | OUWorldConfig) -> tuple[float, float, float]:
+    if isinstance(world, RobotWorldConfig):
+        x, y, yaw = (float(v) for v in world.lidar_mount)
+        return (x, y, yaw)
+    return (0.0, 0.0, 0.0)
+
+
 def _range_max(world: RobotWorldConfig | OUWorldConfig) -> float:
     return float(world.range_max_m) if isinstance(world, RobotWorldConfig) else math.inf
 
@@ -451,13 +460,17 @@ def record_variant(
                             data["commands"] if "commands" in data else None,
                             data["beam_angles"] if "beam_angles" in data else None,
                             _range_max(world_cfg),
+                            _lidar_mount(world_cfg),
                         )
                     )
                 continue
         if isinstance(world_cfg, RobotWorldConfig):
             robot = robot or RobotWorld(world_cfg)
             ((t, frames, commands),) = robot.record_with_commands([seed], duration_s, warmup_s)
-            rec = Recording(t, frames, commands, robot.beam_angles.copy(), robot.range_max)
+            rec = Recording(
+                t, frames, commands, robot.beam_angles.copy(), robot.range_max,
+                _lidar_mount(world_cfg),
+            )  # fmt: skip
         else:
             synthetic = synthetic or world_cfg.build()
             synthetic.reset(seed)

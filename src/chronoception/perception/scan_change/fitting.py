@@ -442,6 +442,8 @@ def fit_efference_copy(
     timestamps: ArrayLike,
     commands: ArrayLike,
     lidar: tuple[float, float, float],
+    *,
+    lidar_mount: tuple[float, float, float] = (0.0, 0.0, 0.0),
     **params: Any,
 ) -> ScanChangeCalibration:
     """The scan-change model of one LIDAR log with its velocity commands.
@@ -460,6 +462,10 @@ def fit_efference_copy(
         Linear (m/s) and angular (rad/s) command at each frame.
     lidar : (float, float, float)
         (angle_min, angle_max, range_max) of the beams.
+    lidar_mount : (float, float, float)
+        Where the LIDAR sits on the base: (x forward, y left) in metres from its centre
+        of rotation and its yaw in radians (ROS: the transform base_link -> the scans'
+        frame).  Default: at the centre, facing forward.
     **params
         Passed to :class:`ScanChangeCalibrator`.
     """
@@ -478,7 +484,9 @@ def fit_efference_copy(
             "scanner whose angles decrease: its beams in reverse order and the two angles "
             "swapped)"
         )
-    geometry = BeamGeometry(a_min, (a_max - a_min) / (y.shape[1] - 1), y.shape[1], r_max)
+    geometry = BeamGeometry(
+        a_min, (a_max - a_min) / (y.shape[1] - 1), y.shape[1], r_max, lidar_mount
+    )
     duration = float(t[-1] - t[0])
     parts = int(max(1, min(MAX_PARTS, duration // MIN_PART_S)))
     edges = np.searchsorted(t, t[0] + duration * np.arange(parts + 1) / parts)

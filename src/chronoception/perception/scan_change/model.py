@@ -22,6 +22,7 @@ from ..scan_matching import (
     PreparedScans,
     match_prepared_sequence,
     prepare_scans,
+    to_base_motion,
 )
 
 __all__ = [
@@ -154,7 +155,9 @@ def prepared_scan_features(
     # that noisier scans (or a poorer match) make a less certain motion
     var = np.where(np.isfinite(match.residual_var), match.residual_var, 1.0)
     info = match.information / np.maximum(var, 1e-12)[:, None, None]
-    return ScanFeatures(match.motions, info, match.counts, v, w, still[:-1] & still[1:])
+    # the scans saw the LIDAR move; the commands and the model speak of the base
+    motions, info = to_base_motion(match.motions, info, prepared.geometry.mount)
+    return ScanFeatures(motions, info, match.counts, v, w, still[:-1] & still[1:])
 
 
 def movement_regime(features: ScanFeatures) -> FloatArray:
@@ -274,6 +277,17 @@ class ChangeModel:
 
 
 # ----------------------------------------------------------------------------- calibration
+def _geometry_dict(geometry: BeamGeometry) -> dict[str, Any]:
+    """The beams as JSON; the mount only where it is not the default (at the centre,
+    facing forward), so files without one read and write as before."""
+    out = asdict(geometry)
+    if tuple(out["mount"]) == (0.0, 0.0, 0.0):
+        del out["mount"]
+    else:
+        out["mount"] = list(out["mount"])
+    return out
+
+
 @dataclass
 class ScanChangeCalibration(JsonFormat):
     """A fitted scan-change model (see the package docstring).
@@ -364,7 +378,7 @@ class ScanChangeCalibration(JsonFormat):
     def to_dict(self) -> dict[str, Any]:
         return {
             "format": SCAN_CHANGE_FORMAT,
-            "geometry": asdict(self.geometry),
+            "geometry": _geometry_dict(self.geometry),
             "motion_noise": asdict(self.motion_noise),
             "change": None if self.change is None else asdict(self.change),
             "jitter_sd": self.jitter_sd,
@@ -394,6 +408,7 @@ class ScanChangeCalibration(JsonFormat):
                     float(geo["increment"]),
                     int(geo["n_beams"]),
                     float(geo["range_max"]),
+                    tuple(float(v) for v in geo.get("mount", (0.0, 0.0, 0.0))),  # type: ignore[arg-type]
                 ),
                 motion_noise=MotionNoise(
                     float(mn["gain_v"]),

@@ -1,0 +1,138 @@
+"""A LIDAR off the base's centre (``lidar_mount``): the scan-change model speaks of the
+base's motion, the scans see the LIDAR's; the two are related exactly (M^-1 T M)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from chronoception.perception.scan_matching import BeamGeometry, to_base_motion
+from chronoception.perception.scan_matching_kernels import _arc_into, _mounted_arc_into
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    v=st.floats(-1.5, 1.5),
+    w=st.floats(-2.0, 2.0),
+    gap=st.floats(0.01, 1.0),
+    mount=st.tuples(st.floats(-0.3, 0.3), st.floats(-0.3, 0.3), st.floats(-math.pi, math.pi)),
+)
+def test_the_base_motion_is_recovered_from_the_lidars(
+    v: float, w: float, gap: float, mount: tuple[float, float, float]
+) -> None:
+    base, lidar = np.empty(3), np.empty(3)
+    _arc_into(v, w, gap, base)
+    _mounted_arc_into(v, w, gap, mount, lidar)
+    back, _ = to_base_motion(lidar[None, :], np.eye(3)[None], mount)
+    np.testing.assert_allclose(back[0], base, rtol=0, atol=1e-12)
+    assert lidar[2] == base[2]  # the same turn
+    # a LIDAR at the centre facing forward moves as the base does, to the bit
+    _mounted_arc_into(v, w, gap, (0.0, 0.0, 0.0), lidar)
+    assert np.array_equal(lidar, base)
+
+
+def test_the_information_follows_the_jacobian() -> None:
+    rng = np.random.default_rng(0)
+    mount = (0.12, -0.07, 2.1)
+    motions = rng.normal(0.0, [0.05, 0.02, 0.3], (20, 3))
+    a = rng.normal(size=(20, 3, 3))
+    info = np.einsum("gij,gkj->gik", a, a) + 0.1 * np.eye(3)
+    _, info_b = to_base_motion(motions, info, mount)
+    h = 1e-6
+    for g in range(motions.shape[0]):
+        jac = np.empty((3, 3))
+        for j in range(3):
+            up, down = motions[g].copy(), motions[g].copy()
+            up[j] += h
+            down[j] -= h
+            jac[:, j] = (
+                to_base_motion(up[None], info[g : g + 1], mount)[0][0]
+                - to_base_motion(down[None], info[g : g + 1], mount)[0][0]
+            ) / (2 * h)
+        # covariances map as J C J^T, so the information as J^-T H J^-1
+        cov_b = jac @ np.linalg.inv(info[g]) @ jac.T
+        np.testing.assert_allclose(np.linalg.inv(info_b[g]), cov_b, rtol=1e-6, atol=1e-12)
+    # the default mount leaves the arrays as they are (the same objects)
+    same = to_base_motion(motions, info, (0.0, 0.0, 0.0))
+    assert same[0] is motions and same[1] is info
+
+
+def test_bad_mounts_are_refused() -> None:
+    for bad in ((0.1, 0.0), (0.0, math.nan, 0.0), (0.0, 0.0, 4.0), "front"):
+        with pytest.raises(ValueError, match="mount"):
+            BeamGeometry(-math.pi, 0.1, 10, 8.0, bad)  # type: ignore[arg-type]
+
+
+def test_a_mounted_lidar_measures_the_bases_motion() -> None:
+    """The same robot path seen by a LIDAR at the centre and by one off it and turned:
+    with the mount given, the matched motions are the same base motions; without it,
+    they are the LIDAR's (off by the mount)."""
+    pytest.importorskip("mujoco")
+    from chronoception.perception.scan_change import scan_features
+    from chronoception.worlds import RobotWorld, RobotWorldConfig
+
+    mount = (0.12, 0.06, 2.0)
+    cfg = RobotWorldConfig(n_beams=180, n_moving_obstacles=0)
+    centred, mounted = RobotWorld(cfg), RobotWorld(replace(cfg, lidar_mount=mount))
+    runs = []
+    for world in (centred, mounted):
+        world.reset(3)
+        _, frames, commands = world.advance_with_commands(20.0)
+        runs.append((frames[::4], commands[::4]))  # gaps of 0.2 s
+    angles = centred.beam_angles
+    at_centre = BeamGeometry.from_angles(angles, range_max=cfg.range_max_m)
+    given_mount = replace(at_centre, mount=mount)
+    ref = scan_features(*runs[0], at_centre).motion
+    seen = scan_features(*runs[1], given_mount).motion
+    ignored = scan_features(*runs[1], at_centre).motion
+    moving = np.abs(runs[0][1][:-1, 0]) > 0.1
+    assert moving.sum() > 50
+    err = np.abs(seen - ref)[moving]
+    assert np.median(err[:, :2]) < 0.003 and np.median(err[:, 2]) < 0.003  # m, rad
+    off = np.abs(ignored - ref)[moving]
+    assert np.median(off[:, :2]) > 10 * np.median(err[:, :2])
+
+
+def test_cli_calibrate_takes_the_mount(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("mujoco")
+    import json
+
+    from chronoception.cli import main
+    from chronoception.perception import Calibration
+
+    log = tmp_path / "run.npz"
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate", "--world", "robot", "-w", "n_beams=60", "--duration", "30",
+              "--seed", "1", "--out", str(log)])  # fmt: skip
+    assert exc.value.code == 0
+    out = tmp_path / "cal.json"
+    with pytest.raises(SystemExit) as exc:
+        main(["calibrate", str(log), "--out", str(out), "--kernel", "ou",
+              "--lidar-mount", "0.1,-0.05,3.1"])  # fmt: skip
+    assert exc.value.code == 0
+    cal = Calibration.from_json(out.read_text())
+    assert cal.scan_change is not None
+    assert cal.scan_change.geometry.mount == (0.1, -0.05, 3.1)
+    assert json.loads(out.read_text())["scan_change"]["geometry"]["mount"] == [0.1, -0.05, 3.1]
+    capsys.readouterr()
+    for bad in ("0.1,0", "a,b,c", "0,0,4"):
+        with pytest.raises(SystemExit) as exc:
+            main(["calibrate", str(log), "--out", str(tmp_path / "x.json"), "--lidar-mount", bad])
+        assert exc.value.code == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--lidar-mount" in err[0]
+        assert not (tmp_path / "x.json").exists()
+
+
+def test_api_mount_needs_the_scan_change_model() -> None:
+    from chronoception.perception import calibrate
+
+    frames = np.random.default_rng(0).normal(size=(200, 4))
+    with pytest.raises(ValueError, match="lidar_mount"):
+        calibrate(frames, np.arange(200) / 20.0, lidar_mount=(0.1, 0.0, 0.0))
