@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -136,3 +137,108 @@ def test_api_mount_needs_the_scan_change_model() -> None:
     frames = np.random.default_rng(0).normal(size=(200, 4))
     with pytest.raises(ValueError, match="lidar_mount"):
         calibrate(frames, np.arange(200) / 20.0, lidar_mount=(0.1, 0.0, 0.0))
+
+
+def test_a_bag_says_where_its_lidar_sits(tmp_path: Path) -> None:
+    """write_rosbag(lidar_mount=) writes /tf_static; read_rosbag composes the chain from
+    the scans' frame to base_link; none, or a tilted LIDAR, is None."""
+    pytest.importorskip("rosbags")
+    from chronoception.io import read_rosbag, write_rosbag
+
+    frames = np.random.default_rng(0).uniform(0.5, 5.0, (12, 8))
+    t = np.arange(12) / 10.0 + 3.0
+    for storage in ("mcap", "sqlite3"):
+        bag = tmp_path / f"mounted-{storage}"
+        write_rosbag(bag, frames, t, storage=storage, lidar_mount=(0.12, -0.03, 2.5))  # type: ignore[arg-type]
+        assert read_rosbag(bag).lidar_mount == pytest.approx((0.12, -0.03, 2.5), abs=1e-12)
+    write_rosbag(tmp_path / "plain", frames, t)
+    assert read_rosbag(tmp_path / "plain").lidar_mount is None
+    with pytest.raises(ValueError, match="base_frame and frame_id"):
+        write_rosbag(tmp_path / "x", frames, t, frame_id="base_link", lidar_mount=(0, 0, 0))
+    with pytest.raises(ValueError, match="lidar_mount"):
+        write_rosbag(tmp_path / "y", frames, t, lidar_mount=(0.0, 0.0, 4.0))
+    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+
+
+def test_a_chain_of_static_transforms_is_composed(tmp_path: Path) -> None:
+    pytest.importorskip("rosbags")
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from chronoception.io import read_rosbag
+    from chronoception.io.rosbag.reading import _rotation
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    msg = ts.types
+    header = msg["std_msgs/msg/Header"]
+    stamp = msg["builtin_interfaces/msg/Time"](sec=1, nanosec=0)
+
+    def transform(parent: str, child: str, xyz: tuple[float, ...], q: tuple[float, ...]) -> Any:
+        return msg["geometry_msgs/msg/TransformStamped"](
+            header=header(stamp=stamp, frame_id=parent),
+            child_frame_id=child,
+            transform=msg["geometry_msgs/msg/Transform"](
+                translation=msg["geometry_msgs/msg/Vector3"](*xyz),
+                rotation=msg["geometry_msgs/msg/Quaternion"](*q),
+            ),
+        )
+
+    def bag(name: str, chain: list[Any]) -> Path:
+        path = tmp_path / name
+        with Writer(path, version=8) as writer:
+            scan = writer.add_connection("/scan", "sensor_msgs/msg/LaserScan", typestore=ts)
+            tf = writer.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", typestore=ts)
+            writer.write(
+                tf,
+                10**9,
+                ts.serialize_cdr(msg["tf2_msgs/msg/TFMessage"](chain), "tf2_msgs/msg/TFMessage"),
+            )
+            for k in range(4):
+                laser = msg["sensor_msgs/msg/LaserScan"](
+                    header=header(stamp=msg["builtin_interfaces/msg/Time"](sec=1 + k, nanosec=0), frame_id="laser"),
+                    angle_min=-1.0, angle_max=1.0, angle_increment=0.5, time_increment=0.0,
+                    scan_time=0.0, range_min=0.1, range_max=10.0,
+                    ranges=np.full(5, 2.0, dtype=np.float32), intensities=np.zeros(0, dtype=np.float32),
+                )  # fmt: skip
+                writer.write(
+                    scan, (1 + k) * 10**9, ts.serialize_cdr(laser, "sensor_msgs/msg/LaserScan")
+                )
+        return path
+
+    half = math.sqrt(0.5)
+    # base_link -> plate (0.2 forward, turned 90 deg) -> laser (0.1 along the plate's x, up 0.3)
+    chain = [
+        transform("base_link", "plate", (0.2, 0.0, 0.1), (0.0, 0.0, half, half)),
+        transform("plate", "laser", (0.1, 0.0, 0.3), (0.0, 0.0, 0.0, 1.0)),
+    ]
+    got = read_rosbag(bag("chain", chain)).lidar_mount
+    assert got == pytest.approx((0.2, 0.1, math.pi / 2), abs=1e-12)
+    # an upside-down LIDAR (rolled by pi) is not modelled: None
+    flipped = [transform("base_link", "laser", (0.1, 0.0, 0.3), (1.0, 0.0, 0.0, 0.0))]
+    assert read_rosbag(bag("flipped", flipped)).lidar_mount is None
+    # a chain that never reaches the base: None
+    lost = [transform("odom", "laser", (0.1, 0.0, 0.3), (0.0, 0.0, 0.0, 1.0))]
+    assert read_rosbag(bag("lost", lost)).lidar_mount is None
+    np.testing.assert_allclose(_rotation(0, 0, half, half) @ [1, 0, 0], [0, 1, 0], atol=1e-12)
+
+
+def test_cli_calibrate_reads_the_mount_from_the_bag(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pytest.importorskip("mujoco")
+    pytest.importorskip("rosbags")
+    from chronoception.cli import main
+    from chronoception.perception import Calibration
+
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate", "--world", "robot", "-w", "n_beams=60", "-w",
+              "lidar_mount=0.1,0.05,1.5", "--duration", "30", "--seed", "2",
+              "--out", str(tmp_path / "run.mcap")])  # fmt: skip
+    assert exc.value.code == 0
+    out = tmp_path / "cal.json"
+    with pytest.raises(SystemExit) as exc:
+        main(["calibrate", str(tmp_path / "run"), "--out", str(out), "--kernel", "ou"])
+    assert exc.value.code == 0
+    cal = Calibration.from_json(out.read_text())
+    assert cal.scan_change is not None
+    assert cal.scan_change.geometry.mount == pytest.approx((0.1, 0.05, 1.5), abs=1e-12)

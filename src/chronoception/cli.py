@@ -230,6 +230,7 @@ def simulate(
             range_max=scan[3] if scan else float(np.nanmax(frames)),
             storage="mcap" if suffix == ".mcap" else "sqlite3",
             commands=commands,
+            lidar_mount=_lidar_mount_of(w),
         )
         where = f"ROS 2 bag {target}/ ({target / (target.name + suffix)})"
     else:
@@ -276,6 +277,18 @@ def _laser_scan(world: Any) -> tuple[float, float, float, float] | None:
     return float(angles[0]), float(angles[-1]), float(inner.range_min), float(inner.range_max)
 
 
+def _lidar_mount_of(world: Any) -> tuple[float, float, float] | None:
+    """A robot world's ``lidar_mount`` when it is not at the centre facing forward (a
+    bag then says where the LIDAR sits, in /tf_static), else None."""
+    from .worlds import RobotWorld, SensorSubsetWorld
+
+    inner = world.world if isinstance(world, SensorSubsetWorld) else world
+    if not isinstance(inner, RobotWorld):
+        return None
+    x, y, yaw = (float(v) for v in inner.config.lidar_mount)
+    return None if (x, y, yaw) == (0.0, 0.0, 0.0) else (x, y, yaw)
+
+
 #: the families of perception.kernel_families.KERNEL_FAMILIES (written out so that --help does not
 #: import the perception stack; tests/test_kernel_terms.py checks the two agree)
 _KERNEL_FAMILIES_HELP = "ou (the paper's), ou2, matern32"
@@ -315,8 +328,8 @@ def calibrate_command(
         typer.Option(
             "--lidar-mount",
             help="X,Y,YAW of the LIDAR on the base (m forward, m left, rad; ROS: base_link "
-            "-> the scans' frame) for the efference-copy model; default 0,0,0 (at the "
-            "centre of rotation, facing forward).",
+            "-> the scans' frame) for the efference-copy model; default: a bag's "
+            "/tf_static, else 0,0,0 (at the centre of rotation, facing forward).",
         ),
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the calibration as JSON.")] = False,
@@ -339,6 +352,8 @@ def calibrate_command(
     if data.timestamps is None:
         raise CLIError(f"{log}: calibration needs timestamps (a 't' column or array)")
     beams = beams or data.lidar
+    if lidar_mount is None and data.lidar_mount is not None:
+        mount = data.lidar_mount  # the bag's /tf_static says where the LIDAR sits
     with_commands = data.commands is not None and beams is not None
     if data.commands is not None and beams is None:
         typer.echo(

@@ -163,6 +163,9 @@ class SensorLog:
     lidar : (float, float, float) or None
         (angle_min, angle_max, range_max) of a LIDAR's beams (rad, rad, m), evenly
         spaced from angle_min to angle_max, or ``None`` when the log does not say.
+    lidar_mount : (float, float, float) or None
+        Where that LIDAR sits on the robot's base: (x forward, y left) in metres and its
+        yaw in radians (a ROS 2 bag's ``/tf_static``), or ``None`` when the log does not say.
     """
 
     frames: FloatArray
@@ -171,6 +174,7 @@ class SensorLog:
     source: str = field(default="")
     commands: FloatArray | None = None
     lidar: tuple[float, float, float] | None = None
+    lidar_mount: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         frames = np.asarray(self.frames, dtype=np.float64)
@@ -209,6 +213,18 @@ class SensorLog:
                     "two angles swapped)"
                 )
             object.__setattr__(self, "lidar", lidar)
+        if self.lidar_mount is not None:
+            mount = tuple(float(v) for v in self.lidar_mount)
+            if (
+                len(mount) != 3
+                or not all(math.isfinite(v) for v in mount)
+                or abs(mount[2]) > math.pi
+            ):
+                raise _InvalidLog(
+                    f"lidar_mount is {self.lidar_mount!r}; expected finite (x m, y m, yaw "
+                    "rad) with the yaw in [-pi, pi]"
+                )
+            object.__setattr__(self, "lidar_mount", mount)
 
     @property
     def n_frames(self) -> int:
@@ -228,9 +244,10 @@ def _make_log(
     names: tuple[str, ...],
     commands: FloatArray | None = None,
     lidar: tuple[float, float, float] | None = None,
+    lidar_mount: tuple[float, float, float] | None = None,
 ) -> SensorLog:
     try:
-        return SensorLog(frames, timestamps, names, os.fspath(path), commands, lidar)
+        return SensorLog(frames, timestamps, names, os.fspath(path), commands, lidar, lidar_mount)
     except _InvalidLog as exc:
         raise LogError(path, str(exc)) from None
 

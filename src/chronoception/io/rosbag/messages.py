@@ -30,6 +30,11 @@ LASER_SCAN = "sensor_msgs/msg/LaserScan"
 TWIST = "geometry_msgs/msg/Twist"
 #: The command topic :func:`write_rosbag` writes by default.
 COMMAND_TOPIC = "/cmd_vel"
+#: The static transforms (where the LIDAR sits on the base), read from ``TF_TOPIC``.
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+TF_TOPIC = "/tf_static"
+#: The robot's base frame, the first of these the scans' frame hangs from (REP 105).
+BASE_FRAMES = ("base_link", "base_footprint")
 #: Storage file extensions, registered with :func:`chronoception.io.logs.read_log`.
 ROSBAG_EXTENSIONS = (".mcap", ".db3")
 

@@ -26,8 +26,11 @@ from .messages import (
     _MCAP_MAGIC,
     _METADATA,
     _NS,
+    BASE_FRAMES,
     LASER_SCAN,
     ROSBAG_EXTENSIONS,
+    TF_MESSAGE,
+    TF_TOPIC,
     TWIST,
     OutOfRange,
     StrPath,
@@ -399,6 +402,7 @@ def read_rosbag(
     _require_rosbags(p)
     files = _storage_files(location)
     commands: tuple[list[int], FloatArray] | None = None
+    mount: tuple[float, float, float] | None = None
     if any(_cut_off(f) for f in files):
         name, (stamps, ranges, range_min, range_max, angles) = _salvage_mcap(
             p, location, files, topic
@@ -411,6 +415,7 @@ def read_rosbag(
             twist = _select_command_topic(p, types, command_topic)
             if twist is not None:
                 commands = _read_commands(p, storage, twist)
+            mount = _read_lidar_mount(p, storage, types, name)
 
     ns = np.array(stamps, dtype=np.int64)
     order = np.argsort(ns, kind="stable")
@@ -440,7 +445,63 @@ def read_rosbag(
     lidar = None
     if np.isfinite(angles).all() and angles[1] > angles[0] and float(high[0]) > 0:
         lidar = (angles[0], angles[1], float(high[0]))
-    return _make_log(p, frames, timestamps, _beam_names(frames.shape[1]), per_scan, lidar)
+    return _make_log(p, frames, timestamps, _beam_names(frames.shape[1]), per_scan, lidar, mount)
+
+
+def _read_lidar_mount(
+    path: Path, storage: Any, types: dict[str, list[str]], scan_topic: str
+) -> tuple[float, float, float] | None:
+    """Where the scans' LIDAR sits on the base, from the bag's ``/tf_static``: the
+    transforms from the first LaserScan's ``header.frame_id`` up to the first of
+    :data:`BASE_FRAMES`, composed and projected on the floor (x, y, yaw).  None when
+    the bag has no such chain, or when the LIDAR is tilted more than about 25 degrees
+    (upside down: its scans turn the other way; not modelled)."""
+    if types.get(TF_TOPIC) != [TF_MESSAGE]:
+        return None
+    typestore = _typestore()
+    scans = [c for c in storage.connections if c.topic == scan_topic]
+    first = next(iter(storage.messages(scans)), None)
+    if first is None:
+        return None
+    frame = _decode(typestore, first[2], LASER_SCAN, path, scan_topic, 0).header.frame_id
+    parents: dict[str, tuple[str, FloatArray, FloatArray]] = {}
+    tf = [c for c in storage.connections if c.topic == TF_TOPIC]
+    for k, (_, _, raw) in enumerate(storage.messages(tf)):
+        for item in _decode(typestore, raw, TF_MESSAGE, path, TF_TOPIC, k).transforms:
+            q = item.transform.rotation
+            t = item.transform.translation
+            parents[item.child_frame_id.lstrip("/")] = (
+                item.header.frame_id.lstrip("/"),
+                _rotation(q.x, q.y, q.z, q.w),
+                np.array([t.x, t.y, t.z], dtype=np.float64),
+            )
+    rotation, offset = np.eye(3), np.zeros(3)
+    current, seen = frame.lstrip("/"), set()
+    while current not in BASE_FRAMES:
+        if current not in parents or current in seen:
+            return None
+        seen.add(current)
+        parent, r, t = parents[current]
+        # a point x in `current` is r x + t in `parent`
+        rotation, offset = r @ rotation, r @ offset + t
+        current = parent
+    if rotation[2, 2] < 0.9:
+        return None
+    yaw = math.atan2(rotation[1, 0], rotation[0, 0])
+    return (float(offset[0]), float(offset[1]), float(yaw))
+
+
+def _rotation(x: float, y: float, z: float, w: float) -> FloatArray:
+    """The rotation matrix of a quaternion (normalised first)."""
+    n = math.sqrt(x * x + y * y + z * z + w * w) or 1.0
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def _select_command_topic(path: Path, types: dict[str, list[str]], topic: str | None) -> str | None:

@@ -27,6 +27,8 @@ from .messages import (
     COMMAND_TOPIC,
     LASER_SCAN,
     ROSBAG_EXTENSIONS,
+    TF_MESSAGE,
+    TF_TOPIC,
     TWIST,
     Storage,
     StrPath,
@@ -73,6 +75,8 @@ def write_rosbag(
     storage: Storage = "mcap",
     commands: ArrayLike | None = None,
     command_topic: str = COMMAND_TOPIC,
+    lidar_mount: tuple[float, float, float] | None = None,
+    base_frame: str = "base_link",
 ) -> None:
     """Write frames as a new ROS 2 bag of ``sensor_msgs/msg/LaserScan`` (see the module docstring).
 
@@ -106,6 +110,13 @@ def write_rosbag(
         ``geometry_msgs/msg/Twist`` (``linear.x``, ``angular.z``) on ``command_topic``
         per scan, received at the scan's stamp.
     command_topic : str, default "/cmd_vel"
+    lidar_mount : (float, float, float), optional
+        Where the LIDAR sits on the base: (x forward, y left) in metres and its yaw in
+        radians; one ``tf2_msgs/msg/TFMessage`` on ``/tf_static`` (at the first stamp)
+        with the transform ``base_frame`` -> ``frame_id``, which :func:`read_rosbag`
+        reads back as ``lidar_mount``.
+    base_frame : str, default "base_link"
+        The robot's base frame for ``lidar_mount``.
 
     Raises
     ------
@@ -142,6 +153,7 @@ def write_rosbag(
         fail, log.frames, frame_id, (angle_min, angle_max), (range_min, range_max)
     )
     stamps = _stamps_ns(fail, log.timestamps)
+    mount = _checked_mount(fail, lidar_mount, base_frame, frame_id)
     parent = target.parent
     if not parent.is_dir():
         raise FileNotFoundError(
@@ -153,7 +165,7 @@ def write_rosbag(
             "(delete it first)"
         )
     with atomic_directory(target) as bag:
-        _write_bag(bag, singles, stamps, topic, storage, fields, cmd, command_topic)
+        _write_bag(bag, singles, stamps, topic, storage, fields, cmd, command_topic, mount)
 
 
 def _check_bag_names(
@@ -173,6 +185,27 @@ def _check_bag_names(
         raise fail(f"topic {topic!r} is not an absolute ROS topic name; expected e.g. '/scan'")
     if not isinstance(frame_id, str) or "\x00" in frame_id:
         raise fail(f"frame_id {frame_id!r} must be a string without NUL characters")
+
+
+def _checked_mount(
+    fail: Callable[[str], ValueError],
+    lidar_mount: tuple[float, float, float] | None,
+    base_frame: str,
+    frame_id: str,
+) -> tuple[str, tuple[float, float, float]] | None:
+    """(base frame, (x, y, yaw)) of the LIDAR on the base, checked; None without one."""
+    if lidar_mount is None:
+        return None
+    try:
+        mount = SensorLog(np.zeros((1, 1)), None, ("x",), lidar_mount=lidar_mount).lidar_mount
+    except (TypeError, ValueError) as exc:
+        raise fail(str(exc)) from None
+    if not isinstance(base_frame, str) or not base_frame or "\x00" in base_frame:
+        raise fail(f"base_frame {base_frame!r} must be a non-empty string without NUL characters")
+    if base_frame == frame_id:
+        raise fail(f"base_frame and frame_id are both {frame_id!r}; a mount needs two frames")
+    assert mount is not None
+    return base_frame, mount
 
 
 def _checked_commands(
@@ -271,6 +304,7 @@ def _write_bag(
     fields: dict[str, Any],
     commands: FloatArray | None = None,
     command_topic: str = COMMAND_TOPIC,
+    mount: tuple[str, tuple[float, float, float]] | None = None,
 ) -> None:
     from rosbags.interfaces import (
         Qos,
@@ -313,6 +347,8 @@ def _write_bag(
             twist = writer.add_connection(
                 command_topic, TWIST, typestore=typestore, offered_qos_profiles=[qos]
             )
+        if mount is not None:
+            _write_tf_static(writer, typestore, qos, stamps[0], mount, fields["frame_id"])
         for i, (row, ns) in enumerate(zip(ranges, stamps, strict=True)):
             if twist is not None and commands is not None:
                 # the command in effect at the scan, received at its stamp
@@ -338,3 +374,49 @@ def _write_bag(
                 intensities=no_intensities,
             )
             writer.write(connection, ns, typestore.serialize_cdr(message, LASER_SCAN))
+
+
+def _write_tf_static(
+    writer: Any,
+    typestore: Any,
+    qos: Any,
+    ns: int,
+    mount: tuple[str, tuple[float, float, float]],
+    frame_id: str,
+) -> None:
+    """One TFMessage on ``/tf_static``: the LIDAR's frame in the base's (latched, as
+    robot_state_publisher offers it)."""
+    from rosbags.interfaces import QosDurability
+    from rosbags.typesys.stores.ros2_humble import (
+        builtin_interfaces__msg__Time,
+        geometry_msgs__msg__Quaternion,
+        geometry_msgs__msg__Transform,
+        geometry_msgs__msg__TransformStamped,
+        geometry_msgs__msg__Vector3,
+        std_msgs__msg__Header,
+        tf2_msgs__msg__TFMessage,
+    )
+
+    base, (x, y, yaw) = mount
+    latched = qos._replace(durability=QosDurability.TRANSIENT_LOCAL)  # a NamedTuple
+    connection = writer.add_connection(
+        TF_TOPIC, TF_MESSAGE, typestore=typestore, offered_qos_profiles=[latched]
+    )
+    sec, nanosec = divmod(ns, _NS)
+    message = tf2_msgs__msg__TFMessage(
+        transforms=[
+            geometry_msgs__msg__TransformStamped(
+                header=std_msgs__msg__Header(
+                    stamp=builtin_interfaces__msg__Time(sec=sec, nanosec=nanosec), frame_id=base
+                ),
+                child_frame_id=frame_id,
+                transform=geometry_msgs__msg__Transform(
+                    translation=geometry_msgs__msg__Vector3(x=x, y=y, z=0.0),
+                    rotation=geometry_msgs__msg__Quaternion(
+                        x=0.0, y=0.0, z=math.sin(0.5 * yaw), w=math.cos(0.5 * yaw)
+                    ),
+                ),
+            )
+        ]
+    )
+    writer.write(connection, ns, typestore.serialize_cdr(message, TF_MESSAGE))
