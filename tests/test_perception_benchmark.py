@@ -85,6 +85,24 @@ def test_suite_has_the_variants_users_differ_in() -> None:
     assert {t for c, t in DEFAULT_TRANSFERS if c == "default"} == set(names) - {"default", "ou"}
 
 
+def test_mounted_robots_are_calibrated_on_themselves_only() -> None:
+    from chronoception.experiments.perception_benchmark import MOUNTED_SUITE
+
+    cfg = BenchmarkConfig()
+    assert cfg.variants == DEFAULT_SUITE + MOUNTED_SUITE
+    names = {v.name for v in MOUNTED_SUITE}
+    assert len(names) == 3 and not names & {v.name for v in DEFAULT_SUITE}
+    mounts = [v.world.lidar_mount for v in MOUNTED_SUITE]  # type: ignore[union-attr]
+    assert len(set(mounts)) == 3 and (0.0, 0.0, 0.0) not in mounts
+    # another robot, not a held-out world of the default one: no transfers either way
+    assert not any(c in names or t in names for c, t in cfg.transfers)
+    assert all(
+        v.world.lidar_mount == (0.0, 0.0, 0.0)
+        for v in DEFAULT_SUITE
+        if isinstance(v.world, RobotWorldConfig)
+    )
+
+
 def test_heldout_worlds_are_new_and_only_tested_from_the_default() -> None:
     suite = {v.name: v.world for v in DEFAULT_SUITE}
     heldout = HELDOUT_WORLDS
