@@ -233,6 +233,14 @@ def test_cli_estimate_uses_the_commands_by_default(
     assert est["crb_sd"] is None and abs(est["map"] / 10.0 - 1) < 0.1
     code, out, _ = _run(args, capsys)
     assert code == 0 and "scan-change model with the robot's commands" in out
+    assert "narrow" not in out
+    # this calibration's held-out windows erred more than its posterior said (kappa >= 1):
+    # --narrow changes nothing, and the text says so rather than "narrowed"
+    assert min(json.loads(cal.read_text())["scan_change"]["kappa"]) >= 1
+    code, narrow_out, _ = _run([*args, "--narrow"], capsys)
+    assert code == 0 and "(--narrow: not narrowed, the calibration's held-out" in narrow_out
+    assert "narrowed at home" not in narrow_out
+    assert narrow_out.split("; scan-change")[0] == out.split("; scan-change")[0]
     code, out, _ = _run([*args, "--model", "gp"], capsys)
     assert code == 0 and "Cramer-Rao" in out
     code, _, err = _run([*args, "--model", "clock"], capsys)

@@ -503,6 +503,7 @@ def estimate_command(
             "--narrow applies to the scan-change model only (a log with velocity commands "
             "and a calibration made with them)"
         )
+    narrow_note = ""
     try:
         if use_commands:
             # the log's own LIDAR limit, where it says one: its misses are misses
@@ -510,6 +511,24 @@ def estimate_command(
             est = estimate_elapsed_time(
                 y, cal, prior=prior, commands=commands, range_max=limit, narrow=narrow
             )
+            if narrow and not as_json:
+                # --narrow changes nothing where the calibration's held-out windows of
+                # this length erred no less than the posterior said (kappa >= 1, e.g. a
+                # calibration from too few windows) or outside its movement: say so
+                wide = estimate_elapsed_time(
+                    y, cal, prior=prior, commands=commands, range_max=limit
+                )
+                narrow_note = (
+                    " (narrowed at home)"
+                    if est.interval95 != wide.interval95
+                    else " (--narrow: not narrowed, "
+                    + (
+                        "the window's movement lies outside the calibration's)"
+                        if est.outside_calibration
+                        else "the calibration's held-out windows of this length erred no "
+                        "less than the posterior says)"
+                    )
+                )
         else:
             est = estimate_elapsed_time(y, cal, prior=prior, sensors=sensors)
     except ValueError as exc:
@@ -519,7 +538,7 @@ def estimate_command(
         return
     lo, hi = est.interval95
     how = (
-        "scan-change model with the robot's commands" + (" (narrowed at home)" if narrow else "")
+        "scan-change model with the robot's commands" + narrow_note
         if use_commands
         else f"Cramer-Rao sd {est.crb_sd:.3g} s; {est.sensors.size} sensors"
     )
