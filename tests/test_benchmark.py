@@ -270,6 +270,17 @@ def test_evaluate_agent_command(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
         (["--policy", "json:loads", "--observation", "pixels"], "unknown observation"),
         (["--sb3", __file__, "--algo", "sac"], "unknown algorithm"),
         (["--policy", "json:loads", "--intervals", "1,-2"], "positive seconds"),
+        # the paper's task has whole steps only: the mice's default 1.0 s is refused up
+        # front, naming the intervals and what to give instead
+        (
+            ["--policy", "json:loads", "--env", PAPER_ENV_ID],
+            "1, 1.35, 1.65, 2 s of the default (the mice's) intervals are not: give e.g. "
+            "--intervals 0.3,0.6,0.9,1.2,1.5,1.8,2.1,2.4",
+        ),
+        (
+            ["--policy", "json:loads", "--env", PAPER_ENV_ID, "--intervals", "0.3,0.5"],
+            "0.5 s of the given intervals are not",
+        ),
     ],
 )
 def test_evaluate_agent_command_bad_input(

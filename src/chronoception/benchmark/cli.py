@@ -15,7 +15,7 @@ from typing import Annotated, Any
 import typer
 
 from chronoception.cli_options import output_dir, quick_option, seed_option
-from chronoception.environments import ENV_SPECS, HIDDEN_CLOCK_ENV_ID
+from chronoception.environments import ENV_SPECS, HIDDEN_CLOCK_ENV_ID, PAPER_ENV_ID
 
 __all__ = ["baselines_command", "evaluate_agent_command", "load_policy"]
 
@@ -140,7 +140,7 @@ def _checked_evaluation_inputs(
 
     from ..engines.cli import _floats  # comma-separated numbers, one-line errors
     from ..registry import parse_assignments
-    from ..tasks.interval_timing import MOUSE_INTERVALS_S
+    from ..tasks.interval_timing import MOUSE_INTERVALS_S, TaskConfig
     from ..tasks.wrappers import observation_wrapper
     from ..worlds import make_world_config
     from .policies import SB3_ALGORITHMS
@@ -169,6 +169,20 @@ def _checked_evaluation_inputs(
         raise typer.BadParameter(
             f"must be positive seconds, got {intervals}", param_hint="--intervals"
         )
+    if env == PAPER_ENV_ID:
+        # the paper's task presents whole steps only (its env refuses any other probe,
+        # but only once the policy is loaded and the env built): say so here, and how
+        step = TaskConfig().step_s
+        odd = [x for x in probes if round(x / step) < 1 or abs(round(x / step) * step - x) > 1e-9]
+        if odd:
+            own = ",".join(f"{k * step:g}" for k in TaskConfig().interval_steps)
+            given = "the default (the mice's)" if intervals is None else "the given"
+            raise typer.BadParameter(
+                f"the paper's variant presents whole steps of {step:g} s only; "
+                f"{', '.join(f'{x:g}' for x in odd)} s of {given} intervals are not: give "
+                f"e.g. --intervals {own} (its own eight) or use --env {HIDDEN_CLOCK_ENV_ID}",
+                param_hint="--intervals",
+            )
     return kwargs, tuple(probes)
 
 
