@@ -254,6 +254,34 @@ def test_evaluate_agent_command(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
     sys.modules.pop("my_policies", None)
 
 
+def test_evaluate_agent_policy_not_on_the_path(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A policy module in the current directory, which the console script does not
+    search: the error says how to make it importable; a module missing inside the
+    policy's own module is reported as it is, without that hint."""
+    from chronoception.cli import main
+
+    (tmp_path / "here_policy.py").write_text("def act(obs):\n    return 0\n")
+    (tmp_path / "broken_policy.py").write_text("import not_installed_anywhere\n")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if p not in ("", ".", str(tmp_path))])
+    with pytest.raises(SystemExit) as stop:
+        main(["evaluate-agent", "--out", str(tmp_path / "x"), "--policy", "here_policy:act"])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert "cannot import 'here_policy'" in err and err.count("\n") == 1
+    assert "must be installed or on PYTHONPATH (e.g. PYTHONPATH=.)" in err
+    monkeypatch.syspath_prepend(str(tmp_path))
+    with pytest.raises(SystemExit) as stop:
+        main(["evaluate-agent", "--out", str(tmp_path / "x"), "--policy", "broken_policy:act"])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert "No module named 'not_installed_anywhere'" in err and "PYTHONPATH" not in err
+    for name in ("here_policy", "broken_policy"):
+        sys.modules.pop(name, None)
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [

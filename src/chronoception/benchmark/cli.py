@@ -31,7 +31,14 @@ def load_policy(spec: str) -> Any:
     try:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as exc:
-        raise ValueError(f"--policy: cannot import {module_name!r} ({exc})") from None
+        # the module itself (not one it imports) is missing: a console script does not
+        # search the current directory, as `python -m` and `python script.py` do
+        hint = (
+            "; a module of your own must be installed or on PYTHONPATH (e.g. PYTHONPATH=.)"
+            if exc.name is not None and module_name.split(".")[0] == exc.name.split(".")[0]
+            else ""
+        )
+        raise ValueError(f"--policy: cannot import {module_name!r} ({exc}){hint}") from None
     try:
         target = getattr(module, name)
     except AttributeError:
