@@ -324,6 +324,38 @@ def test_evaluate_agent_command_bad_input(
     assert not (tmp_path / "x" / "evaluation.json").exists()
 
 
+def test_baselines_without_the_sb3_extra_is_refused_up_front(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The default agents include dqn-cue-stack: without torch / Stable-Baselines3 the
+    command stops before training any row, in one line naming what to do (it used to
+    train the rows before it, then end in a traceback)."""
+    import importlib.util
+
+    from chronoception.benchmark.baselines import missing_sb3_modules
+    from chronoception.cli import main
+
+    real = importlib.util.find_spec
+    absent = {"torch", "stable_baselines3", "sb3_contrib"}
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name in absent else real(name, *a)
+    )
+    assert missing_sb3_modules(["gp", "dqn-flat", "recurrent-ppo-cue", "ideal"]) == {
+        "dqn-flat": ["torch", "stable_baselines3"],
+        "recurrent-ppo-cue": ["torch", "sb3_contrib"],
+    }
+    assert missing_sb3_modules(["gp", "ideal", "step-counter"]) == {}
+    out = tmp_path / "b"
+    with pytest.raises(SystemExit) as stop:
+        main(["baselines", "--quick", "--out", str(out)])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert "dqn-cue-stack: the sb3 extra is not installed (no stable_baselines3, torch)" in err
+    assert "leave them out: --agents gp,ideal,step-counter" in err
+    assert not (out / "baselines.json").exists()
+
+
 @_QUICK_CURVES
 def test_baselines_command_quick(tmp_path: Path) -> None:
     runner = CliRunner()

@@ -49,6 +49,7 @@ __all__ = [
     "VARIANTS",
     "BaselineSizes",
     "format_table",
+    "missing_sb3_modules",
     "refresh_headlines",
     "run_baselines",
 ]
@@ -77,6 +78,24 @@ _SB3 = {
     "recurrent-ppo-cue": ("recurrent-ppo", "cue"),
     "dqn-flat": ("dqn", "flat"),
 }
+
+
+def missing_sb3_modules(agents: Sequence[str]) -> dict[str, list[str]]:
+    """The deep RL agents among ``agents`` whose modules (torch, Stable-Baselines3 or
+    sb3-contrib: the ``sb3`` extra) are not installed: agent -> missing modules. Found
+    without importing them."""
+    import importlib.util
+
+    from .policies import SB3_ALGORITHMS
+
+    missing: dict[str, list[str]] = {}
+    for agent in agents:
+        if agent in _SB3:
+            needed = ("torch", SB3_ALGORITHMS[_SB3[agent][0]][0])
+            absent = [m for m in needed if importlib.util.find_spec(m) is None]
+            if absent:
+                missing[agent] = absent
+    return missing
 
 
 @dataclass(frozen=True)

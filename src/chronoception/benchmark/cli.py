@@ -248,7 +248,14 @@ def baselines_command(
     DIR/baselines.json (every evaluation) and DIR/baselines.md (the README's table)."""
     import dataclasses
 
-    from .baselines import AGENTS, VARIANTS, BaselineSizes, format_table, run_baselines
+    from .baselines import (
+        AGENTS,
+        VARIANTS,
+        BaselineSizes,
+        format_table,
+        missing_sb3_modules,
+        run_baselines,
+    )
 
     chosen_variants = [v.strip() for v in variants.split(",") if v.strip()]
     chosen_agents = [a.strip() for a in agents.split(",") if a.strip()]
@@ -264,6 +271,17 @@ def baselines_command(
             )
     if not chosen_variants or not chosen_agents:
         raise typer.BadParameter("give at least one variant and one agent", param_hint="--agents")
+    missing = missing_sb3_modules(chosen_agents)
+    if missing:
+        # before any row is trained (else a traceback when the first deep RL row starts)
+        modules = sorted({m for ms in missing.values() for m in ms})
+        rest = [a for a in chosen_agents if a not in missing]
+        raise typer.BadParameter(
+            f"{', '.join(missing)}: the sb3 extra is not installed (no {', '.join(modules)}): "
+            "pip install torch==2.13.0 (CPU-only machines), then pip install -e '.[sb3]'"
+            + (f"; or leave them out: --agents {','.join(rest)}" if rest else ""),
+            param_hint="--agents",
+        )
     sizes = BaselineSizes.quick() if quick else BaselineSizes()
     if td_agents is not None:
         sizes = dataclasses.replace(sizes, td_agents=td_agents)
