@@ -3,7 +3,9 @@ comments say, and every option its command-line synopsis shows exists in that co
 
 from __future__ import annotations
 
+import importlib
 import re
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -77,6 +79,38 @@ def test_the_gymnasium_example(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) 
     obs = ns["obs"]
     assert int(obs["n_frames"]) == 13  # "13 frames of it"
     ns["env"].close()
+
+
+def test_the_custom_world_example_trains(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The README's own world, registered by name, runs as written (it once used an
+    undefined ToyWorld) and `train` takes it with a world option, as its comment says."""
+    from chronoception.cli import main
+    from chronoception.worlds import WORLDS
+
+    # a module of its own, as a user's file would be (the registry reads the fields'
+    # docstrings from its source; exec() here would inherit this file's __future__ flags)
+    (tmp_path / "readme_toy_world.py").write_text(_block("from dataclasses import dataclass\n"))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    try:
+        module = importlib.import_module("readme_toy_world")
+        world = module.ToyWorldConfig(n_sensors=4).build()
+        world.reset(0)
+        t1, f1 = world.advance(1.0)
+        t2, f2 = world.advance(1.0)
+        assert f1.shape == (21, 4) and f2.shape == (20, 4)  # scans k / 20 Hz, tiled
+        assert t1[0] == 0.0 and t2[0] == 1.05 and t2[-1] == 2.0
+        out = tmp_path / "train"
+        args = ["train", "--world", "toy", "-w", "n_sensors=5", "--episodes", "20"]
+        with pytest.raises(SystemExit) as exc:
+            main([*args, "--out", str(out)])
+        assert exc.value.code == 0, capsys.readouterr().err
+        assert (out / "episodes.parquet").is_file()
+    finally:
+        if "toy" in WORLDS:
+            WORLDS.unregister("toy")
+        sys.modules.pop("readme_toy_world", None)
 
 
 def _synopsis() -> dict[str, set[str]]:
