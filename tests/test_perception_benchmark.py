@@ -315,6 +315,8 @@ def test_cli_quick_run_writes_the_four_files(
     printed = capsys.readouterr().out
     assert "scan-change" in printed
     assert "scan-change: matched coverage in 0.90-0.97 in " in printed
+    # the last line names the four files it wrote (it once left out the .md)
+    assert f"wrote {out / 'perception_benchmark.json'}, .csv, .md and .png in " in printed
 
 
 def test_cli_refuses_bad_options(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -112,5 +112,6 @@ def perception_benchmark_command(
             f"{h['at_least_floor']} of {h['cells']}"
         )
     typer.echo(
-        f"wrote {out / 'perception_benchmark.json'}, .csv and .png in {result.run_time_s:.0f} s"
+        f"wrote {out / 'perception_benchmark.json'}, .csv, .md and .png in "
+        f"{result.run_time_s:.0f} s"
     )
