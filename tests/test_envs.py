@@ -214,6 +214,7 @@ def test_continuous_range_and_user_list() -> None:
         ({"hidden_clock": HiddenClockConfig(intervals_s=(0.6, 1.2))}, ValueError, "both sides"),
         ({"hidden_clock": HiddenClockConfig(interval_range_s=(1.6, 2.0))}, ValueError, "boundary"),
         ({"hidden_clock": {"n_frames": 3}}, TypeError, "HiddenClockConfig"),
+        ({"task": {"step_s": 0.3}}, TypeError, "task must be a TaskConfig"),
         ({"world": OUWorldConfig().build()}, TypeError, "shared by every sub-env"),
         ({"world": OUWorldConfig(), "world_options": {"n_sensors": 2}}, ValueError, "world name"),
         ({"world": "mars"}, ValueError, "mars"),

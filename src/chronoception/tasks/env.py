@@ -154,6 +154,13 @@ def _as_action(action: Any) -> int:
     raise ValueError(f"action must be an integer 0..3 (Start, Wait, Short, Long), got {action!r}")
 
 
+def _task_config(task: TaskConfig | None) -> TaskConfig:
+    """``task``, or the default TaskConfig for None; anything else is a TypeError."""
+    if task is not None and not isinstance(task, TaskConfig):
+        raise TypeError(f"task must be a TaskConfig, got {type(task).__name__}")
+    return task if task is not None else TaskConfig()
+
+
 class _IntervalTimingBase(gym.Env[Observation, np.int64]):
     """What both variants share: spaces, world, seeding, info, probes and rendering."""
 
@@ -172,9 +179,7 @@ class _IntervalTimingBase(gym.Env[Observation, np.int64]):
             raise ValueError(
                 f"render_mode must be None, 'ansi' or 'rgb_array', got {render_mode!r}"
             )
-        if task is not None and not isinstance(task, TaskConfig):
-            raise TypeError(f"task must be a TaskConfig, got {type(task).__name__}")
-        self.task = task if task is not None else TaskConfig()
+        self.task = _task_config(task)
         self.world_config = world_config_of(world, world_options, self._default_world)
         self.world: World = self.world_config.build()
         self.reveal_state = bool(reveal_state)
@@ -440,7 +445,7 @@ class HiddenClockIntervalTimingEnv(_IntervalTimingBase):
                 f"hidden_clock must be a HiddenClockConfig, got {type(hidden_clock).__name__}"
             )
         self.hidden_clock = hidden_clock if hidden_clock is not None else HiddenClockConfig()
-        self.hidden_clock.check(task if task is not None else TaskConfig())
+        self.hidden_clock.check(_task_config(task))
         super().__init__(task, world, world_options, reveal_state, render_mode)
 
     @property
