@@ -547,6 +547,22 @@ def test_from_json_rejects_garbage() -> None:
         Calibration.from_dict(good)
 
 
+def test_a_used_sensor_needs_a_finite_mean() -> None:
+    """A NaN or infinite mean of an included sensor is refused (it centred every frame of
+    that sensor to NaN: the estimate silently dropped it, or came from the prior alone),
+    from a file (NaN is written null) as from code; an excluded sensor's mean may be NaN."""
+    kernel = OUKernel(rate=1.0, noise=0.3)
+    for mean in (np.nan, [0.0, np.inf]):
+        with pytest.raises(ValueError, match="included sensor .*finite mean"):
+            Calibration.from_kernel(kernel, mean, 2)
+    data = Calibration.from_kernel(kernel, [1.0, 2.0]).to_dict()
+    data["mean"] = [1.0, None]
+    with pytest.raises(ValueError, match="mean of included sensor 1 is nan"):
+        Calibration.from_dict(data)
+    data["included"], data["excluded"] = [0], {"1": "all missing"}
+    assert Calibration.from_dict(data).included.tolist() == [0]
+
+
 _GOOD = sample_ou_frames(OUKernel(rate=1.0, noise=0.3), PAPER_T, 2, seed=0)
 BAD_INPUTS = [
     pytest.param(np.empty((0, 2)), PAPER_T[:0], ValueError, "frames", id="empty"),

@@ -95,6 +95,14 @@ class Calibration(JsonFormat):
             raise ValueError(f"kernel is for {m} sensors but the calibration for {self.n_sensors}")
         if self.included.size == 0:
             raise ValueError("a calibration needs at least one usable sensor")
+        if np.any(self.included < 0) or np.any(self.included >= self.n_sensors):
+            raise ValueError("calibration lists included sensors outside 0..n_sensors-1")
+        bad = self.included[~np.isfinite(self.mean[self.included])]
+        if bad.size:
+            raise ValueError(
+                f"the mean of included sensor {int(bad[0])} is {self.mean[bad[0]]}: a "
+                "calibration needs a finite mean for every sensor it uses"
+            )
 
     @classmethod
     def from_kernel(
@@ -205,8 +213,6 @@ class Calibration(JsonFormat):
             )
         except (KeyError, TypeError) as exc:
             raise ValueError(f"calibration is missing or has a malformed field: {exc}") from None
-        if np.any(cal.included < 0) or np.any(cal.included >= cal.n_sensors):
-            raise ValueError("calibration lists included sensors outside 0..n_sensors-1")
         return cal
 
 
