@@ -228,3 +228,15 @@ def test_bad_prior_and_range() -> None:
         estimate_elapsed_time(y, cal, tau_range=(5.0, 1.0))
     with pytest.raises(TypeError):
         estimate_elapsed_time(y, "cal")  # type: ignore[arg-type]
+    # neither K nor indices: each was read as the index array [1] (or [0])
+    for sensors in (1.5, True, np.float64(2.0), [0.5], [True, False], [[0, 1]], "a"):
+        with pytest.raises(TypeError, match="'sensors' must be"):
+            estimate_elapsed_time(y, cal, sensors=sensors)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="indices in 0"):
+        estimate_elapsed_time(y, cal, sensors=[])
+    same = estimate_elapsed_time(y, cal, sensors=np.array([1, 0, 1]))
+    assert same.map == estimate_elapsed_time(y, cal, sensors=[0, 1]).map
+    with pytest.raises(TypeError, match="'sensors' must be"):
+        ElapsedTimeTracker(cal, sensors=[0.5])
+    with pytest.raises(ValueError, match="indices in 0"):
+        ElapsedTimeTracker(cal, sensors=[M])

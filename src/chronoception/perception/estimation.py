@@ -303,6 +303,21 @@ def fisher_information(
     return scaled
 
 
+def _sensor_indices(sensors: ArrayLike, m: int) -> IntArray:
+    """``sensors``, a 1-D array of integer indices of m sensors: sorted, each once."""
+    given = np.asarray(sensors)
+    # a float or bool is no index: 1.5 or True would be read as sensor [1]
+    if given.ndim != 1 or (given.size and given.dtype.kind not in "iu"):
+        raise TypeError(
+            "'sensors' must be None, an int K, or a 1-D array of integer sensor indices, "
+            f"got {sensors!r}"
+        )
+    chosen = np.unique(given.astype(np.intp))
+    if chosen.size == 0 or chosen.min() < 0 or chosen.max() >= m:
+        raise ValueError(f"'sensors' must be indices in 0..{m - 1}")
+    return chosen
+
+
 def _reference_rate(kernel: StateSpaceKernel, m: int) -> float:
     """A typical rate to scale the search range: the variance-weighted mean rate."""
     return kernel.reference_rate(m)
@@ -564,14 +579,7 @@ def _estimate(
                 order = np.argsort(-info, kind="stable")[: int(sensors)]
                 chosen = np.sort(usable[order])
     else:
-        try:
-            chosen = np.unique(np.asarray(sensors, dtype=np.intp))
-        except (TypeError, ValueError):
-            raise TypeError(
-                "'sensors' must be None, an int K, or an array of sensor indices"
-            ) from None
-        if chosen.size == 0 or chosen.min() < 0 or chosen.max() >= m:
-            raise ValueError(f"'sensors' must be indices in 0..{m - 1}")
+        chosen = _sensor_indices(sensors, m)
         bad = np.setdiff1d(chosen, usable)
         if bad.size:
             raise ValueError(

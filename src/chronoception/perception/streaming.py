@@ -24,6 +24,7 @@ from .estimation import (
     PosteriorSummary,
     PriorLike,
     _reference_rate,
+    _sensor_indices,
     _summarise,
     _touches_range,
     fisher_information,
@@ -82,14 +83,8 @@ class ElapsedTimeTracker:
         self.sensors = (
             np.asarray(calibration.included, dtype=np.intp)
             if sensors is None
-            else np.unique(np.asarray(sensors, dtype=np.intp))
+            else _sensor_indices(sensors, calibration.n_sensors)
         )
-        if (
-            self.sensors.size == 0
-            or self.sensors.min() < 0
-            or self.sensors.max() >= calibration.n_sensors
-        ):
-            raise ValueError(f"'sensors' must be indices in 0..{calibration.n_sensors - 1}")
         self.kernel = calibration.kernel.select(self.sensors)
         m = self.sensors.size
         if spacing_grid is None:
