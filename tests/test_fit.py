@@ -366,6 +366,8 @@ def test_fit_cli_writes_json_and_plot(tmp_path: Path, capsys: pytest.CaptureFixt
         ("--boundary", "both,middle", "unknown value 'middle'"),
         ("--boundary", " , ", "at least one value"),
         ("--sensors", "3,x", "comma-separated numbers"),
+        ("--sensors", "3,inf", "--sensors: expected comma-separated integers"),
+        ("--frames", "nan", "--frames: expected comma-separated integers"),
         ("--lapse", "0,1.5", "lapse: rates must be in [0, 1)"),
     ],
 )

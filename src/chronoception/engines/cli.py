@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import json
+import math
 from pathlib import Path
 from statistics import median
 from typing import Annotated, Any
@@ -92,7 +93,7 @@ def _floats(text: str, flag: str) -> tuple[float, ...]:
 
 def _ints(text: str, flag: str) -> tuple[int, ...]:
     values = _floats(text, flag)
-    if any(v != int(v) for v in values):
+    if any(not math.isfinite(v) or v != int(v) for v in values):
         raise ValueError(f"{flag}: expected comma-separated integers, got {text!r}")
     return tuple(int(v) for v in values)
 
