@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -369,6 +371,23 @@ def test_cli_train_writes_tables(tmp_path: Path) -> None:
     bad = runner.invoke(app, ["train", "--episodes", "0", "--out", str(tmp_path / "x")])
     assert bad.exit_code == 2 and "--episodes" in bad.output
     assert not (tmp_path / "x").exists()
+
+
+def test_cli_train_short_run_without_far_episodes_succeeds(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A short run whose last episodes are all near the boundary has no score far from
+    it (NaN, as in sweep): it used to fail after writing its tables (exit 2)."""
+    from chronoception.cli import main
+
+    out = tmp_path / "run"
+    args = ["train", "--episodes", "2", "--timer", "ideal", "--seed", "4", "--out", str(out)]
+    with pytest.raises(SystemExit) as stop:
+        main([*args, "--json"])
+    captured = capsys.readouterr()
+    assert stop.value.code == 0, captured.err
+    assert math.isnan(json.loads(captured.out)["correct_far_from_boundary"])
+    assert (out / "episodes.parquet").exists()
 
 
 @pytest.mark.parametrize(

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -160,6 +161,10 @@ def _summary(
     first = min(1000, episodes - 1)
     points = np.asarray(result.episodes["points"], dtype=np.float64)
     curve = training_psychometric_curve(result, first)
+    try:
+        far = fraction_correct_far_from_boundary(result, first)
+    except ValueError:  # no episode that far from the boundary (a short run): as in sweep
+        far = math.nan
     summary: dict[str, object] = {
         "agents": config.n_agents,
         "episodes": episodes,
@@ -171,7 +176,7 @@ def _summary(
             "episode": first,
             "points": float(np.mean(points[np.asarray(result.episodes["episode"]) >= first])),
         },
-        "correct_far_from_boundary": fraction_correct_far_from_boundary(result, first),
+        "correct_far_from_boundary": far,
         "psychometric": {
             "interval_s": curve.intervals_s.round(6).tolist(),
             "p_long": curve.p_long.tolist(),
