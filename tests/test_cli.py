@@ -212,6 +212,7 @@ def test_simulate_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
         ),
         (["--world", "robot", "-w", "miss=zero"], "choose one of: max, nan"),
         (["--world", "moon"], "unknown world 'moon'; choose one of: ou, robot"),
+        (["--duration", "1e12"], "out of memory: Unable to allocate"),  # was a traceback
     ]
     for extra, message in cases:
         out = tmp_path / "x.csv"

@@ -612,7 +612,8 @@ def main(argv: list[str] | None = None) -> None:
     ``standalone_mode`` off, so usage errors (a value Typer cannot convert or that is
     out of its declared range, an unknown option or command, a missing argument or file)
     reach this function as exceptions, as do the errors the library raises for bad input
-    (``ValueError``, ``TypeError``, ``OSError`` and :class:`CLIError`); each is printed as
+    (``ValueError``, ``TypeError``, ``OSError`` and :class:`CLIError`), and running out of
+    memory (a request too large to hold, ``MemoryError``); each is printed as
     ``chronoception: error: ...`` on one line of stderr, exit code 2, never a traceback.
     Warnings (e.g. frames that are not evenly spaced, a truncated bag) are printed as one
     line each on stderr. Always ends with :class:`SystemExit` (0 on success).
@@ -631,6 +632,8 @@ def main(argv: list[str] | None = None) -> None:
         if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
             msg = f"{exc.filename}: {exc.strerror}"
         _fail(msg)
+    except MemoryError as exc:  # e.g. simulate --duration 1e12: ask for less
+        _fail(f"out of memory: {str(exc).splitlines()[0] if str(exc) else 'MemoryError'}")
     sys.exit(code if isinstance(code, int) else 0)
 
 
