@@ -189,6 +189,22 @@ def test_estimate_errors(
             ],
             "--sensors",
         ),
+        # an empty bag option on a CSV log is named too (the message began ': for ROS 2')
+        (
+            ["estimate", str(d / "cal.csv"), "--calibration", str(d / "cal.json"), "--topic", ""],
+            "error: --topic: for ROS 2 bags only",
+        ),
+        (
+            [
+                "estimate",
+                str(d / "cal.csv"),
+                "--calibration",
+                str(d / "cal.json"),
+                "--command-topic",
+                "",
+            ],
+            "error: --command-topic: for ROS 2 bags only",
+        ),
     ]
     for args, needle in cases:
         code, _, err = run(args, capsys)

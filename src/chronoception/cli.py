@@ -121,7 +121,7 @@ def _read(
                     ("--out-of-range", out_of_range),
                     ("--command-topic", command_topic),
                 )
-                if value
+                if value is not None
             )
             raise CLIError(f"{given}: for ROS 2 bags only, and {log} is not one")
         return read_rosbag(
