@@ -383,6 +383,22 @@ def test_bad_grid_option_is_one_line_and_exit_2(
     assert not (tmp_path / "fit").exists()
 
 
+def test_an_error_under_the_progress_bar_is_the_only_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The bar starts before the engine meets a bad address: its last frame was left on
+    stderr above the error."""
+    csv = _write_csv(tmp_path / "b.csv", "interval_s,p_long\n1,0.2\n2,0.8\n")
+    small = ["--episodes", "2", "--agents", "1", "--probe-trials", "1", "--bootstrap", "0"]
+    with pytest.raises(SystemExit) as stop:
+        main(["fit", str(csv), "--out", str(tmp_path / "fit"), *small, "--engine", "dask",
+              "--scheduler", ""])  # fmt: skip
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("chronoception: error: ") and err.count("\n") == 1, repr(err)
+    assert not (tmp_path / "fit").exists()
+
+
 def test_recovery_module_reports_coverage_per_parameter() -> None:
     settings = FitSettings(
         sensors=(3,),

@@ -6,7 +6,8 @@ when a bar is made, so importing this module costs nothing while ``--help`` is b
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+import io
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from rich.console import Console
@@ -19,7 +20,9 @@ def progress_bar(label: str, *, quiet: bool = False, console: Console | None = N
     """A rich ``Progress`` on ``console`` (default: stderr), hidden if ``quiet``.
 
     ``label`` is the text before the bar; ``"{task.description}"`` (with a width, e.g.
-    ``"{task.description:<28}"``) shows each task's own name, one bar per task.
+    ``"{task.description:<28}"``) shows each task's own name, one bar per task.  When
+    the work inside ``with`` raises, the bar is erased: the command's error is then its
+    only line on stderr.
     """
     from rich.console import Console
     from rich.progress import (
@@ -31,7 +34,23 @@ def progress_bar(label: str, *, quiet: bool = False, console: Console | None = N
         TimeRemainingColumn,
     )
 
-    return Progress(
+    class _Progress(Progress):
+        """Leaves no line behind when the work fails: its error is then the one line."""
+
+        def __exit__(self, exc_type: Any, exc_val: Any, exc_tb: Any) -> None:
+            if exc_type is None:
+                super().__exit__(exc_type, exc_val, exc_tb)
+                return
+            self.live.transient = True  # a terminal: rich erases the bar
+            shown = self.console.file
+            if not self.console.is_terminal:  # a file: no last frame, not even its newline
+                self.console.file = io.StringIO()
+            try:
+                super().__exit__(exc_type, exc_val, exc_tb)
+            finally:
+                self.console.file = shown
+
+    return _Progress(
         TextColumn(label),
         BarColumn(),
         MofNCompleteColumn(),
