@@ -553,7 +553,7 @@ def test_a_used_sensor_needs_a_finite_mean() -> None:
     from a file (NaN is written null) as from code; an excluded sensor's mean may be NaN."""
     kernel = OUKernel(rate=1.0, noise=0.3)
     for mean in (np.nan, [0.0, np.inf]):
-        with pytest.raises(ValueError, match="included sensor .*finite mean"):
+        with pytest.raises(ValueError, match=r"included sensor .*finite mean"):
             Calibration.from_kernel(kernel, mean, 2)
     data = Calibration.from_kernel(kernel, [1.0, 2.0]).to_dict()
     data["mean"] = [1.0, None]
