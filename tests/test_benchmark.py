@@ -285,6 +285,28 @@ def test_evaluate_agent_command_bad_input(
     assert not (tmp_path / "x" / "evaluation.json").exists()
 
 
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--variants", " , "], "Invalid value for --variants: give at least one"),
+        (["--agents", ""], "Invalid value for --agents: give at least one"),
+        (["--variants", "paper,mars"], "unknown variant 'mars'"),
+    ],
+)
+def test_baselines_command_bad_lists_name_their_option(
+    args: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An empty --variants was reported as --agents."""
+    from chronoception.cli import main
+
+    with pytest.raises(SystemExit) as stop:
+        main(["baselines", "--quick", "--out", str(tmp_path / "b"), *args])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err, err
+    assert not (tmp_path / "b").exists()
+
+
 @_QUICK_CURVES
 def test_baselines_command_quick(tmp_path: Path) -> None:
     runner = CliRunner()

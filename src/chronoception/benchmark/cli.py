@@ -241,8 +241,9 @@ def baselines_command(
             raise typer.BadParameter(
                 f"unknown agent {name!r}; known: {', '.join(AGENTS)}", param_hint="--agents"
             )
-    if not chosen_variants or not chosen_agents:
-        raise typer.BadParameter("give at least one variant and one agent", param_hint="--agents")
+    for flag, chosen in (("--variants", chosen_variants), ("--agents", chosen_agents)):
+        if not chosen:
+            raise typer.BadParameter("give at least one", param_hint=flag)
     sizes = BaselineSizes.quick() if quick else BaselineSizes()
     if td_agents is not None:
         sizes = dataclasses.replace(sizes, td_agents=td_agents)
