@@ -298,6 +298,11 @@ def test_bad_input_is_refused(
         ScanChangeCalibration.from_json('{"format": "other"}')
     with pytest.raises(ValueError, match="timestamps"):
         ScanChangeCalibrator().fit([(y, t[::-1], c)], cal.geometry)
+    # no return in any frame (a log of misses): refused, as the kernel model refuses
+    # all-missing frames; it was the prior's posterior (MAP 436 s for a 6 s window)
+    for blind in (np.full_like(y[:30], np.nan), -y[:30], np.full_like(y[:30], 99.0)):
+        with pytest.raises(ValueError, match="no reading of the frames is a return"):
+            estimate_elapsed_time_from_scans(blind, c[:30], cal)
 
 
 def test_a_robot_that_stood_throughout_knows_nothing_and_says_so() -> None:

@@ -326,10 +326,18 @@ def estimate_elapsed_time_from_scans(
         raise ValueError(
             f"frames must be [N, {calibration.geometry.n_beams}] (the calibration's beams), got {y.shape}"
         )
+    geometry = frames_geometry(calibration, range_max)
     feats = scan_features(
-        y, commands, frames_geometry(calibration, range_max),
+        y, commands, geometry,
         scale_m=calibration.scale_m, change_threshold_m=calibration.change_threshold_m,
     )  # fmt: skip
+    # a return as the scan matcher counts one; with none the posterior is the prior's
+    with np.errstate(invalid="ignore"):
+        if not np.any((y > 0.0) & (y < geometry.range_max)):
+            raise ValueError(
+                "no reading of the frames is a return (each is NaN, <= 0 or at least the "
+                f"LIDAR's range_max, {geometry.range_max:g} m): they say nothing about the time"
+            )
     return _estimate(feats, calibration, parse_prior(prior), kappa=None, narrow=narrow)
 
 
