@@ -191,6 +191,14 @@ def test_world_advance_tiles_time() -> None:
     assert f3.shape == (7, 2)
 
 
+def test_ou_world_refuses_a_mean_that_is_not_finite() -> None:
+    """A NaN mean made every frame of that sensor NaN, silently."""
+    for mean in (np.nan, [0.0, np.inf]):
+        with pytest.raises(ValueError, match="'mean' must be finite"):
+            OUWorld(KERNEL, 2, mean=mean)
+    assert OUWorld(KERNEL, 2, mean=[1.0, -2.0]).mean.tolist() == [1.0, -2.0]
+
+
 def test_counting_clock() -> None:
     clock = CountingClock(20.0)
     assert clock.count(61) == pytest.approx(3.0)

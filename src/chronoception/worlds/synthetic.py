@@ -176,6 +176,8 @@ class OUWorld(FixedRateWorld):
             self._paths = _StateSpacePaths(kernel, self._n_sensors)
             self._noise = kernel.parameter_values(self._n_sensors)[-1]
         self.mean = np.broadcast_to(np.asarray(mean, dtype=np.float64), (self._n_sensors,)).copy()
+        if not np.isfinite(self.mean).all():
+            raise ValueError(f"'mean' must be finite, got {mean!r}")  # else every frame is NaN
         self.reset(None)
 
     def reset(self, seed: int | np.random.Generator | None = None) -> None:
