@@ -563,6 +563,15 @@ def test_a_used_sensor_needs_a_finite_mean() -> None:
     assert Calibration.from_dict(data).included.tolist() == [0]
 
 
+def test_from_kernel_takes_an_integer_number_of_sensors() -> None:
+    """1.5 made a calibration of 1 sensor that included sensors 0 and 1."""
+    kernel = OUKernel(rate=1.0, noise=0.3)
+    for n in (1.5, True, "2"):
+        with pytest.raises(TypeError, match="'n_sensors' must be an integer"):
+            Calibration.from_kernel(kernel, 0.0, n)  # type: ignore[arg-type]
+    assert Calibration.from_kernel(kernel, 0.0, np.int64(2)).included.tolist() == [0, 1]
+
+
 _GOOD = sample_ou_frames(OUKernel(rate=1.0, noise=0.3), PAPER_T, 2, seed=0)
 BAD_INPUTS = [
     pytest.param(np.empty((0, 2)), PAPER_T[:0], ValueError, "frames", id="empty"),

@@ -111,6 +111,10 @@ class Calibration(JsonFormat):
         """A calibration from a known kernel and mean (no fitting): all sensors included."""
         if not isinstance(kernel, StateSpaceKernel):
             raise TypeError("'kernel' must be a StateSpaceKernel (OUKernel, Matern32Kernel, ...)")
+        if n_sensors is not None and (
+            isinstance(n_sensors, bool) or not isinstance(n_sensors, int | np.integer)
+        ):
+            raise TypeError(f"'n_sensors' must be an integer, got {n_sensors!r}")
         m = n_sensors if n_sensors is not None else kernel.n_sensors
         if m is None:
             m = int(np.size(mean)) if np.ndim(mean) == 1 else None
