@@ -585,6 +585,7 @@ BAD_INPUTS = [
     pytest.param(_GOOD, np.r_[PAPER_T[:5], PAPER_T[4:-1]], ValueError, "increasing", id="repeat"),
     pytest.param(_GOOD, np.r_[np.nan, PAPER_T[1:]], ValueError, "finite", id="nan-time"),
     pytest.param([["a", "b"]] * 200, PAPER_T, TypeError, "numeric", id="text-frames"),
+    pytest.param(_GOOD + 1j, PAPER_T, TypeError, "numeric", id="complex-frames"),
     pytest.param(_GOOD, ["x"] * 200, TypeError, "numeric", id="text-timestamps"),
     pytest.param(np.full((200, 2), np.nan), PAPER_T, ValueError, "NaN", id="all-nan"),
 ]

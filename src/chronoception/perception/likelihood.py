@@ -25,7 +25,10 @@ def as_frames(frames: ArrayLike, name: str = "frames", *, min_frames: int = 2) -
     shape, +-inf, too few frames, or no observed value at all.
     """
     try:
-        arr = np.asarray(frames, dtype=np.float64)
+        given = np.asarray(frames)
+        if given.dtype.kind == "c":  # float64 would drop the imaginary parts, with a warning
+            raise TypeError
+        arr = np.asarray(given, dtype=np.float64)
     except (TypeError, ValueError):
         raise TypeError(f"'{name}' must be a numeric array of shape [N, M]") from None
     if arr.ndim == 1:
