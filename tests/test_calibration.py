@@ -561,6 +561,12 @@ def test_a_used_sensor_needs_a_finite_mean() -> None:
         Calibration.from_dict(data)
     data["included"], data["excluded"] = [0], {"1": "all missing"}
     assert Calibration.from_dict(data).included.tolist() == [0]
+    # a mean of the wrong length said "operands could not be broadcast together ..."
+    with pytest.raises(ValueError, match=r"'mean' must be one value or one per sensor \(3\)"):
+        Calibration.from_kernel(kernel, [0.0, 1.0], 3)
+    data["n_sensors"] = 3
+    with pytest.raises(ValueError, match=r"one per sensor \(3\), got shape \(2,\)"):
+        Calibration.from_dict(data)
 
 
 def test_from_kernel_takes_an_integer_number_of_sensors() -> None:

@@ -197,6 +197,8 @@ def test_ou_world_refuses_a_mean_that_is_not_finite() -> None:
         with pytest.raises(ValueError, match="'mean' must be finite"):
             OUWorld(KERNEL, 2, mean=mean)
     assert OUWorld(KERNEL, 2, mean=[1.0, -2.0]).mean.tolist() == [1.0, -2.0]
+    with pytest.raises(ValueError, match=r"one value or one per sensor \(2\), got shape \(3,\)"):
+        OUWorld(KERNEL, 2, mean=[0.0, 1.0, 2.0])
 
 
 def test_counting_clock() -> None:

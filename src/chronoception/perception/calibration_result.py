@@ -27,6 +27,17 @@ __all__ = ["CALIBRATION_FORMAT", "Calibration"]
 CALIBRATION_FORMAT = "chronoception.calibration/1"
 
 
+def per_sensor_means(mean: ArrayLike, n_sensors: int) -> FloatArray:
+    """``mean`` (one value, or one per sensor) as a new float array [n_sensors]."""
+    values = np.asarray(mean, dtype=np.float64)
+    try:
+        return np.broadcast_to(values, (n_sensors,)).copy()
+    except ValueError:
+        raise ValueError(
+            f"'mean' must be one value or one per sensor ({n_sensors}), got shape {values.shape}"
+        ) from None
+
+
 @dataclass
 class Calibration(JsonFormat):
     """A fitted perception model: kernel and mean of every sensor.
@@ -86,9 +97,7 @@ class Calibration(JsonFormat):
     scan_change: Any = None
 
     def __post_init__(self) -> None:
-        self.mean = np.broadcast_to(
-            np.asarray(self.mean, dtype=np.float64), (self.n_sensors,)
-        ).copy()
+        self.mean = per_sensor_means(self.mean, self.n_sensors)
         self.included = np.asarray(self.included, dtype=np.intp)
         m = self.kernel.n_sensors
         if m is not None and m != self.n_sensors:

@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike
 
 from ..arrays import FloatArray
 from ..perception import statespace
+from ..perception.calibration_result import per_sensor_means
 from ..perception.kernel_families import kernel_from_spec
 from ..perception.kernels import OUKernel, StateSpaceKernel
 from .base import FixedRateWorld
@@ -175,7 +176,7 @@ class OUWorld(FixedRateWorld):
         else:
             self._paths = _StateSpacePaths(kernel, self._n_sensors)
             self._noise = kernel.parameter_values(self._n_sensors)[-1]
-        self.mean = np.broadcast_to(np.asarray(mean, dtype=np.float64), (self._n_sensors,)).copy()
+        self.mean = per_sensor_means(mean, self._n_sensors)
         if not np.isfinite(self.mean).all():
             raise ValueError(f"'mean' must be finite, got {mean!r}")  # else every frame is NaN
         self.reset(None)
