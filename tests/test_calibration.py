@@ -547,6 +547,37 @@ def test_from_json_rejects_garbage() -> None:
         Calibration.from_dict(good)
 
 
+def test_a_used_sensor_needs_a_finite_mean() -> None:
+    """A NaN or infinite mean of an included sensor is refused (it centred every frame of
+    that sensor to NaN: the estimate silently dropped it, or came from the prior alone),
+    from a file (NaN is written null) as from code; an excluded sensor's mean may be NaN."""
+    kernel = OUKernel(rate=1.0, noise=0.3)
+    for mean in (np.nan, [0.0, np.inf]):
+        with pytest.raises(ValueError, match=r"included sensor .*finite mean"):
+            Calibration.from_kernel(kernel, mean, 2)
+    data = Calibration.from_kernel(kernel, [1.0, 2.0]).to_dict()
+    data["mean"] = [1.0, None]
+    with pytest.raises(ValueError, match="mean of included sensor 1 is nan"):
+        Calibration.from_dict(data)
+    data["included"], data["excluded"] = [0], {"1": "all missing"}
+    assert Calibration.from_dict(data).included.tolist() == [0]
+    # a mean of the wrong length said "operands could not be broadcast together ..."
+    with pytest.raises(ValueError, match=r"'mean' must be one value or one per sensor \(3\)"):
+        Calibration.from_kernel(kernel, [0.0, 1.0], 3)
+    data["n_sensors"] = 3
+    with pytest.raises(ValueError, match=r"one per sensor \(3\), got shape \(2,\)"):
+        Calibration.from_dict(data)
+
+
+def test_from_kernel_takes_an_integer_number_of_sensors() -> None:
+    """1.5 made a calibration of 1 sensor that included sensors 0 and 1."""
+    kernel = OUKernel(rate=1.0, noise=0.3)
+    for n in (1.5, True, "2"):
+        with pytest.raises(TypeError, match="'n_sensors' must be an integer"):
+            Calibration.from_kernel(kernel, 0.0, n)  # type: ignore[arg-type]
+    assert Calibration.from_kernel(kernel, 0.0, np.int64(2)).included.tolist() == [0, 1]
+
+
 _GOOD = sample_ou_frames(OUKernel(rate=1.0, noise=0.3), PAPER_T, 2, seed=0)
 BAD_INPUTS = [
     pytest.param(np.empty((0, 2)), PAPER_T[:0], ValueError, "frames", id="empty"),
@@ -560,6 +591,7 @@ BAD_INPUTS = [
     pytest.param(_GOOD, np.r_[PAPER_T[:5], PAPER_T[4:-1]], ValueError, "increasing", id="repeat"),
     pytest.param(_GOOD, np.r_[np.nan, PAPER_T[1:]], ValueError, "finite", id="nan-time"),
     pytest.param([["a", "b"]] * 200, PAPER_T, TypeError, "numeric", id="text-frames"),
+    pytest.param(_GOOD + 1j, PAPER_T, TypeError, "numeric", id="complex-frames"),
     pytest.param(_GOOD, ["x"] * 200, TypeError, "numeric", id="text-timestamps"),
     pytest.param(np.full((200, 2), np.nan), PAPER_T, ValueError, "NaN", id="all-nan"),
 ]

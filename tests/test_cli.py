@@ -189,6 +189,22 @@ def test_estimate_errors(
             ],
             "--sensors",
         ),
+        # an empty bag option on a CSV log is named too (the message began ': for ROS 2')
+        (
+            ["estimate", str(d / "cal.csv"), "--calibration", str(d / "cal.json"), "--topic", ""],
+            "error: --topic: for ROS 2 bags only",
+        ),
+        (
+            [
+                "estimate",
+                str(d / "cal.csv"),
+                "--calibration",
+                str(d / "cal.json"),
+                "--command-topic",
+                "",
+            ],
+            "error: --command-topic: for ROS 2 bags only",
+        ),
     ]
     for args, needle in cases:
         code, _, err = run(args, capsys)
@@ -212,6 +228,7 @@ def test_simulate_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
         ),
         (["--world", "robot", "-w", "miss=zero"], "choose one of: max, nan"),
         (["--world", "moon"], "unknown world 'moon'; choose one of: ou, robot"),
+        (["--duration", "1e12"], "out of memory: Unable to allocate"),  # was a traceback
     ]
     for extra, message in cases:
         out = tmp_path / "x.csv"

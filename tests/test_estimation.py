@@ -191,6 +191,16 @@ def test_world_advance_tiles_time() -> None:
     assert f3.shape == (7, 2)
 
 
+def test_ou_world_refuses_a_mean_that_is_not_finite() -> None:
+    """A NaN mean made every frame of that sensor NaN, silently."""
+    for mean in (np.nan, [0.0, np.inf]):
+        with pytest.raises(ValueError, match="'mean' must be finite"):
+            OUWorld(KERNEL, 2, mean=mean)
+    assert OUWorld(KERNEL, 2, mean=[1.0, -2.0]).mean.tolist() == [1.0, -2.0]
+    with pytest.raises(ValueError, match=r"one value or one per sensor \(2\), got shape \(3,\)"):
+        OUWorld(KERNEL, 2, mean=[0.0, 1.0, 2.0])
+
+
 def test_counting_clock() -> None:
     clock = CountingClock(20.0)
     assert clock.count(61) == pytest.approx(3.0)
@@ -228,3 +238,15 @@ def test_bad_prior_and_range() -> None:
         estimate_elapsed_time(y, cal, tau_range=(5.0, 1.0))
     with pytest.raises(TypeError):
         estimate_elapsed_time(y, "cal")  # type: ignore[arg-type]
+    # neither K nor indices: each was read as the index array [1] (or [0])
+    for sensors in (1.5, True, np.float64(2.0), [0.5], [True, False], [[0, 1]], "a"):
+        with pytest.raises(TypeError, match="'sensors' must be"):
+            estimate_elapsed_time(y, cal, sensors=sensors)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="indices in 0"):
+        estimate_elapsed_time(y, cal, sensors=[])
+    same = estimate_elapsed_time(y, cal, sensors=np.array([1, 0, 1]))
+    assert same.map == estimate_elapsed_time(y, cal, sensors=[0, 1]).map
+    with pytest.raises(TypeError, match="'sensors' must be"):
+        ElapsedTimeTracker(cal, sensors=[0.5])
+    with pytest.raises(ValueError, match="indices in 0"):
+        ElapsedTimeTracker(cal, sensors=[M])

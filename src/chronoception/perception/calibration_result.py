@@ -27,6 +27,17 @@ __all__ = ["CALIBRATION_FORMAT", "Calibration"]
 CALIBRATION_FORMAT = "chronoception.calibration/1"
 
 
+def per_sensor_means(mean: ArrayLike, n_sensors: int) -> FloatArray:
+    """``mean`` (one value, or one per sensor) as a new float array [n_sensors]."""
+    values = np.asarray(mean, dtype=np.float64)
+    try:
+        return np.broadcast_to(values, (n_sensors,)).copy()
+    except ValueError:
+        raise ValueError(
+            f"'mean' must be one value or one per sensor ({n_sensors}), got shape {values.shape}"
+        ) from None
+
+
 @dataclass
 class Calibration(JsonFormat):
     """A fitted perception model: kernel and mean of every sensor.
@@ -86,15 +97,21 @@ class Calibration(JsonFormat):
     scan_change: Any = None
 
     def __post_init__(self) -> None:
-        self.mean = np.broadcast_to(
-            np.asarray(self.mean, dtype=np.float64), (self.n_sensors,)
-        ).copy()
+        self.mean = per_sensor_means(self.mean, self.n_sensors)
         self.included = np.asarray(self.included, dtype=np.intp)
         m = self.kernel.n_sensors
         if m is not None and m != self.n_sensors:
             raise ValueError(f"kernel is for {m} sensors but the calibration for {self.n_sensors}")
         if self.included.size == 0:
             raise ValueError("a calibration needs at least one usable sensor")
+        if np.any(self.included < 0) or np.any(self.included >= self.n_sensors):
+            raise ValueError("calibration lists included sensors outside 0..n_sensors-1")
+        bad = self.included[~np.isfinite(self.mean[self.included])]
+        if bad.size:
+            raise ValueError(
+                f"the mean of included sensor {int(bad[0])} is {self.mean[bad[0]]}: a "
+                "calibration needs a finite mean for every sensor it uses"
+            )
 
     @classmethod
     def from_kernel(
@@ -103,6 +120,10 @@ class Calibration(JsonFormat):
         """A calibration from a known kernel and mean (no fitting): all sensors included."""
         if not isinstance(kernel, StateSpaceKernel):
             raise TypeError("'kernel' must be a StateSpaceKernel (OUKernel, Matern32Kernel, ...)")
+        if n_sensors is not None and (
+            isinstance(n_sensors, bool) or not isinstance(n_sensors, int | np.integer)
+        ):
+            raise TypeError(f"'n_sensors' must be an integer, got {n_sensors!r}")
         m = n_sensors if n_sensors is not None else kernel.n_sensors
         if m is None:
             m = int(np.size(mean)) if np.ndim(mean) == 1 else None
@@ -205,8 +226,6 @@ class Calibration(JsonFormat):
             )
         except (KeyError, TypeError) as exc:
             raise ValueError(f"calibration is missing or has a malformed field: {exc}") from None
-        if np.any(cal.included < 0) or np.any(cal.included >= cal.n_sensors):
-            raise ValueError("calibration lists included sensors outside 0..n_sensors-1")
         return cal
 
 
