@@ -133,16 +133,20 @@ def _read(
     return read_log(log)
 
 
+def _three_numbers(text: str, flag: str, form: str) -> tuple[float, float, float]:
+    """``text`` as three comma-separated numbers; a one-line error naming ``flag``."""
+    try:
+        a, b, c = (float(v) for v in text.split(","))
+    except ValueError:
+        raise CLIError(f"{flag} must be {form}, got {text!r}") from None
+    return a, b, c
+
+
 def _parse_lidar_mount(text: str | None) -> tuple[float, float, float]:
     """``--lidar-mount X,Y,YAW`` (m, m, rad)."""
     if text is None:
         return (0.0, 0.0, 0.0)
-    try:
-        x, y, yaw = (float(v) for v in text.split(","))
-    except ValueError:
-        raise CLIError(
-            f"--lidar-mount must be X,Y,YAW (metres, metres, radians), got {text!r}"
-        ) from None
+    x, y, yaw = _three_numbers(text, "--lidar-mount", "X,Y,YAW (metres, metres, radians)")
     if not (np.isfinite([x, y, yaw]).all() and abs(yaw) <= np.pi):
         raise CLIError("--lidar-mount needs finite numbers and a YAW in [-pi, pi]")
     return x, y, yaw
@@ -152,12 +156,9 @@ def _parse_lidar(text: str | None) -> tuple[float, float, float] | None:
     """``--lidar ANGLE_MIN,ANGLE_MAX,RANGE_MAX`` (rad, rad, m)."""
     if text is None:
         return None
-    try:
-        a_min, a_max, r_max = (float(v) for v in text.split(","))
-    except ValueError:
-        raise CLIError(
-            f"--lidar must be ANGLE_MIN,ANGLE_MAX,RANGE_MAX (radians, metres), got {text!r}"
-        ) from None
+    a_min, a_max, r_max = _three_numbers(
+        text, "--lidar", "ANGLE_MIN,ANGLE_MAX,RANGE_MAX (radians, metres)"
+    )
     if not (np.isfinite([a_min, a_max, r_max]).all() and a_max > a_min and r_max > 0):
         raise CLIError(
             "--lidar needs finite angles, ANGLE_MAX > ANGLE_MIN and RANGE_MAX > 0 (a "
