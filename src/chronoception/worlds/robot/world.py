@@ -72,8 +72,9 @@ class RobotWorld(FixedRateWorld):
     ----------
     config : RobotWorldConfig
     beam_angles : ndarray [M]
-        Beam directions in the robot's frame (radians, 0 = straight ahead,
-        counter-clockwise), ``2 pi k / M``.
+        Beam directions in the LIDAR's frame (radians, 0 = straight ahead,
+        counter-clockwise), ``2 pi k / M``; the robot's frame at the default
+        ``lidar_mount`` (at the centre, facing forward).
     range_min, range_max : float
         Range limits (m); every reported range lies in [range_min, range_max] (or is NaN).
     static_obstacles : tuple of StaticObstacle
