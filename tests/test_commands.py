@@ -64,19 +64,26 @@ def test_bad_commands_are_one_line_errors(tmp_path: Path) -> None:
     assert not (tmp_path / "x.csv").exists() and not (tmp_path / "x.npz").exists()
 
 
+def _command_bag(path: Path, frames: np.ndarray, angle_min: float, angle_max: float) -> None:
+    """A bag of ``frames`` with COMMANDS, its beams from ``angle_min`` to ``angle_max``."""
+    from chronoception.io import write_rosbag
+
+    write_rosbag(
+        path,
+        frames,
+        TIMES + 100.0,
+        angle_min=angle_min,
+        angle_max=angle_max,
+        range_max=LIDAR[2],
+        commands=COMMANDS,
+    )
+
+
 def test_commands_round_trip_in_a_ros2_bag(tmp_path: Path) -> None:
     pytest.importorskip("rosbags")
     from chronoception.io import read_rosbag, write_rosbag
 
-    write_rosbag(
-        tmp_path / "bag",
-        FRAMES,
-        TIMES + 100.0,
-        angle_min=LIDAR[0],
-        angle_max=LIDAR[1],
-        range_max=LIDAR[2],
-        commands=COMMANDS,
-    )
+    _command_bag(tmp_path / "bag", FRAMES, LIDAR[0], LIDAR[1])
     log = read_rosbag(tmp_path / "bag")
     assert log.commands is not None and np.array_equal(log.commands, COMMANDS)  # float64
     assert log.lidar == pytest.approx(LIDAR, rel=1e-6)  # float32 in the LaserScan
@@ -95,17 +102,9 @@ def test_a_clockwise_scanner_is_read_counter_clockwise(tmp_path: Path) -> None:
     with its beams reversed: beam 0 at the smallest angle, the lidar's angles increasing
     (the scan-change model's geometry needs them so; until now its lidar was dropped)."""
     pytest.importorskip("rosbags")
-    from chronoception.io import read_rosbag, write_rosbag
+    from chronoception.io import read_rosbag
 
-    write_rosbag(
-        tmp_path / "cw",
-        FRAMES[:, ::-1],
-        TIMES + 100.0,
-        angle_min=LIDAR[1],
-        angle_max=LIDAR[0],
-        range_max=LIDAR[2],
-        commands=COMMANDS,
-    )
+    _command_bag(tmp_path / "cw", FRAMES[:, ::-1], LIDAR[1], LIDAR[0])
     log = read_rosbag(tmp_path / "cw")
     assert np.array_equal(log.frames, FRAMES.astype(np.float32).astype(np.float64))
     assert log.lidar == pytest.approx(LIDAR, rel=1e-6)

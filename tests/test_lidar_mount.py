@@ -242,3 +242,18 @@ def test_cli_calibrate_reads_the_mount_from_the_bag(
     cal = Calibration.from_json(out.read_text())
     assert cal.scan_change is not None
     assert cal.scan_change.geometry.mount == pytest.approx((0.1, 0.05, 1.5), abs=1e-12)
+
+
+def test_one_check_of_a_mount_everywhere() -> None:
+    from chronoception.io.logs import SensorLog
+    from chronoception.lidar_mount import as_lidar_mount
+
+    assert as_lidar_mount([np.float64(0.1), np.int64(0), 1]) == (0.1, 0.0, 1.0)
+    for bad in ((0.1, 0.0), (True, 0.0, 0.0), ("0", 0, 0), (0, 0, math.nan), 5, None):
+        with pytest.raises(ValueError, match="'lidar_mount' must be"):
+            as_lidar_mount(bad)
+    # the same words from the log, the beams and the world
+    with pytest.raises(ValueError, match="'lidar_mount' must be"):
+        SensorLog(np.zeros((2, 3)), None, ("a", "b", "c"), lidar_mount=(0, 0, 9))
+    with pytest.raises(ValueError, match="'mount' must be"):
+        BeamGeometry(-math.pi, 0.1, 10, 8.0, (0, 0, 9))  # type: ignore[arg-type]

@@ -146,10 +146,13 @@ def _parse_lidar_mount(text: str | None) -> tuple[float, float, float]:
     """``--lidar-mount X,Y,YAW`` (m, m, rad)."""
     if text is None:
         return (0.0, 0.0, 0.0)
-    x, y, yaw = _three_numbers(text, "--lidar-mount", "X,Y,YAW (metres, metres, radians)")
-    if not (np.isfinite([x, y, yaw]).all() and abs(yaw) <= np.pi):
-        raise CLIError("--lidar-mount needs finite numbers and a YAW in [-pi, pi]")
-    return x, y, yaw
+    from .lidar_mount import as_lidar_mount
+
+    mount = _three_numbers(text, "--lidar-mount", "X,Y,YAW (metres, metres, radians)")
+    try:
+        return as_lidar_mount(mount, "--lidar-mount")
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
 
 
 def _parse_lidar(text: str | None) -> tuple[float, float, float] | None:

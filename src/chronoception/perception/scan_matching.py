@@ -45,6 +45,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..arrays import FloatArray
+from ..lidar_mount import as_lidar_mount
 from .scan_matching_kernels import (
     COARSE_ITERATIONS,
     _gauss_newton,
@@ -90,18 +91,7 @@ class BeamGeometry:
     def __post_init__(self) -> None:
         if not (math.isfinite(self.angle_min) and math.isfinite(self.increment)):
             raise ValueError("beam 'angle_min' and 'increment' must be finite")
-        mount = self.mount
-        if not (
-            isinstance(mount, tuple | list)
-            and len(mount) == 3
-            and all(isinstance(v, int | float) and math.isfinite(v) for v in mount)
-            and abs(mount[2]) <= math.pi
-        ):
-            raise ValueError(
-                "'mount' must be (x m, y m, yaw rad) of the LIDAR on the base, finite, "
-                f"yaw in [-pi, pi], got {mount!r}"
-            )
-        object.__setattr__(self, "mount", tuple(float(v) for v in mount))
+        object.__setattr__(self, "mount", as_lidar_mount(self.mount, "mount"))
         if self.increment <= 0 or self.n_beams < 3:
             raise ValueError("a scan needs at least 3 beams at a positive angle increment")
         if (self.n_beams - 1) * self.increment >= 2 * math.pi + 0.5 * self.increment:

@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ...arrays import FloatArray
+from ...lidar_mount import as_lidar_mount
 
 __all__ = ["COMMAND_COLUMNS", "TIME_COLUMN", "LogError", "SensorLog", "StrPath"]
 
@@ -214,16 +215,10 @@ class SensorLog:
                 )
             object.__setattr__(self, "lidar", lidar)
         if self.lidar_mount is not None:
-            mount = tuple(float(v) for v in self.lidar_mount)
-            if (
-                len(mount) != 3
-                or not all(math.isfinite(v) for v in mount)
-                or abs(mount[2]) > math.pi
-            ):
-                raise _InvalidLog(
-                    f"lidar_mount is {self.lidar_mount!r}; expected finite (x m, y m, yaw "
-                    "rad) with the yaw in [-pi, pi]"
-                )
+            try:
+                mount = as_lidar_mount(self.lidar_mount)
+            except ValueError as exc:
+                raise _InvalidLog(str(exc)) from None
             object.__setattr__(self, "lidar_mount", mount)
 
     @property

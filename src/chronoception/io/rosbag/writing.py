@@ -18,6 +18,7 @@ from chronoception.io.logs import SensorLog
 from chronoception.io.logs.log import _log_to_write
 
 from ...arrays import FloatArray
+from ...lidar_mount import as_lidar_mount
 from .messages import (
     _BAG_VERSION,
     _MAX_SECONDS,
@@ -197,14 +198,13 @@ def _checked_mount(
     if lidar_mount is None:
         return None
     try:
-        mount = SensorLog(np.zeros((1, 1)), None, ("x",), lidar_mount=lidar_mount).lidar_mount
-    except (TypeError, ValueError) as exc:
+        mount = as_lidar_mount(lidar_mount)
+    except ValueError as exc:
         raise fail(str(exc)) from None
     if not isinstance(base_frame, str) or not base_frame or "\x00" in base_frame:
         raise fail(f"base_frame {base_frame!r} must be a non-empty string without NUL characters")
     if base_frame == frame_id:
         raise fail(f"base_frame and frame_id are both {frame_id!r}; a mount needs two frames")
-    assert mount is not None
     return base_frame, mount
 
 

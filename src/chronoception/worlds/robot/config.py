@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
+from ...lidar_mount import as_lidar_mount
 from .layout import MAX_FILL_FRACTION, START_CLEARANCE_M
 from .motion import MAX_TURN_RATE_RAD_S
 
@@ -197,20 +198,11 @@ class RobotWorldConfig:
         p = self.dropout_prob
         if not (_is_number(p) and 0.0 <= p < 1.0):
             raise ValueError(f"'dropout_prob' must be a number in [0, 1), got {p!r}")
-        mount = self.lidar_mount
-        if not (
-            isinstance(mount, tuple | list)
-            and len(mount) == 3
-            and all(_is_number(v) and math.isfinite(v) for v in mount)
-        ):
+        mount = as_lidar_mount(self.lidar_mount)
+        if math.hypot(mount[0], mount[1]) >= self.robot_radius_m:
             raise ValueError(
-                f"'lidar_mount' must be three finite numbers (x m, y m, yaw rad), got {mount!r}"
-            )
-        if math.hypot(mount[0], mount[1]) >= self.robot_radius_m or abs(mount[2]) > math.pi:
-            raise ValueError(
-                f"'lidar_mount' {tuple(mount)!r} must put the LIDAR on the robot (within "
-                f"robot_radius_m = {self.robot_radius_m:g} m of its centre) with a yaw in "
-                "[-pi, pi]"
+                f"'lidar_mount' {mount!r} must put the LIDAR on the robot (within "
+                f"robot_radius_m = {self.robot_radius_m:g} m of its centre)"
             )
         self._check_room_fits()
 
