@@ -411,7 +411,7 @@ def test_npz_holding_a_single_npy_array(tmp_path: Path) -> None:
             {"frames": np.ones((3, 2)), "timestamps": np.arange(3.0)},
             [
                 "unexpected array 'timestamps'",
-                "'frames', 't' (timestamps), 'sensor_names', 'commands' and 'lidar'",
+                "'frames', 't' (timestamps), 'sensor_names', 'commands', 'lidar' and 'lidar_mount'",
             ],
         ),
         ({"frames": np.ones((2, 2, 2))}, ["'frames' has shape (2, 2, 2)", "[N frames, M"]),

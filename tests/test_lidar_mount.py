@@ -222,22 +222,24 @@ def test_a_chain_of_static_transforms_is_composed(tmp_path: Path) -> None:
     np.testing.assert_allclose(_rotation(0, 0, half, half) @ [1, 0, 0], [0, 1, 0], atol=1e-12)
 
 
-def test_cli_calibrate_reads_the_mount_from_the_bag(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+@pytest.mark.parametrize(("written", "read"), [("run.mcap", "run"), ("run.npz", "run.npz")])
+def test_cli_calibrate_reads_the_mount_from_the_log(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], written: str, read: str
 ) -> None:
     pytest.importorskip("mujoco")
-    pytest.importorskip("rosbags")
+    if written.endswith(".mcap"):
+        pytest.importorskip("rosbags")
     from chronoception.cli import main
     from chronoception.perception import Calibration
 
     with pytest.raises(SystemExit) as exc:
         main(["simulate", "--world", "robot", "-w", "n_beams=60", "-w",
               "lidar_mount=0.1,0.05,1.5", "--duration", "30", "--seed", "2",
-              "--out", str(tmp_path / "run.mcap")])  # fmt: skip
+              "--out", str(tmp_path / written)])  # fmt: skip
     assert exc.value.code == 0
     out = tmp_path / "cal.json"
     with pytest.raises(SystemExit) as exc:
-        main(["calibrate", str(tmp_path / "run"), "--out", str(out), "--kernel", "ou"])
+        main(["calibrate", str(tmp_path / read), "--out", str(out), "--kernel", "ou"])
     assert exc.value.code == 0
     cal = Calibration.from_json(out.read_text())
     assert cal.scan_change is not None
@@ -257,3 +259,33 @@ def test_one_check_of_a_mount_everywhere() -> None:
         SensorLog(np.zeros((2, 3)), None, ("a", "b", "c"), lidar_mount=(0, 0, 9))
     with pytest.raises(ValueError, match="'mount' must be"):
         BeamGeometry(-math.pi, 0.1, 10, 8.0, (0, 0, 9))  # type: ignore[arg-type]
+
+
+def test_an_npz_log_keeps_the_mount(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from chronoception.cli import main
+    from chronoception.io.logs import LogError, read_log, write_log
+
+    frames = np.arange(12.0).reshape(4, 3)
+    write_log(tmp_path / "a.npz", frames, lidar=(-1.0, 1.0, 8.0), lidar_mount=(0.2, -0.1, 3.0))
+    log = read_log(tmp_path / "a.npz")
+    assert log.lidar_mount == (0.2, -0.1, 3.0) and log.lidar == (-1.0, 1.0, 8.0)
+    write_log(tmp_path / "b.npz", frames)
+    assert read_log(tmp_path / "b.npz").lidar_mount is None
+    for ext in (".csv", ".parquet"):
+        with pytest.raises(ValueError, match=r"do not keep the LIDAR's mount \(lidar_mount=\)"):
+            write_log(tmp_path / f"c{ext}", frames, lidar_mount=(0.2, 0.0, 0.0))
+        assert not (tmp_path / f"c{ext}").exists()
+    np.savez(tmp_path / "d.npz", frames=frames, lidar_mount=np.zeros(2))
+    with pytest.raises(LogError, match=r"array 'lidar_mount' has shape \(2,\); expected \[3\]"):
+        read_log(tmp_path / "d.npz")
+    np.savez(tmp_path / "e.npz", frames=frames, lidar_mount=np.array([0.0, 0.0, 7.0]))
+    with pytest.raises(LogError, match="'lidar_mount' must be"):
+        read_log(tmp_path / "e.npz")
+    # a CSV log cannot keep it, so simulate says what to pass to calibrate
+    pytest.importorskip("mujoco")
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate", "--world", "robot", "-w", "n_beams=20", "-w",
+              "lidar_mount=0.1,0.05,1.5", "--duration", "2", "--seed", "2",
+              "--out", str(tmp_path / "run.csv")])  # fmt: skip
+    assert exc.value.code == 0
+    assert "calibrate --lidar-mount): 0.1,0.05,1.5" in capsys.readouterr().out

@@ -238,9 +238,11 @@ def simulate(
         )
         where = f"ROS 2 bag {target}/ ({target / (target.name + suffix)})"
     else:
-        lidar = (scan[0], scan[1], scan[3]) if scan and suffix == ".npz" else None
+        npz = suffix == ".npz"
+        lidar = (scan[0], scan[1], scan[3]) if scan and npz else None
         names = [f"s{i}" for i in range(w.n_sensors)]
-        write_log(out, frames, t, names, commands=commands, lidar=lidar)
+        mount = _lidar_mount_of(w) if npz else None
+        write_log(out, frames, t, names, commands=commands, lidar=lidar, lidar_mount=mount)
         where = str(out)
     extra = " and the robot's velocity commands" if commands is not None else ""
     typer.echo(
@@ -250,8 +252,14 @@ def simulate(
     if commands is not None and scan is not None and suffix in (".csv", ".parquet"):
         typer.echo(
             f"  the LIDAR's beams (for calibrate --lidar): "
-            f"{scan[0]:.17g},{scan[1]:.17g},{scan[3]:.17g}"
+            f"{scan[0]!r},{scan[1]!r},{scan[3]!r}"  # shortest text that reads back exactly
         )
+        mount = _lidar_mount_of(w)
+        if mount is not None:
+            typer.echo(
+                "  where the LIDAR sits (for calibrate --lidar-mount): "
+                f"{mount[0]!r},{mount[1]!r},{mount[2]!r}"
+            )
 
 
 def _record(world: Any, duration: float) -> tuple[Any, Any, Any]:
@@ -283,7 +291,8 @@ def _laser_scan(world: Any) -> tuple[float, float, float, float] | None:
 
 def _lidar_mount_of(world: Any) -> tuple[float, float, float] | None:
     """A robot world's ``lidar_mount`` when it is not at the centre facing forward (a
-    bag then says where the LIDAR sits, in /tf_static), else None."""
+    bag then says where the LIDAR sits, in /tf_static, and an .npz log in its array
+    ``lidar_mount``), else None."""
     from .worlds import RobotWorld, SensorSubsetWorld
 
     inner = world.world if isinstance(world, SensorSubsetWorld) else world
@@ -333,7 +342,8 @@ def calibrate_command(
             "--lidar-mount",
             help="X,Y,YAW of the LIDAR on the base (m forward, m left, rad; ROS: base_link "
             "-> the scans' frame) for the efference-copy model; default: a bag's "
-            "/tf_static, else 0,0,0 (at the centre of rotation, facing forward).",
+            "/tf_static or an .npz log's lidar_mount, else 0,0,0 (at the centre of "
+            "rotation, facing forward).",
         ),
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the calibration as JSON.")] = False,
@@ -357,7 +367,7 @@ def calibrate_command(
         raise CLIError(f"{log}: calibration needs timestamps (a 't' column or array)")
     beams = beams or data.lidar
     if lidar_mount is None and data.lidar_mount is not None:
-        mount = data.lidar_mount  # the bag's /tf_static says where the LIDAR sits
+        mount = data.lidar_mount  # the bag's /tf_static (or the .npz) says where it sits
     with_commands = data.commands is not None and beams is not None
     if data.commands is not None and beams is None:
         typer.echo(

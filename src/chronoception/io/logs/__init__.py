@@ -60,15 +60,19 @@ A robot's log may carry its velocity commands (its efference copy: the set-point
 effect at each frame, linear m/s forward and angular rad/s counter-clockwise, as
 ``geometry_msgs/msg/Twist`` carries them), read into ``SensorLog.commands`` [N, 2], and
 the LIDAR's beams (``SensorLog.lidar`` = (angle_min, angle_max, range_max)): the
-scan-change model of :mod:`chronoception.perception.scan_change` needs both.
+scan-change model of :mod:`chronoception.perception.scan_change` needs both. Where the
+LIDAR sits on the base (``SensorLog.lidar_mount`` = (x, y, yaw), metres forward, metres
+left, radians) is optional: None means at the centre facing forward.
 
 * ``.csv`` and ``.parquet``: the two columns ``cmd_linear_m_s`` and ``cmd_angular_rad_s``
   (:data:`COMMAND_COLUMNS`; both or neither, finite in every frame) are the commands,
-  not sensors. These formats do not keep the beams (give them on the command line).
-* ``.npz``: an array ``commands`` [N, 2] and an array ``lidar`` [3].
+  not sensors. These formats keep neither the beams nor the mount (give them on the
+  command line: ``--lidar``, ``--lidar-mount``).
+* ``.npz``: an array ``commands`` [N, 2], an array ``lidar`` [3] and an array
+  ``lidar_mount`` [3].
 * ROS 2 bags (:mod:`chronoception.io.rosbag`): ``geometry_msgs/msg/Twist`` on a command
   topic (``linear.x``, ``angular.z``; the last command received at or before each scan),
-  and the beams from the LaserScan messages.
+  the beams from the LaserScan messages and the mount from ``/tf_static``.
 
 Rules for every format
 ----------------------

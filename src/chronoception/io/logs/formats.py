@@ -195,6 +195,7 @@ def write_log(
     *,
     commands: ArrayLike | None = None,
     lidar: tuple[float, float, float] | None = None,
+    lidar_mount: tuple[float, float, float] | None = None,
 ) -> None:
     """Write a sensor log atomically; the format follows the extension.
 
@@ -218,6 +219,9 @@ def write_log(
     lidar : (float, float, float), optional
         (angle_min, angle_max, range_max) of the LIDAR's beams; kept by ``.npz`` only
         (a ValueError for the other formats).
+    lidar_mount : (float, float, float), optional
+        Where the LIDAR sits on the robot's base (x, y, yaw: metres forward, metres left,
+        radians); kept by ``.npz`` only, like ``lidar``.
 
     Raises
     ------
@@ -250,14 +254,24 @@ def write_log(
             "velocity commands; pass them as commands= and rename the sensor"
         )
     try:
-        log = SensorLog(log.frames, log.timestamps, log.sensor_names, log.source, commands, lidar)  # type: ignore[arg-type]
+        log = SensorLog(
+            log.frames,
+            log.timestamps,
+            log.sensor_names,
+            log.source,
+            commands,  # type: ignore[arg-type]
+            lidar,
+            lidar_mount,
+        )
     except (_InvalidLog, TypeError, ValueError) as exc:
         raise ValueError(f"cannot write {os.fspath(p)}: {exc}") from None
     if ext != ".npz":
-        if log.lidar is not None:
+        kept = [n for n, v in (("lidar", log.lidar), ("lidar_mount", log.lidar_mount)) if v]
+        if kept:
             raise ValueError(
-                f"cannot write {os.fspath(p)}: {ext} logs do not keep the LIDAR's beams "
-                "(lidar=); write .npz or a ROS 2 bag"
+                f"cannot write {os.fspath(p)}: {ext} logs do not keep the LIDAR's "
+                f"{'beams' if kept[0] == 'lidar' else 'mount'} ({kept[0]}=); write .npz or "
+                "a ROS 2 bag"
             )
         if log.commands is not None:  # the command columns after the sensors
             log = SensorLog(

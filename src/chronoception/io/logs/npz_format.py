@@ -1,5 +1,5 @@
 """NPZ sensor logs: a numpy.savez archive of 'frames' and optional 't', 'sensor_names',
-'commands' and 'lidar' (no pickles)."""
+'commands', 'lidar' and 'lidar_mount' (no pickles)."""
 
 from __future__ import annotations
 
@@ -18,7 +18,8 @@ _NPZ_FRAMES = "frames"
 _NPZ_NAMES = "sensor_names"
 _NPZ_COMMANDS = "commands"
 _NPZ_LIDAR = "lidar"
-_NPZ_KEYS = (_NPZ_FRAMES, TIME_COLUMN, _NPZ_NAMES, _NPZ_COMMANDS, _NPZ_LIDAR)
+_NPZ_MOUNT = "lidar_mount"
+_NPZ_KEYS = (_NPZ_FRAMES, TIME_COLUMN, _NPZ_NAMES, _NPZ_COMMANDS, _NPZ_LIDAR, _NPZ_MOUNT)
 
 
 def _npz_numeric(path: Path, key: str, arr: NDArray[Any]) -> FloatArray:
@@ -82,8 +83,8 @@ def _read_npz_stream(path: Path, stream: BinaryIO) -> SensorLog:
             raise LogError(
                 path,
                 f"unexpected array {unknown[0]!r} in the archive; expected only "
-                f"'frames', '{TIME_COLUMN}' (timestamps), 'sensor_names', 'commands' and "
-                "'lidar'",
+                f"'frames', '{TIME_COLUMN}' (timestamps), 'sensor_names', 'commands', "
+                "'lidar' and 'lidar_mount'",
             )
         if _NPZ_FRAMES not in keys:
             found = ", ".join(repr(k) for k in keys) or "no arrays"
@@ -96,16 +97,8 @@ def _read_npz_stream(path: Path, stream: BinaryIO) -> SensorLog:
         commands = None
         if _NPZ_COMMANDS in keys:
             commands = _npz_numeric(path, _NPZ_COMMANDS, _npz_array(path, archive, _NPZ_COMMANDS))
-        lidar = None
-        if _NPZ_LIDAR in keys:
-            raw = _npz_numeric(path, _NPZ_LIDAR, _npz_array(path, archive, _NPZ_LIDAR))
-            if raw.shape != (3,):
-                raise LogError(
-                    path,
-                    f"array 'lidar' has shape {raw.shape}; expected [3] (angle_min, "
-                    "angle_max, range_max)",
-                )
-            lidar = (float(raw[0]), float(raw[1]), float(raw[2]))
+        lidar = _npz_triple(path, archive, _NPZ_LIDAR, "angle_min, angle_max, range_max")
+        mount = _npz_triple(path, archive, _NPZ_MOUNT, "x, y, yaw of the LIDAR on the base")
     if frames.ndim == 1:
         frames = frames.reshape(-1, 1)
     if frames.ndim != 2:
@@ -128,7 +121,19 @@ def _read_npz_stream(path: Path, stream: BinaryIO) -> SensorLog:
                 f"{raw_names.shape}; expected a 1-D string array, np.array(names, dtype=str)",
             )
         names = tuple(str(name) for name in raw_names)
-    return _make_log(path, frames, timestamps, names, commands, lidar)
+    return _make_log(path, frames, timestamps, names, commands, lidar, mount)
+
+
+def _npz_triple(
+    path: Path, archive: Any, key: str, meaning: str
+) -> tuple[float, float, float] | None:
+    """Array ``key`` of three numbers (``meaning``), or None when the archive has none."""
+    if key not in archive.files:
+        return None
+    raw = _npz_numeric(path, key, _npz_array(path, archive, key))
+    if raw.shape != (3,):
+        raise LogError(path, f"array {key!r} has shape {raw.shape}; expected [3] ({meaning})")
+    return (float(raw[0]), float(raw[1]), float(raw[2]))
 
 
 def write_npz(path: Path, log: SensorLog) -> None:
@@ -142,5 +147,7 @@ def write_npz(path: Path, log: SensorLog) -> None:
         arrays[_NPZ_COMMANDS] = log.commands
     if log.lidar is not None:
         arrays[_NPZ_LIDAR] = np.array(log.lidar, dtype=np.float64)
+    if log.lidar_mount is not None:
+        arrays[_NPZ_MOUNT] = np.array(log.lidar_mount, dtype=np.float64)
     with path.open("wb") as f:
         np.savez(f, allow_pickle=False, **arrays)
