@@ -640,6 +640,52 @@ def test_default_is_the_cli_recipe_and_threads_do_not_change_it(
         calibrate(y, t, n_jobs=0)
 
 
+def test_shared_screen_keeps_sensors_that_belong() -> None:
+    """Shared mode on identical OU sensors, fitted with one or two terms: a sensor is
+    excluded when its own kernel beats the shared one by a likelihood ratio beyond the
+    chi-square quantile at SHARED_LR_ALPHA = 1e-4, so over 6 logs x 15 sensors x 2
+    kernels the expected number of false exclusions is about 0.02: none may occur.
+    (Screened against the median of the sensors' own two-term fits, and never tested
+    again against the fit, log 5 lost 2 of its sensors: likelihood ratios 26.0 and 32.0
+    > 25.7; so did the OU world's 60 s logs of seeds 0 and 3, 3 sensors each.)"""
+    from chronoception.perception.calibration import Calibrator
+
+    t = np.arange(1200) / 20.0
+    for seed in range(6):
+        y = sample_ou_frames(OUKernel(rate=0.65, noise=0.2), t, 15, seed=seed)
+        for kernel in ("ou", "ou2"):
+            est = Calibrator(kernel=kernel, shared=True, measure_dependence=False).fit(y, t)
+            assert est.excluded_ == {}, (seed, kernel, est.excluded_)
+
+
+def test_kernel_choice_compares_the_same_sensors() -> None:
+    """BIC is compared on the sensors every candidate kept: a fit that kept fewer
+    sensors has a smaller REML magnitude and would otherwise win for that alone."""
+    from chronoception.perception.calibration import Calibrator, _bics
+
+    t = np.arange(1200) / 20.0
+    y = sample_ou_frames(OUKernel(rate=0.65, noise=0.2), t, 15, seed=0)
+    one = Calibrator(kernel="ou", shared=True, measure_dependence=False).fit(y, t)
+    # the two-term candidate as if its screen had kept only the first 12 sensors
+    two = Calibrator(kernel="ou2", shared=True, measure_dependence=False).fit(y[:, :12], t)
+    as_fitted = {
+        name: -2.0 * e.calibration_.log_likelihood + e.n_parameters_ * math.log(e.n_observations_)
+        for name, e in (("ou", one), ("ou2", two))
+    }
+    assert as_fitted["ou2"] < as_fitted["ou"]  # the wrong verdict the comparison must avoid
+    bics = _bics({"ou": one, "ou2": two})
+    assert bics["ou"][0] < bics["ou2"][0]  # OU data: one term
+    # the two-term fit was on exactly the common sensors: its BIC is the one as fitted
+    assert bics["ou2"][0] == pytest.approx(as_fitted["ou2"], rel=1e-12)
+    # the one-term fit scored on the 12 common sensors at its own (15-sensor) parameters
+    n = int((~np.isnan(y[:, :12])).sum())
+    ll = float(np.sum(one.sensor_log_likelihood_used_[:12]))
+    assert bics["ou"][0] == pytest.approx(-2.0 * ll + 3 * math.log(n), rel=1e-12)
+    cal = calibrate(y, t, shared=True, measure_dependence=False)
+    assert cal.kernel_family == "ou" and cal.selection["sensors_compared"] == 15
+    assert {c["n_included"] for c in cal.selection["candidates"].values()} == {15}
+
+
 def _one_or_two_terms(kernel: str) -> StateSpaceKernel:
     """The truth of the fits' tests: one OU term, or two a decade apart."""
     from chronoception.perception.kernels import OUSumKernel

@@ -778,6 +778,10 @@ def test_registry_offers_families_and_takes_new_ones(
     assert get_kernel_family("matern32+ou").template().kinds == ("matern32", "ou")
     with pytest.raises(ValueError, match="unknown kernel family"):
         get_kernel_family("ou0")
+    assert len(get_kernel_family("ou8").term_types) == 8
+    for too_many in ("ou9", "ou1000", "+".join(["ou"] * 9)):
+        with pytest.raises(ValueError, match=r"has [0-9]+ terms; at most 8"):
+            get_kernel_family(too_many)
     y, t, _ = matern_log
     family = KernelFamily("smooth-and-slow", (Matern32Term, OUTerm), "test family")
     register_kernel_family(family)

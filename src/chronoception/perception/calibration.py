@@ -69,6 +69,8 @@ NONSTATIONARY_Z_SPLIT = 5.5
 #: shared mode: a sensor whose own kernel beats the shared one by a likelihood ratio
 #: beyond the chi-square quantile at this level is excluded (hundreds of sensors: small)
 SHARED_LR_ALPHA = 1e-4
+#: shared mode: screen-and-refit rounds at most (they stop once the same sensors are kept)
+SHARED_SCREEN_ROUNDS = 4
 #: a sensor whose correlation time 1/lambda exceeds this fraction of the record is
 #: flagged as non-stationary on this time scale (its mean and lambda are not identified)
 MAX_CORRELATION_FRACTION = 0.5
@@ -416,7 +418,12 @@ class Calibrator:
         """Step 4: a sensor is tested against the kernel it will be used with.
 
         Screen with a robust kernel first (the median of the sensors' own fits: a few
-        bad sensors cannot drag it), then fit the kept sensors, re-test, repeat.
+        bad sensors cannot drag it), then fit the kept sensors, test every sensor again
+        against that fit, and repeat until the same sensors are kept.  Every round tests
+        all of them, not only those kept so far: the median of several terms' own fits
+        can be a poor kernel (identical OU sensors fitted with two terms: likelihood
+        ratios 9-36 against the median, 0.3-9 against the fit), and a sensor it rejected
+        is taken back once the fit says it belongs.
         """
         # scipy.stats takes ~0.5 s to import: only the shared mode needs it
         from scipy.stats import chi2
@@ -424,20 +431,21 @@ class Calibrator:
         lr_limit = float(chi2.isf(SHARED_LR_ALPHA, rec.template.n_parameters))
         theta = np.median(fits.own_params[usable], axis=0)
         cov = np.full((theta.size, theta.size), np.nan)
-        for round_ in range(4):
-            before = len(excluded)
+        flagged: dict[int, str] = {}
+        for round_ in range(SHARED_SCREEN_ROUNDS):
+            screened: dict[int, str] = {}
             for i in usable:
-                if i not in excluded:
-                    reason = self._unlike_shared(
-                        rec, int(i), theta, float(fits.own_ll[i]), lr_limit
-                    )
-                    self._flag(excluded, int(i), reason)
-            kept = np.array([i for i in usable if i not in excluded], dtype=np.intp)
-            if kept.size == 0:
-                no_sensor_left(excluded)
-            theta, fits.loglik, cov = self._fit_rows(rec, kept)
-            if len(excluded) == before and round_ > 0:
+                reason = self._unlike_shared(rec, int(i), theta, float(fits.own_ll[i]), lr_limit)
+                self._flag(screened, int(i), reason)
+            if round_ > 0 and screened.keys() == flagged.keys():
+                flagged = screened  # theta is already the fit of these sensors
                 break
+            flagged = screened
+            kept = np.array([i for i in usable if i not in flagged], dtype=np.intp)
+            if kept.size == 0:
+                no_sensor_left({**excluded, **flagged})
+            theta, fits.loglik, cov = self._fit_rows(rec, kept)
+        excluded.update(flagged)
         fits.log_params[usable] = theta
         fits.cov[usable] = cov
 
@@ -531,6 +539,16 @@ class Calibrator:
         )
         self.n_parameters_ = int(kept.size * npar) if not self.shared else npar
         self.n_observations_ = int(n_obs.sum())
+        #: per-sensor REML under the kernel each kept sensor is used with (data units; NaN
+        #: for the others): the kernel choice compares candidates on the sensors all kept
+        used = np.full(m, np.nan)
+        if self.shared:
+            values, _ = rec.objective(kept)(fits.log_params[kept[0]])
+            used[kept] = values
+        else:
+            used[kept] = fits.own_ll[kept]
+        used[kept] -= (n_obs - 1) * np.log(spread[kept])
+        self.sensor_log_likelihood_used_ = used
         #: per-sensor REML at each sensor's own fit (data units; NaN where not fitted)
         obs_all = (~np.isnan(y)).sum(axis=0)
         self.sensor_log_likelihood_ = np.where(
@@ -680,12 +698,8 @@ def _calibrate_by_bic(
     """
     candidate_options = {**options, "measure_dependence": False}
 
-    def fit_candidate(name: str) -> tuple[float, Calibration]:
-        est = Calibrator(kernel=name, **candidate_options).fit(frames, timestamps)
-        bic = -2.0 * est.calibration_.log_likelihood + est.n_parameters_ * math.log(
-            est.n_observations_
-        )
-        return bic, est.calibration_
+    def fit_candidate(name: str) -> Calibrator:
+        return Calibrator(kernel=name, **candidate_options).fit(frames, timestamps)
 
     # BLAS held to one thread around all candidates: threadpoolctl's limit is process-wide,
     # and each fit's own limit, left while another still runs, restores what it found
@@ -693,9 +707,10 @@ def _calibrate_by_bic(
         # n_jobs=1: one thread in all, the candidates one after the other
         alongside = CONCURRENT_CANDIDATES and n_threads(options["n_jobs"]) > 1
         concurrent = len(AUTO_KERNELS) if alongside else 1
-        fits = dict(
+        ests = dict(
             zip(AUTO_KERNELS, map_threads(fit_candidate, AUTO_KERNELS, concurrent), strict=True)
         )
+        fits = {name: (bic, est.calibration_) for name, (bic, est) in _bics(ests).items()}
         best = min(fits, key=lambda name: fits[name][0])
         chosen = fits[best][1]
         if options["measure_dependence"]:
@@ -704,13 +719,51 @@ def _calibrate_by_bic(
             chosen.score_windows = measure_score_windows(
                 y, t, chosen.kernel, chosen.mean, chosen.included, n_jobs=options["n_jobs"]
             )
+    common = set.intersection(*(set(cal.included.tolist()) for _, cal in fits.values()))
     chosen.selection = {
         "criterion": "BIC",
+        "sensors_compared": len(common),
         "candidates": {
-            name: {"bic": bic, "acf_max_abs_diff": cal.acf_check.get("max_abs_diff")}
+            name: {
+                "bic": bic,
+                "n_included": int(cal.included.size),
+                "acf_max_abs_diff": cal.acf_check.get("max_abs_diff"),
+            }
             for name, (bic, cal) in fits.items()
         },
         "chosen": chosen.kernel_family,
     }
     warn_if_uneven(chosen.frame_spacing, "the calibration log's frames")
     return chosen
+
+
+def _bics(ests: dict[str, Calibrator]) -> dict[str, tuple[float, Calibrator]]:
+    """BIC = -2 REML + P log n of every candidate, on the same sensors.
+
+    Each candidate excludes the sensors its own kernel flags, and a fit on fewer sensors
+    has a smaller REML magnitude: compared as fitted, the candidate that excluded most
+    would win for it.  So where the candidates kept different sensors, each is scored
+    on the sensors all of them kept (its REML there at its fitted parameters, P and n
+    of those sensors); where they kept the same, on all of them, as fitted.
+    """
+    kept = [frozenset(est.calibration_.included.tolist()) for est in ests.values()]
+    out: dict[str, tuple[float, Calibrator]] = {}
+    if len(set(kept)) == 1:
+        for name, est in ests.items():
+            n = est.n_observations_
+            bic = -2.0 * est.calibration_.log_likelihood + est.n_parameters_ * math.log(n)
+            out[name] = (bic, est)
+        return out
+    common = np.array(sorted(frozenset.intersection(*kept)), dtype=np.intp)
+    if common.size == 0:
+        raise ValueError(
+            "the kernel candidates kept no sensor in common (each excluded the others' "
+            "sensors), so their BICs cannot be compared; choose the kernel (kernel='ou')"
+        )
+    for name, est in ests.items():
+        npar = est.family().template().n_parameters
+        ll = float(np.sum(est.sensor_log_likelihood_used_[common]))
+        p = npar if est.shared else npar * common.size
+        n = int(np.sum(est.sensor_observations_[common]))
+        out[name] = (-2.0 * ll + p * math.log(n), est)
+    return out

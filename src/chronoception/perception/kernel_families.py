@@ -69,16 +69,29 @@ def kernel_family_names() -> tuple[str, ...]:
     return tuple(KERNEL_FAMILIES)
 
 
+#: the most terms a composed family may have (``ou8``, or eight kinds summed): each term
+#: adds a rate and a scale, and a log identifies two or three time scales at most
+MAX_TERMS = 8
+
+
 def get_kernel_family(name: str) -> KernelFamily:
-    """The family called ``name``: registered, ``ouJ`` (J OU terms) or ``kind+kind+...``."""
+    """The family called ``name``: registered, ``ouJ`` (J OU terms) or ``kind+kind+...``,
+    of at most :data:`MAX_TERMS` terms."""
     key = name.strip().lower() if isinstance(name, str) else ""
     if key in KERNEL_FAMILIES:
         return KERNEL_FAMILIES[key]
-    if key.startswith("ou") and key[2:].isdigit() and int(key[2:]) >= 1:
-        j = int(key[2:])
-        return KernelFamily(key, (OUTerm,) * j, f"{j} OU terms")
+    j = int(key[2:]) if key.startswith("ou") and key[2:].isascii() and key[2:].isdigit() else 0
     parts = key.split("+")
-    if len(parts) > 1 and all(p in TERM_KINDS for p in parts):
+    composed = len(parts) > 1 and all(p in TERM_KINDS for p in parts)
+    n_terms = j if j >= 1 else len(parts) if composed else 0
+    if n_terms > MAX_TERMS:
+        raise ValueError(
+            f"kernel family {name!r} has {n_terms} terms; at most {MAX_TERMS} are fitted "
+            "(a log identifies two or three time scales: try ou2, or 'auto')"
+        )
+    if j >= 1:
+        return KernelFamily(key, (OUTerm,) * j, f"{j} OU terms")
+    if composed:
         return KernelFamily(key, tuple(TERM_KINDS[p] for p in parts), "sum of terms")
     raise ValueError(
         f"unknown kernel family {name!r}: expected one of {', '.join(KERNEL_FAMILIES)}, "
