@@ -160,66 +160,317 @@ def test_a_bag_says_where_its_lidar_sits(tmp_path: Path) -> None:
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
 
 
-def test_a_chain_of_static_transforms_is_composed(tmp_path: Path) -> None:
-    pytest.importorskip("rosbags")
-    from rosbags.rosbag2 import Writer
+def _transform(parent: str, child: str, xyz: tuple[float, ...], q: tuple[float, ...]) -> Any:
+    """A ``geometry_msgs/msg/TransformStamped``: ``child`` in ``parent``, ``q`` (x, y, z, w)."""
     from rosbags.typesys import Stores, get_typestore
 
-    from chronoception.io import read_rosbag
-    from chronoception.io.rosbag.reading import _rotation
+    msg = get_typestore(Stores.ROS2_HUMBLE).types
+    return msg["geometry_msgs/msg/TransformStamped"](
+        header=msg["std_msgs/msg/Header"](
+            stamp=msg["builtin_interfaces/msg/Time"](sec=1, nanosec=0), frame_id=parent
+        ),
+        child_frame_id=child,
+        transform=msg["geometry_msgs/msg/Transform"](
+            translation=msg["geometry_msgs/msg/Vector3"](*xyz),
+            rotation=msg["geometry_msgs/msg/Quaternion"](*q),
+        ),
+    )
+
+
+def _tf_bag(
+    path: Path,
+    chain: list[Any],
+    ranges: np.ndarray | None = None,
+    angles: tuple[float, float] = (-1.0, 1.0),
+    range_max: float = 10.0,
+    commands: np.ndarray | None = None,
+    storage: str = "sqlite3",
+) -> Path:
+    """A bag built with rosbags itself: ``chain`` on /tf_static, and scans [N, M] of
+    frame ``laser`` (by default four of five beams at 2 m) 1 s apart from 1 s, their
+    beams from ``angles[0]`` to ``angles[1]``; with ``commands`` [N, 2], one Twist on
+    /cmd_vel at each scan's stamp (as write_rosbag writes them); ``storage`` "sqlite3"
+    or "mcap"."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS2_HUMBLE)
     msg = ts.types
-    header = msg["std_msgs/msg/Header"]
-    stamp = msg["builtin_interfaces/msg/Time"](sec=1, nanosec=0)
-
-    def transform(parent: str, child: str, xyz: tuple[float, ...], q: tuple[float, ...]) -> Any:
-        return msg["geometry_msgs/msg/TransformStamped"](
-            header=header(stamp=stamp, frame_id=parent),
-            child_frame_id=child,
-            transform=msg["geometry_msgs/msg/Transform"](
-                translation=msg["geometry_msgs/msg/Vector3"](*xyz),
-                rotation=msg["geometry_msgs/msg/Quaternion"](*q),
-            ),
+    scans = np.full((4, 5), 2.0, dtype=np.float32) if ranges is None else ranges
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    with Writer(path, version=8, storage_plugin=plugin) as writer:
+        scan = writer.add_connection("/scan", "sensor_msgs/msg/LaserScan", typestore=ts)
+        tf = writer.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", typestore=ts)
+        writer.write(
+            tf,
+            10**9,
+            ts.serialize_cdr(msg["tf2_msgs/msg/TFMessage"](chain), "tf2_msgs/msg/TFMessage"),
         )
-
-    def bag(name: str, chain: list[Any]) -> Path:
-        path = tmp_path / name
-        with Writer(path, version=8) as writer:
-            scan = writer.add_connection("/scan", "sensor_msgs/msg/LaserScan", typestore=ts)
-            tf = writer.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", typestore=ts)
-            writer.write(
-                tf,
-                10**9,
-                ts.serialize_cdr(msg["tf2_msgs/msg/TFMessage"](chain), "tf2_msgs/msg/TFMessage"),
-            )
-            for k in range(4):
-                laser = msg["sensor_msgs/msg/LaserScan"](
-                    header=header(stamp=msg["builtin_interfaces/msg/Time"](sec=1 + k, nanosec=0), frame_id="laser"),
-                    angle_min=-1.0, angle_max=1.0, angle_increment=0.5, time_increment=0.0,
-                    scan_time=0.0, range_min=0.1, range_max=10.0,
-                    ranges=np.full(5, 2.0, dtype=np.float32), intensities=np.zeros(0, dtype=np.float32),
-                )  # fmt: skip
-                writer.write(
-                    scan, (1 + k) * 10**9, ts.serialize_cdr(laser, "sensor_msgs/msg/LaserScan")
+        twist = None
+        if commands is not None:
+            twist = writer.add_connection("/cmd_vel", "geometry_msgs/msg/Twist", typestore=ts)
+        vector = msg["geometry_msgs/msg/Vector3"]
+        step = (angles[1] - angles[0]) / (scans.shape[1] - 1)
+        for k, row in enumerate(scans):
+            ns = (1 + k) * 10**9
+            if twist is not None and commands is not None:
+                command = msg["geometry_msgs/msg/Twist"](
+                    linear=vector(float(commands[k, 0]), 0.0, 0.0),
+                    angular=vector(0.0, 0.0, float(commands[k, 1])),
                 )
-        return path
+                writer.write(twist, ns, ts.serialize_cdr(command, "geometry_msgs/msg/Twist"))
+            laser = msg["sensor_msgs/msg/LaserScan"](
+                header=msg["std_msgs/msg/Header"](
+                    stamp=msg["builtin_interfaces/msg/Time"](sec=1 + k, nanosec=0),
+                    frame_id="laser",
+                ),
+                angle_min=angles[0], angle_max=angles[1], angle_increment=step,
+                time_increment=0.0, scan_time=0.0, range_min=0.0, range_max=range_max,
+                ranges=np.ascontiguousarray(row, dtype=np.float32),
+                intensities=np.zeros(0, dtype=np.float32),
+            )  # fmt: skip
+            writer.write(scan, ns, ts.serialize_cdr(laser, "sensor_msgs/msg/LaserScan"))
+    return path
+
+
+def _quaternion_product(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, ...]:
+    """The Hamilton product ``a b`` of two quaternions (x, y, z, w): rotate by b, then a."""
+    (ax, ay, az, aw), (bx, by, bz, bw) = a, b
+    return (
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
+    )
+
+
+def _yaw(psi: float) -> tuple[float, ...]:
+    return (0.0, 0.0, math.sin(0.5 * psi), math.cos(0.5 * psi))
+
+
+def _roll(phi: float) -> tuple[float, ...]:
+    return (math.sin(0.5 * phi), 0.0, 0.0, math.cos(0.5 * phi))
+
+
+ROLL_PI = (1.0, 0.0, 0.0, 0.0)  # upside down: z down, y to the right
+
+
+def test_a_chain_of_static_transforms_is_composed(tmp_path: Path) -> None:
+    pytest.importorskip("rosbags")
+    from chronoception.io import read_rosbag
+    from chronoception.io.rosbag.reading import _rotation
 
     half = math.sqrt(0.5)
     # base_link -> plate (0.2 forward, turned 90 deg) -> laser (0.1 along the plate's x, up 0.3)
     chain = [
-        transform("base_link", "plate", (0.2, 0.0, 0.1), (0.0, 0.0, half, half)),
-        transform("plate", "laser", (0.1, 0.0, 0.3), (0.0, 0.0, 0.0, 1.0)),
+        _transform("base_link", "plate", (0.2, 0.0, 0.1), (0.0, 0.0, half, half)),
+        _transform("plate", "laser", (0.1, 0.0, 0.3), (0.0, 0.0, 0.0, 1.0)),
     ]
-    got = read_rosbag(bag("chain", chain)).lidar_mount
+    got = read_rosbag(_tf_bag(tmp_path / "chain", chain)).lidar_mount
     assert got == pytest.approx((0.2, 0.1, math.pi / 2), abs=1e-12)
-    # an upside-down LIDAR (rolled by pi) is not modelled: None
-    flipped = [transform("base_link", "laser", (0.1, 0.0, 0.3), (1.0, 0.0, 0.0, 0.0))]
-    assert read_rosbag(bag("flipped", flipped)).lidar_mount is None
+    # upside down (rolled by pi): its mount, and its scans mirrored (see below)
+    flipped = [_transform("base_link", "laser", (0.1, 0.0, 0.3), ROLL_PI)]
+    got = read_rosbag(_tf_bag(tmp_path / "flipped", flipped)).lidar_mount
+    assert got == pytest.approx((0.1, 0.0, 0.0), abs=1e-12)
+    # tilted by 45 degrees, or by 135 (45 from upside down): not modelled, None
+    for degrees in (45, -45, 135, -135):
+        tilted = [_transform("base_link", "laser", (0.1, 0.0, 0.3), _roll(math.radians(degrees)))]
+        assert read_rosbag(_tf_bag(tmp_path / f"tilt{degrees}", tilted)).lidar_mount is None
     # a chain that never reaches the base: None
-    lost = [transform("odom", "laser", (0.1, 0.0, 0.3), (0.0, 0.0, 0.0, 1.0))]
-    assert read_rosbag(bag("lost", lost)).lidar_mount is None
+    lost = [_transform("odom", "laser", (0.1, 0.0, 0.3), (0.0, 0.0, 0.0, 1.0))]
+    assert read_rosbag(_tf_bag(tmp_path / "lost", lost)).lidar_mount is None
     np.testing.assert_allclose(_rotation(0, 0, half, half) @ [1, 0, 0], [0, 1, 0], atol=1e-12)
+
+
+def test_no_mirror_without_a_mount(tmp_path: Path) -> None:
+    """An upside-down LIDAR's scans are mirrored only with its mount: not when its
+    angles are not finite (which way they turn is not known: no mount either), nor when
+    a cut-off .mcap is salvaged (its tf is not read)."""
+    pytest.importorskip("rosbags")
+    pytest.importorskip("mcap")
+    from chronoception.io import read_rosbag
+    from chronoception.io.rosbag import TruncatedBagWarning
+
+    flipped = [_transform("base_link", "laser", (0.1, 0.0, 0.3), ROLL_PI)]
+    ranges = (1.0 + np.arange(20, dtype=np.float32) / 8).reshape(4, 5)
+    log = read_rosbag(_tf_bag(tmp_path / "nan", flipped, ranges, (math.nan, math.nan)))
+    assert log.lidar_mount is None and log.lidar is None
+    assert np.array_equal(log.frames, ranges)
+    # the same with finite angles: mirrored, and its mount
+    log = read_rosbag(_tf_bag(tmp_path / "whole", flipped, ranges, (-1.0, 0.5), storage="mcap"))
+    assert np.array_equal(log.frames, ranges[:, ::-1]) and log.lidar == (-0.5, 1.0, 10.0)
+    assert log.lidar_mount == pytest.approx((0.1, 0.0, 0.0), abs=1e-12)
+    storage_file = tmp_path / "whole" / "whole.mcap"
+    storage_file.write_bytes(storage_file.read_bytes()[:-8])  # its closing magic cut off
+    with pytest.warns(TruncatedBagWarning, match="0 of the 4 that metadata.yaml lists"):
+        log = read_rosbag(tmp_path / "whole")
+    assert log.lidar_mount is None and log.lidar == (-1.0, 0.5, 10.0)  # as recorded
+    assert np.array_equal(log.frames, ranges)
+
+
+def _rz(psi: float) -> np.ndarray:
+    c, s = math.cos(psi), math.sin(psi)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+RX_PI = np.diag([1.0, -1.0, -1.0])
+
+
+@settings(max_examples=200, deadline=None)
+@given(psi=st.floats(-math.pi, math.pi), a=st.floats(-2 * math.pi, 2 * math.pi))
+def test_an_upside_down_lidar_sees_the_mirror_image(psi: float, a: float) -> None:
+    """With R = Rz(psi) Rx(pi), the beam at the LIDAR's angle a points at the base's
+    psi - a; _floor_mount gives yaw psi and says upside down; so does the quaternion."""
+    from chronoception.io.rosbag.reading import _floor_mount, _rotation
+
+    rotation = _rz(psi) @ RX_PI
+    beam = rotation @ [math.cos(a), math.sin(a), 0.0]
+    np.testing.assert_allclose(beam, [math.cos(psi - a), math.sin(psi - a), 0.0], atol=1e-12)
+    got = _floor_mount(rotation, np.array([0.1, -0.2, 0.3]))
+    assert got is not None
+    mount, upside_down = got
+    assert upside_down and mount[:2] == (0.1, -0.2)
+    assert math.cos(mount[2] - psi) == pytest.approx(1.0, abs=1e-12)
+    q = _quaternion_product(_yaw(psi), ROLL_PI)
+    np.testing.assert_allclose(_rotation(*q), rotation, atol=1e-12)
+
+
+def test_every_flip_is_a_yaw_and_a_roll_by_pi() -> None:
+    """A rotation by pi about any axis in the floor (z down) is Rz(psi) Rx(pi), with psi
+    read off its first column as upright; within about 25 degrees of upright or upside
+    down the mount is read, beyond both it is None."""
+    from chronoception.io.rosbag.reading import _floor_mount, _rotation
+
+    zero = np.zeros(3)
+    for b in np.linspace(-math.pi, math.pi, 17):
+        # pi about (cos b, sin b, 0): the quaternion (cos b, sin b, 0, 0)
+        rotation = _rotation(math.cos(b), math.sin(b), 0.0, 0.0)
+        np.testing.assert_allclose(rotation, _rz(2 * b) @ RX_PI, atol=1e-12)
+        got = _floor_mount(rotation, zero)
+        assert got is not None and got[1]
+        assert math.cos(got[0][2] - 2 * b) == pytest.approx(1.0, abs=1e-12)
+    pitched = _floor_mount(_rotation(0.0, 1.0, 0.0, 0.0), zero)  # a pitch of pi: yaw pi
+    assert pitched is not None and pitched[1] and abs(pitched[0][2]) == pytest.approx(math.pi)
+    for degrees, expected in [
+        (0, False),
+        (25, False),
+        (26, None),
+        (45, None),
+        (90, None),
+        (135, None),
+        (154, None),
+        (155, True),
+        (180, True),
+    ]:
+        for sign in (1, -1):
+            got = _floor_mount(_rotation(*_roll(sign * math.radians(degrees))), zero)
+            assert (None if got is None else got[1]) is expected, degrees
+            if got is not None:
+                # tilted a little about x, the yaw stays 0 (upright) or 0 (upside down)
+                assert got[0][2] == pytest.approx(0.0, abs=1e-12)
+
+
+def _upside_down_scans(
+    frames: np.ndarray, angles: np.ndarray, psi: float, laser_angles: np.ndarray
+) -> np.ndarray:
+    """What a LIDAR upside down (Rz(psi) Rx(pi) on the base) records at ``laser_angles``
+    (its own, [M]) where an upright one at yaw psi recorded ``frames`` [N, M] at
+    ``angles`` (evenly spaced over the full circle): each of its beams is the upright
+    beam pointing the same way on the base, found by the geometry, not by the mirror."""
+    step = angles[1] - angles[0]
+    index = np.empty(angles.size, dtype=np.int64)
+    for j, b in enumerate(laser_angles):
+        d = _rz(psi) @ RX_PI @ [math.cos(b), math.sin(b), 0.0]
+        turned = (math.atan2(d[1], d[0]) - psi - angles[0]) % (2 * math.pi) / step
+        index[j] = round(turned) % angles.size
+        assert abs(turned - round(turned)) < 1e-9
+    return frames[:, index]
+
+
+def test_an_upside_down_lidar_reads_as_the_upright_one(tmp_path: Path) -> None:
+    """A simulated mounted robot's scans, written as an upright LIDAR's bag and as an
+    upside-down LIDAR (counter-clockwise or clockwise, its tf a roll of pi after the
+    yaw, on one link or two) would record them, read back as the same log: the same
+    frames, lidar, mount and commands; read as before (not mirrored), the scans turn
+    against the commands."""
+    pytest.importorskip("mujoco")
+    pytest.importorskip("rosbags")
+    from chronoception.io import read_rosbag, write_rosbag
+    from chronoception.perception.scan_change import scan_features
+    from chronoception.worlds import RobotWorld, RobotWorldConfig
+
+    x, y, psi = 0.12, 0.06, 2.0
+    world = RobotWorld(RobotWorldConfig(n_beams=90, n_moving_obstacles=0, lidar_mount=(x, y, psi)))
+    world.reset(3)
+    _, frames, commands = world.advance_with_commands(12.0)
+    frames, commands = frames[::4][:-1], commands[::4][:-1]  # 0.2 s apart (stamped 1 s apart)
+    angles = world.beam_angles  # counter-clockwise, 0 to 2 pi - step
+    lo, hi = float(angles[0]), float(angles[-1])
+    t = 1.0 + np.arange(frames.shape[0])
+    write_rosbag(
+        tmp_path / "upright",
+        frames,
+        t,
+        angle_min=lo,
+        angle_max=hi,
+        range_max=world.range_max,
+        commands=commands,
+        lidar_mount=(x, y, psi),
+    )
+    upright = read_rosbag(tmp_path / "upright")
+    assert upright.lidar_mount == pytest.approx((x, y, psi), abs=1e-12)
+
+    yaw_only = [_transform("base_link", "laser", (x, y, 0.3), _yaw(psi))]
+    one_link = [
+        _transform("base_link", "laser", (x, y, 0.3), _quaternion_product(_yaw(psi), ROLL_PI))
+    ]
+    two_links = [
+        _transform("base_link", "plate", (x, y, 0.3), _yaw(psi)),
+        _transform("plate", "laser", (0.0, 0.0, -0.05), ROLL_PI),
+    ]
+    # the flip on the first link, a yaw after it: Rx(pi) Rz(-psi) = Rz(psi) Rx(pi)
+    first = [
+        _transform("base_link", "plate", (x - 0.02, y + 0.01, 0.3), ROLL_PI),
+        _transform("plate", "laser", (0.02, 0.01, 0.0), _yaw(-psi)),  # y: -0.01 on the base
+    ]
+    # a LIDAR's own angles: upside down, counter-clockwise from -hi to -lo (its scans
+    # the upright's reversed) or clockwise from -lo to -hi (in the upright's order)
+    ccw = _upside_down_scans(frames, angles, psi, np.linspace(-hi, -lo, angles.size))
+    cw = _upside_down_scans(frames, angles, psi, np.linspace(-lo, -hi, angles.size))
+    assert np.array_equal(ccw, frames[:, ::-1]) and np.array_equal(cw, frames)
+    cases = {
+        "cw-upright": (yaw_only, frames[:, ::-1], (hi, lo)),
+        "ccw-flipped": (one_link, ccw, (-hi, -lo)),
+        "cw-flipped": (one_link, cw, (-lo, -hi)),
+        "ccw-flipped-two": (two_links, ccw, (-hi, -lo)),
+        "cw-flipped-two": (two_links, cw, (-lo, -hi)),
+        "ccw-flipped-first": (first, ccw, (-hi, -lo)),
+    }
+    for name, (chain, ranges, sweep) in cases.items():
+        path = _tf_bag(
+            tmp_path / name, chain, ranges.astype(np.float32), sweep, world.range_max, commands
+        )
+        log = read_rosbag(path)
+        assert np.array_equal(log.frames, upright.frames), name  # float32 either way
+        assert log.lidar == upright.lidar, name  # -(-a) is a, in float32 as in float64
+        # the quaternions to matrices and their product: a few ulp of atan2's inputs
+        assert log.lidar_mount == pytest.approx(upright.lidar_mount, abs=1e-12), name
+        assert log.commands is not None and np.array_equal(log.commands, upright.commands)
+
+    # why it matters: the scan matcher's turns follow the commands on the read log, and
+    # go against them when the mirrored scans are read as an upright LIDAR's (as before)
+    from chronoception.perception.scan_matching import BeamGeometry
+
+    assert upright.lidar is not None and upright.lidar_mount is not None
+    geometry = BeamGeometry.from_angles(angles, world.range_max, upright.lidar_mount)
+    turns = scan_features(upright.frames, commands, geometry).motion[:, 2]
+    mirrored = BeamGeometry.from_angles(-angles[::-1], world.range_max, (x, y, psi))
+    against = scan_features(ccw, commands, mirrored).motion[:, 2]
+    commanded = 0.1 * (commands[:-1, 1] + commands[1:, 1])  # mean rate over 0.2 s
+    assert np.corrcoef(commanded, turns)[0, 1] > 0.95  # 0.987 measured
+    assert np.corrcoef(commanded, against)[0, 1] < -0.95
+    # each turn the other way (to 6e-4 rad measured: the matcher starts on the commanded arc)
+    assert np.abs(against + turns).max() < 0.005 < np.abs(turns).max()
 
 
 def test_cli_calibrate_reads_the_mount_from_the_bag(

@@ -373,7 +373,13 @@ def read_rosbag(
         angle_min``, is read with its beams reversed and its two angles swapped); ``commands``
         [N, 2] (``linear.x``, ``angular.z`` of the last command whose receive time is
         at or before each scan's stamp; zero before the first), or None without a
-        command topic (or when a truncated ``.mcap`` is salvaged).
+        command topic (or when a truncated ``.mcap`` is salvaged); ``lidar_mount`` (x,
+        y, yaw) of the LIDAR on the base from ``/tf_static`` (see
+        :func:`_read_lidar_mount`), or None without it (or when a truncated ``.mcap``
+        is salvaged). An upside-down LIDAR (e.g. rolled by pi) sees the mirror image of
+        an upright one's scan: it is read as the upright counter-clockwise LIDAR with
+        the same mount, its beams reversed and ``lidar`` (-angle_max, -angle_min,
+        range_max) (a clockwise one upside down keeps its beams' order).
 
     Raises
     ------
@@ -403,6 +409,7 @@ def read_rosbag(
     files = _storage_files(location)
     commands: tuple[list[int], FloatArray] | None = None
     mount: tuple[float, float, float] | None = None
+    upside_down = False  # only with a mount: the salvage of a cut-off .mcap reads no tf
     if any(_cut_off(f) for f in files):
         name, (stamps, ranges, range_min, range_max, angles) = _salvage_mcap(
             p, location, files, topic
@@ -415,7 +422,9 @@ def read_rosbag(
             twist = _select_command_topic(p, types, command_topic)
             if twist is not None:
                 commands = _read_commands(p, storage, twist)
-            mount = _read_lidar_mount(p, storage, types, name)
+            placed = _read_lidar_mount(p, storage, types, name)
+            if placed is not None:
+                mount, upside_down = placed
 
     ns = np.array(stamps, dtype=np.int64)
     order = np.argsort(ns, kind="stable")
@@ -429,12 +438,22 @@ def read_rosbag(
             "timestamps)",
         )
     raw_ranges = np.stack(ranges)[order]
-    if np.isfinite(angles).all() and angles[1] < angles[0]:
+    known = bool(np.isfinite(angles).all())
+    if upside_down and not known:
+        mount, upside_down = None, False  # which way its scans turn is not known
+    clockwise = known and angles[1] < angles[0]
+    if clockwise:
         # a scanner that sweeps clockwise (negative angle_increment): its beams reversed,
         # so that beam 0 is at the smallest angle and the angles increase, as the scan
         # matcher's geometry (and REP 103's counter-clockwise angles) expect
-        raw_ranges = raw_ranges[:, ::-1]
         angles = (angles[1], angles[0])
+    if upside_down:
+        # its beam at angle a points at the base's psi - a: the mirror image of an
+        # upright LIDAR's scan with mount yaw psi, whose beams go from -angle_max to
+        # -angle_min (see _read_lidar_mount); its beams reversed, so that they increase
+        angles = (-angles[1], -angles[0])
+    if clockwise != upside_down:  # both: reversed twice
+        raw_ranges = raw_ranges[:, ::-1]
     low = np.array(range_min, dtype=np.float32)[order]
     high = np.array(range_max, dtype=np.float32)[order]
     frames = _apply_limits(p, name, raw_ranges, low, high, out_of_range)
@@ -450,12 +469,12 @@ def read_rosbag(
 
 def _read_lidar_mount(
     path: Path, storage: Any, types: dict[str, list[str]], scan_topic: str
-) -> tuple[float, float, float] | None:
+) -> tuple[tuple[float, float, float], bool] | None:
     """Where the scans' LIDAR sits on the base, from the bag's ``/tf_static``: the
     transforms from the first LaserScan's ``header.frame_id`` up to the first of
-    :data:`BASE_FRAMES`, composed and projected on the floor (x, y, yaw).  None when
-    the bag has no such chain, or when the LIDAR is tilted more than about 25 degrees
-    (upside down: its scans turn the other way; not modelled)."""
+    :data:`BASE_FRAMES`, composed and put on the floor by :func:`_floor_mount`:
+    ((x, y, yaw), upside down).  None when the bag has no such chain, or when the LIDAR
+    is neither upright nor upside down to within about 25 degrees."""
     if types.get(TF_TOPIC) != [TF_MESSAGE]:
         return None
     typestore = _typestore()
@@ -485,10 +504,27 @@ def _read_lidar_mount(
         # a point x in `current` is r x + t in `parent`
         rotation, offset = r @ rotation, r @ offset + t
         current = parent
-    if rotation[2, 2] < 0.9:
+    return _floor_mount(rotation, offset)
+
+
+def _floor_mount(
+    rotation: FloatArray, offset: FloatArray
+) -> tuple[tuple[float, float, float], bool] | None:
+    """((x, y, yaw), upside down) of a LIDAR whose frame's points x are ``rotation x +
+    offset`` in the base's; None when it is tilted by more than about 25 degrees from
+    upright and from upside down (``|rotation[2, 2]| < 0.9``).
+
+    Upside down (``rotation[2, 2] <= -0.9``, e.g. a roll of pi), the rotation is
+    Rz(yaw) Rx(pi) (tilted a little): Rx(pi) maps (x, y, z) to (x, -y, -z), so the beam
+    at angle a points at the base's yaw - a, and yaw is read off the first column, which
+    Rx(pi) leaves alone, as upright.  Any rotation with ``rotation[2, 2] = -1`` is of
+    that form (it maps the floor onto itself with a reflection; a pitch of pi is yaw pi).
+    """
+    upright = rotation[2, 2] >= 0.9
+    if not upright and rotation[2, 2] > -0.9:
         return None
     yaw = math.atan2(rotation[1, 0], rotation[0, 0])
-    return (float(offset[0]), float(offset[1]), float(yaw))
+    return (float(offset[0]), float(offset[1]), float(yaw)), not upright
 
 
 def _rotation(x: float, y: float, z: float, w: float) -> FloatArray:
