@@ -379,7 +379,8 @@ def read_rosbag(
         is salvaged). An upside-down LIDAR (e.g. rolled by pi) sees the mirror image of
         an upright one's scan: it is read as the upright counter-clockwise LIDAR with
         the same mount, its beams reversed and ``lidar`` (-angle_max, -angle_min,
-        range_max) (a clockwise one upside down keeps its beams' order).
+        range_max) (a clockwise one upside down keeps its beams' order); if its angles
+        are not finite, its scans are read as recorded and ``lidar_mount`` is None.
 
     Raises
     ------
