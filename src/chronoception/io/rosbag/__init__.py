@@ -37,9 +37,21 @@ ROS 2 bag (``.mcap``, ``.db3``)
       ``range_max`` instead, when that is finite; everything else is as with ``"nan"``.
       Limits are compared in float32, as stored.
     * Sensor names: ``beam_000``, ``beam_001``, ... (three digits, more from 1001 beams
-      on). Beam ``k`` points at ``angle_min + k * angle_increment`` of its message. The
-      angles, ``intensities``, ``frame_id``, range limits, ``time_increment`` and
-      ``scan_time`` are not returned, and they are not compared between messages.
+      on). Beam ``k`` points at ``angle_min + k * angle_increment`` of the first message
+      for a counter-clockwise scanner (``angle_max > angle_min``); a clockwise one's
+      beams are reversed, so that beam 0 is at the smallest angle. ``SensorLog.lidar``
+      is (angle_min, angle_max, range_max) of the first message in that order, when its
+      angles are finite and distinct and its range limit positive.
+      ``intensities``, ``time_increment`` and ``scan_time`` are not returned, and nothing
+      but the number of beams is compared between messages.
+    * Where the LIDAR sits: from ``/tf_static`` (``tf2_msgs/msg/TFMessage``), the
+      transforms from the first message's ``header.frame_id`` up to ``base_link`` (or
+      ``base_footprint``), composed and put on the floor as ``SensorLog.lidar_mount`` =
+      (x, y, yaw); None without that chain, or for a LIDAR tilted more than about 25
+      degrees from both upright and upside down. An upside-down LIDAR's scans are the
+      mirror image of an upright one's: they are read as the upright LIDAR's at the
+      same place and yaw (beams reversed, ``lidar`` (-angle_max, -angle_min,
+      range_max)).
     * Timestamps: each message's ``header.stamp`` in absolute seconds (not shifted to
       start at zero), the integer nanoseconds ``sec * 10**9 + nanosec`` divided by
       ``1e9`` and correctly rounded to float64 (for present-day stamps, about 1.7e9 s,
