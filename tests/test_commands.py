@@ -23,7 +23,7 @@ LIDAR = (-math.pi, math.pi - 2 * math.pi / 6, 8.0)
 @pytest.mark.parametrize("ext", ["csv", "npz", "parquet"])
 def test_commands_round_trip_in_every_log_format(tmp_path: Path, ext: str) -> None:
     path = tmp_path / f"run.{ext}"
-    lidar = LIDAR if ext == "npz" else None
+    lidar = LIDAR if ext in ("npz", "parquet") else None  # a CSV has nowhere to keep it
     write_log(path, FRAMES, TIMES, commands=COMMANDS, lidar=lidar)
     log = read_log(path)
     assert np.array_equal(log.frames, FRAMES) and np.array_equal(log.timestamps, TIMES)

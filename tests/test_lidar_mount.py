@@ -473,7 +473,10 @@ def test_an_upside_down_lidar_reads_as_the_upright_one(tmp_path: Path) -> None:
     assert np.abs(against + turns).max() < 0.005 < np.abs(turns).max()
 
 
-@pytest.mark.parametrize(("written", "read"), [("run.mcap", "run"), ("run.npz", "run.npz")])
+@pytest.mark.parametrize(
+    ("written", "read"),
+    [("run.mcap", "run"), ("run.npz", "run.npz"), ("run.parquet", "run.parquet")],
+)
 def test_cli_calibrate_reads_the_mount_from_the_log(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], written: str, read: str
 ) -> None:
@@ -512,31 +515,75 @@ def test_one_check_of_a_mount_everywhere() -> None:
         BeamGeometry(-math.pi, 0.1, 10, 8.0, (0, 0, 9))  # type: ignore[arg-type]
 
 
-def test_an_npz_log_keeps_the_mount(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from chronoception.cli import main
+@pytest.mark.parametrize("ext", [".npz", ".parquet"])
+def test_a_log_keeps_the_beams_and_the_mount(tmp_path: Path, ext: str) -> None:
+    """.npz (arrays) and .parquet (schema metadata) logs keep ``lidar`` and
+    ``lidar_mount`` through write_log / read_log, with and without commands."""
+    from chronoception.io.logs import read_log, write_log
+
+    frames = np.arange(12.0).reshape(4, 3)
+    times = np.arange(4.0)
+    commands = np.column_stack([np.full(4, 0.3), np.linspace(-1, 1, 4)])
+    lidar, mount = (-1.0, 1.0, 8.0), (0.2, -0.1, 3.0)
+    write_log(tmp_path / f"a{ext}", frames, times, lidar=lidar, lidar_mount=mount)
+    log = read_log(tmp_path / f"a{ext}")
+    assert log.lidar_mount == mount and log.lidar == lidar and log.commands is None
+    write_log(
+        tmp_path / f"b{ext}", frames, times, commands=commands, lidar=lidar, lidar_mount=mount
+    )
+    log = read_log(tmp_path / f"b{ext}")
+    assert log.lidar_mount == mount and log.lidar == lidar
+    np.testing.assert_array_equal(log.commands, commands)
+    np.testing.assert_array_equal(log.frames, frames)
+    write_log(tmp_path / f"c{ext}", frames)
+    log = read_log(tmp_path / f"c{ext}")
+    assert log.lidar_mount is None and log.lidar is None
+
+
+def test_a_bad_stored_mount_is_one_line(tmp_path: Path) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
     from chronoception.io.logs import LogError, read_log, write_log
 
     frames = np.arange(12.0).reshape(4, 3)
-    write_log(tmp_path / "a.npz", frames, lidar=(-1.0, 1.0, 8.0), lidar_mount=(0.2, -0.1, 3.0))
-    log = read_log(tmp_path / "a.npz")
-    assert log.lidar_mount == (0.2, -0.1, 3.0) and log.lidar == (-1.0, 1.0, 8.0)
-    write_log(tmp_path / "b.npz", frames)
-    assert read_log(tmp_path / "b.npz").lidar_mount is None
-    for ext in (".csv", ".parquet"):
-        with pytest.raises(ValueError, match=r"do not keep the LIDAR's mount \(lidar_mount=\)"):
-            write_log(tmp_path / f"c{ext}", frames, lidar_mount=(0.2, 0.0, 0.0))
-        assert not (tmp_path / f"c{ext}").exists()
+    with pytest.raises(ValueError, match=r"do not keep the LIDAR's mount \(lidar_mount=\)"):
+        write_log(tmp_path / "c.csv", frames, lidar_mount=(0.2, 0.0, 0.0))
+    assert not (tmp_path / "c.csv").exists()
     np.savez(tmp_path / "d.npz", frames=frames, lidar_mount=np.zeros(2))
     with pytest.raises(LogError, match=r"array 'lidar_mount' has shape \(2,\); expected \[3\]"):
         read_log(tmp_path / "d.npz")
     np.savez(tmp_path / "e.npz", frames=frames, lidar_mount=np.array([0.0, 0.0, 7.0]))
     with pytest.raises(LogError, match="'lidar_mount' must be"):
         read_log(tmp_path / "e.npz")
-    # a CSV log cannot keep it, so simulate says what to pass to calibrate
+    table = pa.table({"s0": [1.0, 2.0, 3.0]})
+    for raw, match in (
+        ("[0.1, 0.2]", "expected a JSON list of 3 numbers"),
+        ("not json", "expected a JSON list of 3 numbers"),
+        ('[0, 0, "x"]', "expected a JSON list of 3 numbers"),
+        ("[0, 0, 7]", "'lidar_mount' must be"),
+    ):
+        pq.write_table(
+            table.replace_schema_metadata({"chronoception.lidar_mount": raw}),
+            tmp_path / "f.parquet",
+        )
+        with pytest.raises(LogError, match=match) as info:
+            read_log(tmp_path / "f.parquet")
+        assert "\n" not in str(info.value) and str(info.value).startswith(
+            str(tmp_path / "f.parquet")
+        )
+
+
+def test_simulate_says_what_a_csv_log_cannot_keep(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     pytest.importorskip("mujoco")
+    from chronoception.cli import main
+
     with pytest.raises(SystemExit) as exc:
         main(["simulate", "--world", "robot", "-w", "n_beams=20", "-w",
               "lidar_mount=0.1,0.05,1.5", "--duration", "2", "--seed", "2",
               "--out", str(tmp_path / "run.csv")])  # fmt: skip
     assert exc.value.code == 0
-    assert "calibrate --lidar-mount): 0.1,0.05,1.5" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "calibrate --lidar-mount): 0.1,0.05,1.5" in out and "calibrate --lidar)" in out

@@ -238,10 +238,10 @@ def simulate(
         )
         where = f"ROS 2 bag {target}/ ({target / (target.name + suffix)})"
     else:
-        npz = suffix == ".npz"
-        lidar = (scan[0], scan[1], scan[3]) if scan and npz else None
+        keeps = suffix in (".npz", ".parquet")  # a CSV has nowhere to put the LIDAR's
+        lidar = (scan[0], scan[1], scan[3]) if scan and keeps else None
         names = [f"s{i}" for i in range(w.n_sensors)]
-        mount = _lidar_mount_of(w) if npz else None
+        mount = _lidar_mount_of(w) if keeps else None
         write_log(out, frames, t, names, commands=commands, lidar=lidar, lidar_mount=mount)
         where = str(out)
     extra = " and the robot's velocity commands" if commands is not None else ""
@@ -249,7 +249,7 @@ def simulate(
         f"wrote {where}: {t.size} frames x {w.n_sensors} sensors over {t[-1]:.3g} s{extra} "
         f"({name} world, seed {seed})"
     )
-    if commands is not None and scan is not None and suffix in (".csv", ".parquet"):
+    if commands is not None and scan is not None and suffix == ".csv":
         typer.echo(
             f"  the LIDAR's beams (for calibrate --lidar): "
             f"{scan[0]!r},{scan[1]!r},{scan[3]!r}"  # shortest text that reads back exactly
@@ -291,8 +291,8 @@ def _laser_scan(world: Any) -> tuple[float, float, float, float] | None:
 
 def _lidar_mount_of(world: Any) -> tuple[float, float, float] | None:
     """A robot world's ``lidar_mount`` when it is not at the centre facing forward (a
-    bag then says where the LIDAR sits, in /tf_static, and an .npz log in its array
-    ``lidar_mount``), else None."""
+    bag then says where the LIDAR sits, in /tf_static, and an .npz or .parquet log
+    beside its beams), else None."""
     from .worlds import RobotWorld, SensorSubsetWorld
 
     inner = world.world if isinstance(world, SensorSubsetWorld) else world
@@ -333,7 +333,8 @@ def calibrate_command(
         typer.Option(
             "--lidar",
             help="ANGLE_MIN,ANGLE_MAX,RANGE_MAX of the LIDAR's beams (the log's columns), "
-            "for .csv/.parquet logs with velocity commands (bags and .npz carry them).",
+            "for logs with velocity commands that do not carry them (.csv; bags, .npz "
+            "and .parquet written by chronoception do).",
         ),
     ] = None,
     lidar_mount: Annotated[
@@ -342,8 +343,8 @@ def calibrate_command(
             "--lidar-mount",
             help="X,Y,YAW of the LIDAR on the base (m forward, m left, rad; ROS: base_link "
             "-> the scans' frame) for the efference-copy model; default: a bag's "
-            "/tf_static or an .npz log's lidar_mount, else 0,0,0 (at the centre of "
-            "rotation, facing forward).",
+            "/tf_static or an .npz/.parquet log's lidar_mount, else 0,0,0 (at the "
+            "centre of rotation, facing forward).",
         ),
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the calibration as JSON.")] = False,
@@ -367,7 +368,7 @@ def calibrate_command(
         raise CLIError(f"{log}: calibration needs timestamps (a 't' column or array)")
     beams = beams or data.lidar
     if lidar_mount is None and data.lidar_mount is not None:
-        mount = data.lidar_mount  # the bag's /tf_static (or the .npz) says where it sits
+        mount = data.lidar_mount  # the bag's /tf_static (or the log) says where it sits
     with_commands = data.commands is not None and beams is not None
     if data.commands is not None and beams is None:
         typer.echo(

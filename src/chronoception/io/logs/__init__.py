@@ -53,6 +53,8 @@ Formats
       timestamp/duration types (store ``t`` as float seconds). Nulls are read as ``NaN``.
     * Written as: float64 columns, ``t`` first when there are timestamps, then the
       sensors in order; a missing value is stored as a float ``NaN``, not a null.
+    * The schema's metadata may hold the LIDAR's beams and mount (below); other
+      metadata is ignored.
 
 Velocity commands and the LIDAR's beams
 ---------------------------------------
@@ -66,8 +68,10 @@ left, radians) is optional: None means at the centre facing forward.
 
 * ``.csv`` and ``.parquet``: the two columns ``cmd_linear_m_s`` and ``cmd_angular_rad_s``
   (:data:`COMMAND_COLUMNS`; both or neither, finite in every frame) are the commands,
-  not sensors. These formats keep neither the beams nor the mount (give them on the
-  command line: ``--lidar``, ``--lidar-mount``).
+  not sensors. A ``.parquet`` log keeps the beams and the mount in its schema metadata
+  (JSON lists of three numbers under ``chronoception.lidar`` and
+  ``chronoception.lidar_mount``); a ``.csv`` keeps neither (give them on the command
+  line: ``--lidar``, ``--lidar-mount``).
 * ``.npz``: an array ``commands`` [N, 2], an array ``lidar`` [3] and an array
   ``lidar_mount`` [3].
 * ROS 2 bags (:mod:`chronoception.io.rosbag`): ``geometry_msgs/msg/Twist`` on a command

@@ -39,6 +39,8 @@ LogWriter = Callable[[Path, SensorLog], None]
 _READERS: dict[str, LogReader] = {}
 _WRITERS: dict[str, LogWriter] = {}
 _WRITE_CHECKS: dict[str, Callable[[SensorLog], None]] = {}
+#: the formats that keep ``lidar`` and ``lidar_mount`` (a CSV has nowhere to put them)
+_KEEP_LIDAR = (".npz", ".parquet")
 _DIRECTORY_READERS: list[tuple[Callable[[Path], bool], LogReader]] = []
 
 
@@ -217,11 +219,11 @@ def write_log(
         :data:`COMMAND_COLUMNS` of a ``.csv``/``.parquet`` file, array ``commands`` of an
         ``.npz``.
     lidar : (float, float, float), optional
-        (angle_min, angle_max, range_max) of the LIDAR's beams; kept by ``.npz`` only
-        (a ValueError for the other formats).
+        (angle_min, angle_max, range_max) of the LIDAR's beams; kept by ``.npz`` and
+        ``.parquet`` (its schema metadata), a ValueError for ``.csv``.
     lidar_mount : (float, float, float), optional
         Where the LIDAR sits on the robot's base (x, y, yaw: metres forward, metres left,
-        radians); kept by ``.npz`` only, like ``lidar``.
+        radians); kept as ``lidar`` is.
 
     Raises
     ------
@@ -265,21 +267,24 @@ def write_log(
         )
     except (_InvalidLog, TypeError, ValueError) as exc:
         raise ValueError(f"cannot write {os.fspath(p)}: {exc}") from None
-    if ext != ".npz":
+    if ext not in _KEEP_LIDAR:
         kept = [n for n, v in (("lidar", log.lidar), ("lidar_mount", log.lidar_mount)) if v]
         if kept:
             raise ValueError(
                 f"cannot write {os.fspath(p)}: {ext} logs do not keep the LIDAR's "
-                f"{'beams' if kept[0] == 'lidar' else 'mount'} ({kept[0]}=); write .npz or "
-                "a ROS 2 bag"
+                f"{'beams' if kept[0] == 'lidar' else 'mount'} ({kept[0]}=); write .npz, "
+                ".parquet or a ROS 2 bag"
             )
-        if log.commands is not None:  # the command columns after the sensors
-            log = SensorLog(
-                np.hstack([log.frames, log.commands]),
-                log.timestamps,
-                (*log.sensor_names, *COMMAND_COLUMNS),
-                log.source,
-            )
+    if ext != ".npz" and log.commands is not None:  # the command columns after the sensors
+        log = SensorLog(
+            np.hstack([log.frames, log.commands]),
+            log.timestamps,
+            (*log.sensor_names, *COMMAND_COLUMNS),
+            log.source,
+            None,
+            log.lidar,
+            log.lidar_mount,
+        )
     check = _WRITE_CHECKS.get(ext)
     if check is not None:
         check(log)

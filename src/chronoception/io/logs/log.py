@@ -272,6 +272,7 @@ def _commands_from_columns(path: Path, log: SensorLog) -> SensorLog:
         tuple(log.sensor_names[j] for j in keep),
         np.ascontiguousarray(log.frames[:, cols]),
         log.lidar,
+        log.lidar_mount,
     )
 
 

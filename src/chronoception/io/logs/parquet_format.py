@@ -1,7 +1,10 @@
-"""Parquet sensor logs: one float column per sensor (and 't'), one row per frame."""
+"""Parquet sensor logs: one float column per sensor (and 't'), one row per frame; the
+LIDAR's beams and mount, when known, in the schema's metadata (JSON lists of three
+numbers under :data:`LIDAR_KEY` and :data:`MOUNT_KEY`)."""
 
 from __future__ import annotations
 
+import json
 import math
 import os
 from pathlib import Path
@@ -11,7 +14,12 @@ import numpy as np
 
 from .log import TIME_COLUMN, LogError, SensorLog, _check_unique_columns, _make_log, _split_columns
 
-__all__ = ["read_parquet", "write_parquet"]
+__all__ = ["LIDAR_KEY", "MOUNT_KEY", "read_parquet", "write_parquet"]
+
+#: schema metadata key of (angle_min, angle_max, range_max), as ``SensorLog.lidar``
+LIDAR_KEY = "chronoception.lidar"
+#: schema metadata key of (x, y, yaw) of the LIDAR on the base, as ``SensorLog.lidar_mount``
+MOUNT_KEY = "chronoception.lidar_mount"
 
 
 def read_parquet(path: Path) -> SensorLog:
@@ -46,7 +54,34 @@ def read_parquet(path: Path) -> SensorLog:
         except Exception as exc:  # pragma: no cover - defensive: corrupt column data
             raise LogError(path, f"column {name!r} is unreadable ({exc})") from None
     frames, timestamps, sensor_names = _split_columns(names, out)
-    return _make_log(path, frames, timestamps, sensor_names)
+    metadata = table.schema.metadata or {}
+    lidar = _triple(path, metadata, LIDAR_KEY, "angle_min, angle_max, range_max")
+    mount = _triple(path, metadata, MOUNT_KEY, "x, y, yaw of the LIDAR on the base")
+    return _make_log(path, frames, timestamps, sensor_names, None, lidar, mount)
+
+
+def _triple(
+    path: Path, metadata: dict[bytes, bytes], key: str, meaning: str
+) -> tuple[float, float, float] | None:
+    """Three numbers stored as a JSON list under schema metadata ``key``, or None."""
+    raw = metadata.get(key.encode())
+    if raw is None:
+        return None
+    try:
+        value = json.loads(raw)
+    except ValueError:
+        value = None
+    if not (
+        isinstance(value, list)
+        and len(value) == 3
+        and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+    ):
+        text = raw.decode(errors="replace")[:80]
+        raise LogError(
+            path,
+            f"schema metadata {key!r} is {text!r}; expected a JSON list of 3 numbers ({meaning})",
+        )
+    return (float(value[0]), float(value[1]), float(value[2]))
 
 
 def write_parquet(path: Path, log: SensorLog) -> None:
@@ -62,5 +97,12 @@ def write_parquet(path: Path, log: SensorLog) -> None:
         columns.append(pa.array(np.ascontiguousarray(log.frames[:, j]), type=pa.float64()))
         names.append(name)
     table = pa.Table.from_arrays(columns, names=names)
+    metadata = {
+        key: json.dumps(list(value))
+        for key, value in ((LIDAR_KEY, log.lidar), (MOUNT_KEY, log.lidar_mount))
+        if value is not None
+    }
+    if metadata:
+        table = table.replace_schema_metadata(metadata)
     with pa.OSFile(os.fspath(path), "wb") as sink:
         pq.write_table(table, sink)
