@@ -684,6 +684,14 @@ def test_kernel_choice_compares_the_same_sensors() -> None:
     cal = calibrate(y, t, shared=True, measure_dependence=False)
     assert cal.kernel_family == "ou" and cal.selection["sensors_compared"] == 15
     assert {c["n_included"] for c in cal.selection["candidates"].values()} == {15}
+    # what `chronoception calibrate` prints of it
+    from chronoception.cli import _selection_line
+
+    assert _selection_line(cal.selection).startswith("kernel chosen by BIC: ou (ou ")
+    assert "all kept" not in _selection_line(cal.selection)
+    differ = {**cal.selection, "sensors_compared": 12}
+    differ["candidates"] = {**cal.selection["candidates"], "ou2": {"bic": 1.0, "n_included": 12}}
+    assert _selection_line(differ).endswith("ou2 1.0; on the 12 sensors all kept)")
 
 
 def _one_or_two_terms(kernel: str) -> StateSpaceKernel:

@@ -289,6 +289,17 @@ def _laser_scan(world: Any) -> tuple[float, float, float, float] | None:
     return float(angles[0]), float(angles[-1]), float(inner.range_min), float(inner.range_max)
 
 
+def _selection_line(selection: dict[str, Any]) -> str:
+    """What ``calibrate`` says of the kernel choice: the candidates' BICs, and on which
+    sensors when the candidates did not keep the same ones."""
+    cands = ", ".join(f"{k} {v['bic']:.1f}" for k, v in selection["candidates"].items())
+    kept = {v.get("n_included") for v in selection["candidates"].values()}
+    common = selection.get("sensors_compared")
+    differ = common is not None and kept != {common}
+    on = f"; on the {common} sensors all kept" if differ else ""
+    return f"kernel chosen by BIC: {selection['chosen']} ({cands}{on})"
+
+
 def _lidar_mount_of(world: Any) -> tuple[float, float, float] | None:
     """A robot world's ``lidar_mount`` when it is not at the centre facing forward (a
     bag then says where the LIDAR sits, in /tf_static, and an .npz or .parquet log
@@ -402,8 +413,7 @@ def calibrate_command(
         f"{np.median(rates[use]):.4g} 1/s, sigma median {np.median(noise[use]):.4g}"
     )
     if cal.selection:
-        cands = ", ".join(f"{k} {v['bic']:.1f}" for k, v in cal.selection["candidates"].items())
-        typer.echo(f"  kernel chosen by BIC: {cal.selection['chosen']} ({cands})")
+        typer.echo(f"  {_selection_line(cal.selection)}")
     acf = cal.acf_check
     if acf.get("lags_s"):
         verdict = "ok" if acf["ok"] else "MISSES the data: expect biased estimates"
