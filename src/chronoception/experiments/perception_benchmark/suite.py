@@ -20,6 +20,7 @@ from ...perception import (
     nearest_frames,
 )
 from ...worlds import OUWorld, OUWorldConfig, RobotWorld, RobotWorldConfig
+from ...worlds.robot.config import FULL_CIRCLE_RAD
 
 __all__ = [
     "DEFAULT_SUITE",
@@ -434,7 +435,7 @@ def _seed(seed: int, name: str, role: int, index: int) -> int:
 
 #: config fields added after the cache's keys were fixed, and their defaults: a world at
 #: the default is keyed as before the field existed, so earlier recordings stay valid
-_KEYED_SINCE = {"lidar_mount": (0.0, 0.0, 0.0)}
+_KEYED_SINCE = {"lidar_mount": (0.0, 0.0, 0.0), "lidar_fov_rad": FULL_CIRCLE_RAD}
 
 
 def _world_key(variant: Variant) -> str:

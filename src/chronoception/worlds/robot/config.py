@@ -12,6 +12,9 @@ from ...lidar_mount import as_lidar_mount
 from .layout import MAX_FILL_FRACTION, START_CLEARANCE_M
 from .motion import MAX_TURN_RATE_RAD_S
 
+#: a LIDAR that sees all round
+FULL_CIRCLE_RAD = 2.0 * math.pi
+
 if TYPE_CHECKING:
     from .world import RobotWorld
 
@@ -74,7 +77,8 @@ class RobotWorldConfig:
     """Correlation time of the random turn rate (an Ornstein-Uhlenbeck process), in seconds:
     short, so that long stretches of steady turning (the scans' busiest moments) are rare."""
     n_beams: int = 365
-    """Number of LIDAR beams, evenly spread over 360 degrees (365 in the paper)."""
+    """Number of LIDAR beams, evenly spread over the field of view ``lidar_fov_rad`` (365
+    over 360 degrees in the paper)."""
     range_min_m: float = 0.12
     """Shortest range the LIDAR reports, in metres; shorter readings are clipped to it."""
     range_max_m: float = 12.0
@@ -119,6 +123,10 @@ class RobotWorldConfig:
     centre of rotation and its yaw in radians (counter-clockwise; the beam angles are
     in the LIDAR's own frame).  Default: at the centre, facing forward.  A real base's
     LIDAR is rarely there: off the centre, a turn also moves it sideways."""
+    lidar_fov_rad: float = FULL_CIRCLE_RAD
+    """The LIDAR's field of view in radians, centred straight ahead of it.  All round (the
+    default): beam k at 2 pi k / n_beams.  Less (a SICK LMS's 180 degrees, a Hokuyo's
+    270): the beams from -fov / 2 to +fov / 2, both ends included, and nothing behind."""
 
     def __post_init__(self) -> None:
         size = self.room_size_m
@@ -198,6 +206,14 @@ class RobotWorldConfig:
         p = self.dropout_prob
         if not (_is_number(p) and 0.0 <= p < 1.0):
             raise ValueError(f"'dropout_prob' must be a number in [0, 1), got {p!r}")
+        fov = self.lidar_fov_rad
+        if not (_is_number(fov) and 0.0 < fov <= FULL_CIRCLE_RAD):
+            raise ValueError(
+                f"'lidar_fov_rad' must be a number in (0, 2 pi], the LIDAR's field of view in "
+                f"radians, got {fov!r}"
+            )
+        if fov < FULL_CIRCLE_RAD and self.n_beams < 2:
+            raise ValueError("a LIDAR with a field of view under 2 pi needs n_beams >= 2")
         mount = as_lidar_mount(self.lidar_mount)
         if math.hypot(mount[0], mount[1]) >= self.robot_radius_m:
             raise ValueError(

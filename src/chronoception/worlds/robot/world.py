@@ -13,7 +13,7 @@ import numpy as np
 
 from ...arrays import FloatArray
 from ..base import FixedRateWorld, record_runs_with
-from .config import BEHAVIOURS, RobotWorldConfig, _is_number
+from .config import BEHAVIOURS, FULL_CIRCLE_RAD, RobotWorldConfig, _is_number
 from .layout import (
     _LIDAR_GEOMGROUP,
     LIDAR_HEIGHT_M,
@@ -33,7 +33,17 @@ from .motion import (
     _resolve_contacts_into,
 )
 
-__all__ = ["RobotWorld", "benchmark_robot"]
+__all__ = ["RobotWorld", "beam_angles", "benchmark_robot"]
+
+
+def beam_angles(n_beams: int, fov_rad: float = FULL_CIRCLE_RAD) -> FloatArray:
+    """The directions of ``n_beams`` beams over a field of view of ``fov_rad``, in the
+    LIDAR's frame (0 straight ahead, counter-clockwise): all round, 2 pi k / n (the last
+    beam one step short of the first); less, from -fov / 2 to +fov / 2, both included."""
+    if fov_rad >= FULL_CIRCLE_RAD:
+        out: FloatArray = 2.0 * math.pi * np.arange(n_beams) / n_beams
+        return out
+    return np.linspace(-0.5 * fov_rad, 0.5 * fov_rad, n_beams)
 
 
 def _require_mujoco() -> Any:
@@ -73,7 +83,8 @@ class RobotWorld(FixedRateWorld):
     config : RobotWorldConfig
     beam_angles : ndarray [M]
         Beam directions in the LIDAR's frame (radians, 0 = straight ahead,
-        counter-clockwise), ``2 pi k / M``; the robot's frame at the default
+        counter-clockwise), ``2 pi k / M`` (:func:`beam_angles`; over a field of view
+        under 2 pi, from -fov / 2 to +fov / 2); the robot's frame at the default
         ``lidar_mount`` (at the centre, facing forward).
     range_min, range_max : float
         Range limits (m); every reported range lies in [range_min, range_max] (or is NaN).
@@ -94,7 +105,7 @@ class RobotWorld(FixedRateWorld):
         self._mj = _require_mujoco()
         self.config = cfg
         m = int(cfg.n_beams)
-        self.beam_angles: FloatArray = 2.0 * math.pi * np.arange(m) / m
+        self.beam_angles: FloatArray = beam_angles(m, float(cfg.lidar_fov_rad))
         self.range_min = float(cfg.range_min_m)
         self.range_max = float(cfg.range_max_m)
         self._n_sensors = m
