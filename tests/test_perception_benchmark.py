@@ -85,20 +85,27 @@ def test_suite_has_the_variants_users_differ_in() -> None:
     assert {t for c, t in DEFAULT_TRANSFERS if c == "default"} == set(names) - {"default", "ou"}
 
 
-def test_mounted_robots_are_calibrated_on_themselves_only() -> None:
-    from chronoception.experiments.perception_benchmark import MOUNTED_SUITE
+def test_other_robots_are_calibrated_on_themselves_only() -> None:
+    """The mounted robots and those whose LIDAR sees less than all round are other
+    robots, each calibrated on itself; the suite's robots have the default LIDAR."""
+    import math
+
+    from chronoception.experiments.perception_benchmark import FOV_SUITE, MOUNTED_SUITE
 
     cfg = BenchmarkConfig()
-    assert cfg.variants == DEFAULT_SUITE + MOUNTED_SUITE
-    names = {v.name for v in MOUNTED_SUITE}
-    assert len(names) == 3 and not names & {v.name for v in DEFAULT_SUITE}
+    assert cfg.variants == DEFAULT_SUITE + MOUNTED_SUITE + FOV_SUITE
+    names = {v.name for v in MOUNTED_SUITE + FOV_SUITE}
+    assert len(names) == 5 and not names & {v.name for v in DEFAULT_SUITE}
     mounts = [v.world.lidar_mount for v in MOUNTED_SUITE]  # type: ignore[union-attr]
     assert len(set(mounts)) == 3 and (0.0, 0.0, 0.0) not in mounts
+    views = [(v.world.lidar_fov_rad, v.world.n_beams) for v in FOV_SUITE]  # type: ignore[union-attr]
+    assert views == [(1.5 * math.pi, 271), (math.pi, 181)]  # beams 1 degree apart
     # another robot, not a held-out world of the default one: no transfers either way
     assert not any(c in names or t in names for c, t in cfg.transfers)
+    default = RobotWorldConfig()
     assert all(
-        v.world.lidar_mount == (0.0, 0.0, 0.0)
-        for v in DEFAULT_SUITE
+        (v.world.lidar_mount, v.world.lidar_fov_rad) == (default.lidar_mount, default.lidar_fov_rad)
+        for v in DEFAULT_SUITE + HELDOUT_WORLDS
         if isinstance(v.world, RobotWorldConfig)
     )
 

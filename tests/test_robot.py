@@ -161,6 +161,33 @@ def test_a_mounted_lidar_ranges_from_where_it_sits(mount: tuple[float, float, fl
         np.testing.assert_allclose(y0[-1], centre, rtol=0, atol=1e-9)
 
 
+def test_a_lidar_sees_its_field_of_view_only() -> None:
+    """All round (the default) the beams are 2 pi k / M, the same bits as before the
+    field of view existed; over less, from -fov / 2 to +fov / 2, and the ranges are
+    those of the full circle's beams in the same directions."""
+    from chronoception.worlds.robot.world import beam_angles
+
+    assert np.array_equal(
+        RobotWorld(RobotWorldConfig()).beam_angles, 2.0 * math.pi * np.arange(365) / 365
+    )
+    half = beam_angles(181, math.pi)
+    assert half[0] == -math.pi / 2 and half[-1] == math.pi / 2
+    np.testing.assert_allclose(np.diff(half), math.pi / 180, rtol=1e-12)
+    cfg = RobotWorldConfig(
+        n_static_obstacles=0, n_moving_obstacles=0, noise_sd_m=0.0, n_beams=360, range_max_m=20.0
+    )
+    full = RobotWorld(cfg)
+    front = RobotWorld(replace(cfg, n_beams=181, lidar_fov_rad=math.pi))
+    full.reset(4)
+    front.reset(4)
+    _, y_full = full.advance(2.0)
+    _, y_front = front.advance(2.0)
+    np.testing.assert_array_equal(full.robot_pose, front.robot_pose)
+    # beams k = -90..90 degrees of the full circle (index k mod 360) are the front's
+    same = np.arange(-90, 91) % 360
+    np.testing.assert_allclose(y_front, y_full[:, same], rtol=0, atol=1e-9)
+
+
 def test_robot_body_excluded_from_rays(minute: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
     _, y, _ = minute
     # the base has radius 0.2 m around the LIDAR: unless excluded every beam would read 0.2
@@ -287,6 +314,11 @@ def test_beams_are_temporally_correlated(
         ({"lidar_mount": (0.1, float("nan"), 0.0)}, "lidar_mount"),
         ({"lidar_mount": (0.15, 0.15, 0.0)}, "on the robot"),
         ({"lidar_mount": (0.0, 0.0, 3.5)}, "yaw"),
+        ({"lidar_fov_rad": 0.0}, "lidar_fov_rad"),
+        ({"lidar_fov_rad": 6.3}, "lidar_fov_rad"),
+        ({"lidar_fov_rad": float("nan")}, "lidar_fov_rad"),
+        ({"lidar_fov_rad": True}, "lidar_fov_rad"),
+        ({"lidar_fov_rad": 3.0, "n_beams": 1}, "n_beams >= 2"),
     ],
 )
 def test_bad_config_raises(changes: dict[str, object], match: str) -> None:

@@ -26,6 +26,7 @@ from .estimators import (
 from .suite import (
     DEFAULT_SUITE,
     DEFAULT_TRANSFERS,
+    FOV_SUITE,
     HELDOUT_TRANSFERS,
     HELDOUT_WORLDS,
     MOUNTED_SUITE,
@@ -63,7 +64,7 @@ class BenchmarkConfig:
     n_frames: int = 60
     windows: int = 60
     intervals_s: tuple[float, ...] = (2.0, 5.0, 10.0, 20.0, 30.0)
-    variants: tuple[Variant, ...] = DEFAULT_SUITE + MOUNTED_SUITE
+    variants: tuple[Variant, ...] = DEFAULT_SUITE + MOUNTED_SUITE + FOV_SUITE
     #: worlds that are only tested (never calibrated on, no matched row)
     heldout: tuple[Variant, ...] = HELDOUT_WORLDS
     transfers: tuple[tuple[str, str], ...] = DEFAULT_TRANSFERS + HELDOUT_TRANSFERS

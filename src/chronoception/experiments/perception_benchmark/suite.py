@@ -25,6 +25,7 @@ from ...worlds.robot.config import FULL_CIRCLE_RAD
 __all__ = [
     "DEFAULT_SUITE",
     "DEFAULT_TRANSFERS",
+    "FOV_SUITE",
     "HELDOUT_SETS",
     "HELDOUT_SUITE",
     "HELDOUT_SUITE_2",
@@ -141,6 +142,23 @@ MOUNTED_SUITE: tuple[Variant, ...] = (
         "mount-rear",
         "the LIDAR 10 cm behind the axle, facing backwards",
         _robot(lidar_mount=(-0.1, 0.0, math.pi)),
+    ),
+)
+
+#: Robots whose LIDAR does not see all round (``lidar_fov_rad``; beams 1 degree apart,
+#: centred ahead, as a SICK LMS's 180 degrees or a Hokuyo's 270), each calibrated on
+#: itself: matched rows, no transfers, as the mounted robots.  Defined (2026-12-24, 15:18
+#: UTC) before any estimator ran on them; nothing was tuned on them.
+FOV_SUITE: tuple[Variant, ...] = (
+    Variant(
+        "fov-270",
+        "a 270-degree LIDAR, 271 beams (nothing seen behind the robot)",
+        _robot(lidar_fov_rad=1.5 * math.pi, n_beams=271),
+    ),
+    Variant(
+        "fov-180",
+        "a 180-degree LIDAR, 181 beams (the front half only)",
+        _robot(lidar_fov_rad=math.pi, n_beams=181),
     ),
 )
 
