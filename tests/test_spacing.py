@@ -2,17 +2,20 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
 from chronoception.perception import (
     FrameSpacing,
     OUKernel,
+    calibrate,
     frame_spacing,
     nearest_frames_in_time,
 )
 from chronoception.perception.diagnostics import autocorrelation_check
-from chronoception.perception.spacing import UNEVEN_CV
+from chronoception.perception.spacing import UNEVEN_CV, UnevenSpacingWarning
 from chronoception.worlds import sample_ou_frames
 
 
@@ -90,3 +93,24 @@ def test_autocorrelation_lags_are_distinct_when_frames_are_far_apart() -> None:
     assert check["lags_s"] == [2.5]
     dense = autocorrelation_check(y, np.arange(300) * 0.1, kernel, 0.0, np.arange(4))
     assert dense["lags_s"] == pytest.approx([0.2, 0.5, 1.0, 1.5, 2.0])
+
+
+def test_autocorrelation_skips_lags_no_pair_spans() -> None:
+    """A 20 Hz log that drops one frame in 25: no two frames are exactly 30 or 40 spacings
+    apart (every such span crosses a gap), so the 1.5 and 2 s lags are not checked; the
+    others are, and the calibrated model passes there (those lags were NaN and failed
+    the check whatever the fit)."""
+    kernel = OUKernel(rate=0.65, noise=0.2)
+    t = np.arange(6000) / 20.0
+    keep = np.ones(t.size, dtype=bool)
+    keep[::25] = False
+    y = sample_ou_frames(kernel, t[keep], 15, seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)  # no "Mean of empty slice"
+        warnings.simplefilter("ignore", UnevenSpacingWarning)  # said once, as it should
+        check = calibrate(y, t[keep], n_terms=1, measure_dependence=False).acf_check
+    assert check["lags_s"] == pytest.approx([0.2, 0.5, 1.0])
+    assert np.isfinite(check["max_abs_diff"]) and np.isfinite(check["standard_error"])
+    assert check["ok"] == (check["max_abs_diff"] < check["tolerance"])
+    # the three lags agree within three of their standard errors
+    assert check["max_abs_diff"] < 3 * check["standard_error"], check

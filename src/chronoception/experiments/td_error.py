@@ -37,7 +37,7 @@ def run_td_error(
     dict
         ``trace_interval_s`` (the interval of the traces), ``trace_steps`` (labels of the
         aligned steps), ``stages`` (one per window: ``episodes`` [start, stop),
-        ``n_episodes``, ``trace`` mean delta per aligned step, ``start_delta``,
+        ``n_episodes_traced``, ``trace`` mean delta per aligned step, ``start_delta``,
         ``interval_delta``, ``reward_delta``, ``reward_abs_delta``), ``block``,
         ``block_episodes``, ``reward_abs_delta_by_block``, ``ratio_last500_first500``.
     """

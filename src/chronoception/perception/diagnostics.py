@@ -37,7 +37,8 @@ def autocorrelation_check(
     Lags are taken in whole frames of the median spacing (logs are recorded at a
     fixed rate; jitter is ignored here); requested lags that round to the same
     whole number of frames are checked once (frames 2 s apart turn 1.5 and 2 s
-    into one lag of 2 s), and lags shorter than half a frame are not checked.  Each sensor is centred with its
+    into one lag of 2 s), and lags shorter than half a frame, or at which no two frames
+    lie that far apart (a log that drops a frame every few), are not checked.  Each sensor is centred with its
     calibrated mean and normalised by its model variance K(0).  Centring with an
     estimated mean lowers the empirical autocovariance by about var(mean_hat)
     (the classic bias of sample autocorrelations), so the model side is
@@ -83,6 +84,8 @@ def autocorrelation_check(
         cnt = ok.sum(axis=0)
         prod = np.where(ok, a * b, 0.0).sum(axis=0)
         valid = cnt > 0
+        if not valid.any():
+            continue  # no pair of frames this far apart (a frame dropped every few): not checked
         r_emp = prod[valid] / cnt[valid] / var_model[valid]
         model_val = np.asarray(kernel.value(k * dt))
         r_mod = (
@@ -103,7 +106,9 @@ def autocorrelation_check(
         "empirical": emp,
         "model": mod,
         "max_abs_diff": diff,
-        "standard_error": float(np.max(ses)) if ses else float("nan"),
+        "standard_error": float(np.max(finite))
+        if (finite := [v for v in ses if v == v])
+        else float("nan"),
         "tolerance": ACF_TOLERANCE,
         "ok": bool(lags) and diff < ACF_TOLERANCE,
     }
