@@ -268,11 +268,11 @@ def write_log(
     except (_InvalidLog, TypeError, ValueError) as exc:
         raise ValueError(f"cannot write {os.fspath(p)}: {exc}") from None
     if ext not in _KEEP_LIDAR:
-        kept = [n for n, v in (("lidar", log.lidar), ("lidar_mount", log.lidar_mount)) if v]
-        if kept:
+        given = [n for n, v in (("lidar", log.lidar), ("lidar_mount", log.lidar_mount)) if v]
+        if given:
             raise ValueError(
                 f"cannot write {os.fspath(p)}: {ext} logs do not keep the LIDAR's "
-                f"{'beams' if kept[0] == 'lidar' else 'mount'} ({kept[0]}=); write .npz, "
+                f"{'beams' if given[0] == 'lidar' else 'mount'} ({given[0]}=); write .npz, "
                 ".parquet or a ROS 2 bag"
             )
     if ext != ".npz" and log.commands is not None:  # the command columns after the sensors
