@@ -673,14 +673,15 @@ def test_kernel_choice_compares_the_same_sensors() -> None:
         for name, e in (("ou", one), ("ou2", two))
     }
     assert as_fitted["ou2"] < as_fitted["ou"]  # the wrong verdict the comparison must avoid
-    bics = _bics({"ou": one, "ou2": two})
-    assert bics["ou"][0] < bics["ou2"][0]  # OU data: one term
+    bics, n_common = _bics({"ou": one, "ou2": two})
+    assert n_common == 12
+    assert bics["ou"] < bics["ou2"]  # OU data: one term
     # the two-term fit was on exactly the common sensors: its BIC is the one as fitted
-    assert bics["ou2"][0] == pytest.approx(as_fitted["ou2"], rel=1e-12)
+    assert bics["ou2"] == pytest.approx(as_fitted["ou2"], rel=1e-12)
     # the one-term fit scored on the 12 common sensors at its own (15-sensor) parameters
     n = int((~np.isnan(y[:, :12])).sum())
     ll = float(np.sum(one.sensor_log_likelihood_used_[:12]))
-    assert bics["ou"][0] == pytest.approx(-2.0 * ll + 3 * math.log(n), rel=1e-12)
+    assert bics["ou"] == pytest.approx(-2.0 * ll + 3 * math.log(n), rel=1e-12)
     cal = calibrate(y, t, shared=True, measure_dependence=False)
     assert cal.kernel_family == "ou" and cal.selection["sensors_compared"] == 15
     assert {c["n_included"] for c in cal.selection["candidates"].values()} == {15}

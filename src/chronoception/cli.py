@@ -221,7 +221,7 @@ def simulate(
     if t.size < 2:
         raise CLIError("the recording has fewer than two scans; increase --duration or rate_hz")
     out.parent.mkdir(parents=True, exist_ok=True)
-    scan = _laser_scan(w)
+    scan, mount = _laser_scan(w), _lidar_mount_of(w)
     if suffix in (".mcap", ".db3"):
         target = out.with_suffix("")
         write_rosbag(
@@ -234,15 +234,15 @@ def simulate(
             range_max=scan[3] if scan else float(np.nanmax(frames)),
             storage="mcap" if suffix == ".mcap" else "sqlite3",
             commands=commands,
-            lidar_mount=_lidar_mount_of(w),
+            lidar_mount=mount,
         )
         where = f"ROS 2 bag {target}/ ({target / (target.name + suffix)})"
     else:
         keeps = suffix in (".npz", ".parquet")  # a CSV has nowhere to put the LIDAR's
         lidar = (scan[0], scan[1], scan[3]) if scan and keeps else None
         names = [f"s{i}" for i in range(w.n_sensors)]
-        mount = _lidar_mount_of(w) if keeps else None
-        write_log(out, frames, t, names, commands=commands, lidar=lidar, lidar_mount=mount)
+        kept_mount = mount if keeps else None
+        write_log(out, frames, t, names, commands=commands, lidar=lidar, lidar_mount=kept_mount)
         where = str(out)
     extra = " and the robot's velocity commands" if commands is not None else ""
     typer.echo(
@@ -254,7 +254,6 @@ def simulate(
             f"  the LIDAR's beams (for calibrate --lidar): "
             f"{scan[0]!r},{scan[1]!r},{scan[3]!r}"  # shortest text that reads back exactly
         )
-        mount = _lidar_mount_of(w)
         if mount is not None:
             typer.echo(
                 "  where the LIDAR sits (for calibrate --lidar-mount): "

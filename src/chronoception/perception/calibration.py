@@ -539,22 +539,22 @@ class Calibrator:
         )
         self.n_parameters_ = int(kept.size * npar) if not self.shared else npar
         self.n_observations_ = int(n_obs.sum())
-        #: per-sensor REML under the kernel each kept sensor is used with (data units; NaN
-        #: for the others): the kernel choice compares candidates on the sensors all kept
-        used = np.full(m, np.nan)
-        if self.shared:
-            values, _ = rec.objective(kept)(fits.log_params[kept[0]])
-            used[kept] = values
-        else:
-            used[kept] = fits.own_ll[kept]
-        used[kept] -= (n_obs - 1) * np.log(spread[kept])
-        self.sensor_log_likelihood_used_ = used
         #: per-sensor REML at each sensor's own fit (data units; NaN where not fitted)
         obs_all = (~np.isnan(y)).sum(axis=0)
         self.sensor_log_likelihood_ = np.where(
             np.isnan(fits.own_params[:, 0]), np.nan, fits.own_ll - (obs_all - 1) * np.log(spread)
         )
         self.sensor_observations_ = obs_all
+        #: per-sensor REML under the kernel each kept sensor is used with (data units; NaN
+        #: for the others), what the kernel choice compares on the sensors all candidates
+        #: kept: each sensor's own fit, or in shared mode the shared kernel's
+        used = np.full(m, np.nan)
+        if self.shared:
+            values, _ = rec.objective(kept)(fits.log_params[kept[0]])
+            used[kept] = values - (n_obs - 1) * np.log(spread[kept])
+        else:
+            used[kept] = self.sensor_log_likelihood_[kept]
+        self.sensor_log_likelihood_used_ = used
 
 
 def calibrate(
@@ -710,7 +710,8 @@ def _calibrate_by_bic(
         ests = dict(
             zip(AUTO_KERNELS, map_threads(fit_candidate, AUTO_KERNELS, concurrent), strict=True)
         )
-        fits = {name: (bic, est.calibration_) for name, (bic, est) in _bics(ests).items()}
+        bics, n_common = _bics(ests)
+        fits = {name: (bics[name], est.calibration_) for name, est in ests.items()}
         best = min(fits, key=lambda name: fits[name][0])
         chosen = fits[best][1]
         if options["measure_dependence"]:
@@ -719,10 +720,9 @@ def _calibrate_by_bic(
             chosen.score_windows = measure_score_windows(
                 y, t, chosen.kernel, chosen.mean, chosen.included, n_jobs=options["n_jobs"]
             )
-    common = set.intersection(*(set(cal.included.tolist()) for _, cal in fits.values()))
     chosen.selection = {
         "criterion": "BIC",
-        "sensors_compared": len(common),
+        "sensors_compared": n_common,
         "candidates": {
             name: {
                 "bic": bic,
@@ -737,8 +737,8 @@ def _calibrate_by_bic(
     return chosen
 
 
-def _bics(ests: dict[str, Calibrator]) -> dict[str, tuple[float, Calibrator]]:
-    """BIC = -2 REML + P log n of every candidate, on the same sensors.
+def _bics(ests: dict[str, Calibrator]) -> tuple[dict[str, float], int]:
+    """BIC = -2 REML + P log n of every candidate, on the same sensors, and how many.
 
     Each candidate excludes the sensors its own kernel flags, and a fit on fewer sensors
     has a smaller REML magnitude: compared as fitted, the candidate that excluded most
@@ -747,13 +747,27 @@ def _bics(ests: dict[str, Calibrator]) -> dict[str, tuple[float, Calibrator]]:
     of those sensors); where they kept the same, on all of them, as fitted.
     """
     kept = [frozenset(est.calibration_.included.tolist()) for est in ests.values()]
-    out: dict[str, tuple[float, Calibrator]] = {}
+    shared_sensors = frozenset.intersection(*kept)
     if len(set(kept)) == 1:
-        for name, est in ests.items():
-            n = est.n_observations_
-            bic = -2.0 * est.calibration_.log_likelihood + est.n_parameters_ * math.log(n)
-            out[name] = (bic, est)
-        return out
+        return {
+            name: -2.0 * est.calibration_.log_likelihood
+            + est.n_parameters_ * math.log(est.n_observations_)
+            for name, est in ests.items()
+        }, len(shared_sensors)
+    if not shared_sensors:
+        raise ValueError(
+            "the kernel candidates kept no sensor in common (each excluded the others' "
+            "sensors), so their BICs cannot be compared; choose the kernel (kernel='ou')"
+        )
+    common = np.array(sorted(shared_sensors), dtype=np.intp)
+    out: dict[str, float] = {}
+    for name, est in ests.items():
+        npar = est.family().template().n_parameters
+        ll = float(np.sum(est.sensor_log_likelihood_used_[common]))
+        p = npar if est.shared else npar * common.size
+        n = int(np.sum(est.sensor_observations_[common]))
+        out[name] = -2.0 * ll + p * math.log(n)
+    return out, common.size
     common = np.array(sorted(frozenset.intersection(*kept)), dtype=np.intp)
     if common.size == 0:
         raise ValueError(

@@ -10,6 +10,7 @@ elapsed-time estimate of 10 % or more.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -101,14 +102,14 @@ def autocorrelation_check(
         emp.append(float(np.mean(r_emp)))
         mod.append(float(np.mean(r_mod)))
     diff = float(np.max(np.abs(np.subtract(emp, mod)))) if lags else float("nan")
+    # a lag seen by one sensor only has no across-sensor standard error
+    finite_ses = [v for v in ses if math.isfinite(v)]
     return {
         "lags_s": lags,
         "empirical": emp,
         "model": mod,
         "max_abs_diff": diff,
-        "standard_error": float(np.max(finite))
-        if (finite := [v for v in ses if v == v])
-        else float("nan"),
+        "standard_error": max(finite_ses) if finite_ses else float("nan"),
         "tolerance": ACF_TOLERANCE,
         "ok": bool(lags) and diff < ACF_TOLERANCE,
     }
