@@ -43,22 +43,37 @@ StrPath = str | os.PathLike[str]
 _MAX_NAME_STEM = 100  # keep ``.<name>.<random>.tmp`` well below the usual 255-byte limit
 
 
-def _check_target(target: Path) -> None:
+def _check_parent(target: Path) -> None:
+    """Refuse ``target`` when its directory does not exist (outputs never create one).
+
+    Raises
+    ------
+    FileNotFoundError
+        If ``target.parent`` is not an existing directory.
+    """
     parent = target.parent
     if not parent.is_dir():
         raise FileNotFoundError(
             f"cannot write '{target}': directory '{parent}' does not exist (create it first)"
         )
+
+
+def _check_target(target: Path) -> None:
+    _check_parent(target)
     if target.is_dir():
         raise IsADirectoryError(f"cannot write '{target}': it is a directory, expected a file")
 
 
+def _temp_name(target: Path) -> Path:
+    """A fresh hidden sibling name of ``target``, ``.<name>.<random>.tmp`` (not created)."""
+    return target.with_name(f".{target.name[:_MAX_NAME_STEM]}.{secrets.token_hex(4)}.tmp")
+
+
 def _create_temp(target: Path) -> Path:
     """Create an empty, exclusively-owned temporary file next to ``target``."""
-    stem = target.name[:_MAX_NAME_STEM]
     flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
     while True:
-        tmp = target.with_name(f".{stem}.{secrets.token_hex(4)}.tmp")
+        tmp = _temp_name(target)
         try:
             fd = os.open(tmp, flags, 0o666)  # the umask applies, as for an ordinary new file
         except FileExistsError:  # pragma: no cover - 32 random bits collided
@@ -240,15 +255,11 @@ def atomic_directory(path: StrPath) -> Iterator[Path]:
     The directory gets the permissions of an ordinary new one (``mkdir``, umask applied).
     """
     target = Path(path)
-    if not target.parent.is_dir():
-        raise FileNotFoundError(
-            f"cannot write '{target}': directory '{target.parent}' does not exist (create it first)"
-        )
+    _check_parent(target)
     if target.exists() or target.is_symlink():
         raise FileExistsError(f"cannot write '{target}': it exists already (delete it first)")
-    stem = target.name[:_MAX_NAME_STEM]
     while True:
-        tmpdir = target.with_name(f".{stem}.{secrets.token_hex(4)}.tmp")
+        tmpdir = _temp_name(target)
         try:
             tmpdir.mkdir(mode=0o700)
         except FileExistsError:  # pragma: no cover - 32 random bits collided

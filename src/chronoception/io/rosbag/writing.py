@@ -155,11 +155,8 @@ def write_rosbag(
     )
     stamps = _stamps_ns(fail, log.timestamps)
     mount = _checked_mount(fail, lidar_mount, base_frame, frame_id)
-    parent = target.parent
-    if not parent.is_dir():
-        raise FileNotFoundError(
-            f"cannot write '{target}': directory '{parent}' does not exist (create it first)"
-        )
+    # a missing parent directory is refused by atomic_directory, as for every output (a
+    # path under a missing directory does not exist, so it gets past the check below)
     if target.exists() or target.is_symlink():
         raise FileExistsError(
             f"cannot write '{target}': it exists already; a bag is never overwritten "
