@@ -113,6 +113,12 @@ def _looped(
     return out
 
 
+def _max_rel_diff(values: np.ndarray, reference: np.ndarray | float) -> float:
+    """The largest relative difference of ``values`` from ``reference``,
+    max |values / reference - 1| (a peer's log-likelihoods against ours)."""
+    return float(np.max(np.abs(values / reference - 1)))
+
+
 def bench_paper_case(quick: bool) -> dict[str, Any]:
     """M = 365 sensors, N = 60 frames, 200 candidate spacings (the paper's case)."""
     rng = np.random.default_rng(0)
@@ -135,15 +141,13 @@ def bench_paper_case(quick: bool) -> dict[str, Any]:
     ref_per = log_likelihood(y, kp, spacings)
     try:
         c2 = _celerite2_matrix(y, k, spacings)
-        res["celerite2_matrix_max_rel_diff"] = float(np.max(np.abs(c2 / ref_shared - 1)))
+        res["celerite2_matrix_max_rel_diff"] = _max_rel_diff(c2, ref_shared)
         res["celerite2_matrix_s"] = _best_time(lambda: _celerite2_matrix(y, k, spacings), reps)
         res["speedup_vs_celerite2_matrix"] = res["celerite2_matrix_s"] / ours_shared
         sub = 12 if quick else 40  # looped peers are slow: time a subset, report per sensor
         c2l = _looped(_celerite2_one, y[:, :sub], rates[:sub], noise[:sub], spacings)
-        res["celerite2_looped_max_rel_diff"] = float(
-            np.max(
-                np.abs(c2l / log_likelihood(y[:, :sub], kp.select(np.arange(sub)), spacings) - 1)
-            )
+        res["celerite2_looped_max_rel_diff"] = _max_rel_diff(
+            c2l, log_likelihood(y[:, :sub], kp.select(np.arange(sub)), spacings)
         )
         per = (
             _best_time(
@@ -156,13 +160,13 @@ def bench_paper_case(quick: bool) -> dict[str, Any]:
     except ImportError as exc:
         res["celerite2"] = f"unavailable: {exc}"
     dense = _dense_matrix(y, k, spacings)
-    res["dense_matrix_max_rel_diff"] = float(np.max(np.abs(dense / ref_shared - 1)))
+    res["dense_matrix_max_rel_diff"] = _max_rel_diff(dense, ref_shared)
     res["dense_matrix_s"] = _best_time(lambda: _dense_matrix(y, k, spacings), reps)
     res["speedup_vs_dense_matrix"] = res["dense_matrix_s"] / ours_shared
     sub = 8 if quick else 24
     dl = _looped(_dense_one, y[:, :sub], rates[:sub], noise[:sub], spacings)
-    res["dense_looped_max_rel_diff"] = float(
-        np.max(np.abs(dl / log_likelihood(y[:, :sub], kp.select(np.arange(sub)), spacings) - 1))
+    res["dense_looped_max_rel_diff"] = _max_rel_diff(
+        dl, log_likelihood(y[:, :sub], kp.select(np.arange(sub)), spacings)
     )
     per = (
         _best_time(lambda: _looped(_dense_one, y[:, :sub], rates[:sub], noise[:sub], spacings), 1)
@@ -173,14 +177,8 @@ def bench_paper_case(quick: bool) -> dict[str, Any]:
     res["ours_numpy_reference_s"] = _best_time(
         lambda: _kalman.kalman_loglik_numpy(y, rates, np.ones(m), noise**2, spacings), 1
     )
-    res["ours_per_sensor_max_rel_diff_vs_numpy"] = float(
-        np.max(
-            np.abs(
-                _kalman.kalman_loglik_numpy(y, rates, np.ones(m), noise**2, spacings).sum(1)
-                / ref_per
-                - 1
-            )
-        )
+    res["ours_per_sensor_max_rel_diff_vs_numpy"] = _max_rel_diff(
+        _kalman.kalman_loglik_numpy(y, rates, np.ones(m), noise**2, spacings).sum(1), ref_per
     )
     return res
 
