@@ -18,6 +18,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from .timing import chronoception_command
+
 __all__ = ["KEYS", "format_lines", "run"]
 
 #: the section's keys in ``bench.json``
@@ -25,14 +27,6 @@ KEYS: tuple[str, ...] = ("cli",)
 
 #: wall time each ``--help`` must stay under (seconds)
 TARGET_WALL_S = 0.5
-
-
-def _command() -> list[str]:
-    """The console script next to this interpreter, or its code run by the interpreter."""
-    script = Path(sys.executable).with_name("chronoception")
-    if script.is_file():
-        return [str(script)]
-    return [sys.executable, "-c", "import sys; from chronoception.cli import main; main()"]
 
 
 def _median_times(argv: list[str], repeats: int) -> tuple[float, float]:
@@ -51,7 +45,7 @@ def _median_times(argv: list[str], repeats: int) -> tuple[float, float]:
 def run(quick: bool) -> dict[str, Any]:
     """The section's results, by their keys in ``bench.json``."""
     repeats = 3 if quick else 9
-    command = _command()
+    command = chronoception_command()
     cases = {
         "python_pass": [sys.executable, "-c", "pass"],
         "python_import_numpy": [sys.executable, "-c", "import numpy"],

@@ -10,23 +10,17 @@ from __future__ import annotations
 
 import resource
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
+from .timing import chronoception_command
+
 __all__ = ["KEYS", "format_lines", "run"]
 
 #: the section's keys in ``bench.json``
 KEYS: tuple[str, ...] = ("reproduce_runs",)
-
-
-def _command() -> list[str]:
-    script = Path(sys.executable).with_name("chronoception")
-    if script.is_file():
-        return [str(script)]
-    return [sys.executable, "-c", "import sys; from chronoception.cli import main; main()"]
 
 
 def _timed_run(argv: list[str]) -> dict[str, float]:
@@ -47,7 +41,7 @@ def run(quick: bool) -> dict[str, Any]:
     rows = []
     with tempfile.TemporaryDirectory(prefix="chronoception-bench-reproduce-") as tmp:
         for world in ("ou", "robot"):
-            argv = [*_command(), "reproduce", "--world", world, "--seed", "0"]
+            argv = [*chronoception_command(), "reproduce", "--world", world, "--seed", "0"]
             argv += ["--out", str(Path(tmp) / world)] + (["--quick"] if quick else [])
             rows.append({"world": world, "quick": quick, **_timed_run(argv)})
     return {"reproduce_runs": {"rows": rows}}

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import math
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
-__all__ = ["best_time"]
+__all__ = ["best_time", "chronoception_command"]
 
 
 def best_time(fn: Callable[[], object], repeats: int, min_time: float = 0.05) -> float:
@@ -24,3 +26,12 @@ def best_time(fn: Callable[[], object], repeats: int, min_time: float = 0.05) ->
                 break
         best = min(best, elapsed / loops)
     return best
+
+
+def chronoception_command() -> list[str]:
+    """The argv that runs ``chronoception`` as a user does: the console script next to
+    this interpreter, or, where it is not installed, its code run by the interpreter."""
+    script = Path(sys.executable).with_name("chronoception")
+    if script.is_file():
+        return [str(script)]
+    return [sys.executable, "-c", "import sys; from chronoception.cli import main; main()"]
