@@ -191,9 +191,14 @@ def _repulsion(
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _turning_left(turn: float, left: bool) -> float:
-    """``turn`` (rad) made counter-clockwise if ``left``, else clockwise (same size)."""
-    return abs(turn) if left else -abs(turn)
+def _turn_towards(cross: float, along: float, left: bool) -> float:
+    """The turn (rad) from the heading to a wanted direction ``along`` ahead of it and
+    ``cross`` to its left, atan2(cross, along); where that lies behind (along < 0), the
+    same size made counter-clockwise if ``left``, else clockwise."""
+    turn = math.atan2(cross, along)
+    if along < 0.0:
+        return abs(turn) if left else -abs(turn)
+    return turn
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -202,12 +207,9 @@ def _avoidance_turn(hx: float, hy: float, px: float, py: float, omega: float) ->
     repulsion (px, py); ``omega`` is the agent's current turn rate."""
     cross = hx * py - hy * px
     along = 1.0 + AVOID_WEIGHT * (hx * px + hy * py)
-    turn = math.atan2(AVOID_WEIGHT * cross, along)
-    if along < 0.0:
-        # wanted heading behind: keep turning the way it turns now, so that a
-        # head-on approach does not chatter between left and right
-        turn = _turning_left(turn, omega >= 0.0)
-    return turn
+    # where the wanted heading is behind, keep turning the way it turns now, so that
+    # a head-on approach does not chatter between left and right
+    return _turn_towards(AVOID_WEIGHT * cross, along, omega >= 0.0)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -247,11 +249,8 @@ def _wall_follow_turn(
     fy = tx * math.sin(off) + ty * math.cos(off) + AVOID_WEIGHT * py
     cross = hx * fy - hy * fx
     along = hx * fx + hy * fy
-    turn = math.atan2(cross, along)
-    if along < 0.0:
-        # blocked ahead: turn away from the followed wall (left if on the right)
-        turn = _turning_left(turn, state[1] == 1)
-    return turn
+    # where it is blocked ahead, turn away from the followed wall (left if on the right)
+    return _turn_towards(cross, along, state[1] == 1)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
