@@ -10,15 +10,13 @@ far less with the load than the wall time does. Target: under 0.5 s wall.
 
 from __future__ import annotations
 
-import resource
 import statistics
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
-from .timing import chronoception_command
+from .timing import chronoception_command, timed_process
 
 __all__ = ["KEYS", "format_lines", "run"]
 
@@ -33,12 +31,11 @@ def _median_times(argv: list[str], repeats: int) -> tuple[float, float]:
     """Median wall and CPU seconds of ``repeats`` fresh runs of ``argv``."""
     walls, cpus = [], []
     for _ in range(repeats):
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        start = time.perf_counter()
-        subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True)
-        walls.append(time.perf_counter() - start)
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        cpus.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+        _, wall, cpu = timed_process(
+            argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True
+        )
+        walls.append(wall)
+        cpus.append(cpu)
     return statistics.median(walls), statistics.median(cpus)
 
 

@@ -8,14 +8,11 @@ workers. ``quick`` runs ``reproduce --quick`` instead (a smoke test of the secti
 
 from __future__ import annotations
 
-import resource
-import subprocess
 import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
-from .timing import chronoception_command
+from .timing import chronoception_command, timed_process
 
 __all__ = ["KEYS", "format_lines", "run"]
 
@@ -24,15 +21,10 @@ KEYS: tuple[str, ...] = ("reproduce_runs",)
 
 
 def _timed_run(argv: list[str]) -> dict[str, float]:
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    start = time.perf_counter()
-    done = subprocess.run(argv, capture_output=True, text=True, check=False)
-    wall = time.perf_counter() - start
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    done, wall, cpu = timed_process(argv, capture_output=True, text=True, check=False)
     if done.returncode != 0:
         tail = done.stderr.strip().splitlines()[-1:] or ["no output"]
         raise RuntimeError(f"{' '.join(argv[-6:])} failed: {tail[0]}")
-    cpu = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
     return {"wall_s": wall, "cpu_s": cpu}
 
 

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import math
+import resource
+import subprocess
 import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
-__all__ = ["best_time", "chronoception_command"]
+__all__ = ["best_time", "chronoception_command", "timed_process"]
 
 
 def best_time(fn: Callable[[], object], repeats: int, min_time: float = 0.05) -> float:
@@ -35,3 +38,17 @@ def chronoception_command() -> list[str]:
     if script.is_file():
         return [str(script)]
     return [sys.executable, "-c", "import sys; from chronoception.cli import main; main()"]
+
+
+def timed_process(
+    argv: list[str], **run_options: Any
+) -> tuple[subprocess.CompletedProcess[Any], float, float]:
+    """Run ``argv`` in a fresh process (:func:`subprocess.run` with ``run_options``): the
+    finished process, its wall seconds and its CPU seconds (user + system, with its own
+    children)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    start = time.perf_counter()
+    done = subprocess.run(argv, **run_options)
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return done, wall, after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
