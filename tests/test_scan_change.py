@@ -218,6 +218,69 @@ def test_robot_elapsed_time_from_scans_and_commands(
     assert a.map == b.map and a.interval95 == b.interval95
 
 
+def test_a_log_of_several_recordings_is_held_out_recording_by_recording(
+    robot_calibration: tuple[ScanChangeCalibration, list[tuple[np.ndarray, ...]]],
+) -> None:
+    """Recordings joined by ``concatenate_recordings`` (with their commands) are the
+    calibration's runs: the same model as the runs given one by one, and no window spans
+    the break between two (before: two 40 s recordings were cut into four parts by time,
+    two of them empty, and the fit failed; five gave windows across a break)."""
+    from chronoception.perception import concatenate_recordings
+    from chronoception.perception.scan_change import fit_efference_copy
+
+    cal, runs = robot_calibration
+    g = cal.geometry
+    lidar = (g.angle_min, g.angle_min + g.increment * (g.n_beams - 1), g.range_max)
+    y, t, c = concatenate_recordings([(y, t, c) for t, y, c in runs[:2]])
+    assert c.shape == (y.shape[0], 2)
+    got = fit_efference_copy(y, t, c, lidar, window_lengths_s=(2.0, 5.0), max_windows=8)
+    cut = runs[0][0].size
+    pieces = [(y[:cut], t[:cut], c[:cut]), (y[cut:], t[cut:], c[cut:])]
+    geometry = BeamGeometry(
+        lidar[0], (lidar[1] - lidar[0]) / (g.n_beams - 1), g.n_beams, g.range_max
+    )
+    want = (
+        ScanChangeCalibrator(window_lengths_s=(2.0, 5.0), max_windows=8)
+        .fit(pieces, geometry)
+        .calibration_
+    )
+    assert got.to_dict() == want.to_dict()
+    assert got.gap_range_s[1] < 0.2  # the frames' own gaps: no window across the break
+
+
+def test_log_runs_are_its_recordings_or_parts_of_one() -> None:
+    from chronoception.perception import concatenate_recordings
+    from chronoception.perception.scan_change.fitting import _log_runs
+
+    rng = np.random.default_rng(3)
+    sizes = [int(v) for v in rng.integers(50, 2000, 6)]
+    for k in range(1, 7):
+        recs = [(np.zeros((n, 2)), 0.05 * np.arange(n)) for n in sizes[:k]]
+        _, t = concatenate_recordings(recs)
+        if k > 1:
+            assert _log_runs(t) == [0, *np.cumsum(sizes[:k]).tolist()]
+    # one unbroken recording: up to four parts of at least 60 s, consecutive
+    t = 0.05 * np.arange(4001)  # 200 s: three parts
+    edges = _log_runs(t)
+    assert edges[0] == 0 and edges[-1] == t.size and len(edges) == 4
+    assert np.allclose(np.diff(t[edges[:-1]]), 200.0 / 3, atol=0.05)
+    assert _log_runs(0.05 * np.arange(600)) == [0, 600]  # 30 s: one part
+
+
+def test_concatenate_recordings_keeps_the_commands_in_order() -> None:
+    from chronoception.perception import concatenate_recordings
+
+    a = (np.ones((5, 3)), np.arange(5.0), np.full((5, 2), 1.0))
+    b = (np.zeros((4, 3)), 10.0 + np.arange(4.0), np.full((4, 2), 2.0))
+    y, t, c = concatenate_recordings([a, b])
+    assert y.shape == (9, 3) and np.all(np.diff(t) > 0)
+    np.testing.assert_array_equal(c[:, 0], [1.0] * 5 + [2.0] * 4)
+    with pytest.raises(ValueError, match=r"all be \(frames, timestamps\) pairs or all"):
+        concatenate_recordings([a, a[:2]])  # type: ignore[list-item]
+    with pytest.raises(ValueError, match=r"recordings\[1\] commands"):
+        concatenate_recordings([a, (b[0], b[1], np.zeros((3, 2)))])
+
+
 def test_frames_of_a_lidar_with_a_shorter_range_are_read_with_its_limit(
     robot_calibration: tuple[ScanChangeCalibration, list[tuple[np.ndarray, ...]]],
 ) -> None:

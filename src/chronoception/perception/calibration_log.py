@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import overload
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -13,6 +14,7 @@ from numpy.typing import ArrayLike
 from ..arrays import FloatArray, IntArray
 from .kernels import StateSpaceKernel
 from .likelihood import as_frames
+from .motion import as_commands
 from .reml import RemlObjective
 from .spacing import as_timestamps
 
@@ -38,22 +40,50 @@ def validate_timestamps(timestamps: ArrayLike, n: int) -> FloatArray:
     return t
 
 
+@overload
 def concatenate_recordings(
     recordings: Sequence[tuple[ArrayLike, ArrayLike]],
-) -> tuple[FloatArray, FloatArray]:
-    """Join several recordings (frames [N_r, M], timestamps [N_r]) into one log for calibration.
+) -> tuple[FloatArray, FloatArray]: ...
+
+
+@overload
+def concatenate_recordings(
+    recordings: Sequence[tuple[ArrayLike, ArrayLike, ArrayLike]],
+) -> tuple[FloatArray, FloatArray, FloatArray]: ...
+
+
+def concatenate_recordings(
+    recordings: Sequence[tuple[ArrayLike, ...]],
+) -> tuple[FloatArray, ...]:
+    """Join several recordings (frames [N_r, M], timestamps [N_r], and optionally the
+    robot's commands [N_r, 2]) into one log for calibration.
 
     Each recording is shifted in time to start a long gap after the previous one ends,
     so the Kalman filter treats them as independent draws of the same world (over the
     gap the OU state forgets everything: phi = exp(-lambda gap) = 0), and the gaps do not
     count as record (``BREAK_FACTOR``).  Calibrating on several shorter runs averages
     over what one long run may not show (a robot's runs differ in how busy they are).
+    With commands, ``calibrate(frames, t, commands=C, lidar=...)`` holds each recording
+    out in turn to measure the scan-change model's spread.
+
+    Returns
+    -------
+    (frames, timestamps) or (frames, timestamps, commands)
+        As the recordings were given: all (frames, timestamps) pairs, or all
+        (frames, timestamps, commands) triples.
     """
     if len(recordings) == 0:
         raise ValueError("'recordings' must hold at least one (frames, timestamps) pair")
+    sizes = {len(rec) for rec in recordings}
+    if not sizes <= {2, 3} or len(sizes) != 1:
+        raise ValueError(
+            "'recordings' must all be (frames, timestamps) pairs or all (frames, "
+            "timestamps, commands) triples"
+        )
     frames_list: list[FloatArray] = []
     times_list: list[FloatArray] = []
-    for r, (frames, timestamps) in enumerate(recordings):
+    commands_list: list[FloatArray] = []
+    for r, (frames, timestamps, *commands) in enumerate(recordings):
         y = as_frames(frames, f"recordings[{r}] frames", min_frames=2)
         t = validate_timestamps(timestamps, y.shape[0])
         if frames_list and y.shape[1] != frames_list[0].shape[1]:
@@ -62,6 +92,8 @@ def concatenate_recordings(
             )
         frames_list.append(y)
         times_list.append(t - t[0])
+        if commands:
+            commands_list.append(as_commands(commands[0], y.shape[0], f"recordings[{r}] commands"))
     total = sum(float(t[-1]) for t in times_list) + 1.0
     # lambda >= 0.05 / record (the calibration bound), so lambda * gap >= 50: phi < 2e-22;
     # a longer gap would cost timestamp resolution (float64 at 1e6 s: 1e-10 s)
@@ -71,7 +103,8 @@ def concatenate_recordings(
     for t in times_list:
         shifted.append(t + offset)
         offset += float(t[-1]) + gap
-    return np.concatenate(frames_list), np.concatenate(shifted)
+    joined = (np.concatenate(frames_list), np.concatenate(shifted))
+    return (*joined, np.concatenate(commands_list)) if commands_list else joined
 
 
 @dataclass

@@ -24,6 +24,7 @@ from ..scan_matching import (
     BeamGeometry,
     prepare_scans,
 )
+from ..spacing import BREAK_FACTOR
 from ..threads import map_threads, n_threads
 from .likelihood import (
     _change_loglik,
@@ -448,10 +449,10 @@ def fit_efference_copy(
 ) -> ScanChangeCalibration:
     """The scan-change model of one LIDAR log with its velocity commands.
 
-    The log is cut into up to ``MAX_PARTS`` consecutive parts of at least
-    ``MIN_PART_S`` seconds, taken as the runs of :class:`ScanChangeCalibrator`, so that
-    its spread (kappa) and bias are measured on parts no fit saw; a log shorter than
-    two parts is measured in-sample (too narrow in new runs: calibrate on longer logs).
+    The log's runs (:func:`_log_runs`: its recordings, or up to ``MAX_PARTS`` parts of
+    one recording) are the runs of :class:`ScanChangeCalibrator`, so that its spread
+    (kappa) and bias are measured on runs no fit saw; a log shorter than two parts is
+    measured in-sample (too narrow in new runs: calibrate on longer logs).
 
     Parameters
     ----------
@@ -487,9 +488,27 @@ def fit_efference_copy(
     geometry = BeamGeometry(
         a_min, (a_max - a_min) / (y.shape[1] - 1), y.shape[1], r_max, lidar_mount
     )
+    runs = [(y[a:b], t[a:b], c[a:b]) for a, b in itertools.pairwise(_log_runs(t))]
+    return ScanChangeCalibrator(**params).fit(runs, geometry).calibration_
+
+
+def _log_runs(timestamps: FloatArray) -> list[int]:
+    """Where a calibration log's runs begin and end (frame numbers, first 0, last N).
+
+    A log that breaks (a gap over ``BREAK_FACTOR`` median gaps: recordings joined by
+    :func:`~chronoception.perception.concatenate_recordings`, or a recording that paused)
+    has one run per recording: each is held out in turn, and no window spans a break.
+    One unbroken recording is cut into up to ``MAX_PARTS`` consecutive parts of at least
+    ``MIN_PART_S`` seconds.
+    """
+    t = timestamps
+    if t.size > 2:
+        gaps = np.diff(t)
+        breaks = np.flatnonzero(gaps > BREAK_FACTOR * float(np.median(gaps))) + 1
+        if breaks.size:
+            return [0, *breaks.tolist(), t.size]
     duration = float(t[-1] - t[0])
     parts = int(max(1, min(MAX_PARTS, duration // MIN_PART_S)))
     edges = np.searchsorted(t, t[0] + duration * np.arange(parts + 1) / parts)
     edges[-1] = t.size
-    runs = [(y[a:b], t[a:b], c[a:b]) for a, b in itertools.pairwise(edges.tolist())]
-    return ScanChangeCalibrator(**params).fit(runs, geometry).calibration_
+    return [int(v) for v in edges]
