@@ -18,8 +18,8 @@ reproduce: $(STAMP)
 	$(BIN)/chronoception reproduce --world robot --out results
 
 lint: $(STAMP)
-	$(BIN)/ruff check src tests
-	$(BIN)/ruff format --check src tests
+	$(BIN)/ruff check src tests examples
+	$(BIN)/ruff format --check src tests examples
 
 typecheck: $(STAMP)
 	$(BIN)/mypy
