@@ -127,12 +127,12 @@ def stage_est():
                 "n_sel": len(idx),
             }
             e, row["sc_s"], row["warnings"] = _timed(estimate_elapsed_time, fr, cal, commands=cm)
-            lo, hi = (float(v) for v in e.interval95)
+            lo, hi = (float(x) for x in e.interval95)
             row.update(map=float(e.map), lo=lo, hi=hi, sd=float(e.sd))
             row["at_boundary"] = bool(e.at_boundary)
             row["outside_calibration"] = bool(e.outside_calibration)
             g, row["gp_s"], row["gp_warnings"] = _timed(estimate_elapsed_time, fr, cal)
-            lo, hi = (float(v) for v in g.interval95)
+            lo, hi = (float(x) for x in g.interval95)
             row.update(gp_map=float(g.map), gp_lo=lo, gp_hi=hi, gp_at_boundary=bool(g.at_boundary))
             row["count_nm1"] = (n - 1) * dt_med
             row["count_n"] = n * dt_med
