@@ -51,18 +51,24 @@ def stage_sim():
     print(f"simulation (or cache) {time.time() - t0:.1f} s")
 
 
+def _timed(fn, *args, **kwargs):
+    """fn(*args, **kwargs) as a JSON row wants it: the result, its wall seconds and the
+    warnings it gave ("Category: message")."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        t0 = time.time()
+        out = fn(*args, **kwargs)
+        seconds = time.time() - t0
+    return out, seconds, [f"{x.category.__name__}: {x.message}" for x in caught]
+
+
 def stage_cal():
     from chronoception.perception import calibrate, concatenate_recordings
 
     logs = [rec(s, CAL_S) for s in CAL_SEEDS]
     frames, t, C = concatenate_recordings([(L["ranges"], L["t"], L["commands"]) for L in logs])
     lidar = tuple(float(x) for x in logs[0]["lidar"])
-    t0 = time.time()
-    with warnings.catch_warnings(record=True) as w:
-        warnings.simplefilter("always")
-        cal = calibrate(frames, t, commands=C, lidar=lidar)
-    wall = time.time() - t0
-    warns = [f"{x.category.__name__}: {x.message}" for x in w]
+    cal, wall, warns = _timed(calibrate, frames, t, commands=C, lidar=lidar)
     print(f"calibration {wall:.1f} s; warnings: {warns}")
     with open(os.path.join(DATA, "cal.json"), "w") as f:
         f.write(cal.to_json())
@@ -85,17 +91,6 @@ def windows(log, L):
     starts = np.linspace(0, len(t) - n, PER_RUN)
     for k, s0 in enumerate(np.rint(starts).astype(int)):
         yield k, s0, n
-
-
-def _timed(fn, *args, **kwargs):
-    """fn(*args, **kwargs) as a JSON row wants it: the result, its wall seconds and the
-    warnings it gave ("Category: message")."""
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        t0 = time.time()
-        out = fn(*args, **kwargs)
-        seconds = time.time() - t0
-    return out, seconds, [f"{x.category.__name__}: {x.message}" for x in caught]
 
 
 def stage_est():

@@ -36,6 +36,7 @@ from ..arrays import FloatArray, IntArray
 from .kernels import StateSpaceKernel
 from .likelihood import loglik_matrix
 from .sampling import nearest_frames
+from .spacing import BREAK_FACTOR, recording_starts
 from .threads import map_threads, n_threads
 
 __all__ = ["ScoreWindows", "measure_score_windows"]
@@ -46,8 +47,6 @@ MIN_WINDOWS = 20
 #: windows start every ``length / WINDOW_OVERLAP`` seconds: overlapping windows give a
 #: steadier variance estimate from a log of fixed length
 WINDOW_OVERLAP = 4
-#: gaps longer than this many median spacings separate recordings (no window spans one)
-BREAK_FACTOR = 100.0
 #: relative step for the numerical derivatives in log tau
 _H = 0.02
 #: rank of the score summary (principal components kept; 365 beams: a 0.64 MB file)
@@ -285,9 +284,9 @@ def measure_score_windows(
     kern = kernel.select(sensors)
     centred = frames[:, sensors] - mean[sensors]
     # window starts within each recording (breaks between recordings split the log)
-    cuts = np.flatnonzero(gaps > BREAK_FACTOR * med_dt)
-    seg_lo = np.concatenate([[0], cuts + 1])
-    seg_hi = np.concatenate([cuts, [timestamps.size - 1]])
+    starts = recording_starts(timestamps)
+    seg_lo = np.concatenate([[0], starts])
+    seg_hi = np.concatenate([starts - 1, [timestamps.size - 1]])
     windows: list[tuple[int, IntArray]] = []  # (length's index, frames of the window)
     for level, w in enumerate(lengths):
         starts = np.concatenate(

@@ -36,11 +36,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..arrays import FloatArray, IntArray
+
 __all__ = [
     "UNEVEN_CV",
     "FrameSpacing",
     "UnevenSpacingWarning",
     "frame_spacing",
+    "recording_starts",
     "warn_if_uneven",
 ]
 
@@ -134,6 +137,14 @@ def as_timestamps(timestamps: ArrayLike, *, min_frames: int = 1) -> NDArray[np.f
     if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
         raise ValueError("'timestamps' must be finite and strictly increasing")
     return t
+
+
+def recording_starts(timestamps: FloatArray) -> IntArray:
+    """The frames that start a new recording: those after a gap longer than
+    ``BREAK_FACTOR`` median gaps (recordings joined by ``concatenate_recordings``, or a
+    recording that paused).  ``timestamps`` [N], N >= 2, strictly increasing."""
+    gaps = np.diff(timestamps)
+    return np.flatnonzero(gaps > BREAK_FACTOR * float(np.median(gaps))) + 1
 
 
 def frame_spacing(timestamps: ArrayLike) -> FrameSpacing:

@@ -24,7 +24,7 @@ from ..scan_matching import (
     BeamGeometry,
     prepare_scans,
 )
-from ..spacing import BREAK_FACTOR
+from ..spacing import recording_starts
 from ..threads import map_threads, n_threads
 from .likelihood import (
     _change_loglik,
@@ -495,18 +495,16 @@ def fit_efference_copy(
 def _log_runs(timestamps: FloatArray) -> list[int]:
     """Where a calibration log's runs begin and end (frame numbers, first 0, last N).
 
-    A log that breaks (a gap over ``BREAK_FACTOR`` median gaps: recordings joined by
-    :func:`~chronoception.perception.concatenate_recordings`, or a recording that paused)
-    has one run per recording: each is held out in turn, and no window spans a break.
+    A log that breaks (:func:`~chronoception.perception.spacing.recording_starts`:
+    recordings joined by ``concatenate_recordings``, or a recording that paused) has one
+    run per recording: each is held out in turn, and no window spans a break.
     One unbroken recording is cut into up to ``MAX_PARTS`` consecutive parts of at least
     ``MIN_PART_S`` seconds.
     """
     t = timestamps
-    if t.size > 2:
-        gaps = np.diff(t)
-        breaks = np.flatnonzero(gaps > BREAK_FACTOR * float(np.median(gaps))) + 1
-        if breaks.size:
-            return [0, *breaks.tolist(), t.size]
+    starts = recording_starts(t) if t.size > 2 else np.zeros(0, dtype=np.intp)
+    if starts.size:
+        return [0, *starts.tolist(), t.size]
     duration = float(t[-1] - t[0])
     parts = int(max(1, min(MAX_PARTS, duration // MIN_PART_S)))
     edges = np.searchsorted(t, t[0] + duration * np.arange(parts + 1) / parts)
