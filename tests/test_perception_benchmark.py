@@ -322,6 +322,7 @@ def test_cli_quick_run_writes_the_four_files(
     printed = capsys.readouterr().out
     assert "scan-change" in printed
     assert "scan-change: matched coverage in 0.90-0.97 in " in printed
+    assert " cells and " in printed and " worlds pooled; held out >= 0.85 in " in printed
     # the last line names the four files it wrote (it once left out the .md)
     assert f"wrote {out / 'perception_benchmark.json'}, .csv, .md and .png in " in printed
 
@@ -434,6 +435,53 @@ def test_coverage_summary_counts_pools_and_lists() -> None:
     assert again["matched"] == m
     assert json.dumps(again["held_out"]["pooled"]) == json.dumps(h["pooled"])
     assert math.isnan(again["held_out"]["below"][0]["se_below_floor"])
+
+
+@pytest.mark.parametrize(
+    ("k", "n", "p"), [(60, 60, 0.97), (50, 60, 0.9), (998, 1080, 0.97), (0, 5, 0.5), (3, 3, 0.2)]
+)
+def test_binomial_tail_matches_scipy(k: int, n: int, p: float) -> None:
+    from scipy import stats
+
+    from chronoception.experiments.perception_benchmark import binomial_tail
+
+    assert binomial_tail(k, n, p, upper=True) == pytest.approx(stats.binom.sf(k - 1, n, p), 1e-9)
+    assert binomial_tail(k, n, p, upper=False) == pytest.approx(stats.binom.cdf(k, n, p), 1e-9)
+    with pytest.raises(ValueError, match="0 <= k <= n"):
+        binomial_tail(n + 1, n, p, upper=True)
+
+
+def test_coverage_summary_says_what_lies_beyond_chance() -> None:
+    from scipy import stats
+
+    from chronoception.experiments.perception_benchmark import coverage_summary
+
+    rows = [
+        _cell("a", "a", 2.0, 60, 60),  # 1.00: above the band, but 0.97 gives it 16 %
+        _cell("a", "a", 30.0, 60, 60),  # the same: world a pooled is 120 / 120
+        _cell("b", "b", 2.0, 60, 48),  # 0.80: below the band beyond chance
+        _cell("b", "b", 30.0, 60, 51),  # 0.85 alone is within chance of 0.90; b pooled is not
+        _cell("c", "a", 2.0, 60, 48),  # held out, 0.80 at the 0.85 floor: 15 %
+        _cell("c", "a", 30.0, 60, 40),  # held out, 0.67: beyond chance
+    ]
+    out = coverage_summary(rows)["scan-change"]
+    m, h = out["matched"], out["held_out"]
+    (low,) = m["beyond_chance"]
+    assert (low["variant"], low["true_s"]) == ("b", 2.0)
+    assert low["p_below_band"] == pytest.approx(stats.binom.cdf(48, 60, 0.90), 1e-9)
+    worlds = {w["variant"]: w for w in m["worlds"]}
+    assert worlds["a"]["windows"] == 120
+    assert worlds["a"]["p_above_band"] == pytest.approx(0.97**120, 1e-9)  # 0.026
+    assert worlds["b"]["coverage95"] == pytest.approx(99 / 120)
+    assert worlds["b"]["p_below_band"] == pytest.approx(stats.binom.cdf(99, 120, 0.90), 1e-9)
+    assert m["worlds_beyond_chance"] == ["a", "b"]
+    two = m["pooled"][0]
+    assert two["p_above_band"] == pytest.approx(stats.binom.sf(107, 120, 0.97), 1e-9)
+    assert "p_above_band" not in h["pooled"][0]  # the band is for matched cells only
+    assert [b["p_at_floor"] for b in h["below"]] == pytest.approx(
+        [stats.binom.cdf(48, 60, 0.85), stats.binom.cdf(40, 60, 0.85)], 1e-9
+    )
+    assert h["below_beyond_chance"] == 1
 
 
 def test_markdown_tables_per_estimator_and_side_by_side() -> None:
