@@ -322,7 +322,7 @@ def test_cli_quick_run_writes_the_four_files(
     printed = capsys.readouterr().out
     assert "scan-change" in printed
     assert "scan-change: matched coverage in 0.90-0.97 in " in printed
-    assert " cells and " in printed and " worlds pooled; held out >= 0.85 in " in printed
+    assert "beyond chance in " in printed and " worlds pooled; held out >= 0.85 in " in printed
     # the last line names the four files it wrote (it once left out the .md)
     assert f"wrote {out / 'perception_benchmark.json'}, .csv, .md and .png in " in printed
 

@@ -109,8 +109,8 @@ def perception_benchmark_command(
         typer.echo(
             f"{name}: matched coverage in 0.90-0.97 in {m['in_band']} of {m['cells']} cells "
             f"(an exact 95 % interval: {m['in_band_if_exact']:.1f}), outside it beyond "
-            f"chance in {len(m['beyond_chance'])} cells and "
-            f"{len(m['worlds_beyond_chance'])} worlds pooled; held out >= 0.85 in "
+            f"chance in {len(m['beyond_chance'])} cells and {len(m['worlds_beyond_chance'])} "
+            f"of {len(m['worlds'])} worlds pooled; held out >= 0.85 in "
             f"{h['at_least_floor']} of {h['cells']}, below it beyond chance in "
             f"{h['below_beyond_chance']}"
         )
