@@ -278,6 +278,9 @@ def test_cli_estimate_uses_the_commands_by_default(
     assert narrowed["interval95"] == list(api.interval95)
     code, out, _ = _run([*args[:-1], "--narrow"], capsys)
     assert code == 0 and "scan-change model with the robot's commands (narrowed at home)" in out
+    # the text shows the narrowed estimate itself (the default's only decides the note)
+    lo, hi = api.interval95
+    assert f"elapsed time: {api.map:.4g} s (MAP)" in out and f"[{lo:.4g}, {hi:.4g}] s" in out
     code, _, err = _run([*args, "--narrow", "--model", "gp"], capsys)
     assert code == 2 and "--narrow applies to the scan-change model only" in err
     assert err.count("\n") == 1

@@ -532,15 +532,17 @@ def estimate_command(
         if use_commands:
             # the log's own LIDAR limit, where it says one: its misses are misses
             limit = None if data.lidar is None else float(data.lidar[2])
-            est = estimate_elapsed_time(
-                y, cal, prior=prior, commands=commands, range_max=limit, narrow=narrow
-            )
-            if narrow and not as_json:
+            if narrow and not as_json and cal.scan_change is not None:
                 # --narrow changes nothing where the calibration's held-out windows of
                 # this length erred no less than the posterior said (kappa >= 1, e.g. a
-                # calibration from too few windows) or outside its movement: say so
-                wide = estimate_elapsed_time(
-                    y, cal, prior=prior, commands=commands, range_max=limit
+                # calibration from too few windows) or outside its movement: say so,
+                # from the default's interval beside it (the window matched once)
+                from .perception.scan_change import estimates_from_features
+                from .perception.scan_change.posterior import _frames_features
+
+                feats = _frames_features(y, commands, cal.scan_change, limit)
+                est, wide = estimates_from_features(
+                    feats, cal.scan_change, prior, narrow=(True, False)
                 )
                 narrow_note = (
                     " (narrowed at home)"
@@ -552,6 +554,10 @@ def estimate_command(
                         else "the calibration's held-out windows of this length erred no "
                         "less than the posterior says)"
                     )
+                )
+            else:
+                est = estimate_elapsed_time(
+                    y, cal, prior=prior, commands=commands, range_max=limit, narrow=narrow
                 )
         else:
             est = estimate_elapsed_time(y, cal, prior=prior, sensors=sensors)

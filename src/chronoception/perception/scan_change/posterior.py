@@ -317,6 +317,18 @@ def estimate_elapsed_time_from_scans(
         ``inflation`` is kappa; ``crb_sd`` is NaN (no Cramer-Rao bound for this model);
         ``sensors`` are all beams.
     """
+    feats = _frames_features(frames, commands, calibration, range_max)
+    return _estimate(feats, calibration, parse_prior(prior), kappa=None, narrow=narrow)
+
+
+def _frames_features(
+    frames: ArrayLike,
+    commands: ArrayLike,
+    calibration: ScanChangeCalibration,
+    range_max: float | None,
+) -> ScanFeatures:
+    """The features of :func:`estimate_elapsed_time_from_scans`'s ``frames`` and
+    ``commands``, checked as it checks them: for :func:`estimates_from_features`."""
     if not isinstance(calibration, ScanChangeCalibration):
         raise TypeError(
             f"'calibration' must be a ScanChangeCalibration, got {type(calibration).__name__}"
@@ -338,7 +350,7 @@ def estimate_elapsed_time_from_scans(
                 "no reading of the frames is a return (each is NaN, <= 0 or at least the "
                 f"LIDAR's range_max, {geometry.range_max:g} m): they say nothing about the time"
             )
-    return _estimate(feats, calibration, parse_prior(prior), kappa=None, narrow=narrow)
+    return feats
 
 
 def frames_geometry(calibration: ScanChangeCalibration, range_max: float | None) -> BeamGeometry:
