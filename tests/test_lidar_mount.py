@@ -282,6 +282,30 @@ def test_a_chain_of_static_transforms_is_composed(tmp_path: Path) -> None:
     np.testing.assert_allclose(_rotation(0, 0, half, half) @ [1, 0, 0], [0, 1, 0], atol=1e-12)
 
 
+def test_the_mount_is_found_from_the_scans_as_read(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The first scan's frame_id, which the mount's chain starts from, is the one the
+    scans were read with: every LaserScan is decoded once."""
+    pytest.importorskip("rosbags")
+    from chronoception.io import read_rosbag
+    from chronoception.io.rosbag import reading
+    from chronoception.io.rosbag.messages import LASER_SCAN
+
+    decoded: list[str] = []
+    decode = reading._decode
+
+    def counted(typestore: Any, raw: bytes, msgtype: str, *rest: Any) -> Any:
+        decoded.append(msgtype)
+        return decode(typestore, raw, msgtype, *rest)
+
+    monkeypatch.setattr(reading, "_decode", counted)
+    chain = [_transform("base_link", "laser", (0.1, 0.0, 0.3), _yaw(0.5))]
+    log = read_rosbag(_tf_bag(tmp_path / "once", chain))
+    assert log.lidar_mount == pytest.approx((0.1, 0.0, 0.5), abs=1e-12)
+    assert decoded.count(LASER_SCAN) == log.frames.shape[0] == 4
+
+
 def test_no_mirror_without_a_mount(tmp_path: Path) -> None:
     """An upside-down LIDAR's scans are mirrored only with its mount: not when its
     angles are not finite (which way they turn is not known: no mount either), nor when

@@ -20,8 +20,11 @@ __all__ = ["COMMAND_TOPIC", "LASER_SCAN", "ROSBAG_EXTENSIONS", "TWIST", "Truncat
 
 StrPath = str | os.PathLike[str]
 OutOfRange = Literal["nan", "max"]
-#: stamps (ns), ranges, range_min, range_max of every scan; (angle_min, angle_max)
-_Scans = tuple[list[int], list[NDArray[np.float32]], list[float], list[float], tuple[float, float]]
+#: stamps (ns), ranges, range_min, range_max of every scan; (angle_min, angle_max) and
+#: header.frame_id of the first
+_Scans = tuple[
+    list[int], list[NDArray[np.float32]], list[float], list[float], tuple[float, float], str
+]
 Storage = Literal["mcap", "sqlite3"]
 
 #: The ROS 2 message type read and written.

@@ -203,7 +203,7 @@ def _select_topic(path: Path, types: dict[str, list[str]], topic: str | None) ->
 
 def _read_scans(path: Path, storage: Any, topic: str) -> _Scans:
     """Stamps (ns), ranges, range_min, range_max of every message of ``topic`` and the
-    (angle_min, angle_max) of its first."""
+    (angle_min, angle_max) and ``header.frame_id`` of its first."""
     connections = [c for c in storage.connections if c.topic == topic]
     formats = {getattr(c.ext, "serialization_format", "cdr") for c in connections}
     if formats != {"cdr"}:
@@ -228,7 +228,7 @@ def _decode(typestore: Any, raw: bytes, msgtype: str, path: Path, topic: str, k:
 
 def _decode_scans(path: Path, topic: str, messages: Iterator[bytes]) -> _Scans:
     """Stamps (ns), ranges, range_min and range_max of the CDR-serialised LaserScans
-    ``messages``, and the (angle_min, angle_max) of the first."""
+    ``messages``, and the (angle_min, angle_max) and ``header.frame_id`` of the first."""
     typestore = _typestore()
     from rosbags.typesys.stores.ros2_humble import sensor_msgs__msg__LaserScan
 
@@ -237,6 +237,7 @@ def _decode_scans(path: Path, topic: str, messages: Iterator[bytes]) -> _Scans:
     range_min: list[float] = []
     range_max: list[float] = []
     angles = (math.nan, math.nan)
+    frame = ""
     k = 0
     while True:
         try:
@@ -264,10 +265,11 @@ def _decode_scans(path: Path, topic: str, messages: Iterator[bytes]) -> _Scans:
         range_max.append(float(msg.range_max))
         if k == 0:
             angles = (float(msg.angle_min), float(msg.angle_max))
+            frame = msg.header.frame_id
         k += 1
     if not ranges:
         raise LogError(path, f"topic {topic!r} has no messages; expected at least one {LASER_SCAN}")
-    return stamps, ranges, range_min, range_max, angles
+    return stamps, ranges, range_min, range_max, angles, frame
 
 
 def _apply_limits(
@@ -412,18 +414,18 @@ def read_rosbag(
     mount: tuple[float, float, float] | None = None
     upside_down = False  # only with a mount: the salvage of a cut-off .mcap reads no tf
     if any(_cut_off(f) for f in files):
-        name, (stamps, ranges, range_min, range_max, angles) = _salvage_mcap(
+        name, (stamps, ranges, range_min, range_max, angles, _) = _salvage_mcap(
             p, location, files, topic
         )
     else:
         with _open_storage(p, location) as storage:
             types = _topic_types(storage.connections)
             name = _select_topic(p, types, topic)
-            stamps, ranges, range_min, range_max, angles = _read_scans(p, storage, name)
+            stamps, ranges, range_min, range_max, angles, frame = _read_scans(p, storage, name)
             twist = _select_command_topic(p, types, command_topic)
             if twist is not None:
                 commands = _read_commands(p, storage, twist)
-            placed = _read_lidar_mount(p, storage, types, name)
+            placed = _read_lidar_mount(p, storage, types, frame)
             if placed is not None:
                 mount, upside_down = placed
 
@@ -469,21 +471,16 @@ def read_rosbag(
 
 
 def _read_lidar_mount(
-    path: Path, storage: Any, types: dict[str, list[str]], scan_topic: str
+    path: Path, storage: Any, types: dict[str, list[str]], frame: str
 ) -> tuple[tuple[float, float, float], bool] | None:
     """Where the scans' LIDAR sits on the base, from the bag's ``/tf_static``: the
-    transforms from the first LaserScan's ``header.frame_id`` up to the first of
+    transforms from ``frame`` (the first LaserScan's ``header.frame_id``) up to the first of
     :data:`BASE_FRAMES`, composed and put on the floor by :func:`_floor_mount`:
     ((x, y, yaw), upside down).  None when the bag has no such chain, or when the LIDAR
     is neither upright nor upside down to within about 25 degrees."""
     if types.get(TF_TOPIC) != [TF_MESSAGE]:
         return None
     typestore = _typestore()
-    scans = [c for c in storage.connections if c.topic == scan_topic]
-    first = next(iter(storage.messages(scans)), None)
-    if first is None:
-        return None
-    frame = _decode(typestore, first[2], LASER_SCAN, path, scan_topic, 0).header.frame_id
     parents: dict[str, tuple[str, FloatArray, FloatArray]] = {}
     tf = [c for c in storage.connections if c.topic == TF_TOPIC]
     for k, (_, _, raw) in enumerate(storage.messages(tf)):
