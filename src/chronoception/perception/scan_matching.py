@@ -195,6 +195,11 @@ class PreparedScans:
         return int(self.x.shape[0])
 
 
+def _kernel_geometry(geometry: BeamGeometry, scale_m: float) -> tuple[float, float, bool, float]:
+    """The compiled matcher's ``geo``: (angle_min, increment, full circle, Cauchy scale)."""
+    return (geometry.angle_min, geometry.increment, geometry.full_circle, float(scale_m))
+
+
 def prepare_scans(
     frames: ArrayLike, geometry: BeamGeometry, needed: ArrayLike | None = None
 ) -> PreparedScans:
@@ -305,7 +310,7 @@ def match_prepared_sequence(
     costs = np.zeros(g)
     variances = np.zeros(g)
     geometry = prepared.geometry
-    geo = (geometry.angle_min, geometry.increment, geometry.full_circle, float(scale_m))
+    geo = _kernel_geometry(geometry, scale_m)
     if n >= 2:
         _match_sequence(
             prepared.x, prepared.y, prepared.ok, prepared.brackets, idx, geo, v_a, w_a, grid,
@@ -370,7 +375,7 @@ def match_scans(
     residuals = np.empty(geometry.n_beams)
     hess = np.empty((3, 3))
     grad = np.empty(3)
-    geo = (geometry.angle_min, geometry.increment, geometry.full_circle, float(scale_m))
+    geo = _kernel_geometry(geometry, scale_m)
     best, best_cost = st[0].copy(), math.inf
     for row in st:
         pose = row.copy()
