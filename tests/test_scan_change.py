@@ -368,6 +368,25 @@ def test_bad_input_is_refused(
             estimate_elapsed_time_from_scans(blind, c[:30], cal)
 
 
+def test_too_few_frames_are_refused_in_one_line_that_names_their_count() -> None:
+    from chronoception.perception.scan_change.model import prepared_scan_features, scan_features
+    from chronoception.perception.scan_matching import prepare_scans
+
+    y, c = np.full((2, GEOMETRY.n_beams), 2.0), np.zeros((2, 2))
+    calls = (
+        lambda: scan_features(y, c, GEOMETRY),
+        lambda: prepared_scan_features(prepare_scans(y, GEOMETRY), np.arange(2), c),
+        lambda: estimate_elapsed_time_from_scans(y, c, calibration(0.0)),
+    )
+    for call in calls:
+        with pytest.raises(ValueError) as err:
+            call()
+        assert str(err.value) == (
+            "the scan-change model needs at least 3 frames (2 gaps between scans), got 2; "
+            "expected a window of 3 or more frames"
+        )
+
+
 def test_a_robot_that_stood_throughout_knows_nothing_and_says_so() -> None:
     # no world-change term (the calibration never stood) and every gap standing: the
     # frames carry no information; the interval is the whole search range, flagged

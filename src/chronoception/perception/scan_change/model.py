@@ -119,13 +119,13 @@ def scan_features(
     change_threshold_m: float = DEFAULT_CHANGE_THRESHOLD_M,
 ) -> ScanFeatures:
     """Match every frame to the one before it (:func:`.scan_matching.match_scan_sequence`),
-    starting on the commanded arcs; frames [N, M] (ranges, NaN = missing), commands [N, 2]."""
-    y = np.asarray(frames, dtype=np.float64)
-    if y.ndim != 2 or y.shape[0] < 3:
-        raise ValueError(f"'frames' must be an array [N >= 3, M], got shape {y.shape}")
+    starting on the commanded arcs; frames [N >= 3, M] (ranges, NaN = missing), commands
+    [N, 2] (the shape checked by :func:`.scan_matching.prepare_scans`, N by
+    :func:`prepared_scan_features`)."""
+    prepared = prepare_scans(frames, geometry)
     return prepared_scan_features(
-        prepare_scans(y, geometry),
-        np.arange(y.shape[0]),
+        prepared,
+        np.arange(prepared.n_scans),
         commands,
         scale_m=scale_m,
         change_threshold_m=change_threshold_m,
@@ -144,7 +144,10 @@ def prepared_scan_features(
     (:func:`.scan_matching.prepare_scans`), commands [N, 2] theirs: the same values,
     without preparing a scan again for every window it is in."""
     if index.shape[0] < 3:
-        raise ValueError(f"'frames' must be an array [N >= 3, M], got {index.shape[0]} frames")
+        raise ValueError(
+            f"the scan-change model needs at least 3 frames (2 gaps between scans), got "
+            f"{index.shape[0]}; expected a window of 3 or more frames"
+        )
     c = as_commands(commands, index.shape[0])
     v, w = gap_commands(c)
     match = match_prepared_sequence(
