@@ -537,10 +537,9 @@ def estimate_command(
                 # this length erred no less than the posterior said (kappa >= 1, e.g. a
                 # calibration from too few windows) or outside its movement: say so,
                 # from the default's interval beside it (the window matched once)
-                from .perception.scan_change import estimates_from_features
-                from .perception.scan_change.posterior import _frames_features
+                from .perception.scan_change import estimates_from_features, window_features
 
-                feats = _frames_features(y, commands, cal.scan_change, limit)
+                feats = window_features(y, commands, cal.scan_change, limit)
                 est, wide = estimates_from_features(
                     feats, cal.scan_change, prior, narrow=(True, False)
                 )

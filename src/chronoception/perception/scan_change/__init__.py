@@ -111,6 +111,7 @@ from .posterior import (
     estimate_from_features,
     estimates_from_features,
     frames_geometry,
+    window_features,
 )
 
 __all__ = [
@@ -132,4 +133,5 @@ __all__ = [
     "gap_log_likelihood",
     "movement_regime",
     "scan_features",
+    "window_features",
 ]

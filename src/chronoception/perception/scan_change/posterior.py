@@ -30,6 +30,7 @@ __all__ = [
     "estimate_elapsed_time_from_scans",
     "estimate_from_features",
     "estimates_from_features",
+    "window_features",
 ]
 
 
@@ -317,18 +318,38 @@ def estimate_elapsed_time_from_scans(
         ``inflation`` is kappa; ``crb_sd`` is NaN (no Cramer-Rao bound for this model);
         ``sensors`` are all beams.
     """
-    feats = _frames_features(frames, commands, calibration, range_max)
+    feats = window_features(frames, commands, calibration, range_max)
     return _estimate(feats, calibration, parse_prior(prior), kappa=None, narrow=narrow)
 
 
-def _frames_features(
+def window_features(
     frames: ArrayLike,
     commands: ArrayLike,
     calibration: ScanChangeCalibration,
-    range_max: float | None,
+    range_max: float | None = None,
 ) -> ScanFeatures:
-    """The features of :func:`estimate_elapsed_time_from_scans`'s ``frames`` and
-    ``commands``, checked as it checks them: for :func:`estimates_from_features`."""
+    """The scan-matching features of a window for ``calibration``, its inputs checked as
+    :func:`estimate_elapsed_time_from_scans` checks them: matched once, a window then
+    gives several intervals (:func:`estimates_from_features`, e.g. with and without
+    ``narrow``).
+
+    Parameters
+    ----------
+    frames, commands, calibration, range_max
+        As :func:`estimate_elapsed_time_from_scans`.
+
+    Returns
+    -------
+    ScanFeatures
+
+    Raises
+    ------
+    TypeError
+        If ``calibration`` is not a :class:`ScanChangeCalibration`.
+    ValueError
+        If the frames do not have the calibration's beams, are fewer than 3, or hold no
+        return.
+    """
     if not isinstance(calibration, ScanChangeCalibration):
         raise TypeError(
             f"'calibration' must be a ScanChangeCalibration, got {type(calibration).__name__}"
