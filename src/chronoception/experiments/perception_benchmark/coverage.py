@@ -183,9 +183,10 @@ def coverage_summary(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]
         ``coverage95_boot_se``, ``se_below_floor``, NaN where that standard error is 0,
         and ``p_at_floor``, the exact chance of a coverage this low at the floor),
         ``below_beyond_chance`` (how many of them have ``p_at_floor`` below
-        :data:`BEYOND_CHANCE`) and ``pooled`` (as the matched cells'; the held-out worlds' windows together:
-        how the intervals cover a world they were not calibrated in, on average over the
-        benchmark's, ``cell_se`` its standard error across worlds).  Cells with no
+        :data:`BEYOND_CHANCE`) and ``pooled`` (as the matched cells', without the band's
+        tests; the held-out worlds' windows together: how the intervals cover a world
+        they were not calibrated in, on average over the benchmark's, ``cell_se`` its
+        standard error across worlds).  Cells with no
         window estimated are not counted.
     """
     lo, hi = MATCHED_BAND
