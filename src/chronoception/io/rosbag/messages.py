@@ -1,12 +1,14 @@
-"""The ROS 2 side shared by reading and writing: message types, topics, storage names,
-the rosbags typestore (imported on first use) and the truncation warning."""
+"""The ROS 2 side shared by the package's modules: message types, topics, storage names,
+the rosbags typestore (imported on first use) and decoding with it, and the truncation
+warning."""
 
 from __future__ import annotations
 
 import os
 import re
 from functools import cache
-from typing import TYPE_CHECKING, Literal
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -79,6 +81,18 @@ def _typestore() -> Typestore:
     from rosbags.typesys import Stores, get_typestore
 
     return get_typestore(Stores.ROS2_HUMBLE)
+
+
+def _decode(typestore: Any, raw: bytes, msgtype: str, path: Path, topic: str, k: int) -> Any:
+    """Message ``k`` of ``topic`` decoded as ``msgtype``; a ``LogError`` if it is not one."""
+    try:
+        return typestore.deserialize_cdr(raw, msgtype)
+    except Exception as exc:
+        raise LogError(
+            path,
+            f"message {k} of topic {topic!r} is not a valid {msgtype} ({_one_line(exc)}); "
+            f"expected CDR-serialised {msgtype} messages",
+        ) from None
 
 
 def _one_line(exc: BaseException) -> str:

@@ -35,6 +35,7 @@ from .messages import (
     OutOfRange,
     StrPath,
     TruncatedBagWarning,
+    _decode,
     _one_line,
     _require_rosbags,
     _Scans,
@@ -212,18 +213,6 @@ def _read_scans(path: Path, storage: Any, topic: str) -> _Scans:
             f"topic {topic!r} is serialised as {_quoted(sorted(formats))}; expected 'cdr'",
         )
     return _decode_scans(path, topic, (raw for _, _, raw in storage.messages(connections)))
-
-
-def _decode(typestore: Any, raw: bytes, msgtype: str, path: Path, topic: str, k: int) -> Any:
-    """Message ``k`` of ``topic`` decoded as ``msgtype``; a ``LogError`` if it is not one."""
-    try:
-        return typestore.deserialize_cdr(raw, msgtype)
-    except Exception as exc:
-        raise LogError(
-            path,
-            f"message {k} of topic {topic!r} is not a valid {msgtype} ({_one_line(exc)}); "
-            f"expected CDR-serialised {msgtype} messages",
-        ) from None
 
 
 def _decode_scans(path: Path, topic: str, messages: Iterator[bytes]) -> _Scans:
