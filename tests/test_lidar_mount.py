@@ -258,7 +258,7 @@ ROLL_PI = (1.0, 0.0, 0.0, 0.0)  # upside down: z down, y to the right
 def test_a_chain_of_static_transforms_is_composed(tmp_path: Path) -> None:
     pytest.importorskip("rosbags")
     from chronoception.io import read_rosbag
-    from chronoception.io.rosbag.reading import _rotation
+    from chronoception.io.rosbag.mount import _rotation
 
     half = math.sqrt(0.5)
     # base_link -> plate (0.2 forward, turned 90 deg) -> laser (0.1 along the plate's x, up 0.3)
@@ -345,7 +345,7 @@ RX_PI = np.diag([1.0, -1.0, -1.0])
 def test_an_upside_down_lidar_sees_the_mirror_image(psi: float, a: float) -> None:
     """With R = Rz(psi) Rx(pi), the beam at the LIDAR's angle a points at the base's
     psi - a; _floor_mount gives yaw psi and says upside down; so does the quaternion."""
-    from chronoception.io.rosbag.reading import _floor_mount, _rotation
+    from chronoception.io.rosbag.mount import _floor_mount, _rotation
 
     rotation = _rz(psi) @ RX_PI
     beam = rotation @ [math.cos(a), math.sin(a), 0.0]
@@ -363,7 +363,7 @@ def test_every_flip_is_a_yaw_and_a_roll_by_pi() -> None:
     """A rotation by pi about any axis in the floor (z down) is Rz(psi) Rx(pi), with psi
     read off its first column as upright; within about 25 degrees of upright or upside
     down the mount is read, beyond both it is None."""
-    from chronoception.io.rosbag.reading import _floor_mount, _rotation
+    from chronoception.io.rosbag.mount import _floor_mount, _rotation
 
     zero = np.zeros(3)
     for b in np.linspace(-math.pi, math.pi, 17):
