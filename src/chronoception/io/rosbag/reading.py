@@ -46,6 +46,11 @@ if TYPE_CHECKING:
 
 __all__ = ["is_rosbag_directory", "read_rosbag"]
 
+#: receive times (ns) and (linear.x, angular.z) of a bag's velocity commands
+_Commands = tuple[list[int], FloatArray]
+#: ((x, y, yaw), upside down) of the LIDAR on the base (see :func:`_read_lidar_mount`)
+_Placement = tuple[tuple[float, float, float], bool]
+
 
 # --------------------------------------------------------------------------------------
 # Finding and opening a bag
@@ -397,37 +402,91 @@ def read_rosbag(
     location = _bag_location(p)
     _require_rosbags(p)
     files = _storage_files(location)
-    commands: tuple[list[int], FloatArray] | None = None
-    mount: tuple[float, float, float] | None = None
-    upside_down = False  # only with a mount: the salvage of a cut-off .mcap reads no tf
     if any(_cut_off(f) for f in files):
-        name, (stamps, ranges, range_min, range_max, angles, _) = _salvage_mcap(
-            p, location, files, topic
-        )
-    else:
-        with _open_storage(p, location) as storage:
-            types = _topic_types(storage.connections)
-            name = _select_topic(p, types, topic)
-            stamps, ranges, range_min, range_max, angles, frame = _read_scans(p, storage, name)
-            twist = _select_command_topic(p, types, command_topic)
-            if twist is not None:
-                commands = _read_commands(p, storage, twist)
-            placed = _read_lidar_mount(p, storage, types, frame)
-            if placed is not None:
-                mount, upside_down = placed
+        # the salvage of a cut-off .mcap reads no commands and no tf
+        name, scans = _salvage_mcap(p, location, files, topic)
+        return _scan_log(p, name, scans, None, None, out_of_range)
+    name, scans, commands, placed = _read_whole_bag(p, location, topic, command_topic)
+    return _scan_log(p, name, scans, commands, placed, out_of_range)
 
+
+def _read_whole_bag(
+    path: Path, location: Path, topic: str | None, command_topic: str | None
+) -> tuple[str, _Scans, _Commands | None, _Placement | None]:
+    """The LaserScan topic chosen, its scans, the velocity commands (None without a command
+    topic) and where the LIDAR sits (None without it) of a bag with no cut-off file."""
+    commands = None
+    with _open_storage(path, location) as storage:
+        types = _topic_types(storage.connections)
+        name = _select_topic(path, types, topic)
+        scans = _read_scans(path, storage, name)
+        twist = _select_command_topic(path, types, command_topic)
+        if twist is not None:
+            commands = _read_commands(path, storage, twist)
+        frame = scans[5]  # the first scan's header.frame_id
+        placed = _read_lidar_mount(path, storage, types, frame)
+    return name, scans, commands, placed
+
+
+def _scan_log(
+    path: Path,
+    topic: str,
+    scans: _Scans,
+    commands: _Commands | None,
+    placed: _Placement | None,
+    out_of_range: OutOfRange,
+) -> SensorLog:
+    """The sensor log of ``topic``'s scans: sorted by stamp, the beams counter-clockwise,
+    the missing readings NaN; the command at each scan, ``lidar`` and the mount."""
+    stamps, ranges, range_min, range_max, angles, _ = scans
+    ns, order = _stamp_order(path, topic, stamps)
+    raw_ranges = np.stack(ranges)[order]
+    angles, reversed_beams, mount = _counter_clockwise(angles, placed)
+    if reversed_beams:
+        raw_ranges = raw_ranges[:, ::-1]
+    low = np.array(range_min, dtype=np.float32)[order]
+    high = np.array(range_max, dtype=np.float32)[order]
+    frames = _apply_limits(path, topic, raw_ranges, low, high, out_of_range)
+    timestamps = np.array([stamps[i] / _NS for i in order.tolist()], dtype=np.float64)
+    per_scan = None
+    if commands is not None:
+        per_scan = _commands_at(ns[order], *commands)
+    lidar = None
+    if np.isfinite(angles).all() and angles[1] > angles[0] and float(high[0]) > 0:
+        lidar = (angles[0], angles[1], float(high[0]))
+    names = _beam_names(frames.shape[1])
+    return _make_log(path, frames, timestamps, names, per_scan, lidar, mount)
+
+
+def _stamp_order(
+    path: Path, topic: str, stamps: list[int]
+) -> tuple[NDArray[np.int64], NDArray[np.intp]]:
+    """The stamps (ns) as an array and the order that sorts the scans by them; a
+    ``LogError`` naming the first two scans with the same stamp."""
     ns = np.array(stamps, dtype=np.int64)
     order = np.argsort(ns, kind="stable")
     same = np.flatnonzero(np.diff(ns[order]) == 0)
     if same.size:
         i, j = sorted((int(order[same[0]]), int(order[same[0] + 1])))
         raise LogError(
-            p,
-            f"messages {i} and {j} of topic {name!r} have the same header stamp "
+            path,
+            f"messages {i} and {j} of topic {topic!r} have the same header stamp "
             f"{stamps[i] / _NS!r} s; expected one scan per stamp (strictly increasing "
             "timestamps)",
         )
-    raw_ranges = np.stack(ranges)[order]
+    return ns, order
+
+
+def _counter_clockwise(
+    angles: tuple[float, float], placed: _Placement | None
+) -> tuple[tuple[float, float], bool, tuple[float, float, float] | None]:
+    """The first scan's (angle_min, angle_max) with its beams counter-clockwise, as an
+    upright LIDAR's; whether the beams are reversed for that; and the mount (x, y, yaw),
+    None without one or for an upside-down LIDAR whose angles are not finite."""
+    mount: tuple[float, float, float] | None = None
+    upside_down = False
+    if placed is not None:
+        mount, upside_down = placed
     known = bool(np.isfinite(angles).all())
     if upside_down and not known:
         mount, upside_down = None, False  # which way its scans turn is not known
@@ -442,19 +501,7 @@ def read_rosbag(
         # upright LIDAR's scan with mount yaw psi, whose beams go from -angle_max to
         # -angle_min (see _read_lidar_mount); its beams reversed, so that they increase
         angles = (-angles[1], -angles[0])
-    if clockwise != upside_down:  # both: reversed twice
-        raw_ranges = raw_ranges[:, ::-1]
-    low = np.array(range_min, dtype=np.float32)[order]
-    high = np.array(range_max, dtype=np.float32)[order]
-    frames = _apply_limits(p, name, raw_ranges, low, high, out_of_range)
-    timestamps = np.array([stamps[i] / _NS for i in order.tolist()], dtype=np.float64)
-    per_scan = None
-    if commands is not None:
-        per_scan = _commands_at(ns[order], *commands)
-    lidar = None
-    if np.isfinite(angles).all() and angles[1] > angles[0] and float(high[0]) > 0:
-        lidar = (angles[0], angles[1], float(high[0]))
-    return _make_log(p, frames, timestamps, _beam_names(frames.shape[1]), per_scan, lidar, mount)
+    return angles, clockwise != upside_down, mount  # both: reversed twice
 
 
 def _select_command_topic(path: Path, types: dict[str, list[str]], topic: str | None) -> str | None:
