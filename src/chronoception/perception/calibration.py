@@ -768,16 +768,3 @@ def _bics(ests: dict[str, Calibrator]) -> tuple[dict[str, float], int]:
         n = int(np.sum(est.sensor_observations_[common]))
         out[name] = -2.0 * ll + p * math.log(n)
     return out, common.size
-    common = np.array(sorted(frozenset.intersection(*kept)), dtype=np.intp)
-    if common.size == 0:
-        raise ValueError(
-            "the kernel candidates kept no sensor in common (each excluded the others' "
-            "sensors), so their BICs cannot be compared; choose the kernel (kernel='ou')"
-        )
-    for name, est in ests.items():
-        npar = est.family().template().n_parameters
-        ll = float(np.sum(est.sensor_log_likelihood_used_[common]))
-        p = npar if est.shared else npar * common.size
-        n = int(np.sum(est.sensor_observations_[common]))
-        out[name] = (-2.0 * ll + p * math.log(n), est)
-    return out
