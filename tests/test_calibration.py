@@ -620,8 +620,8 @@ def test_default_is_the_cli_recipe_and_threads_do_not_change_it(
     """calibrate's default is chronoception calibrate's (kernel chosen by BIC among one and
     two OU terms), and the per-sensor fits give the same bits on one thread or several,
     and with the candidate kernels fitted one after the other instead of at the same time
-    (calibration.CONCURRENT_CANDIDATES)."""
-    from chronoception.perception import calibration as calibration_module
+    (kernel_choice.CONCURRENT_CANDIDATES)."""
+    from chronoception.perception import kernel_choice
     from chronoception.perception.kernels import OUSumKernel
 
     k = OUSumKernel(rates=[0.3, 4.0], scales=[1.0, 0.7], noise=0.1)
@@ -634,7 +634,7 @@ def test_default_is_the_cli_recipe_and_threads_do_not_change_it(
     one = calibrate(y, t, measure_dependence=False, n_jobs=1).to_dict()
     two = calibrate(y, t, measure_dependence=False, n_jobs=3).to_dict()
     assert one == two == cal.to_dict()
-    monkeypatch.setattr(calibration_module, "CONCURRENT_CANDIDATES", False)
+    monkeypatch.setattr(kernel_choice, "CONCURRENT_CANDIDATES", False)
     assert calibrate(y, t, measure_dependence=False).to_dict() == cal.to_dict()
     with pytest.raises(ValueError, match="n_jobs"):
         calibrate(y, t, n_jobs=0)
@@ -661,7 +661,8 @@ def test_shared_screen_keeps_sensors_that_belong() -> None:
 def test_kernel_choice_compares_the_same_sensors() -> None:
     """BIC is compared on the sensors every candidate kept: a fit that kept fewer
     sensors has a smaller REML magnitude and would otherwise win for that alone."""
-    from chronoception.perception.calibration import Calibrator, _bics
+    from chronoception.perception.calibration import Calibrator
+    from chronoception.perception.kernel_choice import _bics
 
     t = np.arange(1200) / 20.0
     y = sample_ou_frames(OUKernel(rate=0.65, noise=0.2), t, 15, seed=0)

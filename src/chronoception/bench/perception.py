@@ -319,15 +319,15 @@ _PLAIN_REML_CHILD = (
 #: once per recording (:data:`.scan_change.fitting.PREPARE_ONCE`), the commanded arcs
 #: computed once per estimate (:data:`.scan_change.likelihood.ARCS_ONCE`) and the
 #: latent-gap moments from one forward FFT (:data:`.scan_change.likelihood.ONE_FORWARD_FFT`),
-#: the candidate kernels fitted at the same time (:data:`.calibration.CONCURRENT_CANDIDATES`)
+#: the candidate kernels fitted at the same time (:data:`.kernel_choice.CONCURRENT_CANDIDATES`)
 #: and the REML fits driving L-BFGS-B directly (:data:`.reml.DIRECT_LBFGSB`); the scan
 #: matcher's compiled passes, and the window scores measured on threads, are today's in both
 _BEFORE_CHILD = (
-    "import sys; from chronoception.perception import calibration, reml; "
+    "import sys; from chronoception.perception import calibration, kernel_choice, reml; "
     "from chronoception.perception.scan_change import fitting, likelihood; "
     "calibration.COARSE_FRAMES = 0; fitting.ANALYTIC_GRADIENT = False; "
     "fitting.PREPARE_ONCE = False; likelihood.ARCS_ONCE = False; "
-    "likelihood.ONE_FORWARD_FFT = False; calibration.CONCURRENT_CANDIDATES = False; "
+    "likelihood.ONE_FORWARD_FFT = False; kernel_choice.CONCURRENT_CANDIDATES = False; "
     "reml.DIRECT_LBFGSB = False; "
     "from chronoception.cli import main; main(sys.argv[1:])"
 )

@@ -13,7 +13,8 @@ by 20-40 % on 20 s of data; REML removes that bias.  The gradient (paper
 eq. (3), label eq:Gderivates) comes from forward sensitivities of the Kalman
 filter (:mod:`.reml`), so a fit is O(N) per evaluation.  The kernel is any
 registered family (:data:`.kernel_families.KERNEL_FAMILIES`); its ``theta`` layout,
-search box and starting points come from the kernel itself.
+search box and starting points come from the kernel itself; ``kernel="auto"`` chooses
+the family by BIC (:mod:`.kernel_choice`).
 """
 
 from __future__ import annotations
@@ -77,8 +78,6 @@ MAX_CORRELATION_FRACTION = 0.5
 #: largest standard error of log lambda for which the Wald bound of the identifiability
 #: check is trusted (3: the 95 % interval of lambda spans a factor of ~360)
 WALD_MAX_LOG_SE = 3.0
-#: kernel families tried by ``kernel="auto"`` (one and two OU terms, chosen by BIC)
-AUTO_KERNELS = ("ou", "ou2")
 #: a log of at least twice this many frames runs the optimiser starts of a one-term
 #: kernel on every q-th frame first (q = frames // COARSE_FRAMES; the OU terms are exact
 #: at any spacing) and refines only the best of them on the whole log: a third of the
@@ -88,11 +87,6 @@ AUTO_KERNELS = ("ou", "ou2")
 #: standing in for the observation noise on the thinned log; measured on the OU world,
 #: 7 of 15 sensors fitted without noise).  0: every start on the whole log
 COARSE_FRAMES = 2000
-#: ``kernel="auto"`` fits its candidate families at the same time (each on its own
-#: threads), so that one's serial steps (the screening's stragglers, the diagnostics)
-#: overlap the other's fits; False: one after the other, as before.  The same fits
-#: either way (no fit depends on the threads it runs on)
-CONCURRENT_CANDIDATES = True
 
 
 #: (kernel, stderr, interval95) in data units
@@ -590,9 +584,9 @@ def calibrate(
         Kernel family: a name of :data:`.kernel_families.KERNEL_FAMILIES` (``"ou"``,
         ``"ou2"``, ``"matern32"``), ``"ouJ"``, a sum of term kinds
         (``"ou+matern32"``), or ``"auto"``: fit the families of
-        ``AUTO_KERNELS`` (one and two OU terms) and keep the one with the lower
-        BIC (-2 REML + parameters x log observations); the comparison is kept in
-        ``calibration.selection``.
+        :data:`.kernel_choice.AUTO_KERNELS` (one and two OU terms) and keep the one
+        with the lower BIC (-2 REML + parameters x log observations); the comparison
+        is kept in ``calibration.selection``.
     n_starts : int
         Optimiser starts per fit.
     exclude_nonstationary : bool
@@ -679,92 +673,11 @@ def calibrate(
         "n_jobs": n_jobs,
     }
     if isinstance(kernel, str) and kernel.strip().lower() == "auto":
-        return _calibrate_by_bic(frames, timestamps, options)
+        # kernel_choice fits its candidates with Calibrator: imported here, not at the top
+        from .kernel_choice import calibrate_by_bic
+
+        return calibrate_by_bic(frames, timestamps, options)
     est = Calibrator(n_terms=n_terms, kernel=kernel, **options)
     cal = est.fit(frames, timestamps).calibration_
     warn_if_uneven(cal.frame_spacing, "the calibration log's frames")
     return cal
-
-
-def _calibrate_by_bic(
-    frames: ArrayLike, timestamps: ArrayLike, options: dict[str, Any]
-) -> Calibration:
-    """Fit every family of ``AUTO_KERNELS``; keep the lowest BIC (-2 REML + P log n).
-
-    The window scores (:mod:`.dependence`) are measured for the chosen kernel only
-    (the candidates' are never used).  The candidates are fitted at the same time, each
-    on its own threads (:data:`CONCURRENT_CANDIDATES`; one after the other with
-    ``n_jobs=1``).
-    """
-    candidate_options = {**options, "measure_dependence": False}
-
-    def fit_candidate(name: str) -> Calibrator:
-        return Calibrator(kernel=name, **candidate_options).fit(frames, timestamps)
-
-    # BLAS held to one thread around all candidates: threadpoolctl's limit is process-wide,
-    # and each fit's own limit, left while another still runs, restores what it found
-    with threadpool_limits(limits=1, user_api="blas"):
-        # n_jobs=1: one thread in all, the candidates one after the other
-        alongside = CONCURRENT_CANDIDATES and n_threads(options["n_jobs"]) > 1
-        concurrent = len(AUTO_KERNELS) if alongside else 1
-        ests = dict(
-            zip(AUTO_KERNELS, map_threads(fit_candidate, AUTO_KERNELS, concurrent), strict=True)
-        )
-        bics, n_common = _bics(ests)
-        fits = {name: (bics[name], est.calibration_) for name, est in ests.items()}
-        best = min(fits, key=lambda name: fits[name][0])
-        chosen = fits[best][1]
-        if options["measure_dependence"]:
-            y = as_frames(frames, min_frames=MIN_OBSERVED)
-            t = validate_timestamps(timestamps, y.shape[0])
-            chosen.score_windows = measure_score_windows(
-                y, t, chosen.kernel, chosen.mean, chosen.included, n_jobs=options["n_jobs"]
-            )
-    chosen.selection = {
-        "criterion": "BIC",
-        "sensors_compared": n_common,
-        "candidates": {
-            name: {
-                "bic": bic,
-                "n_included": int(cal.included.size),
-                "acf_max_abs_diff": cal.acf_check.get("max_abs_diff"),
-            }
-            for name, (bic, cal) in fits.items()
-        },
-        "chosen": chosen.kernel_family,
-    }
-    warn_if_uneven(chosen.frame_spacing, "the calibration log's frames")
-    return chosen
-
-
-def _bics(ests: dict[str, Calibrator]) -> tuple[dict[str, float], int]:
-    """BIC = -2 REML + P log n of every candidate, on the same sensors, and how many.
-
-    Each candidate excludes the sensors its own kernel flags, and a fit on fewer sensors
-    has a smaller REML magnitude: compared as fitted, the candidate that excluded most
-    would win for it.  So where the candidates kept different sensors, each is scored
-    on the sensors all of them kept (its REML there at its fitted parameters, P and n
-    of those sensors); where they kept the same, on all of them, as fitted.
-    """
-    kept = [frozenset(est.calibration_.included.tolist()) for est in ests.values()]
-    shared_sensors = frozenset.intersection(*kept)
-    if len(set(kept)) == 1:
-        return {
-            name: -2.0 * est.calibration_.log_likelihood
-            + est.n_parameters_ * math.log(est.n_observations_)
-            for name, est in ests.items()
-        }, len(shared_sensors)
-    if not shared_sensors:
-        raise ValueError(
-            "the kernel candidates kept no sensor in common (each excluded the others' "
-            "sensors), so their BICs cannot be compared; choose the kernel (kernel='ou')"
-        )
-    common = np.array(sorted(shared_sensors), dtype=np.intp)
-    out: dict[str, float] = {}
-    for name, est in ests.items():
-        npar = est.family().template().n_parameters
-        ll = float(np.sum(est.sensor_log_likelihood_used_[common]))
-        p = npar if est.shared else npar * common.size
-        n = int(np.sum(est.sensor_observations_[common]))
-        out[name] = -2.0 * ll + p * math.log(n)
-    return out, common.size
