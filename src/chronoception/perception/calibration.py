@@ -516,48 +516,6 @@ def calibrate(
         uses the timestamps and is exact, but the elapsed-time estimate assumes
         evenly spaced frames (see ``calibration.frame_spacing``).
     """
-    if tuple(lidar_mount) != (0.0, 0.0, 0.0) and lidar is None:
-        raise ValueError(
-            "'lidar_mount' applies with 'commands' and 'lidar' (the scan-change model)"
-        )
-    if commands is not None or lidar is not None:
-        if commands is None or lidar is None:
-            raise ValueError(
-                "the efference-copy model needs both 'commands' [N, 2] and 'lidar' "
-                "(angle_min, angle_max, range_max)"
-            )
-        from .scan_change import fit_efference_copy
-
-        # the two models are independent: the scan-change fit runs in a thread beside the
-        # kernel's (both compiled without the GIL; each keeps the other's idle core busy);
-        # BLAS held to one thread around both (threadpoolctl's limit is process-wide)
-        with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(1) as pool:
-            scan_change = pool.submit(
-                fit_efference_copy,
-                frames,
-                timestamps,
-                commands,
-                lidar,
-                lidar_mount=lidar_mount,
-                n_jobs=n_jobs,
-            )
-            cal = calibrate(
-                frames,
-                timestamps,
-                shared,
-                n_terms=n_terms,
-                kernel=kernel,
-                n_starts=n_starts,
-                exclude_nonstationary=exclude_nonstationary,
-                measure_dependence=measure_dependence,
-                n_jobs=n_jobs,
-            )
-            cal.scan_change = scan_change.result()
-        return cal
-    if isinstance(n_terms, str):
-        if n_terms != "auto":
-            raise ValueError(f"'n_terms' must be a positive integer or 'auto', got {n_terms!r}")
-        kernel, n_terms = ("auto" if kernel is None else kernel), 1
     options: dict[str, Any] = {
         "shared": shared,
         "n_starts": n_starts,
@@ -565,10 +523,81 @@ def calibrate(
         "measure_dependence": measure_dependence,
         "n_jobs": n_jobs,
     }
-    if isinstance(kernel, str) and kernel.strip().lower() == "auto":
-        # kernel_choice fits its candidates with Calibrator: imported here, not at the top
-        from .kernel_choice import calibrate_by_bic
+    scan_change_inputs = _scan_change_inputs(commands, lidar, lidar_mount)
+    if scan_change_inputs is None:
+        return _calibrate_kernel(frames, timestamps, n_terms, kernel, options)
+    return _calibrate_beside_scan_change(
+        frames, timestamps, scan_change_inputs, lidar_mount, n_terms, kernel, options
+    )
 
+
+def _scan_change_inputs(
+    commands: ArrayLike | None,
+    lidar: tuple[float, float, float] | None,
+    lidar_mount: tuple[float, float, float],
+) -> tuple[ArrayLike, tuple[float, float, float]] | None:
+    """The commands and LIDAR of the scan-change model, checked; None: no such model."""
+    if tuple(lidar_mount) != (0.0, 0.0, 0.0) and lidar is None:
+        raise ValueError(
+            "'lidar_mount' applies with 'commands' and 'lidar' (the scan-change model)"
+        )
+    if commands is None and lidar is None:
+        return None
+    if commands is None or lidar is None:
+        raise ValueError(
+            "the efference-copy model needs both 'commands' [N, 2] and 'lidar' "
+            "(angle_min, angle_max, range_max)"
+        )
+    return commands, lidar
+
+
+def _calibrate_beside_scan_change(
+    frames: ArrayLike,
+    timestamps: ArrayLike,
+    scan_change_inputs: tuple[ArrayLike, tuple[float, float, float]],
+    lidar_mount: tuple[float, float, float],
+    n_terms: int | str,
+    kernel: str | KernelFamily | None,
+    options: dict[str, Any],
+) -> Calibration:
+    """The kernel's calibration with the scan-change model (efference copy) fitted beside it."""
+    from .scan_change import fit_efference_copy
+
+    commands, lidar = scan_change_inputs
+    # the two models are independent: the scan-change fit runs in a thread beside the
+    # kernel's (both compiled without the GIL; each keeps the other's idle core busy);
+    # BLAS held to one thread around both (threadpoolctl's limit is process-wide)
+    with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(1) as pool:
+        scan_change = pool.submit(
+            fit_efference_copy,
+            frames,
+            timestamps,
+            commands,
+            lidar,
+            lidar_mount=lidar_mount,
+            n_jobs=options["n_jobs"],
+        )
+        cal = _calibrate_kernel(frames, timestamps, n_terms, kernel, options)
+        cal.scan_change = scan_change.result()
+    return cal
+
+
+def _calibrate_kernel(
+    frames: ArrayLike,
+    timestamps: ArrayLike,
+    n_terms: int | str,
+    kernel: str | KernelFamily | None,
+    options: dict[str, Any],
+) -> Calibration:
+    """The kernel's calibration: the family asked for, or the one chosen by BIC ("auto")."""
+    # kernel_choice fits its candidates with Calibrator: imported here, not at the top
+    from .kernel_choice import calibrate_by_bic
+
+    if isinstance(n_terms, str):
+        if n_terms != "auto":
+            raise ValueError(f"'n_terms' must be a positive integer or 'auto', got {n_terms!r}")
+        kernel, n_terms = ("auto" if kernel is None else kernel), 1
+    if isinstance(kernel, str) and kernel.strip().lower() == "auto":
         return calibrate_by_bic(frames, timestamps, options)
     est = Calibrator(n_terms=n_terms, kernel=kernel, **options)
     cal = est.fit(frames, timestamps).calibration_
