@@ -13,7 +13,8 @@ by 20-40 % on 20 s of data; REML removes that bias.  The gradient (paper
 eq. (3), label eq:Gderivates) comes from forward sensitivities of the Kalman
 filter (:mod:`.reml`), so a fit is O(N) per evaluation.  The kernel is any
 registered family (:data:`.kernel_families.KERNEL_FAMILIES`); its ``theta`` layout,
-search box and starting points come from the kernel itself.
+search box and starting points come from the kernel itself; ``kernel="auto"`` chooses
+the family by BIC (:mod:`.kernel_choice`).
 """
 
 from __future__ import annotations
@@ -48,8 +49,8 @@ from .reml import (
     lag1_rate,
     log_parameter_covariance,
     maximise_reml,
-    maximise_reml_segments,
 )
+from .sensor_screens import identifiability, mean_shift, unlike_shared
 from .spacing import BREAK_FACTOR, frame_spacing, warn_if_uneven
 from .threads import map_threads, n_threads
 
@@ -61,24 +62,11 @@ __all__ = [
     "concatenate_recordings",
 ]
 
-#: |z| of the GLS mean shift between the two halves of the record above which a
-#: sensor is flagged as non-stationary
-NONSTATIONARY_Z = 5.0
-#: the same under a kernel refitted to the two halves (heavier tails: half the data per mean)
-NONSTATIONARY_Z_SPLIT = 5.5
 #: shared mode: a sensor whose own kernel beats the shared one by a likelihood ratio
 #: beyond the chi-square quantile at this level is excluded (hundreds of sensors: small)
 SHARED_LR_ALPHA = 1e-4
 #: shared mode: screen-and-refit rounds at most (they stop once the same sensors are kept)
 SHARED_SCREEN_ROUNDS = 4
-#: a sensor whose correlation time 1/lambda exceeds this fraction of the record is
-#: flagged as non-stationary on this time scale (its mean and lambda are not identified)
-MAX_CORRELATION_FRACTION = 0.5
-#: largest standard error of log lambda for which the Wald bound of the identifiability
-#: check is trusted (3: the 95 % interval of lambda spans a factor of ~360)
-WALD_MAX_LOG_SE = 3.0
-#: kernel families tried by ``kernel="auto"`` (one and two OU terms, chosen by BIC)
-AUTO_KERNELS = ("ou", "ou2")
 #: a log of at least twice this many frames runs the optimiser starts of a one-term
 #: kernel on every q-th frame first (q = frames // COARSE_FRAMES; the OU terms are exact
 #: at any spacing) and refines only the best of them on the whole log: a third of the
@@ -88,11 +76,6 @@ AUTO_KERNELS = ("ou", "ou2")
 #: standing in for the observation noise on the thinned log; measured on the OU world,
 #: 7 of 15 sensors fitted without noise).  0: every start on the whole log
 COARSE_FRAMES = 2000
-#: ``kernel="auto"`` fits its candidate families at the same time (each on its own
-#: threads), so that one's serial steps (the screening's stragglers, the diagnostics)
-#: overlap the other's fits; False: one after the other, as before.  The same fits
-#: either way (no fit depends on the threads it runs on)
-CONCURRENT_CANDIDATES = True
 
 
 #: (kernel, stderr, interval95) in data units
@@ -301,116 +284,20 @@ class Calibrator:
         if reason is not None and self.exclude_nonstationary:
             excluded[i] = reason
 
-    @staticmethod
-    def _zshift(rec: Record, i: int, theta: FloatArray) -> float:
-        """|difference of the GLS means of the two halves| / its sd, under kernel ``theta``."""
-        half = rec.z.shape[0] // 2
-        (mu1, v1), (mu2, v2) = (
-            gls_mean(rec.template, *rec.series(i, lo, hi), theta)
-            for lo, hi in ((0, half), (half, rec.z.shape[0]))
-        )
-        return abs(mu1 - mu2) / math.sqrt(v1 + v2)
-
-    def _mean_shift(self, rec: Record, i: int, theta: FloatArray) -> str | None:
-        """A step or drift in the mean of sensor i, or None.
-
-        Two z statistics for the difference of the GLS means of the two halves:
-        under ``theta`` (fitted to the whole record: sensitive to drifts), and under
-        a kernel refitted to the two halves with a mean each (the alternative's
-        kernel: a step makes the whole-record kernel slow, which inflates the
-        variance of the half means and hides the step).  The second kernel comes
-        from half the data per mean, so its z has heavier tails: a higher threshold.
-        """
-        n = rec.z.shape[0]
-        segments = [rec.series(i, lo, hi) for lo, hi in ((0, n // 2), (n // 2, n))]
-        if any(np.count_nonzero(~np.isnan(z)) < MIN_OBSERVED for z, _ in segments):
-            return None
-        z_whole = self._zshift(rec, i, theta)
-        if z_whole > NONSTATIONARY_Z:
-            return (
-                f"non-stationary: the mean shifts between the two halves of the record "
-                f"(z = {z_whole:.1f} > {NONSTATIONARY_Z:g})"
-            )
-        split = maximise_reml_segments(rec.template, segments, theta, rec.bounds)
-        z_split = self._zshift(rec, i, split)
-        if z_split <= NONSTATIONARY_Z_SPLIT:
-            return None
-        return (
-            f"non-stationary: the mean shifts between the two halves of the record "
-            f"(z = {z_split:.1f} > {NONSTATIONARY_Z_SPLIT:g} under a kernel for the halves)"
-        )
-
-    def _identifiability(
-        self, rec: Record, i: int, theta: FloatArray, c: FloatArray, ll: float
-    ) -> str | None:
-        """None if sensor i's slowest correlation time is shorter than half the record.
-
-        First the Wald upper bound of lambda; where it fails (or lambda sits at its
-        lower bound), the profile likelihood decides: the sensor is kept if forcing
-        1/lambda = half the record costs less than 1.92 (the 95 % chi-square/2).
-        """
-        rate_idx = list(rec.template.rate_indices)
-        slow = rate_idx[int(np.argmin(theta[rate_idx]))]
-        threshold = 1.0 / (MAX_CORRELATION_FRACTION * rec.duration)
-        var = c[slow, slow]
-        se = float(np.sqrt(var)) if np.isfinite(var) and var >= 0 else math.inf
-        # log scale (a huge se would overflow exp); an se over WALD_MAX_LOG_SE makes
-        # the Wald bound meaningless, and the profile likelihood decides instead
-        if se <= WALD_MAX_LOG_SE and float(theta[slow]) + 1.96 * se > math.log(threshold):
-            return None
-        if float(theta[slow]) >= math.log(threshold):
-            # the fitted correlation time is already shorter than half the record, so it
-            # cannot be longer at 95 %: a large se here means two terms with alike rates
-            # (unidentified apart), and forcing one to the threshold is rejected because
-            # the sensor is fast, not because it is slow
-            return None
-        fixed = list(rec.bounds)
-        fixed[slow] = (math.log(threshold), math.log(threshold))
-        start = theta.copy()
-        start[slow] = math.log(threshold)
-        objective = rec.objective(np.array([i], dtype=np.intp))
-        _, ll_fixed = maximise_reml(objective, [start], fixed)
-        if ll - ll_fixed < 1.92:
-            return None
-        return (
-            f"non-stationary or too slow for this record: correlation time 1/lambda = "
-            f"{math.exp(-float(theta[slow])):.3g} s, longer than "
-            f"{MAX_CORRELATION_FRACTION:g} x the record ({rec.duration:.3g} s) at 95 %; record longer"
-        )
-
     def _screen_each(
         self, rec: Record, fits: SensorFits, usable: IntArray, excluded: dict[int, str]
     ) -> None:
-        """Step 3 (per-sensor mode): a mean shift, else an unidentified slow rate."""
+        """Step 3 (per-sensor mode): a mean shift, else an unidentified slow rate
+        (:mod:`.sensor_screens`)."""
 
         def screen(i: int) -> str | None:
             theta = fits.own_params[i]
-            return self._mean_shift(rec, i, theta) or self._identifiability(
+            return mean_shift(rec, i, theta) or identifiability(
                 rec, i, theta, fits.cov[i], float(fits.own_ll[i])
             )
 
         for i, reason in zip(usable, map_threads(screen, usable, self._threads), strict=True):
             self._flag(excluded, int(i), reason)
-
-    def _unlike_shared(
-        self, rec: Record, i: int, theta: FloatArray, own_ll: float, lr_limit: float
-    ) -> str | None:
-        """Why sensor i cannot share kernel ``theta`` (a mean shift, or its own kernel fits
-        far better by the likelihood ratio), or None."""
-        z = self._zshift(rec, i, theta)
-        if z > NONSTATIONARY_Z:
-            return (
-                f"non-stationary: the mean shifts between the two halves of the record "
-                f"(z = {z:.1f} > {NONSTATIONARY_Z:g} under the shared kernel)"
-            )
-        values, _ = rec.objective(np.array([i], dtype=np.intp))(theta)
-        lr = 2.0 * (own_ll - float(values[0]))
-        if lr > lr_limit:
-            return (
-                f"non-stationary or unlike the other sensors: its own kernel fits far "
-                f"better than the shared one (likelihood ratio {lr:.1f} > {lr_limit:.1f})"
-            )
-        return None
 
     def _shared_fit(
         self, rec: Record, fits: SensorFits, usable: IntArray, excluded: dict[int, str]
@@ -435,7 +322,7 @@ class Calibrator:
         for round_ in range(SHARED_SCREEN_ROUNDS):
             screened: dict[int, str] = {}
             for i in usable:
-                reason = self._unlike_shared(rec, int(i), theta, float(fits.own_ll[i]), lr_limit)
+                reason = unlike_shared(rec, int(i), theta, float(fits.own_ll[i]), lr_limit)
                 self._flag(screened, int(i), reason)
             if round_ > 0 and screened.keys() == flagged.keys():
                 flagged = screened  # theta is already the fit of these sensors
@@ -590,9 +477,9 @@ def calibrate(
         Kernel family: a name of :data:`.kernel_families.KERNEL_FAMILIES` (``"ou"``,
         ``"ou2"``, ``"matern32"``), ``"ouJ"``, a sum of term kinds
         (``"ou+matern32"``), or ``"auto"``: fit the families of
-        ``AUTO_KERNELS`` (one and two OU terms) and keep the one with the lower
-        BIC (-2 REML + parameters x log observations); the comparison is kept in
-        ``calibration.selection``.
+        :data:`.kernel_choice.AUTO_KERNELS` (one and two OU terms) and keep the one
+        with the lower BIC (-2 REML + parameters x log observations); the comparison
+        is kept in ``calibration.selection``.
     n_starts : int
         Optimiser starts per fit.
     exclude_nonstationary : bool
@@ -629,48 +516,6 @@ def calibrate(
         uses the timestamps and is exact, but the elapsed-time estimate assumes
         evenly spaced frames (see ``calibration.frame_spacing``).
     """
-    if tuple(lidar_mount) != (0.0, 0.0, 0.0) and lidar is None:
-        raise ValueError(
-            "'lidar_mount' applies with 'commands' and 'lidar' (the scan-change model)"
-        )
-    if commands is not None or lidar is not None:
-        if commands is None or lidar is None:
-            raise ValueError(
-                "the efference-copy model needs both 'commands' [N, 2] and 'lidar' "
-                "(angle_min, angle_max, range_max)"
-            )
-        from .scan_change import fit_efference_copy
-
-        # the two models are independent: the scan-change fit runs in a thread beside the
-        # kernel's (both compiled without the GIL; each keeps the other's idle core busy);
-        # BLAS held to one thread around both (threadpoolctl's limit is process-wide)
-        with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(1) as pool:
-            scan_change = pool.submit(
-                fit_efference_copy,
-                frames,
-                timestamps,
-                commands,
-                lidar,
-                lidar_mount=lidar_mount,
-                n_jobs=n_jobs,
-            )
-            cal = calibrate(
-                frames,
-                timestamps,
-                shared,
-                n_terms=n_terms,
-                kernel=kernel,
-                n_starts=n_starts,
-                exclude_nonstationary=exclude_nonstationary,
-                measure_dependence=measure_dependence,
-                n_jobs=n_jobs,
-            )
-            cal.scan_change = scan_change.result()
-        return cal
-    if isinstance(n_terms, str):
-        if n_terms != "auto":
-            raise ValueError(f"'n_terms' must be a positive integer or 'auto', got {n_terms!r}")
-        kernel, n_terms = ("auto" if kernel is None else kernel), 1
     options: dict[str, Any] = {
         "shared": shared,
         "n_starts": n_starts,
@@ -678,106 +523,83 @@ def calibrate(
         "measure_dependence": measure_dependence,
         "n_jobs": n_jobs,
     }
+    scan_change_inputs = _scan_change_inputs(commands, lidar, lidar_mount)
+    if scan_change_inputs is None:
+        return _calibrate_kernel(frames, timestamps, n_terms, kernel, options)
+    return _calibrate_beside_scan_change(
+        frames, timestamps, scan_change_inputs, lidar_mount, n_terms, kernel, options
+    )
+
+
+def _scan_change_inputs(
+    commands: ArrayLike | None,
+    lidar: tuple[float, float, float] | None,
+    lidar_mount: tuple[float, float, float],
+) -> tuple[ArrayLike, tuple[float, float, float]] | None:
+    """The commands and LIDAR of the scan-change model, checked; None: no such model."""
+    if tuple(lidar_mount) != (0.0, 0.0, 0.0) and lidar is None:
+        raise ValueError(
+            "'lidar_mount' applies with 'commands' and 'lidar' (the scan-change model)"
+        )
+    if commands is None and lidar is None:
+        return None
+    if commands is None or lidar is None:
+        raise ValueError(
+            "the efference-copy model needs both 'commands' [N, 2] and 'lidar' "
+            "(angle_min, angle_max, range_max)"
+        )
+    return commands, lidar
+
+
+def _calibrate_beside_scan_change(
+    frames: ArrayLike,
+    timestamps: ArrayLike,
+    scan_change_inputs: tuple[ArrayLike, tuple[float, float, float]],
+    lidar_mount: tuple[float, float, float],
+    n_terms: int | str,
+    kernel: str | KernelFamily | None,
+    options: dict[str, Any],
+) -> Calibration:
+    """The kernel's calibration with the scan-change model (efference copy) fitted beside it."""
+    from .scan_change import fit_efference_copy
+
+    commands, lidar = scan_change_inputs
+    # the two models are independent: the scan-change fit runs in a thread beside the
+    # kernel's (both compiled without the GIL; each keeps the other's idle core busy);
+    # BLAS held to one thread around both (threadpoolctl's limit is process-wide)
+    with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(1) as pool:
+        scan_change = pool.submit(
+            fit_efference_copy,
+            frames,
+            timestamps,
+            commands,
+            lidar,
+            lidar_mount=lidar_mount,
+            n_jobs=options["n_jobs"],
+        )
+        cal = _calibrate_kernel(frames, timestamps, n_terms, kernel, options)
+        cal.scan_change = scan_change.result()
+    return cal
+
+
+def _calibrate_kernel(
+    frames: ArrayLike,
+    timestamps: ArrayLike,
+    n_terms: int | str,
+    kernel: str | KernelFamily | None,
+    options: dict[str, Any],
+) -> Calibration:
+    """The kernel's calibration: the family asked for, or the one chosen by BIC ("auto")."""
+    # kernel_choice fits its candidates with Calibrator: imported here, not at the top
+    from .kernel_choice import calibrate_by_bic
+
+    if isinstance(n_terms, str):
+        if n_terms != "auto":
+            raise ValueError(f"'n_terms' must be a positive integer or 'auto', got {n_terms!r}")
+        kernel, n_terms = ("auto" if kernel is None else kernel), 1
     if isinstance(kernel, str) and kernel.strip().lower() == "auto":
-        return _calibrate_by_bic(frames, timestamps, options)
+        return calibrate_by_bic(frames, timestamps, options)
     est = Calibrator(n_terms=n_terms, kernel=kernel, **options)
     cal = est.fit(frames, timestamps).calibration_
     warn_if_uneven(cal.frame_spacing, "the calibration log's frames")
     return cal
-
-
-def _calibrate_by_bic(
-    frames: ArrayLike, timestamps: ArrayLike, options: dict[str, Any]
-) -> Calibration:
-    """Fit every family of ``AUTO_KERNELS``; keep the lowest BIC (-2 REML + P log n).
-
-    The window scores (:mod:`.dependence`) are measured for the chosen kernel only
-    (the candidates' are never used).  The candidates are fitted at the same time, each
-    on its own threads (:data:`CONCURRENT_CANDIDATES`; one after the other with
-    ``n_jobs=1``).
-    """
-    candidate_options = {**options, "measure_dependence": False}
-
-    def fit_candidate(name: str) -> Calibrator:
-        return Calibrator(kernel=name, **candidate_options).fit(frames, timestamps)
-
-    # BLAS held to one thread around all candidates: threadpoolctl's limit is process-wide,
-    # and each fit's own limit, left while another still runs, restores what it found
-    with threadpool_limits(limits=1, user_api="blas"):
-        # n_jobs=1: one thread in all, the candidates one after the other
-        alongside = CONCURRENT_CANDIDATES and n_threads(options["n_jobs"]) > 1
-        concurrent = len(AUTO_KERNELS) if alongside else 1
-        ests = dict(
-            zip(AUTO_KERNELS, map_threads(fit_candidate, AUTO_KERNELS, concurrent), strict=True)
-        )
-        bics, n_common = _bics(ests)
-        fits = {name: (bics[name], est.calibration_) for name, est in ests.items()}
-        best = min(fits, key=lambda name: fits[name][0])
-        chosen = fits[best][1]
-        if options["measure_dependence"]:
-            y = as_frames(frames, min_frames=MIN_OBSERVED)
-            t = validate_timestamps(timestamps, y.shape[0])
-            chosen.score_windows = measure_score_windows(
-                y, t, chosen.kernel, chosen.mean, chosen.included, n_jobs=options["n_jobs"]
-            )
-    chosen.selection = {
-        "criterion": "BIC",
-        "sensors_compared": n_common,
-        "candidates": {
-            name: {
-                "bic": bic,
-                "n_included": int(cal.included.size),
-                "acf_max_abs_diff": cal.acf_check.get("max_abs_diff"),
-            }
-            for name, (bic, cal) in fits.items()
-        },
-        "chosen": chosen.kernel_family,
-    }
-    warn_if_uneven(chosen.frame_spacing, "the calibration log's frames")
-    return chosen
-
-
-def _bics(ests: dict[str, Calibrator]) -> tuple[dict[str, float], int]:
-    """BIC = -2 REML + P log n of every candidate, on the same sensors, and how many.
-
-    Each candidate excludes the sensors its own kernel flags, and a fit on fewer sensors
-    has a smaller REML magnitude: compared as fitted, the candidate that excluded most
-    would win for it.  So where the candidates kept different sensors, each is scored
-    on the sensors all of them kept (its REML there at its fitted parameters, P and n
-    of those sensors); where they kept the same, on all of them, as fitted.
-    """
-    kept = [frozenset(est.calibration_.included.tolist()) for est in ests.values()]
-    shared_sensors = frozenset.intersection(*kept)
-    if len(set(kept)) == 1:
-        return {
-            name: -2.0 * est.calibration_.log_likelihood
-            + est.n_parameters_ * math.log(est.n_observations_)
-            for name, est in ests.items()
-        }, len(shared_sensors)
-    if not shared_sensors:
-        raise ValueError(
-            "the kernel candidates kept no sensor in common (each excluded the others' "
-            "sensors), so their BICs cannot be compared; choose the kernel (kernel='ou')"
-        )
-    common = np.array(sorted(shared_sensors), dtype=np.intp)
-    out: dict[str, float] = {}
-    for name, est in ests.items():
-        npar = est.family().template().n_parameters
-        ll = float(np.sum(est.sensor_log_likelihood_used_[common]))
-        p = npar if est.shared else npar * common.size
-        n = int(np.sum(est.sensor_observations_[common]))
-        out[name] = -2.0 * ll + p * math.log(n)
-    return out, common.size
-    common = np.array(sorted(frozenset.intersection(*kept)), dtype=np.intp)
-    if common.size == 0:
-        raise ValueError(
-            "the kernel candidates kept no sensor in common (each excluded the others' "
-            "sensors), so their BICs cannot be compared; choose the kernel (kernel='ou')"
-        )
-    for name, est in ests.items():
-        npar = est.family().template().n_parameters
-        ll = float(np.sum(est.sensor_log_likelihood_used_[common]))
-        p = npar if est.shared else npar * common.size
-        n = int(np.sum(est.sensor_observations_[common]))
-        out[name] = (-2.0 * ll + p * math.log(n), est)
-    return out
