@@ -322,10 +322,10 @@ def test_simulate_takes_worlds_and_defaults_from_the_registry(
 ) -> None:
     import typing
 
-    from chronoception import cli
     from chronoception.worlds import WORLDS, OUWorldConfig, RobotWorldConfig
+    from chronoception.worlds.cli import simulate_command
 
-    hints = typing.get_type_hints(cli.simulate, include_extras=True)
+    hints = typing.get_type_hints(simulate_command, include_extras=True)
     help_text = hints["world"].__metadata__[0].help
     assert all(name in help_text for name in WORLDS.names())
     for world, n in (("ou", OUWorldConfig().n_sensors), ("robot", RobotWorldConfig().n_beams)):

@@ -22,11 +22,12 @@ import numpy as np
 import typer
 
 from .benchmark.cli import baselines_command, evaluate_agent_command
-from .cli_options import component_option, output_dir, output_file, quick_option, seed_option
+from .cli_options import CLIError, output_dir, output_file, quick_option, seed_option
 from .engines.cli import fit_command, fit_recovery_command, sweep_command
 from .experiments.cli import perception_benchmark_command, reproduce_command
 from .learning.cli import train_command
 from .report.cli import report_command
+from .worlds.cli import simulate_command
 
 app = typer.Typer(
     name="chronoception",
@@ -36,10 +37,6 @@ app = typer.Typer(
     # plain Click help: Typer's rich panels cost ~0.3 s per --help (rich.markdown, layout)
     rich_markup_mode=None,
 )
-
-
-class CLIError(Exception):
-    """A user-facing error: printed as one line, exit code 2."""
 
 
 def _version_callback(value: bool) -> None:
@@ -66,6 +63,11 @@ def _root(
         if help_text:
             typer.echo(help_text)
         raise typer.Exit(2)
+
+
+# the help lists the commands in the order they are registered: simulate (worlds/cli.py)
+# first, then calibrate, estimate, robot-study and bench (below), then the later stages'
+app.command("simulate")(simulate_command)
 
 
 def _print_json(data: Any) -> None:
@@ -171,123 +173,6 @@ def _parse_lidar(text: str | None) -> tuple[float, float, float] | None:
     return a_min, a_max, r_max
 
 
-def _world_names() -> tuple[str, str]:
-    """(the default world, help listing every registered world)."""
-    from .learning.config import TrainingConfig
-    from .worlds import WORLDS
-
-    return WORLDS.default_name(TrainingConfig, "world"), f"World: {WORLDS.describe()}."
-
-
-_DEFAULT_WORLD, _WORLD_HELP = _world_names()
-
-
-@app.command()
-def simulate(
-    out: Annotated[
-        Path,
-        output_file(
-            "Log to write: .csv, .npz, .parquet, or .mcap/.db3 for a ROS 2 bag "
-            "(run.mcap -> bag directory run/ with run/run.mcap)."
-        ),
-    ],
-    world: Annotated[str, typer.Option("--world", help=_WORLD_HELP)] = _DEFAULT_WORLD,
-    world_option: Annotated[
-        list[str] | None,
-        component_option(
-            "world",
-            "-w",
-            "ou: n_sensors=6, rate_hz=20, kernel_spec=ou2:rates=0.5/3,scales=1/0.5,noise=0.3; "
-            "robot: n_beams=24, robot_speed_m_s=0.3; any world: sensor_step=K (every K-th "
-            "sensor)",
-        ),
-    ] = None,
-    duration: Annotated[float, typer.Option(help="Recording length in seconds.")] = 60.0,
-    seed: Annotated[int, seed_option("Random seed.")] = 0,
-) -> None:
-    """Record a sensor log (with timestamps) from a simulated world."""
-    from .io import write_log, write_rosbag
-    from .registry import parse_assignments
-    from .worlds import WORLDS, make_world_config
-
-    if not (duration > 0 and np.isfinite(duration)):
-        raise CLIError(f"--duration must be > 0, got {duration}")
-    name = WORLDS.canonical(world)
-    values = parse_assignments(world_option or [], "--world-option")
-    w = make_world_config(name, values, text=True).build()
-    suffix = out.suffix.lower()
-    w.reset(seed)
-    t, frames, commands = _record(w, duration)
-    if t.size < 2:
-        raise CLIError("the recording has fewer than two scans; increase --duration or rate_hz")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    scan, mount = _laser_scan(w), _lidar_mount_of(w)
-    if suffix in (".mcap", ".db3"):
-        target = out.with_suffix("")
-        write_rosbag(
-            target,
-            frames,
-            t,
-            angle_min=scan[0] if scan else -np.pi,
-            angle_max=scan[1] if scan else np.pi,
-            range_min=scan[2] if scan else float(np.nanmin(frames)),
-            range_max=scan[3] if scan else float(np.nanmax(frames)),
-            storage="mcap" if suffix == ".mcap" else "sqlite3",
-            commands=commands,
-            lidar_mount=mount,
-        )
-        where = f"ROS 2 bag {target}/ ({target / (target.name + suffix)})"
-    else:
-        keeps = suffix in (".npz", ".parquet")  # a CSV has nowhere to put the LIDAR's
-        lidar = (scan[0], scan[1], scan[3]) if scan and keeps else None
-        names = [f"s{i}" for i in range(w.n_sensors)]
-        kept_mount = mount if keeps else None
-        write_log(out, frames, t, names, commands=commands, lidar=lidar, lidar_mount=kept_mount)
-        where = str(out)
-    extra = " and the robot's velocity commands" if commands is not None else ""
-    typer.echo(
-        f"wrote {where}: {t.size} frames x {w.n_sensors} sensors over {t[-1]:.3g} s{extra} "
-        f"({name} world, seed {seed})"
-    )
-    if commands is not None and scan is not None and suffix == ".csv":
-        typer.echo(
-            f"  the LIDAR's beams (for calibrate --lidar): "
-            f"{scan[0]!r},{scan[1]!r},{scan[3]!r}"  # shortest text that reads back exactly
-        )
-        if mount is not None:
-            typer.echo(
-                "  where the LIDAR sits (for calibrate --lidar-mount): "
-                f"{mount[0]!r},{mount[1]!r},{mount[2]!r}"
-            )
-
-
-def _record(world: Any, duration: float) -> tuple[Any, Any, Any]:
-    """(timestamps, frames, commands or None): a robot's commands come with its scans."""
-    from .worlds import RobotWorld, SensorSubsetWorld
-
-    inner, kept = (
-        (world.world, world.sensors) if isinstance(world, SensorSubsetWorld) else (world, None)
-    )
-    if not isinstance(inner, RobotWorld):
-        t, frames = world.advance(duration)
-        return t, frames, None
-    t, frames, commands = inner.advance_with_commands(duration)
-    return t, (frames if kept is None else frames[:, list(kept)]), commands
-
-
-def _laser_scan(world: Any) -> tuple[float, float, float, float] | None:
-    """(angle_min, angle_max, range_min, range_max) of a LIDAR world's beams read, if any."""
-    from .worlds import RobotWorld, SensorSubsetWorld
-
-    inner, kept = (
-        (world.world, world.sensors) if isinstance(world, SensorSubsetWorld) else (world, None)
-    )
-    if not isinstance(inner, RobotWorld):
-        return None
-    angles = inner.beam_angles if kept is None else inner.beam_angles[kept]
-    return float(angles[0]), float(angles[-1]), float(inner.range_min), float(inner.range_max)
-
-
 def _selection_line(selection: dict[str, Any]) -> str:
     """What ``calibrate`` says of the kernel choice: the candidates' BICs, and on which
     sensors when the candidates did not keep the same ones."""
@@ -297,19 +182,6 @@ def _selection_line(selection: dict[str, Any]) -> str:
     differ = common is not None and kept != {common}
     on = f"; on the {common} sensors all kept" if differ else ""
     return f"kernel chosen by BIC: {selection['chosen']} ({cands}{on})"
-
-
-def _lidar_mount_of(world: Any) -> tuple[float, float, float] | None:
-    """A robot world's ``lidar_mount`` when it is not at the centre facing forward (a
-    bag then says where the LIDAR sits, in /tf_static, and an .npz or .parquet log
-    beside its beams), else None."""
-    from .worlds import RobotWorld, SensorSubsetWorld
-
-    inner = world.world if isinstance(world, SensorSubsetWorld) else world
-    if not isinstance(inner, RobotWorld):
-        return None
-    x, y, yaw = (float(v) for v in inner.config.lidar_mount)
-    return None if (x, y, yaw) == (0.0, 0.0, 0.0) else (x, y, yaw)
 
 
 #: the families of perception.kernel_families.KERNEL_FAMILIES (written out so that --help does not

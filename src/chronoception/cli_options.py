@@ -4,7 +4,8 @@ Values are checked when the command line is parsed, before any work starts: numb
 their declared ranges (``typer.Option(min=...)``), input files by ``exists=True``, and
 output locations by :func:`output_file` / :func:`output_dir` (a results directory under a
 regular file, or without write permission, fails at once, not after an hour of training).
-Every such error is one line and exit code 2 (:func:`chronoception.cli.main`).
+Every such error is one line and exit code 2 (:func:`chronoception.cli.main`), as is a
+:class:`CLIError`, which a command raises for input it refuses once it runs.
 
 Light on purpose (Typer only): every command module imports it while ``--help`` is built.
 """
@@ -18,6 +19,7 @@ from typing import Any
 import typer
 
 __all__ = [
+    "CLIError",
     "check_output",
     "component_option",
     "input_file",
@@ -26,6 +28,10 @@ __all__ = [
     "quick_option",
     "seed_option",
 ]
+
+
+class CLIError(Exception):
+    """A user-facing error: printed as one line, exit code 2."""
 
 
 def check_output(path: Path, *, directory: bool) -> Path:
