@@ -16,7 +16,7 @@ import json
 import sys
 import warnings
 from pathlib import Path
-from typing import Annotated, Any, NoReturn, TextIO
+from typing import TYPE_CHECKING, Annotated, Any, NoReturn, TextIO
 
 import numpy as np
 import typer
@@ -28,6 +28,9 @@ from .experiments.cli import perception_benchmark_command, reproduce_command
 from .learning.cli import train_command
 from .report.cli import report_command
 from .worlds.cli import simulate_command
+
+if TYPE_CHECKING:
+    from .perception import Calibration, ElapsedTimeEstimate
 
 app = typer.Typer(
     name="chronoception",
@@ -360,38 +363,15 @@ def estimate_command(
 ) -> None:
     """Estimate how long the interval spanned by the log lasted, from the frames (and the
     robot's velocity commands, when the log has them) alone."""
-    from .perception import Calibration, estimate_elapsed_time, frame_spacing, nearest_frames
-    from .perception.spacing import warn_if_uneven
+    from .perception import estimate_elapsed_time
 
-    try:
-        text = calibration.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CLIError(
-            f"cannot read calibration {calibration}: {getattr(exc, 'strerror', None) or exc}"
-        ) from None
-    try:
-        cal = Calibration.from_json(text)
-    except ValueError as exc:
-        raise CLIError(f"{calibration}: {exc}") from None
+    cal = _read_calibration(calibration)
     if model not in ("auto", "gp", "scan-change"):
         raise CLIError(f"--model must be auto, gp or scan-change, got {model!r}")
     data = _read(log, topic, out_of_range, command_topic)
-    if model == "scan-change" and data.commands is None:
-        raise CLIError(f"{log}: --model scan-change needs the log's velocity commands")
-    if model == "scan-change" and cal.scan_change is None:
-        raise CLIError(f"{calibration}: --model scan-change needs a calibration with commands")
-    use_commands = model != "gp" and data.commands is not None and cal.scan_change is not None
-    if data.timestamps is not None and data.timestamps.size >= 2:
-        warn_if_uneven(
-            frame_spacing(data.timestamps),
-            f"the frames of {log} (by its timestamps, which the estimate does not use)",
-        )
-    y = data.frames
-    commands = data.commands
-    if frames is not None:
-        keep = nearest_frames(y.shape[0], frames)
-        y = y[keep]
-        commands = None if commands is None else commands[keep]
+    use_commands = _uses_scan_change(model, data, cal, log, calibration)
+    _warn_if_unevenly_stamped(data, log)
+    y, commands = _chosen_frames(data, frames)
     if use_commands and sensors is not None:
         raise CLIError("--sensors applies to the gp model only (add --model gp)")
     if narrow and not use_commands:
@@ -404,32 +384,9 @@ def estimate_command(
         if use_commands:
             # the log's own LIDAR limit, where it says one: its misses are misses
             limit = None if data.lidar is None else float(data.lidar[2])
-            if narrow and not as_json and cal.scan_change is not None:
-                # --narrow changes nothing where the calibration's held-out windows of
-                # this length erred no less than the posterior said (kappa >= 1, e.g. a
-                # calibration from too few windows) or outside its movement: say so,
-                # from the default's interval beside it (the window matched once)
-                from .perception.scan_change import estimates_from_features, window_features
-
-                feats = window_features(y, commands, cal.scan_change, limit)
-                est, wide = estimates_from_features(
-                    feats, cal.scan_change, prior, narrow=(True, False)
-                )
-                narrow_note = (
-                    " (narrowed at home)"
-                    if est.interval95 != wide.interval95
-                    else " (--narrow: not narrowed, "
-                    + (
-                        "the window's movement lies outside the calibration's)"
-                        if est.outside_calibration
-                        else "the calibration's held-out windows of this length erred no "
-                        "less than the posterior says)"
-                    )
-                )
-            else:
-                est = estimate_elapsed_time(
-                    y, cal, prior=prior, commands=commands, range_max=limit, narrow=narrow
-                )
+            est, narrow_note = _scan_change_estimate(
+                y, commands, cal, limit, prior, narrow, explain=not as_json
+            )
         else:
             est = estimate_elapsed_time(y, cal, prior=prior, sensors=sensors)
     except ValueError as exc:
@@ -437,12 +394,116 @@ def estimate_command(
     if as_json:
         _print_json(est.to_dict())
         return
-    lo, hi = est.interval95
     how = (
         "scan-change model with the robot's commands" + narrow_note
         if use_commands
         else f"Cramer-Rao sd {est.crb_sd:.3g} s; {est.sensors.size} sensors"
     )
+    _echo_estimate(est, how)
+
+
+def _read_calibration(path: Path) -> Calibration:
+    """The calibration in the JSON file ``path``; a one-line error if it cannot be read."""
+    from .perception import Calibration
+
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CLIError(
+            f"cannot read calibration {path}: {getattr(exc, 'strerror', None) or exc}"
+        ) from None
+    try:
+        return Calibration.from_json(text)
+    except ValueError as exc:
+        raise CLIError(f"{path}: {exc}") from None
+
+
+def _uses_scan_change(
+    model: str, data: Any, cal: Calibration, log: Path, calibration: Path
+) -> bool:
+    """Whether ``estimate`` uses the scan-change model: with ``--model auto``, when the log
+    has velocity commands and the calibration that model; ``--model scan-change`` needs
+    both (a one-line error naming what lacks them); ``--model gp`` never."""
+    if model == "scan-change" and data.commands is None:
+        raise CLIError(f"{log}: --model scan-change needs the log's velocity commands")
+    if model == "scan-change" and cal.scan_change is None:
+        raise CLIError(f"{calibration}: --model scan-change needs a calibration with commands")
+    return model != "gp" and data.commands is not None and cal.scan_change is not None
+
+
+def _warn_if_unevenly_stamped(data: Any, log: Path) -> None:
+    """Warn when the log's timestamps (two or more) space its frames unevenly."""
+    from .perception import frame_spacing
+    from .perception.spacing import warn_if_uneven
+
+    if data.timestamps is not None and data.timestamps.size >= 2:
+        warn_if_uneven(
+            frame_spacing(data.timestamps),
+            f"the frames of {log} (by its timestamps, which the estimate does not use)",
+        )
+
+
+def _chosen_frames(data: Any, frames: int | None) -> tuple[Any, Any]:
+    """(frames, velocity commands or None) the estimate reads: the log's, or with
+    ``--frames N`` the N real frames nearest an even grid and their commands."""
+    from .perception import nearest_frames
+
+    y = data.frames
+    commands = data.commands
+    if frames is not None:
+        keep = nearest_frames(y.shape[0], frames)
+        y = y[keep]
+        commands = None if commands is None else commands[keep]
+    return y, commands
+
+
+def _scan_change_estimate(
+    y: Any,
+    commands: Any,
+    cal: Calibration,
+    limit: float | None,
+    prior: str,
+    narrow: bool,
+    *,
+    explain: bool,
+) -> tuple[ElapsedTimeEstimate, str]:
+    """(the scan-change model's estimate, what the text line adds of ``--narrow``).
+
+    ``--narrow`` changes nothing where the calibration's held-out windows of this length
+    erred no less than the posterior said (kappa >= 1, e.g. a calibration from too few
+    windows) or outside its movement; to ``explain`` which, the default's interval is
+    computed beside it (the window matched once). ``limit``: the LIDAR's range_max.
+    """
+    from .perception import estimate_elapsed_time
+
+    if narrow and explain and cal.scan_change is not None:
+        from .perception.scan_change import estimates_from_features, window_features
+
+        feats = window_features(y, commands, cal.scan_change, limit)
+        est, wide = estimates_from_features(feats, cal.scan_change, prior, narrow=(True, False))
+        return est, _narrow_note(est, wide)
+    est = estimate_elapsed_time(
+        y, cal, prior=prior, commands=commands, range_max=limit, narrow=narrow
+    )
+    return est, ""
+
+
+def _narrow_note(est: ElapsedTimeEstimate, wide: ElapsedTimeEstimate) -> str:
+    """What ``--narrow`` did, for the text line: ``est`` narrowed, beside the default ``wide``."""
+    if est.interval95 != wide.interval95:
+        return " (narrowed at home)"
+    return " (--narrow: not narrowed, " + (
+        "the window's movement lies outside the calibration's)"
+        if est.outside_calibration
+        else "the calibration's held-out windows of this length erred no "
+        "less than the posterior says)"
+    )
+
+
+def _echo_estimate(est: ElapsedTimeEstimate, how: str) -> None:
+    """The estimate as one line of text (``how``: the model it used), and its warnings on
+    stderr: an interval the search range bounds, a movement the calibration never saw."""
+    lo, hi = est.interval95
     typer.echo(
         f"elapsed time: {est.map:.4g} s (MAP); posterior mean {est.mean:.4g} s, sd {est.sd:.3g} s, "
         f"95% interval [{lo:.4g}, {hi:.4g}] s; {how}, {est.n_frames} frames, {est.prior} prior"
